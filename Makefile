@@ -1,0 +1,43 @@
+# trailer-twin: every target installs what it needs into .venv on first use.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+export OMP_NUM_THREADS ?= 1
+export MKL_NUM_THREADS ?= 1
+
+.PHONY: install demo test test-fast datagen train evaluate bench clean
+
+install: $(STAMP)
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet "torch==2.13.0"
+	$(BIN)/python -m pip install --quiet -e ".[test]"
+	touch $(STAMP)
+
+demo: install
+	$(BIN)/python -m nav run scenarios/demo.toml --out runs/demo
+
+test: install
+	$(BIN)/python -m pytest -q tests
+
+test-fast: install
+	$(BIN)/python -m pytest -q -m "not slow" tests
+
+datagen: install
+	$(BIN)/python -m datagen --out data/rollouts.h5 --trajectories 40 --steps 1500 \
+	    --trailers platform_trolley,flight_case --payloads 0,5,10,15,20 --seed 0 --workers 2 --overwrite
+
+train: install
+	$(BIN)/python -m training --data data/rollouts.h5 --out models/nominal
+
+evaluate: install
+	$(BIN)/python -m nav.experiments --model models/nominal --out reports
+
+bench: install
+	$(BIN)/python -m benchmarks --out reports/bench.json
+
+clean:
+	rm -rf runs reports build .pytest_cache
