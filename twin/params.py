@@ -38,3 +38,64 @@ class SystemParams:
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
+
+
+def params_from_model(m, trailer: str, control_dt_s: float) -> SystemParams:
+    """Read every geometric/physical number from a compiled twin model (the single source of truth)."""
+    import numpy as np
+
+    from twin import names as N
+    from twin.compose import _numeric
+
+    def bpos(name: str) -> "np.ndarray":
+        return m.body_pos[m.body(name).id]  # relative to the parent body (the chassis for wheels)
+
+    fl, fr = bpos(N.FRONT_WHEEL_BODIES[0].replace("wheel", "steer")), bpos(N.FRONT_WHEEL_BODIES[1].replace("wheel", "steer"))
+    rl, rr = bpos(N.REAR_WHEEL_BODIES[0]), bpos(N.REAR_WHEEL_BODIES[1])
+    chassis = m.geom(N.CHASSIS_GEOM)
+    footprint = m.geom(N.TRAILER_FOOTPRINT_GEOM)
+    yaw_range = m.jnt_range[m.joint(N.HITCH_YAW_JOINT).id]
+    # masses rounded to 1 ug so sums are exact to print (20 kg of plates adds exactly 20 kg)
+    vehicle_mass = round(sum(float(m.body_mass[b]) for b in range(m.nbody) if m.body(b).name.startswith(N.VEHICLE)), 9)
+    payload = round(float(m.body_mass[m.body(N.PLATE_BODY).id]), 9)
+    trailer_mass = round(sum(float(m.body_mass[b]) for b in range(m.nbody) if m.body(b).name.startswith(N.TRAILER)), 9)
+    return SystemParams(
+        trailer=trailer,
+        wheelbase_m=float(0.5 * (fl[0] + fr[0]) - 0.5 * (rl[0] + rr[0])),
+        front_track_m=float(abs(fl[1] - fr[1])),
+        rear_track_m=float(abs(rl[1] - rr[1])),
+        wheel_radius_m=float(m.geom(N.TYRE_GEOM).size[0]),
+        l_fh_m=float(-m.site(N.HITCH_SITE).pos[0]),
+        l_hr_m=float(-m.site(N.TRAILER_CENTRE_SITE).pos[0]),
+        max_steer_rad=_numeric(m, N.NUM_MAX_STEER),
+        max_steer_rate_rad_s=_numeric(m, N.NUM_MAX_STEER_RATE),
+        max_speed_m_s=_numeric(m, N.NUM_MAX_SPEED),
+        hitch_limit_rad=float(min(-yaw_range[0], yaw_range[1])),
+        vehicle_mass_kg=vehicle_mass,
+        trailer_mass_kg=trailer_mass,
+        payload_kg=payload,
+        total_mass_kg=round(vehicle_mass + trailer_mass + payload, 9),
+        timestep_s=float(m.opt.timestep),
+        control_dt_s=float(control_dt_s),
+        vehicle_length_m=float(2 * chassis.size[0]),
+        vehicle_width_m=float(2 * chassis.size[1]),
+        vehicle_rear_overhang_m=float(chassis.size[0] - chassis.pos[0]),
+        trailer_length_m=float(2 * footprint.size[0]),
+        trailer_width_m=float(2 * footprint.size[1]),
+    )
+
+
+def system_params(trailer: str, payload_kg: float = 0.0, *, control_dt_s: float = 0.1,
+                  physics_dt_s: float = 0.002) -> SystemParams:
+    """SystemParams of the composed vehicle + ``trailer`` + payload, read from the compiled MJCF.
+
+    Raises twin.errors.TwinConfigError (one line listing valid values) on an unknown trailer or a
+    negative payload.
+    """
+    from twin.compose import compile_model
+    from twin.config import TwinConfig
+
+    cfg = TwinConfig(trailer=trailer, payload_kg=float(payload_kg), control_dt_s=control_dt_s,
+                     physics_dt_s=physics_dt_s, lidar=False)
+    m, _ = compile_model(cfg)
+    return params_from_model(m, trailer, control_dt_s)

@@ -1,0 +1,81 @@
+<!--
+  Platform trolley (paper Sec. VI-A: 0.9 x 0.6 x 0.2 m): two front swivel castors with trail,
+  two rear rigid wheels, tow bar to the vehicle hitch.
+  Body frame "trailer": origin AT THE HITCH POINT (0.20 m above ground), x along the tow bar
+  towards the vehicle, z up. The trailer extends along -x. Sources: README.md. SI units.
+-->
+<mujoco model="platform_trolley">
+  <compiler angle="radian" autolimits="true"/>
+  <default>
+    <default class="trolley">
+      <default class="trolley_visual">
+        <geom contype="0" conaffinity="0" group="2" density="0" rgba="0.3 0.4 0.7 1"/>
+      </default>
+      <default class="trolley_collision">
+        <geom contype="2" conaffinity="2" group="3" density="0" rgba="0.3 0.4 0.9 0.4"/>
+      </default>
+      <default class="trolley_tyre">
+        <geom type="sphere" size="0.05" contype="1" conaffinity="0" group="4" condim="3" priority="2"
+              density="0" friction="0.8 0.005 0.0001" rgba="0.1 0.1 0.1 0.5"/>
+      </default>
+      <default class="trolley_wheel_joint">
+        <joint type="hinge" axis="0 1 0" damping="0.002" armature="0.0005"/>
+      </default>
+      <default class="trolley_swivel_joint">
+        <joint type="hinge" axis="0 0 1" damping="0.005" armature="0.002"/>
+      </default>
+    </default>
+  </default>
+
+  <worldbody>
+    <body name="trailer" childclass="trolley">
+      <!-- hitch: yaw with mechanical stops, plus limited pitch/roll so all wheels keep ground contact -->
+      <joint name="hitch_yaw" type="hinge" axis="0 0 1" range="-1.3 1.3" damping="0.02" armature="0.02"/>
+      <joint name="hitch_pitch" type="hinge" axis="0 1 0" range="-0.35 0.35" damping="0.05" armature="0.02"/>
+      <joint name="hitch_roll" type="hinge" axis="1 0 0" range="-0.35 0.35" damping="0.05" armature="0.02"/>
+      <!-- deck 8 kg steel/plywood platform 0.9 x 0.6 x 0.04 (box inertia) + 1 kg tow bar at its middle -->
+      <inertial pos="-0.80 0 -0.02" mass="9.0" diaginertia="0.27 0.72 0.98"/>
+      <site name="imu" pos="0 0 0" size="0.015" rgba="1 0 1 1"/>
+      <!-- trailer reference point x_r: footprint centre, l_hr = 0.85 m behind the hitch -->
+      <site name="centre" pos="-0.85 0 -0.02" size="0.02"/>
+      <site name="payload_mount" pos="-0.85 0 0.0" size="0.02"/>
+      <geom class="trolley_visual" type="capsule" fromto="0 0 0 -0.40 0 -0.02" size="0.012"/>
+      <!-- footprint / collision: the deck, 0.16 m to 0.20 m above ground -->
+      <geom name="footprint" class="trolley_collision" type="box" size="0.45 0.30 0.02" pos="-0.85 0 -0.02"/>
+      <geom class="trolley_visual" type="box" size="0.45 0.30 0.02" pos="-0.85 0 -0.02"/>
+
+      <!-- front swivel castors: pivot 0.08 m inside the deck corners, 0.035 m trail, 0.05 m wheel -->
+      <body name="castor_fl" pos="-0.48 0.22 -0.04">
+        <inertial pos="-0.015 0 -0.05" mass="0.15" diaginertia="0.0002 0.0002 0.0001"/>
+        <joint name="swivel_fl" class="trolley_swivel_joint"/>
+        <geom class="trolley_visual" type="capsule" fromto="0 0 0 -0.035 0 -0.06" size="0.006"/>
+        <body name="castor_fl_wheel" pos="-0.035 0 -0.11">
+          <inertial pos="0 0 0" mass="0.2" diaginertia="0.00015 0.00025 0.00015"/>
+          <joint name="castor_fl_wheel" class="trolley_wheel_joint"/>
+          <geom name="castor_fl_tyre" class="trolley_tyre"/>
+        </body>
+      </body>
+      <body name="castor_fr" pos="-0.48 -0.22 -0.04">
+        <inertial pos="-0.015 0 -0.05" mass="0.15" diaginertia="0.0002 0.0002 0.0001"/>
+        <joint name="swivel_fr" class="trolley_swivel_joint"/>
+        <geom class="trolley_visual" type="capsule" fromto="0 0 0 -0.035 0 -0.06" size="0.006"/>
+        <body name="castor_fr_wheel" pos="-0.035 0 -0.11">
+          <inertial pos="0 0 0" mass="0.2" diaginertia="0.00015 0.00025 0.00015"/>
+          <joint name="castor_fr_wheel" class="trolley_wheel_joint"/>
+          <geom name="castor_fr_tyre" class="trolley_tyre"/>
+        </body>
+      </body>
+      <!-- rear rigid wheels: fixed to the deck, 0.08 m inside the rear corners -->
+      <body name="rigid_rl_wheel" pos="-1.22 0.22 -0.15">
+        <inertial pos="0 0 0" mass="0.2" diaginertia="0.00015 0.00025 0.00015"/>
+        <joint name="rigid_rl_wheel" class="trolley_wheel_joint"/>
+        <geom name="rigid_rl_tyre" class="trolley_tyre"/>
+      </body>
+      <body name="rigid_rr_wheel" pos="-1.22 -0.22 -0.15">
+        <inertial pos="0 0 0" mass="0.2" diaginertia="0.00015 0.00025 0.00015"/>
+        <joint name="rigid_rr_wheel" class="trolley_wheel_joint"/>
+        <geom name="rigid_rr_tyre" class="trolley_tyre"/>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>

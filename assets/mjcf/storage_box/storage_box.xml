@@ -1,0 +1,43 @@
+<!--
+  Plastic storage box (paper Sec. VI-A: 0.65 x 0.50 x 0.42 m), no wheels: it slides on its base.
+  Body frame "trailer": origin AT THE HITCH POINT (0.20 m above ground), x towards the vehicle,
+  z up; the box extends along -x. Sources: README.md. SI units.
+-->
+<mujoco model="storage_box">
+  <compiler angle="radian" autolimits="true"/>
+  <custom>
+    <!-- polypropylene on floor slides with ~0.45 x the tyre/floor friction coefficient (README) -->
+    <numeric name="skid_friction_scale" data="0.45"/>
+  </custom>
+  <default>
+    <default class="storage_box">
+      <default class="storage_box_visual">
+        <geom contype="0" conaffinity="0" group="2" density="0" rgba="0.2 0.5 0.8 0.8"/>
+      </default>
+      <default class="storage_box_collision">
+        <geom contype="2" conaffinity="2" group="3" density="0" rgba="0.2 0.5 0.8 0.4"/>
+      </default>
+      <default class="storage_box_skid">
+        <geom type="box" contype="1" conaffinity="0" group="4" condim="3" priority="2" density="0"
+              friction="0.36 0.005 0.0001" rgba="0.1 0.3 0.6 0.5"/>
+      </default>
+    </default>
+  </default>
+  <worldbody>
+    <body name="trailer" childclass="storage_box">
+      <joint name="hitch_yaw" type="hinge" axis="0 0 1" range="-1.3 1.3" damping="0.02" armature="0.02"/>
+      <joint name="hitch_pitch" type="hinge" axis="0 1 0" range="-0.35 0.35" damping="0.05" armature="0.02"/>
+      <joint name="hitch_roll" type="hinge" axis="1 0 0" range="-0.35 0.35" damping="0.05" armature="0.02"/>
+      <site name="imu" pos="0 0 0" size="0.015" rgba="1 0 1 1"/>
+      <!-- 2.5 kg box + 0.5 kg tow bar; hollow-box inertia (about 1.5 x the solid box) -->
+      <inertial pos="-0.62 0 0.0" mass="3.0" diaginertia="0.13 0.19 0.21"/>
+      <site name="centre" pos="-0.675 0 0.01" size="0.02"/>
+      <site name="payload_mount" pos="-0.675 0 -0.18" size="0.02"/>
+      <geom class="storage_box_visual" type="capsule" fromto="0 0 0 -0.35 0 0" size="0.01"/>
+      <geom name="footprint" class="storage_box_collision" type="box" size="0.325 0.25 0.21" pos="-0.675 0 0.01"/>
+      <geom class="storage_box_visual" type="box" size="0.325 0.25 0.21" pos="-0.675 0 0.01"/>
+      <!-- the sliding base: a 1 cm thick box whose underside sits on the ground -->
+      <geom name="skid" class="storage_box_skid" size="0.32 0.245 0.005" pos="-0.675 0 -0.195"/>
+    </body>
+  </worldbody>
+</mujoco>

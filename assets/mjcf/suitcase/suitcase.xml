@@ -1,0 +1,84 @@
+<!--
+  Suitcase (paper Sec. VI-A: 0.45 x 0.28 x 0.73 m) on four small spinner castors, towed by a bar.
+  Body frame "trailer": origin AT THE HITCH POINT (0.20 m above ground), x towards the vehicle,
+  z up; the trailer extends along -x. Sources: README.md. SI units.
+-->
+<mujoco model="suitcase">
+  <compiler angle="radian" autolimits="true"/>
+  <default>
+    <default class="suitcase">
+      <default class="suitcase_visual">
+        <geom contype="0" conaffinity="0" group="2" density="0" rgba="0.6 0.1 0.1 1"/>
+      </default>
+      <default class="suitcase_collision">
+        <geom contype="2" conaffinity="2" group="3" density="0" rgba="0.6 0.1 0.1 0.4"/>
+      </default>
+      <default class="suitcase_tyre">
+        <geom type="sphere" size="0.025" contype="1" conaffinity="0" group="4" condim="3" priority="2"
+              density="0" friction="0.8 0.005 0.0001" rgba="0.1 0.1 0.1 0.5"/>
+      </default>
+      <default class="suitcase_wheel_joint">
+        <joint type="hinge" axis="0 1 0" damping="0.004" armature="0.0003"/>
+      </default>
+      <default class="suitcase_swivel_joint">
+        <joint type="hinge" axis="0 0 1" damping="0.003" armature="0.001"/>
+      </default>
+    </default>
+  </default>
+  <worldbody>
+    <body name="trailer" childclass="suitcase">
+      <joint name="hitch_yaw" type="hinge" axis="0 0 1" range="-1.3 1.3" damping="0.02" armature="0.02"/>
+      <joint name="hitch_pitch" type="hinge" axis="0 1 0" range="-0.35 0.35" damping="0.05" armature="0.02"/>
+      <joint name="hitch_roll" type="hinge" axis="1 0 0" range="-0.35 0.35" damping="0.05" armature="0.02"/>
+      <site name="imu" pos="0 0 0" size="0.015" rgba="1 0 1 1"/>
+      <!-- shell 0.45 (along the tow direction) x 0.28 x 0.67 m on 0.06 m spinners (0.73 m overall), 4.1 kg incl. tow bar -->
+      <inertial pos="-0.52 0 0.195" mass="4.1" diaginertia="0.18 0.22 0.10"/>
+      <site name="centre" pos="-0.525 0 0.195" size="0.02"/>
+      <site name="payload_mount" pos="-0.525 0 -0.12" size="0.02"/>
+      <geom class="suitcase_visual" type="capsule" fromto="0 0 0 -0.30 0 0" size="0.01"/>
+      <geom name="footprint" class="suitcase_collision" type="box" size="0.225 0.14 0.335" pos="-0.525 0 0.195"/>
+      <geom class="suitcase_visual" type="box" size="0.225 0.14 0.335" pos="-0.525 0 0.195"/>
+      <!-- four spinner castors: pivots 0.04 m inside the corners, 0.015 m trail, 0.025 m wheels -->
+      <body name="castor_fl" pos="-0.34 0.1 -0.14">
+        <inertial pos="-0.0075 0 -0.0175" mass="0.1" diaginertia="0.00008 0.00008 0.00004"/>
+        <joint name="swivel_fl" class="suitcase_swivel_joint"/>
+        <geom class="suitcase_visual" type="capsule" fromto="0 0 0 -0.015 0 -0.035" size="0.005"/>
+        <body name="castor_fl_wheel" pos="-0.015 0 -0.035">
+          <inertial pos="0 0 0" mass="0.1" diaginertia="0.00004 0.00006 0.00004"/>
+          <joint name="castor_fl_wheel" class="suitcase_wheel_joint"/>
+          <geom name="castor_fl_tyre" class="suitcase_tyre"/>
+        </body>
+      </body>
+      <body name="castor_fr" pos="-0.34 -0.1 -0.14">
+        <inertial pos="-0.0075 0 -0.0175" mass="0.1" diaginertia="0.00008 0.00008 0.00004"/>
+        <joint name="swivel_fr" class="suitcase_swivel_joint"/>
+        <geom class="suitcase_visual" type="capsule" fromto="0 0 0 -0.015 0 -0.035" size="0.005"/>
+        <body name="castor_fr_wheel" pos="-0.015 0 -0.035">
+          <inertial pos="0 0 0" mass="0.1" diaginertia="0.00004 0.00006 0.00004"/>
+          <joint name="castor_fr_wheel" class="suitcase_wheel_joint"/>
+          <geom name="castor_fr_tyre" class="suitcase_tyre"/>
+        </body>
+      </body>
+      <body name="castor_rl" pos="-0.71 0.1 -0.14">
+        <inertial pos="-0.0075 0 -0.0175" mass="0.1" diaginertia="0.00008 0.00008 0.00004"/>
+        <joint name="swivel_rl" class="suitcase_swivel_joint"/>
+        <geom class="suitcase_visual" type="capsule" fromto="0 0 0 -0.015 0 -0.035" size="0.005"/>
+        <body name="castor_rl_wheel" pos="-0.015 0 -0.035">
+          <inertial pos="0 0 0" mass="0.1" diaginertia="0.00004 0.00006 0.00004"/>
+          <joint name="castor_rl_wheel" class="suitcase_wheel_joint"/>
+          <geom name="castor_rl_tyre" class="suitcase_tyre"/>
+        </body>
+      </body>
+      <body name="castor_rr" pos="-0.71 -0.1 -0.14">
+        <inertial pos="-0.0075 0 -0.0175" mass="0.1" diaginertia="0.00008 0.00008 0.00004"/>
+        <joint name="swivel_rr" class="suitcase_swivel_joint"/>
+        <geom class="suitcase_visual" type="capsule" fromto="0 0 0 -0.015 0 -0.035" size="0.005"/>
+        <body name="castor_rr_wheel" pos="-0.015 0 -0.035">
+          <inertial pos="0 0 0" mass="0.1" diaginertia="0.00004 0.00006 0.00004"/>
+          <joint name="castor_rr_wheel" class="suitcase_wheel_joint"/>
+          <geom name="castor_rr_tyre" class="suitcase_tyre"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>

@@ -1,0 +1,47 @@
+"""``python -m benchmarks --out reports/bench.json`` (``make bench``)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+from nav.experiments.io_util import write_json_atomic
+
+from .harness import COMPONENTS, check, collect, format_table
+
+
+def main(argv: list[str] | None = None) -> int:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    ap = argparse.ArgumentParser(prog="python -m benchmarks", description="trailer-twin performance benchmarks")
+    ap.add_argument("--out", required=True, help="bench.json path (reports/bench.json)")
+    ap.add_argument("--data", default="data/rollouts.h5", help="dataset for the training benchmark")
+    ap.add_argument("--model", default="models/nominal", help="model for the closed-loop tick benchmark")
+    ap.add_argument("--only", default=",".join(COMPONENTS), help=f"comma list of {','.join(COMPONENTS)}")
+    ap.add_argument("--strict", action="store_true", help="exit 1 when a target is missed or a component failed")
+    a = ap.parse_args(argv)
+    comps = tuple(c.strip() for c in a.only.split(",") if c.strip())
+    bad = [c for c in comps if c not in COMPONENTS]
+    if bad:
+        print(f"error: --only: unknown component(s) {','.join(bad)} (valid: {','.join(COMPONENTS)})", file=sys.stderr)
+        return 2
+    out = Path(a.out)
+    if out.suffix != ".json":
+        print(f"error: --out must be a .json file, got {out}", file=sys.stderr)
+        return 2
+    t0 = time.perf_counter()
+    bench, raw = collect(a.data, a.model, comps)
+    write_json_atomic(out, bench)
+    write_json_atomic(out.with_name(out.stem + "_raw.json"), raw)
+    print(format_table(bench))
+    print(f"wrote {out} (raw outputs: {out.with_name(out.stem + '_raw.json')}); {time.perf_counter() - t0:.1f} s")
+    rows = check(bench)
+    if a.strict and any(r["ok"] is not True for r in rows):
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,206 @@
+"""Collect the per-package benchmarks into the DESIGN.md ``bench.json`` record.
+
+A component that is missing or fails becomes ``{"error": "<component>: <one line>"}`` in its slot
+(never a crash), so the table shows what could be measured. The raw return values of every
+benchmark function go to ``bench_raw.json`` beside ``bench.json``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tempfile
+import time
+import traceback
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from nav.experiments.io_util import machine_description
+
+# (bench.json key path, comparison, target, unit) - the issue's targets
+TARGETS: tuple[tuple[str, str, float, str], ...] = (
+    ("twin.*.rtf", ">=", 100.0, "x real time"),
+    ("twin.*.overhead_vs_mj_step", "<=", 1.3, "x mj_step"),
+    ("datagen_paper_scale_s", "<=", 30.0, "s"),
+    ("train_paper_scale_s", "<=", 180.0, "s"),
+    ("residual_update_ms.median", "<=", 5.0, "ms"),
+    ("mpc_ms.median", "<=", 5.0, "ms"),
+    ("mpc_ms.p99", "<=", 15.0, "ms"),
+    ("hybrid_astar_ms.median", "<=", 100.0, "ms"),
+    ("tick_ms.median", "<=", 25.0, "ms"),
+)
+COMPONENTS: tuple[str, ...] = ("twin", "datagen", "train", "residual", "mpc", "astar", "tick")
+TICK_SCENARIO = "scenarios/demo.toml"
+TICK_TIME_LIMIT_S = 30.0  # a 300-tick closed-loop run is plenty for median / p99
+
+
+def _err(component: str, exc: BaseException) -> dict:
+    msg = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+    return {"error": f"{component}: {type(exc).__name__}{': ' + msg if msg else ''}"}
+
+
+def _num(v: Any) -> float:
+    f = float(v)
+    if not math.isfinite(f):
+        raise ValueError(f"non-finite value {v}")
+    return f
+
+
+def _pick(raw: Any, keys: tuple[str, ...]) -> float:
+    """A number from a bench function's return: the number itself, or the first of ``keys``."""
+    if isinstance(raw, (int, float, np.floating, np.integer)):
+        return _num(raw)
+    if isinstance(raw, dict):
+        for k in keys:
+            if k in raw:
+                v = raw[k]
+                return _pick(v, keys) if isinstance(v, dict) else _num(v)
+    if dataclasses.is_dataclass(raw):
+        return _pick(dataclasses.asdict(raw), keys)
+    raise KeyError(f"no {'/'.join(keys)} in {type(raw).__name__} {str(raw)[:80]}")
+
+
+def _stats(raw: Any, keys: tuple[str, ...], nest: tuple[str, ...] = ()) -> dict:
+    """``{k: float}`` for each k (from a dict, possibly nested under one of ``nest``)."""
+    if dataclasses.is_dataclass(raw):
+        raw = dataclasses.asdict(raw)
+    if not isinstance(raw, dict):
+        raise TypeError(f"expected a dict, got {type(raw).__name__}")
+    for n in nest:
+        if n in raw and isinstance(raw[n], dict):
+            raw = raw[n]
+            break
+    return {k: _num(raw[k]) if k != "obstacles" else int(raw[k]) for k in keys}
+
+
+def _twin(raw: Any) -> dict:
+    if not isinstance(raw, dict) or not raw:
+        raise TypeError(f"twin bench returned {type(raw).__name__}, expected {{trailer: {{rtf, overhead_vs_mj_step}}}}")
+    raw = raw.get("twin", raw)
+    return {str(t): {"rtf": _num(v["rtf"]), "overhead_vs_mj_step": _num(v["overhead_vs_mj_step"])} for t, v in raw.items() if isinstance(v, dict)}
+
+
+def measure_tick(scenario_path: str = TICK_SCENARIO, model_dir: str = "models/nominal", time_limit_s: float = TICK_TIME_LIMIT_S) -> dict:
+    """Perception + residual update + MPC per 10 Hz tick over a closed-loop run (``timing_ms.stack``)."""
+    from nav.loop import run_scenario
+    from nav.scenario import load_scenario
+
+    sc = load_scenario(scenario_path)
+    sc = dataclasses.replace(sc, time_limit_s=min(sc.time_limit_s, time_limit_s))
+    with tempfile.TemporaryDirectory(prefix="bench_tick_") as d:
+        res = run_scenario(sc, d, model_dir, residual=True, rerun=False)
+    timing = res.get("timing_ms", {})
+    stack = timing.get("stack") or timing.get("tick")
+    if not stack:
+        raise KeyError("result.json has no timing_ms.stack")
+    return {"median": _num(stack["median"]), "p99": _num(stack["p99"]), "scenario": sc.name, "ticks": res.get("ticks"),
+            "mpc_ms": res.get("mpc_ms"), "timing_ms": timing}
+
+
+def _run(component: str, fn: Callable[[], Any], convert: Callable[[Any], Any], raw_out: dict, log) -> Any:
+    t0 = time.perf_counter()
+    try:
+        raw = fn()
+        raw_out[component] = raw
+        val = convert(raw)
+        log(f"  {component}: done in {time.perf_counter() - t0:.1f} s")
+        return val
+    except Exception as exc:  # noqa: BLE001 - a missing component is an entry, not a crash
+        raw_out[component] = {"error": traceback.format_exc()}
+        e = _err(component, exc)
+        log(f"  {component}: {e['error']}")
+        return e
+
+
+def collect(data_path: str = "data/rollouts.h5", model_dir: str = "models/nominal", components: tuple[str, ...] = COMPONENTS,
+            log: Callable[[str], None] = print, fns: dict[str, Callable[[], Any]] | None = None) -> tuple[dict, dict]:
+    """Run the benchmarks; returns ``(bench, raw)``. ``fns`` overrides bench functions (tests)."""
+
+    def lazy(mod: str, name: str, *args):
+        def call():
+            import importlib
+
+            return getattr(importlib.import_module(mod), name)(*args)
+
+        return call
+
+    default_fns: dict[str, Callable[[], Any]] = {
+        "twin": lazy("twin.bench", "run_twin_bench"),
+        "datagen": lazy("datagen.bench", "run_datagen_bench"),
+        "train": lazy("training.bench", "run_train_bench", data_path),
+        "residual": lazy("training.bench", "run_residual_bench"),
+        "mpc": lazy("nav.mpc.bench", "run_mpc_bench"),
+        "astar": lazy("nav.planner.bench", "run_astar_bench"),
+        "tick": lambda: measure_tick(model_dir=model_dir),
+    }
+    default_fns.update(fns or {})
+    conv: dict[str, tuple[str, Callable[[Any], Any]]] = {
+        "twin": ("twin", _twin),
+        "datagen": ("datagen_paper_scale_s", lambda r: _pick(r, ("datagen_paper_scale_s", "paper_scale_s", "wall_s", "seconds"))),
+        "train": ("train_paper_scale_s", lambda r: _pick(r, ("train_paper_scale_s", "paper_scale_s", "wall_s", "seconds"))),
+        "residual": ("residual_update_ms", lambda r: _stats(r, ("median", "p99"), ("residual_update_ms", "update_ms"))),
+        "mpc": ("mpc_ms", lambda r: _stats(r, ("median", "p99", "obstacles"), ("mpc_ms",))),
+        "astar": ("hybrid_astar_ms", lambda r: _stats(r, ("median",), ("hybrid_astar_ms", "astar_ms"))),
+        "tick": ("tick_ms", lambda r: _stats(r, ("median", "p99"), ("tick_ms",))),
+    }
+    bench: dict[str, Any] = {"machine": machine_description()}
+    raw: dict[str, Any] = {}
+    for comp in COMPONENTS:
+        key, fn = conv[comp]
+        if comp not in components:
+            bench[key] = {"error": f"{comp}: skipped (--only)"}
+            continue
+        log(f"bench {comp} ...")
+        bench[key] = _run(comp, default_fns[comp], fn, raw, log)
+    order = ("machine", "twin", "datagen_paper_scale_s", "train_paper_scale_s", "residual_update_ms", "mpc_ms", "hybrid_astar_ms", "tick_ms")
+    return {k: bench[k] for k in order}, raw
+
+
+def _lookup(bench: dict, path: str) -> list[tuple[str, Any]]:
+    """Values at a dotted path; ``*`` expands a dict level. Error entries come back as dicts."""
+    items: list[tuple[str, Any]] = [("", bench)]
+    for part in path.split("."):
+        nxt = []
+        for name, node in items:
+            if isinstance(node, dict) and "error" in node:
+                nxt.append((name, node))
+            elif part == "*" and isinstance(node, dict):
+                nxt += [(f"{name}{k}.", v) for k, v in node.items()]
+            elif isinstance(node, dict) and part in node:
+                nxt.append((name, node[part]))
+            else:
+                nxt.append((name, {"error": "missing"}))
+        items = nxt
+    return items
+
+
+def check(bench: dict) -> list[dict]:
+    """Rows ``{metric, value, target, ok}`` for the table and the exit code."""
+    rows = []
+    for path, op, target, unit in TARGETS:
+        for prefix, val in _lookup(bench, path):
+            label = path.replace("*.", prefix) if "*" in path else path
+            if isinstance(val, dict):
+                rows.append({"metric": label, "value": None, "error": val.get("error"), "target": f"{op} {target:g} {unit}", "ok": None})
+                continue
+            ok = val >= target if op == ">=" else val <= target
+            rows.append({"metric": label, "value": float(val), "target": f"{op} {target:g} {unit}", "ok": bool(ok)})
+    return rows
+
+
+def format_table(bench: dict) -> str:
+    rows = check(bench)
+    w = max(len(r["metric"]) for r in rows) + 2
+    lines = [f"machine: {bench.get('machine')}", f"{'metric':<{w}}{'measured':>12}  {'target':<22}result", "-" * (w + 46)]
+    for r in rows:
+        if r["value"] is None:
+            lines.append(f"{r['metric']:<{w}}{'--':>12}  {r['target']:<22}ERROR {str(r['error'])[:70]}")
+        else:
+            lines.append(f"{r['metric']:<{w}}{r['value']:>12.3f}  {r['target']:<22}{'ok' if r['ok'] else 'MISSED'}")
+    mpc = bench.get("mpc_ms")
+    if isinstance(mpc, dict) and "obstacles" in mpc:
+        lines.append(f"(MPC timed with {mpc['obstacles']} obstacle circles; paper: ~20 ms with ACADOS on an i7-1165G7)")
+    return "\n".join(lines)

@@ -1,0 +1,168 @@
+"""Command line: ``python -m datagen --out PATH --trajectories N --steps T --trailers A,B
+--payloads P1,P2 --seed S --workers W [--overwrite]`` (and ``python -m datagen import-mcap ...``).
+
+Thin: parse, build a :class:`DatagenConfig`, call :func:`datagen.generate.generate_dataset`.
+Bad input exits with status 2 and one line ``datagen: error: ...``; nothing is written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import logging
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+SUBCOMMANDS = ("import-mcap",)
+
+
+class _OneLineParser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # argparse prints usage + message; we print one line
+        raise _UsageError(message)
+
+
+class _UsageError(Exception):
+    pass
+
+
+def _fail(msg: str, code: int = 2) -> int:
+    print(f"datagen: error: {msg}", file=sys.stderr)
+    return code
+
+
+def _os_message(out: str, exc: OSError) -> str:
+    """Our own OSErrors carry a full sentence; the system's carry strerror."""
+    return f"cannot write {out}: {exc.strerror}" if exc.strerror else str(exc)
+
+
+def _csv(text: str) -> list[str]:
+    return [s.strip() for s in text.split(",") if s.strip()]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .config import DatagenConfig
+
+    d = DatagenConfig()
+    p = _OneLineParser(
+        prog="python -m datagen",
+        description="Generate a vehicle-trailer dataset (HDF5 schema v1) from the twin with a simulated "
+                    "teleoperator. Subcommand: 'import-mcap BAG --out X.h5' converts a recorded bag.",
+    )
+    p.add_argument("--out", required=True, help="output .h5 path (written atomically)")
+    p.add_argument("--trajectories", type=int, default=d.trajectories, help=f"number of trajectories ({d.trajectories})")
+    p.add_argument("--steps", type=int, default=d.steps, help=f"control ticks per trajectory ({d.steps})")
+    p.add_argument("--trailers", default=",".join(d.trailers), help="comma-separated trailer names")
+    p.add_argument("--payloads", default=",".join(f"{x:g}" for x in d.payloads_kg),
+                   help="comma-separated payload levels in kg")
+    p.add_argument("--seed", type=int, default=d.seed)
+    p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="worker processes")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output file")
+    p.add_argument("--config", type=Path, default=None,
+                   help="JSON file with a full DatagenConfig (e.g. a dataset's root 'config'); "
+                        "the flags above override its fields when given")
+    p.add_argument("--friction", default=None, help="floor friction range LO,HI")
+    p.add_argument("--terrains", default=None, help="comma-separated terrains to draw from")
+    p.add_argument("--push-probability", type=float, default=None, help="share of trajectories with pushes")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def _build_config(args: argparse.Namespace, given: set[str]):
+    from .config import DatagenConfig, RandomisationConfig
+
+    base = DatagenConfig()
+    if args.config is not None:
+        try:
+            base = DatagenConfig.from_dict(json.loads(args.config.read_text()))
+        except OSError as exc:
+            raise ValueError(f"cannot read --config {args.config}: {exc.strerror}") from None
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"--config {args.config} is not valid JSON ({exc.msg}, line {exc.lineno})") from None
+        except TypeError as exc:
+            raise ValueError(f"--config {args.config}: {exc}") from None
+    changes: dict = {}
+    if args.config is None or "trajectories" in given:
+        changes["trajectories"] = args.trajectories
+    if args.config is None or "steps" in given:
+        changes["steps"] = args.steps
+    if args.config is None or "seed" in given:
+        changes["seed"] = args.seed
+    if args.config is None or "trailers" in given:
+        changes["trailers"] = tuple(_csv(args.trailers))
+    if args.config is None or "payloads" in given:
+        try:
+            changes["payloads_kg"] = tuple(float(x) for x in _csv(args.payloads))
+        except ValueError:
+            raise ValueError(f"--payloads '{args.payloads}' must be comma-separated numbers in kg") from None
+    rnd: dict = {}
+    if args.friction is not None:
+        try:
+            lo, hi = (float(x) for x in _csv(args.friction))
+        except ValueError:
+            raise ValueError(f"--friction '{args.friction}' must be LO,HI") from None
+        rnd["friction_range"] = (lo, hi)
+    if args.terrains is not None:
+        rnd["terrains"] = tuple(_csv(args.terrains))
+        rnd["terrain_weights"] = tuple(1.0 for _ in rnd["terrains"])
+    if args.push_probability is not None:
+        rnd["push_probability"] = args.push_probability
+    if rnd:
+        changes["randomisation"] = dataclasses.replace(base.randomisation, **rnd) \
+            if isinstance(base.randomisation, RandomisationConfig) else RandomisationConfig(**rnd)
+    return dataclasses.replace(base, **changes)
+
+
+def _given_flags(argv: Sequence[str]) -> set[str]:
+    return {a[2:].split("=", 1)[0].replace("-", "_") for a in argv if a.startswith("--")}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in SUBCOMMANDS:
+        from . import mcap_import  # owned by the MCAP importer; imported only when asked for
+
+        return int(mcap_import.main(argv[1:]) or 0)
+    if argv and not argv[0].startswith("-") and argv[0] not in SUBCOMMANDS:
+        return _fail(f"unknown subcommand '{argv[0]}'; valid: {', '.join(SUBCOMMANDS)} (or options only)")
+    try:
+        args = build_parser().parse_args(argv)
+    except _UsageError as exc:
+        return _fail(str(exc))
+
+    from .config import DatagenConfigError
+    from .generate import Interrupted, generate_dataset
+    from .io import check_writable
+
+    try:
+        cfg = _build_config(args, _given_flags(argv))
+    except (ValueError, DatagenConfigError) as exc:
+        return _fail(str(exc))
+    if args.workers < 1:
+        return _fail(f"--workers must be >= 1, got {args.workers}")
+    try:
+        check_writable(args.out, args.overwrite)
+    except FileExistsError:
+        return _fail(f"{args.out} already exists; pass --overwrite to replace it")
+    except OSError as exc:
+        return _fail(_os_message(args.out, exc))
+
+    logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stdout)
+    try:
+        path = generate_dataset(cfg, args.out, workers=args.workers, overwrite=args.overwrite,
+                                progress=not args.no_progress)
+    except Interrupted as exc:
+        print(f"datagen: {exc}; no dataset written ({args.out} untouched)", file=sys.stderr)
+        return 128 + exc.signum
+    except KeyboardInterrupt:
+        print(f"datagen: interrupted; no dataset written ({args.out} untouched)", file=sys.stderr)
+        return 130
+    except OSError as exc:
+        return _fail(_os_message(args.out, exc), 1)
+    del path  # generate_dataset logged where it wrote
+    return 0
+
+
+__all__ = ["build_parser", "main"]

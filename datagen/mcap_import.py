@@ -1,0 +1,480 @@
+"""``python -m datagen import-mcap BAG.mcap [BAG2.mcap ...] --out X.h5``: ROS 2 bags -> dataset schema v1.
+
+Works on any ROS 2 MCAP (cdr + ros2msg schemas) that carries the standard topics of
+:data:`datagen.ros_msgs.TOPICS` (names remappable with ``--topics key=/name``), whether it was
+recorded from the twin (``nav run``'s ``run.mcap``, :func:`datagen.mcap_export.record_rollout_mcap`)
+or on the real robot with ``ros2 bag record -s mcap``. Each bag becomes one trajectory:
+
+- the measured state from the standard topics only, so a twin bag takes the same path as a robot
+  bag: ``x_f, y_f, psi`` from ``/odom`` (pose of base_link = rear-axle centre, in map),
+  ``zeta`` from the hitch IMU orientation (or ``psi - theta`` with ``--zeta-from hitch``),
+  ``omega_zeta`` from the hitch IMU ``angular_velocity.z``;
+- ``input_meas``: ``v`` from the ``/odom`` twist, ``delta`` from ``/joint_states``;
+- ``input``: the ``/cmd_ackermann`` command, zero-order held (the command in force at ``t_k``);
+- ``state_true`` from ``/trailer_twin/state_true`` when the bag has it (twin), else the measured
+  state (attribute ``state_true_source = "measured"``).
+
+Every stream is resampled to the grid ``t_k = t_start + k dt`` by linear interpolation, angles
+unwrapped first (``zeta`` is put on the same 2 pi branch as ``psi``). Header stamps are the time
+base (log time when a driver leaves stamps at zero). The bag is refused with one line when it is
+truncated or corrupt, a topic is missing or has the wrong type, a stream goes back in time, or a
+stream has a gap longer than ``--max-gap`` seconds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import re
+import sys
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+from datagen import ros_msgs as R
+from twin.state import INPUT_DIM, IDELTA, IOMEGA, IPSI, IV, IX, IY, IZETA, STATE_DIM, wrap_angle
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+REQUIRED_KEYS: tuple[str, ...] = ("odom", "imu", "joint_states", "cmd")
+OPTIONAL_KEYS: tuple[str, ...] = ("state_true",)
+DEFAULT_DT_S = 0.1
+DEFAULT_MAX_GAP_S = 0.5  # five control periods without a message is a hole, not jitter
+
+
+class McapImportError(ValueError):
+    """A bag cannot be turned into a dataset. The message is one line naming the problem."""
+
+
+# --------------------------------------------------------------------------------------------
+# Reading (shared with nav.recording.replay)
+
+
+@dataclass(frozen=True)
+class BagMessage:
+    topic: str
+    type: str  # schema name, e.g. "nav_msgs/msg/Odometry"
+    log_time_ns: int
+    msg: Any  # decoded message (attribute access)
+
+
+def bag_metadata(path: str | Path) -> dict[str, str]:
+    """The ``trailer_twin`` metadata record of a bag ({} for a bag recorded elsewhere)."""
+    with _open(path) as (f, reader):
+        try:
+            for rec in reader.iter_metadata():
+                if rec.name == R.METADATA_NAME:
+                    return dict(rec.metadata)
+        except (McapError, ValueError, EOFError, OSError) as exc:
+            raise McapImportError(f"{path}: corrupt MCAP metadata ({_why(exc)})") from None
+    return {}
+
+
+def bag_channels(path: str | Path) -> dict[str, str]:
+    """topic -> schema name of every channel in the bag."""
+    with _open(path) as (f, reader):
+        summary = reader.get_summary()
+        return {ch.topic: summary.schemas[ch.schema_id].name if ch.schema_id in summary.schemas else ""
+                for ch in summary.channels.values()}
+
+
+def iter_bag(path: str | Path, topics: Sequence[str] | None = None) -> Iterator[BagMessage]:
+    """Decoded messages in log-time order; corrupt data raises :class:`McapImportError`."""
+    with _open(path) as (f, reader):
+        try:
+            for schema, channel, message, decoded in reader.iter_decoded_messages(
+                    topics=list(topics) if topics is not None else None, log_time_order=True):
+                yield BagMessage(channel.topic, schema.name if schema else "", int(message.log_time), decoded)
+        except McapImportError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - any decode failure of a damaged file is one line
+            raise McapImportError(f"{path}: corrupt MCAP data ({_why(exc)})") from None
+
+
+def _why(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
+
+
+class _open:
+    """Open a bag and validate magic and footer/summary; yields (file, reader)."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+
+    def __enter__(self):
+        p = self.path
+        if not p.exists():
+            raise McapImportError(f"{p}: no such file")
+        if p.is_dir():
+            raise McapImportError(f"{p}: is a directory (for a rosbag2 folder, pass the .mcap inside it)")
+        self.f = open(p, "rb")
+        try:
+            head = self.f.read(len(MCAP_MAGIC))
+            if head != MCAP_MAGIC:
+                raise McapImportError(f"{p}: not an MCAP file (bad magic bytes)")
+            self.f.seek(-len(MCAP_MAGIC), 2)
+            if self.f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+                raise McapImportError(
+                    f"{p}: truncated MCAP (no closing magic; the recorder did not finish - "
+                    f"try `mcap recover` first)")
+            self.f.seek(0)
+            reader = make_reader(self.f, validate_crcs=True, decoder_factories=[DecoderFactory()])
+            try:
+                summary = reader.get_summary()
+            except Exception as exc:  # noqa: BLE001
+                raise McapImportError(f"{p}: corrupt MCAP summary ({_why(exc)})") from None
+            if summary is None:
+                raise McapImportError(f"{p}: truncated or unindexed MCAP (no summary section)")
+        except BaseException:
+            self.f.close()
+            raise
+        return self.f, reader
+
+    def __exit__(self, *exc) -> None:
+        self.f.close()
+
+
+# --------------------------------------------------------------------------------------------
+# Streams
+
+
+@dataclass
+class Stream:
+    topic: str
+    t_ns: np.ndarray  # (n,) int64, strictly increasing
+    values: np.ndarray  # (n, k) float64
+
+
+def _stamp_or_log(msg: Any, log_ns: int) -> int:
+    h = getattr(msg, "header", None)
+    if h is not None:
+        ns = R.stamp_ns(h.stamp)
+        if ns != 0:
+            return ns
+    return log_ns
+
+
+def _extract(key: str, m: BagMessage, joints: tuple[str, str]) -> list[float] | None:
+    msg = m.msg
+    if key == "odom":
+        p = msg.pose.pose
+        return [p.position.x, p.position.y, R.yaw_from_quat(p.orientation), msg.twist.twist.linear.x]
+    if key == "imu":
+        return [R.yaw_from_quat(msg.orientation), msg.angular_velocity.z]
+    if key == "joint_states":
+        names = list(msg.name)
+        if joints[0] not in names or joints[1] not in names:
+            return None
+        pos = list(msg.position)
+        return [pos[names.index(joints[0])], pos[names.index(joints[1])]]
+    if key == "cmd":
+        return [msg.drive.speed, msg.drive.steering_angle]
+    if key == "state_true":
+        data = list(msg.data)
+        return data if len(data) == STATE_DIM else None
+    raise KeyError(key)
+
+
+def read_streams(path: str | Path, topics: dict[str, str],
+                 joints: tuple[str, str] = (R.HITCH_JOINT, R.STEER_JOINT)) -> dict[str, Stream]:
+    """Read the import streams of a bag (``topics``: key -> topic); checks presence and types."""
+    channels = bag_channels(path)
+    wanted: dict[str, str] = {}
+    for key in REQUIRED_KEYS + OPTIONAL_KEYS:
+        topic = topics[key]
+        want = R.TOPICS[key].type
+        if topic not in channels:
+            if key in OPTIONAL_KEYS:
+                continue
+            have = ", ".join(sorted(channels)) or "none"
+            raise McapImportError(f"{path}: missing topic {topic} ({want}) for '{key}'; "
+                                  f"bag has: {have} (remap with --topics {key}=/name)")
+        if R.short_type(channels[topic]) != R.short_type(want):
+            raise McapImportError(f"{path}: topic {topic} has type {channels[topic]}, expected {want}")
+        wanted[topic] = key
+    rows: dict[str, list[tuple[int, list[float]]]] = {k: [] for k in wanted.values()}
+    skipped_joint = 0
+    for m in iter_bag(path, list(wanted)):
+        key = wanted[m.topic]
+        vals = _extract(key, m, joints)
+        if vals is None:
+            if key == "joint_states":
+                skipped_joint += 1
+                continue
+            raise McapImportError(f"{path}: malformed message on {m.topic} at log time {m.log_time_ns} ns")
+        rows[key].append((_stamp_or_log(m.msg, m.log_time_ns), [float(v) for v in vals]))
+    out: dict[str, Stream] = {}
+    for key, rr in rows.items():
+        topic = topics[key]
+        if not rr:
+            if key == "joint_states" and skipped_joint:
+                raise McapImportError(f"{path}: {topic} never names joints {joints[0]!r} and "
+                                      f"{joints[1]!r} (set --hitch-joint / --steer-joint)")
+            if key in OPTIONAL_KEYS:
+                continue
+            raise McapImportError(f"{path}: topic {topic} has no messages")
+        t = np.array([r[0] for r in rr], dtype=np.int64)
+        v = np.array([r[1] for r in rr], dtype=np.float64)
+        out[key] = _checked_stream(path, topic, t, v)
+    return out
+
+
+def _checked_stream(path, topic: str, t: np.ndarray, v: np.ndarray) -> Stream:
+    dt = np.diff(t)
+    back = np.flatnonzero(dt < 0)
+    if back.size:
+        i = int(back[0])
+        raise McapImportError(
+            f"{path}: time jump on {topic}: stamp goes back {-dt[i] * 1e-9:.3f} s after "
+            f"t = {(t[i] - t[0]) * 1e-9:.3f} s into the topic (message {i + 1})")
+    keep = np.concatenate([dt > 0, [True]])  # repeated stamps: keep the last message of each
+    t, v = t[keep], v[keep]
+    if not np.all(np.isfinite(v)):
+        raise McapImportError(f"{path}: non-finite values on {topic}")
+    return Stream(topic, t, v)
+
+
+def _check_gaps(path, s: Stream, t0_ns: int, t1_ns: int, max_gap_ns: int) -> None:
+    """No hole longer than max_gap inside [t0, t1] (the held command may run past its last stamp)."""
+    inside = s.t_ns[(s.t_ns >= t0_ns) & (s.t_ns <= t1_ns)]
+    edges = np.concatenate([[s.t_ns[s.t_ns <= t0_ns].max()], inside, [t1_ns]])
+    edges = np.unique(edges)
+    gaps = np.diff(edges)
+    big = np.flatnonzero(gaps > max_gap_ns)
+    if big.size:
+        i = int(big[0])
+        raise McapImportError(
+            f"{path}: gap of {gaps[i] * 1e-9:.3f} s on {s.topic} at t = {(edges[i] - t0_ns) * 1e-9:.3f} s "
+            f"(max {max_gap_ns * 1e-9:.3f} s; raise --max-gap or cut the bag)")
+
+
+# --------------------------------------------------------------------------------------------
+# Resampling
+
+
+@dataclass
+class Resampled:
+    t_ns: np.ndarray  # absolute grid (bag clock)
+    state: np.ndarray
+    state_true: np.ndarray | None
+    input: np.ndarray
+    input_meas: np.ndarray
+
+
+def _interp(grid_s: np.ndarray, s: Stream, t0_ns: int, col: int, angle: bool = False) -> np.ndarray:
+    x = (s.t_ns - t0_ns) * 1e-9
+    y = s.values[:, col]
+    if angle:
+        y = np.unwrap(y)
+    return np.interp(grid_s, x, y)
+
+
+def resample(path, streams: dict[str, Stream], dt_s: float, max_gap_s: float,
+             zeta_from: str = "imu") -> Resampled:
+    """Streams -> states and inputs on ``t_k = t_start + k dt`` (integer-ns grid)."""
+    if not dt_s > 0.0:
+        raise McapImportError(f"dt must be positive, got {dt_s}")
+    meas = [streams[k] for k in ("odom", "imu", "joint_states")]
+    t0 = max(int(s.t_ns[0]) for s in meas + [streams["cmd"]])
+    t1 = min(int(s.t_ns[-1]) for s in meas)
+    dt_ns = int(round(dt_s * 1e9))
+    if t1 - t0 < dt_ns:
+        raise McapImportError(f"{path}: topics overlap for {max(t1 - t0, 0) * 1e-9:.3f} s only, "
+                              f"shorter than one step of {dt_s} s")
+    max_gap_ns = int(round(max_gap_s * 1e9))
+    for s in meas + [streams["cmd"]]:  # each starts at or before t0; the command may end early
+        _check_gaps(path, s, t0, t1, max_gap_ns)
+    grid_ns = t0 + dt_ns * np.arange((t1 - t0) // dt_ns + 1, dtype=np.int64)
+    g = (grid_ns - t0) * 1e-9
+    odom, imu, js = streams["odom"], streams["imu"], streams["joint_states"]
+
+    state = np.zeros((len(g), STATE_DIM))
+    state[:, IX] = _interp(g, odom, t0, 0)
+    state[:, IY] = _interp(g, odom, t0, 1)
+    state[:, IPSI] = _interp(g, odom, t0, 2, angle=True)
+    if zeta_from == "imu":
+        zeta = _interp(g, imu, t0, 0, angle=True)
+        # Same 2 pi branch as psi: the hitch angle psi - zeta starts in (-pi, pi].
+        zeta += 2.0 * math.pi * np.round((state[0, IPSI] - zeta[0]) / (2.0 * math.pi))
+    elif zeta_from == "hitch":
+        zeta = state[:, IPSI] - _interp(g, js, t0, 0, angle=True)  # theta = psi - zeta
+    else:
+        raise McapImportError(f"--zeta-from must be imu or hitch, got {zeta_from!r}")
+    state[:, IZETA] = zeta
+    state[:, IOMEGA] = _interp(g, imu, t0, 1)
+
+    input_meas = np.zeros((len(g), INPUT_DIM))
+    input_meas[:, IV] = _interp(g, odom, t0, 3)
+    input_meas[:, IDELTA] = _interp(g, js, t0, 1)
+
+    cmd = streams["cmd"]
+    k = np.searchsorted(cmd.t_ns, grid_ns, side="right") - 1  # command in force at t_k (held)
+    u = np.zeros((len(g), INPUT_DIM))
+    u[:, IV] = cmd.values[k, 0]
+    u[:, IDELTA] = cmd.values[k, 1]
+
+    state_true = None
+    st = streams.get("state_true")
+    if st is not None and st.t_ns[0] <= t0 and st.t_ns[-1] >= t1:
+        state_true = np.stack([np.interp(g, (st.t_ns - t0) * 1e-9, st.values[:, j])
+                               for j in range(STATE_DIM)], axis=1)
+    return Resampled(grid_ns, state, state_true, u, input_meas)
+
+
+# --------------------------------------------------------------------------------------------
+# Attributes and the dataset
+
+
+def _params_from(meta: dict[str, str], args: argparse.Namespace, path) -> dict[str, Any]:
+    params: dict[str, Any] = {}
+    if "params" in meta:
+        params = json.loads(meta["params"])
+    if args.params_json:
+        try:
+            params = json.loads(Path(args.params_json).read_text())
+        except (OSError, ValueError) as exc:
+            raise McapImportError(f"{args.params_json}: cannot read params JSON ({_why(exc)})") from None
+    if args.trailer:
+        from twin.params import system_params  # only when asked: builds the model from the MJCF
+
+        params = system_params(args.trailer, payload_kg=args.payload if args.payload is not None else 0.0).to_dict()
+    missing = [k for k in ("trailer", "wheelbase_m", "l_fh_m", "l_hr_m") if k not in params]
+    if missing:
+        raise McapImportError(f"{path}: bag has no trailer_twin params; pass --trailer NAME [--payload KG] "
+                              f"or --params-json FILE (python -m twin info output)")
+    return params
+
+
+def trajectory_attrs(meta: dict[str, str], args: argparse.Namespace, path) -> dict[str, Any]:
+    params = _params_from(meta, args, path)
+    info = json.loads(meta.get("run_info", "{}"))
+    attrs: dict[str, Any] = {
+        "trailer": str(params["trailer"]),
+        "payload_kg": float(params.get("payload_kg", info.get("payload_kg", 0.0))),
+        "wheelbase_m": float(params["wheelbase_m"]),
+        "l_fh_m": float(params["l_fh_m"]),
+        "l_hr_m": float(params["l_hr_m"]),
+    }
+    for key, typ in (("friction", float), ("terrain", str), ("seed", int)):
+        val = getattr(args, key)
+        if val is None:
+            val = info.get(key)
+        if val is None:
+            raise McapImportError(f"{path}: bag metadata does not say its {key}; pass --{key}")
+        attrs[key] = typ(val)
+    if args.payload is not None:
+        attrs["payload_kg"] = float(args.payload)
+    for key in ("scenario", "trajectory_id"):
+        if key in info:
+            attrs[f"source_{key}"] = str(info[key])
+    attrs["source_bag"] = str(Path(path).name)
+    return attrs
+
+
+def import_bag(path: str | Path, args: argparse.Namespace, topics: dict[str, str]):
+    """One bag -> ``datagen.io.Trajectory`` (id from the file name)."""
+    from datagen.io import Trajectory
+
+    meta = bag_metadata(path)
+    attrs = trajectory_attrs(meta, args, path)
+    streams = read_streams(path, topics, (args.hitch_joint, args.steer_joint))
+    rs = resample(path, streams, args.dt, args.max_gap, args.zeta_from)
+    attrs["start_time_ns"] = int(rs.t_ns[0])
+    if rs.state_true is None:
+        attrs["state_true_source"] = "measured"
+    t = (rs.t_ns - rs.t_ns[0]) * 1e-9
+    tid = re.sub(r"[^A-Za-z0-9_.-]", "_", Path(path).stem) or "bag"
+    return Trajectory(id=tid, t=t, state=rs.state,
+                      state_true=rs.state if rs.state_true is None else rs.state_true,
+                      input=rs.input, input_meas=rs.input_meas, attrs=attrs)
+
+
+def parse_topics(items: Sequence[str] | None) -> dict[str, str]:
+    """``["odom=/robot/odom", "imu=/imu/data"]`` (or comma-joined) -> full key -> topic map."""
+    topics = {k: spec.topic for k, spec in R.TOPICS.items()}
+    for item in items or []:
+        for part in filter(None, item.split(",")):
+            if "=" not in part:
+                raise McapImportError(f"--topics: expected key=/topic, got {part!r} "
+                                      f"(keys: {', '.join(REQUIRED_KEYS + OPTIONAL_KEYS)})")
+            key, topic = (s.strip() for s in part.split("=", 1))
+            if key not in REQUIRED_KEYS + OPTIONAL_KEYS:
+                raise McapImportError(f"--topics: unknown key {key!r} (keys: "
+                                      f"{', '.join(REQUIRED_KEYS + OPTIONAL_KEYS)})")
+            topics[key] = topic
+    return topics
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="python -m datagen import-mcap",
+                                 description="Turn ROS 2 MCAP bags (twin or real robot) into a schema-v1 dataset.")
+    ap.add_argument("bags", nargs="+", metavar="BAG.mcap")
+    ap.add_argument("--out", required=True, help="output .h5 dataset")
+    ap.add_argument("--topics", nargs="*", metavar="KEY=/TOPIC",
+                    help="remap topics: " + ", ".join(f"{k}={R.TOPICS[k].topic}" for k in REQUIRED_KEYS + OPTIONAL_KEYS))
+    ap.add_argument("--dt", type=float, default=DEFAULT_DT_S, help="resampling period [s] (default 0.1)")
+    ap.add_argument("--max-gap", type=float, default=DEFAULT_MAX_GAP_S,
+                    help="refuse a stream silent for longer than this [s] (default 0.5)")
+    ap.add_argument("--zeta-from", choices=("imu", "hitch"), default="imu",
+                    help="trailer yaw from the hitch IMU orientation or psi - hitch angle")
+    ap.add_argument("--trailer", help="trailer name when the bag has no trailer_twin params (real robot)")
+    ap.add_argument("--payload", type=float, help="payload [kg] (overrides the bag's)")
+    ap.add_argument("--params-json", help="SystemParams JSON (python -m twin info) for a custom robot")
+    ap.add_argument("--friction", type=float, help="floor friction (when the bag does not say)")
+    ap.add_argument("--terrain", help="terrain label (when the bag does not say), e.g. flat or lab_floor")
+    ap.add_argument("--seed", type=int, help="seed attribute (when the bag does not say)")
+    ap.add_argument("--hitch-joint", default=R.HITCH_JOINT, help="JointState name of the hitch angle")
+    ap.add_argument("--steer-joint", default=R.STEER_JOINT, help="JointState name of the steering angle")
+    ap.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
+    return ap
+
+
+def import_mcap(args: argparse.Namespace) -> Path:
+    from datagen.io import Dataset, check_writable, write_dataset
+
+    out = check_writable(args.out, args.overwrite)
+    topics = parse_topics(args.topics)
+    trajs = []
+    seen: set[str] = set()
+    for bag in args.bags:
+        tr = import_bag(bag, args, topics)
+        base, i = tr.id, 1
+        while tr.id in seen:
+            i += 1
+            tr.id = f"{base}_{i}"
+        seen.add(tr.id)
+        trajs.append(tr)
+    config = {"source": "import-mcap", "bags": [str(b) for b in args.bags], "topics": topics,
+              "dt_s": args.dt, "max_gap_s": args.max_gap, "zeta_from": args.zeta_from}
+    ds = Dataset(dt_s=float(args.dt), config=config, trajectories=trajs,
+                 generator="trailer-twin datagen import-mcap")
+    return write_dataset(out, ds, overwrite=args.overwrite)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from datagen.io import DatasetError
+
+    args = build_parser().parse_args(list(argv) if argv is not None else None)
+    try:
+        out = import_mcap(args)
+    except (McapImportError, DatasetError, OSError) as exc:
+        print(f"import-mcap: error: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}",
+              file=sys.stderr)
+        return 2
+    from datagen.io import read_dataset
+
+    ds = read_dataset(out)
+    steps = sum(len(t) for t in ds.trajectories)
+    print(f"import-mcap: wrote {out} ({len(ds.trajectories)} trajectories, {steps} steps at dt={ds.dt_s} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

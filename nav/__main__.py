@@ -1,0 +1,131 @@
+"""``python -m nav``: run a scenario closed loop against the twin, or replay a recorded run.
+
+    python -m nav run SCENARIO.toml --out DIR [--model DIR] [--residual on|off] [--rerun]
+    python -m nav replay run.mcap [...]          (nav.recording.replay)
+    python -m nav.experiments ...                (the paper's experiments)
+
+Thin: parse, load, call :func:`nav.loop.run_scenario`, print a summary. Bad input is one line on
+stderr and exit status 2; a run that ends without reaching the goal exits 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+EXIT_OK, EXIT_FAILED_RUN, EXIT_BAD_INPUT = 0, 1, 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, not argparse's usage block
+        print(f"nav: {message}", file=sys.stderr)
+        raise SystemExit(EXIT_BAD_INPUT)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="python -m nav", description="Vehicle-trailer navigation stack (paper Sec. III-V).")
+    sub = p.add_subparsers(dest="cmd", metavar="{run,replay}", parser_class=_Parser)
+    r = sub.add_parser("run", help="run one scenario closed loop in the twin")
+    r.add_argument("scenario", help="scenario TOML (see scenarios/)")
+    r.add_argument("--out", required=True, help="output folder (result.json, config.json, run.mcap)")
+    r.add_argument("--model", default="models/nominal", help="nominal model checkpoint folder")
+    r.add_argument("--residual", choices=("on", "off"), default="on",
+                   help="online residual learning (eq. 5, 8); off = nominal model only")
+    r.add_argument("--rerun", action="store_true", help="also write a Rerun recording run.rrd")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    sub.add_parser("replay", help="replay a recorded run (nav.recording.replay)", add_help=False)
+    return p
+
+
+def _summary(res: dict) -> str:
+    ok = "SUCCESS" if res["success"] else f"FAILED ({res.get('failure_reason') or 'unknown'})"
+    t = res.get("timing_ms", {})
+
+    def ms(k: str) -> str:
+        d = t.get(k) or {}
+        med, p99 = d.get("median"), d.get("p99")
+        return "n/a" if med is None else f"{med:6.1f} median / {p99:6.1f} p99"
+
+    clear = res["min_clearance_m"]
+    lines = [
+        f"{res['scenario']}: {ok}",
+        f"  trailer {res['trailer']} ({res['payload_kg']:g} kg), residual {'on' if res.get('residual') else 'off'}",
+        f"  time {res['time_s']:.1f} s, path {res['path_length_m']:.1f} m, goal error {res['goal_error_m']:.2f} m",
+        f"  collision {res['collision']}, jackknife {res['jackknife']}, min clearance "
+        + ("n/a" if clear is None else f"{clear:.2f} m")
+        + f", residual active {100 * res['residual_active_fraction']:.0f} % of ticks",
+        f"  per tick [ms]: MPC {ms('mpc')} | perception {ms('perception')} | residual {ms('residual')}",
+        f"                 stack {ms('stack')} | tick {ms('tick')} | planner {ms('planner')}",
+        f"  replans {res.get('plans', 0)}, solver fallbacks {res.get('fallbacks', 0)}, "
+        f"wall {res.get('wall_s', 0):.1f} s (x{res.get('realtime_factor') or 0:.1f} real time)",
+    ]
+    return "\n".join(lines)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from nav.scenario import ScenarioError, load_scenario
+
+    try:
+        sc = load_scenario(args.scenario)
+    except ScenarioError as exc:
+        print(f"nav: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    model = Path(args.model)
+    try:
+        from training.checkpoint import CheckpointError, load_nominal
+
+        load_nominal(model)  # fail fast, before the twin is built
+    except CheckpointError as exc:
+        print(f"nav: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        print(f"nav: --out {out}: exists and is not a folder", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+    from nav.loop import run_scenario
+
+    try:
+        res = run_scenario(sc, out, model_dir=model, residual=args.residual == "on",
+                           rerun=args.rerun, progress=not args.quiet)
+    except ScenarioError as exc:  # e.g. a [nav.*] override that names no field
+        print(f"nav: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except Exception as exc:
+        print(f"nav: run failed: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
+              f" (result.json records it: {out / 'result.json'})", file=sys.stderr)
+        return EXIT_FAILED_RUN
+    print(_summary(res))
+    print(f"wrote {', '.join(res['outputs'].values())}")
+    return EXIT_OK if res["success"] else EXIT_FAILED_RUN
+
+
+def cmd_replay(argv: list[str]) -> int:
+    try:
+        from nav.recording.replay import main as replay_main
+    except ImportError as exc:
+        print(f"nav: replay is not available ({exc})", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    rc = replay_main(argv)
+    return int(rc or 0)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    if argv and argv[0] == "replay":
+        return cmd_replay(argv[1:])
+    if argv and argv[0] == "experiments":
+        print("nav: the experiments run as `python -m nav.experiments`", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    args = _parser().parse_args(argv)
+    if args.cmd == "run":
+        return cmd_run(args)
+    _parser().print_help()
+    return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

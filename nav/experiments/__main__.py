@@ -1,0 +1,58 @@
+"""``python -m nav.experiments --model DIR --out reports [--reduced]`` (``make evaluate``)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+from .config import CONDITION_NAMES, EvalConfig, reduced_config
+from .runner import SECTIONS
+
+
+def main(argv: list[str] | None = None) -> int:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    ap = argparse.ArgumentParser(prog="python -m nav.experiments", description="The paper's experiments in the twin -> reports/")
+    ap.add_argument("--model", required=True, help="nominal model folder (models/nominal)")
+    ap.add_argument("--out", required=True, help="output folder (reports)")
+    ap.add_argument("--reduced", action="store_true", help="short drives, two conditions, one short leg (the make-test check)")
+    ap.add_argument("--only", default=",".join(SECTIONS), help=f"comma list of {','.join(SECTIONS)}")
+    ap.add_argument("--conditions", default=None, help=f"comma list of {','.join(CONDITION_NAMES)}")
+    ap.add_argument("--data", default=None, help="dataset for the ablation models (default data/rollouts.h5)")
+    ap.add_argument("--no-rerun", action="store_true", help="skip the Rerun recordings of the transport legs")
+    ap.add_argument("--seed", type=int, default=0)
+    a = ap.parse_args(argv)
+
+    sections = tuple(s.strip() for s in a.only.split(",") if s.strip())
+    bad = [s for s in sections if s not in SECTIONS]
+    if bad:
+        print(f"error: --only: unknown section(s) {','.join(bad)} (valid: {','.join(SECTIONS)})", file=sys.stderr)
+        return 2
+    overrides: dict = {"seed": a.seed}
+    if a.conditions:
+        conds = tuple(c.strip() for c in a.conditions.split(",") if c.strip())
+        badc = [c for c in conds if c not in CONDITION_NAMES]
+        if badc:
+            print(f"error: --conditions: unknown condition(s) {','.join(badc)} (valid: {','.join(CONDITION_NAMES)})", file=sys.stderr)
+            return 2
+        overrides["conditions"] = conds
+    if a.data:
+        overrides["ablation_data"] = a.data
+    if a.no_rerun:
+        overrides["rerun"] = False
+    cfg = reduced_config(**overrides) if a.reduced else EvalConfig(**overrides)
+
+    from training.checkpoint import CheckpointError
+
+    from .runner import run_evaluation
+
+    try:
+        _, code = run_evaluation(a.model, a.out, cfg, sections)
+    except CheckpointError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,123 @@
+"""Configuration of ``make evaluate`` (paper Sec. VI-C, VI-D).
+
+Every number the experiments depend on lives here, with the reason it was chosen, and the resolved
+config is written to ``reports/eval_config.json`` next to the metrics so a run can be regenerated.
+Defaults reproduce the paper's protocol; :func:`reduced_config` is the short variant run by
+``make test``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+# Paper's numbers, for REPORT.md (Table I in metres; Sec. VI-A MPC time; Sec. VI-D legs).
+PAPER_TRACKING: dict[str, dict[str, dict[str, float]]] = {
+    "platform_trolley": {
+        "nominal": {"mean_m": 0.16, "std_m": 0.08, "max_m": 0.36},
+        "weighted": {"mean_m": 0.06, "std_m": 0.07, "max_m": 0.16},
+    },
+    "flight_case": {
+        "nominal": {"mean_m": 0.22, "std_m": 0.07, "max_m": 0.35},
+        "weighted": {"mean_m": 0.16, "std_m": 0.06, "max_m": 0.25},
+    },
+}
+PAPER_MPC_MS: float = 20.0  # "approximately 20 ms" with ACADOS on an i7-1165G7
+PAPER_TRANSPORT_SUCCESS: tuple[int, int] = (4, 4)
+TRAINING_MAX_PAYLOAD_KG: float = 20.0  # `make datagen` payloads 0..20 kg
+
+
+@dataclass(frozen=True)
+class Condition:
+    """One generalization condition (paper Fig. 'generalization' (a)-(f))."""
+
+    name: str
+    trailer: str
+    payload_kg: float
+    label: str  # panel title
+    trained: bool  # trailer type and payload inside the training distribution
+
+
+# light: inside the 0..20 kg training range; heavy: twice its maximum; suitcase and storage box were
+# never in the training set (paper Sec. VI-C). 10 kg for the untrained trailers: a packed case.
+CONDITIONS: tuple[Condition, ...] = (
+    Condition("trolley_light", "platform_trolley", 10.0, "(a) platform trolley, 10 kg", True),
+    Condition("trolley_heavy", "platform_trolley", 40.0, "(b) platform trolley, 40 kg", False),
+    Condition("flight_case_light", "flight_case", 10.0, "(c) flight case, 10 kg", True),
+    Condition("flight_case_heavy", "flight_case", 40.0, "(d) flight case, 40 kg", False),
+    Condition("suitcase", "suitcase", 10.0, "(e) suitcase, 10 kg", False),
+    Condition("storage_box", "storage_box", 10.0, "(f) storage box, 10 kg", False),
+)
+CONDITION_NAMES: tuple[str, ...] = tuple(c.name for c in CONDITIONS)
+
+
+@dataclass(frozen=True)
+class TurnCourse:
+    """The open-loop 'several 90 deg turns' drive of the generalization experiment.
+
+    Straights alternate with 90 deg turns of the vehicle at a fixed radius; the turn directions
+    below trace a zig-zag and a U so the trailer sees both hitch directions and recoveries.
+    Speed 0.6 m/s is a walking-pace transport speed, inside the training excitation.
+    """
+
+    speed_m_s: float = 0.6
+    turn_radius_m: float = 1.6  # > 2x the HUNTER's minimum (~0.75 m): a turn the trailer can follow
+    straight_s: float = 5.0
+    lead_in_s: float = 4.0  # straight drive before the first turn (residual warm-up, n_t = 200 / 10 Hz = 20 s is more than that)
+    turns: tuple[int, ...] = (1, -1, -1, 1, 1, 1, -1, -1)  # +1 left, -1 right; 8 x 90 deg
+    speed_changes: bool = True  # slow down to 60 % in every second turn (speed variety)
+
+
+@dataclass(frozen=True)
+class FigureEight:
+    """Trailer reference for the tracking experiment (paper Table I): Gerono lemniscate
+    ``x = a sin(s), y = b sin(s) cos(s)``, re-parameterised to constant speed."""
+
+    # 16 m x 6 m, 43 m per lap; tightest radius of curvature 1.9 m (near the lobe ends), 2.6x the
+    # vehicle's minimum turning radius, so the trailer can follow it without touching the hitch limit.
+    a_m: float = 8.0  # half width
+    b_m: float = 6.0  # lobe height scale (lobe half-height b / 2)
+    speed_m_s: float = 0.6  # walking-pace transport speed: one lap in ~75 s
+    laps: float = 1.0
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    horizon_n: int = 30  # N, paper Sec. VI-A
+    n_c: int = 15  # cut-off step of eq. 8, paper Sec. VI-B
+    n_c_ablation: tuple[int, ...] = (5, 15, 30)
+    conditions: tuple[str, ...] = CONDITION_NAMES
+    course: TurnCourse = field(default_factory=TurnCourse)
+    eight: FigureEight = field(default_factory=FigureEight)
+    tracking_trailers: tuple[str, ...] = ("platform_trolley", "flight_case")
+    tracking_payload_kg: float = 10.0
+    legs_glob: str = "scenarios/leg*.toml"
+    legs_time_limit_s: float | None = None  # None: the scenario's own limit
+    rerun: bool = True
+    friction: float = 0.8
+    seed: int = 0
+    truth: str = "measured"  # compare predictions to the measured omega_zeta (as the paper's robot can)
+    ablations: bool = True
+    ablation_data: str = "data/rollouts.h5"
+    ablation_epochs: int | None = None  # None: the training package's quick-ablation default
+    reduced: bool = False
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def reduced_config(**overrides) -> EvalConfig:
+    """The pipeline check run inside ``make test``: short drives, two conditions, one short leg."""
+    base = dict(
+        conditions=("trolley_light", "flight_case_heavy"),
+        course=TurnCourse(lead_in_s=3.0, straight_s=3.0, turns=(1, -1)),
+        eight=FigureEight(laps=0.3),
+        tracking_trailers=("platform_trolley",),
+        legs_glob="scenarios/leg*.toml",
+        legs_time_limit_s=25.0,
+        rerun=False,
+        ablations=False,
+        reduced=True,
+    )
+    base.update(overrides)
+    return EvalConfig(**base)

@@ -1,0 +1,283 @@
+"""``reports/REPORT.md``: our numbers beside the paper's, the 'must show' checks, and a discussion
+generated from the measured numbers (every claim in it is computed, never typed in)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .config import CONDITIONS, PAPER_MPC_MS, PAPER_TRACKING, PAPER_TRANSPORT_SUCCESS
+from .metrics import dominates, first_crossing
+
+_STEPS_SHOWN = (1, 5, 10, 15, 20, 25, 30)
+_TITLES = {c.name: c.label for c in CONDITIONS}
+_TRAINED = {c.name: c.trained for c in CONDITIONS}
+
+
+def _f(x, nd: int = 3) -> str:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return "n/a"
+    return "n/a" if not math.isfinite(v) else f"{v:.{nd}f}"
+
+
+def generalization_checks(gen: dict, n_c: int) -> dict[str, dict]:
+    """Per condition: weighted <= nominal everywhere, f+e < f at step 1, crossover step of f+e vs f."""
+    out = {}
+    for cond, curves in gen.items():
+        if not isinstance(curves, dict) or "nominal" not in curves:
+            continue
+        nom, unw, wei = (np.asarray(curves[k], dtype=float) for k in ("nominal", "unweighted", "weighted"))
+        ok, bad = dominates(wei, nom, rel_tol=0.0, abs_tol=1e-12)
+        out[cond] = {
+            "weighted_le_nominal": ok,
+            "weighted_worse_steps": bad,
+            "unweighted_beats_nominal_step1": bool(unw[0] < nom[0]),
+            "crossover_step": first_crossing(unw, nom),  # first step where f+e stops beating f
+            "n_c": n_c,
+            "gain_step1_pct": float(100.0 * (1.0 - wei[0] / nom[0])) if nom[0] > 0 else float("nan"),
+        }
+    return out
+
+
+def _gen_section(metrics: dict, n_c: int, lines: list[str]) -> None:
+    gen = metrics.get("generalization", {})
+    lines += ["## 1. Generalization (paper Sec. VI-C, Fig. 'generalization')", ""]
+    if "error" in gen:
+        lines += [f"**Not run:** {gen['error']}", ""]
+        return
+    lines += [
+        "RMSE of omega_zeta [rad/s] of the rolling prediction at selected steps. The paper shows these",
+        "curves as plots only (no numbers), so the comparison is against its qualitative claims:",
+        "the weighted model is never worse than nominal; f + e beats f at short horizons and the",
+        f"crossover of f + e with f falls near n_c = {n_c}.",
+        "",
+        "| condition | model | " + " | ".join(f"k={k}" for k in _STEPS_SHOWN) + " |",
+        "|---|---|" + "---|" * len(_STEPS_SHOWN),
+    ]
+    for cond, curves in gen.items():
+        if not isinstance(curves, dict) or "nominal" not in curves:
+            lines.append(f"| {cond} | error: {curves.get('error', '?') if isinstance(curves, dict) else curves} |")
+            continue
+        for model in ("nominal", "unweighted", "weighted"):
+            y = curves[model]
+            lines.append(f"| {cond} | {model} | " + " | ".join(_f(y[k - 1]) if k <= len(y) else "" for k in _STEPS_SHOWN) + " |")
+    checks = generalization_checks(gen, n_c)
+    lines += ["", "| condition | weighted <= nominal at every step | f+e < f at k=1 | f+e/f crossover step | weighted gain at k=1 |", "|---|---|---|---|---|"]
+    for cond, c in checks.items():
+        wl = "yes" if c["weighted_le_nominal"] else f"no (steps {c['weighted_worse_steps'][:8]})"
+        lines.append(
+            f"| {cond} | {wl} | {'yes' if c['unweighted_beats_nominal_step1'] else 'no'} | "
+            f"{c['crossover_step'] if c['crossover_step'] is not None else 'none (f+e better to N)'} | {_f(c['gain_step1_pct'], 1)} % |"
+        )
+    lines += ["", "![generalization](generalization.png)", ""]
+
+
+def _track_section(metrics: dict, lines: list[str]) -> None:
+    tr = metrics.get("tracking", {})
+    lines += ["## 2. Trailer tracking of a figure-8 (paper Table I)", ""]
+    if "error" in tr:
+        lines += [f"**Not run:** {tr['error']}", ""]
+        return
+    lines += [
+        "Trailer position error [m]: distance of the trailer point x_r to the reference path (the",
+        "time-indexed error, which also counts lag behind the moving reference, in the last column).",
+        "",
+        "| trailer | model | paper mean | paper std | paper max | ours mean | ours std | ours max | ours time-indexed mean |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for trailer in list(PAPER_TRACKING) + [t for t in tr if t not in PAPER_TRACKING]:
+        per_model = tr.get(trailer, {"error": "not run"})
+        if not isinstance(per_model, dict):
+            continue
+        for model in ("nominal", "weighted"):
+            ours = per_model if "error" in per_model else per_model.get(model, {"error": "not run"})
+            paper = PAPER_TRACKING.get(trailer, {}).get(model, {})
+            if "error" in ours:
+                lines.append(f"| {trailer} | {model} | {_f(paper.get('mean_m'), 2)} | {_f(paper.get('std_m'), 2)} | {_f(paper.get('max_m'), 2)} | error: {ours['error']} | | | |")
+                continue
+            ti = ours.get("time_indexed", {})
+            lines.append(
+                f"| {trailer} | {model} | {_f(paper.get('mean_m'), 2)} | {_f(paper.get('std_m'), 2)} | {_f(paper.get('max_m'), 2)} | "
+                f"{_f(ours.get('mean_m'))} | {_f(ours.get('std_m'))} | {_f(ours.get('max_m'))} | {_f(ti.get('mean_m'))} |"
+            )
+    lines += [""]
+    for trailer in tr:
+        if isinstance(tr[trailer], dict) and "error" not in tr[trailer]:
+            lines.append(f"![tracking {trailer}](tracking_{trailer}.png)")
+    lines.append("")
+
+
+def _transport_section(metrics: dict, lines: list[str]) -> None:
+    legs = metrics.get("transport", [])
+    lines += ["## 3. Transport legs (paper Sec. VI-D)", ""]
+    if isinstance(legs, dict) and "error" in legs:
+        lines += [f"**Not run:** {legs['error']}", ""]
+        return
+    ok = sum(1 for r in legs if r.get("success") and not r.get("collision") and not r.get("jackknife"))
+    lines += [
+        f"Paper: {PAPER_TRANSPORT_SUCCESS[0]}/{PAPER_TRANSPORT_SUCCESS[1]} legs delivered without collisions. "
+        f"Ours: **{ok}/{len(legs)}** (collision and clearance are the twin's ground truth).",
+        "",
+        "| leg | trailer | payload kg | success | collision | jackknife | min clearance m | time s | goal error m | path m | MPC median/p99 ms | s_e = 1 fraction |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in legs:
+        if "error" in r:
+            lines.append(f"| {r.get('scenario', '?')} | error: {r['error']} |")
+            continue
+        mpc = r.get("mpc_ms", {})
+        lines.append(
+            f"| {r.get('scenario')} | {r.get('trailer')} | {_f(r.get('payload_kg'), 1)} | {r.get('success')} | {r.get('collision')} | "
+            f"{r.get('jackknife')} | {_f(r.get('min_clearance_m'), 2)} | {_f(r.get('time_s'), 1)} | {_f(r.get('goal_error_m'), 2)} | "
+            f"{_f(r.get('path_length_m'), 1)} | {_f(mpc.get('median'), 1)}/{_f(mpc.get('p99'), 1)} | {_f(r.get('residual_active_fraction'), 2)} |"
+        )
+    lines.append("")
+    for r in legs:
+        name = r.get("scenario")
+        if name and "error" not in r:
+            lines.append(f"![omega {name}](transport_{name}_omega.png) ![controls {name}](transport_{name}_controls.png)")
+    lines.append("")
+
+
+def _ablation_section(metrics: dict, lines: list[str]) -> None:
+    ab = metrics.get("ablations", {})
+    lines += ["## 4. Ablations", ""]
+    if not ab:
+        lines += ["Not run (reduced evaluation or `--no-ablations`).", ""]
+        return
+    nc = ab.get("n_c")
+    if isinstance(nc, dict) and "error" not in nc:
+        lines += [
+            "**Cut-off step n_c of eq. 8** (same drives as Sec. 1): mean RMSE of omega_zeta over steps 1..N [rad/s].",
+            "",
+            "| condition | " + " | ".join(next(iter(nc.values())).keys()) + " |",
+            "|---|" + "---|" * len(next(iter(nc.values()))),
+        ]
+        for cond, curves in nc.items():
+            lines.append(f"| {cond} | " + " | ".join(_f(np.nanmean(v)) for v in curves.values()) + " |")
+        lines.append("")
+    for key, title in (("loss", "Training loss: rolling (Alg. 1) vs single-step"), ("history", "History: n_f = 3 vs n_f = 0")):
+        blk = ab.get(key)
+        if blk is None:
+            continue
+        lines += [f"**{title}** (rolling RMSE of omega_zeta on the held-out test trajectories, `training eval`):", ""]
+        if "error" in blk:
+            lines += [f"Not run: {blk['error']}", ""]
+            continue
+        lines += ["| variant | k=1 | k=10 | k=30 | mean | note |", "|---|---|---|---|---|---|"]
+        for name, v in blk.items():
+            if not isinstance(v, dict):
+                continue
+            if "error" in v:
+                lines.append(f"| {name} | error: {v['error']} | | | | |")
+                continue
+            y = v.get("rmse_omega", [])
+            lines.append(f"| {name} | {_f(y[0] if y else None)} | {_f(y[9] if len(y) > 9 else None)} | {_f(y[-1] if y else None)} | {_f(np.mean(y) if y else None)} | {v.get('note', '')} |")
+        lines.append("")
+    ro = ab.get("residual_off")
+    if isinstance(ro, dict):
+        lines += ["**Residual off** (same transport leg, `--residual off` vs on):", ""]
+        if "error" in ro:
+            lines += [f"Not run: {ro['error']}", ""]
+        else:
+            lines += ["| residual | success | collision | min clearance m | goal error m | time s |", "|---|---|---|---|---|---|"]
+            for name, r in ro.items():
+                if isinstance(r, dict) and "error" not in r:
+                    lines.append(f"| {name} | {r.get('success')} | {r.get('collision')} | {_f(r.get('min_clearance_m'), 2)} | {_f(r.get('goal_error_m'), 2)} | {_f(r.get('time_s'), 1)} |")
+                elif isinstance(r, dict):
+                    lines.append(f"| {name} | error: {r['error']} | | | | |")
+            lines.append("")
+
+
+def discussion(metrics: dict, n_c: int) -> list[str]:
+    """Bullets, each computed from the numbers: where we agree with the paper and where not, and why."""
+    out: list[str] = []
+    gen = metrics.get("generalization", {})
+    if isinstance(gen, dict) and "error" not in gen:
+        checks = generalization_checks(gen, n_c)
+        bad = [c for c, v in checks.items() if not v["weighted_le_nominal"]]
+        if bad:
+            out.append(
+                f"- Weighted is worse than nominal at some steps in {', '.join(bad)}. The eq. 8 switch s_e is "
+                f"decided from the last n_e steps, so right after a turn begins the residual is still fitted "
+                f"to the previous regime; when it is switched on but stale, eq. 7d adds its error for k < n_c."
+            )
+        else:
+            out.append("- Weighted <= nominal at every horizon in every condition run, as in the paper.")
+        for cond, v in checks.items():
+            if _TRAINED.get(cond, True):
+                continue
+            if not v["unweighted_beats_nominal_step1"]:
+                out.append(
+                    f"- {cond}: f + e does not beat f at k = 1. In the twin the nominal model already predicts "
+                    f"this condition well (small one-step error), so there is little for the residual to correct."
+                )
+            cs = v["crossover_step"]
+            if cs is not None and abs(cs - n_c) > 7:
+                out.append(
+                    f"- {cond}: the f + e / f crossover is at step {cs}, not near n_c = {n_c} as in the paper. "
+                    f"The crossover depends on how fast the residual's error grows when it is rolled out; the "
+                    f"paper's single real trajectory and our scripted course differ in turn rate and speed."
+                )
+    tr = metrics.get("tracking", {})
+    if isinstance(tr, dict) and "error" not in tr:
+        for trailer, pm in tr.items():
+            if not isinstance(pm, dict) or "error" in pm or "nominal" not in pm or "weighted" not in pm:
+                continue
+            nm, wm = pm["nominal"].get("mean_m", float("nan")), pm["weighted"].get("mean_m", float("nan"))
+            paper_w = PAPER_TRACKING.get(trailer, {}).get("weighted", {}).get("mean_m", float("nan"))
+            if not (wm < nm):
+                out.append(
+                    f"- Tracking, {trailer}: weighted ({_f(wm)} m) does not beat nominal ({_f(nm)} m). In the twin "
+                    f"the nominal model was trained on this trailer's own simulated physics, so its error is "
+                    f"small and the residual has little to add (the paper's nominal model met real castors)."
+                )
+            else:
+                out.append(f"- Tracking, {trailer}: weighted beats nominal ({_f(wm)} vs {_f(nm)} m mean), as in Table I.")
+            if math.isfinite(wm) and wm > paper_w:
+                out.append(
+                    f"- Tracking, {trailer}: our weighted mean error {_f(wm)} m is above the paper's {paper_w:.2f} m. "
+                    f"Our figure-8 and speed are our choice (the paper gives neither size nor speed); a tighter "
+                    f"curve or a faster reference raises the error of any model."
+                )
+    legs = metrics.get("transport", [])
+    if isinstance(legs, list) and legs:
+        failed = [r.get("scenario", "?") for r in legs if not r.get("success") or r.get("collision")]
+        if failed:
+            out.append(f"- Transport: {', '.join(failed)} did not reach the goal collision-free (see the per-leg result JSON and run.rrd).")
+        meds = [r.get("mpc_ms", {}).get("median") for r in legs if isinstance(r.get("mpc_ms"), dict)]
+        meds = [m for m in meds if m is not None and math.isfinite(float(m))]
+        if meds:
+            out.append(
+                f"- MPC solve time: median {np.median(meds):.1f} ms per solve over the legs (CasADi condensed QP, one RTI "
+                f"iteration, on this machine) vs the paper's ~{PAPER_MPC_MS:.0f} ms with ACADOS on an i7-1165G7."
+            )
+    return out
+
+
+def write_report(metrics: dict, out_dir: Path, n_c: int, header: dict) -> Path:
+    lines = [
+        "# trailer-twin: the paper's experiments in the twin",
+        "",
+        f"Model: `{header.get('model')}` · reduced: {header.get('reduced')} · machine: {header.get('machine')} · "
+        f"wall time: {_f(header.get('wall_s'), 0)} s · written {header.get('date')}",
+        "",
+        "Reproduces Sec. VI-C and VI-D of \"A Universal Vehicle-Trailer Navigation System with Neural",
+        "Kinematics and Online Residual Learning\" in the MuJoCo twin. All numbers below are in",
+        "`metrics.json`; the resolved configuration is in `eval_config.json`.",
+        "",
+    ]
+    _gen_section(metrics, n_c, lines)
+    _track_section(metrics, lines)
+    _transport_section(metrics, lines)
+    _ablation_section(metrics, lines)
+    lines += ["## Discussion", ""] + (discussion(metrics, n_c) or ["- Nothing to compare (no experiment produced numbers)."]) + [""]
+    path = Path(out_dir) / "REPORT.md"
+    tmp = path.with_suffix(".md.tmp")
+    tmp.write_text("\n".join(lines) + "\n")
+    tmp.replace(path)
+    return path

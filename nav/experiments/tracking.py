@@ -1,0 +1,140 @@
+"""Experiment 2, trailer trajectory tracking (paper Sec. VI-C, Table I, Fig. 'tracking').
+
+The trailer point x_r tracks a time-indexed figure-8 with the MPC in tracking mode
+(``MPCConfig(mode="tracking")``: stage cost ||x_r - x_r*||^2_Qref, no obstacle cost or constraint),
+closed loop in the twin through :class:`nav.io.TwinIO`. Two models as the MPC's model constraint
+(eq. 7d): ``nominal`` (lambda_e = 0; the residual only measures sigma_f for the sigma_w scaling, as
+``nav run --residual off`` does) and ``weighted`` (online residual, lambda_e(k) from eq. 8).
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from twin.state import IDELTA, INPUT_DIM, IV
+
+from .config import EvalConfig
+from .metrics import tracking_errors
+from .trajectories import figure_eight, min_turn_radius_m
+
+MODELS: tuple[str, ...] = ("nominal", "weighted")
+
+
+@dataclass
+class TrackingRun:
+    trailer: str
+    model: str
+    errors: dict  # {"mean_m","std_m","max_m","time_indexed": {...}}
+    trailer_xy: np.ndarray  # (T, 2) true trailer point
+    ref_xy: np.ndarray  # (K, 2)
+    extras: dict = field(default_factory=dict)
+
+
+def _ref_window(ref: np.ndarray, t: int, n: int) -> np.ndarray:
+    """Reference samples t..t+N (held at the last sample past the end): ``(N+1, 2)``."""
+    idx = np.minimum(np.arange(t, t + n + 1), ref.shape[0] - 1)
+    return ref[idx, :2]
+
+
+def build_tracking_mpc(params, model, res, cfg: EvalConfig):
+    """The paper's MPC in tracking mode with this model's CasADi twin (f) and the residual (e, w)."""
+    from nav.mpc import MPC, MPCConfig
+    from training.casadi_model import nominal_casadi, residual_casadi
+
+    e_fn = residual_casadi(res)
+    mcfg = MPCConfig(mode="tracking", N=cfg.horizon_n, n_c=cfg.n_c, n_f=model.n_f, dt_s=model.dt_s)
+    return MPC(params, nominal_casadi(model), e_fn, int(e_fn.size1_in(1)), mcfg)
+
+
+def run_tracking(trailer: str, model_kind: str, model, cfg: EvalConfig, io_factory=None, mpc_factory=None) -> TrackingRun:
+    """One closed-loop figure-8 run; returns the Table-I statistics and the tracked path."""
+    if model_kind not in MODELS:
+        raise ValueError(f"model_kind must be one of {MODELS}, got {model_kind!r}")
+    from nav.geometry import trailer_xy, vehicle_pose_from_trailer_pose
+    from nav.io.types import Command
+    from training.residual import OnlineResidual, ResidualConfig
+    from twin.config import TwinConfig
+    from twin.params import system_params
+
+    params = system_params(trailer, cfg.tracking_payload_kg)
+    dt_s = params.control_dt_s
+    ref = figure_eight(cfg.eight, dt_s)
+    start = vehicle_pose_from_trailer_pose(np.asarray(ref[0]), params)
+    twin_cfg = TwinConfig(trailer=trailer, payload_kg=cfg.tracking_payload_kg, friction=cfg.friction, lidar=False,
+                          start=tuple(float(v) for v in start), seed=cfg.seed)
+    if io_factory is None:
+        from nav.io.twin_io import TwinIO as io_factory  # noqa: N813
+    io = io_factory(twin_cfg)
+    params = getattr(io, "params", params)
+    # nominal: the learner never trains (e = 0, s_e = 0) but still reports sigma_f, which the MPC
+    # uses as sigma_w to scale Q_u / Q_du (exactly what `nav run --residual off` feeds it).
+    res_cfg = ResidualConfig(n_c=cfg.n_c, horizon=cfg.horizon_n, steps_per_update=(0 if model_kind == "nominal" else ResidualConfig().steps_per_update))
+    res = OnlineResidual(model, res_cfg)
+    mpc = (mpc_factory or build_tracking_mpc)(params, model, res, cfg)
+    n_f, n = model.n_f, cfg.horizon_n
+
+    obs = io.reset()
+    x_hist: deque[np.ndarray] = deque([obs.state.copy()] * (n_f + 1), maxlen=n_f + 1)
+    u_hist: deque[np.ndarray] = deque([np.zeros(INPUT_DIM)] * max(n_f, 1), maxlen=max(n_f, 1))
+    xy, solve_ms, s_e_log, cmds = [], [], [], []
+    fails = 0
+    jackknifed = False
+    u = np.zeros(INPUT_DIM)
+    try:
+        for t in range(ref.shape[0]):
+            gt = io.ground_truth()
+            xy.append(np.asarray(trailer_xy(gt.state_true, params), dtype=float))
+            if gt.jackknife:
+                jackknifed = True
+                break
+            res.update()
+            s_e = int(res.s_e) if model_kind == "weighted" else 0
+            sigma_w = float(res.sigma_w) if np.isfinite(res.sigma_w) else 0.0
+            t0 = time.perf_counter()
+            # u_hist = u_{t-n_f}..u_{t-1}: u_0 is free and is applied over the next tick (lock-step twin)
+            sol = mpc.solve(np.asarray(x_hist), np.asarray(u_hist)[-n_f:] if n_f else np.zeros((0, INPUT_DIM)),
+                            _ref_window(ref, t, n), np.zeros(5), None, s_e=s_e, sigma_w=sigma_w, w_res=res.weights_flat())
+            solve_ms.append((time.perf_counter() - t0) * 1e3)
+            ok = bool(getattr(sol, "success", getattr(sol, "ok", False)))
+            if ok:
+                u = np.asarray(sol.u0, dtype=float).copy()
+            else:
+                fails += 1
+                u = np.array([0.0, u[IDELTA]])
+            s_e_log.append(s_e)
+            cmds.append(u.copy())
+            res.observe(obs.state, u)
+            obs = io.send(Command(t_s=obs.t_s, v_m_s=float(u[IV]), delta_rad=float(u[IDELTA])))
+            x_hist.append(obs.state.copy())
+            u_hist.append(u.copy())
+    finally:
+        close = getattr(io, "close", None)
+        if close:
+            close()
+    path = np.asarray(xy)
+    errs = tracking_errors(path, ref[:, :2], ref_index=np.minimum(np.arange(path.shape[0]), ref.shape[0] - 1))
+    return TrackingRun(
+        trailer=trailer,
+        model=model_kind,
+        errors=errs,
+        trailer_xy=path,
+        ref_xy=ref[:, :2],
+        extras={
+            "ticks": int(path.shape[0]),
+            "ref_ticks": int(ref.shape[0]),
+            "completed": bool(path.shape[0] == ref.shape[0]),
+            "solver_failures": int(fails),
+            "jackknife": bool(jackknifed),
+            "mpc_ms_median": float(np.median(solve_ms)) if solve_ms else float("nan"),
+            "mpc_ms_p99": float(np.percentile(solve_ms, 99)) if solve_ms else float("nan"),
+            "s_e_fraction": float(np.mean(s_e_log)) if s_e_log else 0.0,
+            "ref_min_radius_m": min_turn_radius_m(ref),
+            "ref_length_m": float(np.sum(np.hypot(*np.diff(ref[:, :2], axis=0).T))),
+            "speed_m_s": cfg.eight.speed_m_s,
+            "payload_kg": cfg.tracking_payload_kg,
+        },
+    )

@@ -1,0 +1,98 @@
+"""The twin adapter: the ONLY module of ``nav`` that imports ``twin.sim``.
+
+Lock-step and faster than real time: ``send`` holds the command for one control period of
+simulated physics and returns the observation at its end; the clock is the twin's simulated time.
+The twin's own observation/scan types are converted into the robot-agnostic :mod:`nav.io.types`
+here, so nothing above this layer knows it is talking to a simulator. ``ground_truth()`` exposes
+the twin's collision report for judging a run; the stack never feeds it to perception, the planner
+or the MPC.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from nav.io.clock import SimClock
+from nav.io.types import Command, GroundTruth, Observation, Scan
+from twin.state import wrap_angle
+
+
+def scan_from_twin(scan) -> Scan | None:
+    """twin.sim.LaserScan -> nav.io.types.Scan (same LiDAR-frame semantics)."""
+    if scan is None:
+        return None
+    return Scan(
+        t_s=float(scan.t_s),
+        angle_min_rad=float(scan.angle_min_rad),
+        angle_increment_rad=float(scan.angle_increment_rad),
+        range_min_m=float(scan.range_min_m),
+        range_max_m=float(scan.range_max_m),
+        ranges=np.asarray(scan.ranges, dtype=float).copy(),
+        lidar_pose=tuple(float(v) for v in scan.lidar_pose),
+    )
+
+
+def observation_from_twin(obs) -> Observation:
+    """twin.sim.Observation -> nav.io.types.Observation (measured values only, no ground truth)."""
+    return Observation(
+        t_s=float(obs.t_s),
+        state=np.asarray(obs.state, dtype=float).copy(),
+        input_meas=np.asarray(obs.input_meas, dtype=float).copy(),
+        hitch_angle_rad=float(wrap_angle(obs.hitch_angle_rad)),
+        imu_yaw_rad=float(obs.imu_yaw_rad),
+        imu_yaw_rate_rad_s=float(obs.imu_yaw_rate_rad_s),
+        scan=scan_from_twin(obs.scan),
+    )
+
+
+class TwinIO:
+    """:class:`nav.io.types.RobotIO` backed by :class:`twin.sim.Twin` (lock-step)."""
+
+    def __init__(self, twin_config) -> None:
+        from twin.sim import Twin  # the one place nav reaches the simulator
+
+        self.config = twin_config
+        self.twin = Twin(twin_config)
+        self.clock = SimClock(lambda: self.twin.time_s)
+        self._last: Observation | None = None
+
+    @property
+    def params(self):
+        """The composed system's :class:`twin.params.SystemParams`."""
+        return self.twin.params
+
+    def reset(self) -> Observation:
+        self._last = observation_from_twin(self.twin.reset())
+        return self._last
+
+    def observe(self) -> Observation:
+        if self._last is None:
+            return self.reset()
+        return self._last
+
+    def send(self, cmd: Command) -> Observation:
+        if self._last is None:
+            raise RuntimeError("TwinIO.send before reset()")
+        if not (np.isfinite(cmd.v_m_s) and np.isfinite(cmd.delta_rad)):
+            raise ValueError(f"non-finite command v={cmd.v_m_s} delta={cmd.delta_rad}")
+        self._last = observation_from_twin(self.twin.step(float(cmd.v_m_s), float(cmd.delta_rad)))
+        return self._last
+
+    def now_s(self) -> float:
+        return self.clock.now_s()
+
+    def ground_truth(self) -> GroundTruth:
+        rep = self.twin.collision_report()
+        return GroundTruth(
+            t_s=float(self.twin.time_s),
+            state_true=np.asarray(self.twin.state_true(), dtype=float).copy(),
+            collision=bool(rep.collision),
+            jackknife=bool(rep.self_collision),
+            min_clearance_m=float(rep.min_clearance_m),
+            contacts=tuple(rep.contacts),
+        )
+
+    def close(self) -> None:
+        close = getattr(self.twin, "close", None)
+        if close is not None:
+            close()

@@ -1,0 +1,125 @@
+"""The navigation stack's components behind one small facade, so the loop reads as the paper's
+Fig. 1 (perception -> learning-based model -> planning -> control) and tests can swap any part.
+
+``NavStack`` owns: perception (scan -> grid -> DBSCAN -> circles), the hybrid-A* planner, the
+online residual (training.residual) and the MPC (eq. 7). The loop never touches their internals.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+@dataclass
+class SolveResult:
+    """What the loop needs from one MPC solve."""
+
+    ok: bool
+    u0: np.ndarray  # (2,) [v, delta] to apply now
+    horizon: np.ndarray  # (N+1, 5) predicted states (empty on failure)
+    omega_pred: np.ndarray  # (N,) predicted trailer yaw rate
+    status: str
+    solve_ms: float
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+class NavStack:
+    """Perception, planner, residual and MPC built from a :class:`nav.config.RunConfig`."""
+
+    def __init__(self, params, cfg, model_dir: str, residual_on: bool = True) -> None:
+        import dataclasses
+
+        import torch
+
+        from nav.mpc import MPC
+        from nav.perception import Perception
+        from nav.planner import HybridAStar
+        from training.casadi_model import nominal_casadi, residual_casadi
+        from training.checkpoint import load_nominal
+        from training.residual import OnlineResidual
+
+        torch.set_num_threads(1)  # the residual's small MLP is fastest single-threaded
+        self.params = params
+        self.cfg = cfg
+        self.residual_on = bool(residual_on)
+        self.model = load_nominal(model_dir)
+        self.perception = Perception(params, cfg.perception)
+        self.planner = HybridAStar(params, cfg.planner)
+        # residual off: the learner never trains (e = 0, s_e = 0) but still reports sigma_f, the
+        # nominal model's rolling MSE, which the MPC uses as sigma_w to scale Q_u, Q_du and l_o
+        res_cfg = cfg.residual_cfg if residual_on else dataclasses.replace(cfg.residual_cfg, steps_per_update=0)
+        self.residual = OnlineResidual(self.model, res_cfg)
+        # the MPC's history length and step are the model's and the robot's, not free choices
+        mpc_cfg = dataclasses.replace(cfg.mpc, n_f=int(self.model.n_f), dt_s=float(params.control_dt_s))
+        self.mpc = MPC(params, nominal_casadi(self.model), residual_casadi(self.residual),
+                       self.residual.n_w, mpc_cfg)
+        self.n_f = int(self.model.n_f)
+        self.N = int(cfg.mpc.N)
+        self.dt_s = float(cfg.mpc.dt_s)
+
+    # -- perception ---------------------------------------------------------------------------
+    def perceive(self, scan, state: np.ndarray) -> np.ndarray:
+        """(M, 3) obstacle circles [x, y, r] (padded with far dummies of r = 0)."""
+        return np.asarray(self.perception.update(scan, state), dtype=float)
+
+    @property
+    def n_obstacles(self) -> int:
+        return int(getattr(self.perception, "n_valid", 0))
+
+    def grid(self):
+        return self.perception.grid()
+
+    # -- planning -----------------------------------------------------------------------------
+    def plan(self, grid, start_pose: np.ndarray, goal_pose: np.ndarray, zeta_rad: float):
+        """A :class:`nav.planner.Path` (rear-axle ``poses`` (K, 3)), or None when the planner finds
+        none (it never hangs: a node budget bounds it); ``plan_failure`` then says why."""
+        return self.planner.plan(grid, tuple(float(v) for v in start_pose),
+                                 tuple(float(v) for v in goal_pose), trailer_aware=True,
+                                 start_zeta_rad=float(zeta_rad))
+
+    @property
+    def plan_failure(self) -> str:
+        return str(getattr(self.planner, "last_failure", ""))
+
+    def path_blocked(self, path, grid, from_index: int) -> bool:
+        """Any remaining pose of the path now in collision with the latest static map."""
+        return bool(self.planner.replan_needed(path, grid, from_index=from_index))
+
+    # -- online residual (eq. 5, 8) -----------------------------------------------------------
+    def residual_update(self) -> None:
+        self.residual.update()  # a few Adam steps on the latest n_t ticks (none when off), then sigmas
+
+    def residual_observe(self, state: np.ndarray, u: np.ndarray) -> None:
+        self.residual.observe(state, u)
+
+    @property
+    def s_e(self) -> int:
+        return int(self.residual.s_e) if self.residual_on else 0
+
+    @property
+    def sigma_w(self) -> float:
+        r = self.residual
+        return float(r.sigma_w if self.residual_on else r.sigma_f)
+
+    # -- MPC (eq. 7) --------------------------------------------------------------------------
+    def solve(self, x_hist: np.ndarray, u_hist: np.ndarray, ref_poses: np.ndarray,
+              ref_speeds: np.ndarray, x_ter: np.ndarray, obstacles: np.ndarray) -> SolveResult:
+        t0 = time.perf_counter()
+        sol = self.mpc.solve(x_hist, u_hist, np.asarray(ref_poses)[:, :2], x_ter, obstacles,
+                             s_e=float(self.s_e), sigma_w=float(self.sigma_w),
+                             w_res=self.residual.weights_flat())
+        ms = (time.perf_counter() - t0) * 1e3
+        x_pred = np.asarray(sol.x_pred, dtype=float)
+        from twin.state import IOMEGA
+
+        return SolveResult(
+            ok=bool(sol.ok), u0=np.asarray(sol.u0, dtype=float), horizon=x_pred,
+            omega_pred=x_pred[1:, IOMEGA].copy(), status=str(sol.status), solve_ms=ms,
+            extra={"solver_ms": float(sol.solve_ms), "soft": bool(sol.soft),
+                   "max_slack": float(sol.max_slack), "cost": float(sol.cost),
+                   "min_obstacle_distance_m": float(sol.min_obstacle_distance_m)},
+        )

@@ -1,0 +1,12 @@
+"""The paper's MPC (Sec. V, eq. 7-10): hybrid model with lifted history, RTI with a condensed QP.
+
+Modules (acados ``race_cars`` split): ``config`` (settings with reasons), ``model`` (symbolic lifted
+model), ``ocp`` (stage functions mapped over the horizon), ``codegen`` (compile once, cache on disk),
+``qp`` (condensing + dense QP), ``solver`` (the real-time iteration, warm start, fallback),
+``bench`` (the solve-time benchmark), ``standin`` (stand-in MLP Functions for tests).
+"""
+
+from nav.mpc.config import MPCConfig
+from nav.mpc.solver import MPC, MPCSolution
+
+__all__ = ["MPC", "MPCConfig", "MPCSolution"]

@@ -1,0 +1,135 @@
+"""Solve-time benchmark of the MPC over a simulated closed loop (``make bench`` key ``mpc_ms``).
+
+The plant is the MPC's own lifted hybrid model (nominal MLP + lambda * residual, eq. 7d) stepped at
+dt, i.e. the nominal kinematic model, so the loop is realistic (the warm start, the active set and
+the obstacles move every sample) without the cost of the MuJoCo twin. Problem size as in issue 5:
+N = 30, n_f = 3, M = 10 obstacle circles (all real, beside and on the path), residual on (s_e = 1,
+random residual weights), 10 Hz.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from nav.mpc.config import MPCConfig
+from nav.mpc.reference import path_window, terminal_state
+from nav.mpc.solver import MPC, MPCSolution
+from nav.mpc.standin import random_residual_weights, standin_nominal, standin_residual
+from twin.params import SystemParams
+from twin.state import INPUT_DIM, IX, IY, STATE_DIM
+
+
+def bench_params() -> SystemParams:
+    """A platform-trolley-like system (used when the twin's ``system_params`` is not available)."""
+    try:
+        from twin.params import system_params  # type: ignore[attr-defined]
+
+        return system_params("platform_trolley")
+    except Exception:  # the twin engineer fills system_params(); until then a stand-in record
+        return SystemParams(
+            trailer="platform_trolley", wheelbase_m=0.55, front_track_m=0.5, rear_track_m=0.5,
+            wheel_radius_m=0.1, l_fh_m=0.25, l_hr_m=0.75, max_steer_rad=0.5,
+            max_steer_rate_rad_s=1.0, max_speed_m_s=1.5, hitch_limit_rad=1.4, vehicle_mass_kg=35.0,
+            trailer_mass_kg=12.0, payload_kg=0.0, total_mass_kg=47.0, timestep_s=0.002,
+            control_dt_s=0.1, vehicle_length_m=0.82, vehicle_width_m=0.64,
+            vehicle_rear_overhang_m=0.15, trailer_length_m=0.9, trailer_width_m=0.6)
+
+
+def standin_mpc(params: SystemParams | None = None, cfg: MPCConfig | None = None,
+                seed: int = 0) -> tuple[MPC, np.ndarray]:
+    """An MPC on the stand-in MLPs and a residual weight vector (for tests and the benchmark)."""
+    params = params or bench_params()
+    cfg = cfg or MPCConfig()
+    f = standin_nominal(cfg.n_f, params.l_fh_m + params.l_hr_m, cfg.dt_s, seed=seed)
+    e, n_w = standin_residual(cfg.n_f)
+    return MPC(params, f, e, n_w, cfg), random_residual_weights(n_w, seed=seed + 1)
+
+
+class KinematicPlant:
+    """The lifted model stepped numerically: x_{k+1} = f + lambda e (eq. 7d) with fixed lambda."""
+
+    def __init__(self, mpc: MPC, lam_e: float, w_res: np.ndarray) -> None:
+        m = mpc.model
+        xi = ca.SX.sym("xi", m.layout.nx)
+        u = ca.SX.sym("u", m.layout.nu)
+        w = ca.SX.sym("w", m.n_w)
+        self._f = ca.Function("plant", [xi, u, w], [m.step(xi, u, lam_e, w)])
+        self.mpc, self.w = mpc, np.asarray(w_res, dtype=float)
+
+    def step(self, x_hist: np.ndarray, u_hist: np.ndarray, u: np.ndarray) -> np.ndarray:
+        xi = self.mpc.layout.lift(x_hist, u_hist)
+        return np.asarray(self._f(xi, u, self.w)).reshape(-1)[:STATE_DIM]
+
+
+@dataclass
+class LoopResult:
+    states: np.ndarray  # (T+1, 5)
+    inputs: np.ndarray  # (T, 2)
+    solutions: list[MPCSolution] = field(default_factory=list)
+
+    @property
+    def solve_ms(self) -> np.ndarray:
+        return np.array([s.solve_ms for s in self.solutions])
+
+
+def closed_loop(mpc: MPC, path_xy: np.ndarray, goal: np.ndarray, obstacles: np.ndarray | None,
+                steps: int, w_res: np.ndarray, s_e: float = 1.0, sigma_w: float = 1e-3,
+                v_ref_m_s: float = 0.8, plant_lambda: float = 0.5, start: np.ndarray | None = None,
+                goal_tol_m: float = 0.15) -> LoopResult:
+    """Receding-horizon loop at dt against :class:`KinematicPlant`; stops at the goal."""
+    cfg = mpc.cfg
+    n_f, N = cfg.n_f, cfg.N
+    plant = KinematicPlant(mpc, plant_lambda, w_res)
+    x0 = np.zeros(STATE_DIM) if start is None else np.asarray(start, dtype=float)
+    xs = [x0.copy() for _ in range(n_f + 1)]
+    us = [np.zeros(INPUT_DIM) for _ in range(n_f)]
+    sols: list[MPCSolution] = []
+    reach = v_ref_m_s * cfg.dt_s * N
+    for _ in range(steps):
+        x_hist, u_hist = np.array(xs[-(n_f + 1):]), np.array(us[-n_f:])
+        ref = path_window(path_xy, xs[-1][[IX, IY]], N + 1, v_ref_m_s * cfg.dt_s)
+        x_ter = terminal_state(ref, goal, reach_m=0.5 * reach)
+        sol = mpc.solve(x_hist, u_hist, ref, x_ter, obstacles, s_e, sigma_w, w_res)
+        sols.append(sol)
+        xs.append(plant.step(x_hist, u_hist, sol.u0))
+        us.append(sol.u0.copy())
+        if np.hypot(*(xs[-1][[IX, IY]] - goal[[IX, IY]])) < goal_tol_m:
+            break
+    return LoopResult(states=np.array(xs[n_f:]), inputs=np.array(us[n_f:]), solutions=sols)
+
+
+def bench_course(M: int = 10) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(path (K, 2), goal (5,), obstacles (M, 3)): a 16 m straight path with M circles beside it
+    (0.9-1.6 m off the line, alternating sides) and one half-blocking the path."""
+    path = np.stack([np.linspace(0.0, 16.0, 161), np.zeros(161)], axis=1)
+    goal = np.zeros(STATE_DIM)
+    goal[IX] = 16.0
+    rng = np.random.default_rng(3)
+    xs = np.linspace(3.0, 15.0, M)
+    ys = np.where(np.arange(M) % 2 == 0, 1.0, -1.0) * rng.uniform(0.9, 1.6, M)
+    obs = np.stack([xs, ys, rng.uniform(0.2, 0.4, M)], axis=1)
+    obs[M // 3] = [xs[M // 3], 0.35, 0.3]  # one obstacle half on the path: the MPC must swerve
+    return path, goal, obs
+
+
+def run_mpc_bench(steps: int = 200, repeats: int = 1) -> dict:
+    """Median / p99 solve time (ms) over a closed loop; keys as DESIGN.md ``mpc_ms``."""
+    cfg = MPCConfig()
+    mpc, w = standin_mpc(cfg=cfg)
+    path, goal, obs = bench_course(cfg.M)
+    times: list[float] = []
+    for _ in range(repeats):
+        mpc.reset_warm_start()
+        res = closed_loop(mpc, path, goal, obs, steps, w, s_e=1.0, sigma_w=2e-3)
+        times.extend(res.solve_ms[1:].tolist())  # the first solve includes one-time allocation
+    t = np.asarray(times)
+    return {"median": float(np.median(t)), "p99": float(np.percentile(t, 99)), "obstacles": int(cfg.M)}
+
+
+if __name__ == "__main__":  # python -m nav.mpc.bench
+    import json
+
+    print(json.dumps(run_mpc_bench(), indent=1))

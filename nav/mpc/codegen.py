@@ -1,0 +1,75 @@
+"""Generate C for the OCP functions once, compile it with the system compiler and cache it on disk.
+
+The cache key is a SHA-256 of everything the generated code depends on: the serialised CasADi
+functions themselves (so the baked-in nominal MLP weights, the geometry read from SystemParams,
+N, M, the circle counts and the mode are all covered) and the compiler flags. Run-time
+parameters (references, obstacles, residual weights, s_e, sigma_w, cost weights) are inputs of
+the generated functions and never change the key.
+
+Folder: ``$TRAILER_TWIN_CACHE`` or ``~/.cache/trailer-twin``, then ``mpc/<key>/``. The shared
+library is written under a temporary name and renamed, so an interrupted build never leaves a
+library that looks whole.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+
+CODEGEN_VERSION = "1"  # bump when the generation recipe below changes
+
+
+def cache_root() -> Path:
+    root = os.environ.get("TRAILER_TWIN_CACHE")
+    return Path(root) if root else Path.home() / ".cache" / "trailer-twin"
+
+
+def problem_key(functions: list[ca.Function], flags: tuple[str, ...]) -> str:
+    h = hashlib.sha256()
+    h.update(CODEGEN_VERSION.encode())
+    h.update(ca.__version__.encode())
+    for f in functions:
+        h.update(f.name().encode())
+        h.update(f.serialize().encode())
+    h.update(" ".join(flags).encode())
+    return h.hexdigest()[:20]
+
+
+# process-level memo: the same key is loaded once per process (tests build several MPCs)
+_LOADED: dict[str, dict[str, ca.Function]] = {}
+BUILD_COUNT = {"compiled": 0, "loaded_from_disk": 0}
+
+
+def compile_functions(functions: list[ca.Function], flags: tuple[str, ...],
+                      name: str = "trailer_mpc") -> tuple[dict[str, ca.Function], str, Path]:
+    """Return ``({name: external Function}, key, library path)``, compiling only on a cache miss."""
+    key = problem_key(functions, flags)
+    folder = cache_root() / "mpc" / key
+    lib = folder / f"{name}.so"
+    if key in _LOADED:
+        return _LOADED[key], key, lib
+    if not lib.exists():
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=folder) as tmp:
+            cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+            for f in functions:
+                cg.add(f)
+            cg.generate(tmp + os.sep)
+            src = Path(tmp) / f"{name}.c"
+            out_tmp = Path(tmp) / f"{name}.so"
+            cmd = ["gcc", *flags, str(src), "-o", str(out_tmp), "-lm"]
+            res = subprocess.run(cmd, capture_output=True, text=True)
+            if res.returncode != 0:
+                raise RuntimeError(f"MPC code compilation failed: {res.stderr.strip().splitlines()[-1:]}")
+            os.replace(out_tmp, lib)
+        BUILD_COUNT["compiled"] += 1
+    else:
+        BUILD_COUNT["loaded_from_disk"] += 1
+    loaded = {f.name(): ca.external(f.name(), str(lib)) for f in functions}
+    _LOADED[key] = loaded
+    return loaded, key, lib

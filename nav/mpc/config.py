@@ -1,0 +1,144 @@
+"""Solver-independent settings of the paper's MPC (Sec. V, eq. 7-10).
+
+The paper fixes N = 30, dt = 0.1 s, n_f = 3 and n_c = 15 and leaves every weight, bound and margin
+open; each value below is named and its reason is given next to it. Geometry (wheelbase, hitch
+offsets, footprints, mechanical limits) is *not* here: it is read from ``twin.params.SystemParams``.
+
+Everything in this record is structural or a default. What changes at run time (references,
+obstacles, residual weights, s_e, sigma_w) is a solver parameter and never triggers a rebuild; a
+different ``MPCConfig`` (e.g. other weights) changes the hash of the generated code and is compiled
+once and cached.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+
+@dataclass(frozen=True)
+class MPCConfig:
+    # --- horizon and model (paper Sec. VI-A/B) -------------------------------------------------
+    N: int = 30  # prediction steps (paper: N = 30)
+    dt_s: float = 0.1  # step = LiDAR / replanning period (paper: 0.1 s, 10 Hz)
+    n_f: int = 3  # history frames in the MLP feature (paper: n_f = 3 -> 4 frames)
+    n_c: int = 15  # cutoff step of lambda_e(k) (eq. 8; paper: n_c = 15)
+
+    # --- objective mode -------------------------------------------------------------------------
+    # "navigation": eq. 7a (l_t + l_s + l_i + l_o) with obstacle constraints (7e).
+    # "tracking": the Table-I experiment: ||x_r - x_r*||^2_{Q_ref} on the trailer point, no obstacle
+    #   cost or constraint (Sec. VI-C). l_i is kept (small) so the Gauss-Newton Hessian stays
+    #   positive definite in the inputs; hitch and yaw-rate bounds stay.
+    mode: Literal["navigation", "tracking"] = "navigation"
+
+    # --- weights (diagonals; units make each term ~1 at a typical error) ------------------------
+    # Q_t on [x_f, y_f, psi, zeta, omega]: 1 / (0.1 m)^2 on position so the horizon end is pulled
+    # to the goal within ~0.1 m, 1 / (0.3 rad)^2 on the yaws (the goal heading matters less than
+    # position far away, and a heavy yaw weight makes RTI steps large), small on omega (x_ter has 0).
+    Q_t: tuple[float, float, float, float, float] = (20.0, 20.0, 5.0, 5.0, 0.1)
+    # Q_ref on the rear-axle (navigation) or trailer point (tracking) error [x, y]: 1 / (0.3 m)^2 ~
+    # 10 per stage; summed over 29 stages it dominates l_t unless the goal is inside the horizon.
+    Q_ref: tuple[float, float] = (10.0, 10.0)
+    # Q_u on [v, delta]: a small pull of the inputs to zero (eq. 7a l_i). Small on v so the robot does
+    # not stall (0.1 at v = 1 m/s costs 0.1 per stage against ~10 per stage for 0.1 m lag).
+    Q_u: tuple[float, float] = (0.1, 0.5)
+    # Q_du on [dv, ddelta] per step: 1 / (0.2 m/s)^2 and 1 / (0.1 rad)^2 scale -> smooth commands,
+    # the castor trailers need it (paper Sec. V-C).
+    Q_du: tuple[float, float] = (5.0, 20.0)
+    # sigma_w scaling law (paper: "diagonal entries scale with sigma_w"): every sigma_w-scaled
+    # weight is multiplied by  s(sigma_w) = 1 + sigma_w / sigma_w_ref.  sigma_w is the MSE of omega
+    # (rad/s)^2 of the weighted model over the last n_e steps; sigma_w_ref = 1e-3 (rad/s)^2 is
+    # an RMSE of ~0.03 rad/s, the error of a well-trained nominal model on seen trailers, so a good
+    # model keeps the base weights and a 10x worse one (RMSE 0.1 rad/s) gets ~11x smoother inputs
+    # and a wider obstacle berth. The floor 1 keeps l_o active for a perfect model (paper's
+    # lambda sigma_w would vanish at sigma_w = 0).
+    sigma_w_ref: float = 1e-3
+
+    # --- obstacle cost l_o (eq. 7a, Sec. V-C), per circle pair, scaled by s(sigma_w) ---------------
+    lambda_f: float = 2.0  # vehicle circles: cost 2 at contact with the d_safe margin
+    lambda_r: float = 2.0  # trailer circles
+    gamma_f_m: float = 0.25  # decay length: negligible (< 2 %) beyond ~1 m clearance
+    gamma_r_m: float = 0.25
+
+    # --- constraints ------------------------------------------------------------------------------
+    d_safe_m: float = 0.10  # eq. 10 safety distance: pose noise (~cm) + one tick of tracking error
+    # hitch bound |theta| <= hitch_limit_rad * hitch_margin (7f): stay 15 % inside the mechanical
+    # limit read from SystemParams so a model error does not reach the jackknife stop.
+    hitch_margin: float = 0.85
+    # yaw-rate bound |v tan(delta) / l| <= (7g): 1.0 rad/s, a comfortable turn rate of a small
+    # Ackermann robot at ~1 m/s that keeps castor trailers from whipping around.
+    yaw_rate_max_rad_s: float = 1.0
+    v_min_m_s: float = 0.0  # forward driving only (Sec. III: the planner plans forward motion)
+    # v_max: min(this, SystemParams.max_speed_m_s); 1.0 m/s is the paper's low-speed transport.
+    v_max_m_s: float = 1.0
+    accel_max_m_s2: float = 1.0  # |dv| <= accel_max dt per step (rate bound in U)
+    # steering rate bound: SystemParams.max_steer_rate_rad_s (mechanical), per step * dt.
+
+    # --- obstacles --------------------------------------------------------------------------------
+    M: int = 10  # obstacle circles per solve (parameter slots, >= 10); padded with far dummies
+    vehicle_circles: int = 3  # nav.geometry covers: 3 x (L/3) slices keep r close to half-width
+    trailer_circles: int = 2
+    # Constraint screening: eq. 9 is one min over all (body circle, obstacle) pairs; per stage the
+    # QP keeps the ``obstacle_rows`` pairs with the smallest current distance as linear rows
+    # (the dropped pairs are farther than every kept one; all pairs stay in l_o). 8 = the
+    # per-stage count of the problem measured in issue 5.
+    obstacle_rows: int = 8
+    dummy_offset_m: float = 1.0e3  # padding obstacles sit this far from the robot, r = 0
+
+    # --- soft constraints (exact penalty) ---------------------------------------------------------
+    # One slack per stage shared by that stage's obstacle, hitch and yaw-rate rows, penalised
+    # linearly (exact L1 penalty over stages) plus a tiny quadratic so the QP stays strictly convex.
+    # 1e4 per metre / radian exceeds any multiplier of the hard problem at these weights, so the
+    # soft solution equals the hard one whenever the hard one is feasible.
+    slack_l1: float = 1.0e4
+    slack_l2: float = 1.0e2
+
+    # --- solver (RTI) -----------------------------------------------------------------------------
+    sqp_iters: int = 1  # real-time iteration: one Gauss-Newton SQP step per sample (as ACADOS RTI)
+    sqp_tol: float = 1e-6  # stop early when the step's inf-norm is below this (only if sqp_iters > 1)
+    levenberg: float = 1e-6  # added to the Hessian diagonal (keeps the dense Cholesky well posed)
+    qp_solver: str = "daqp"  # CasADi conic plugin for the condensed dense QP
+    # "soft_only": always solve the slack QP; "hard_first": try the (smaller) hard QP first and fall
+    # back to the slack QP when it is infeasible (same solution by exactness, faster when feasible).
+    soft_strategy: Literal["hard_first", "soft_only"] = "hard_first"
+    # fallback command when the QP fails: brake to v = 0, hold the last steering angle
+    fallback_v_m_s: float = 0.0
+    compile_flags: tuple[str, ...] = field(default=("-O2", "-fPIC", "-shared"))
+
+    def __post_init__(self) -> None:
+        checks = {
+            "N": self.N >= 2,
+            "dt_s": self.dt_s > 0.0,
+            "n_f": self.n_f >= 0,
+            "n_c": self.n_c >= 1,
+            "M": self.M >= 1,
+            "obstacle_rows": self.obstacle_rows >= 1,
+            "sqp_iters": self.sqp_iters >= 1,
+            "hitch_margin": 0.0 < self.hitch_margin <= 1.0,
+            "sigma_w_ref": self.sigma_w_ref > 0.0,
+            "mode": self.mode in ("navigation", "tracking"),
+        }
+        bad = [k for k, ok in checks.items() if not ok]
+        if bad:
+            raise ValueError(f"MPCConfig: invalid {', '.join(bad)}")
+
+    def sigma_scale(self, sigma_w: float) -> float:
+        """The sigma_w scaling law s(sigma_w) = 1 + sigma_w / sigma_w_ref (see ``sigma_w_ref``)."""
+        s = float(sigma_w)
+        if not math.isfinite(s) or s < 0.0:
+            s = 0.0
+        return 1.0 + s / self.sigma_w_ref
+
+    def lambda_e(self, s_e: float) -> list[float]:
+        """eq. 8: lambda_e(k) = s_e * max(1 - k / n_c, 0) for k = 0..N-1."""
+        return [float(s_e) * max(1.0 - k / self.n_c, 0.0) for k in range(self.N)]
+
+    def structural_dict(self) -> dict:
+        """The fields that the generated code depends on (hashed into the cache key)."""
+        d = dataclasses.asdict(self)
+        for k in ("sqp_iters", "sqp_tol", "soft_strategy", "fallback_v_m_s", "qp_solver",
+                  "slack_l1", "slack_l2", "levenberg", "obstacle_rows"):
+            d.pop(k)
+        return d

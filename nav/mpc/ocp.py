@@ -1,0 +1,231 @@
+"""The optimal-control problem of eq. 7 as per-stage CasADi functions mapped over the horizon.
+
+Nothing here solves anything: it builds two functions that the solver module code-generates once
+and calls every sample,
+
+* ``roll(xi0, U, LAM, w) -> X``: the rollout of eq. 7d (mapaccum over the compiled step), so the
+  reported prediction *is* the model rollout with lambda_e(k);
+* ``evaluate(...)``: rollout, cost and constraint values at a point (the reported solution);
+* ``lin(xi0, U, LAM, REF, wts, obs, w, x_ter) -> (...)``: everything one Gauss-Newton SQP step needs
+  at a linearisation point (X, stage Jacobians A_k, B_k, reduced Gauss-Newton Hessians/gradients
+  of the cost, constraint values and Jacobians), evaluated as *maps* of small SX stage functions
+  (issue 5: never expand the whole NLP into one SX).
+
+Per-stage functions are over v = (xi_k, u_k). Their outputs are *reduced* to the coordinates the
+term depends on (found from the symbolic sparsity, not typed), which the condensing uses.
+
+Costs (eq. 7a), each written as a least-squares residual r with cost |r|^2 (Gauss-Newton):
+  l_s = |x^f_k - x^f*_k|^2_{Q_ref}           k = 1..N-1   (tracking: trailer point x^r, k = 1..N)
+  l_i = |u_k|^2_{Q_u} + |u_k - u_{k-1}|^2_{Q_du}   k = 0..N-1 (u_{-1} = measured, from the lifting)
+  l_o = sum_pairs lambda s(sigma_w) exp(-d / gamma)  -> r = sqrt(lambda s) exp(-d / (2 gamma))
+  l_t = |x_N - x_ter|^2_{Q_t}
+Constraints: hitch |psi - zeta| (7f), yaw rate v tan(delta) / l (7g), circle pairs d >= 0 (7e, eq. 9-10).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from nav.mpc.config import MPCConfig
+from nav.mpc.model import BodyCircles, TrailerModel
+from twin.state import STATE_DIM
+
+# Run-time weight vector (a parameter of the generated code, so weights and the sigma_w scaling
+# never recompile). Order fixed here and only here.
+WEIGHT_FIELDS: tuple[tuple[str, int], ...] = (
+    ("Q_t", STATE_DIM), ("Q_ref", 2), ("Q_u", 2), ("Q_du", 2),
+    ("lambda_f", 1), ("lambda_r", 1), ("gamma_f_m", 1), ("gamma_r_m", 1), ("d_safe_m", 1),
+)
+SIGMA_SCALED = ("Q_u", "Q_du", "lambda_f", "lambda_r")  # eq. 7a: scaled by s(sigma_w)
+
+
+def weight_vector(cfg: MPCConfig, sigma_w: float) -> np.ndarray:
+    """Pack the run-time weights, applying the sigma_w scaling law to Q_u, Q_du, lambda_f, lambda_r."""
+    s = cfg.sigma_scale(sigma_w)
+    out = []
+    for name, n in WEIGHT_FIELDS:
+        val = np.atleast_1d(np.asarray(getattr(cfg, name), dtype=float))
+        if val.size != n:
+            raise ValueError(f"MPCConfig.{name} must have {n} entries")
+        out.append(val * (s if name in SIGMA_SCALED else 1.0))
+    return np.concatenate(out)
+
+
+def _unpack(wts) -> dict:
+    out, i = {}, 0
+    for name, n in WEIGHT_FIELDS:
+        out[name] = wts[i:i + n]
+        i += n
+    return out
+
+
+def n_weights() -> int:
+    return sum(n for _, n in WEIGHT_FIELDS)
+
+
+@dataclass
+class OCPFunctions:
+    roll: ca.Function
+    lin: ca.Function
+    evaluate: ca.Function  # (same inputs as lin) -> (X, cost, hs, ht) at a point, no derivatives
+    idx_cost_stage: np.ndarray  # coordinates of v = (xi, u) the stage cost depends on
+    idx_con_stage: np.ndarray  # ... the stage constraints depend on
+    idx_cost_term: np.ndarray  # coordinates of xi the terminal cost depends on
+    idx_con_term: np.ndarray
+    n_pairs: int  # body circles x obstacle slots
+    row_hitch: int  # row indices inside the stage constraint vector h
+    row_yaw: int
+    rows_obs: slice
+
+
+def _cols(sp: ca.Sparsity) -> np.ndarray:
+    """Columns with any structural non-zero."""
+    return np.unique(np.asarray(sp.get_col(), dtype=int)) if sp.nnz() else np.zeros(0, dtype=int)
+
+
+def _reduced_gn(r, v, idx):
+    """Gauss-Newton Hessian 2 J^T J and gradient 2 J^T r of |r|^2, on coordinates idx of v."""
+    J = ca.jacobian(r, v)[:, idx.tolist()]
+    return 2.0 * ca.mtimes(J.T, J), 2.0 * ca.mtimes(J.T, r), ca.sumsqr(r)
+
+
+def build_ocp(model: TrailerModel, cfg: MPCConfig, circles: BodyCircles) -> OCPFunctions:
+    lay = model.layout
+    nx, nu, N, M = lay.nx, lay.nu, cfg.N, cfg.M
+    xi = ca.SX.sym("xi", nx)
+    u = ca.SX.sym("u", nu)
+    v = ca.vertcat(xi, u)
+    lam = ca.SX.sym("lam")
+    w = ca.SX.sym("w", model.n_w)
+    ref = ca.SX.sym("ref", 2)
+    wts = ca.SX.sym("wts", n_weights())
+    obs = ca.SX.sym("obs", 3, M)
+    x_ter = ca.SX.sym("x_ter", STATE_DIM)
+    W = _unpack(wts)
+    tracking = cfg.mode == "tracking"
+
+    # --- dynamics (eq. 7d) ------------------------------------------------------------------------
+    xi_next = model.step(xi, u, lam, w)
+    step = ca.Function("mpc_step", [xi, u, lam, w], [xi_next])
+    # Jacobian of eq. 7d. Only the omega row goes through the MLPs: take it by one reverse sweep
+    # (ca.gradient) instead of letting a 17-column forward-mode Jacobian evaluate the MLP 19 times.
+    row_omega = model.omega_row()
+    others = [i for i in range(nx) if i != row_omega]
+    J_others = ca.jacobian(xi_next[others], v)
+    g_omega = ca.gradient(xi_next[row_omega], v).T
+    rows = [None] * nx
+    for r, i in enumerate(others):
+        rows[i] = J_others[r, :]
+    rows[row_omega] = g_omega
+    J_step = ca.densify(ca.vertcat(*rows))
+    step_jac = ca.Function("mpc_step_jac", [xi, u, lam, w], [J_step[:, 0:nx], J_step[:, nx:nx + nu]])
+
+    # --- geometry terms -----------------------------------------------------------------------------
+    def pair_distances(x):
+        """d for every (body circle, obstacle) pair, eq. 10; vehicle circles first, obstacle-major."""
+        ds, which = [], []
+        for ib, (c, r_body) in enumerate(model.circle_centres(x, circles)):
+            for j in range(M):
+                dx = c - obs[0:2, j]
+                # smooth norm (eps avoids the NaN gradient at zero distance on top of an obstacle)
+                dist = ca.sqrt(ca.sumsqr(dx) + 1e-9)
+                ds.append(dist - r_body - obs[2, j] - W["d_safe_m"])
+                which.append(ib < len(circles.vehicle_offsets_m))
+        return ds, which
+
+    def obstacle_residuals(x):
+        if tracking:
+            return []
+        ds, is_vehicle = pair_distances(x)
+        out = []
+        for d, veh in zip(ds, is_vehicle, strict=True):
+            lam_o = W["lambda_f"] if veh else W["lambda_r"]
+            gam = W["gamma_f_m"] if veh else W["gamma_r_m"]
+            out.append(ca.sqrt(lam_o) * ca.exp(-d / (2.0 * gam)))  # r^2 = lambda s exp(-d / gamma)
+        return out
+
+    def position_residual(x, rf):
+        pos = model.trailer_point(x) if tracking else x[0:2]
+        return ca.sqrt(W["Q_ref"]) * (pos - rf)
+
+    def state_constraints(x):
+        h = [model.hitch_angle(x)]
+        if not tracking:
+            h += pair_distances(x)[0]
+        return h
+
+    # --- stage node k = 0..N-1 over v = (xi_k, u_k) -----------------------------------------------
+    u_prev = xi[lay.prev_input()]
+    r_stage = ca.vertcat(
+        position_residual(xi, ref),
+        ca.sqrt(W["Q_u"]) * u,
+        ca.sqrt(W["Q_du"]) * (u - u_prev),
+        *obstacle_residuals(xi),
+    )
+    idx_cs = _cols(ca.jacobian(r_stage, v).sparsity())
+    H_s, g_s, c_s = _reduced_gn(r_stage, v, idx_cs)
+    sc = state_constraints(xi)
+    h_stage = ca.densify(ca.vertcat(sc[0], model.yaw_rate(u), *sc[1:]))
+    row_hitch, row_yaw = 0, 1
+    rows_obs = slice(2, h_stage.numel())
+    idx_hs = _cols(ca.jacobian(h_stage, v).sparsity())
+    Jh_s = ca.densify(ca.jacobian(h_stage, v)[:, idx_hs.tolist()])
+    stage_val = ca.Function("mpc_stage_val", [xi, u, ref, wts, obs], [ca.sumsqr(r_stage), h_stage])
+    stage = ca.Function("mpc_stage", [xi, u, ref, wts, obs],
+                        [ca.densify(H_s), ca.densify(g_s), c_s, h_stage, Jh_s])
+
+    # --- terminal node k = N over xi_N ------------------------------------------------------------
+    if tracking:
+        r_term = position_residual(xi, ref)
+    else:
+        r_term = ca.sqrt(W["Q_t"]) * (xi[0:STATE_DIM] - x_ter)  # l_t
+    idx_ct = _cols(ca.jacobian(r_term, xi).sparsity())
+    H_t, g_t, c_t = _reduced_gn(r_term, xi, idx_ct)
+    sct = state_constraints(xi)
+    # same row layout as the stage (the yaw-rate row is a zero placeholder: no input at k = N)
+    h_term = ca.densify(ca.vertcat(sct[0], ca.SX(1, 1), *sct[1:]))
+    idx_ht = _cols(ca.jacobian(h_term, xi).sparsity())
+    Jh_t = ca.densify(ca.jacobian(h_term, xi)[:, idx_ht.tolist()])
+    term_val = ca.Function("mpc_term_val", [xi, ref, wts, obs, x_ter], [ca.sumsqr(r_term), h_term])
+    term = ca.Function("mpc_term", [xi, ref, wts, obs, x_ter],
+                       [ca.densify(H_t), ca.densify(g_t), c_t, h_term, Jh_t])
+
+    # --- horizon: maps of the stage functions (one compiled call) -----------------------------------
+    xi0 = ca.MX.sym("xi0", nx)
+    U = ca.MX.sym("U", nu, N)
+    LAM = ca.MX.sym("LAM", 1, N)
+    REF = ca.MX.sym("REF", 2, N + 1)
+    WTS = ca.MX.sym("WTS", n_weights())
+    OBS = ca.MX.sym("OBS", 3, M)
+    Wm = ca.MX.sym("W", model.n_w)
+    XT = ca.MX.sym("XTER", STATE_DIM)
+
+    roll_acc = step.mapaccum("mpc_roll_acc", N)
+    Xn = roll_acc(xi0, U, LAM, ca.repmat(Wm, 1, N))
+    X = ca.horzcat(xi0, Xn)
+    roll = ca.Function("mpc_roll", [xi0, U, LAM, Wm], [X])
+
+    Xk = X[:, 0:N]
+    A, B = step_jac.map(N, "serial")(Xk, U, LAM, Wm)
+    Hs, gs, cs, hs, Jhs = stage.map(N, "serial")(Xk, U, REF[:, 0:N], WTS, OBS)
+    Ht, gt, ct, ht, Jht = term(X[:, N], REF[:, N], WTS, OBS, XT)
+    cost = ca.sum2(cs) + ct
+    lin = ca.Function(
+        "mpc_lin",
+        [xi0, U, LAM, REF, WTS, OBS, Wm, XT],
+        [X, A, B, Hs, gs, hs, Jhs, Ht, gt, ht, Jht, cost],
+        ["xi0", "U", "LAM", "REF", "WTS", "OBS", "W", "XTER"],
+        ["X", "A", "B", "Hs", "gs", "hs", "Jhs", "Ht", "gt", "ht", "Jht", "cost"],
+    )
+    cs_v, hs_v = stage_val.map(N, "serial")(Xk, U, REF[:, 0:N], WTS, OBS)
+    ct_v, ht_v = term_val(X[:, N], REF[:, N], WTS, OBS, XT)
+    evaluate = ca.Function(
+        "mpc_eval", [xi0, U, LAM, REF, WTS, OBS, Wm, XT], [X, ca.sum2(cs_v) + ct_v, hs_v, ht_v],
+        ["xi0", "U", "LAM", "REF", "WTS", "OBS", "W", "XTER"], ["X", "cost", "hs", "ht"],
+    )
+    return OCPFunctions(roll=roll, lin=lin, evaluate=evaluate, idx_cost_stage=idx_cs, idx_con_stage=idx_hs,
+                        idx_cost_term=idx_ct, idx_con_term=idx_ht, n_pairs=circles.n * M if not tracking else 0,
+                        row_hitch=row_hitch, row_yaw=row_yaw, rows_obs=rows_obs)

@@ -1,0 +1,262 @@
+"""The MPC of paper eq. 7 solved by real-time iteration (Gauss-Newton SQP, one step per sample).
+
+Per sample: lift the measured history into xi_0 (eq. 7b-c), shift the previous solution as the
+warm start, evaluate all stage functions and Jacobians with ONE call of the compiled ``lin``
+function, condense, solve one dense QP (DAQP), take the full step, and evaluate the rollout, cost
+and constraint values of the new inputs with one call of the compiled ``evaluate`` function (so
+``x_pred`` is exactly the model rollout of ``u_pred`` with lambda_e(k)).
+
+u_0: with ``u_hist`` of shape (n_f, 2) (= u_{t-n_f} .. u_{t-1}) the first input u_0 is free and is
+the command to apply now (the lock-step twin applies a command over the next dt). With shape
+(n_f + 1, 2) the last row is u_t, fixed as in eq. 7c (a robot that is already executing u_t while
+the solver runs); the command returned is then u_1.
+
+Failure never raises: a failed or non-finite QP gives the safe fallback (brake to
+``fallback_v_m_s``, hold the last steering angle), ``ok = False`` and the warm start is dropped.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from nav.mpc.codegen import compile_functions
+from nav.mpc.config import MPCConfig
+from nav.mpc.model import BodyCircles, TrailerModel
+from nav.mpc.ocp import build_ocp, weight_vector
+from nav.mpc.qp import Condenser
+from twin.params import SystemParams
+from twin.state import IDELTA, INPUT_DIM, IPSI, IV, IX, IY, IZETA, STATE_DIM
+
+
+@dataclass
+class MPCSolution:
+    u0: np.ndarray  # (2,) command to apply now [v, delta]
+    x_pred: np.ndarray  # (N+1, 5) predicted states x_0..x_N (model rollout of u_pred)
+    u_pred: np.ndarray  # (N, 2) inputs u_0..u_{N-1}
+    status: str
+    solve_ms: float
+    cost: float  # eq. 7a at (x_pred, u_pred)
+    ok: bool
+    iterations: int = 0  # SQP iterations taken
+    soft: bool = False  # the slack QP was used
+    max_slack: float = 0.0  # largest slack of the soft rows (m or rad; 0 if hard)
+    fallback: bool = False
+    min_obstacle_distance_m: float = float("inf")  # smallest eq. 10 pair distance over k = 1..N
+    max_abs_hitch_rad: float = 0.0  # over k = 1..N
+    info: dict = field(default_factory=dict)
+
+
+class _Compiled:
+    """A compiled external Function called through preallocated numpy buffers (no DM copies)."""
+
+    def __init__(self, f: ca.Function) -> None:
+        self.f = f
+        self.buf, self.trigger = f.buffer()
+        self.ins = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
+        self.outs = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
+        for i, a in enumerate(self.ins):
+            self.buf.set_arg(i, memoryview(a))
+        for i, a in enumerate(self.outs):
+            self.buf.set_res(i, memoryview(a))
+        self.calls = 0
+
+    def __call__(self, *args) -> list[np.ndarray]:
+        for dst, a in zip(self.ins, args, strict=True):
+            dst[:] = np.asarray(a, dtype=float).reshape(-1, order="F")
+        self.trigger()
+        self.calls += 1
+        return self.outs
+
+
+class MPC:
+    """``MPC(params, f_omega, e_omega, n_w, cfg)``; ``solve(...) -> MPCSolution``."""
+
+    def __init__(self, params: SystemParams, f_omega: ca.Function, e_omega: ca.Function, n_w: int,
+                 cfg: MPCConfig | None = None) -> None:
+        self.params = params
+        self.cfg = cfg = cfg or MPCConfig()
+        self.model = TrailerModel(params, f_omega, e_omega, n_w, cfg.n_f, cfg.dt_s)
+        self.layout = self.model.layout
+        self.circles = BodyCircles.from_params(params, cfg.vehicle_circles, cfg.trailer_circles)
+        self.ocp = build_ocp(self.model, cfg, self.circles)
+        fns, self.code_key, self.library = compile_functions(
+            [self.ocp.lin, self.ocp.evaluate], cfg.compile_flags)
+        self._lin = _Compiled(fns["mpc_lin"])
+        self._eval = _Compiled(fns["mpc_eval"])
+        nx, nu, N = self.layout.nx, self.layout.nu, cfg.N
+        self.condenser = Condenser(
+            nx, nu, N, self.ocp.idx_cost_stage, self.ocp.idx_cost_term, self.ocp.idx_con_stage,
+            self.ocp.idx_con_term, self.ocp.row_hitch, self.ocp.row_yaw, self.ocp.rows_obs,
+            cfg.obstacle_rows if cfg.mode == "navigation" else 0, cfg.qp_solver, cfg.slack_l1,
+            cfg.slack_l2, cfg.levenberg)
+        # bounds (7f-g and U), geometry/limits from SystemParams
+        self.u_lb = np.zeros(INPUT_DIM)
+        self.u_ub = np.zeros(INPUT_DIM)
+        self.u_lb[IV], self.u_ub[IV] = cfg.v_min_m_s, min(cfg.v_max_m_s, params.max_speed_m_s)
+        self.u_lb[IDELTA], self.u_ub[IDELTA] = -params.max_steer_rad, params.max_steer_rad
+        self.rate = np.zeros(INPUT_DIM)
+        self.rate[IV] = cfg.accel_max_m_s2 * cfg.dt_s
+        self.rate[IDELTA] = params.max_steer_rate_rad_s * cfg.dt_s
+        self.hitch_max_rad = params.hitch_limit_rad * cfg.hitch_margin
+        self.yaw_max_rad_s = cfg.yaw_rate_max_rad_s
+        self.n_w = int(n_w)
+        self._U_warm: np.ndarray | None = None  # (nu, N)
+
+    # -- helpers -----------------------------------------------------------------------------------------
+    def reset_warm_start(self) -> None:
+        self._U_warm = None
+
+    @property
+    def compiled_calls(self) -> int:
+        """How many times the compiled linearisation was evaluated (for reuse checks)."""
+        return self._lin.calls
+
+    def _obstacles(self, obstacles, x0: np.ndarray) -> np.ndarray:
+        M = self.cfg.M
+        out = np.zeros((3, M))
+        # far-away dummies (r = 0), spread so no two coincide
+        out[0, :] = x0[IX] + self.cfg.dummy_offset_m + np.arange(M)
+        out[1, :] = x0[IY] + self.cfg.dummy_offset_m
+        if obstacles is None:
+            return out
+        ob = np.asarray(obstacles, dtype=float).reshape(-1, 3)
+        ob = ob[np.all(np.isfinite(ob), axis=1)]
+        if ob.shape[0] > M:  # keep the M nearest to the rear axle
+            d = np.hypot(ob[:, 0] - x0[IX], ob[:, 1] - x0[IY]) - ob[:, 2]
+            ob = ob[np.argsort(d)[:M]]
+        out[:, :ob.shape[0]] = ob.T
+        return out
+
+    def _check(self, name: str, a, shape: tuple[int, ...]) -> np.ndarray:
+        arr = np.asarray(a, dtype=float)
+        if arr.shape != shape:
+            raise ValueError(f"MPC.solve: {name} must have shape {shape}, got {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"MPC.solve: {name} contains non-finite values")
+        return arr
+
+    # -- the solve ---------------------------------------------------------------------------------------
+    def solve(self, x_hist, u_hist, ref_xy, x_ter, obstacles=None, s_e: float = 0.0,
+              sigma_w: float = 0.0, w_res=None) -> MPCSolution:
+        t0 = time.perf_counter()
+        cfg, lay, N, nu = self.cfg, self.layout, self.cfg.N, self.layout.nu
+        n_f = cfg.n_f
+        x_hist = self._check("x_hist", x_hist, (n_f + 1, STATE_DIM))
+        u_hist = np.asarray(u_hist, dtype=float)
+        if u_hist.shape == (n_f + 1, INPUT_DIM):
+            fix_u0 = u_hist[-1].copy()
+            u_hist = u_hist[:n_f]
+        else:
+            fix_u0 = None
+        u_hist = self._check("u_hist", u_hist, (n_f, INPUT_DIM))
+        ref = self._check("ref_xy", ref_xy, (N + 1, 2))
+        x_ter = self._check("x_ter", x_ter, (STATE_DIM,)).copy()
+        w = np.zeros(self.n_w) if w_res is None else self._check("w_res", w_res, (self.n_w,))
+        xi0 = lay.lift(x_hist, u_hist)
+        u_prev = xi0[lay.prev_input()]
+        # x_ter angles to the branch nearest the current (unwrapped) angles
+        for i in (IPSI, IZETA):
+            x_ter[i] = xi0[i] + np.mod(x_ter[i] - xi0[i] + np.pi, 2.0 * np.pi) - np.pi
+        obs = self._obstacles(obstacles, xi0)
+        lam = np.asarray(cfg.lambda_e(float(s_e)))[None, :]  # eq. 8 (parameter, no rebuild)
+        wts = weight_vector(cfg, float(sigma_w))
+        args_tail = (lam, ref.T, wts, obs, w, x_ter)
+
+        # warm start: previous solution shifted by one sample
+        if self._U_warm is not None:
+            U = np.concatenate([self._U_warm[:, 1:], self._U_warm[:, -1:]], axis=1)
+        else:
+            U = np.tile(np.clip(u_prev, self.u_lb, self.u_ub)[:, None], (1, N))
+        if fix_u0 is not None:
+            U[:, 0] = fix_u0
+        U = np.clip(U, self.u_lb[:, None], self.u_ub[:, None]) if fix_u0 is None else U
+
+        status, ok, soft, slack_max, iters = "ok", True, False, 0.0, 0
+        try:
+            for it in range(cfg.sqp_iters):
+                out = self._unpack_lin(self._lin(xi0, U, *args_tail))
+                d = self.condenser.build(out, U, self.u_lb, self.u_ub, self.rate, u_prev,
+                                         self.hitch_max_rad, self.yaw_max_rad_s, fix_u0)
+                res = None
+                if cfg.soft_strategy == "hard_first":
+                    res = self.condenser.solve_hard(d)
+                if res is None or not res.ok:
+                    res = self.condenser.solve_soft(d)
+                iters = it + 1
+                if not res.ok:
+                    ok, status = False, f"qp failed: {res.status}"
+                    break
+                soft = soft or res.soft
+                slack_max = max(slack_max, float(np.max(res.slack, initial=0.0)))
+                step = res.dU.reshape(N, nu).T
+                U = U + step
+                if np.max(np.abs(step)) < cfg.sqp_tol:
+                    break
+        except (RuntimeError, ValueError, np.linalg.LinAlgError) as exc:  # solver-side failure
+            ok, status = False, f"solver error: {str(exc).splitlines()[0][:120]}"
+
+        if ok and not np.all(np.isfinite(U)):
+            ok, status = False, "non-finite step"
+        fallback = not ok
+        if fallback:
+            U = self._fallback_inputs(u_prev, fix_u0)
+            self._U_warm = None
+        else:
+            self._U_warm = U.copy()
+            if soft:
+                status = "ok (soft constraints active)" if slack_max > 1e-6 else "ok"
+        X, cost, hs, ht = self._unpack_eval(self._eval(xi0, U, *args_tail))
+        x_pred = X[:, :STATE_DIM].copy()
+        u_pred = U.T.copy()
+        cmd = u_pred[1] if fix_u0 is not None else u_pred[0]
+        hx = np.concatenate([hs[1:], ht[None]], axis=0)
+        rows_obs = self.ocp.rows_obs
+        min_d = float(np.min(hx[:, rows_obs])) if hx[:, rows_obs].size else float("inf")
+        return MPCSolution(
+            u0=cmd.copy(), x_pred=x_pred, u_pred=u_pred, status="fallback: " + status if fallback else status,
+            solve_ms=(time.perf_counter() - t0) * 1e3, cost=float(cost), ok=ok, iterations=iters,
+            soft=soft, max_slack=slack_max, fallback=fallback, min_obstacle_distance_m=min_d,
+            max_abs_hitch_rad=float(np.max(np.abs(hx[:, self.ocp.row_hitch]))),
+        )
+
+    def _fallback_inputs(self, u_prev: np.ndarray, fix_u0) -> np.ndarray:
+        """Brake, hold steering (held over the horizon so x_pred shows the stop)."""
+        u = np.clip(u_prev, self.u_lb, self.u_ub).copy()
+        u[IV] = self.cfg.fallback_v_m_s
+        U = np.tile(u[:, None], (1, self.cfg.N))
+        if fix_u0 is not None:
+            U[:, 0] = fix_u0
+        return U
+
+    # -- output unpacking (column-major CasADi blocks -> numpy stacks) ---------------------------------
+    def _unpack_lin(self, o: list[np.ndarray]) -> dict:
+        nx, nu, N = self.layout.nx, self.layout.nu, self.cfg.N
+        ncs = len(self.ocp.idx_cost_stage)
+        nct = len(self.ocp.idx_cost_term)
+        nhc = len(self.ocp.idx_con_stage)
+        nhtc = len(self.ocp.idx_con_term)
+        nh = o[5].size // N
+        nht = o[9].size
+        return {
+            "X": o[0].reshape(N + 1, nx),
+            "A": o[1].reshape(N, nx, nx).transpose(0, 2, 1),
+            "B": o[2].reshape(N, nu, nx).transpose(0, 2, 1),
+            "Hs": o[3].reshape(N, ncs, ncs).transpose(0, 2, 1),
+            "gs": o[4].reshape(N, ncs),
+            "hs": o[5].reshape(N, nh),
+            "Jhs": o[6].reshape(N, nhc, nh).transpose(0, 2, 1),
+            "Ht": o[7].reshape(nct, nct).T,
+            "gt": o[8].reshape(nct),
+            "ht": o[9].reshape(nht),
+            "Jht": o[10].reshape(nhtc, nht).T,
+            "cost": float(o[11][0]),
+        }
+
+    def _unpack_eval(self, o: list[np.ndarray]):
+        nx, N = self.layout.nx, self.cfg.N
+        nh = o[2].size // N
+        return (o[0].reshape(N + 1, nx).copy(), float(o[1][0]), o[2].reshape(N, nh).copy(), o[3].copy())

@@ -1,0 +1,53 @@
+"""Perception settings. The paper names the pipeline (occupancy grid, DBSCAN, enclosing circles) but
+not its numbers; each default below says why it was chosen."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+
+@dataclass(frozen=True)
+class PerceptionConfig:
+    # --- occupancy grid ---
+    resolution_m: float = 0.1  # resolves a 0.3 m pedestrian in 3 cells; 0.1 m is the planner's grid too
+    map_size_xy_m: tuple[float, float] = (80.0, 80.0)  # holds a 50 m course plus margins in one window
+    recentre_margin_m: float = 15.0  # re-centre before the LiDAR range (~10-20 m) leaves the window
+    l_hit: float = 0.85  # log-odds of a hit (p = 0.7)
+    l_miss: float = -0.4  # log-odds of a pass-through (p = 0.4): clearing is slower than marking
+    l_min: float = -2.0  # clamps: a cell flips within ~5-8 scans after the world changes
+    l_max: float = 3.5
+    l_occupied: float = 1.5  # "confirmed static": 2 consecutive hits; a walker rarely hits a cell twice
+    clear_range_m: float = 12.0  # free-space ray casting limit (cost grows with it)
+    # --- own returns ---
+    own_margin_m: float = 0.12  # grow vehicle/trailer footprints: pose noise + wheel/bar returns
+    # --- clustering (DBSCAN, Ester et al. 1996) ---
+    cluster_range_m: float = 10.0  # MPC horizon reach: N*dt*v_max = 30*0.1*1.5 = 4.5 m plus the train
+    memory_radius_m: float = 6.0  # confirmed grid cells this close join the clusters (seen earlier,
+    #                               maybe occluded by the trailer now)
+    dbscan_eps_m: float = 0.3  # > beam spacing at 10 m with 1 deg beams (0.17 m), < a 0.6 m gap
+    dbscan_min_samples: int = 1  # a thin pole at range gives one return; missing it is worse
+    # --- circles (paper eq. 9-10, r^obs) ---
+    circle_margin_m: float = 0.10  # the LiDAR sees the near side only; grid noise of one cell
+    max_circle_radius_m: float = 0.6  # longer clusters (walls) are split: a wall is many circles
+    max_obstacles: int = 10  # M circles handed to the MPC (nearest first)
+    pad_offset_m: float = 1000.0  # dummy circles this far away (r = 0) never bind eq. 9
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name == "map_size_xy_m":
+                if len(v) != 2 or min(v) <= 0:
+                    raise ValueError(f"PerceptionConfig.map_size_xy_m must be two positive sizes, got {v}")
+            elif f.name in ("l_miss", "l_min"):
+                if v >= 0:
+                    raise ValueError(f"PerceptionConfig.{f.name} must be negative, got {v}")
+            elif f.name == "dbscan_min_samples" or f.name == "max_obstacles":
+                if int(v) != v or v < 1:
+                    raise ValueError(f"PerceptionConfig.{f.name} must be an integer >= 1, got {v}")
+            elif f.name in ("own_margin_m", "memory_radius_m", "circle_margin_m"):
+                if v < 0:
+                    raise ValueError(f"PerceptionConfig.{f.name} must be >= 0, got {v}")
+            elif v <= 0:
+                raise ValueError(f"PerceptionConfig.{f.name} must be > 0, got {v}")
+        if self.l_occupied > self.l_max:
+            raise ValueError(f"PerceptionConfig.l_occupied ({self.l_occupied}) exceeds l_max ({self.l_max})")

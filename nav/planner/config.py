@@ -1,0 +1,72 @@
+"""Hybrid A* settings. The paper uses hybrid A* (Dolgov et al. 2010) for the Ackermann vehicle but gives
+no numbers; each default below says why it was chosen."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+from nav.geometry import DEFAULT_TRAILER_CIRCLES, DEFAULT_VEHICLE_CIRCLES
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    # --- search lattice (Dolgov: coarse cells, continuous poses inside them) ---
+    xy_resolution_m: float = 0.5  # ~ the vehicle's half-length; the collision grid stays at 0.1 m
+    yaw_bins: int = 72  # 5 deg: a 0.8 m arc at the minimum radius turns ~40 deg = 8 bins
+    n_steer: int = 5  # curvatures -k..k incl. straight; 5 is Dolgov's usual set
+    step_m: float = 0.8  # arc per expansion: longer than the cell diagonal (0.71 m) so children leave it
+    path_spacing_m: float = 0.1  # output pose spacing; MPC reference at v_max * dt = 0.15 m or finer
+    # --- kinematic limits ---
+    trailer_curvature_factor: float = 0.8  # tow with 80% of the vehicle's max curvature: MPC keeps
+    #                                        steering authority and the hitch stays off its limit
+    hitch_limit_fraction: float = 0.8  # planned |theta| <= 0.8 hitch_limit_rad (kinematic trailer)
+    shot_radius_factor: float = 1.25  # analytic expansion on a slightly wider radius than the lattice:
+    #                                   long max-curvature arcs would drive the hitch to its limit
+    # --- footprint ---
+    n_vehicle_circles: int = DEFAULT_VEHICLE_CIRCLES
+    n_trailer_circles: int = DEFAULT_TRAILER_CIRCLES
+    safety_margin_m: float = 0.05  # on top of the circles (which already over-cover the rectangles)
+    replan_margin_m: float = 0.0  # replan only on a real overlap, so sensor noise doesn't thrash it
+    # --- costs / heuristic ---
+    heuristic_weight: float = 1.5  # weighted A*: ~5x fewer expansions, paths within ~1.5x optimal cost
+    steer_cost: float = 0.05  # per m, times |kappa|/kappa_max: prefer straight driving
+    steer_change_cost: float = 0.2  # per switch, times |dkappa|/kappa_max: smooth references for MPC
+    clearance_cost: float = 0.5  # per m driven, times (1 - clearance/preferred_clearance_m) when
+    preferred_clearance_m: float = 0.5  # closer than this: keeps the reference off obstacles
+    #                                     (Dolgov's Voronoi-field idea, simplified), room for d_safe
+    dubins_heuristic_within_m: float = 6.0  # Dubins length dominates the 2D heuristic only near the goal
+    # --- analytic expansion (Dubins shot) ---
+    shot_always_within_m: float = 8.0  # try the shot from every node this close to the goal
+    shot_every: int = 8  # ... and from every 8th node further away when the straight line looks open
+    goal_lead_in_m: float | None = None  # straight approach before the goal; None -> l_fh + l_hr, so the
+    #                                      trailer has one hitch length to align (theta decays ~e^-1)
+    goal_tolerance_m: float = 0.3  # a lattice node this close to the pre-goal also ends the search
+    goal_yaw_tolerance_rad: float = 0.15
+    # --- budgets (an unreachable goal returns None, never hangs) ---
+    crop_margin_m: float = 10.0  # search inside bbox(start, goal) + margin; outside counts as blocked
+    max_expansions: int = 30000
+    time_budget_s: float = 1.5
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name == "goal_lead_in_m":
+                if v is not None and v < 0:
+                    raise ValueError(f"PlannerConfig.goal_lead_in_m must be >= 0 or None, got {v}")
+            elif f.name in ("yaw_bins", "n_steer", "n_vehicle_circles", "n_trailer_circles",
+                            "shot_every", "max_expansions"):
+                if int(v) != v or v < 1:
+                    raise ValueError(f"PlannerConfig.{f.name} must be an integer >= 1, got {v}")
+            elif f.name in ("safety_margin_m", "replan_margin_m", "steer_cost", "steer_change_cost",
+                            "dubins_heuristic_within_m", "shot_always_within_m", "crop_margin_m",
+                            "clearance_cost"):
+                if v < 0:
+                    raise ValueError(f"PlannerConfig.{f.name} must be >= 0, got {v}")
+            elif v <= 0:
+                raise ValueError(f"PlannerConfig.{f.name} must be > 0, got {v}")
+        if self.n_steer % 2 == 0:
+            raise ValueError(f"PlannerConfig.n_steer must be odd (straight included), got {self.n_steer}")
+        if self.trailer_curvature_factor > 1.0 or self.hitch_limit_fraction > 1.0:
+            raise ValueError("PlannerConfig.trailer_curvature_factor and hitch_limit_fraction must be <= 1")
+        if self.heuristic_weight < 1.0:
+            raise ValueError(f"PlannerConfig.heuristic_weight must be >= 1, got {self.heuristic_weight}")

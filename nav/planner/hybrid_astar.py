@@ -1,0 +1,417 @@
+"""Hybrid A* (Dolgov, Thrun, Montemerlo, Diebel 2010) for the Ackermann vehicle towing a trailer,
+forward driving only (paper Sec. III(c): "An initial collision-free path for the Ackermann steering
+vehicle is generated using hybrid A*").
+
+- Lattice: coarse (x, y, yaw) cells; each node keeps its continuous pose (and trailer yaw).
+- Motion primitives: arcs of length ``step_m`` at ``n_steer`` curvatures in [-k_max, k_max],
+  k_max = tan(max_steer_rad) / wheelbase_m, reduced by ``trailer_curvature_factor`` when towing.
+- Trailer swept space: the kinematic trailer (nav.planner.trailer) is propagated along every
+  primitive; its covering circles must be free and |theta| <= hitch_limit_fraction * hitch_limit_rad.
+- Heuristic: max(2D holonomic-with-obstacles Dijkstra, Dubins length near the goal), weighted.
+- Analytic expansion: a Dubins shot to the pre-goal, then a straight lead-in to the goal so the
+  trailer arrives aligned.
+- Collisions: covering circles against a distance transform (scipy.ndimage), vectorised.
+- Budgets: expansions and wall time are bounded; an unreachable goal returns None quickly
+  (usually at once, from the 2D Dijkstra).
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+
+import numpy as np
+
+from nav.geometry import trailer_circles, vehicle_circles
+from nav.perception.grid import OccupancyGrid
+from nav.planner.collision import FootprintChecker
+from nav.planner.config import PlannerConfig
+from nav.planner.dubins import dubins_length, dubins_path, sample_dubins
+from nav.planner.heuristic import coarse_free, holonomic_cost_to_go
+from nav.planner.path import Path
+from nav.planner.trailer import PrimitiveThetaTable, theta_along_arc
+from twin.params import SystemParams
+
+TWO_PI = 2.0 * math.pi
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % TWO_PI - math.pi
+
+
+class _Primitives:
+    """Arcs in the parent's frame: local (dx, dy, dyaw) at ``n_samp`` points, and their costs."""
+
+    def __init__(self, kappas: np.ndarray, step_m: float, spacing_m: float, cfg: PlannerConfig,
+                 params: SystemParams, trailer_aware: bool) -> None:
+        n_samp = max(1, int(math.ceil(step_m / spacing_m - 1e-9)))
+        s = step_m * np.arange(1, n_samp + 1) / n_samp
+        k = kappas[:, None]
+        dyaw = k * s[None, :]
+        safe_k = np.where(np.abs(k) < 1e-12, 1.0, k)
+        dx = np.where(np.abs(k) < 1e-12, s[None, :], np.sin(dyaw) / safe_k)
+        dy = np.where(np.abs(k) < 1e-12, 0.0, (1.0 - np.cos(dyaw)) / safe_k)
+        self.kappas = kappas
+        self.dx, self.dy, self.dyaw = dx, dy, dyaw
+        self.s = s
+        k_max = float(np.max(np.abs(kappas)))
+        self.base_cost = step_m * (1.0 + cfg.steer_cost * np.abs(kappas) / k_max)
+        self.change_cost = cfg.steer_change_cost * np.abs(kappas[:, None] - kappas[None, :]) / k_max
+        self.theta = (
+            PrimitiveThetaTable(kappas, s, params.l_fh_m, params.l_hr_m) if trailer_aware else None
+        )
+
+
+class HybridAStar:
+    """Forward hybrid A* on an ``OccupancyGrid``; see the module docstring."""
+
+    def __init__(self, params: SystemParams, cfg: PlannerConfig = PlannerConfig()) -> None:
+        self.params = params
+        self.cfg = cfg
+        self.vehicle = vehicle_circles(params, cfg.n_vehicle_circles)
+        self.trailer = trailer_circles(params, cfg.n_trailer_circles)
+        self.kappa_max_vehicle = math.tan(params.max_steer_rad) / params.wheelbase_m
+        self._prims: dict[bool, _Primitives] = {}
+        self.last_failure = ""  # why the last plan() returned None
+        self.last_expansions = 0
+
+    # ---- limits -------------------------------------------------------------------------------
+    def kappa_max(self, trailer_aware: bool = True) -> float:
+        """Largest curvature the planner uses (1/m)."""
+        f = self.cfg.trailer_curvature_factor if trailer_aware else 1.0
+        return f * self.kappa_max_vehicle
+
+    def theta_max(self) -> float:
+        return self.cfg.hitch_limit_fraction * self.params.hitch_limit_rad
+
+    def lead_in_m(self) -> float:
+        c = self.cfg.goal_lead_in_m
+        return self.params.l_fh_m + self.params.l_hr_m if c is None else float(c)
+
+    def _primitives(self, trailer_aware: bool) -> _Primitives:
+        if trailer_aware not in self._prims:
+            kappas = np.linspace(-1.0, 1.0, self.cfg.n_steer) * self.kappa_max(trailer_aware)
+            self._prims[trailer_aware] = _Primitives(
+                kappas, self.cfg.step_m, self.cfg.path_spacing_m, self.cfg, self.params, trailer_aware
+            )
+        return self._prims[trailer_aware]
+
+    def checker(self, grid: OccupancyGrid) -> FootprintChecker:
+        return FootprintChecker(grid, self.params, self.vehicle, self.trailer, self.cfg.safety_margin_m)
+
+    # ---- public API -----------------------------------------------------------------------------
+    def plan(self, grid: OccupancyGrid, start_pose, goal_pose, trailer_aware: bool = True,
+             start_zeta_rad: float | None = None) -> Path | None:
+        """Plan the rear axle from ``start_pose`` to ``goal_pose`` (both ``(x, y, yaw)``).
+
+        ``start_zeta_rad``: the trailer's yaw at the start (default: straight behind). Returns None
+        (and sets ``last_failure``) when the goal is blocked, unreachable, or the budget runs out."""
+        t0 = time.perf_counter()
+        cfg = self.cfg
+        start = _pose(start_pose, "start_pose")
+        goal = _pose(goal_pose, "goal_pose")
+        self.last_failure, self.last_expansions = "", 0
+        zeta0 = start[2] if start_zeta_rad is None else float(start_zeta_rad)
+
+        margin = cfg.crop_margin_m
+        sub = grid.crop(min(start[0], goal[0]) - margin, min(start[1], goal[1]) - margin,
+                        max(start[0], goal[0]) + margin, max(start[1], goal[1]) + margin)
+        if sub.occupied.size == 0:
+            return self._fail("start and goal lie outside the grid")
+        chk = self.checker(sub)
+
+        # goal, lead-in and pre-goal (the search target)
+        if not self._poses_free(chk, goal[None], np.array([goal[2]]), trailer_aware):
+            return self._fail("goal pose in collision")
+        lead, pre_goal = self._lead_in(goal, self.lead_in_m())
+        # trailer straight on the lead-in for this early test; checked exactly at the end
+        if len(lead[0]) and not self._poses_free(chk, lead[0], lead[0][:, 2], trailer_aware):
+            lead, pre_goal = self._lead_in(goal, 0.0)
+
+        # 2D holonomic-with-obstacles heuristic on the search lattice (Dolgov's second heuristic)
+        factor = max(1, int(round(cfg.xy_resolution_m / sub.resolution_m)))
+        cell_m = factor * sub.resolution_m
+        min_r = min(self.vehicle.radius_m, self.trailer.radius_m if trailer_aware else np.inf)
+        # one fine cell of slack: a node's rear axle sits a few cm from its nearest circle centre
+        free_c = coarse_free(chk.clearance, factor, min_r + cfg.safety_margin_m - sub.resolution_m)
+        ox, oy = sub.origin_xy
+        gcell = (int((pre_goal[1] - oy) // cell_m), int((pre_goal[0] - ox) // cell_m))
+        free_c[gcell] = True  # the pre-goal pose itself was checked exactly above
+        h2d = holonomic_cost_to_go(free_c, gcell, cell_m)
+        ncy, ncx = h2d.shape
+        scell = (int((start[1] - oy) // cell_m), int((start[0] - ox) // cell_m))
+        near = h2d[max(scell[0] - 1, 0): scell[0] + 2, max(scell[1] - 1, 0): scell[1] + 2]
+        if not (0 <= scell[0] < ncy and 0 <= scell[1] < ncx) or not np.isfinite(near).any():
+            return self._fail("goal unreachable (2D heuristic: no passage wide enough)")
+
+        prim = self._primitives(trailer_aware)
+        theta_max = self.theta_max()
+        r_shot = cfg.shot_radius_factor / self.kappa_max(trailer_aware)
+        r_heur = 1.0 / self.kappa_max(trailer_aware)
+        yaw_res = TWO_PI / cfg.yaw_bins
+        clear_w = cfg.clearance_cost * cfg.step_m
+        clear_pref = max(cfg.preferred_clearance_m, 1e-6)
+
+        def key_of(x: float, y: float, yaw: float) -> int:
+            ix = int((x - ox) // cell_m)
+            iy = int((y - oy) // cell_m)
+            iyaw = int((yaw % TWO_PI) // yaw_res) % cfg.yaw_bins
+            return (iyaw * ncy + iy) * ncx + ix
+
+        n_keys = cfg.yaw_bins * ncy * ncx
+        closed = np.zeros(n_keys, dtype=bool)
+        best_g = np.full(n_keys, np.inf)
+
+        # node storage (parallel lists)
+        px_, py_, pyaw_, pz_, pg_, parent_, pk_ = [start[0]], [start[1]], [start[2]], [zeta0], [0.0], [-1], [cfg.n_steer // 2]
+        seg: list[tuple | None] = [None]
+        heap = [(0.0, 0)]
+        expansions = 0
+        gx, gy, gyaw = pre_goal
+
+        while heap:
+            if expansions >= cfg.max_expansions:
+                return self._fail(f"expansion budget ({cfg.max_expansions}) spent", expansions)
+            if time.perf_counter() - t0 > cfg.time_budget_s:
+                return self._fail(f"time budget ({cfg.time_budget_s} s) spent", expansions)
+            _, i = heapq.heappop(heap)
+            x, y, yaw, zeta, g = px_[i], py_[i], pyaw_[i], pz_[i], pg_[i]
+            k = key_of(x, y, yaw) if i else -1
+            if k >= 0:
+                if closed[k]:
+                    continue
+                closed[k] = True
+            expansions += 1
+
+            d_goal = math.hypot(gx - x, gy - y)
+            if d_goal <= cfg.goal_tolerance_m and abs(_wrap(yaw - gyaw)) <= cfg.goal_yaw_tolerance_rad:
+                tail = self._straight_to(chk, (x, y, yaw), zeta, pre_goal, trailer_aware, theta_max)
+                if tail is not None:
+                    return self._finish(t0, i, tail, lead, parent_, seg,
+                                        start, zeta0, trailer_aware, chk, expansions)
+            cell_h = h2d[min(max(int((y - oy) // cell_m), 0), ncy - 1), min(max(int((x - ox) // cell_m), 0), ncx - 1)]
+            if d_goal <= cfg.shot_always_within_m or (
+                expansions % cfg.shot_every == 0 and cell_h <= 1.05 * d_goal + 2.0 * cell_m
+            ):
+                shot = self._shot(chk, (x, y, yaw), zeta, pre_goal, r_shot, trailer_aware, theta_max)
+                if shot is not None:
+                    return self._finish(t0, i, shot, lead, parent_, seg,
+                                        start, zeta0, trailer_aware, chk, expansions)
+
+            # expand all primitives at once
+            c, s = math.cos(yaw), math.sin(yaw)
+            cx = x + c * prim.dx - s * prim.dy
+            cy = y + s * prim.dx + c * prim.dy
+            cyaw = yaw + prim.dyaw
+            clear = chk.vehicle_clearance(cx, cy, cyaw).min(axis=1)
+            ok = clear >= cfg.safety_margin_m
+            cz = None
+            if trailer_aware and ok.any():
+                th = prim.theta.lookup(_wrap(yaw - zeta))
+                cz = cyaw - th
+                clear = np.minimum(clear, chk.trailer_clearance(cx, cy, cyaw, cz).min(axis=1))
+                ok &= (np.abs(th) <= theta_max).all(axis=1) & (clear >= cfg.safety_margin_m)
+            cand = np.flatnonzero(ok)
+            if len(cand) == 0:
+                continue
+            ex, ey, eyaw = cx[cand, -1], cy[cand, -1], cyaw[cand, -1]
+            hx = np.minimum(np.maximum(((ex - ox) // cell_m).astype(np.int64), 0), ncx - 1)
+            hy = np.minimum(np.maximum(((ey - oy) // cell_m).astype(np.int64), 0), ncy - 1)
+            h = h2d[hy, hx]
+            near_goal = np.hypot(gx - ex, gy - ey) <= cfg.dubins_heuristic_within_m
+            if near_goal.any():
+                h = h.copy()
+                h[near_goal] = np.maximum(
+                    h[near_goal],
+                    dubins_length(np.stack([ex[near_goal], ey[near_goal], eyaw[near_goal]], 1), pre_goal, r_heur),
+                )
+            parent_kappa = pk_[i]
+            near_cost = clear_w * np.maximum(0.0, 1.0 - clear[cand] / clear_pref)
+            for j, p in enumerate(cand):
+                if not math.isfinite(h[j]):
+                    continue
+                kk = key_of(ex[j], ey[j], eyaw[j])
+                if closed[kk]:
+                    continue
+                gn = g + prim.base_cost[p] + prim.change_cost[parent_kappa, p] + near_cost[j]
+                if gn >= best_g[kk]:
+                    continue
+                best_g[kk] = gn
+                px_.append(float(ex[j]))
+                py_.append(float(ey[j]))
+                pyaw_.append(float(eyaw[j]))
+                pz_.append(float(cz[p, -1]) if cz is not None else float(eyaw[j]))
+                pg_.append(gn)
+                parent_.append(i)
+                pk_.append(int(p))
+                seg.append((cx, cy, cyaw, cz, p))  # references; sliced only for the final path
+                heapq.heappush(heap, (gn + cfg.heuristic_weight * h[j], len(px_) - 1))
+        return self._fail("search space exhausted (goal unreachable)", expansions)
+
+    def replan_needed(self, path: Path, grid: OccupancyGrid, from_index: int = 0) -> bool:
+        """True when any pose of ``path`` from ``from_index`` on now collides with ``grid`` (vehicle
+        circles, and the trailer's along the path when it was planned trailer-aware), using
+        ``replan_margin_m``."""
+        poses = path.poses[from_index:]
+        if len(poses) == 0:
+            return False
+        lo, hi = poses[:, :2].min(axis=0) - 2.0, poses[:, :2].max(axis=0) + 2.0
+        chk = self.checker(grid.crop(lo[0], lo[1], hi[0], hi[1]))
+        m = self.cfg.replan_margin_m
+        bad = ~chk.vehicle_free(poses[:, 0], poses[:, 1], poses[:, 2], m)
+        if path.trailer_yaw_rad is not None:
+            z = path.trailer_yaw_rad[from_index:]
+            bad |= ~chk.trailer_free(poses[:, 0], poses[:, 1], poses[:, 2], z, m)
+        return bool(bad.any())
+
+    def path_clearance_m(self, path: Path, grid: OccupancyGrid) -> np.ndarray:
+        """Per-pose clearance lower bound (m) of the covering circles (vehicle, and trailer if planned
+        with it) to ``grid`` beyond their radii."""
+        chk = self.checker(grid)
+        p = path.poses
+        c = chk.vehicle_clearance(p[:, 0], p[:, 1], p[:, 2])
+        if path.trailer_yaw_rad is not None:
+            c = np.minimum(c, chk.trailer_clearance(p[:, 0], p[:, 1], p[:, 2], path.trailer_yaw_rad))
+        return c
+
+    # ---- pieces ---------------------------------------------------------------------------------
+    def _fail(self, why: str, expansions: int = 0) -> None:
+        self.last_failure, self.last_expansions = why, expansions
+        return None
+
+    def _poses_free(self, chk: FootprintChecker, poses: np.ndarray, zeta: np.ndarray, trailer: bool) -> bool:
+        ok = chk.vehicle_free(poses[:, 0], poses[:, 1], poses[:, 2])
+        if trailer:
+            ok &= chk.trailer_free(poses[:, 0], poses[:, 1], poses[:, 2], zeta)
+        return bool(ok.all())
+
+    def _lead_in(self, goal: np.ndarray, length_m: float):
+        """Straight poses from the pre-goal (excluded) to the goal (included) with their distances
+        from the pre-goal, and the pre-goal."""
+        c, s = math.cos(goal[2]), math.sin(goal[2])
+        pre = np.array([goal[0] - length_m * c, goal[1] - length_m * s, goal[2]])
+        n = int(math.ceil(length_m / self.cfg.path_spacing_m - 1e-9))
+        if n == 0:
+            return (np.zeros((0, 3)), np.zeros(0)), pre
+        d = length_m * np.arange(1, n + 1) / n
+        return (np.stack([pre[0] + d * c, pre[1] + d * s, np.full(n, goal[2])], axis=1), d), pre
+
+    def _trailer_along(self, poses: np.ndarray, kappas: np.ndarray, arcs: np.ndarray,
+                       theta0: float) -> np.ndarray:
+        """Hitch angle at each sample of a piecewise-constant-curvature path starting at theta0."""
+        th = np.empty(len(poses))
+        start, theta, s_base = 0, theta0, 0.0
+        while start < len(poses):
+            end = start
+            while end + 1 < len(poses) and kappas[end + 1] == kappas[start]:
+                end += 1
+            seg = theta_along_arc(theta, float(kappas[start]), arcs[start: end + 1] - s_base,
+                                  self.params.l_fh_m, self.params.l_hr_m)
+            th[start: end + 1] = seg
+            theta, s_base, start = float(seg[-1]), float(arcs[end]), end + 1
+        return th
+
+    def _check_segment(self, chk, poses, kappas, arcs, theta0, trailer_aware, theta_max):
+        """(poses, zeta or None) if the segment (starting with hitch angle ``theta0``) is free and the
+        hitch stays within limits, else None."""
+        if not chk.vehicle_free(poses[:, 0], poses[:, 1], poses[:, 2]).all():
+            return None
+        if not trailer_aware:
+            return poses, None
+        th = self._trailer_along(poses, kappas, arcs, theta0)
+        if np.any(np.abs(th) > theta_max):
+            return None
+        zeta = poses[:, 2] - th
+        if not chk.trailer_free(poses[:, 0], poses[:, 1], poses[:, 2], zeta).all():
+            return None
+        return poses, zeta
+
+    def _shot(self, chk, pose, zeta, target, r_shot, trailer_aware, theta_max):
+        """Analytic expansion: a collision-free Dubins path from ``pose`` to ``target``, or None."""
+        res = dubins_path(np.asarray(pose), target, r_shot)
+        if res is None:
+            return None
+        word, lengths = res
+        poses, kappas, arcs = sample_dubins(pose, word, lengths, r_shot, self.cfg.path_spacing_m)
+        if len(poses) == 0:
+            return np.zeros((0, 3)), (np.zeros(0) if trailer_aware else None), zeta
+        out = self._check_segment(chk, poses, kappas, arcs, _wrap(pose[2] - zeta), trailer_aware, theta_max)
+        if out is None:
+            return None
+        p, z = out
+        return p, z, (float(z[-1]) if z is not None else float(p[-1, 2]))
+
+    def _straight_to(self, chk, pose, zeta, target, trailer_aware, theta_max):
+        """A node already at the pre-goal: close the last few cm with a straight piece (or nothing)."""
+        d = math.hypot(target[0] - pose[0], target[1] - pose[1])
+        n = int(math.ceil(d / self.cfg.path_spacing_m))
+        if n == 0:
+            return np.zeros((0, 3)), (np.zeros(0) if trailer_aware else None), zeta
+        t = np.arange(1, n + 1) / n
+        poses = np.stack([pose[0] + t * (target[0] - pose[0]), pose[1] + t * (target[1] - pose[1]),
+                          pose[2] + t * _wrap(target[2] - pose[2])], axis=1)
+        out = self._check_segment(chk, poses, np.zeros(n), t * d, _wrap(pose[2] - zeta), trailer_aware,
+                                  theta_max)
+        if out is None:
+            return None
+        p, z = out
+        return p, z, (float(z[-1]) if z is not None else float(p[-1, 2]))
+
+    def _finish(self, t0, i, tail, lead, parent_, seg, start, zeta0,
+                trailer_aware, chk, expansions) -> Path | None:
+        chain = []
+        while i > 0:
+            chain.append(i)
+            i = parent_[i]
+        chain.reverse()
+        poses = [start[None]] + [np.stack([seg[j][0][seg[j][4]], seg[j][1][seg[j][4]], seg[j][2][seg[j][4]]], 1)
+                                 for j in chain]
+        zetas = [np.array([zeta0])] + [seg[j][3][seg[j][4]] for j in chain] if trailer_aware else None
+        tail_poses, tail_zeta, zeta_end = tail
+        poses.append(tail_poses)
+        if trailer_aware:
+            zetas.append(tail_zeta)
+        lead_poses, lead_arcs = lead
+        if len(lead_poses):
+            # the straight lead-in; its trailer is propagated from where the shot left it
+            out = self._check_segment(chk, lead_poses, np.zeros(len(lead_poses)), lead_arcs,
+                                      _wrap(lead_poses[0, 2] - zeta_end), trailer_aware, self.theta_max())
+            if out is None:
+                return self._fail("lead-in to the goal blocked for the trailer", expansions)
+            poses.append(out[0])
+            if trailer_aware:
+                zetas.append(out[1])
+        P = np.vstack([p for p in poses if len(p)])
+        Z = np.concatenate([z for z in zetas if z is not None and len(z)]) if trailer_aware else None
+        path = _resample(P, Z, self.cfg.path_spacing_m)
+        plan_ms = (time.perf_counter() - t0) * 1e3
+        self.last_expansions = expansions
+        return Path(poses=path[0], length_m=path[1], spacing_m=path[2], trailer_yaw_rad=path[3],
+                    curvature_1_m=path[4], expansions=expansions, plan_ms=plan_ms,
+                    trailer_aware=trailer_aware)
+
+
+def _pose(p, name: str) -> np.ndarray:
+    a = np.asarray(p, dtype=float).reshape(-1)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be three finite numbers (x, y, yaw), got {p!r}")
+    return a
+
+
+def _resample(P: np.ndarray, Z: np.ndarray | None, spacing_m: float):
+    """Uniform arc-length resampling: (poses, length, spacing, zeta, curvature)."""
+    yaw = np.unwrap(P[:, 2])
+    ds = np.hypot(np.diff(P[:, 0]), np.diff(P[:, 1]))
+    keep = np.concatenate([[True], ds > 1e-9])
+    P, yaw = P[keep], yaw[keep]
+    Z = None if Z is None else np.unwrap(Z[keep])
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(P[:, 0]), np.diff(P[:, 1])))])
+    length = float(s[-1])
+    n = max(1, int(math.ceil(length / spacing_m - 1e-9)))
+    su = np.linspace(0.0, length, n + 1)
+    out = np.stack([np.interp(su, s, P[:, 0]), np.interp(su, s, P[:, 1]), np.interp(su, s, yaw)], axis=1)
+    z = None if Z is None else np.interp(su, s, Z)
+    h = length / n if n else 0.0
+    kappa = np.concatenate([[0.0], np.diff(out[:, 2]) / h]) if h > 0 else np.zeros(len(out))
+    return out, length, h, z, kappa

@@ -1,0 +1,63 @@
+"""Run recordings: ROS 2 MCAP bags and Rerun views of what crosses the I/O layer.
+
+```python
+from nav.recording import McapRecorder, RerunRecorder, MultiRecorder, NullRecorder, open_recorders
+rec = open_recorders(out_dir, params, rerun=True)   # run.mcap (+ run.rrd); a MultiRecorder
+```
+``python -m nav replay run.mcap [--out run.rrd]`` renders a recorded bag into Rerun
+(:func:`nav.recording.replay.main`). Topics and entity paths: docs/readme/recordings.md.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from nav.io.recorders import FanoutRecorder, NullRecorder
+from nav.recording.mcap_recorder import McapRecorder
+
+
+
+# Fan out to several recorders (MCAP and Rerun at once); forwards the optional ground_truth hook.
+RecorderHub = FanoutRecorder
+MultiRecorder = FanoutRecorder
+
+MCAP_NAME = "run.mcap"
+RRD_NAME = "run.rrd"
+
+
+def __getattr__(name: str):
+    # Lazy: importing rerun costs ~0.5 s and is only needed with --rerun / replay.
+    if name == "RerunRecorder":
+        from nav.recording.rerun_recorder import RerunRecorder
+
+        return RerunRecorder
+    raise AttributeError(f"module 'nav.recording' has no attribute {name!r}")
+
+
+def open_recorders(
+    out_dir: str | os.PathLike,
+    params,
+    *,
+    mcap: bool = True,
+    rerun: bool = False,
+    spawn: bool = False,
+    run_info: Mapping[str, Any] | None = None,
+) -> FanoutRecorder:
+    """The recorders of one ``nav run``: ``DIR/run.mcap`` and, with ``rerun``, ``DIR/run.rrd``
+    (``spawn`` streams to a viewer instead of saving)."""
+    out = Path(out_dir)
+    recs: list = []
+    if mcap:
+        recs.append(McapRecorder(out / MCAP_NAME, params, run_info=run_info))
+    if rerun or spawn:
+        from nav.recording.rerun_recorder import RerunRecorder
+
+        recs.append(RerunRecorder(None if spawn else out / RRD_NAME, params, spawn=spawn))
+    return FanoutRecorder(recs)
+
+
+__all__ = ["MCAP_NAME", "McapRecorder", "MultiRecorder", "NullRecorder", "RRD_NAME", "RecorderHub",
+           "RerunRecorder", "open_recorders"]

@@ -1,0 +1,78 @@
+"""The ``make bench`` harness: exact DESIGN.md keys, error entries for missing components, table."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:  # `benchmarks` is a top-level folder run from the repo root, not installed
+    sys.path.insert(0, str(REPO))
+
+from benchmarks.harness import check, collect, format_table  # noqa: E402
+KEYS = ["machine", "twin", "datagen_paper_scale_s", "train_paper_scale_s", "residual_update_ms", "mpc_ms", "hybrid_astar_ms", "tick_ms"]
+
+
+def _fake_fns(**override):
+    fns = {
+        "twin": lambda: {"platform_trolley": {"rtf": 250.0, "overhead_vs_mj_step": 1.1, "extra": 3}, "flight_case": {"rtf": 90.0, "overhead_vs_mj_step": 1.2}},
+        "datagen": lambda: {"datagen_paper_scale_s": 21.0, "trajectories": 40},
+        "train": lambda: 150.0,
+        "residual": lambda: {"residual_update_ms": {"median": 2.0, "p99": 4.0}},
+        "mpc": lambda: {"median": 4.0, "p99": 12.0, "obstacles": 10, "max": 30.0},
+        "astar": lambda: {"median": 40.0, "p99": 90.0},
+        "tick": lambda: {"median": 12.0, "p99": 20.0, "scenario": "demo"},
+    }
+    fns.update(override)
+    return fns
+
+
+def test_collect_writes_exactly_the_design_keys_and_drops_extras():
+    bench, raw = collect(fns=_fake_fns(), log=lambda s: None)
+    assert list(bench) == KEYS
+    assert bench["twin"]["platform_trolley"] == {"rtf": 250.0, "overhead_vs_mj_step": 1.1}
+    assert bench["datagen_paper_scale_s"] == 21.0 and bench["train_paper_scale_s"] == 150.0
+    assert bench["residual_update_ms"] == {"median": 2.0, "p99": 4.0}
+    assert bench["mpc_ms"] == {"median": 4.0, "p99": 12.0, "obstacles": 10}
+    assert bench["hybrid_astar_ms"] == {"median": 40.0}
+    assert raw["datagen"]["trajectories"] == 40  # raw outputs kept for bench_raw.json
+    rows = {r["metric"]: r for r in check(bench)}
+    assert rows["twin.platform_trolley.rtf"]["ok"] and not rows["twin.flight_case.rtf"]["ok"]  # 90 < 100
+    assert all(r["ok"] is not None for r in rows.values())
+
+
+def test_missing_component_is_an_error_entry_not_a_crash():
+    def boom():
+        raise ModuleNotFoundError("No module named 'nav.planner.bench'")
+
+    bench, _ = collect(fns=_fake_fns(astar=boom, train=lambda: {"nothing": 1}), log=lambda s: None)
+    assert list(bench) == KEYS
+    assert "astar" in bench["hybrid_astar_ms"]["error"] and "nav.planner.bench" in bench["hybrid_astar_ms"]["error"]
+    assert "train" in bench["train_paper_scale_s"]["error"]
+    table = format_table(bench)
+    assert "ERROR" in table and "MISSED" in table  # flight_case rtf 90 < 100
+    assert "hybrid_astar_ms.median" in table
+
+
+def test_cli_writes_json_and_refuses_unknown_component(tmp_path):
+    p = subprocess.run([sys.executable, "-m", "benchmarks", "--out", str(tmp_path / "b.json"), "--only", "nope"],
+                       cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and "nope" in p.stderr and not (tmp_path / "b.json").exists()
+    # a run of one cheap component still writes every key (the rest as 'skipped' entries)
+    p = subprocess.run([sys.executable, "-m", "benchmarks", "--out", str(tmp_path / "b.json"), "--only", "residual"],
+                       cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    data = json.loads((tmp_path / "b.json").read_text())
+    assert list(data) == KEYS
+    assert "skipped" in data["mpc_ms"]["error"]
+    assert "residual_update_ms" in p.stdout
+
+
+@pytest.mark.parametrize("bad", ["reports/bench.txt"])
+def test_cli_refuses_non_json_out(tmp_path, bad):
+    p = subprocess.run([sys.executable, "-m", "benchmarks", "--out", str(tmp_path / bad)], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and ".json" in p.stderr

@@ -1,0 +1,316 @@
+"""Unit tests of nav.experiments: courses, metrics, rolling predictions, report, plots, CLI.
+
+Synthetic inputs only (no twin): a small kinematic vehicle-trailer stands in for the simulator
+where a drive is needed, so these run in seconds. The real pipeline is exercised by
+tests/test_experiments_reduced.py (slow).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nav.experiments import metrics as M
+from nav.experiments.config import EvalConfig, FigureEight, TurnCourse, reduced_config
+from nav.experiments.rolling import lambda_profile, predict_variants, variant_lambdas
+from nav.experiments.trajectories import figure_eight, min_turn_radius_m, turn_course_inputs
+from twin.params import SystemParams
+from twin.state import IDELTA, IOMEGA, IPSI, IV, IZETA, hitch_angle
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def synthetic_params(**kw) -> SystemParams:
+    """A plausible parameter record for tests that must not depend on the MJCF."""
+    base = dict(trailer="platform_trolley", wheelbase_m=0.55, front_track_m=0.49, rear_track_m=0.5, wheel_radius_m=0.13,
+                l_fh_m=0.35, l_hr_m=0.8, max_steer_rad=0.65, max_steer_rate_rad_s=2.0, max_speed_m_s=1.5,
+                hitch_limit_rad=1.4, vehicle_mass_kg=43.6, trailer_mass_kg=12.0, payload_kg=0.0, total_mass_kg=55.6,
+                timestep_s=0.002, control_dt_s=0.1, vehicle_length_m=0.98, vehicle_width_m=0.74,
+                vehicle_rear_overhang_m=0.2, trailer_length_m=0.9, trailer_width_m=0.6)
+    base.update(kw)
+    return SystemParams(**base)
+
+
+# ----------------------------------------------------------------------------- courses
+def test_turn_course_turns_the_vehicle_by_90_degrees_per_turn():
+    p = synthetic_params()
+    course = TurnCourse(turns=(1, 1, -1), straight_s=2.0, lead_in_s=2.0)
+    u = turn_course_inputs(p, course, p.control_dt_s)
+    yaw = np.cumsum(u[:, IV] * np.tan(u[:, IDELTA]) / p.wheelbase_m * p.control_dt_s)  # eq. 4 psi row
+    assert yaw[-1] == pytest.approx(np.pi / 2.0, abs=0.06)  # +90 +90 -90
+    assert yaw.max() == pytest.approx(np.pi, abs=0.08)
+    assert np.all(np.abs(u[:, IDELTA]) <= p.max_steer_rad + 1e-12)
+    assert np.all(u[:, IV] <= min(course.speed_m_s, p.max_speed_m_s) + 1e-12)
+    # steering is ramped, never stepped
+    assert np.max(np.abs(np.diff(u[:, IDELTA]))) <= 0.6 * p.control_dt_s + 1e-12
+
+
+def test_turn_course_refuses_a_radius_the_vehicle_cannot_steer():
+    p = synthetic_params()
+    with pytest.raises(ValueError, match="max_steer_rad"):
+        turn_course_inputs(p, TurnCourse(turn_radius_m=0.3), p.control_dt_s)
+
+
+def test_figure_eight_is_time_indexed_at_the_reference_speed():
+    eight = FigureEight(a_m=8.0, b_m=6.0, speed_m_s=0.5, laps=1.0)
+    ref = figure_eight(eight, 0.1, ramp_s=2.0)
+    step = np.hypot(*np.diff(ref[:, :2], axis=0).T)
+    assert step[40:-2] == pytest.approx(0.05, rel=0.02)  # 0.5 m/s * 0.1 s after the ramp
+    assert step[0] < 0.01  # starts from rest
+    assert np.linalg.norm(ref[-1, :2] - ref[0, :2]) < 0.06  # closed loop back at the crossing
+    assert ref[:, 0].max() == pytest.approx(8.0, abs=0.01) and ref[:, 0].min() == pytest.approx(-8.0, abs=0.01)
+    # both lobes: the path turns left and right (heading derivative changes sign)
+    turn = np.diff(ref[:, 2])
+    assert (turn > 1e-3).any() and (turn < -1e-3).any()
+    assert min_turn_radius_m(ref) == pytest.approx(1.94, abs=0.05)  # analytic minimum of this lemniscate
+
+
+# ----------------------------------------------------------------------------- metrics
+def test_rmse_per_step_and_nan_rows():
+    pred = np.array([[1.0, 2.0], [3.0, np.nan]])
+    truth = np.array([[0.0, 0.0], [0.0, 0.0]])
+    r = M.rmse_per_step(pred, truth)
+    assert r[0] == pytest.approx(np.sqrt((1 + 9) / 2))
+    assert r[1] == pytest.approx(2.0)  # the NaN row is skipped
+    with pytest.raises(ValueError):
+        M.rmse_per_step(pred, truth[:, :1])
+
+
+def test_future_windows_are_the_next_n_samples():
+    s = np.arange(10.0)
+    w = M.future_windows(s, np.array([0, 7]), 3)
+    assert w[0].tolist() == [1.0, 2.0, 3.0]
+    assert w[1, :2].tolist() == [8.0, 9.0] and np.isnan(w[1, 2])
+
+
+def test_tracking_errors_distance_to_path_and_time_indexed():
+    ref = np.stack([np.linspace(0, 10, 101), np.zeros(101)], axis=1)
+    path = ref.copy()
+    path[:, 1] = 0.1  # 0.1 m beside the path
+    path[:, 0] -= 0.3  # and 0.3 m behind in time
+    e = M.tracking_errors(path[5:], ref, ref_index=np.arange(5, 101))
+    assert e["mean_m"] == pytest.approx(0.1, abs=1e-9) and e["std_m"] == pytest.approx(0.0, abs=1e-9)
+    assert e["time_indexed"]["mean_m"] == pytest.approx(np.hypot(0.1, 0.3), abs=1e-9)
+
+
+def test_crossing_and_domination():
+    a = np.array([0.1, 0.2, 0.5, 0.6])
+    b = np.array([0.3, 0.3, 0.4, 0.7])
+    assert M.first_crossing(a, b) == 3
+    assert M.first_crossing(a, b + 1.0) is None
+    ok, bad = M.dominates(a, b)
+    assert not ok and bad == [3]
+
+
+# ----------------------------------------------------------------------------- rolling (eq. 7d, 8)
+def test_lambda_profile_is_eq8():
+    lam = lambda_profile(1, 15, 30)
+    assert lam[0] == 1.0 and lam[5] == pytest.approx(1 - 5 / 15) and np.all(lam[15:] == 0.0)
+    assert np.all(lambda_profile(0, 15, 30) == 0.0)
+    assert np.all(lambda_profile(0, None, 30) == 1.0)  # unweighted ignores s_e
+
+
+def _model(n_f: int = 3):
+    import torch
+
+    from training.model import NominalModel
+
+    torch.manual_seed(0)
+    m = NominalModel(n_f=n_f, dt_s=0.1, wheelbase_m=0.55, out_std=0.05)
+    m.eval()
+    return m
+
+
+def test_predict_variants_adds_lambda_weighted_residual():
+    m = _model()
+    rng = np.random.default_rng(0)
+    hist = np.column_stack([rng.normal(0, 0.2, 4), rng.normal(0, 0.1, 4), np.full(4, 0.6), np.full(4, 0.2)])
+    fut = np.tile([0.6, 0.2], (29, 1))
+    c = 0.05
+    names, lam = variant_lambdas(1, 30, (15,))
+    om = predict_variants(m, hist, fut, lambda z: np.full(z.shape[0], c), lam)
+    nom, unw, wei = om
+    assert names == ["nominal", "unweighted", "weighted_nc15"]
+    assert unw[0] - nom[0] == pytest.approx(c)  # one step: f + 1 * e
+    assert wei[0] - nom[0] == pytest.approx(c)  # lambda_e(0) = 1
+    assert not np.allclose(unw, wei)  # they separate once lambda decays
+    om0 = predict_variants(m, hist, fut, None, lam)
+    assert np.allclose(om0, om0[0]) and np.allclose(om0[0], nom)
+
+
+# ----------------------------------------------------------------------------- generalization logic
+class _KinematicTwin:
+    """Vehicle-trailer with towed-point kinematics, omega_{k+1} = v_k sin(theta_k) / L (no MuJoCo)."""
+
+    def __init__(self, params):
+        self.params = params
+        self.x = np.zeros(5)
+
+    def _obs(self):
+        class O:  # noqa: N801
+            pass
+
+        o = O()
+        o.state = self.x.copy()
+        o.state_true = self.x.copy()
+        return o
+
+    def reset(self):
+        self.x = np.zeros(5)
+        return self._obs()
+
+    def step(self, v, delta):
+        p = self.params
+        x = self.x.copy()
+        theta = hitch_angle(x)
+        x[0] += v * np.cos(x[IPSI]) * p.control_dt_s
+        x[1] += v * np.sin(x[IPSI]) * p.control_dt_s
+        x[IPSI] += v * np.tan(delta) / p.wheelbase_m * p.control_dt_s
+        x[IZETA] += self.x[IOMEGA] * p.control_dt_s
+        x[IOMEGA] = v * np.sin(theta) / (p.l_fh_m + p.l_hr_m)
+        self.x = x
+        return self._obs()
+
+
+def test_generalization_scores_three_models_and_residual_learns(monkeypatch):
+    import torch
+
+    from nav.experiments import generalization as G
+    from nav.experiments.config import CONDITIONS
+    from training.model import NominalModel
+
+    torch.manual_seed(0)
+    # nominal = "omega stays as it is" (increment model with a zero output layer): wrong in turns
+    model = NominalModel(n_f=3, dt_s=0.1, wheelbase_m=0.55, out_std=0.05)
+    with torch.no_grad():
+        model.mlp.layers[-1].weight.zero_()
+        model.mlp.layers[-1].bias.zero_()
+    model.eval()
+    import twin.config as tc
+
+    if not hasattr(tc, "TwinConfig"):
+        pytest.skip("twin.config.TwinConfig not available")
+    p = synthetic_params()
+    cfg = EvalConfig(course=TurnCourse(turns=(1, -1), straight_s=3.0, lead_in_s=3.0, speed_m_s=0.6))
+    run = G.run_condition(CONDITIONS[0], model, cfg, twin_factory=lambda c: _KinematicTwin(p))
+    for k in ("nominal", "unweighted", "weighted", "weighted_nc5", "weighted_nc30"):
+        assert len(run.rmse[k]) == 30 and np.all(np.isfinite(run.rmse[k]))
+    assert run.extras["s_e_fraction"] > 0.1  # the switch did turn the residual on
+    assert run.rmse["unweighted"][0] < 0.8 * run.rmse["nominal"][0]  # the residual learned the error
+    assert run.rmse["weighted"][0] < run.rmse["nominal"][0]
+    s = G.summarize(run, 15)
+    assert set(s) == {"nominal", "unweighted", "weighted"}
+
+
+# ----------------------------------------------------------------------------- report and plots
+def _synthetic_metrics(weighted_worse: bool = False) -> dict:
+    k = np.arange(1, 31)
+    nom = 0.02 + 0.002 * k
+    unw = 0.01 + 0.004 * k
+    wei = np.minimum(nom, unw) + (0.01 * (k == 20) if weighted_worse else 0.0)
+    gen = {c: {"nominal": nom.tolist(), "unweighted": unw.tolist(), "weighted": wei.tolist()} for c in ("trolley_light", "storage_box")}
+    return {
+        "generalization": gen,
+        "tracking": {"platform_trolley": {"nominal": {"mean_m": 0.12, "std_m": 0.05, "max_m": 0.3},
+                                           "weighted": {"mean_m": 0.05, "std_m": 0.04, "max_m": 0.2}}},
+        "transport": [{"scenario": "leg1", "trailer": "suitcase", "payload_kg": 5.0, "success": True, "collision": False,
+                       "jackknife": False, "min_clearance_m": 0.4, "time_s": 70.0, "goal_error_m": 0.3, "path_length_m": 50.0,
+                       "mpc_ms": {"median": 8.0, "p99": 14.0, "max": 20.0}, "residual_active_fraction": 0.2}],
+        "ablations": {"n_c": {"storage_box": {"5": wei.tolist(), "15": wei.tolist(), "30": wei.tolist(), "unweighted": unw.tolist()}}},
+    }
+
+
+def test_report_puts_paper_numbers_beside_ours_and_flags_differences(tmp_path):
+    from nav.experiments.report import generalization_checks, write_report
+
+    m = _synthetic_metrics()
+    path = write_report(m, tmp_path, 15, {"model": "models/nominal", "wall_s": 12.0})
+    text = path.read_text()
+    assert "0.16" in text and "0.06" in text and "0.22" in text  # paper Table I
+    assert "1/1" in text  # transport tally
+    assert "Weighted <= nominal at every horizon" in text
+    c = generalization_checks(m["generalization"], 15)["storage_box"]
+    assert c["weighted_le_nominal"] and c["unweighted_beats_nominal_step1"] and c["crossover_step"] == 5  # 0.01 + 0.004 k = 0.02 + 0.002 k at k = 5
+    text_bad = write_report(_synthetic_metrics(weighted_worse=True), tmp_path, 15, {}).read_text()
+    assert "Weighted is worse than nominal at some steps" in text_bad
+    assert "crossover is at step 5, not near n_c = 15" in text_bad  # honest about our curve
+
+
+def test_plots_write_png_files(tmp_path):
+    from nav.experiments import plots
+
+    m = _synthetic_metrics()
+    files = [
+        plots.plot_generalization(m["generalization"]["trolley_light"], "x", tmp_path / "g.png"),
+        plots.plot_generalization_grid(m["generalization"], {}, tmp_path / "grid.png"),
+        plots.plot_tracking(np.c_[np.sin(np.linspace(0, 6, 50)), np.zeros(50)], {"nominal": np.zeros((10, 2))}, "t", tmp_path / "t.png"),
+        plots.plot_omega_prediction(np.arange(20) * 0.1, np.zeros(20), np.ones(20), (np.arange(20) % 7) < 3, "o", tmp_path / "o.png"),
+        plots.plot_controls(np.arange(20) * 0.1, np.ones(20), np.zeros(20), "c", tmp_path / "c.png"),
+    ]
+    for f in files:
+        assert f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(tmp_path.glob("*.tmp.png"))
+
+
+def test_series_recorder_aligns_one_step_predictions():
+    from nav.experiments.transport import SeriesRecorder
+
+    class Obs:
+        def __init__(self, t, w):
+            self.t_s, self.state = t, np.array([0, 0, 0, 0, w])
+
+    class Plan:
+        def __init__(self, t, w, s):
+            self.t_s, self.omega_pred, self.s_e = t, np.array([w, 9.0]), s
+
+    class Cmd:
+        def __init__(self, t):
+            self.t_s, self.v_m_s, self.delta_rad = t, 0.5, 0.1
+
+    r = SeriesRecorder()
+    for k in range(5):
+        r.observation(Obs(0.1 * k, float(k)))
+        if k < 4:
+            r.plan(Plan(0.1 * k, float(k) + 1.1, k % 2))
+            r.command(Cmd(0.1 * k))
+    a = r.arrays(0.1)
+    assert np.isnan(a["omega_pred"][0])
+    assert a["omega_pred"][1:].tolist() == pytest.approx([1.1, 2.1, 3.1, 4.1])  # predicted for t + dt
+    assert a["s_e"].tolist() == [0, 0, 1, 0, 1]
+    assert a["v_m_s"].shape == (4,)
+
+
+# ----------------------------------------------------------------------------- config and CLI
+def test_reduced_config_is_short_and_small():
+    r = reduced_config()
+    assert r.reduced and len(r.conditions) == 2 and not r.ablations
+    assert len(r.course.turns) < len(EvalConfig().course.turns)
+    assert set(r.conditions) <= set(EvalConfig().conditions)
+
+
+def test_cli_bad_model_dir_fails_with_one_line_and_writes_nothing(tmp_path):
+    out = tmp_path / "reports"
+    p = subprocess.run([sys.executable, "-m", "nav.experiments", "--model", str(tmp_path / "nope"), "--out", str(out)],
+                       cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert p.returncode != 0
+    err = p.stderr.strip().splitlines()
+    assert len(err) == 1 and "nope" in err[0]
+    assert not out.exists()
+
+
+def test_cli_bad_section_is_refused(tmp_path):
+    p = subprocess.run([sys.executable, "-m", "nav.experiments", "--model", "x", "--out", str(tmp_path / "r"), "--only", "tracking,bogus"],
+                       cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and "bogus" in p.stderr and len(p.stderr.strip().splitlines()) == 1
+
+
+def test_metrics_json_is_strict(tmp_path):
+    from nav.experiments.io_util import write_json_atomic
+
+    write_json_atomic(tmp_path / "m.json", {"a": np.float64("nan"), "b": np.arange(3), "c": np.bool_(True)})
+    assert json.loads((tmp_path / "m.json").read_text()) == {"a": None, "b": [0, 1, 2], "c": True}

@@ -1,0 +1,81 @@
+"""The reduced ``make evaluate`` (short drives, two conditions, one short leg) end to end.
+
+Runs the real pipeline - twin, online residual, MPC in tracking mode, nav.loop - so that the
+evaluation cannot rot; the full evaluation's claims are checked in REPORT.md, not here.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+MODEL = REPO / "models" / "nominal"
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def reduced_run(tmp_path_factory):
+    if not (MODEL / "model.json").exists():
+        pytest.skip("no shipped model in models/nominal")
+    from nav.experiments.config import reduced_config
+    from nav.experiments.runner import run_evaluation
+
+    out = tmp_path_factory.mktemp("reports")
+    lines: list[str] = []
+    cfg = reduced_config(legs_glob=str(REPO / "scenarios" / "leg*.toml"))
+    metrics, code = run_evaluation(MODEL, out, cfg, log=lines.append)
+    return out, metrics, code, lines
+
+
+def test_reduced_evaluation_runs_every_experiment_without_errors(reduced_run):
+    out, metrics, code, lines = reduced_run
+    assert code == 0, (out / "errors.log").read_text() if (out / "errors.log").exists() else lines
+    assert any("wall time" in s for s in lines)
+    on_disk = json.loads((out / "metrics.json").read_text())
+    assert {"generalization", "tracking", "transport", "ablations"} <= set(on_disk)
+    assert (out / "REPORT.md").read_text().startswith("# trailer-twin")
+
+
+def test_reduced_generalization_curves(reduced_run):
+    out, metrics, _, _ = reduced_run
+    gen = metrics["generalization"]
+    assert set(gen) == {"trolley_light", "flight_case_heavy"}
+    for cond, curves in gen.items():
+        assert set(curves) == {"nominal", "unweighted", "weighted"}
+        for y in curves.values():
+            assert len(y) == 30 and np.all(np.isfinite(y))
+        # rolling errors accumulate: the 30-step prediction is worse than the 1-step one
+        assert curves["nominal"][-1] > curves["nominal"][0]
+        assert (out / f"generalization_{cond}.png").exists()
+    assert set(metrics["ablations"]["n_c"]["trolley_light"]) == {"5", "15", "30", "unweighted"}
+
+
+def test_reduced_tracking_follows_the_figure_eight(reduced_run):
+    out, metrics, _, _ = reduced_run
+    tr = metrics["tracking"]["platform_trolley"]
+    for model in ("nominal", "weighted"):
+        e = tr[model]
+        assert set(e) >= {"mean_m", "std_m", "max_m"}
+        assert 0.0 <= e["mean_m"] < 0.5 and e["max_m"] < 1.5  # it tracks (a lost trailer is metres off)
+    assert (out / "tracking_platform_trolley.png").exists()
+
+
+def test_reduced_transport_leg_result_and_plots(reduced_run):
+    out, metrics, _, _ = reduced_run
+    legs = metrics["transport"]
+    assert len(legs) == 1
+    r = legs[0]
+    for k in ("scenario", "trailer", "payload_kg", "success", "collision", "jackknife", "min_clearance_m", "time_s",
+              "goal_error_m", "path_length_m", "mpc_ms", "residual_active_fraction"):
+        assert k in r
+    assert not r["collision"]
+    name = r["scenario"]
+    assert (out / "transport" / name / "result.json").exists()
+    assert (out / f"transport_{name}_omega.png").exists() and (out / f"transport_{name}_controls.png").exists()
+    s = np.load(out / "transport" / name / "series.npz")
+    assert s["t_s"].size > 50 and np.isfinite(s["omega_pred"]).sum() > 50

@@ -1,0 +1,264 @@
+"""MPC (paper Sec. V, eq. 7-10): constraints, soft/fallback path, warm start, parameters, closed loop.
+
+Runs on stand-in CasADi MLPs with the training package's signatures (nav.mpc.standin); the compiled
+code is cached on disk and shared by all tests of the session (one MPC per mode).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from nav.geometry import circle_centres
+from nav.mpc import MPC, MPCConfig, MPCSolution
+from nav.mpc import codegen
+from nav.mpc.bench import KinematicPlant, bench_course, bench_params, closed_loop, standin_mpc
+from nav.mpc.reference import path_window, terminal_state
+from nav.mpc.standin import random_residual_weights, standin_nominal, standin_residual
+from twin.state import IDELTA, IPSI, IV, IX, IY, IZETA, STATE_DIM
+
+N = MPCConfig().N
+N_F = MPCConfig().n_f
+
+
+@pytest.fixture(scope="module")
+def nav_mpc():
+    return standin_mpc(cfg=MPCConfig())
+
+
+@pytest.fixture(scope="module")
+def converged_mpc():
+    """Same compiled code (same structure), more SQP iterations: converged solutions to check."""
+    return standin_mpc(cfg=MPCConfig(sqp_iters=15, sqp_tol=1e-8))
+
+
+def _history(v: float = 0.6, y: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Driving straight along +x at v: x_hist (n_f+1, 5) oldest first, u_hist (n_f, 2)."""
+    dt = MPCConfig().dt_s
+    xh = np.zeros((N_F + 1, STATE_DIM))
+    xh[:, IX] = v * dt * np.arange(-N_F, 1)
+    xh[:, IY] = y
+    uh = np.zeros((N_F, 2))
+    uh[:, IV] = v
+    return xh, uh
+
+
+def _straight_ref(x0: float = 0.0, spacing: float = 0.08) -> np.ndarray:
+    return np.stack([x0 + spacing * np.arange(N + 1), np.zeros(N + 1)], axis=1)
+
+
+def _pair_clearance(states: np.ndarray, mpc: MPC, obs: np.ndarray) -> np.ndarray:
+    """True eq. 10 distances (without d_safe) of every body circle to every obstacle, per state."""
+    vc, rf, tc, rr = circle_centres(states, mpc.params, mpc.cfg.vehicle_circles, mpc.cfg.trailer_circles)
+    cent = np.concatenate([vc, tc], axis=-2)
+    rad = np.array([rf] * vc.shape[-2] + [rr] * tc.shape[-2])
+    d = np.linalg.norm(cent[..., :, None, :] - obs[None, None, :, :2], axis=-1)
+    return d - rad[None, :, None] - obs[None, None, :, 2]
+
+
+def test_solution_respects_constraints(converged_mpc):
+    mpc, w = converged_mpc
+    mpc.reset_warm_start()
+    xh, uh = _history()
+    ref = _straight_ref()
+    obs = np.array([[1.6, 0.25, 0.3], [2.6, -1.2, 0.3]])
+    sol = mpc.solve(xh, uh, ref, terminal_state(ref), obs, s_e=1.0, sigma_w=1e-3, w_res=w)
+    assert isinstance(sol, MPCSolution) and sol.ok and not sol.fallback, sol.status
+    assert sol.x_pred.shape == (N + 1, STATE_DIM) and sol.u_pred.shape == (N, 2)
+    assert np.all(np.isfinite(sol.x_pred)) and np.isfinite(sol.cost)
+    tol = 1e-5
+    v, delta = sol.u_pred[:, IV], sol.u_pred[:, IDELTA]
+    assert np.all(v >= mpc.u_lb[IV] - tol) and np.all(v <= mpc.u_ub[IV] + tol)
+    assert np.all(np.abs(delta) <= mpc.params.max_steer_rad + tol)
+    du = np.diff(np.vstack([uh[-1], sol.u_pred]), axis=0)
+    assert np.all(np.abs(du) <= mpc.rate + tol)  # steering rate from SystemParams, accel bound
+    theta = sol.x_pred[1:, IPSI] - sol.x_pred[1:, IZETA]
+    assert np.max(np.abs(theta)) <= mpc.hitch_max_rad + 1e-4  # 7f
+    yaw = v * np.tan(delta) / mpc.params.wheelbase_m
+    assert np.max(np.abs(yaw)) <= mpc.yaw_max_rad_s + 1e-4  # 7g
+    # 7e / eq. 9-10: the model states keep d_safe from every obstacle (converged, hard QP feasible)
+    clearance = _pair_clearance(sol.x_pred[1:], mpc, obs)
+    assert sol.max_slack < 1e-6
+    assert clearance.min() >= mpc.cfg.d_safe_m - 1e-3, clearance.min()
+    # the obstacle on the path forces a swerve: the plan leaves the reference line
+    assert np.max(np.abs(sol.x_pred[:, IY])) > 0.1
+
+
+def test_prediction_equals_model_rollout_with_lambda_e(nav_mpc):
+    mpc, w = nav_mpc
+    mpc.reset_warm_start()
+    xh, uh = _history()
+    ref = _straight_ref()
+    for s_e in (0.0, 1.0):
+        sol = mpc.solve(xh, uh, ref, terminal_state(ref), None, s_e=s_e, sigma_w=0.0, w_res=w)
+        xi = ca.SX.sym("xi", mpc.layout.nx)
+        u = ca.SX.sym("u", 2)
+        lam = ca.SX.sym("lam")
+        wsym = ca.SX.sym("w", mpc.n_w)
+        step = ca.Function("s", [xi, u, lam, wsym], [mpc.model.step(xi, u, lam, wsym)])
+        x = mpc.layout.lift(xh, uh)
+        for k in range(N):
+            lam_k = s_e * max(1.0 - k / mpc.cfg.n_c, 0.0)  # eq. 8
+            np.testing.assert_allclose(sol.x_pred[k], x[:STATE_DIM], atol=1e-9)
+            x = np.asarray(step(x, sol.u_pred[k], lam_k, w)).ravel()
+        np.testing.assert_allclose(sol.x_pred[N], x[:STATE_DIM], atol=1e-9)
+
+
+def test_obstacle_on_robot_is_soft_and_finite(nav_mpc):
+    mpc, w = nav_mpc
+    mpc.reset_warm_start()
+    xh, uh = _history()
+    ref = _straight_ref()
+    obs = np.array([[xh[-1, IX], xh[-1, IY], 0.5]])  # on top of the rear axle: infeasible
+    sol = mpc.solve(xh, uh, ref, terminal_state(ref), obs, s_e=1.0, sigma_w=1e-3, w_res=w)
+    assert np.all(np.isfinite(sol.u0)) and np.all(np.isfinite(sol.x_pred))
+    assert sol.soft and sol.max_slack > 0.1  # the exact-penalty slack absorbed the violation
+    assert "soft" in sol.status or sol.fallback
+
+
+def test_qp_failure_gives_brake_and_hold_fallback(monkeypatch):
+    mpc, w = standin_mpc(cfg=MPCConfig())
+    xh, uh = _history(v=0.7)
+    uh[:, IDELTA] = 0.2
+    ref = _straight_ref()
+    from nav.mpc.qp import QPResult
+
+    def broken(d):
+        return QPResult(dU=np.full(mpc.condenser.nU, np.nan), slack=np.zeros(N), ok=False,
+                        status="forced failure", soft=True)
+
+    monkeypatch.setattr(mpc.condenser, "solve_hard", broken)
+    monkeypatch.setattr(mpc.condenser, "solve_soft", broken)
+    sol = mpc.solve(xh, uh, ref, terminal_state(ref), None, s_e=0.0, sigma_w=0.0, w_res=w)
+    assert sol.fallback and not sol.ok and "fallback" in sol.status
+    assert sol.u0[IV] == pytest.approx(mpc.cfg.fallback_v_m_s)  # brake
+    assert sol.u0[IDELTA] == pytest.approx(0.2)  # hold steering
+    assert np.all(np.isfinite(sol.x_pred))
+
+
+def test_warm_start_needs_fewer_iterations(converged_mpc):
+    mpc, w = converged_mpc
+    path, goal, obs = bench_course(mpc.cfg.M)
+    plant = KinematicPlant(mpc, 0.5, w)
+    xh, uh = _history(v=0.5)
+    mpc.reset_warm_start()
+    ref = path_window(path, xh[-1, :2], N + 1, 0.08)
+    first = mpc.solve(xh, uh, ref, terminal_state(ref), obs, 1.0, 1e-3, w)
+    x_next = plant.step(xh, uh, first.u0)
+    xh2 = np.vstack([xh[1:], x_next])
+    uh2 = np.vstack([uh[1:], first.u0])
+    ref2 = path_window(path, xh2[-1, :2], N + 1, 0.08)
+    warm = mpc.solve(xh2, uh2, ref2, terminal_state(ref2), obs, 1.0, 1e-3, w)
+    mpc.reset_warm_start()
+    cold = mpc.solve(xh2, uh2, ref2, terminal_state(ref2), obs, 1.0, 1e-3, w)
+    assert warm.ok and cold.ok
+    assert warm.iterations < cold.iterations, (warm.iterations, cold.iterations)
+    # both converge to the same local solution
+    np.testing.assert_allclose(warm.u_pred, cold.u_pred, atol=1e-3)
+
+
+def test_parameter_updates_reuse_the_compiled_code(nav_mpc):
+    mpc, w = nav_mpc
+    compiled_before = codegen.BUILD_COUNT["compiled"]
+    lin_before, calls_before = mpc._lin.f, mpc.compiled_calls
+    xh, uh = _history()
+    ref = _straight_ref()
+    xt = terminal_state(ref)
+
+    def pred(s_e, w_res, sigma_w=1e-3):
+        mpc.reset_warm_start()
+        return mpc.solve(xh, uh, ref, xt, None, s_e=s_e, sigma_w=sigma_w, w_res=w_res).x_pred
+
+    w2 = random_residual_weights(mpc.n_w, seed=7, scale=0.3)
+    on1, on2 = pred(1.0, w), pred(1.0, w2)
+    off1, off2 = pred(0.0, w), pred(0.0, w2)
+    assert np.max(np.abs(on1[:, 4] - on2[:, 4])) > 1e-4  # new residual weights change omega
+    np.testing.assert_allclose(off1, off2, atol=1e-12)  # s_e = 0: residual switched off (eq. 8)
+    assert np.max(np.abs(on1 - off1)) > 1e-5  # s_e switches it on
+    # sigma_w scales Q_u / Q_du (sigma_w law): smoother, different inputs
+    mpc.reset_warm_start()
+    u_lo = mpc.solve(xh, uh, ref, xt, None, 1.0, 0.0, w).u_pred
+    mpc.reset_warm_start()
+    u_hi = mpc.solve(xh, uh, ref, xt, None, 1.0, 0.05, w).u_pred
+    assert np.max(np.abs(u_lo - u_hi)) > 1e-4
+    assert codegen.BUILD_COUNT["compiled"] == compiled_before
+    assert mpc._lin.f is lin_before and mpc.compiled_calls > calls_before
+    # a second MPC with the same structure loads the cached library instead of compiling
+    again, _ = standin_mpc(cfg=MPCConfig(Q_ref=(3.0, 3.0)))  # weights are run-time parameters
+    assert codegen.BUILD_COUNT["compiled"] == compiled_before
+    assert again.code_key == mpc.code_key
+
+
+def test_fixed_u0_history_form(nav_mpc):
+    mpc, w = nav_mpc
+    mpc.reset_warm_start()
+    xh, uh = _history()
+    u_now = np.array([0.6, 0.05])
+    ref = _straight_ref()
+    sol = mpc.solve(xh, np.vstack([uh, u_now]), ref, terminal_state(ref), None, 1.0, 1e-3, w)
+    np.testing.assert_allclose(sol.u_pred[0], u_now)  # eq. 7c: u_0 is the measured input
+    np.testing.assert_allclose(sol.u0, sol.u_pred[1])  # the command is the first free input
+
+
+def test_bad_input_is_one_clear_error(nav_mpc):
+    mpc, w = nav_mpc
+    xh, uh = _history()
+    with pytest.raises(ValueError, match="ref_xy"):
+        mpc.solve(xh, uh, np.zeros((N, 2)), np.zeros(5), None, 0.0, 0.0, w)
+    with pytest.raises(ValueError, match="x_hist"):
+        mpc.solve(xh[:2], uh, _straight_ref(), np.zeros(5), None, 0.0, 0.0, w)
+
+
+def test_closed_loop_reaches_goal_on_straight_reference(nav_mpc):
+    mpc, w = nav_mpc
+    mpc.reset_warm_start()
+    path = np.stack([np.linspace(0.0, 6.0, 61), np.zeros(61)], axis=1)
+    goal = np.zeros(STATE_DIM)
+    goal[IX] = 6.0
+    obs = np.array([[3.0, 1.8, 0.3], [4.5, -1.8, 0.3]])  # beside the corridor
+    res = closed_loop(mpc, path, goal, obs, 160, w, s_e=1.0, sigma_w=1e-3)
+    final = res.states[-1]
+    assert np.hypot(final[IX] - 6.0, final[IY]) < 0.2, final
+    assert all(s.ok for s in res.solutions)
+    assert np.max(np.abs(res.states[:, IY])) < 0.15  # stays on the straight reference
+    assert _pair_clearance(res.states, mpc, obs).min() > 0.0  # no collision (true geometry)
+    assert np.max(np.abs(res.states[:, IPSI] - res.states[:, IZETA])) < mpc.hitch_max_rad
+
+
+@pytest.mark.slow
+def test_closed_loop_bench_course_is_collision_free_and_fast(nav_mpc):
+    mpc, w = nav_mpc
+    mpc.reset_warm_start()
+    path, goal, obs = bench_course(mpc.cfg.M)
+    res = closed_loop(mpc, path, goal, obs, 260, w, s_e=1.0, sigma_w=2e-3)
+    assert np.hypot(*(res.states[-1, :2] - goal[:2])) < 0.2
+    assert _pair_clearance(res.states, mpc, obs).min() > 0.0
+    assert np.median(res.solve_ms) < 15.0  # loose here (shared CI cores); the bench reports the real number
+
+
+def test_tracking_mode_follows_trailer_reference():
+    cfg = MPCConfig(mode="tracking")
+    params = bench_params()
+    f = standin_nominal(cfg.n_f, params.l_fh_m + params.l_hr_m, cfg.dt_s)
+    e, n_w = standin_residual(cfg.n_f)
+    mpc = MPC(params, f, e, n_w, cfg)
+    w = random_residual_weights(n_w)
+    plant = KinematicPlant(mpc, 0.0, w)
+    l_tot = params.l_fh_m + params.l_hr_m
+    xh, uh = _history(v=0.5)
+    xs, us = list(xh), list(uh)
+    errs = []
+    for _ in range(60):
+        x_hist, u_hist = np.array(xs[-(N_F + 1):]), np.array(us[-N_F:])
+        x_r = x_hist[-1, IX] - l_tot  # trailer point (straight) x
+        # trailer reference: a line y = 0.5 ahead of the trailer
+        ref = np.stack([x_r + 0.05 * np.arange(1, N + 2), np.full(N + 1, 0.5)], axis=1)
+        sol = mpc.solve(x_hist, u_hist, ref, np.zeros(STATE_DIM), None, 0.0, 1e-3, w)
+        assert sol.ok, sol.status
+        xs.append(plant.step(x_hist, u_hist, sol.u0))
+        us.append(sol.u0)
+        st = xs[-1]
+        tr_y = st[IY] - params.l_fh_m * np.sin(st[IPSI]) - params.l_hr_m * np.sin(st[IZETA])
+        errs.append(abs(tr_y - 0.5))
+    assert errs[-1] < 0.1 and errs[-1] < 0.5 * errs[0], (errs[0], errs[-1])

@@ -1,0 +1,187 @@
+"""McapRecorder: a synthetic run written to MCAP and read back with the generic mcap reader and the
+ROS 2 decoder (topics, types, counts, monotonic stamps, values), complete ros2msg schemas, atomic
+writes."""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2._vendor.rosidl_adapter.parser import parse_message_string
+from mcap_ros2.decoder import DecoderFactory
+from test_recording_synth import PARAMS, RUN_INFO, play, synthetic_run
+
+from datagen import ros_msgs as R
+from datagen.mcap_export import trailer_point
+from nav.recording import McapRecorder, MultiRecorder, NullRecorder
+from twin.state import IOMEGA, IPSI, IX, IY, IZETA, wrap_angle
+
+N_STEPS = 40
+EXPECTED_TYPES = {
+    "/odom": "nav_msgs/msg/Odometry",
+    "/hitch/imu": "sensor_msgs/msg/Imu",
+    "/joint_states": "sensor_msgs/msg/JointState",
+    "/cmd_ackermann": "ackermann_msgs/msg/AckermannDriveStamped",
+    "/scan": "sensor_msgs/msg/LaserScan",
+    "/nav/markers": "visualization_msgs/msg/MarkerArray",
+    "/tf": "tf2_msgs/msg/TFMessage",
+    "/trailer_twin/state": "std_msgs/msg/Float64MultiArray",
+}
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    path = tmp_path_factory.mktemp("rec") / "run.mcap"
+    truth, events = synthetic_run(N_STEPS)
+    rec = McapRecorder(path, PARAMS, run_info=RUN_INFO)
+    play(events, rec)
+    return path, events, rec.counts
+
+
+def _observations(events):
+    return [m for k, m in events if k == "observation"]
+
+
+def test_generic_reader_sees_ros2_profile_topics_types_and_counts(run):
+    path, events, counts = run
+    n_obs = len(_observations(events))
+    with open(path, "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        header = reader.get_header()
+        summary = reader.get_summary()
+        assert header.profile == "ros2"
+        topics = {ch.topic: ch for ch in summary.channels.values()}
+        for topic, typ in EXPECTED_TYPES.items():
+            assert topic in topics, topic
+            ch = topics[topic]
+            assert ch.message_encoding == "cdr"
+            schema = summary.schemas[ch.schema_id]
+            assert schema.name == typ and schema.encoding == "ros2msg"
+        per_channel = summary.statistics.channel_message_counts
+        got = {ch.topic: per_channel[cid] for cid, ch in summary.channels.items()}
+        assert got == counts
+        assert got["/odom"] == got["/hitch/imu"] == got["/joint_states"] == n_obs
+        assert got["/scan"] == n_obs and got["/cmd_ackermann"] == N_STEPS and got["/nav/markers"] == N_STEPS
+        assert got["/tf"] == 2 * n_obs  # map->base_link + map->trailer per tick, base_link->lidar per scan
+        assert got["/map"] == N_STEPS  # a fresh grid object each plan in the synthetic run
+        # stamps: non-decreasing per topic in file order, exactly the run's tick times
+        last: dict[str, int] = {}
+        times: dict[str, list[int]] = defaultdict(list)
+        for schema, channel, message in reader.iter_messages(log_time_order=False):
+            assert message.log_time >= last.get(channel.topic, -1), channel.topic
+            last[channel.topic] = message.log_time
+            times[channel.topic].append(message.log_time)
+        obs_ns = [round(o.t_s * 1e9) for o in _observations(events)]
+        assert times["/odom"] == obs_ns
+        assert np.all(np.diff(times["/odom"]) == 100_000_000)
+
+
+def test_ros2_decoder_reads_values_back(run):
+    path, events, _ = run
+    obs = _observations(events)
+    cmds = [m for k, m in events if k == "command"]
+    decoded = defaultdict(list)
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for schema, channel, message, msg in reader.iter_decoded_messages(log_time_order=True):
+            decoded[channel.topic].append((message.log_time, msg))
+    for o, (t_ns, od) in zip(obs, decoded["/odom"]):
+        assert R.stamp_ns(od.header.stamp) == t_ns
+        assert od.header.frame_id == "map" and od.child_frame_id == "base_link"
+        assert od.pose.pose.position.x == o.state[IX] and od.pose.pose.position.y == o.state[IY]
+        assert math.isclose(R.yaw_from_quat(od.pose.pose.orientation), wrap_angle(o.state[IPSI]), abs_tol=1e-12)
+        assert od.twist.twist.linear.x == o.input_meas[0]
+    for o, (_, imu) in zip(obs, decoded["/hitch/imu"]):
+        assert math.isclose(R.yaw_from_quat(imu.orientation), o.imu_yaw_rad, abs_tol=1e-12)
+        assert imu.angular_velocity.z == o.imu_yaw_rate_rad_s
+    for o, (_, js) in zip(obs, decoded["/joint_states"]):
+        assert list(js.name) == [R.HITCH_JOINT, R.STEER_JOINT]
+        assert list(js.position) == [o.hitch_angle_rad, o.input_meas[1]]
+    for c, (t_ns, ak) in zip(cmds, decoded["/cmd_ackermann"]):
+        assert t_ns == round(c.t_s * 1e9)
+        assert math.isclose(ak.drive.speed, c.v_m_s, rel_tol=1e-6)
+        assert math.isclose(ak.drive.steering_angle, c.delta_rad, rel_tol=1e-6)
+    o, (_, sc) = obs[3], decoded["/scan"][3]
+    assert sc.header.frame_id == "lidar" and len(sc.ranges) == len(o.scan.ranges)
+    assert np.array_equal(np.isinf(sc.ranges), np.isinf(o.scan.ranges))
+    assert np.allclose(np.asarray(sc.ranges)[np.isfinite(o.scan.ranges)],
+                       o.scan.ranges[np.isfinite(o.scan.ranges)], rtol=1e-6)
+    # TF: map->base_link and map->trailer each tick; map->base_link->lidar lands on the scan's pose
+    tfs = {}
+    for t_ns, m in decoded["/tf"]:
+        for tr in m.transforms:
+            tfs[(t_ns, tr.header.frame_id, tr.child_frame_id)] = tr.transform
+    t3 = round(o.t_s * 1e9)
+    base, mount = tfs[(t3, "map", "base_link")], tfs[(t3, "base_link", "lidar")]
+    yaw_b = R.yaw_from_quat(base.rotation)
+    lx = base.translation.x + math.cos(yaw_b) * mount.translation.x - math.sin(yaw_b) * mount.translation.y
+    ly = base.translation.y + math.sin(yaw_b) * mount.translation.x + math.cos(yaw_b) * mount.translation.y
+    assert np.allclose([lx, ly], o.scan.lidar_pose[:2], atol=1e-9)
+    tr = tfs[(t3, "map", "trailer")]
+    assert np.allclose([tr.translation.x, tr.translation.y], trailer_point(o.state, PARAMS), atol=1e-12)
+    assert math.isclose(R.yaw_from_quat(tr.rotation), wrap_angle(o.state[IZETA]), abs_tol=1e-12)
+    # markers: DELETEALL, then the two real obstacles (padding row r = 0 dropped), path and horizon
+    _, ma = decoded["/nav/markers"][0]
+    ns = [m.ns for m in ma.markers]
+    assert ma.markers[0].action == R.MARKER_DELETEALL
+    assert ns.count("obstacles") == 2 and "reference_path" in ns and "mpc_horizon" in ns
+    cyl = [m for m in ma.markers if m.ns == "obstacles"][0]
+    assert cyl.type == R.MARKER_CYLINDER and math.isclose(cyl.scale.x, 0.8)
+    # the state vector topic carries the unwrapped state bit for bit
+    _, st = decoded["/trailer_twin/state"][-1]
+    assert np.array_equal(np.asarray(st.data), obs[-1].state) and st.layout.dim[0].label.startswith("x_f")
+    assert obs[-1].state[IPSI] > math.pi  # (unwrapped)
+    _, om = decoded["/nav/mpc/omega_pred"][0]
+    plans = [m for k, m in events if k == "plan"]
+    assert np.array_equal(np.asarray(om.data), plans[0].omega_pred)
+    assert np.isfinite(obs[0].state[IOMEGA])
+
+
+def test_schemas_are_complete_ros2msg_definitions():
+    for spec in R.TOPICS.values():
+        text = R.schema_text(spec.type)
+        blocks = text.split("=" * 80 + "\n")
+        defined = {R.short_type(spec.type)}
+        referenced = set()
+        for i, block in enumerate(blocks):
+            if i:
+                first, _, block = block.partition("\n")
+                assert first.startswith("MSG: "), first
+                defined.add(first[5:].strip())
+            name = R.short_type(spec.type) if i == 0 else first[5:].strip()
+            pkg, msg = name.split("/")
+            parsed = parse_message_string(pkg, msg, block)
+            for fld in parsed.fields:
+                if not fld.type.is_primitive_type():
+                    referenced.add(f"{fld.type.pkg_name}/{fld.type.type}")
+        assert referenced <= defined, (spec.type, referenced - defined)
+    ack = R.schema_text("ackermann_msgs/msg/AckermannDriveStamped")
+    assert ack.startswith("std_msgs/Header header\nAckermannDrive drive\n")
+    for dep in ("std_msgs/Header", "ackermann_msgs/AckermannDrive", "builtin_interfaces/Time"):
+        assert f"\n{'=' * 80}\nMSG: {dep}\n" in ack
+
+
+def test_write_is_atomic_and_abort_leaves_nothing(tmp_path):
+    truth, events = synthetic_run(5)
+    path = tmp_path / "run.mcap"
+    rec = McapRecorder(path, PARAMS)
+    for kind, msg in events[:6]:
+        getattr(rec, kind)(msg)
+    assert not path.exists()  # still in the hidden temp file
+    rec.abort()
+    assert list(tmp_path.iterdir()) == []
+    with McapRecorder(path, PARAMS) as rec2:
+        for kind, msg in events:
+            getattr(rec2, kind)(msg)
+    assert path.exists() and [p.name for p in tmp_path.iterdir()] == ["run.mcap"]
+
+
+def test_multi_recorder_fans_out_to_each(tmp_path):
+    truth, events = synthetic_run(4)
+    a, b = McapRecorder(tmp_path / "a.mcap", PARAMS), McapRecorder(tmp_path / "b.mcap", PARAMS)
+    play(events, MultiRecorder([a, NullRecorder(), b]))
+    assert a.counts == b.counts and a.counts["/odom"] == 5
+    assert (tmp_path / "a.mcap").stat().st_size > 0 and (tmp_path / "b.mcap").exists()

@@ -1,0 +1,72 @@
+"""Command line: ``python -m training --data PATH --out DIR`` and ``python -m training eval ...``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from datagen.io import DatasetError
+from training.checkpoint import CheckpointError
+
+
+def _train_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m training",
+                                description="Train the nominal trailer model (paper Alg. 1). "
+                                            "Evaluate a model: python -m training eval --help")
+    p.add_argument("--data", required=True, help="schema-v1 HDF5 dataset (python -m datagen)")
+    p.add_argument("--out", required=True, help="checkpoint folder to write (e.g. models/nominal)")
+    p.add_argument("--loss", choices=("rolling", "single"), default="rolling", help="rolling (Alg. 1) or single-step teacher-forced")
+    p.add_argument("--n-f", type=int, default=3, help="history frames n_f (paper: 3)")
+    p.add_argument("--horizon", type=int, default=30, help="rolling steps N (paper: 30)")
+    p.add_argument("--epochs", type=int, default=None, help="max epochs (default from TrainConfig)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads (1 is fastest for these tiny layers)")
+    p.add_argument("--no-ablations", action="store_true", help="skip the loss / history ablation runs")
+    p.add_argument("--quiet", action="store_true", help="no progress bars, one log line per epoch")
+    return p
+
+
+def _eval_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m training eval",
+                                description="Rolling RMSE of omega_zeta per step 1..N over every window of a dataset")
+    p.add_argument("--model", required=True, help="checkpoint folder")
+    p.add_argument("--data", required=True, help="schema-v1 HDF5 dataset")
+    p.add_argument("--out", required=True, help="JSON file to write")
+    p.add_argument("--horizon", type=int, default=None, help="N (default: the model's)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    try:
+        if argv[:1] == ["eval"]:
+            a = _eval_parser().parse_args(argv[1:])
+            from training.evaluate import evaluate_checkpoint
+            from training.pipeline import write_json_atomic
+
+            doc = evaluate_checkpoint(a.model, a.data, a.horizon)
+            write_json_atomic(a.out, doc)
+            r = doc["rmse_omega"]
+            print(f"{doc['windows']} windows; rolling RMSE omega step 1 {r[0]:.4f}, step {len(r)} {r[-1]:.4f} "
+                  f"rad/s (std {doc['omega_std']:.4f}); wrote {a.out}")
+            return 0
+        a = _train_parser().parse_args(argv)
+        import dataclasses
+
+        from training.pipeline import run_training
+        from training.train import TrainConfig
+
+        kw = {"loss": a.loss, "n_f": a.n_f, "horizon": a.horizon, "seed": a.seed, "threads": a.threads}
+        if a.epochs is not None:
+            kw["max_epochs"] = a.epochs
+        cfg = dataclasses.replace(TrainConfig(), **kw)
+        run_training(a.data, a.out, cfg, ablations=not a.no_ablations, progress=not a.quiet)
+        return 0
+    except (DatasetError, CheckpointError, OSError, ValueError) as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"training: error: {msg}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,128 @@
+"""``python -m training``: train the nominal model (+ ablations), evaluate, write the checkpoint."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+from training.checkpoint import CheckpointError, MODEL_JSON, save_nominal
+from training.data import file_sha256, load_dataset
+from training.train import TrainConfig, TrainResult, rmse_summary, train_nominal
+
+TARGET_STEP1_OVER_STD = 0.1  # issue 4: RMSE <= 0.1 std(omega) at step 1
+TARGET_STEPN_OVER_STD = 0.5  # and <= 0.5 std at step N = 30
+
+
+def check_output_dir(out_dir: str | os.PathLike) -> Path:
+    """Fail before any work if ``out_dir`` could not take a checkpoint."""
+    out = Path(out_dir)
+    if out.exists():
+        if not out.is_dir():
+            raise CheckpointError(f"{out}: exists and is not a folder")
+        if any(out.iterdir()) and not (out / MODEL_JSON).is_file():
+            raise CheckpointError(f"{out}: folder is not empty and not a checkpoint; not overwritten")
+    anc = out.parent
+    while not anc.exists():
+        anc = anc.parent
+    if not os.access(anc, os.W_OK | os.X_OK):
+        raise CheckpointError(f"{out}: folder {anc} is not writable")
+    return out
+
+
+def ablation_configs(cfg: TrainConfig) -> dict[str, TrainConfig]:
+    """The two one-factor ablations of ``cfg``: the other loss, and the other history length."""
+    other_loss = "single" if cfg.loss == "rolling" else "rolling"
+    other_nf = 0 if cfg.n_f > 0 else 3
+    return {f"loss_{other_loss}": dataclasses.replace(cfg, loss=other_loss),
+            f"n_f_{other_nf}": dataclasses.replace(cfg, n_f=other_nf)}
+
+
+def _summary(res: TrainResult) -> dict:
+    c = res.config
+    return {"loss": c.loss, "n_f": c.n_f, "rmse_at": res.metrics["rmse_at"],
+            "rmse_over_std_at": res.metrics["rmse_over_std_at"], "rmse_omega": res.metrics["rmse_omega"],
+            "best_epoch": res.metrics["best_epoch"], "train_wall_s": res.wall_s}
+
+
+def comparisons(runs: dict[str, TrainResult]) -> dict:
+    """Rolling vs single loss and history vs none, at step N, from the runs that exist."""
+    def at_n(r: TrainResult) -> float:
+        return r.metrics["rmse_omega"][-1]
+
+    out: dict = {}
+    roll = [r for r in runs.values() if r.config.loss == "rolling" and r.config.n_f > 0]
+    single = [r for r in runs.values() if r.config.loss == "single" and r.config.n_f > 0]
+    hist = [r for r in runs.values() if r.config.loss == "rolling" and r.config.n_f > 0]
+    nohist = [r for r in runs.values() if r.config.loss == "rolling" and r.config.n_f == 0]
+    if roll and single:
+        out["rolling_vs_single_at_N"] = {"rolling": at_n(roll[0]), "single": at_n(single[0]),
+                                         "rolling_better": at_n(roll[0]) < at_n(single[0])}
+    if hist and nohist:
+        out["history_vs_none_at_N"] = {"history": at_n(hist[0]), "none": at_n(nohist[0]),
+                                       "history_better": at_n(hist[0]) < at_n(nohist[0])}
+    return out
+
+
+def run_training(data_path: str | os.PathLike, out_dir: str | os.PathLike, cfg: TrainConfig = TrainConfig(),
+                 ablations: bool = True, progress: bool = True,
+                 log: Callable[[str], None] = print) -> dict:
+    """Train (and ablate), then write the checkpoint to ``out_dir``; returns the metrics block."""
+    out = check_output_dir(out_dir)
+    ds = load_dataset(data_path, max(cfg.n_f, 3), cfg.horizon)
+    sha = file_sha256(data_path)
+    runs: dict[str, TrainResult] = {}
+    main = train_nominal(ds, cfg, log=log if not progress else None, progress=progress)
+    runs["main"] = main
+    if ablations:
+        for name, acfg in ablation_configs(cfg).items():
+            runs[name] = train_nominal(ds, acfg, log=log if not progress else None, progress=progress)
+    m = main.metrics
+    n = cfg.horizon
+    metrics = {
+        "test": m,
+        "targets": {
+            "step1_over_std": m["rmse_omega"][0] / m["omega_std"],
+            "stepN_over_std": m["rmse_omega"][-1] / m["omega_std"],
+            "step1_ok": m["rmse_omega"][0] <= TARGET_STEP1_OVER_STD * m["omega_std"],
+            "stepN_ok": m["rmse_omega"][-1] <= TARGET_STEPN_OVER_STD * m["omega_std"],
+            "N": n,
+        },
+        "ablations": {name: _summary(r) for name, r in runs.items() if name != "main"},
+        "comparisons": comparisons(runs),
+    }
+    info = {
+        "training": {"config": cfg.to_dict(), "history": main.history, "wall_s": main.wall_s,
+                     "ablation_configs": {k: v.to_dict() for k, v in ablation_configs(cfg).items()} if ablations else {}},
+        "dataset": {"path": str(data_path), "sha256": sha, "n_trajectories": len(ds.trajectories),
+                    "dt_s": ds.dt_s, "generator": ds.generator, "config": ds.config,
+                    "split": main.split.to_dict(), "inputs": "state (measured) + input (commanded)"},
+        "metrics": metrics,
+    }
+    save_nominal(main.model, out, info)
+    log(f"wrote {out}/ (model.json, weights.npz, metrics.json)")
+    for k, v in m["rmse_at"].items():
+        log(f"  test rolling RMSE omega step {k:>2}: {v:.4f} rad/s  ({v / m['omega_std']:.3f} x std)")
+    for name, c in metrics["comparisons"].items():
+        log(f"  {name}: {json.dumps(c)}")
+    return metrics
+
+
+def write_json_atomic(path: str | os.PathLike, doc: dict) -> Path:
+    p = Path(path)
+    if p.is_dir():
+        raise IsADirectoryError(f"{p}: is a directory, expected a .json file path")
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(doc, f, indent=2, allow_nan=False)
+            f.write("\n")
+        os.replace(tmp, p)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return p

@@ -1,0 +1,260 @@
+"""Residual kinematics e (paper eq. 5), its online trainer, and the eq. 8 weighting.
+
+``e_omega(z_k)`` is a small MLP (hidden 32-16, tanh; Sec. VI-B) on the same feature vector as the
+nominal ``f_omega`` (normalised with the nominal model's statistics), trained online to predict
+the nominal's one-step error ``omega_{k+1} - f_omega(z_k)`` on the latest ``n_t = 200`` ticks.
+
+Weighted combination (eq. 7, eq. 8)::
+
+    omega_{k+1} = f_omega(z_k) + lambda_e(k) e_omega(z_k),   lambda_e(k) = s_e max(1 - k / n_c, 0)
+    s_e = 1  iff  sigma_fe / sigma_f < epsilon
+
+with sigma_f, sigma_fe, sigma_w the MSE of omega_zeta *rolling*-predicted over the last ``n_e``
+ticks by f, by f + e and by the weighted model, all started from the measured history at
+``t - n_e`` and driven by the recorded inputs.
+
+Weight vector ``w`` (what :func:`training.casadi_model.residual_casadi` takes as a parameter):
+for each layer in order, ``W`` (out x in) flattened row-major, then ``b`` (out); see
+:func:`residual_layout`. With ``n_f = 3`` (``n_in = 16``) and hidden (32, 16): ``n_w = 1089``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from training.features import FDELTA, FOMEGA, FRAME_DIM, FV, frame_features, stack_history
+from training.model import MLP, NominalModel, mlp_numpy
+from training.rollout import rollout_frames_numpy
+
+RESIDUAL_HIDDEN: tuple[int, ...] = (32, 16)  # paper Sec. VI-B
+
+
+@dataclass(frozen=True)
+class ResidualConfig:
+    """Online residual settings; defaults are the paper's (Sec. VI-B) where it gives them."""
+
+    n_t: int = 200  # training window (ticks)
+    n_e: int = 15  # evaluation window for sigma_f / sigma_fe / sigma_w (ticks)
+    epsilon: float = 0.5  # s_e threshold on sigma_fe / sigma_f
+    n_c: int = 15  # lambda_e cutoff step
+    hidden: tuple[int, ...] = RESIDUAL_HIDDEN
+    lr: float = 3e-3  # Adam, kept across ticks (our choice: fast enough to track a drift in ~50 ticks)
+    steps_per_update: int = 4  # gradient steps per 10 Hz tick (full batch of <= n_t pairs)
+    horizon: int = 30  # N, length of lambdas() for the MPC
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.n_t < 1 or self.n_e < 1 or self.n_c < 1 or self.steps_per_update < 0:
+            raise ValueError("n_t, n_e, n_c must be >= 1 and steps_per_update >= 0")
+        if not self.epsilon > 0.0 or not self.lr > 0.0:
+            raise ValueError("epsilon and lr must be positive")
+
+
+def lambda_e(k: int | float, s_e: int | float, n_c: int | float) -> float:
+    """Eq. 8: ``lambda_e(k) = s_e * max(1 - k / n_c, 0)``."""
+    return float(s_e) * max(1.0 - float(k) / float(n_c), 0.0)
+
+
+def s_e_rule(sigma_f: float, sigma_fe: float, epsilon: float = 0.5) -> int:
+    """Eq. 8 switch: ``s_e = 1`` iff ``sigma_fe / sigma_f < epsilon`` (0 when sigma_f is 0 or NaN)."""
+    if not (sigma_f > 0.0) or not np.isfinite(sigma_fe):
+        return 0
+    return int(sigma_fe / sigma_f < epsilon)
+
+
+def lambda_schedule(s_e: int | float, n_c: int, n: int) -> np.ndarray:
+    """``[lambda_e(0), ..., lambda_e(n - 1)]`` (eq. 8), the weights of the N model constraints."""
+    return np.array([lambda_e(k, s_e, n_c) for k in range(n)], dtype=np.float64)
+
+
+def residual_layout(n_in: int, hidden: Sequence[int] = RESIDUAL_HIDDEN) -> list[tuple[str, tuple[int, ...], int]]:
+    """``[(name, shape, offset), ...]`` of the flat weight vector w: per layer W (row-major), b."""
+    sizes = [int(n_in), *[int(h) for h in hidden], 1]
+    out, off = [], 0
+    for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:], strict=True)):
+        out.append((f"layer{i}_W", (b, a), off))
+        off += a * b
+        out.append((f"layer{i}_b", (b,), off))
+        off += b
+    return out
+
+
+def residual_n_w(n_in: int, hidden: Sequence[int] = RESIDUAL_HIDDEN) -> int:
+    """Length of the flat residual weight vector w."""
+    name, shape, off = residual_layout(n_in, hidden)[-1]
+    return off + int(np.prod(shape))
+
+
+class ResidualNet(nn.Module):
+    """``e_omega(z) = out_scale * mlp((z - z_mean) / z_std)``; output layer starts at zero (e = 0)."""
+
+    def __init__(self, n_in: int, hidden: Sequence[int], z_mean: np.ndarray, z_std: np.ndarray,
+                 out_scale: float, seed: int = 0, dtype: torch.dtype = torch.float64) -> None:
+        super().__init__()
+        self.n_in = int(n_in)
+        self.hidden = tuple(int(h) for h in hidden)
+        self.out_scale = float(out_scale)
+        self.register_buffer("z_mean", torch.as_tensor(np.asarray(z_mean, dtype=np.float64), dtype=dtype))
+        self.register_buffer("z_std", torch.as_tensor(np.asarray(z_std, dtype=np.float64), dtype=dtype))
+        gen_state = torch.random.get_rng_state()
+        torch.manual_seed(seed)
+        self.mlp = MLP(self.n_in, self.hidden, dtype=dtype)
+        torch.random.set_rng_state(gen_state)
+        with torch.no_grad():
+            self.mlp.layers[-1].weight.zero_()
+            self.mlp.layers[-1].bias.zero_()
+        self._np_mean = np.asarray(z_mean, dtype=np.float64).copy()
+        self._np_std = np.asarray(z_std, dtype=np.float64).copy()
+
+    @classmethod
+    def for_model(cls, model: NominalModel, cfg: ResidualConfig = ResidualConfig()) -> "ResidualNet":
+        p = model.numpy_params()
+        return cls(model.n_in, cfg.hidden, p["z_mean"], p["z_std"], p["out_std"], seed=cfg.seed)
+
+    @property
+    def n_w(self) -> int:
+        return residual_n_w(self.n_in, self.hidden)
+
+    def forward(self, z: torch.Tensor) -> torch.Tensor:
+        return self.out_scale * self.mlp((z - self.z_mean) / self.z_std)
+
+    def weights_flat(self) -> np.ndarray:
+        """The flat weight vector w (layout: :func:`residual_layout`)."""
+        parts = []
+        for w, b in self.mlp.numpy_layers():
+            parts += [w.reshape(-1), b]  # numpy reshape is row-major
+        return np.concatenate(parts)
+
+    def load_flat(self, w: np.ndarray) -> None:
+        w = np.asarray(w, dtype=np.float64)
+        if w.shape != (self.n_w,):
+            raise ValueError(f"weight vector must have shape ({self.n_w},), got {w.shape}")
+        params = [p for layer in self.mlp.layers for p in (layer.weight, layer.bias)]
+        with torch.no_grad():
+            for (name, shape, off), p in zip(residual_layout(self.n_in, self.hidden), params, strict=True):
+                p.copy_(torch.from_numpy(w[off : off + int(np.prod(shape))].reshape(shape)))
+
+    def numpy_fn(self):
+        """A frozen numpy ``z (B, n_in) -> e (B,)`` with the current weights."""
+        layers = self.mlp.numpy_layers()
+        mean, std, scale = self._np_mean, self._np_std, self.out_scale
+        return lambda z: scale * mlp_numpy(layers, (np.asarray(z, dtype=np.float64) - mean) / std)
+
+
+class OnlineResidual:
+    """Online residual learner for one run (paper Sec. IV-B "Residual Kinematics", Sec. V-B).
+
+    Per 10 Hz tick: ``observe(state, input)`` with the measured state and the input applied over
+    the tick that starts there, then ``update()``. Read ``s_e``, ``sigma_*``, ``lambdas()``,
+    ``weights_flat()`` for the MPC. Torch threads are the caller's choice (1 is fastest here).
+    """
+
+    def __init__(self, model: NominalModel, cfg: ResidualConfig = ResidualConfig()) -> None:
+        self.model = model
+        self.cfg = cfg
+        self._nominal = model.numpy_params()
+        self.net = ResidualNet.for_model(model, cfg)
+        try:  # the fused CPU kernel is ~2x faster for these tiny tensors
+            self.opt = torch.optim.Adam(self.net.parameters(), lr=cfg.lr, fused=True)
+        except (RuntimeError, TypeError):
+            self.opt = torch.optim.Adam(self.net.parameters(), lr=cfg.lr)
+        self._frames: deque[np.ndarray] = deque(maxlen=max(cfg.n_t, cfg.n_e) + model.n_f + 1)
+        self._e_fn = self.net.numpy_fn()
+        self.s_e: int = 0
+        self.sigma_f: float = float("nan")
+        self.sigma_fe: float = float("nan")
+        self.sigma_w: float = float("nan")
+        self.n_updates = 0
+        self.last_loss: float = float("nan")
+        self.last_update_ms: float = float("nan")
+
+    # ------------------------------------------------------------------ data
+    @property
+    def n_w(self) -> int:
+        return self.net.n_w
+
+    @property
+    def n_frames(self) -> int:
+        return len(self._frames)
+
+    def reset(self) -> None:
+        """Forget the data and start again from e = 0."""
+        self.__init__(self.model, self.cfg)
+
+    def observe(self, state: np.ndarray, inp: np.ndarray) -> None:
+        """Append one tick: measured state ``(5,)`` at t_k and the input ``(2,)`` applied from t_k."""
+        self._frames.append(frame_features(np.asarray(state, dtype=np.float64), np.asarray(inp, dtype=np.float64)))
+
+    def training_pairs(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(z_k (P, n_in), omega_{k+1} - f_omega(z_k) (P,))`` for the latest ``P <= n_t`` ticks."""
+        n_f = self.model.n_f
+        frames = np.asarray(self._frames)
+        if frames.shape[0] < n_f + 2:
+            return np.zeros((0, self.model.n_in)), np.zeros(0)
+        z = stack_history(frames[:-1], n_f)[-self.cfg.n_t:]
+        omega_next = frames[n_f + 1:, FOMEGA][-self.cfg.n_t:]
+        return z, omega_next - self.model.f_omega_numpy(z, self._nominal)
+
+    # ------------------------------------------------------------------ learning
+    def update(self) -> None:
+        """A few Adam steps on the latest n_t ticks, then sigma_f, sigma_fe, sigma_w and s_e."""
+        t0 = time.perf_counter()
+        z, target = self.training_pairs()
+        if z.shape[0] > 0 and self.cfg.steps_per_update > 0:
+            zt = torch.from_numpy(z)
+            tt = torch.from_numpy(target)
+            inv_scale2 = 1.0 / self.net.out_scale ** 2
+            with torch.enable_grad():
+                for _ in range(self.cfg.steps_per_update):
+                    self.opt.zero_grad(set_to_none=True)
+                    loss = torch.mean((self.net(zt) - tt) ** 2) * inv_scale2
+                    loss.backward()
+                    self.opt.step()
+            self.last_loss = float(loss.detach())
+            self._e_fn = self.net.numpy_fn()
+            self.n_updates += 1
+        self._evaluate()
+        self.last_update_ms = (time.perf_counter() - t0) * 1e3
+
+    def _evaluate(self) -> None:
+        """Rolling MSEs of omega over the last n_e ticks (f, f + e, weighted) and the s_e rule."""
+        n_f, n_e = self.model.n_f, self.cfg.n_e
+        if len(self._frames) < n_f + n_e + 1:
+            self.s_e = 0
+            self.sigma_f = self.sigma_fe = self.sigma_w = float("nan")
+            return
+        frames = np.asarray(self._frames)[-(n_f + n_e + 1):]
+        hist = np.broadcast_to(frames[: n_f + 1], (3, n_f + 1, FRAME_DIM))
+        future_u = np.broadcast_to(frames[n_f + 1 : -1][:, [FV, FDELTA]], (3, n_e - 1, 2))
+        lam = np.stack([np.zeros(n_e), np.ones(n_e), lambda_schedule(1, self.cfg.n_c, n_e)])
+        _, omega = rollout_frames_numpy(self.model, hist, future_u, self._e_fn, lam, self._nominal)
+        mse = np.mean((omega - frames[n_f + 1:, FOMEGA]) ** 2, axis=1)
+        self.sigma_f, self.sigma_fe = float(mse[0]), float(mse[1])
+        # eq. 8 switch: the residual is trusted only when it clearly beats the nominal model
+        self.s_e = s_e_rule(self.sigma_f, self.sigma_fe, self.cfg.epsilon)
+        self.sigma_w = float(mse[2]) if self.s_e else self.sigma_f
+
+    # ------------------------------------------------------------------ outputs
+    def e_omega_numpy(self, z: np.ndarray) -> np.ndarray:
+        """Current residual ``e_omega``: ``(B, n_in) -> (B,)``."""
+        return self._e_fn(np.atleast_2d(z))
+
+    def lambdas(self, n: int | None = None) -> np.ndarray:
+        """``lambda_e(k)`` for ``k = 0..n-1`` (default ``n = cfg.horizon``) with the current s_e."""
+        return lambda_schedule(self.s_e, self.cfg.n_c, self.cfg.horizon if n is None else n)
+
+    def weights_flat(self) -> np.ndarray:
+        """The parameter vector w for :func:`training.casadi_model.residual_casadi`."""
+        return self.net.weights_flat()
+
+    def load_flat(self, w: np.ndarray) -> None:
+        """Set the residual weights from a flat vector w (e.g. replaying a logged run)."""
+        self.net.load_flat(w)
+        self._e_fn = self.net.numpy_fn()

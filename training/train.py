@@ -1,0 +1,217 @@
+"""Offline training of the nominal model (paper Alg. 1, Sec. VI-B).
+
+Rolling loss (default): every batch is rolled out N steps with the model's own theta/omega fed
+back (Alg. 1), loss = sum over steps of the MSE of omega_zeta. Single-step loss (ablation): the
+same windows, but every step is teacher-forced from measured frames. Adam with the learning rate
+decaying exponentially from 1e-2 to 1e-5 over ``max_epochs``, batch 256, gradient-norm clipping,
+early stopping on the validation loss (rolling for the rolling model) with the best epoch kept.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from datagen.io import Dataset
+from training.data import Split, dataset_wheelbase, frame_stats, make_windows, split_ids
+from training.evaluate import rolling_rmse
+from training.features import FOMEGA
+from training.model import NOMINAL_HIDDEN, NominalModel
+from training.rollout import rollout_frames_torch, window_inputs
+from twin.state import IOMEGA
+
+LOSSES = ("rolling", "single")
+REPORT_STEPS = (1, 10, 20, 30)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Nominal-model training settings; defaults reproduce the paper (Sec. VI-B) where it is specific."""
+
+    n_f: int = 3  # history frames (paper: 3)
+    horizon: int = 30  # N rolling steps (paper: 30)
+    hidden: tuple[int, ...] = NOMINAL_HIDDEN  # 64-32-16 tanh
+    loss: str = "rolling"  # "rolling" (Alg. 1) or "single" (teacher-forced one-step ablation)
+    predict_increment: bool = True  # MLP output = omega_{k+1} - omega_k (see training.model)
+    batch_size: int = 256
+    lr_start: float = 1e-2
+    lr_end: float = 1e-5
+    max_epochs: int = 30
+    patience: int = 6  # early stopping: epochs without a better validation loss
+    min_epochs: int = 3
+    grad_clip: float = 1.0  # max gradient norm (rolling BPTT through 30 steps can spike)
+    split: tuple[float, float, float] = (0.8, 0.1, 0.1)
+    seed: int = 0
+    window_stride: int = 1  # training windows start every `stride` ticks (val/test: every tick)
+    threads: int = 1  # 1 is fastest for these tiny matmuls on the shared 2-core box (3.3 s vs 32 s per epoch)
+    train_dtype: str = "float32"  # training precision; the saved model is float64
+    time_budget_s: float | None = None  # stop after the epoch that crosses this wall time
+
+    def __post_init__(self) -> None:
+        if self.loss not in LOSSES:
+            raise ValueError(f"loss must be one of {LOSSES}, got {self.loss!r}")
+        if self.n_f < 0 or self.horizon < 1 or self.batch_size < 1 or self.max_epochs < 1:
+            raise ValueError("n_f >= 0, horizon >= 1, batch_size >= 1, max_epochs >= 1 required")
+        if self.train_dtype not in ("float32", "float64"):
+            raise ValueError("train_dtype must be float32 or float64")
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+@dataclass
+class TrainResult:
+    model: NominalModel  # float64, eval mode
+    config: TrainConfig
+    split: Split
+    history: list[dict] = field(default_factory=list)
+    metrics: dict = field(default_factory=dict)
+    wall_s: float = 0.0
+
+
+def _loss(model: NominalModel, batch: torch.Tensor, mode: str, inv_var: float) -> torch.Tensor:
+    """Sum over the N steps of the per-step MSE of omega_zeta (Alg. 1), scaled by 1/var(omega)."""
+    n_f = model.n_f
+    hist, future_u, target = window_inputs(batch, n_f)
+    if mode == "rolling":
+        _, omega = rollout_frames_torch(model, hist, future_u)
+    else:  # teacher forcing: z_k from measured frames at every step
+        n = target.shape[1]
+        z = batch.unfold(1, n_f + 1, 1)[:, :n]  # (B, N, 4, n_f + 1)
+        z = z.permute(0, 1, 3, 2).reshape(batch.shape[0], n, -1)
+        omega = model.f_omega(z)
+    return ((omega - target) ** 2).mean(dim=0).sum() * inv_var
+
+
+def _eval_loss(model: NominalModel, windows: torch.Tensor, mode: str, inv_var: float, chunk: int = 8192) -> float:
+    total = 0.0
+    with torch.no_grad():
+        for i in range(0, windows.shape[0], chunk):
+            b = windows[i : i + chunk]
+            total += float(_loss(model, b, mode, inv_var)) * b.shape[0]
+    return total / max(windows.shape[0], 1)
+
+
+def build_model(cfg: TrainConfig, dt_s: float, wheelbase_m: float, stats, dtype: torch.dtype) -> NominalModel:
+    fm, fs, om, os_ = stats
+    return NominalModel(n_f=cfg.n_f, dt_s=dt_s, wheelbase_m=wheelbase_m, hidden=cfg.hidden,
+                        predict_increment=cfg.predict_increment, frame_mean=fm, frame_std=fs,
+                        out_mean=om, out_std=os_, horizon=cfg.horizon, dtype=dtype)
+
+
+def rmse_summary(rmse: np.ndarray, omega_std: float) -> dict:
+    """RMSE at the report steps (1, 10, 20, 30 where available) and relative to std(omega)."""
+    steps = [s for s in REPORT_STEPS if s <= len(rmse)]
+    return {
+        "rmse_omega": [float(r) for r in rmse],
+        "rmse_at": {str(s): float(rmse[s - 1]) for s in steps},
+        "rmse_over_std_at": {str(s): float(rmse[s - 1] / omega_std) for s in steps},
+    }
+
+
+def train_nominal(ds: Dataset, cfg: TrainConfig = TrainConfig(),
+                  log: Callable[[str], None] | None = None, progress: bool = False) -> TrainResult:
+    """Train f_omega on ``ds`` (split by trajectory); returns the best-validation model + metrics."""
+    t_start = time.perf_counter()
+    old_threads = torch.get_num_threads()
+    torch.set_num_threads(max(1, int(cfg.threads)))
+    try:
+        return _train(ds, cfg, log or (lambda s: None), progress, t_start)
+    finally:
+        torch.set_num_threads(old_threads)
+
+
+def _train(ds: Dataset, cfg: TrainConfig, log, progress: bool, t_start: float) -> TrainResult:
+    split = split_ids(ds.ids(), cfg.split, cfg.seed)
+    by_id = {tr.id: tr for tr in ds.trajectories}
+    sets = {name: [by_id[i] for i in getattr(split, name)] for name in ("train", "val", "test")}
+    wheelbase_m = dataset_wheelbase(ds)
+    dtype = torch.float32 if cfg.train_dtype == "float32" else torch.float64
+    stats = frame_stats(sets["train"], cfg.predict_increment)
+    w_train = make_windows(sets["train"], cfg.n_f, cfg.horizon, cfg.window_stride)
+    w_val = make_windows(sets["val"], cfg.n_f, cfg.horizon, 1)
+    w_test = make_windows(sets["test"], cfg.n_f, cfg.horizon, 1)
+    for name, w in (("train", w_train), ("val", w_val), ("test", w_test)):
+        if w.shape[0] == 0:
+            raise ValueError(f"the {name} split has no window of {cfg.n_f + 1 + cfg.horizon} steps")
+    omega_var = float(np.var(w_train[:, cfg.n_f + 1:, FOMEGA]))
+    inv_var = 1.0 / max(omega_var, 1e-12)
+    log(f"windows: train {w_train.shape[0]}, val {w_val.shape[0]}, test {w_test.shape[0]} "
+        f"(trajectories {len(split.train)}/{len(split.val)}/{len(split.test)}); loss={cfg.loss}, n_f={cfg.n_f}")
+
+    torch.manual_seed(cfg.seed)
+    model = build_model(cfg, ds.dt_s, wheelbase_m, stats, dtype)
+    tw = torch.from_numpy(w_train).to(dtype)
+    tv = torch.from_numpy(w_val).to(dtype)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr_start)
+    n_batches = math.ceil(tw.shape[0] / cfg.batch_size)
+    total_iters = cfg.max_epochs * n_batches
+    gamma = (cfg.lr_end / cfg.lr_start) ** (1.0 / max(total_iters - 1, 1))  # 1e-2 -> 1e-5
+    sched = torch.optim.lr_scheduler.ExponentialLR(opt, gamma)
+    rng = np.random.default_rng(cfg.seed)
+    best = (math.inf, -1, copy.deepcopy(model.state_dict()))
+    history: list[dict] = []
+    epochs = range(cfg.max_epochs)
+    if progress:
+        from tqdm import tqdm
+        epochs = tqdm(epochs, desc=f"train ({cfg.loss}, n_f={cfg.n_f})", unit="epoch")
+    for epoch in epochs:
+        t_ep = time.perf_counter()
+        model.train()
+        perm = torch.from_numpy(rng.permutation(tw.shape[0]))
+        run = 0.0
+        for b in range(n_batches):
+            batch = tw[perm[b * cfg.batch_size : (b + 1) * cfg.batch_size]]
+            opt.zero_grad(set_to_none=True)
+            loss = _loss(model, batch, cfg.loss, inv_var)
+            loss.backward()
+            if cfg.grad_clip:
+                torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+            opt.step()
+            sched.step()
+            run += float(loss.detach())
+        model.eval()
+        val = _eval_loss(model, tv, cfg.loss, inv_var)
+        rec = {"epoch": epoch, "train_loss": run / n_batches, "val_loss": val,
+               "lr": opt.param_groups[0]["lr"], "epoch_s": time.perf_counter() - t_ep}
+        history.append(rec)
+        if progress:
+            epochs.set_postfix(train=f"{rec['train_loss']:.3g}", val=f"{val:.3g}")
+        log(f"epoch {epoch:3d}  train {rec['train_loss']:.4g}  val {val:.4g}  lr {rec['lr']:.2e}  {rec['epoch_s']:.1f}s")
+        if val < best[0]:
+            best = (val, epoch, copy.deepcopy(model.state_dict()))
+        elif epoch - best[1] >= cfg.patience and epoch + 1 >= cfg.min_epochs:
+            log(f"early stop at epoch {epoch} (best {best[1]})")
+            break
+        if cfg.time_budget_s is not None and time.perf_counter() - t_start > cfg.time_budget_s:
+            log(f"time budget {cfg.time_budget_s}s reached at epoch {epoch}")
+            break
+    model.load_state_dict(best[2])
+    final = build_model(cfg, ds.dt_s, wheelbase_m, stats, torch.float64)
+    final.load_state_dict({k: v.to(torch.float64) for k, v in model.state_dict().items()})
+    final.eval()
+    final.requires_grad_(False)
+
+    rmse = rolling_rmse(final, w_test)
+    omega_std_test = float(np.std(np.concatenate([t.state[:, IOMEGA] for t in sets["test"]])))
+    wall = time.perf_counter() - t_start
+    metrics = {
+        "split": "test",
+        "windows": int(w_test.shape[0]),
+        "omega_std": omega_std_test,
+        **rmse_summary(rmse, omega_std_test),
+        "best_epoch": best[1],
+        "epochs_run": len(history),
+        "best_val_loss": best[0],
+        "train_wall_s": wall,
+    }
+    log(f"test rolling RMSE omega: " + ", ".join(f"step {k}: {v:.4f}" for k, v in metrics["rmse_at"].items())
+        + f" (std {omega_std_test:.4f}); {wall:.1f}s")
+    return TrainResult(final, cfg, split, history, metrics, wall)

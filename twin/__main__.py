@@ -1,0 +1,63 @@
+"""``python -m twin info --trailer NAME [--payload KG]`` and ``python -m twin view --trailer NAME``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+from twin import TERRAINS, TRAILERS
+from twin.errors import TwinConfigError
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m twin", description="MuJoCo digital twin of a HUNTER SE towing a trailer")
+    sub = p.add_subparsers(dest="cmd", required=True)
+    info = sub.add_parser("info", help="print the composed system's parameters as JSON")
+    info.add_argument("--trailer", required=True, help=f"one of: {', '.join(TRAILERS)}")
+    info.add_argument("--payload", type=float, default=0.0, help="payload (barbell plates) in kg, >= 0")
+    view = sub.add_parser("view", help="open MuJoCo's interactive viewer (needs a display)")
+    view.add_argument("--trailer", required=True, help=f"one of: {', '.join(TRAILERS)}")
+    view.add_argument("--payload", type=float, default=0.0)
+    view.add_argument("--terrain", default="flat", help=f"one of: {', '.join(TERRAINS)}")
+    return p
+
+
+def info(trailer: str, payload_kg: float) -> dict:
+    from twin.params import system_params
+
+    return system_params(trailer, payload_kg).to_dict()
+
+
+def view(trailer: str, payload_kg: float, terrain: str) -> int:
+    from twin.config import TwinConfig
+
+    cfg = TwinConfig(trailer=trailer, payload_kg=payload_kg, terrain=terrain, lidar=False)  # validates first
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) and sys.platform.startswith("linux"):
+        print("twin view: no display (DISPLAY/WAYLAND_DISPLAY unset); the viewer needs one. "
+              "Use 'python -m twin info' headless.", file=sys.stderr)
+        return 2
+    import mujoco.viewer
+
+    from twin.sim import Twin
+
+    tw = Twin(cfg)
+    mujoco.viewer.launch(tw.model, tw.data)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        if args.cmd == "info":
+            print(json.dumps(info(args.trailer, args.payload), indent=2))
+            return 0
+        return view(args.trailer, args.payload, args.terrain)
+    except TwinConfigError as e:
+        print(f"twin {args.cmd}: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

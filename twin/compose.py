@@ -1,0 +1,213 @@
+"""Compose scene + vehicle + trailer + payload + obstacles with mujoco.MjSpec and compile.
+
+Structural choices (which trailer, terrain, how many obstacles) live in the spec and recompile;
+parametric ones (payload mass and position, friction, terrain elevations) are written into the
+compiled model by the functions at the bottom (dm_control composer's MJCFVariator/PhysicsVariator
+split).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from twin import names as N
+from twin.config import BoxObstacle, CircleObstacle, TwinConfig
+
+
+def _load(path) -> mujoco.MjSpec:
+    return mujoco.MjSpec.from_file(str(path))
+
+
+def build_spec(cfg: TwinConfig) -> mujoco.MjSpec:
+    """The structural model for a config (no parametric values applied yet)."""
+    scene = _load(N.SCENE_FILES[cfg.terrain])
+    scene.modelname = f"twin_{cfg.trailer}_{cfg.terrain}"
+    scene.option.timestep = cfg.physics_dt_s
+    scene.attach(_load(N.VEHICLE_FILE), prefix=N.VEHICLE, frame=scene.worldbody.add_frame())
+    scene.attach(_load(N.trailer_file(cfg.trailer)), prefix=N.TRAILER, site=scene.site(N.HITCH_SITE))
+    scene.attach(_load(N.PAYLOAD_FILE), prefix=N.PAYLOAD, site=scene.site(N.PAYLOAD_MOUNT_SITE))
+    _add_static_obstacles(scene, cfg.obstacles)
+    _add_dynamic_obstacles(scene, cfg.dynamic)
+    return scene
+
+
+def _obstacle_geom_defaults(g: mujoco.MjsGeom) -> None:
+    g.group = N.GROUP_OBSTACLE
+    g.contype = N.BIT_BODY
+    g.conaffinity = N.BIT_BODY
+    g.condim = 3
+    g.rgba = [0.8, 0.2, 0.2, 1.0]
+
+
+def _add_static_obstacles(spec: mujoco.MjSpec, obstacles) -> None:
+    for i, o in enumerate(obstacles):
+        if isinstance(o, CircleObstacle):
+            g = spec.worldbody.add_geom(name=f"{N.OBSTACLE}{i}", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                                        size=[o.r, o.height_m / 2, 0], pos=[o.x, o.y, o.height_m / 2])
+        elif isinstance(o, BoxObstacle):
+            g = spec.worldbody.add_geom(name=f"{N.OBSTACLE}{i}", type=mujoco.mjtGeom.mjGEOM_BOX,
+                                        size=[o.length / 2, o.width / 2, o.height_m / 2],
+                                        pos=[o.x, o.y, o.height_m / 2],
+                                        quat=[np.cos(o.yaw / 2), 0, 0, np.sin(o.yaw / 2)])
+        else:  # validated in TwinConfig
+            raise TypeError(type(o))
+        _obstacle_geom_defaults(g)
+
+
+def _add_dynamic_obstacles(spec: mujoco.MjSpec, dynamic) -> None:
+    for i, o in enumerate(dynamic):
+        x0, y0 = o.waypoints[0]
+        b = spec.worldbody.add_body(name=f"{N.DYNAMIC}{i}", mocap=True, pos=[x0, y0, o.height_m / 2])
+        g = b.add_geom(name=f"{N.DYNAMIC}{i}", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[o.r, o.height_m / 2, 0])
+        _obstacle_geom_defaults(g)
+        g.rgba = [0.9, 0.5, 0.1, 1.0]
+
+
+@dataclass(frozen=True)
+class Ids:
+    """Ids of everything the twin touches, resolved once by name (twin.names)."""
+
+    base_body: int
+    trailer_body: int
+    root_qpos: int  # qpos address of the vehicle free joint (7 numbers)
+    root_dof: int
+    hitch_yaw_qpos: int
+    hitch_yaw_dof: int
+    hitch_qpos: tuple[int, ...]  # yaw, pitch, roll
+    steer_qpos: tuple[int, int]
+    steer_dof: tuple[int, int]
+    rear_wheel_dof: tuple[int, int]
+    steer_act: tuple[int, int]
+    drive_p_act: tuple[int, int]
+    drive_i_act: tuple[int, int]
+    lidar_site: int
+    imu_site: int
+    plate_body: int
+    plate_geom: int
+    payload_mount_site: int
+    ground_geoms: tuple[int, ...]
+    ground_contact_geoms: tuple[int, ...]  # robot tyres / skids (group 4)
+    vehicle_collision_geoms: tuple[int, ...]
+    trailer_collision_geoms: tuple[int, ...]
+    obstacle_geoms: tuple[int, ...]
+    dynamic_mocap: tuple[int, ...]
+    vehicle_bodies: tuple[int, ...]
+    trailer_bodies: tuple[int, ...]
+    swivel_qpos: tuple[int, ...]  # castor swivel joints (trailer joints named swivel_*)
+
+
+def _numeric(m: mujoco.MjModel, name: str, default: float | None = None) -> float:
+    try:
+        return float(m.numeric(name).data[0])
+    except KeyError:
+        if default is None:
+            raise
+        return default
+
+
+def resolve_ids(m: mujoco.MjModel) -> Ids:
+    def jq(name: str) -> int:
+        return int(m.joint(name).qposadr[0])
+
+    def jd(name: str) -> int:
+        return int(m.joint(name).dofadr[0])
+
+    def act(name: str) -> int:
+        return int(m.actuator(name).id)
+
+    base = m.body(N.BASE_BODY).id
+    trailer = m.body(N.TRAILER_BODY).id
+    vehicle_bodies, trailer_bodies = [], []
+    for b in range(m.nbody):
+        name = m.body(b).name
+        if name.startswith(N.VEHICLE):
+            vehicle_bodies.append(b)
+        elif name.startswith(N.TRAILER) or name.startswith(N.PAYLOAD):
+            trailer_bodies.append(b)
+    vset, tset = set(vehicle_bodies), set(trailer_bodies)
+    groups = m.geom_group
+    ground = tuple(i for i in range(m.ngeom) if groups[i] == N.GROUP_GROUND and m.geom_bodyid[i] == 0)
+    contact = tuple(i for i in range(m.ngeom) if groups[i] == N.GROUP_ROBOT_GROUND_CONTACT)
+    vcol = tuple(i for i in range(m.ngeom) if groups[i] == N.GROUP_ROBOT_COLLISION and m.geom_bodyid[i] in vset)
+    tcol = tuple(i for i in range(m.ngeom) if groups[i] == N.GROUP_ROBOT_COLLISION and m.geom_bodyid[i] in tset)
+    obst = tuple(i for i in range(m.ngeom) if groups[i] == N.GROUP_OBSTACLE)
+    mocap = tuple(int(m.body_mocapid[m.body(f"{N.DYNAMIC}{i}").id]) for i in range(m.nmocap))
+    return Ids(
+        base_body=base, trailer_body=trailer,
+        root_qpos=jq(N.ROOT_JOINT), root_dof=jd(N.ROOT_JOINT),
+        hitch_yaw_qpos=jq(N.HITCH_YAW_JOINT), hitch_yaw_dof=jd(N.HITCH_YAW_JOINT),
+        hitch_qpos=(jq(N.HITCH_YAW_JOINT), jq(N.HITCH_PITCH_JOINT), jq(N.HITCH_ROLL_JOINT)),
+        steer_qpos=(jq(N.STEER_JOINTS[0]), jq(N.STEER_JOINTS[1])),
+        steer_dof=(jd(N.STEER_JOINTS[0]), jd(N.STEER_JOINTS[1])),
+        rear_wheel_dof=(jd(N.REAR_WHEEL_JOINTS[0]), jd(N.REAR_WHEEL_JOINTS[1])),
+        steer_act=(act(N.STEER_ACTUATORS[0]), act(N.STEER_ACTUATORS[1])),
+        drive_p_act=(act(N.DRIVE_P_ACTUATORS[0]), act(N.DRIVE_P_ACTUATORS[1])),
+        drive_i_act=(act(N.DRIVE_I_ACTUATORS[0]), act(N.DRIVE_I_ACTUATORS[1])),
+        lidar_site=m.site(N.LIDAR_SITE).id, imu_site=m.site(N.IMU_SITE).id,
+        plate_body=m.body(N.PLATE_BODY).id, plate_geom=m.geom(N.PLATE_GEOM).id,
+        payload_mount_site=m.site(N.PAYLOAD_MOUNT_SITE).id,
+        ground_geoms=ground, ground_contact_geoms=contact,
+        vehicle_collision_geoms=vcol, trailer_collision_geoms=tcol, obstacle_geoms=obst,
+        dynamic_mocap=mocap, vehicle_bodies=tuple(vehicle_bodies), trailer_bodies=tuple(trailer_bodies),
+        swivel_qpos=tuple(int(m.jnt_qposadr[j]) for j in range(m.njnt)
+                          if m.joint(j).name.startswith(N.TRAILER + N.SWIVEL_JOINT_PREFIX)),
+    )
+
+
+# ---------------------------------------------------------------- parametric variation
+
+PLATE_RADIUS_M = 0.15  # cast-iron barbell plate (10-20 kg plates are ~0.3 m across at the hub stack)
+PLATE_DENSITY_KG_M3 = 7200.0  # cast iron
+
+
+def apply_payload(m: mujoco.MjModel, ids: Ids, payload_kg: float, offset_m: tuple[float, float] = (0.0, 0.0)) -> None:
+    """Write the barbell-plate stack (mass, inertia, thickness, position) into the compiled model."""
+    r = PLATE_RADIUS_M
+    h = max(payload_kg / (PLATE_DENSITY_KG_M3 * np.pi * r * r), 0.002)  # stack thickness
+    m.body_mass[ids.plate_body] = payload_kg
+    izz = 0.5 * payload_kg * r * r
+    ixx = payload_kg * (3 * r * r + h * h) / 12.0
+    m.body_inertia[ids.plate_body] = (ixx, ixx, izz)
+    m.body_ipos[ids.plate_body] = (0.0, 0.0, h / 2)
+    m.body_pos[ids.plate_body] = m.site_pos[ids.payload_mount_site] + np.array([offset_m[0], offset_m[1], 0.0])
+    m.geom_size[ids.plate_geom] = (r, h / 2, 0.0)
+    m.geom_pos[ids.plate_geom] = (0.0, 0.0, h / 2)
+    m.geom_rgba[ids.plate_geom, 3] = 1.0 if payload_kg > 0 else 0.0
+
+
+def skid_friction_scale(m: mujoco.MjModel) -> float:
+    """Sliding trailers (storage box) carry a material factor on the floor friction; wheels 1."""
+    return _numeric(m, N.NUM_SKID_FRICTION_SCALE, 1.0)
+
+
+def ground_contact_friction(m: mujoco.MjModel, ids: Ids, floor_friction: float) -> np.ndarray:
+    """Sliding friction of each robot ground-contact geom for a floor friction coefficient."""
+    out = np.full(len(ids.ground_contact_geoms), floor_friction)
+    scale = skid_friction_scale(m)
+    for k, g in enumerate(ids.ground_contact_geoms):
+        if m.geom_type[g] != mujoco.mjtGeom.mjGEOM_SPHERE:  # skids (boxes), not tyres
+            out[k] *= scale
+    return out
+
+
+def apply_friction(m: mujoco.MjModel, ids: Ids, floor_friction: float) -> None:
+    """Floor friction: tyre/skid geoms have contact priority 2, so their coefficient is the contact's."""
+    for g in ids.ground_geoms:
+        m.geom_friction[g, 0] = floor_friction
+    m.geom_friction[list(ids.ground_contact_geoms), 0] = ground_contact_friction(m, ids, floor_friction)
+
+
+def compile_model(cfg: TwinConfig) -> tuple[mujoco.MjModel, Ids]:
+    spec = build_spec(cfg)
+    m = spec.compile()
+    ids = resolve_ids(m)
+    apply_payload(m, ids, cfg.payload_kg, cfg.payload_offset_m)
+    apply_friction(m, ids, cfg.friction)
+    if cfg.terrain == "bumpy":
+        from twin.terrain import write_bumpy_terrain
+
+        write_bumpy_terrain(m, cfg.seed)
+    return m, ids

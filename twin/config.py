@@ -1,0 +1,171 @@
+"""Typed, frozen configuration of one twin (defaults reproduce the paper's setup, Sec. VI-A)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+from twin import TERRAINS, TRAILERS
+from twin.errors import TwinConfigError
+
+
+@dataclass(frozen=True)
+class CircleObstacle:
+    x: float
+    y: float
+    r: float
+    height_m: float = 1.0
+
+
+@dataclass(frozen=True)
+class BoxObstacle:
+    x: float
+    y: float
+    yaw: float
+    length: float
+    width: float
+    height_m: float = 1.0
+
+
+@dataclass(frozen=True)
+class DynamicObstacle:
+    """A cylinder (e.g. a pedestrian) moving at constant speed along waypoints (mocap body)."""
+
+    r: float
+    speed: float
+    waypoints: tuple[tuple[float, float], ...]
+    loop: bool = True
+    height_m: float = 1.7
+
+
+@dataclass(frozen=True)
+class FrictionPatch:
+    """Axis-aligned floor region [x_min, x_max] x [y_min, y_max] with its own friction coefficient."""
+
+    x_min: float
+    x_max: float
+    y_min: float
+    y_max: float
+    friction: float
+
+
+@dataclass(frozen=True)
+class NoiseConfig:
+    """Sensor noise (1-sigma). Defaults: SLAM-grade pose (DLIO), hitch IMU, encoder, LiDAR."""
+
+    pose_xy_m: float = 0.01
+    pose_yaw_rad: float = 0.005
+    pose_drift_m_per_sqrt_s: float = 0.002  # random-walk drift of the SLAM pose
+    imu_yaw_rad: float = 0.005
+    imu_yaw_bias_rad_per_sqrt_s: float = 0.001  # random-walk yaw bias of the hitch IMU
+    imu_yaw_rate_rad_s: float = 0.01
+    hitch_angle_rad: float = 0.005
+    wheel_speed_m_s: float = 0.01
+    steer_rad: float = 0.005
+    lidar_range_m: float = 0.01
+
+    @staticmethod
+    def zero() -> "NoiseConfig":
+        return NoiseConfig(**{f.name: 0.0 for f in dataclasses.fields(NoiseConfig)})
+
+
+@dataclass(frozen=True)
+class PushConfig:
+    """Random horizontal pushes on the trailer body (Poisson arrivals), applied via xfrc_applied."""
+
+    rate_hz: float = 0.0  # mean pushes per second; 0 disables
+    force_n: float = 30.0  # peak force magnitude
+    duration_s: float = 0.3
+
+
+@dataclass(frozen=True)
+class TwinConfig:
+    trailer: str = "platform_trolley"
+    payload_kg: float = 0.0
+    friction: float = 0.8  # tyre/floor friction coefficient
+    terrain: str = "flat"
+    obstacles: tuple = ()
+    dynamic: tuple = ()
+    start: tuple[float, float, float] = (0.0, 0.0, 0.0)  # rear-axle x, y, yaw; trailer straight behind
+    seed: int = 0
+    physics_dt_s: float = 0.002
+    control_dt_s: float = 0.1
+    lidar: bool = True
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
+    push: PushConfig = field(default_factory=PushConfig)
+    friction_patches: tuple = ()
+    payload_offset_m: tuple[float, float] = (0.0, 0.0)  # plate position on the mount (along, across)
+    lidar_beams: int = 360
+    lidar_rate_hz: float = 10.0
+    lidar_range_min_m: float = 0.3
+    lidar_range_max_m: float = 20.0
+    random_castors: bool = True  # parked castors point anywhere: swivel angles drawn from the seed at reset
+    low_level_rate_hz: float = 50.0  # steering rate limit + wheel-speed PID integral update rate
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def _finite(name: str, v: float) -> None:
+    if not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise TwinConfigError(f"{name} must be a finite number, got {v!r}")
+
+
+def validate(cfg: TwinConfig) -> None:
+    """Raise TwinConfigError (one line, listing what is valid) on bad input."""
+    if cfg.trailer not in TRAILERS:
+        raise TwinConfigError(f"unknown trailer {cfg.trailer!r}; valid: {', '.join(TRAILERS)}")
+    if cfg.terrain not in TERRAINS:
+        raise TwinConfigError(f"unknown terrain {cfg.terrain!r}; valid: {', '.join(TERRAINS)}")
+    _finite("payload_kg", cfg.payload_kg)
+    if cfg.payload_kg < 0:
+        raise TwinConfigError(f"payload_kg must be >= 0 kg, got {cfg.payload_kg}")
+    _finite("friction", cfg.friction)
+    if not 0.0 < cfg.friction <= 2.0:
+        raise TwinConfigError(f"friction must be in (0, 2], got {cfg.friction}")
+    _finite("physics_dt_s", cfg.physics_dt_s)
+    _finite("control_dt_s", cfg.control_dt_s)
+    if not 0.0 < cfg.physics_dt_s <= 0.002:
+        raise TwinConfigError(f"physics_dt_s must be in (0, 0.002] s, got {cfg.physics_dt_s}")
+    n = cfg.control_dt_s / cfg.physics_dt_s
+    if cfg.control_dt_s <= 0 or abs(n - round(n)) > 1e-6:
+        raise TwinConfigError(
+            f"control_dt_s must be a positive multiple of physics_dt_s={cfg.physics_dt_s}, got {cfg.control_dt_s}")
+    if len(cfg.start) != 3:
+        raise TwinConfigError(f"start must be (x_m, y_m, yaw_rad), got {cfg.start!r}")
+    for v in cfg.start:
+        _finite("start", v)
+    for o in cfg.obstacles:
+        if not isinstance(o, (CircleObstacle, BoxObstacle)):
+            raise TwinConfigError(f"obstacles must be CircleObstacle or BoxObstacle, got {type(o).__name__}")
+        if isinstance(o, CircleObstacle) and not o.r > 0:
+            raise TwinConfigError(f"circle obstacle radius must be > 0 m, got {o.r}")
+        if isinstance(o, BoxObstacle) and not (o.length > 0 and o.width > 0):
+            raise TwinConfigError(f"box obstacle length and width must be > 0 m, got {o.length} x {o.width}")
+    for o in cfg.dynamic:
+        if not isinstance(o, DynamicObstacle):
+            raise TwinConfigError(f"dynamic must hold DynamicObstacle, got {type(o).__name__}")
+        if not o.r > 0 or o.speed < 0 or len(o.waypoints) < 1:
+            raise TwinConfigError("dynamic obstacle needs r > 0 m, speed >= 0 m/s and at least one waypoint")
+    for p in cfg.friction_patches:
+        if not isinstance(p, FrictionPatch) or not (p.x_max > p.x_min and p.y_max > p.y_min and 0 < p.friction <= 2):
+            raise TwinConfigError(f"friction patch needs x_max > x_min, y_max > y_min, friction in (0, 2]: {p!r}")
+    if cfg.lidar_beams < 360:
+        raise TwinConfigError(f"lidar_beams must be >= 360, got {cfg.lidar_beams}")
+    if not 0 < cfg.lidar_range_min_m < cfg.lidar_range_max_m:
+        raise TwinConfigError("lidar range must satisfy 0 < lidar_range_min_m < lidar_range_max_m")
+    k = 1.0 / (cfg.lidar_rate_hz * cfg.control_dt_s)
+    if cfg.lidar_rate_hz <= 0 or abs(k - round(k)) > 1e-6 or round(k) < 1:
+        raise TwinConfigError(
+            f"lidar_rate_hz must divide the control rate {1.0 / cfg.control_dt_s:g} Hz, got {cfg.lidar_rate_hz}")
+    sub = cfg.control_dt_s * cfg.low_level_rate_hz
+    steps = round(cfg.control_dt_s / cfg.physics_dt_s)
+    if cfg.low_level_rate_hz <= 0 or abs(sub - round(sub)) > 1e-6 or steps % max(round(sub), 1) != 0:
+        raise TwinConfigError(
+            f"low_level_rate_hz must split the control step into whole physics steps, got {cfg.low_level_rate_hz}")
+    if cfg.push.rate_hz < 0 or cfg.push.force_n < 0 or cfg.push.duration_s < 0:
+        raise TwinConfigError("push rate_hz, force_n and duration_s must be >= 0")

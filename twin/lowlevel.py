@@ -1,0 +1,92 @@
+"""Low-level control of the HUNTER SE: steering servo with a rate limit and the wheel-speed PID.
+
+The paper (Sec. III) drives the wheels with a PID on wheel speed and the steering with a servo. In
+the twin the P part of the wheel loop and the steering position loops run inside MuJoCo at the
+physics rate (velocity/position actuators, treated implicitly by the integrator); the steering
+reference rate limit, the Ackermann split and the PID's integral run here at ``low_level_rate_hz``.
+"""
+
+from __future__ import annotations
+
+import math
+
+
+def ackermann_wheel_angles(delta_rad: float, wheelbase_m: float, front_track_m: float) -> tuple[float, float]:
+    """Left/right steer angles whose axes meet the rear axle at the same centre as the central angle."""
+    t = math.tan(delta_rad)
+    half = 0.5 * front_track_m
+    left = math.atan2(wheelbase_m * t, wheelbase_m - half * t)
+    right = math.atan2(wheelbase_m * t, wheelbase_m + half * t)
+    # atan2 keeps the sign of the numerator; fold into (-pi/2, pi/2)
+    if left > math.pi / 2:
+        left -= math.pi
+    elif left < -math.pi / 2:
+        left += math.pi
+    if right > math.pi / 2:
+        right -= math.pi
+    elif right < -math.pi / 2:
+        right += math.pi
+    return left, right
+
+
+def central_angle(left_rad: float, right_rad: float, wheelbase_m: float, front_track_m: float) -> float:
+    """Inverse of ackermann_wheel_angles (average of the two wheels' estimates)."""
+    half = 0.5 * front_track_m
+    tl, tr = math.tan(left_rad), math.tan(right_rad)
+    dl = math.atan(wheelbase_m * tl / (wheelbase_m + half * tl))
+    dr = math.atan(wheelbase_m * tr / (wheelbase_m - half * tr))
+    return 0.5 * (dl + dr)
+
+
+def rear_wheel_speeds(v_m_s: float, delta_rad: float, wheelbase_m: float, rear_track_m: float,
+                      wheel_radius_m: float) -> tuple[float, float]:
+    """Electronic differential: left/right rear wheel speeds (rad/s) for rear-axle speed v."""
+    k = 0.5 * rear_track_m * math.tan(delta_rad) / wheelbase_m
+    w = v_m_s / wheel_radius_m
+    return w * (1.0 - k), w * (1.0 + k)
+
+
+class LowLevel:
+    """Stateful steering-reference rate limiter and PID integral (plain floats: it runs every sub-step)."""
+
+    def __init__(self, m, d, ids, wheelbase_m: float, front_track_m: float, rear_track_m: float,
+                 wheel_radius_m: float, max_steer_rate_rad_s: float, ki: float, i_max: float, dt_s: float) -> None:
+        self.d = d
+        self.l = wheelbase_m
+        self.tf = front_track_m
+        self.tr = rear_track_m
+        self.r = wheel_radius_m
+        self.step_rad = max_steer_rate_rad_s * dt_s
+        self.ki_dt = ki * dt_s
+        self.i_max = i_max
+        self.sa_l, self.sa_r = ids.steer_act
+        self.pa_l, self.pa_r = ids.drive_p_act
+        self.ia_l, self.ia_r = ids.drive_i_act
+        self.wd_l, self.wd_r = ids.rear_wheel_dof
+        self.reset()
+
+    def reset(self) -> None:
+        self.delta_ref = 0.0
+        self.i_l = 0.0
+        self.i_r = 0.0
+
+    def update(self, v_cmd: float, delta_cmd: float) -> None:
+        d = self.d
+        err = delta_cmd - self.delta_ref
+        s = self.step_rad
+        self.delta_ref += s if err > s else (-s if err < -s else err)
+        left, right = ackermann_wheel_angles(self.delta_ref, self.l, self.tf)
+        ctrl = d.ctrl
+        ctrl[self.sa_l] = left
+        ctrl[self.sa_r] = right
+        w_l, w_r = rear_wheel_speeds(v_cmd, self.delta_ref, self.l, self.tr, self.r)
+        ctrl[self.pa_l] = w_l
+        ctrl[self.pa_r] = w_r
+        qvel = d.qvel
+        im = self.i_max
+        i_l = self.i_l + self.ki_dt * (w_l - qvel[self.wd_l])
+        i_r = self.i_r + self.ki_dt * (w_r - qvel[self.wd_r])
+        self.i_l = im if i_l > im else (-im if i_l < -im else i_l)
+        self.i_r = im if i_r > im else (-im if i_r < -im else i_r)
+        ctrl[self.ia_l] = self.i_l
+        ctrl[self.ia_r] = self.i_r

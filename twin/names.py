@@ -1,0 +1,77 @@
+"""Every MJCF name the twin looks up, in one place (ids are resolved once, in twin.compose).
+
+Parts are hand-written MJCF files in ``assets/mjcf``; composition attaches them with these prefixes.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+ASSETS_DIR: Path = Path(__file__).resolve().parent.parent / "assets" / "mjcf"
+
+VEHICLE_FILE = ASSETS_DIR / "hunter_se" / "hunter_se.xml"
+PAYLOAD_FILE = ASSETS_DIR / "payload" / "barbell_plate.xml"
+SCENE_FILES = {"flat": ASSETS_DIR / "scenes" / "flat.xml", "bumpy": ASSETS_DIR / "scenes" / "bumpy.xml"}
+
+
+def trailer_file(trailer: str) -> Path:
+    return ASSETS_DIR / trailer / f"{trailer}.xml"
+
+
+# attachment prefixes
+VEHICLE = "hunter/"
+TRAILER = "trailer/"
+PAYLOAD = "payload/"
+OBSTACLE = "obstacle/"
+DYNAMIC = "dynamic/"
+
+# scene
+GROUND_GEOM = "ground"
+HFIELD = "terrain"
+
+# vehicle (prefixed with VEHICLE after attach)
+BASE_BODY = VEHICLE + "base"
+ROOT_JOINT = VEHICLE + "root"
+CHASSIS_GEOM = VEHICLE + "chassis"
+HITCH_SITE = VEHICLE + "hitch"
+LIDAR_SITE = VEHICLE + "lidar"
+STEER_JOINTS = (VEHICLE + "fl_steer", VEHICLE + "fr_steer")  # (left, right)
+FRONT_WHEEL_BODIES = (VEHICLE + "fl_wheel", VEHICLE + "fr_wheel")
+REAR_WHEEL_BODIES = (VEHICLE + "rl_wheel", VEHICLE + "rr_wheel")
+REAR_WHEEL_JOINTS = (VEHICLE + "rl_wheel", VEHICLE + "rr_wheel")
+TYRE_GEOM = VEHICLE + "rl_tyre"  # any tyre: its sphere radius is the wheel radius
+STEER_ACTUATORS = (VEHICLE + "steer_fl", VEHICLE + "steer_fr")
+DRIVE_P_ACTUATORS = (VEHICLE + "drive_rl_p", VEHICLE + "drive_rr_p")
+DRIVE_I_ACTUATORS = (VEHICLE + "drive_rl_i", VEHICLE + "drive_rr_i")
+NUM_MAX_STEER = VEHICLE + "max_steer_rad"
+NUM_MAX_STEER_RATE = VEHICLE + "max_steer_rate_rad_s"
+NUM_MAX_SPEED = VEHICLE + "max_speed_m_s"
+NUM_DRIVE_KI = VEHICLE + "drive_ki_nm_per_rad"
+NUM_DRIVE_I_MAX = VEHICLE + "drive_i_max_nm"
+
+# trailer (prefixed with TRAILER after attach)
+TRAILER_BODY = TRAILER + "trailer"
+HITCH_YAW_JOINT = TRAILER + "hitch_yaw"
+HITCH_PITCH_JOINT = TRAILER + "hitch_pitch"
+HITCH_ROLL_JOINT = TRAILER + "hitch_roll"
+TRAILER_CENTRE_SITE = TRAILER + "centre"
+PAYLOAD_MOUNT_SITE = TRAILER + "payload_mount"
+IMU_SITE = TRAILER + "imu"
+TRAILER_FOOTPRINT_GEOM = TRAILER + "footprint"
+SWIVEL_JOINT_PREFIX = "swivel_"  # castor swivel joints: swivel_fl, swivel_fr, ...
+NUM_SKID_FRICTION_SCALE = TRAILER + "skid_friction_scale"
+
+# payload
+PLATE_BODY = PAYLOAD + "plate"
+PLATE_GEOM = PAYLOAD + "plate"
+
+# geom groups (also the LiDAR's geomgroup mask)
+GROUP_GROUND = 0
+GROUP_OBSTACLE = 1
+GROUP_ROBOT_VISUAL = 2
+GROUP_ROBOT_COLLISION = 3
+GROUP_ROBOT_GROUND_CONTACT = 4
+
+# contype / conaffinity bits
+BIT_GROUND = 1
+BIT_BODY = 2

@@ -1,0 +1,257 @@
+"""The digital twin: HUNTER SE + trailer + payload in a scene, stepped at the control rate.
+
+``Twin(cfg).step(v, delta)`` holds the command for ``control_dt_s`` (physics at ``physics_dt_s``,
+low-level loops at ``low_level_rate_hz``) and returns an ``Observation`` at the end of the step.
+State x = [x_f, y_f, psi, zeta, omega_zeta] (paper Sec. IV-A, names in twin.state).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from twin import names as N
+from twin.collision import CollisionMonitor, CollisionReport
+from twin.compose import Ids, _numeric, apply_friction, apply_payload, compile_model, ground_contact_friction
+from twin.config import TwinConfig
+from twin.lidar import Lidar
+from twin.lowlevel import LowLevel, central_angle
+from twin.obstacles import WaypointPath
+from twin.params import SystemParams, params_from_model
+from twin.sensors import SensorNoise
+from twin.state import IOMEGA, IPSI, IX, IY, IZETA, STATE_DIM, unwrap_continue, wrap_angle
+
+__all__ = ["Twin", "Observation", "LaserScan", "CollisionReport"]
+
+SETTLE_S = 0.4  # physics run at reset (zero command) so wheels and trailer rest on the ground at t = 0
+
+
+@dataclass(frozen=True)
+class LaserScan:
+    t_s: float
+    angle_min_rad: float
+    angle_increment_rad: float
+    range_min_m: float
+    range_max_m: float
+    ranges: np.ndarray  # (n,), inf for no return, in the LiDAR frame
+    lidar_pose: tuple[float, float, float]  # (x_m, y_m, yaw_rad) of the LiDAR in world at scan time
+
+
+@dataclass(frozen=True)
+class Observation:
+    t_s: float
+    state: np.ndarray  # (5,) measured: SLAM pose + hitch IMU
+    state_true: np.ndarray  # (5,) ground truth
+    input_cmd: np.ndarray  # (2,) [v, delta] being applied (after clipping to the limits)
+    input_meas: np.ndarray  # (2,) measured [v (rear wheel speeds), delta (steer joints)]
+    hitch_angle_rad: float  # measured theta = psi - zeta
+    imu_yaw_rad: float
+    imu_yaw_rate_rad_s: float
+    scan: LaserScan | None
+
+
+def _yaw_of(xmat: np.ndarray) -> float:
+    return math.atan2(xmat[3], xmat[0])  # heading of the body x axis (row-major 3x3)
+
+
+class Twin:
+    def __init__(self, cfg: TwinConfig) -> None:
+        self.cfg = cfg
+        self.model, self.ids = compile_model(cfg)
+        self.data = mujoco.MjData(self.model)
+        m, ids = self.model, self.ids
+        mujoco.mj_setConst(m, self.data)
+        self.params: SystemParams = params_from_model(m, cfg.trailer, cfg.control_dt_s)
+        p = self.params
+        self._n_physics = round(cfg.control_dt_s / cfg.physics_dt_s)
+        self._n_sub = max(1, round(cfg.control_dt_s * cfg.low_level_rate_hz))
+        self._sub_steps = self._n_physics // self._n_sub
+        self._scan_every = max(1, round(1.0 / (cfg.lidar_rate_hz * cfg.control_dt_s)))
+        self._low = LowLevel(m, self.data, ids, p.wheelbase_m, p.front_track_m, p.rear_track_m, p.wheel_radius_m,
+                             p.max_steer_rate_rad_s, _numeric(m, N.NUM_DRIVE_KI), _numeric(m, N.NUM_DRIVE_I_MAX),
+                             cfg.control_dt_s / self._n_sub)
+        self._lidar = (Lidar(m, ids.lidar_site, cfg.lidar_beams, cfg.lidar_range_min_m, cfg.lidar_range_max_m)
+                       if cfg.lidar else None)
+        self._paths = [WaypointPath(o) for o in cfg.dynamic]
+        self._collisions = CollisionMonitor(m, ids, p.hitch_limit_rad)
+        self._patch_geoms = np.array(ids.ground_contact_geoms, dtype=int)
+        self.reset()
+
+    # ------------------------------------------------------------------ parametric variation
+    def set_payload(self, payload_kg: float, offset_m: tuple[float, float] | None = None) -> None:
+        """Change the payload without recompiling (call reset() afterwards for a clean start)."""
+        from twin.config import validate
+        import dataclasses
+
+        self.cfg = dataclasses.replace(self.cfg, payload_kg=float(payload_kg),
+                                       payload_offset_m=self.cfg.payload_offset_m if offset_m is None else offset_m)
+        validate(self.cfg)
+        apply_payload(self.model, self.ids, self.cfg.payload_kg, self.cfg.payload_offset_m)
+        mujoco.mj_setConst(self.model, self.data)
+        self.params = params_from_model(self.model, self.cfg.trailer, self.cfg.control_dt_s)
+
+    def set_friction(self, friction: float) -> None:
+        import dataclasses
+
+        self.cfg = dataclasses.replace(self.cfg, friction=float(friction))
+        apply_friction(self.model, self.ids, self.cfg.friction)
+
+    # ------------------------------------------------------------------ episode
+    def reset(self, seed: int | None = None) -> Observation:
+        cfg, m, d, ids = self.cfg, self.model, self.data, self.ids
+        if seed is not None:
+            import dataclasses
+
+            self.cfg = cfg = dataclasses.replace(cfg, seed=int(seed))
+        self._rng = np.random.default_rng(np.random.SeedSequence([int(cfg.seed), 0x5EED]))
+        self._noise = SensorNoise(cfg.noise, self._rng, cfg.control_dt_s)
+        mujoco.mj_resetData(m, d)
+        x0, y0, yaw0 = cfg.start
+        q = ids.root_qpos
+        z0 = self.params.wheel_radius_m + (0.015 if cfg.terrain == "bumpy" else 0.0005)
+        d.qpos[q:q + 3] = (x0, y0, z0)
+        d.qpos[q + 3:q + 7] = (math.cos(yaw0 / 2), 0.0, 0.0, math.sin(yaw0 / 2))
+        if cfg.random_castors:
+            for qa in ids.swivel_qpos:
+                d.qpos[qa] = self._rng.uniform(-math.pi, math.pi)
+        self._low.reset()
+        apply_friction(m, ids, cfg.friction)
+        self._update_dynamic(0.0)
+        self._low.update(0.0, 0.0)
+        mujoco.mj_step(m, d, nstep=round(SETTLE_S / cfg.physics_dt_s))
+        d.time = 0.0
+        self._update_dynamic(0.0)
+        self._k = 0
+        self._push_left = 0
+        self._push_force = np.zeros(3)
+        d.xfrc_applied[:] = 0.0
+        self._cmd = np.zeros(2)
+        self._collisions.reset()
+        self._refresh_kinematics()
+        psi = _yaw_of(d.xmat[ids.base_body])
+        zeta = _yaw_of(d.xmat[ids.trailer_body])
+        self._psi, self._zeta = psi, zeta
+        return self._observe()
+
+    @property
+    def time_s(self) -> float:
+        return float(self.data.time)
+
+    def step(self, v_cmd: float, delta_cmd: float) -> Observation:
+        p, m, d = self.params, self.model, self.data
+        v = min(max(float(v_cmd), -p.max_speed_m_s), p.max_speed_m_s)
+        delta = min(max(float(delta_cmd), -p.max_steer_rad), p.max_steer_rad)
+        if not (math.isfinite(v) and math.isfinite(delta)):
+            raise ValueError(f"command must be finite, got v={v_cmd!r}, delta={delta_cmd!r}")
+        self._cmd = np.array([v, delta])
+        self._apply_push()
+        self._collisions.begin_step()
+        low, nsub, sub = self._low, self._n_sub, self._sub_steps
+        dynamic, patches = bool(self._paths), bool(self.cfg.friction_patches)
+        mon = self._collisions
+        for _ in range(nsub):
+            low.update(v, delta)
+            if dynamic:
+                self._update_dynamic(d.time)
+            if patches:
+                self._update_patches()
+            mujoco.mj_step(m, d, nstep=sub)
+            mon.latch(d)
+        self._k += 1
+        self._refresh_kinematics()
+        return self._observe()
+
+    # ------------------------------------------------------------------ internals
+    def _refresh_kinematics(self) -> None:
+        """Positions/velocities of the current qpos/qvel (mj_step leaves them one physics step behind)."""
+        m, d = self.model, self.data
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_comVel(m, d)
+
+    def _update_dynamic(self, t_s: float) -> None:
+        d = self.data
+        for path, mid, o in zip(self._paths, self.ids.dynamic_mocap, self.cfg.dynamic):
+            x, y = path.position(t_s)
+            d.mocap_pos[mid] = (x, y, o.height_m / 2)
+
+    def _update_patches(self) -> None:
+        m, d = self.model, self.data
+        g = self._patch_geoms
+        xy = d.geom_xpos[g, :2]
+        mu = np.full(len(g), self.cfg.friction)
+        for patch in self.cfg.friction_patches:
+            inside = ((xy[:, 0] >= patch.x_min) & (xy[:, 0] <= patch.x_max)
+                      & (xy[:, 1] >= patch.y_min) & (xy[:, 1] <= patch.y_max))
+            mu[inside] = patch.friction
+        base = ground_contact_friction(m, self.ids, 1.0)  # material scale per geom
+        m.geom_friction[g, 0] = mu * base
+
+    def _apply_push(self) -> None:
+        pc, d, tb = self.cfg.push, self.data, self.ids.trailer_body
+        if self._push_left > 0:
+            self._push_left -= 1
+            if self._push_left == 0:
+                d.xfrc_applied[tb, :3] = 0.0
+            return
+        if pc.rate_hz <= 0:
+            return
+        u = self._rng.random(2)  # always two draws: keeps the stream aligned
+        if u[0] < 1.0 - math.exp(-pc.rate_hz * self.cfg.control_dt_s):
+            ang = 2 * math.pi * u[1]
+            self._push_force = np.array([pc.force_n * math.cos(ang), pc.force_n * math.sin(ang), 0.0])
+            self._push_left = max(1, round(pc.duration_s / self.cfg.control_dt_s))
+            d.xfrc_applied[tb, :3] = self._push_force
+
+    def state_true(self) -> np.ndarray:
+        """Ground-truth x = [x_f, y_f, psi, zeta, omega_zeta] (psi, zeta unwrapped) at the current time."""
+        d, ids = self.data, self.ids
+        x = np.empty(STATE_DIM)
+        pos = d.xpos[ids.base_body]
+        x[IX], x[IY] = pos[0], pos[1]
+        x[IPSI] = self._psi
+        x[IZETA] = self._zeta
+        x[IOMEGA] = d.cvel[ids.trailer_body, 2]  # world-z angular velocity of the trailer body
+        return x
+
+    def _observe(self) -> Observation:
+        d, ids, p = self.data, self.ids, self.params
+        self._psi = unwrap_continue(self._psi, _yaw_of(d.xmat[ids.base_body]))
+        self._zeta = unwrap_continue(self._zeta, _yaw_of(d.xmat[ids.trailer_body]))
+        xt = self.state_true()
+        theta = wrap_angle(xt[IPSI] - xt[IZETA])
+        qvel = d.qvel
+        v_true = 0.5 * p.wheel_radius_m * (qvel[ids.rear_wheel_dof[0]] + qvel[ids.rear_wheel_dof[1]])
+        delta_true = central_angle(d.qpos[ids.steer_qpos[0]], d.qpos[ids.steer_qpos[1]], p.wheelbase_m,
+                                   p.front_track_m)
+        meas, theta_m, imu_yaw, imu_rate, vm, dm = self._noise.measure(
+            xt[IX], xt[IY], xt[IPSI], xt[IZETA], xt[IOMEGA], theta, v_true, delta_true)
+        scan = None
+        if self._lidar is not None and self._k % self._scan_every == 0:
+            ranges, pose = self._lidar.scan(d)
+            sigma = self.cfg.noise.lidar_range_m
+            if sigma > 0:
+                ranges = ranges + sigma * self._rng.standard_normal(ranges.shape)
+            lid = self._lidar
+            scan = LaserScan(t_s=float(d.time), angle_min_rad=lid.angle_min_rad,
+                             angle_increment_rad=lid.angle_increment_rad, range_min_m=lid.range_min_m,
+                             range_max_m=lid.range_max_m, ranges=ranges, lidar_pose=pose)
+        return Observation(t_s=float(d.time), state=meas, state_true=xt, input_cmd=self._cmd.copy(),
+                           input_meas=np.array([vm, dm]), hitch_angle_rad=float(wrap_angle(theta_m)),
+                           imu_yaw_rad=float(imu_yaw), imu_yaw_rate_rad_s=float(imu_rate), scan=scan)
+
+    def collision_report(self) -> CollisionReport:
+        """Ground truth since the previous step: contacts latched at the low-level rate + clearance now."""
+        return self._collisions.report(self.data)
+
+    def hitch_angle_true(self) -> float:
+        return float(wrap_angle(self._psi - self._zeta))
+
+    def drive_effort_nm(self) -> float:
+        """Sum of |rear-wheel drive torque| now (P + I parts), Nm."""
+        f = self.data.actuator_force
+        ids = self.ids
+        return float(abs(f[ids.drive_p_act[0]] + f[ids.drive_i_act[0]]) + abs(f[ids.drive_p_act[1]] + f[ids.drive_i_act[1]]))
