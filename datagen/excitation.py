@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from twin.params import SystemParams
-from twin.state import IPSI, IX, IY, wrap_angle
+from twin.state import IOMEGA, IPSI, IX, IY, wrap_angle
 
 MANOEUVRES: tuple[str, ...] = ("cruise", "speed_changes", "stop", "sweep", "turn90", "s_curve")
 
@@ -59,7 +59,10 @@ class ExcitationConfig:
     # limit, counter-steer above the second (the MPC bounds |theta| at 0.85 of the limit)
     hitch_guard_fraction: float = 0.65
     hitch_counter_fraction: float = 0.88
-    counter_steer_fraction: float = 0.4  # of the steering limit
+    counter_steer_fraction: float = 0.6  # of the steering limit
+    hitch_lookahead_s: float = 0.5  # the guard acts on the hitch angle anticipated this far ahead
+    gentle_pull_fraction: float = 0.45  # above this fraction of the hitch limit ...
+    gentle_pull_speed_m_s: float = 0.4  # ... accelerate no further than this
     arena_radius_m: float = 15.0  # turn back towards home beyond this distance (flat floor)
     arena_margin_m: float = 5.0  # on a finite terrain: arena = its inscribed circle less this
     home_bias: float = 0.8  # probability a segment turns towards home when outside the arena
@@ -78,6 +81,8 @@ class ExcitationConfig:
                 raise ValueError(f"{name} must be positive")
         if not 0.0 < self.steer_fraction_max <= 1.0:
             raise ValueError("steer_fraction_max must be in (0, 1]")
+        if not 0.0 < self.gentle_pull_fraction <= 1.0:
+            raise ValueError("gentle_pull_fraction must be in (0, 1]")
         if not 0.0 < self.hitch_guard_fraction <= self.hitch_counter_fraction <= 1.0:
             raise ValueError("need 0 < hitch_guard_fraction <= hitch_counter_fraction <= 1")
 
@@ -142,7 +147,14 @@ class Teleoperator:
             self._seg = self._new_segment(t_s, state)
             self.log.append((round(t_s, 6), self._seg.kind))
         v_tgt, d_tgt = self._target(self._seg, t_s, state)
-        d_tgt = self._hitch_guard(d_tgt, hitch_angle_rad)
+        theta_ahead = self._anticipated_hitch(hitch_angle_rad, state)
+        d_tgt = self._hitch_guard(d_tgt, theta_ahead)
+        lim = self.params.hitch_limit_rad
+        if abs(theta_ahead) > self.cfg.hitch_guard_fraction * lim:
+            v_tgt = max(v_tgt, self._v_cmd)  # never brake with the trailer swung out: it would fold
+        if abs(theta_ahead) > self.cfg.gentle_pull_fraction * lim:
+            # pull a swung-out trailer straight gently: a hard pull whips it over to the other side
+            v_tgt = min(v_tgt, max(self._v_cmd, self.cfg.gentle_pull_speed_m_s))
         v, d = self._shape(v_tgt, d_tgt)
         self.ticks += 1
         return v, d
@@ -179,22 +191,34 @@ class Teleoperator:
         v_out = self._v_cmd if self._v_cmd >= 0.02 else 0.0
         return v_out, self._d_cmd
 
-    def _hitch_guard(self, d_tgt: float, theta: float) -> float:
-        """Ease, then reverse, steering that would fold the trailer further (theta follows delta's sign).
+    def _anticipated_hitch(self, theta: float, state: np.ndarray) -> float:
+        """The hitch angle ``hitch_lookahead_s`` ahead, if it is growing: an operator sees the trailer
+        swinging out and reacts before it folds. d(theta)/dt = v tan(delta) / l - omega_zeta."""
+        rate = self._v_cmd * math.tan(self._d_cmd) / self.params.wheelbase_m - float(state[IOMEGA])
+        if rate * theta > 0.0:
+            return theta + self.cfg.hitch_lookahead_s * rate
+        return theta
 
-        Between ``hitch_guard_fraction`` and ``hitch_counter_fraction`` of the hitch limit the steering
-        towards the fold fades linearly to zero; beyond, the operator counter-steers to unfold.
+    def _hitch_guard(self, d_tgt: float, theta: float) -> float:
+        """Blend the operator's steering into a counter-steer as the (anticipated) hitch angle grows.
+
+        Below ``hitch_guard_fraction`` of the hitch limit the target passes unchanged; from there to
+        ``hitch_counter_fraction`` it fades into a counter-steer of ``counter_steer_fraction`` of the
+        steering limit, against theta's sign: towards the trailer's heading, so the vehicle follows
+        the trailer and the hitch unfolds (d(theta)/dt falls with delta).
         """
         lim = self.params.hitch_limit_rad
         g0 = self.cfg.hitch_guard_fraction * lim
         g1 = max(self.cfg.hitch_counter_fraction * lim, g0 + 1e-6)
         a = abs(theta)
-        if a <= g0 or d_tgt * theta < 0.0:
+        if a <= g0:
             return d_tgt
         self.guard_ticks += 1
-        if a >= g1:
-            return -math.copysign(self.cfg.counter_steer_fraction * self.delta_max, theta)
-        return d_tgt * (1.0 - (a - g0) / (g1 - g0))
+        w = min((a - g0) / (g1 - g0), 1.0)
+        counter = -math.copysign(self.cfg.counter_steer_fraction * self.delta_max, theta)
+        if d_tgt * theta < 0.0 and abs(d_tgt) > abs(counter):
+            return d_tgt  # already counter-steering harder than the guard would
+        return (1.0 - w) * d_tgt + w * counter
 
     # ---------------------------------------------------------------- sampling
 

@@ -21,14 +21,17 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from mcap.records import Schema
-from mcap_ros2.writer import Writer as Ros2Writer
+from mcap.well_known import MessageEncoding, SchemaEncoding
+from mcap.writer import CompressionType
+from mcap.writer import Writer as McapWriter
 
 from datagen import ros_msgs as R
+from datagen.ros_cdr import encoder_for
 from twin.params import SystemParams
 from twin.state import IDELTA, IOMEGA, IPSI, IV, IX, IY, IZETA, STATE_NAMES, hitch_angle
 
 FORMAT_VERSION = "1"  # of the topic layout; stored in the bag's metadata
+LIBRARY = "trailer-twin datagen.mcap_export"
 
 
 # --------------------------------------------------------------------------------------------
@@ -52,6 +55,13 @@ def trailer_point(state: np.ndarray, params: SystemParams) -> np.ndarray:
 def vehicle_box_centre(state: np.ndarray, params: SystemParams) -> np.ndarray:
     offset_m = 0.5 * params.vehicle_length_m - params.vehicle_rear_overhang_m
     return np.array([state[IX], state[IY]]) + offset_m * _e(float(state[IPSI]))
+
+
+def grid_fingerprint(grid: Any) -> int:
+    """Hash of an occupancy grid's content (origin_xy, resolution_m, occupied): publish on change."""
+    occ = np.asarray(grid.occupied, dtype=bool)
+    return hash((tuple(float(v) for v in grid.origin_xy), float(grid.resolution_m), occ.shape,
+                 np.packbits(occ).tobytes()))
 
 
 def kinematic_yaw_rate(v_m_s: float, delta_rad: float, params: SystemParams) -> float:
@@ -94,11 +104,16 @@ class TrailerMcapWriter:
         fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".tmp")
         self._fh = os.fdopen(fd, "wb")
         self.tmp_path: Path | None = Path(tmp)
-        self._writer = Ros2Writer(self._fh)
-        self._schemas: dict[str, Schema] = {}
+        # mcap's own writer with the ros2 profile; messages encoded by datagen.ros_cdr (the same
+        # bytes as mcap_ros2.writer.Writer, ~10x faster, see ros_cdr).
+        self._writer = McapWriter(self._fh, chunk_size=1024 * 1024, compression=CompressionType.ZSTD,
+                                  enable_crcs=True)
+        self._writer.start(profile="ros2", library=LIBRARY)
+        self._channels: dict[str, tuple[int, Any]] = {}  # topic -> (channel id, encoder)
+        self._schema_ids: dict[str, int] = {}
         self._seq: dict[str, int] = {}
         self.counts: dict[str, int] = {}
-        self._last_grid_id: int | None = None
+        self._last_grid_key: int | None = None
         info = {k: v for k, v in dict(run_info or {}).items()}
         self._writer.add_metadata(R.METADATA_NAME, {
             "format_version": FORMAT_VERSION,
@@ -119,13 +134,18 @@ class TrailerMcapWriter:
         if self.tmp_path is None:
             raise RuntimeError(f"{self.path}: writer is closed")
         spec = R.TOPICS[key]
-        schema = self._schemas.get(spec.type)
-        if schema is None:
-            schema = self._writer.register_msgdef(spec.type, R.schema_text(spec.type))
-            self._schemas[spec.type] = schema
+        chan = self._channels.get(spec.topic)
+        if chan is None:
+            sid = self._schema_ids.get(spec.type)
+            if sid is None:
+                sid = self._writer.register_schema(spec.type, SchemaEncoding.ROS2,
+                                                   R.schema_text(spec.type).encode())
+                self._schema_ids[spec.type] = sid
+            cid = self._writer.register_channel(spec.topic, MessageEncoding.CDR, sid)
+            chan = self._channels[spec.topic] = (cid, encoder_for(spec.type))
         seq = self._seq.get(spec.topic, 0)
-        self._writer.write_message(spec.topic, schema, dict(msg), log_time=int(t_ns),
-                                   publish_time=int(t_ns), sequence=seq)
+        self._writer.add_message(chan[0], log_time=int(t_ns), data=chan[1](msg),
+                                 publish_time=int(t_ns), sequence=seq)
         self._seq[spec.topic] = seq + 1
         self.counts[spec.topic] = self.counts.get(spec.topic, 0) + 1
 
@@ -231,10 +251,17 @@ class TrailerMcapWriter:
         self.write("mpc_stats", t_ns, R.float64_array_msg([s_e, sigma_w, solve_ms, ok],
                                                           labels=R.MPC_STATS_LABELS))
         self.write("mpc_status", t_ns, R.string_msg(status))
-        if grid is not None and id(grid) != self._last_grid_id:
-            self._last_grid_id = id(grid)  # publish the map only when the planner's grid changes
-            self.write("map", t_ns, R.occupancy_grid_msg(t_ns, fr, grid.origin_xy, grid.resolution_m,
-                                                         grid.occupied))
+        if grid is not None:
+            self._write_map_if_changed(t_ns, grid)
+
+    def _write_map_if_changed(self, t_ns: int, grid: Any) -> None:
+        """/map only when the grid's content changes (CDR of int8[] is pure Python, ~1 us a cell)."""
+        key = grid_fingerprint(grid)
+        if key == self._last_grid_key:
+            return
+        self._last_grid_key = key
+        self.write("map", t_ns, R.occupancy_grid_msg(t_ns, self.frames, grid.origin_xy,
+                                                     grid.resolution_m, grid.occupied))
 
     def _plan_markers(self, t_ns: int, obstacles: np.ndarray, ref_path: np.ndarray,
                       hz: np.ndarray) -> dict[str, Any]:

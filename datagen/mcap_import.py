@@ -14,8 +14,9 @@ or on the real robot with ``ros2 bag record -s mcap``. Each bag becomes one traj
 - ``state_true`` from ``/trailer_twin/state_true`` when the bag has it (twin), else the measured
   state (attribute ``state_true_source = "measured"``).
 
-Every stream is resampled to the grid ``t_k = t_start + k dt`` by linear interpolation, angles
-unwrapped first (``zeta`` is put on the same 2 pi branch as ``psi``). Header stamps are the time
+Every stream is resampled to the grid ``t_k = t_start + k dt`` (from the latest first stamp to the
+earliest last stamp; the last command counts for one period past its stamp, so a bag that goes on
+after teleoperation stopped is cut there) by linear interpolation, angles unwrapped first (``zeta`` is put on the same 2 pi branch as ``psi``). Header stamps are the time
 base (log time when a driver leaves stamps at zero). The bag is refused with one line when it is
 truncated or corrupt, a topic is missing or has the wrong type, a stream goes back in time, or a
 stream has a gap longer than ``--max-gap`` seconds.
@@ -28,117 +29,21 @@ import json
 import math
 import re
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from mcap.exceptions import McapError
-from mcap.reader import make_reader
-from mcap_ros2.decoder import DecoderFactory
-
 from datagen import ros_msgs as R
-from twin.state import INPUT_DIM, IDELTA, IOMEGA, IPSI, IV, IX, IY, IZETA, STATE_DIM, wrap_angle
+from datagen.mcap_read import (BagMessage, McapImportError, bag_channels, bag_metadata, iter_bag,
+                               one_line_reason)
+from twin.state import INPUT_DIM, IDELTA, IOMEGA, IPSI, IV, IX, IY, IZETA, STATE_DIM
 
-MCAP_MAGIC = b"\x89MCAP0\r\n"
 REQUIRED_KEYS: tuple[str, ...] = ("odom", "imu", "joint_states", "cmd")
 OPTIONAL_KEYS: tuple[str, ...] = ("state_true",)
 DEFAULT_DT_S = 0.1
 DEFAULT_MAX_GAP_S = 0.5  # five control periods without a message is a hole, not jitter
-
-
-class McapImportError(ValueError):
-    """A bag cannot be turned into a dataset. The message is one line naming the problem."""
-
-
-# --------------------------------------------------------------------------------------------
-# Reading (shared with nav.recording.replay)
-
-
-@dataclass(frozen=True)
-class BagMessage:
-    topic: str
-    type: str  # schema name, e.g. "nav_msgs/msg/Odometry"
-    log_time_ns: int
-    msg: Any  # decoded message (attribute access)
-
-
-def bag_metadata(path: str | Path) -> dict[str, str]:
-    """The ``trailer_twin`` metadata record of a bag ({} for a bag recorded elsewhere)."""
-    with _open(path) as (f, reader):
-        try:
-            for rec in reader.iter_metadata():
-                if rec.name == R.METADATA_NAME:
-                    return dict(rec.metadata)
-        except (McapError, ValueError, EOFError, OSError) as exc:
-            raise McapImportError(f"{path}: corrupt MCAP metadata ({_why(exc)})") from None
-    return {}
-
-
-def bag_channels(path: str | Path) -> dict[str, str]:
-    """topic -> schema name of every channel in the bag."""
-    with _open(path) as (f, reader):
-        summary = reader.get_summary()
-        return {ch.topic: summary.schemas[ch.schema_id].name if ch.schema_id in summary.schemas else ""
-                for ch in summary.channels.values()}
-
-
-def iter_bag(path: str | Path, topics: Sequence[str] | None = None) -> Iterator[BagMessage]:
-    """Decoded messages in log-time order; corrupt data raises :class:`McapImportError`."""
-    with _open(path) as (f, reader):
-        try:
-            for schema, channel, message, decoded in reader.iter_decoded_messages(
-                    topics=list(topics) if topics is not None else None, log_time_order=True):
-                yield BagMessage(channel.topic, schema.name if schema else "", int(message.log_time), decoded)
-        except McapImportError:
-            raise
-        except Exception as exc:  # noqa: BLE001 - any decode failure of a damaged file is one line
-            raise McapImportError(f"{path}: corrupt MCAP data ({_why(exc)})") from None
-
-
-def _why(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()
-    return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
-
-
-class _open:
-    """Open a bag and validate magic and footer/summary; yields (file, reader)."""
-
-    def __init__(self, path: str | Path) -> None:
-        self.path = Path(path)
-
-    def __enter__(self):
-        p = self.path
-        if not p.exists():
-            raise McapImportError(f"{p}: no such file")
-        if p.is_dir():
-            raise McapImportError(f"{p}: is a directory (for a rosbag2 folder, pass the .mcap inside it)")
-        self.f = open(p, "rb")
-        try:
-            head = self.f.read(len(MCAP_MAGIC))
-            if head != MCAP_MAGIC:
-                raise McapImportError(f"{p}: not an MCAP file (bad magic bytes)")
-            self.f.seek(-len(MCAP_MAGIC), 2)
-            if self.f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
-                raise McapImportError(
-                    f"{p}: truncated MCAP (no closing magic; the recorder did not finish - "
-                    f"try `mcap recover` first)")
-            self.f.seek(0)
-            reader = make_reader(self.f, validate_crcs=True, decoder_factories=[DecoderFactory()])
-            try:
-                summary = reader.get_summary()
-            except Exception as exc:  # noqa: BLE001
-                raise McapImportError(f"{p}: corrupt MCAP summary ({_why(exc)})") from None
-            if summary is None:
-                raise McapImportError(f"{p}: truncated or unindexed MCAP (no summary section)")
-        except BaseException:
-            self.f.close()
-            raise
-        return self.f, reader
-
-    def __exit__(self, *exc) -> None:
-        self.f.close()
 
 
 # --------------------------------------------------------------------------------------------
@@ -283,13 +188,14 @@ def resample(path, streams: dict[str, Stream], dt_s: float, max_gap_s: float,
         raise McapImportError(f"dt must be positive, got {dt_s}")
     meas = [streams[k] for k in ("odom", "imu", "joint_states")]
     t0 = max(int(s.t_ns[0]) for s in meas + [streams["cmd"]])
-    t1 = min(int(s.t_ns[-1]) for s in meas)
     dt_ns = int(round(dt_s * 1e9))
+    # the window ends where a stream ends; the last command is held for one period, not forever
+    t1 = min(min(int(s.t_ns[-1]) for s in meas), int(streams["cmd"].t_ns[-1]) + dt_ns)
     if t1 - t0 < dt_ns:
         raise McapImportError(f"{path}: topics overlap for {max(t1 - t0, 0) * 1e-9:.3f} s only, "
                               f"shorter than one step of {dt_s} s")
     max_gap_ns = int(round(max_gap_s * 1e9))
-    for s in meas + [streams["cmd"]]:  # each starts at or before t0; the command may end early
+    for s in meas + [streams["cmd"]]:  # each starts at or before t0
         _check_gaps(path, s, t0, t1, max_gap_ns)
     grid_ns = t0 + dt_ns * np.arange((t1 - t0) // dt_ns + 1, dtype=np.int64)
     g = (grid_ns - t0) * 1e-9
@@ -340,7 +246,7 @@ def _params_from(meta: dict[str, str], args: argparse.Namespace, path) -> dict[s
         try:
             params = json.loads(Path(args.params_json).read_text())
         except (OSError, ValueError) as exc:
-            raise McapImportError(f"{args.params_json}: cannot read params JSON ({_why(exc)})") from None
+            raise McapImportError(f"{args.params_json}: cannot read params JSON ({one_line_reason(exc)})") from None
     if args.trailer:
         from twin.params import system_params  # only when asked: builds the model from the MJCF
 

@@ -50,8 +50,6 @@ class LoopConfig:
     # Stalled: no progress of the trailer towards the goal by stall_progress_m within stall_s.
     stall_s: float = 30.0
     stall_progress_m: float = 0.5
-    # Half-width of the static planning map around the start/goal bounding box (m).
-    map_margin_m: float = 8.0
 
 
 @dataclass(frozen=True)

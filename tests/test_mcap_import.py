@@ -256,7 +256,7 @@ def test_foreign_bag_with_remapped_topics_and_params_json(tmp_path, capsys):
                for k in ("odom", "imu", "joint_states", "cmd")}
         for i in range(31):
             t = 0.1 * i
-            ns = R.ns_from_s(t, 5 * 10**18)
+            ns = R.ns_from_s(t, 1_600_000_000 * 10**9)
             s, u = sample(truth, t)
             w.write_message("/robot/odom", sch["odom"], R.odometry_msg(ns, fr, s[IX], s[IY], wrap_angle(s[IPSI]), u[IV], 0.0), ns)
             w.write_message("/imu/hitch", sch["imu"], R.imu_msg(ns, fr, wrap_angle(s[IZETA]), s[IOMEGA]), ns)
@@ -283,3 +283,15 @@ def test_foreign_bag_with_remapped_topics_and_params_json(tmp_path, capsys):
     assert len(tr.t) == 31 and np.allclose(tr.state, want, atol=1e-9)
     assert np.allclose(tr.input_meas[:, IDELTA], [sample(truth, x)[1][IDELTA] for x in tr.t])
     assert tr.attrs["l_hr_m"] == PARAMS.l_hr_m
+
+
+def test_bag_running_on_after_the_last_command_is_cut_there(tmp_path, capsys):
+    truth = simulate(4.2)
+    bag = tmp_path / "idle_tail.mcap"
+    _robot_like_bag(bag, truth, 4.0, skip=("cmd", 2.05, 99.0))  # last command at t = 2.0 s
+    out = tmp_path / "x.h5"
+    rc, _, err = _run_main([bag, "--out", out, *LABELS], capsys)
+    assert rc == 0, err
+    tr = read_dataset(out).trajectories[0]
+    # grid from 0.0037 s (first odom) in 0.1 s steps up to 2.0 + 0.1 s (last command, held one period)
+    assert tr.t[-1] == pytest.approx(2.0) and len(tr.t) == 21

@@ -240,7 +240,7 @@ def test_closed_loop_bench_course_is_collision_free_and_fast(nav_mpc):
 def test_tracking_mode_follows_trailer_reference():
     cfg = MPCConfig(mode="tracking")
     params = bench_params()
-    f = standin_nominal(cfg.n_f, params.l_fh_m + params.l_hr_m, cfg.dt_s)
+    f = standin_nominal(cfg.n_f, params.l_fh_m + params.l_hr_m)
     e, n_w = standin_residual(cfg.n_f)
     mpc = MPC(params, f, e, n_w, cfg)
     w = random_residual_weights(n_w)
@@ -262,3 +262,82 @@ def test_tracking_mode_follows_trailer_reference():
         tr_y = st[IY] - params.l_fh_m * np.sin(st[IPSI]) - params.l_hr_m * np.sin(st[IZETA])
         errs.append(abs(tr_y - 0.5))
     assert errs[-1] < 0.1 and errs[-1] < 0.5 * errs[0], (errs[0], errs[-1])
+
+
+def test_with_training_casadi_functions_matches_torch_model():
+    """The MPC on the training package's real Function builders: x_pred[1] omega equals the torch
+    nominal model plus lambda_e(0) times the residual at the lifted feature vector."""
+    torch = pytest.importorskip("torch")
+    try:
+        from training.casadi_model import nominal_casadi, residual_casadi
+        from training.features import frame_features, stack_history
+        from training.model import NominalModel
+    except ImportError as exc:  # pragma: no cover - training package not there yet
+        pytest.skip(f"training.casadi_model not available: {exc}")
+    params = bench_params()
+    cfg = MPCConfig()
+    torch.manual_seed(0)
+    model = NominalModel(n_f=cfg.n_f, dt_s=cfg.dt_s, wheelbase_m=params.wheelbase_m, out_std=0.05)
+    F = nominal_casadi(model)
+    E = residual_casadi(model)
+    n_w = E.size1_in(1)
+    mpc = MPC(params, F, E, n_w, cfg)
+    w = random_residual_weights(n_w, seed=3, scale=0.1)
+    xh, uh = _history()
+    xh[:, IZETA] = -0.05  # a small hitch angle so theta enters the features
+    ref = _straight_ref()
+    sol = mpc.solve(xh, uh, ref, terminal_state(ref), None, s_e=1.0, sigma_w=1e-3, w_res=w)
+    assert sol.ok, sol.status
+    frames = frame_features(xh, np.vstack([uh, sol.u_pred[0]]))
+    z0 = stack_history(frames, cfg.n_f)[-1]
+    with torch.no_grad():
+        om_nom = float(model.f_omega(torch.tensor(z0[None], dtype=torch.float64))[0])
+    om_res = float(E(z0, w))
+    assert sol.x_pred[1, 4] == pytest.approx(om_nom + 1.0 * om_res, abs=1e-9)  # lambda_e(0) = s_e
+
+
+def test_condensed_sensitivities_match_finite_differences(nav_mpc):
+    """S_k from the compiled stage Jacobians (condensing) equals d rollout / dU."""
+    mpc, w = nav_mpc
+    xh, uh = _history()
+    xi0 = mpc.layout.lift(xh, uh)
+    rng = np.random.default_rng(0)
+    U = np.vstack([rng.uniform(0.2, 0.8, N), rng.uniform(-0.3, 0.3, N)])
+    lam = np.asarray(mpc.cfg.lambda_e(1.0))[None, :]
+    from nav.mpc.ocp import weight_vector
+
+    tail = (lam, _straight_ref().T, weight_vector(mpc.cfg, 1e-3), mpc._obstacles(None, xi0), w, np.zeros(5))
+    out = mpc._unpack_lin(mpc._lin(xi0, U, *tail))
+    mpc.condenser.sensitivities(out["A"], out["B"])
+    S = mpc.condenser.T[:, : mpc.layout.nx, :].copy()  # (N+1, nx, 2N)
+    dU = rng.normal(0.0, 1.0, U.shape)
+    eps = 1e-6
+    Xp = mpc._unpack_eval(mpc._eval(xi0, U + eps * dU, *tail))[0]
+    Xm = mpc._unpack_eval(mpc._eval(xi0, U - eps * dU, *tail))[0]
+    fd = (Xp - Xm) / (2 * eps)
+    lin = S @ dU.reshape(-1, order="F")
+    np.testing.assert_allclose(lin, fd, atol=1e-6 * max(1.0, np.abs(fd).max()))
+
+
+def test_condensed_gradient_matches_finite_differences_of_the_cost(nav_mpc):
+    """The QP gradient (Gauss-Newton, condensed) is the exact gradient of eq. 7a w.r.t. U."""
+    mpc, w = nav_mpc
+    xh, uh = _history()
+    xi0 = mpc.layout.lift(xh, uh)
+    rng = np.random.default_rng(1)
+    U = np.vstack([rng.uniform(0.2, 0.8, N), rng.uniform(-0.3, 0.3, N)])
+    from nav.mpc.ocp import weight_vector
+
+    obs = mpc._obstacles(np.array([[1.5, 0.4, 0.3], [2.0, -0.8, 0.2]]), xi0)
+    ref = _straight_ref()
+    tail = (np.asarray(mpc.cfg.lambda_e(1.0))[None, :], ref.T, weight_vector(mpc.cfg, 1e-3), obs, w,
+            terminal_state(ref))
+    out = mpc._unpack_lin(mpc._lin(xi0, U, *tail))
+    d = mpc.condenser.build(out, U, mpc.u_lb, mpc.u_ub, mpc.rate, uh[-1], mpc.hitch_max_rad,
+                            mpc.yaw_max_rad_s, None)
+    dU = rng.normal(0.0, 1.0, U.shape)
+    eps = 1e-6
+    cp = mpc._unpack_eval(mpc._eval(xi0, U + eps * dU, *tail))[1]
+    cm = mpc._unpack_eval(mpc._eval(xi0, U - eps * dU, *tail))[1]
+    assert d["g"] @ dU.reshape(-1, order="F") == pytest.approx((cp - cm) / (2 * eps), rel=1e-5)
+    assert np.all(np.linalg.eigvalsh(d["H"]) > 0.0)  # Gauss-Newton + Levenberg: positive definite

@@ -124,11 +124,19 @@ def test_own_returns_removed(params):
     assert not g.points_in_system(cells, s, params, 0.0).any()
 
 
-def test_without_removal_the_trailer_would_be_an_obstacle(params):
-    """Guard that the test above can fail: with the margin check off, trailer returns remain."""
+def test_without_removal_the_trailer_would_be_an_obstacle(params, monkeypatch):
+    """Guard that the test above can fail: with the footprint test switched off, the trailer's own
+    returns become an obstacle circle on the trailer."""
+    import nav.perception.perception as perception_module
+
+    monkeypatch.setattr(perception_module.geometry, "points_in_system",
+                        lambda pts, *a, **k: np.zeros(len(pts), dtype=bool))
+    per = Perception(params)
     s = state_at(0.0, 0.0, 0.0, zeta=0.4)
-    scan = raycast(lidar_pose(s), [], trailer_segments(s, params))
-    assert np.isfinite(scan.ranges).sum() > 10  # the synthetic LiDAR does see the trailer
+    per.update(raycast(lidar_pose(s), [], trailer_segments(s, params)), s)
+    assert per.n_valid >= 1
+    d = np.linalg.norm(per.circles[:, :2] - g.trailer_xy(s, params), axis=1)
+    assert d.min() < params.trailer_length_m
 
 
 def test_two_objects_two_clusters_enclosed(params):

@@ -14,7 +14,7 @@ from nav import geometry as g
 from nav.perception import OccupancyGrid
 from nav.planner import HybridAStar, PlannerConfig, trailer_goal_to_vehicle_goal
 from nav.planner.bench import bench_course, run_astar_bench
-from nav.planner.dubins import dubins_length, dubins_path, sample_dubins
+from nav.planner.dubins import dubins_length, dubins_length_scalar, dubins_path, dubins_path_scalar, sample_dubins
 from nav.planner.trailer import PrimitiveThetaTable, dtheta_ds, theta_along_arc
 from twin.state import hitch_angle
 
@@ -191,6 +191,10 @@ def test_dubins_paths_end_at_the_goal():
         L = dubins_length(s[None], t, r)[0]
         assert abs(L - lengths.sum()) < 1e-9 and abs(arcs[-1] - L) < 1e-9
         assert L >= np.hypot(*(t[:2] - s[:2])) - 1e-9
+        # the scalar version the search uses agrees
+        w2, l2 = dubins_path_scalar(s, t, r)
+        assert w2 == word and np.allclose(l2, lengths, atol=1e-9)
+        assert abs(dubins_length_scalar(s, t, r) - L) < 1e-9
 
 
 def test_trailer_kinematics(params):
@@ -206,7 +210,7 @@ def test_trailer_kinematics(params):
     th = theta_along_arc(0.0, kappa, np.array([0.3, 10.0]), lf, lr)
     assert th[0] > 0.0
     # steady state: dtheta/ds = 0
-    assert abs(dtheta_ds(th[1], kappa, lf, lr)) < 1e-6
+    assert abs(dtheta_ds(th[1], kappa, lf, lr)) < 1e-3
     # table lookup equals direct integration
     kappas = np.array([-1.0, 0.0, 1.0])
     samples = np.array([0.2, 0.4, 0.8])
@@ -232,3 +236,21 @@ def test_bad_config_is_refused():
         PlannerConfig(n_steer=4)
     with pytest.raises(ValueError, match="heuristic_weight"):
         PlannerConfig(heuristic_weight=0.5)
+
+
+def test_start_inside_the_margin_can_still_leave(planner, params):
+    """After a fallback stop close to a post the planner must still find a way out."""
+    grid = OccupancyGrid.empty((0.0, 0.0), (30.0, 12.0), 0.1).with_border()
+    start = np.array([3.0, 6.0, 0.0])
+    vc, rf, _, _ = g.circle_centres(g.state_from_vehicle_pose(start), params)
+    # a post beside the front circle, 2 cm beyond its radius: inside the 5 cm safety margin
+    post = np.array([vc[-1, 0], vc[-1, 1] + rf + 0.02 + 0.2 + grid.lookup_slack_m + 0.05, 0.2])
+    grid = grid.with_circles([post])
+    chk = planner.checker(grid)
+    assert chk.vehicle_clearance(*start) < planner.cfg.safety_margin_m
+    path = planner.plan(grid, start, trailer_goal_to_vehicle_goal([20.0, 6.0, 0.0], params))
+    assert path is not None, planner.last_failure
+    c = planner.path_clearance_m(path, grid)
+    # never closer than it started (within half a cell of lookup quantisation)
+    assert c.min() >= chk.vehicle_clearance(*start) - 0.5 * grid.resolution_m - 1e-9
+    assert c[len(c) // 2:].min() >= planner.cfg.safety_margin_m

@@ -66,7 +66,7 @@ def test_generic_reader_sees_ros2_profile_topics_types_and_counts(run):
         assert got["/odom"] == got["/hitch/imu"] == got["/joint_states"] == n_obs
         assert got["/scan"] == n_obs and got["/cmd_ackermann"] == N_STEPS and got["/nav/markers"] == N_STEPS
         assert got["/tf"] == 2 * n_obs  # map->base_link + map->trailer per tick, base_link->lidar per scan
-        assert got["/map"] == N_STEPS  # a fresh grid object each plan in the synthetic run
+        assert got["/map"] == 1  # a fresh grid object each plan, same content: published once
         # stamps: non-decreasing per topic in file order, exactly the run's tick times
         last: dict[str, int] = {}
         times: dict[str, list[int]] = defaultdict(list)
@@ -185,3 +185,73 @@ def test_multi_recorder_fans_out_to_each(tmp_path):
     play(events, MultiRecorder([a, NullRecorder(), b]))
     assert a.counts == b.counts and a.counts["/odom"] == 5
     assert (tmp_path / "a.mcap").stat().st_size > 0 and (tmp_path / "b.mcap").exists()
+
+
+def test_rerun_native_ros2_loader_decodes_every_topic(run):
+    """A third, independent decoder: Rerun's own MCAP/ROS 2 loader (Rust reflection on the ros2msg
+    schema text) turns every topic into typed components, e.g. /tf into Transform3D."""
+    rc = pytest.importorskip("rerun.chunk")
+    path, _, counts = run
+    decoded: dict[str, set[str]] = defaultdict(set)
+    for chunk in rc.McapReader(path).stream():
+        names = chunk.to_record_batch().schema.names
+        decoded[chunk.entity_path].update(
+            n for n in names if not n.startswith(("McapChannel", "McapSchema", "rerun.controls", "message_")))
+    for topic in counts:
+        payload = decoded[topic] - {"ros2_timestamp"}
+        assert payload, (topic, decoded[topic])
+    assert "Transform3D:translation" in decoded["/tf"]
+    assert "nav_msgs.msg.Odometry:message" in decoded["/odom"]
+    assert "ackermann_msgs.msg.AckermannDriveStamped:message" in decoded["/cmd_ackermann"]
+
+
+def test_readme_topic_table_lists_every_topic():
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "readme" / "recordings.md").read_text()
+    for key, spec in R.TOPICS.items():
+        assert f"| `{spec.topic}` | `{spec.type}` | `{key}` |" in doc, spec.topic
+
+
+def test_fast_cdr_encoder_is_byte_identical_to_mcap_ros2():
+    """datagen.ros_cdr (what the recorders use) vs mcap_ros2's reference encoder, every type."""
+    from types import SimpleNamespace
+
+    from mcap_ros2._dynamic import serialize_dynamic
+    from test_recording_synth import plan_info, simulate
+
+    from datagen.mcap_export import TrailerMcapWriter
+    from datagen.ros_cdr import encoder_for
+
+    fr = R.FrameIds(map="wörld")  # non-ASCII frame id: UTF-8 length counts bytes
+    t_ns = 1_234_567_890_123
+    info = plan_info(simulate(1.0), 0.5, 3)
+    w = TrailerMcapWriter.__new__(TrailerMcapWriter)  # only for its marker builders
+    w.params, w.frames = PARAMS, fr
+    msgs = {
+        "odom": R.odometry_msg(t_ns, fr, 1.5, -2.25, 3.1, -0.4, 0.7),
+        "imu": R.imu_msg(t_ns, fr, -3.0, 0.12),
+        "joint_states": R.joint_state_msg(t_ns, fr, 0.3, -0.2),
+        "cmd": R.ackermann_msg(t_ns, fr, 1.1, 0.33),
+        "scan": R.laser_scan_msg(t_ns, fr, -3.14, 0.0175, 0.05, 12.0, [1.0, math.inf, 2.5, 0.3], 0.1),
+        "tf": R.tf_msg([R.transform_stamped(t_ns, "map", "base_link", 1, 2, 3),
+                        R.transform_stamped(t_ns, "base_link", "lidar", 0.3, 0, 0)]),
+        "markers": w._plan_markers(t_ns, info.obstacles, info.ref_path, info.horizon),
+        "footprints": w._footprint_markers(t_ns, info.horizon[0]),
+        "map": R.occupancy_grid_msg(t_ns, fr, (-1.0, 2.0), 0.1, np.eye(7, 5, dtype=bool)),
+        "state": R.float64_array_msg(info.horizon[0], labels=("x_f", "y_f", "psi", "zeta", "omega_zeta")),
+        "state_true": R.float64_array_msg([]),
+        "horizon": R.float64_array_msg(info.horizon.ravel(), shape=info.horizon.shape),
+        "omega_pred": R.float64_array_msg(info.omega_pred),
+        "mpc_stats": R.float64_array_msg([1.0, 0.5, 12.0, 1.0], labels=R.MPC_STATS_LABELS),
+        "mpc_status": R.string_msg("max_iter ✓"),
+    }
+    assert set(msgs) == set(R.TOPICS)
+    for key, msg in msgs.items():
+        typ = R.TOPICS[key].type
+        ref = serialize_dynamic(typ, R.schema_text(typ))[typ](msg)
+        assert encoder_for(typ)(msg) == ref, key
+    # attribute-style messages (decoded ones) encode the same as dicts
+    ns = SimpleNamespace(layout=SimpleNamespace(dim=[], data_offset=0), data=[1.0, 2.0])
+    assert encoder_for("std_msgs/msg/Float64MultiArray")(ns) == encoder_for("std_msgs/msg/Float64MultiArray")(
+        {"layout": {"dim": [], "data_offset": 0}, "data": [1.0, 2.0]})

@@ -109,3 +109,11 @@ def test_replay_refuses_a_broken_bag(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert rc != 0 and len(err) == 1 and "truncated" in err[0]
     assert not (tmp_path / "bad.rrd").exists()
+
+
+def test_readme_documents_every_entity_path():
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "readme" / "recordings.md").read_text()
+    for p in RR.ENTITY_PATHS:
+        assert f"`{p}`" in doc, p

@@ -50,20 +50,23 @@ def rollout_frames_torch(
     batch, n = hist.shape[0], future_u.shape[1] + 1
     frames = [hist[:, j] for j in range(n_f + 1)]
     lam = _lambdas(lambdas, batch, n, hist) if residual is not None else None
+    # the vehicle's yaw increments are known up front (recorded/planned inputs): eq. 4 psi row
+    v = torch.cat((hist[:, -1:, FV], future_u[..., 0]), dim=1)
+    delta = torch.cat((hist[:, -1:, FDELTA], future_u[..., 1]), dim=1)
+    dpsi = v * torch.tan(delta) * (model.dt_s / model.wheelbase_m)
+    theta, omega = hist[:, -1, FTHETA], hist[:, -1, FOMEGA]
     thetas, omegas = [], []
     for k in range(n):
         z = torch.cat(frames[-(n_f + 1):], dim=-1)
-        cur = frames[-1]
         omega_next = model.f_omega(z)
         if residual is not None:
             omega_next = omega_next + lam[:, k] * residual(z)
-        theta_next = theta_step(cur[:, FTHETA], cur[:, FOMEGA], cur[:, FV], cur[:, FDELTA],
-                                model.dt_s, model.wheelbase_m)
-        thetas.append(theta_next)
-        omegas.append(omega_next)
+        theta = theta + (dpsi[:, k] - model.dt_s * omega)  # eq. 4: psi row - zeta row
+        omega = omega_next
+        thetas.append(theta)
+        omegas.append(omega)
         if k + 1 < n:
-            u = future_u[:, k]
-            frames.append(torch.stack((theta_next, omega_next, u[:, 0], u[:, 1]), dim=-1))
+            frames.append(torch.stack((theta, omega, v[:, k + 1], delta[:, k + 1]), dim=-1))
     return torch.stack(thetas, dim=1), torch.stack(omegas, dim=1)
 
 

@@ -33,6 +33,7 @@ class CollisionMonitor:
         if ids.obstacle_geoms:
             cls[list(ids.obstacle_geoms)] = _OBS
         self.cls = cls
+        self.mask = cls != 0  # geoms whose contacts matter (everything but tyres/skids vs ground)
         self.limit = hitch_limit_rad - JACKKNIFE_MARGIN_RAD
         self.robot_geoms = ids.vehicle_collision_geoms + ids.trailer_collision_geoms
         self.reset()
@@ -50,6 +51,10 @@ class CollisionMonitor:
         if n == 0:
             return
         g = d.contact.geom[:n]
+        if not self.mask[g].any():
+            if abs(d.qpos[self.ids.hitch_yaw_qpos]) >= self.limit:
+                self.self_collision = True
+            return
         c = self.cls[g]
         code = c[:, 0] | c[:, 1]
         hit = (code == (_VEH | _OBS)) | (code == (_TRL | _OBS))

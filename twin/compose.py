@@ -188,7 +188,7 @@ def ground_contact_friction(m: mujoco.MjModel, ids: Ids, floor_friction: float) 
     out = np.full(len(ids.ground_contact_geoms), floor_friction)
     scale = skid_friction_scale(m)
     for k, g in enumerate(ids.ground_contact_geoms):
-        if m.geom_type[g] != mujoco.mjtGeom.mjGEOM_SPHERE:  # skids (boxes), not tyres
+        if m.geom(g).name.startswith(N.TRAILER + N.SKID_GEOM_PREFIX):  # skids, not tyres
             out[k] *= scale
     return out
 

@@ -30,15 +30,38 @@ class Lidar:
         self.geomid = np.zeros(self.n, dtype=np.int32)
         self.dist = np.zeros(self.n, dtype=np.float64)
         self.vec = np.zeros(3 * self.n, dtype=np.float64)
+        self.targets = np.array([g for g in range(m.ngeom) if m.geom_group[g] == N.GROUP_OBSTACLE], dtype=int)
+        self.rbound = m.geom_rbound[self.targets] if len(self.targets) else np.zeros(0)
 
     def scan(self, d: mujoco.MjData) -> tuple[np.ndarray, tuple[float, float, float]]:
         """Ranges (inf = no return within [range_min, range_max]) and the LiDAR's world (x, y, yaw)."""
         R = d.site_xmat[self.site].reshape(3, 3)
-        np.matmul(self.local_dirs, R.T, out=self.vec.reshape(self.n, 3))
         pnt = d.site_xpos[self.site]
-        mujoco.mj_multiRay(self.m, d, pnt, self.vec, self.geomgroup, 1, -1, self.geomid, self.dist, None,
-                           self.n, self.range_max_m)
-        r = self.dist.copy()
-        r[(self.geomid < 0) | (r < self.range_min_m) | (r > self.range_max_m)] = np.inf
         pose = (float(pnt[0]), float(pnt[1]), math.atan2(R[1, 0], R[0, 0]))
+        r = np.full(self.n, np.inf)
+        if len(self.targets) == 0:
+            return r, pose
+        dirs = self.vec.reshape(self.n, 3)
+        np.matmul(self.local_dirs, R.T, out=dirs)
+        # Only beams that can meet an obstacle's bounding sphere are cast (exact: the others miss).
+        rel = d.geom_xpos[self.targets] - pnt  # (k, 3)
+        dist = np.linalg.norm(rel, axis=1)
+        near = dist < self.range_max_m + self.rbound
+        if not near.any():
+            return r, pose
+        rel, dist, rb = rel[near], dist[near], self.rbound[near]
+        inside = dist <= rb
+        cos_lim = np.where(inside, -2.0, np.sqrt(np.clip(1.0 - (rb / np.maximum(dist, 1e-9)) ** 2, 0.0, 1.0)))
+        cosang = dirs @ (rel / np.maximum(dist, 1e-9)[:, None]).T  # (n, k)
+        cand = np.flatnonzero((cosang >= cos_lim[None, :] - 1e-9).any(axis=1))
+        if len(cand) == 0:
+            return r, pose
+        k = len(cand)
+        vec = np.ascontiguousarray(dirs[cand]).ravel()
+        geomid = self.geomid[:k]
+        dst = self.dist[:k]
+        mujoco.mj_multiRay(self.m, d, pnt, vec, self.geomgroup, 1, -1, geomid, dst, None, k, self.range_max_m)
+        hit = dst.copy()
+        hit[(geomid < 0) | (hit < self.range_min_m) | (hit > self.range_max_m)] = np.inf
+        r[cand] = hit
         return r, pose

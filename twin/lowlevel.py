@@ -47,16 +47,18 @@ def rear_wheel_speeds(v_m_s: float, delta_rad: float, wheelbase_m: float, rear_t
 
 
 class LowLevel:
-    """Stateful steering-reference rate limiter and PID integral (plain floats: it runs every sub-step)."""
+    """Stateful speed ramp, steering-reference rate limiter and PID integral (plain floats: it runs every sub-step)."""
 
     def __init__(self, m, d, ids, wheelbase_m: float, front_track_m: float, rear_track_m: float,
-                 wheel_radius_m: float, max_steer_rate_rad_s: float, ki: float, i_max: float, dt_s: float) -> None:
+                 wheel_radius_m: float, max_steer_rate_rad_s: float, max_accel_m_s2: float, ki: float, i_max: float,
+                 dt_s: float) -> None:
         self.d = d
         self.l = wheelbase_m
         self.tf = front_track_m
         self.tr = rear_track_m
         self.r = wheel_radius_m
         self.step_rad = max_steer_rate_rad_s * dt_s
+        self.step_v = max_accel_m_s2 * dt_s
         self.ki_dt = ki * dt_s
         self.i_max = i_max
         self.sa_l, self.sa_r = ids.steer_act
@@ -67,6 +69,7 @@ class LowLevel:
 
     def reset(self) -> None:
         self.delta_ref = 0.0
+        self.v_ref = 0.0
         self.i_l = 0.0
         self.i_r = 0.0
 
@@ -75,11 +78,14 @@ class LowLevel:
         err = delta_cmd - self.delta_ref
         s = self.step_rad
         self.delta_ref += s if err > s else (-s if err < -s else err)
+        ev = v_cmd - self.v_ref
+        sv = self.step_v
+        self.v_ref += sv if ev > sv else (-sv if ev < -sv else ev)
         left, right = ackermann_wheel_angles(self.delta_ref, self.l, self.tf)
         ctrl = d.ctrl
         ctrl[self.sa_l] = left
         ctrl[self.sa_r] = right
-        w_l, w_r = rear_wheel_speeds(v_cmd, self.delta_ref, self.l, self.tr, self.r)
+        w_l, w_r = rear_wheel_speeds(self.v_ref, self.delta_ref, self.l, self.tr, self.r)
         ctrl[self.pa_l] = w_l
         ctrl[self.pa_r] = w_r
         qvel = d.qvel

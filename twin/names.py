@@ -46,6 +46,7 @@ DRIVE_I_ACTUATORS = (VEHICLE + "drive_rl_i", VEHICLE + "drive_rr_i")
 NUM_MAX_STEER = VEHICLE + "max_steer_rad"
 NUM_MAX_STEER_RATE = VEHICLE + "max_steer_rate_rad_s"
 NUM_MAX_SPEED = VEHICLE + "max_speed_m_s"
+NUM_MAX_ACCEL = VEHICLE + "max_accel_m_s2"
 NUM_DRIVE_KI = VEHICLE + "drive_ki_nm_per_rad"
 NUM_DRIVE_I_MAX = VEHICLE + "drive_i_max_nm"
 
@@ -59,6 +60,7 @@ PAYLOAD_MOUNT_SITE = TRAILER + "payload_mount"
 IMU_SITE = TRAILER + "imu"
 TRAILER_FOOTPRINT_GEOM = TRAILER + "footprint"
 SWIVEL_JOINT_PREFIX = "swivel_"  # castor swivel joints: swivel_fl, swivel_fr, ...
+SKID_GEOM_PREFIX = "skid"  # sliding contact geoms of wheel-less trailers
 NUM_SKID_FRICTION_SCALE = TRAILER + "skid_friction_scale"
 
 # payload

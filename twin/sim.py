@@ -22,7 +22,7 @@ from twin.lowlevel import LowLevel, central_angle
 from twin.obstacles import WaypointPath
 from twin.params import SystemParams, params_from_model
 from twin.sensors import SensorNoise
-from twin.state import IOMEGA, IPSI, IX, IY, IZETA, STATE_DIM, unwrap_continue, wrap_angle
+from twin.state import IOMEGA, IPSI, IX, IY, IZETA, STATE_DIM
 
 __all__ = ["Twin", "Observation", "LaserScan", "CollisionReport"]
 
@@ -57,6 +57,15 @@ def _yaw_of(xmat: np.ndarray) -> float:
     return math.atan2(xmat[3], xmat[0])  # heading of the body x axis (row-major 3x3)
 
 
+_TWO_PI = 2.0 * math.pi
+
+
+def _wrap(a: float) -> float:
+    """Scalar twin.state.wrap_angle (to (-pi, pi]) without numpy overhead; runs every step."""
+    w = math.remainder(a, _TWO_PI)
+    return math.pi if w == -math.pi else w
+
+
 class Twin:
     def __init__(self, cfg: TwinConfig) -> None:
         self.cfg = cfg
@@ -71,7 +80,7 @@ class Twin:
         self._sub_steps = self._n_physics // self._n_sub
         self._scan_every = max(1, round(1.0 / (cfg.lidar_rate_hz * cfg.control_dt_s)))
         self._low = LowLevel(m, self.data, ids, p.wheelbase_m, p.front_track_m, p.rear_track_m, p.wheel_radius_m,
-                             p.max_steer_rate_rad_s, _numeric(m, N.NUM_DRIVE_KI), _numeric(m, N.NUM_DRIVE_I_MAX),
+                             p.max_steer_rate_rad_s, _numeric(m, N.NUM_MAX_ACCEL), _numeric(m, N.NUM_DRIVE_KI), _numeric(m, N.NUM_DRIVE_I_MAX),
                              cfg.control_dt_s / self._n_sub)
         self._lidar = (Lidar(m, ids.lidar_site, cfg.lidar_beams, cfg.lidar_range_min_m, cfg.lidar_range_max_m)
                        if cfg.lidar else None)
@@ -219,10 +228,10 @@ class Twin:
 
     def _observe(self) -> Observation:
         d, ids, p = self.data, self.ids, self.params
-        self._psi = unwrap_continue(self._psi, _yaw_of(d.xmat[ids.base_body]))
-        self._zeta = unwrap_continue(self._zeta, _yaw_of(d.xmat[ids.trailer_body]))
+        self._psi += _wrap(_yaw_of(d.xmat[ids.base_body]) - self._psi)  # continue unwrapped angles
+        self._zeta += _wrap(_yaw_of(d.xmat[ids.trailer_body]) - self._zeta)
         xt = self.state_true()
-        theta = wrap_angle(xt[IPSI] - xt[IZETA])
+        theta = _wrap(self._psi - self._zeta)
         qvel = d.qvel
         v_true = 0.5 * p.wheel_radius_m * (qvel[ids.rear_wheel_dof[0]] + qvel[ids.rear_wheel_dof[1]])
         delta_true = central_angle(d.qpos[ids.steer_qpos[0]], d.qpos[ids.steer_qpos[1]], p.wheelbase_m,
@@ -240,7 +249,7 @@ class Twin:
                              angle_increment_rad=lid.angle_increment_rad, range_min_m=lid.range_min_m,
                              range_max_m=lid.range_max_m, ranges=ranges, lidar_pose=pose)
         return Observation(t_s=float(d.time), state=meas, state_true=xt, input_cmd=self._cmd.copy(),
-                           input_meas=np.array([vm, dm]), hitch_angle_rad=float(wrap_angle(theta_m)),
+                           input_meas=np.array([vm, dm]), hitch_angle_rad=_wrap(theta_m),
                            imu_yaw_rad=float(imu_yaw), imu_yaw_rate_rad_s=float(imu_rate), scan=scan)
 
     def collision_report(self) -> CollisionReport:
@@ -248,7 +257,7 @@ class Twin:
         return self._collisions.report(self.data)
 
     def hitch_angle_true(self) -> float:
-        return float(wrap_angle(self._psi - self._zeta))
+        return _wrap(self._psi - self._zeta)
 
     def drive_effort_nm(self) -> float:
         """Sum of |rear-wheel drive torque| now (P + I parts), Nm."""

@@ -21,6 +21,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--data", default=None, help="dataset for the ablation models (default data/rollouts.h5)")
     ap.add_argument("--no-rerun", action="store_true", help="skip the Rerun recordings of the transport legs")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--workers", type=int, default=2, help="processes for the independent experiment tasks (default 2)")
     a = ap.parse_args(argv)
 
     sections = tuple(s.strip() for s in a.only.split(",") if s.strip())
@@ -38,6 +39,9 @@ def main(argv: list[str] | None = None) -> int:
         overrides["conditions"] = conds
     if a.data:
         overrides["ablation_data"] = a.data
+    if a.workers < 1:
+        print(f"error: --workers must be >= 1, got {a.workers}", file=sys.stderr)
+        return 2
     if a.no_rerun:
         overrides["rerun"] = False
     cfg = reduced_config(**overrides) if a.reduced else EvalConfig(**overrides)
@@ -47,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     from .runner import run_evaluation
 
     try:
-        _, code = run_evaluation(a.model, a.out, cfg, sections)
+        _, code = run_evaluation(a.model, a.out, cfg, sections, workers=a.workers)
     except CheckpointError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

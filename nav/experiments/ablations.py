@@ -21,14 +21,14 @@ import numpy as np
 
 from .config import CONDITIONS, EvalConfig
 
-# (variant name, TrainConfig overrides). Quick budget: stride-4 windows, <= 12 epochs, <= 45 s each
+# (variant name, TrainConfig overrides). Quick budget: stride-4 windows, <= 12 epochs, <= 40 s each
 # (the paper-scale run uses every window and up to 30 epochs; the ablation compares like with like).
 VARIANTS: tuple[tuple[str, dict], ...] = (
     ("rolling_nf3", {"loss": "rolling", "n_f": 3}),
     ("single_nf3", {"loss": "single", "n_f": 3}),
     ("rolling_nf0", {"loss": "rolling", "n_f": 0}),
 )
-QUICK: dict = {"window_stride": 4, "max_epochs": 12, "time_budget_s": 45.0}
+QUICK: dict = {"window_stride": 4, "max_epochs": 12, "time_budget_s": 40.0, "threads": 1}
 GEN_CONDITION = "flight_case_heavy"  # the hardest beyond-training condition of Sec. 1
 
 
@@ -75,74 +75,42 @@ def _gen_curves(model, cfg: EvalConfig) -> dict:
     return {"nominal": run.rmse["nominal"], "weighted": run.rmse["weighted"]}
 
 
-def model_ablations(model_dir: Path, shipped, cfg: EvalConfig, out: Path, log, errors) -> dict:
+def _data_path(cfg: EvalConfig) -> Path:
     data_path = Path(cfg.ablation_data)
     if not data_path.exists():
         raise FileNotFoundError(f"{data_path}: ablation dataset missing (run `make datagen`)")
-    loss: dict = {}
-    hist: dict = {}
-    for name, ov in VARIANTS:
-        try:
-            model, _, tcfg = _train_or_load(name, ov, data_path, out, cfg, log)
-            entry = _test_rmse(model, data_path, cfg.seed)
-            entry["note"] = f"loss={tcfg.loss}, n_f={tcfg.n_f}, quick budget"
-            try:
-                entry["generalization_" + GEN_CONDITION] = _gen_curves(model, cfg)
-            except Exception as exc:  # noqa: BLE001
-                entry["generalization_" + GEN_CONDITION] = errors.record(f"ablations/{name}/generalization", exc)
-        except Exception as exc:  # noqa: BLE001
-            entry = errors.record(f"ablations/{name}", exc)
-        if name in ("rolling_nf3", "single_nf3"):
-            loss[name] = entry
-        if name in ("rolling_nf3", "rolling_nf0"):
-            hist[name] = entry
-    try:
-        shipped_entry = _test_rmse(shipped, data_path, cfg.seed) | {"note": f"shipped model {model_dir}, full budget"}
-        loss["shipped"] = shipped_entry
-    except Exception as exc:  # noqa: BLE001
-        loss["shipped"] = errors.record("ablations/shipped", exc)
+    return data_path
+
+
+def variant_entry(name: str, overrides: dict, out: Path, cfg: EvalConfig, log) -> dict:
+    """Train (or reuse) one variant; its test-set rolling RMSE and one generalization drive."""
+    data_path = _data_path(cfg)
+    model, _, tcfg = _train_or_load(name, overrides, data_path, out, cfg, log)
+    entry = _test_rmse(model, data_path, cfg.seed)
+    entry["note"] = f"loss={tcfg.loss}, n_f={tcfg.n_f}, quick budget"
+    entry["generalization_" + GEN_CONDITION] = _gen_curves(model, cfg)
+    return entry
+
+
+def shipped_entry(model, model_dir: Path, cfg: EvalConfig) -> dict:
+    return _test_rmse(model, _data_path(cfg), cfg.seed) | {"note": f"shipped model {model_dir}, full budget"}
+
+
+def assemble(variants: dict[str, dict], shipped: dict) -> dict:
+    """``{"loss": {...}, "history": {...}}`` from the per-variant entries."""
+    loss = {k: variants[k] for k in ("rolling_nf3", "single_nf3") if k in variants}
+    loss["shipped"] = shipped
+    hist = {k: variants[k] for k in ("rolling_nf3", "rolling_nf0") if k in variants}
     return {"loss": loss, "history": hist}
 
 
-def residual_off_ablation(model_dir: Path, cfg: EvalConfig, out: Path, log, errors, on_result: dict | None = None) -> dict:
-    """The same leg with the residual off (and on, unless that run is given)."""
+def residual_leg(cfg: EvalConfig) -> Path:
+    """The leg used for the residual-off ablation: the flight case's (bumpy), else the first."""
     from nav.scenario import load_scenario
 
-    from .transport import leg_paths, run_leg
+    from .transport import leg_paths
 
-    legs = leg_paths(cfg)
+    legs = leg_paths(dataclasses.replace(cfg, reduced=False))
     if not legs:
         raise FileNotFoundError(f"no transport scenarios match {cfg.legs_glob}")
-    pick = next((p for p in legs if load_scenario(p).trailer == "flight_case"), legs[0])
-    out_d: dict = {}
-    if on_result is not None and "error" not in on_result:
-        out_d["on"] = on_result
-    else:
-        try:
-            out_d["on"] = run_leg(pick, model_dir, out, dataclasses.replace(cfg, rerun=False), residual=True, tag="_residual_on")
-        except Exception as exc:  # noqa: BLE001
-            out_d["on"] = errors.record("ablations/residual_on", exc)
-    try:
-        out_d["off"] = run_leg(pick, model_dir, out, dataclasses.replace(cfg, rerun=False), residual=False, tag="_residual_off")
-    except Exception as exc:  # noqa: BLE001
-        out_d["off"] = errors.record("ablations/residual_off", exc)
-    out_d["leg"] = pick.stem
-    log(f"  ablation residual off on {pick.stem}: success on={out_d['on'].get('success')} off={out_d['off'].get('success')}")
-    return out_d
-
-
-def run_ablations(model_dir: Path, model, cfg: EvalConfig, out: Path, log, errors, transport: list | None = None) -> dict:
-    res: dict = {}
-    try:
-        res.update(model_ablations(Path(model_dir), model, cfg, out, log, errors))
-    except Exception as exc:  # noqa: BLE001
-        res["loss"] = res["history"] = errors.record("ablations/models", exc)
-    on = None
-    for r in transport or []:
-        if isinstance(r, dict) and r.get("trailer") == "flight_case" and "error" not in r:
-            on = r
-    try:
-        res["residual_off"] = residual_off_ablation(Path(model_dir), cfg, out, log, errors, on_result=on)
-    except Exception as exc:  # noqa: BLE001
-        res["residual_off"] = errors.record("ablations/residual_off", exc)
-    return res
+    return next((p for p in legs if load_scenario(p).trailer == "flight_case"), legs[0])

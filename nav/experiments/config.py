@@ -56,15 +56,16 @@ class TurnCourse:
     """The open-loop 'several 90 deg turns' drive of the generalization experiment.
 
     Straights alternate with 90 deg turns of the vehicle at a fixed radius; the turn directions
-    below trace a zig-zag and a U so the trailer sees both hitch directions and recoveries.
+    below trace S-bends and a U so the trailer sees both hitch directions, recoveries from each,
+    and a sustained turn (where castor trailers slip most, paper Sec. VI-C).
     Speed 0.6 m/s is a walking-pace transport speed, inside the training excitation.
     """
 
     speed_m_s: float = 0.6
     turn_radius_m: float = 1.6  # > 2x the HUNTER's minimum (~0.75 m): a turn the trailer can follow
-    straight_s: float = 5.0
-    lead_in_s: float = 4.0  # straight drive before the first turn (residual warm-up, n_t = 200 / 10 Hz = 20 s is more than that)
-    turns: tuple[int, ...] = (1, -1, -1, 1, 1, 1, -1, -1)  # +1 left, -1 right; 8 x 90 deg
+    straight_s: float = 4.0  # long enough for the trailer to straighten out behind the vehicle
+    lead_in_s: float = 4.0  # straight drive before the first turn (the residual starts from e = 0)
+    turns: tuple[int, ...] = (1, -1, -1, 1, 1, 1)  # +1 left, -1 right: an S, a reversed S, a U; 6 x 90 deg
     speed_changes: bool = True  # slow down to 60 % in every second turn (speed variety)
 
 

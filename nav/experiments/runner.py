@@ -1,29 +1,27 @@
-"""Orchestration of ``make evaluate``: run each experiment, plot, write metrics.json and REPORT.md.
+"""Orchestration of ``make evaluate``: run the experiments, plot, write metrics.json and REPORT.md.
 
-Each experiment is isolated: if one fails (a missing component, a solver error) its entry in
-``metrics.json`` becomes ``{"error": "<one line>"}``, the traceback goes to ``errors.log``, the
-other experiments still run, and the command exits non-zero at the end.
+The experiments are independent tasks (:mod:`nav.experiments.tasks`); with ``workers > 1`` they
+run in a process pool (longest first), otherwise in this process. Each task is isolated: if one
+fails (a missing component, a solver error) its entry in ``metrics.json`` becomes
+``{"error": "<one line>"}``, the traceback goes to ``errors.log``, the rest still runs, and the
+command exits non-zero at the end.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as _dt
 import time
-import traceback
 from collections.abc import Callable
+from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
+from typing import Any
 
-import numpy as np
-
+from . import tasks
 from .config import CONDITIONS, EvalConfig
 from .io_util import machine_description, write_json_atomic
 
 SECTIONS: tuple[str, ...] = ("generalization", "tracking", "transport", "ablations")
-
-
-def _one_line(exc: BaseException) -> str:
-    msg = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
-    return f"{type(exc).__name__}: {msg}" if msg else type(exc).__name__
 
 
 class _Errors:
@@ -31,9 +29,8 @@ class _Errors:
         self.path = path
         self.items: list[str] = []
 
-    def record(self, where: str, exc: BaseException) -> dict:
-        line = _one_line(exc)
-        self.items.append(f"[{where}] {line}\n{traceback.format_exc()}")
+    def add(self, where: str, line: str, tb: str) -> dict:
+        self.items.append(f"[{where}] {line}\n{tb}")
         return {"error": line}
 
     def flush(self) -> None:
@@ -43,137 +40,167 @@ class _Errors:
             self.path.unlink()
 
 
-def run_generalization(model, cfg: EvalConfig, out: Path, log: Callable[[str], None], errors: _Errors) -> tuple[dict, dict]:
-    from .generalization import run_condition, summarize
-    from .plots import plot_generalization, plot_generalization_grid
+class _Pool:
+    """Submit tasks by name; ``workers == 1`` runs them inline (same code path, no processes)."""
 
-    by_name = {c.name: c for c in CONDITIONS}
-    gen: dict = {}
-    nc_curves: dict = {}
-    info: dict = {}
-    for name in cfg.conditions:
-        cond = by_name[name]
-        t0 = time.perf_counter()
-        try:
-            run = run_condition(cond, model, cfg)
-        except Exception as exc:  # noqa: BLE001 - isolate one condition
-            gen[name] = errors.record(f"generalization/{name}", exc)
-            log(f"  generalization {name}: FAILED {gen[name]['error']}")
-            continue
-        gen[name] = summarize(run, cfg.n_c)
-        nc_curves[name] = {str(n): run.rmse[f"weighted_nc{n}"] for n in cfg.n_c_ablation} | {"unweighted": run.rmse["unweighted"]}
-        info[name] = run.extras
-        plot_generalization(gen[name], cond.label, out / f"generalization_{name}.png", cfg.n_c)
-        log(f"  generalization {name}: {run.extras['ticks']} ticks, s_e=1 {100 * run.extras['s_e_fraction']:.0f} %, "
-            f"RMSE k=1 nominal {gen[name]['nominal'][0]:.4f} weighted {gen[name]['weighted'][0]:.4f} rad/s ({time.perf_counter() - t0:.1f} s)")
-    ok = {k: v for k, v in gen.items() if "error" not in v}
-    if ok:
-        plot_generalization_grid(ok, {c.name: c.label for c in CONDITIONS}, out / "generalization.png", cfg.n_c)
-    return gen, {"n_c": nc_curves, "info": info}
+    def __init__(self, workers: int) -> None:
+        self.workers = max(1, int(workers))
+        self.ex = None
+        if self.workers > 1:
+            import multiprocessing as mp
 
+            self.ex = ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"), initializer=tasks.init_worker)
 
-def run_tracking_all(model, cfg: EvalConfig, out: Path, log, errors: _Errors) -> tuple[dict, dict]:
-    from .plots import plot_tracking
-    from .tracking import run_tracking
+    def submit(self, fn_name: str, *args) -> Future | tuple:
+        if self.ex is None:
+            return tasks.call(fn_name, *args)
+        return self.ex.submit(tasks.call, fn_name, *args)
 
-    res: dict = {}
-    info: dict = {}
-    for trailer in cfg.tracking_trailers:
-        res[trailer] = {}
-        paths = {}
-        ref = None
-        for kind in ("nominal", "weighted"):
-            t0 = time.perf_counter()
-            try:
-                run = run_tracking(trailer, kind, model, cfg)
-            except Exception as exc:  # noqa: BLE001
-                res[trailer][kind] = errors.record(f"tracking/{trailer}/{kind}", exc)
-                log(f"  tracking {trailer} {kind}: FAILED {res[trailer][kind]['error']}")
-                continue
-            res[trailer][kind] = run.errors
-            info[f"{trailer}/{kind}"] = run.extras
-            paths[kind] = run.trailer_xy
-            ref = run.ref_xy
-            log(f"  tracking {trailer} {kind}: mean {run.errors['mean_m']:.3f} m, max {run.errors['max_m']:.3f} m, "
-                f"MPC median {run.extras.get('mpc_ms_median', float('nan')):.1f} ms ({time.perf_counter() - t0:.1f} s)")
-        if ref is not None:
-            plot_tracking(ref, paths, f"figure-8 tracking, {trailer}", out / f"tracking_{trailer}.png")
-    return res, info
+    @staticmethod
+    def result(f) -> tuple[str, Any, str]:
+        return f.result() if isinstance(f, Future) else f
 
-
-def run_transport_all(model_dir: Path, cfg: EvalConfig, out: Path, log, errors: _Errors) -> list:
-    from .transport import leg_paths, run_leg
-
-    legs = leg_paths(cfg)
-    if not legs:
-        raise FileNotFoundError(f"no transport scenarios match {cfg.legs_glob}")
-    results = []
-    for path in legs:
-        t0 = time.perf_counter()
-        try:
-            r = run_leg(path, model_dir, out, cfg)
-        except Exception as exc:  # noqa: BLE001
-            r = {"scenario": path.stem} | errors.record(f"transport/{path.stem}", exc)
-            log(f"  transport {path.stem}: FAILED {r['error']}")
-            results.append(r)
-            continue
-        results.append(r)
-        log(f"  transport {r.get('scenario')}: success={r.get('success')} collision={r.get('collision')} "
-            f"time {r.get('time_s', float('nan')):.1f} s, clearance {r.get('min_clearance_m', float('nan')):.2f} m ({time.perf_counter() - t0:.1f} s)")
-    return results
+    def close(self) -> None:
+        if self.ex is not None:
+            self.ex.shutdown(wait=True, cancel_futures=True)
 
 
 def run_evaluation(model_dir: str | Path, out_dir: str | Path, cfg: EvalConfig, sections: tuple[str, ...] = SECTIONS,
-                   log: Callable[[str], None] = print) -> tuple[dict, int]:
+                   log: Callable[[str], None] = print, workers: int = 1) -> tuple[dict, int]:
     """Run the experiments; returns (metrics, exit code). ``model_dir`` is validated first."""
     from training.checkpoint import load_nominal
 
+    from .plots import plot_generalization, plot_generalization_grid, plot_tracking
+    from .report import write_report
+    from .transport import leg_paths
+
     t_start = time.perf_counter()
     model_dir = Path(model_dir)
-    model = load_nominal(model_dir)  # CheckpointError (one line) before anything is written
+    load_nominal(model_dir)  # CheckpointError (one line) before anything is written
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     errors = _Errors(out / "errors.log")
-    write_json_atomic(out / "eval_config.json", {"model": str(model_dir), "sections": list(sections)} | cfg.to_dict())
+    write_json_atomic(out / "eval_config.json", {"model": str(model_dir), "sections": list(sections), "workers": workers} | cfg.to_dict())
+    md, od = str(model_dir), str(out)
+    by_name = {c.name: c for c in CONDITIONS}
 
     metrics: dict = {"generalization": {}, "tracking": {}, "transport": [], "ablations": {}}
-    extras: dict = {}
-    if "generalization" in sections:
-        log("[1/4] generalization (open-loop turn course, online residual)")
-        try:
-            metrics["generalization"], g_extra = run_generalization(model, cfg, out, log, errors)
-            extras["generalization"] = g_extra["info"]
-            if g_extra["n_c"]:
-                metrics["ablations"]["n_c"] = g_extra["n_c"]
-        except Exception as exc:  # noqa: BLE001
-            metrics["generalization"] = errors.record("generalization", exc)
-    if "tracking" in sections:
-        log("[2/4] tracking (figure-8, MPC tracking mode, nominal vs weighted)")
-        try:
-            metrics["tracking"], extras["tracking"] = run_tracking_all(model, cfg, out, log, errors)
-        except Exception as exc:  # noqa: BLE001
-            metrics["tracking"] = errors.record("tracking", exc)
-    if "transport" in sections:
-        log("[3/4] transport legs (nav.loop.run_scenario)")
-        try:
-            metrics["transport"] = run_transport_all(model_dir, cfg, out, log, errors)
-        except Exception as exc:  # noqa: BLE001
-            metrics["transport"] = errors.record("transport", exc)
-    if "ablations" in sections and cfg.ablations:
-        log("[4/4] ablations (loss, history, residual off)")
-        try:
-            from .ablations import run_ablations
+    extras: dict = {"generalization": {}, "tracking": {}}
+    pool = _Pool(workers)
+    try:
+        # ---- submit, longest first --------------------------------------------------------------
+        legs = leg_paths(cfg) if "transport" in sections else []
+        if "transport" in sections and not legs:
+            metrics["transport"] = errors.add("transport", f"FileNotFoundError: no transport scenarios match {cfg.legs_glob}", "")
+        f_legs = [(p, pool.submit("transport", str(p), md, od, cfg)) for p in legs]
+        do_ablate = "ablations" in sections and cfg.ablations
+        f_var: list = []
+        f_off = f_ship = None
+        if do_ablate:
+            from .ablations import VARIANTS, residual_leg
 
-            transport = metrics["transport"] if isinstance(metrics["transport"], list) else None
-            metrics["ablations"].update(run_ablations(model_dir, model, cfg, out, log, errors, transport))
-        except Exception as exc:  # noqa: BLE001
-            metrics["ablations"]["error"] = errors.record("ablations", exc)["error"]
+            try:
+                off_leg = residual_leg(cfg)
+                f_off = (off_leg, pool.submit("transport", str(off_leg), md, od, dataclasses.replace(cfg, rerun=False), False, "_residual_off"))
+            except Exception as exc:  # noqa: BLE001
+                metrics["ablations"]["residual_off"] = errors.add("ablations/residual_off", f"{type(exc).__name__}: {exc}", "")
+            f_var = [(name, pool.submit("ablation_variant", name, ov, md, cfg, od)) for name, ov in VARIANTS]
+            f_ship = pool.submit("ablation_shipped", md, cfg)
+        f_track = [((tr, kind), pool.submit("tracking", tr, kind, md, cfg))
+                   for tr in (cfg.tracking_trailers if "tracking" in sections else ()) for kind in ("nominal", "weighted")]
+        f_gen = [(c, pool.submit("generalization", c, md, cfg)) for c in (cfg.conditions if "generalization" in sections else ())]
+
+        # ---- collect ----------------------------------------------------------------------------
+        if f_gen:
+            log("[1/4] generalization (open-loop turn course, online residual)")
+        nc_curves: dict = {}
+        for name, f in f_gen:
+            st, run, tb = pool.result(f)
+            if st != "ok":
+                metrics["generalization"][name] = errors.add(f"generalization/{name}", run, tb)
+                log(f"  generalization {name}: FAILED {run}")
+                continue
+            from .generalization import summarize
+
+            cond = by_name[name]
+            curves = summarize(run, cfg.n_c)
+            metrics["generalization"][name] = curves
+            nc_curves[name] = {str(n): run.rmse[f"weighted_nc{n}"] for n in cfg.n_c_ablation} | {"unweighted": run.rmse["unweighted"]}
+            extras["generalization"][name] = run.extras
+            plot_generalization(curves, cond.label, out / f"generalization_{name}.png", cfg.n_c)
+            log(f"  {name}: {run.extras['ticks']} ticks, s_e=1 {100 * run.extras['s_e_fraction']:.0f} %, RMSE k=1/15/30 "
+                f"nominal {curves['nominal'][0]:.3f}/{curves['nominal'][14]:.3f}/{curves['nominal'][-1]:.3f}, "
+                f"weighted {curves['weighted'][0]:.3f}/{curves['weighted'][14]:.3f}/{curves['weighted'][-1]:.3f} rad/s")
+        ok = {k: v for k, v in metrics["generalization"].items() if "error" not in v}
+        if ok:
+            plot_generalization_grid(ok, {c.name: c.label for c in CONDITIONS}, out / "generalization.png", cfg.n_c)
+        if nc_curves:
+            metrics["ablations"]["n_c"] = nc_curves
+
+        if f_track:
+            log("[2/4] tracking (figure-8, MPC tracking mode, nominal vs weighted)")
+        paths: dict = {}
+        refs: dict = {}
+        for (tr, kind), f in f_track:
+            st, run, tb = pool.result(f)
+            metrics["tracking"].setdefault(tr, {})
+            if st != "ok":
+                metrics["tracking"][tr][kind] = errors.add(f"tracking/{tr}/{kind}", run, tb)
+                log(f"  tracking {tr} {kind}: FAILED {run}")
+                continue
+            metrics["tracking"][tr][kind] = run.errors
+            extras["tracking"][f"{tr}/{kind}"] = run.extras
+            paths.setdefault(tr, {})[kind] = run.trailer_xy
+            refs[tr] = run.ref_xy
+            log(f"  {tr} {kind}: mean {run.errors['mean_m']:.3f} m, std {run.errors['std_m']:.3f} m, max {run.errors['max_m']:.3f} m"
+                f"{'' if run.extras['completed'] else ' (INCOMPLETE)'}; MPC median {run.extras['mpc_ms_median']:.1f} ms")
+        for tr, ref in refs.items():
+            plot_tracking(ref, paths[tr], f"figure-8 tracking, {tr}", out / f"tracking_{tr}.png")
+
+        if f_legs:
+            log("[3/4] transport legs (nav.loop.run_scenario)")
+        for p, f in f_legs:
+            st, r, tb = pool.result(f)
+            if st != "ok":
+                r = {"scenario": p.stem} | errors.add(f"transport/{p.stem}", r, tb)
+                log(f"  {p.stem}: FAILED {r['error']}")
+            else:
+                log(f"  {r.get('scenario')}: success={r.get('success')} collision={r.get('collision')} jackknife={r.get('jackknife')} "
+                    f"time {r.get('time_s') or float('nan'):.1f} s, clearance {r.get('min_clearance_m') or float('nan'):.2f} m, "
+                    f"goal error {r.get('goal_error_m') or float('nan'):.2f} m ({r.get('failure_reason') or 'ok'})")
+            metrics["transport"].append(r)
+
+        if do_ablate:
+            log("[4/4] ablations (loss, history, n_c, residual off)")
+            from .ablations import assemble
+
+            variants = {}
+            for name, f in f_var:
+                st, r, tb = pool.result(f)
+                variants[name] = r if st == "ok" else errors.add(f"ablations/{name}", r, tb)
+                log(f"  {name}: " + (f"test RMSE k=1 {r['rmse_omega'][0]:.4f}, k=30 {r['rmse_omega'][-1]:.4f} rad/s" if st == "ok" else f"FAILED {r}"))
+            st, r, tb = pool.result(f_ship)
+            shipped = r if st == "ok" else errors.add("ablations/shipped", r, tb)
+            metrics["ablations"].update(assemble(variants, shipped))
+            if f_off is not None:
+                leg, f = f_off
+                st, r, tb = pool.result(f)
+                on = next((x for x in metrics["transport"] if isinstance(x, dict) and x.get("scenario") and leg.stem.startswith(str(x.get("scenario")))), None)
+                metrics["ablations"]["residual_off"] = {
+                    "leg": leg.stem,
+                    "on": on if on is not None else {"error": "leg not run with the residual on"},
+                    "off": r if st == "ok" else errors.add("ablations/residual_off", r, tb),
+                }
+                log(f"  residual off on {leg.stem}: success on={(on or {}).get('success')} off={r.get('success') if st == 'ok' else 'FAILED'}")
+    finally:
+        pool.close()
 
     wall_s = time.perf_counter() - t_start
     metrics["meta"] = {
         "model": str(model_dir),
         "reduced": cfg.reduced,
         "machine": machine_description(),
+        "workers": pool.workers,
         "wall_s": wall_s,
         "date": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
         "truth": cfg.truth,
@@ -181,16 +208,10 @@ def run_evaluation(model_dir: str | Path, out_dir: str | Path, cfg: EvalConfig, 
         "errors": [e.split("\n", 1)[0] for e in errors.items],
     }
     write_json_atomic(out / "metrics.json", metrics)
-    from .report import write_report
-
     write_report(metrics, out, cfg.n_c, metrics["meta"])
     errors.flush()
     log(f"wrote {out / 'metrics.json'}, {out / 'REPORT.md'} and plots in {out}/")
     if errors.items:
-        log(f"{len(errors.items)} experiment(s) failed; see {out / 'errors.log'}")
+        log(f"{len(errors.items)} task(s) failed; see {out / 'errors.log'}")
     log(f"make evaluate wall time: {wall_s:.1f} s ({wall_s / 60.0:.1f} min; target <= 10 min)")
     return metrics, (1 if errors.items else 0)
-
-
-def n_ticks_hint(values: np.ndarray) -> int:  # pragma: no cover - tiny helper for logs
-    return int(np.size(values))

@@ -10,6 +10,7 @@ the MPC brakes onto it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -78,12 +79,13 @@ def reference_speed(remaining_m: float, cruise_m_s: float, slowdown_m: float, cr
 
 def sample_reference(tracker: PathTracker, s0_m: float, n_steps: int, dt_s: float,
                      cruise_m_s: float, slowdown_m: float, creep_m_s: float,
-                     v_now_m_s: float = 0.0, accel_m_s2: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+                     v_now_m_s: float = 0.0, accel_m_s2: float = math.inf) -> tuple[np.ndarray, np.ndarray]:
     """``N + 1`` reference poses from arc length ``s0_m`` and the speeds between them.
 
-    The reference speed starts from the current speed and rises at most ``accel_m_s2`` so that a
-    standing vehicle is not asked to be metres ahead at k = 1. Returns ``(poses (N+1, 3),
-    speeds (N,))``.
+    ``accel_m_s2`` optionally limits how fast the reference speed rises from ``v_now_m_s``. The loop
+    leaves it unlimited: a reference that starts at the current speed lets a standing vehicle
+    "plan to start later" every tick under RTI (the MPC's own acceleration bound keeps the
+    solution feasible when the reference runs ahead). Returns ``(poses (N+1, 3), speeds (N,))``.
     """
     s = np.empty(n_steps + 1)
     v = np.empty(n_steps)

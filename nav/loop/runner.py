@@ -212,7 +212,7 @@ def run_scenario(scenario, out_dir: str | os.PathLike, model_dir: str | os.PathL
             if tracker is not None:
                 ref, _speeds = sample_reference(
                     tracker, s0, N, dt_s, lc.cruise_speed_m_s, lc.goal_slowdown_m,
-                    lc.creep_speed_m_s, v_now_m_s=float(obs.input_meas[IV]))
+                    lc.creep_speed_m_s)
                 ref[:, 2] = yaw_near(ref[:, 2], float(state[IPSI]))
                 x_ter = np.zeros(STATE_DIM)
                 x_ter[IX], x_ter[IY], x_ter[IPSI] = ref[-1]

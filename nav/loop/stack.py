@@ -102,8 +102,11 @@ class NavStack:
 
     @property
     def sigma_w(self) -> float:
+        """MSE of omega of the model the MPC predicts with, over the last n_e ticks (eq. 7a
+        scaling). Until n_e ticks exist there is no evidence of a model error: 0 (base weights)."""
         r = self.residual
-        return float(r.sigma_w if self.residual_on else r.sigma_f)
+        v = float(r.sigma_w if self.residual_on else r.sigma_f)
+        return v if np.isfinite(v) else 0.0
 
     # -- MPC (eq. 7) --------------------------------------------------------------------------
     def solve(self, x_hist: np.ndarray, u_hist: np.ndarray, ref_poses: np.ndarray,

@@ -43,7 +43,7 @@ def standin_mpc(params: SystemParams | None = None, cfg: MPCConfig | None = None
     """An MPC on the stand-in MLPs and a residual weight vector (for tests and the benchmark)."""
     params = params or bench_params()
     cfg = cfg or MPCConfig()
-    f = standin_nominal(cfg.n_f, params.l_fh_m + params.l_hr_m, cfg.dt_s, seed=seed)
+    f = standin_nominal(cfg.n_f, params.l_fh_m + params.l_hr_m, seed=seed)
     e, n_w = standin_residual(cfg.n_f)
     return MPC(params, f, e, n_w, cfg), random_residual_weights(n_w, seed=seed + 1)
 
@@ -115,21 +115,31 @@ def bench_course(M: int = 10) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return path, goal, obs
 
 
-def run_mpc_bench(steps: int = 200, repeats: int = 1) -> dict:
-    """Median / p99 solve time (ms) over a closed loop; keys as DESIGN.md ``mpc_ms``."""
+def run_mpc_bench(steps: int = 200, repeats: int = 1, detail: bool = False) -> dict:
+    """Median / p99 wall-clock solve time (ms) over a closed loop; keys as DESIGN.md ``mpc_ms``.
+
+    ``detail=True`` adds ``cpu_median`` / ``cpu_p99`` (thread CPU time per solve: what the solve
+    costs without preemption by other processes), ``solves`` and the per-part medians.
+    """
     cfg = MPCConfig()
     mpc, w = standin_mpc(cfg=cfg)
     path, goal, obs = bench_course(cfg.M)
-    times: list[float] = []
+    sols: list[MPCSolution] = []
     for _ in range(repeats):
         mpc.reset_warm_start()
         res = closed_loop(mpc, path, goal, obs, steps, w, s_e=1.0, sigma_w=2e-3)
-        times.extend(res.solve_ms[1:].tolist())  # the first solve includes one-time allocation
-    t = np.asarray(times)
-    return {"median": float(np.median(t)), "p99": float(np.percentile(t, 99)), "obstacles": int(cfg.M)}
+        sols.extend(res.solutions[1:])  # the first solve includes one-time allocation
+    t = np.array([s.solve_ms for s in sols])
+    out = {"median": float(np.median(t)), "p99": float(np.percentile(t, 99)), "obstacles": int(cfg.M)}
+    if detail:
+        c = np.array([s.info["cpu_ms"] for s in sols])
+        out.update(cpu_median=float(np.median(c)), cpu_p99=float(np.percentile(c, 99)), solves=len(sols),
+                   **{f"{k}_median": float(np.median([s.info[k] for s in sols]))
+                      for k in ("lin_ms", "condense_ms", "qp_ms")})
+    return out
 
 
 if __name__ == "__main__":  # python -m nav.mpc.bench
     import json
 
-    print(json.dumps(run_mpc_bench(), indent=1))
+    print(json.dumps(run_mpc_bench(detail=True), indent=1))

@@ -54,7 +54,13 @@ def compile_functions(functions: list[ca.Function], flags: tuple[str, ...],
     if key in _LOADED:
         return _LOADED[key], key, lib
     if not lib.exists():
-        folder.mkdir(parents=True, exist_ok=True)
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError:  # read-only home (some CI sandboxes): build under the temp folder instead
+            folder = Path(tempfile.gettempdir()) / "trailer-twin" / "mpc" / key
+            lib = folder / f"{name}.so"
+            folder.mkdir(parents=True, exist_ok=True)
+    if not lib.exists():
         with tempfile.TemporaryDirectory(dir=folder) as tmp:
             cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
             for f in functions:
@@ -62,10 +68,11 @@ def compile_functions(functions: list[ca.Function], flags: tuple[str, ...],
             cg.generate(tmp + os.sep)
             src = Path(tmp) / f"{name}.c"
             out_tmp = Path(tmp) / f"{name}.so"
-            cmd = ["gcc", *flags, str(src), "-o", str(out_tmp), "-lm"]
+            cmd = [os.environ.get("CC", "gcc"), *flags, str(src), "-o", str(out_tmp), "-lm"]
             res = subprocess.run(cmd, capture_output=True, text=True)
             if res.returncode != 0:
-                raise RuntimeError(f"MPC code compilation failed: {res.stderr.strip().splitlines()[-1:]}")
+                last = (res.stderr.strip().splitlines() or ["no compiler output"])[-1]
+                raise RuntimeError(f"MPC code compilation failed ({cmd[0]}): {last}")
             os.replace(out_tmp, lib)
         BUILD_COUNT["compiled"] += 1
     else:

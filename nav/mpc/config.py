@@ -4,15 +4,14 @@ The paper fixes N = 30, dt = 0.1 s, n_f = 3 and n_c = 15 and leaves every weight
 open; each value below is named and its reason is given next to it. Geometry (wheelbase, hitch
 offsets, footprints, mechanical limits) is *not* here: it is read from ``twin.params.SystemParams``.
 
-Everything in this record is structural or a default. What changes at run time (references,
-obstacles, residual weights, s_e, sigma_w) is a solver parameter and never triggers a rebuild; a
-different ``MPCConfig`` (e.g. other weights) changes the hash of the generated code and is compiled
-once and cached.
+What changes at run time (references, obstacles, residual weights, s_e, sigma_w) is a parameter
+of the generated code and never triggers a rebuild; so are the cost weights and d_safe (an MPCConfig
+that differs only in those reuses the cached library). Structural fields (N, n_f, M, circle
+counts, mode, dt) change the generated code, whose hash keys the on-disk cache (nav.mpc.codegen).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Literal
@@ -74,7 +73,10 @@ class MPCConfig:
     # v_max: min(this, SystemParams.max_speed_m_s); 1.0 m/s is the paper's low-speed transport.
     v_max_m_s: float = 1.0
     accel_max_m_s2: float = 1.0  # |dv| <= accel_max dt per step (rate bound in U)
-    # steering rate bound: SystemParams.max_steer_rate_rad_s (mechanical), per step * dt.
+    # steering angle / rate bounds: None = the mechanical limits in SystemParams (max_steer_rad,
+    # max_steer_rate_rad_s); a number tightens them (the smaller of the two is used).
+    steer_max_rad: float | None = None
+    steer_rate_max_rad_s: float | None = None
 
     # --- obstacles --------------------------------------------------------------------------------
     M: int = 10  # obstacle circles per solve (parameter slots, >= 10); padded with far dummies
@@ -134,11 +136,3 @@ class MPCConfig:
     def lambda_e(self, s_e: float) -> list[float]:
         """eq. 8: lambda_e(k) = s_e * max(1 - k / n_c, 0) for k = 0..N-1."""
         return [float(s_e) * max(1.0 - k / self.n_c, 0.0) for k in range(self.N)]
-
-    def structural_dict(self) -> dict:
-        """The fields that the generated code depends on (hashed into the cache key)."""
-        d = dataclasses.asdict(self)
-        for k in ("sqp_iters", "sqp_tol", "soft_strategy", "fallback_v_m_s", "qp_solver",
-                  "slack_l1", "slack_l2", "levenberg", "obstacle_rows"):
-            d.pop(k)
-        return d

@@ -100,7 +100,9 @@ class Condenser:
     def _make_solver(name, n, m, plugin, opts):
         if plugin == "daqp" and _daqp is not None:
             return None  # the daqp package is called directly (CasADi's conic wrapper costs ~1.4 ms)
-        return ca.conic(name, plugin, {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity.dense(m, n)}, opts)
+        quiet = {"qpoases": {"printLevel": "none"}, "osqp": {"osqp": {"verbose": False}}}
+        return ca.conic(name, plugin, {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity.dense(m, n)},
+                        {**opts, **quiet.get(plugin, {})})
 
     # -- condensing ------------------------------------------------------------------------------------
     def sensitivities(self, A: np.ndarray, B: np.ndarray) -> None:
@@ -123,8 +125,10 @@ class Condenser:
         # cost: H = sum_k T_k^T H_k T_k (reduced coordinates), g = sum_k T_k^T g_k
         Tc = T[:N][:, self.idx_cs, :]  # (N, ncs, nU)
         HT = np.matmul(out["Hs"], Tc)
-        H = np.einsum("kin,kim->nm", Tc, HT, optimize=True)
-        g = np.einsum("kin,ki->n", Tc, out["gs"], optimize=True)
+        ncs = Tc.shape[1]
+        Tc2 = Tc.reshape(N * ncs, nU)
+        H = Tc2.T @ HT.reshape(N * ncs, nU)  # sum over stages in one GEMM
+        g = Tc2.T @ out["gs"].reshape(N * ncs)
         Tt = T[N][self.idx_ct, :]
         H += Tt.T @ out["Ht"] @ Tt
         g += Tt.T @ out["gt"]
@@ -133,7 +137,7 @@ class Condenser:
         hx = np.concatenate([out["hs"][1:, :], out["ht"][None, :]], axis=0)  # (N, nh)
         Jx = np.concatenate([out["Jhs"][1:][:, :, self.hs_state_cols], out["Jht"][None]], axis=0)
         Tx = T[1:][:, self.idx_ht, :]  # (N, nhx_cols, nU)
-        hitch_rows = np.einsum("kj,kjn->kn", Jx[:, self.row_hitch, :], Tx, optimize=True)
+        hitch_rows = np.matmul(Jx[:, self.row_hitch, None, :], Tx)[:, 0, :]
         hitch_val = hx[:, self.row_hitch]
         obs_rows = np.zeros((N, 0, nU))
         obs_val = np.zeros((N, 0))

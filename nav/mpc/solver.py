@@ -97,10 +97,13 @@ class MPC:
         self.u_lb = np.zeros(INPUT_DIM)
         self.u_ub = np.zeros(INPUT_DIM)
         self.u_lb[IV], self.u_ub[IV] = cfg.v_min_m_s, min(cfg.v_max_m_s, params.max_speed_m_s)
-        self.u_lb[IDELTA], self.u_ub[IDELTA] = -params.max_steer_rad, params.max_steer_rad
+        steer = params.max_steer_rad if cfg.steer_max_rad is None else min(cfg.steer_max_rad, params.max_steer_rad)
+        steer_rate = (params.max_steer_rate_rad_s if cfg.steer_rate_max_rad_s is None
+                      else min(cfg.steer_rate_max_rad_s, params.max_steer_rate_rad_s))
+        self.u_lb[IDELTA], self.u_ub[IDELTA] = -steer, steer
         self.rate = np.zeros(INPUT_DIM)
         self.rate[IV] = cfg.accel_max_m_s2 * cfg.dt_s
-        self.rate[IDELTA] = params.max_steer_rate_rad_s * cfg.dt_s
+        self.rate[IDELTA] = steer_rate * cfg.dt_s
         self.hitch_max_rad = params.hitch_limit_rad * cfg.hitch_margin
         self.yaw_max_rad_s = cfg.yaw_rate_max_rad_s
         self.n_w = int(n_w)
@@ -123,8 +126,10 @@ class MPC:
         out[1, :] = x0[IY] + self.cfg.dummy_offset_m
         if obstacles is None:
             return out
-        ob = np.asarray(obstacles, dtype=float).reshape(-1, 3)
-        ob = ob[np.all(np.isfinite(ob), axis=1)]
+        ob = np.asarray(obstacles, dtype=float)
+        if ob.ndim != 2 or ob.shape[1] != 3:
+            raise ValueError(f"MPC.solve: obstacles must have shape (m, 3) [x, y, r], got {ob.shape}")
+        ob = ob[np.all(np.isfinite(ob), axis=1)]  # drop rows a perception glitch left non-finite
         if ob.shape[0] > M:  # keep the M nearest to the rear axle
             d = np.hypot(ob[:, 0] - x0[IX], ob[:, 1] - x0[IY]) - ob[:, 2]
             ob = ob[np.argsort(d)[:M]]
@@ -143,16 +148,20 @@ class MPC:
     def solve(self, x_hist, u_hist, ref_xy, x_ter, obstacles=None, s_e: float = 0.0,
               sigma_w: float = 0.0, w_res=None) -> MPCSolution:
         t0 = time.perf_counter()
+        c0 = time.thread_time()  # CPU time of this thread: separates preemption from work
         cfg, lay, N, nu = self.cfg, self.layout, self.cfg.N, self.layout.nu
         n_f = cfg.n_f
         x_hist = self._check("x_hist", x_hist, (n_f + 1, STATE_DIM))
         u_hist = np.asarray(u_hist, dtype=float)
-        if u_hist.shape == (n_f + 1, INPUT_DIM):
-            fix_u0 = u_hist[-1].copy()
+        if u_hist.shape not in ((n_f, INPUT_DIM), (n_f + 1, INPUT_DIM)):
+            raise ValueError(f"MPC.solve: u_hist must have shape ({n_f}, 2) or ({n_f + 1}, 2), got {u_hist.shape}")
+        fix_u0 = None
+        if u_hist.shape[0] == n_f + 1:
+            fix_u0 = self._check("u_hist", u_hist, (n_f + 1, INPUT_DIM))[-1].copy()
             u_hist = u_hist[:n_f]
-        else:
-            fix_u0 = None
         u_hist = self._check("u_hist", u_hist, (n_f, INPUT_DIM))
+        if not (np.isfinite(s_e) and np.isfinite(sigma_w)):
+            raise ValueError(f"MPC.solve: s_e and sigma_w must be finite, got {s_e}, {sigma_w}")
         ref = self._check("ref_xy", ref_xy, (N + 1, 2))
         x_ter = self._check("x_ter", x_ter, (STATE_DIM,)).copy()
         w = np.zeros(self.n_w) if w_res is None else self._check("w_res", w_res, (self.n_w,))
@@ -171,21 +180,30 @@ class MPC:
             U = np.concatenate([self._U_warm[:, 1:], self._U_warm[:, -1:]], axis=1)
         else:
             U = np.tile(np.clip(u_prev, self.u_lb, self.u_ub)[:, None], (1, N))
+        U = np.clip(U, self.u_lb[:, None], self.u_ub[:, None])
         if fix_u0 is not None:
-            U[:, 0] = fix_u0
-        U = np.clip(U, self.u_lb[:, None], self.u_ub[:, None]) if fix_u0 is None else U
+            U[:, 0] = fix_u0  # eq. 7c (may lie outside the box: it is a measurement)
 
         status, ok, soft, slack_max, iters = "ok", True, False, 0.0, 0
+        timing = {"lin_ms": 0.0, "condense_ms": 0.0, "qp_ms": 0.0}
+        qp_status = ""
         try:
             for it in range(cfg.sqp_iters):
+                ta = time.perf_counter()
                 out = self._unpack_lin(self._lin(xi0, U, *args_tail))
+                tb = time.perf_counter()
                 d = self.condenser.build(out, U, self.u_lb, self.u_ub, self.rate, u_prev,
                                          self.hitch_max_rad, self.yaw_max_rad_s, fix_u0)
+                tc = time.perf_counter()
+                timing["lin_ms"] += (tb - ta) * 1e3
+                timing["condense_ms"] += (tc - tb) * 1e3
                 res = None
                 if cfg.soft_strategy == "hard_first":
                     res = self.condenser.solve_hard(d)
                 if res is None or not res.ok:
                     res = self.condenser.solve_soft(d)
+                timing["qp_ms"] += (time.perf_counter() - tc) * 1e3
+                qp_status = res.status
                 iters = it + 1
                 if not res.ok:
                     ok, status = False, f"qp failed: {res.status}"
@@ -221,6 +239,7 @@ class MPC:
             solve_ms=(time.perf_counter() - t0) * 1e3, cost=float(cost), ok=ok, iterations=iters,
             soft=soft, max_slack=slack_max, fallback=fallback, min_obstacle_distance_m=min_d,
             max_abs_hitch_rad=float(np.max(np.abs(hx[:, self.ocp.row_hitch]))),
+            info={**timing, "qp_status": qp_status, "cpu_ms": (time.thread_time() - c0) * 1e3},
         )
 
     def _fallback_inputs(self, u_prev: np.ndarray, fix_u0) -> np.ndarray:

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 import casadi as ca
 import numpy as np
 
-from training.features import FDELTA, FOMEGA, FRAME_DIM, FTHETA, FV
+from training.features import FRAME_DIM, FTHETA, FV
 
 
 def _mlp(x, layers):
@@ -32,7 +32,7 @@ def _random_layers(n_in: int, hidden: Sequence[int], rng: np.random.Generator, s
             for a, b in zip(sizes[:-1], sizes[1:], strict=True)]
 
 
-def standin_nominal(n_f: int, l_total_m: float, dt_s: float, hidden: Sequence[int] = (64, 32, 16),
+def standin_nominal(n_f: int, l_total_m: float, hidden: Sequence[int] = (64, 32, 16),
                     seed: int = 0, mlp_gain: float = 0.02) -> ca.Function:
     """f_omega(z) = kinematic trailer yaw rate + mlp_gain * random tanh MLP (SX, weights baked in).
 
@@ -43,7 +43,6 @@ def standin_nominal(n_f: int, l_total_m: float, dt_s: float, hidden: Sequence[in
     z = ca.SX.sym("z", nz)
     last = FRAME_DIM * n_f
     theta, v = z[last + FTHETA], z[last + FV]
-    _ = (FOMEGA, FDELTA, dt_s)
     layers = _random_layers(nz, hidden, np.random.default_rng(seed), 1.0)
     omega = v * ca.sin(theta) / l_total_m + mlp_gain * _mlp(z, layers)
     return ca.Function("f_omega", [z], [omega], ["z"], ["omega_next"])

@@ -18,26 +18,26 @@ def cluster_points(points_xy: np.ndarray, eps_m: float, min_samples: int) -> np.
     return DBSCAN(eps=eps_m, min_samples=min_samples, algorithm=algorithm).fit_predict(points_xy)
 
 
-def _enclosing_circle(points_xy: np.ndarray) -> tuple[float, float, float]:
-    """A small circle enclosing the points: centre at the middle of their bounding box in the
-    principal-axis frame, radius the largest distance to it (within ~4% of the minimum one for the
-    arcs and segments a LiDAR sees)."""
-    if len(points_xy) == 1:
-        return float(points_xy[0, 0]), float(points_xy[0, 1]), 0.0
-    mean = points_xy.mean(axis=0)
-    axes = _principal_axes(points_xy - mean)
-    local = (points_xy - mean) @ axes
-    mid = 0.5 * (local.min(axis=0) + local.max(axis=0))
-    centre = mean + axes @ mid
-    r = float(np.sqrt(np.max(np.sum((points_xy - centre) ** 2, axis=1))))
-    return float(centre[0]), float(centre[1]), r
-
-
 def _principal_axes(centred: np.ndarray) -> np.ndarray:
-    """Columns: major and minor axis of a 2D point set."""
-    cov = centred.T @ centred
-    w, v = np.linalg.eigh(cov)
-    return v[:, ::-1]
+    """Columns: major and minor axis of a 2D point set (closed-form 2x2 PCA)."""
+    a = float(centred[:, 0] @ centred[:, 0])
+    b = float(centred[:, 0] @ centred[:, 1])
+    c = float(centred[:, 1] @ centred[:, 1])
+    phi = 0.5 * math.atan2(2.0 * b, a - c)
+    cp, sp = math.cos(phi), math.sin(phi)
+    return np.array([[cp, -sp], [sp, cp]])
+
+
+def _enclosing_circle(points_xy: np.ndarray, axes: np.ndarray) -> tuple[float, float, float]:
+    """A small circle enclosing the points: centre at the middle of their bounding box in the
+    ``axes`` frame (the cluster's principal axes), radius the largest distance to it (within a few
+    percent of the minimum enclosing circle for the arcs and segments a LiDAR sees)."""
+    local = points_xy @ axes
+    mid = 0.5 * (local.min(axis=0) + local.max(axis=0))
+    centre = axes @ mid
+    d = points_xy - centre
+    r = math.sqrt(float(np.max(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])))
+    return float(centre[0]), float(centre[1]), r
 
 
 def cluster_circles(points_xy: np.ndarray, max_radius_m: float, margin_m: float) -> np.ndarray:
@@ -47,23 +47,20 @@ def cluster_circles(points_xy: np.ndarray, max_radius_m: float, margin_m: float)
     into equal slices along that axis, one circle per slice, so a wall becomes a chain of circles
     instead of one huge disc over free space."""
     p = np.asarray(points_xy, dtype=float)
-    if len(p) < 2:
-        x, y, r = _enclosing_circle(p)
-        return np.array([[x, y, r + margin_m]])
-    mean = p.mean(axis=0)
-    major = _principal_axes(p - mean)[:, 0]
-    t = (p - mean) @ major
-    span = float(t.max() - t.min())
-    n = max(1, int(math.ceil(span / (2.0 * max_radius_m) - 1e-9)))
+    if len(p) == 1:
+        return np.array([[p[0, 0], p[0, 1], margin_m]])
+    axes = _principal_axes(p - p.mean(axis=0))
+    t = p @ axes[:, 0]
+    t_min, t_max = float(t.min()), float(t.max())
+    n = max(1, int(math.ceil((t_max - t_min) / (2.0 * max_radius_m) - 1e-9)))
     if n == 1:
-        x, y, r = _enclosing_circle(p)
+        x, y, r = _enclosing_circle(p, axes)
         return np.array([[x, y, r + margin_m]])
-    edges = np.linspace(t.min(), t.max(), n + 1)
-    slot = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, n - 1)
+    slot = np.minimum(((t - t_min) / (t_max - t_min) * n).astype(np.int64), n - 1)
     out = []
     for k in range(n):
         sel = p[slot == k]
         if len(sel):
-            x, y, r = _enclosing_circle(sel)
+            x, y, r = _enclosing_circle(sel, axes)
             out.append((x, y, r + margin_m))
     return np.array(out)

@@ -10,7 +10,8 @@ from dataclasses import dataclass, fields
 class PerceptionConfig:
     # --- occupancy grid ---
     resolution_m: float = 0.1  # resolves a 0.3 m pedestrian in 3 cells; 0.1 m is the planner's grid too
-    map_size_xy_m: tuple[float, float] = (80.0, 80.0)  # holds a 50 m course plus margins in one window
+    map_size_xy_m: tuple[float, float] = (120.0, 120.0)  # centred on the start, it holds a 50 m leg
+    #                                                      in any direction plus the planner's margins
     recentre_margin_m: float = 15.0  # re-centre before the LiDAR range (~10-20 m) leaves the window
     l_hit: float = 0.85  # log-odds of a hit (p = 0.7)
     l_miss: float = -0.4  # log-odds of a pass-through (p = 0.4): clearing is slower than marking

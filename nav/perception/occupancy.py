@@ -49,26 +49,31 @@ class RollingLogOddsMap:
         self.origin_xy = self.origin_xy + shift * self.resolution_m
 
     # ---- update ---------------------------------------------------------------------------------
-    def _flat_index(self, xy: np.ndarray) -> np.ndarray:
-        """Flat cell indices of in-window points (points outside are dropped)."""
-        ij = np.floor((xy - self.origin_xy) / self.resolution_m).astype(np.int64)
-        ok = (ij[:, 0] >= 0) & (ij[:, 0] < self.nx) & (ij[:, 1] >= 0) & (ij[:, 1] < self.ny)
-        return ij[ok, 1] * self.nx + ij[ok, 0]
+    def _flat_index_cells(self, fx: np.ndarray, fy: np.ndarray) -> np.ndarray:
+        """Flat indices of in-window points given in cell units from the origin."""
+        ix = np.floor(fx).astype(np.int64)
+        iy = np.floor(fy).astype(np.int64)
+        ok = (ix >= 0) & (ix < self.nx) & (iy >= 0) & (iy < self.ny)
+        return iy[ok] * self.nx + ix[ok]
 
     def integrate(self, sensor_xy, beam_dirs: np.ndarray, beam_free_m: np.ndarray, hits_xy: np.ndarray) -> None:
         """One scan: free space along each beam up to ``beam_free_m`` (B,), then the hit points."""
         cfg, r = self.cfg, self.resolution_m
         flat = self.log_odds.reshape(-1)
-        n_steps = int(math.ceil(min(cfg.clear_range_m, float(np.max(beam_free_m, initial=0.0))) / r))
+        o = (np.asarray(sensor_xy, dtype=float) - self.origin_xy) / r  # sensor in cell units
+        free_cells = np.minimum(beam_free_m, cfg.clear_range_m) / r
+        n_steps = int(math.ceil(float(np.max(free_cells, initial=0.0))))
         if n_steps > 0:
-            d = (np.arange(n_steps) + 0.5) * r  # sample spacing = one cell: every crossed cell seen
-            keep = d[None, :] < beam_free_m[:, None]
-            pts = np.asarray(sensor_xy)[None, None, :] + d[None, :, None] * beam_dirs[:, None, :]
+            d = np.arange(n_steps) + 0.5  # one sample per cell length: every crossed cell is seen
+            keep = d[None, :] < free_cells[:, None]
+            beam, step = np.nonzero(keep)
+            dd = d[step]
+            free_idx = self._flat_index_cells(o[0] + dd * beam_dirs[beam, 0], o[1] + dd * beam_dirs[beam, 1])
             # Duplicate indices are fine: a fancy-index store writes each cell once per scan.
-            free_idx = self._flat_index(pts[keep])
             flat[free_idx] = np.maximum(flat[free_idx] + cfg.l_miss, cfg.l_min)
         if len(hits_xy):
-            hit_idx = self._flat_index(hits_xy)
+            h = (hits_xy - self.origin_xy) / r
+            hit_idx = self._flat_index_cells(h[:, 0], h[:, 1])
             flat[hit_idx] = np.minimum(flat[hit_idx] + cfg.l_hit, cfg.l_max)
 
     # ---- read-out -------------------------------------------------------------------------------

@@ -55,6 +55,25 @@ class FootprintChecker:
         d = self.lookup(xr[..., None] + off * cz[..., None], yr[..., None] + off * sz[..., None])
         return d.min(axis=-1) - self.trailer.radius_m
 
+    # ---- fast path for the search: one pose, all primitives at once ------------------------------
+    def _lookup_cells(self, fx: np.ndarray, fy: np.ndarray) -> np.ndarray:
+        """Clearance at points given in padded-cell units (truncation toward zero is fine: every
+        value below 1 lands on the blocked ring at index 0)."""
+        ix = np.minimum(np.maximum(fx.astype(np.int64), 0), self._nx + 1)
+        iy = np.minimum(np.maximum(fy.astype(np.int64), 0), self._ny + 1)
+        return self._padded[iy, ix]
+
+    def primitive_clearance(self, x: float, y: float, yaw: float, local_x: np.ndarray,
+                            local_y: np.ndarray) -> np.ndarray:
+        """Clearance at points given in the frame of pose (x, y, yaw), in metres (any shape)."""
+        c, s = np.cos(yaw), np.sin(yaw)
+        inv = self._inv_res
+        bx = (x - self._x0) * inv + 1.0
+        by = (y - self._y0) * inv + 1.0
+        fx = bx + (c * inv) * local_x - (s * inv) * local_y
+        fy = by + (s * inv) * local_x + (c * inv) * local_y
+        return self._lookup_cells(fx, fy)
+
     def vehicle_free(self, x, y, yaw, margin_m: float | None = None) -> np.ndarray:
         m = self.margin_m if margin_m is None else margin_m
         return self.vehicle_clearance(x, y, yaw) >= m

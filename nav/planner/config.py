@@ -26,6 +26,9 @@ class PlannerConfig:
     n_vehicle_circles: int = DEFAULT_VEHICLE_CIRCLES
     n_trailer_circles: int = DEFAULT_TRAILER_CIRCLES
     safety_margin_m: float = 0.05  # on top of the circles (which already over-cover the rectangles)
+    start_relax_depth: int = 3  # the first 3 primitives (2.4 m) from a start inside the margin need
+    #                             only not get closer than the start; then the full margin applies
+    #                             (0: no relaxation)
     replan_margin_m: float = 0.0  # replan only on a real overlap, so sensor noise doesn't thrash it
     # --- costs / heuristic ---
     heuristic_weight: float = 1.5  # weighted A*: ~5x fewer expansions, paths within ~1.5x optimal cost
@@ -57,6 +60,9 @@ class PlannerConfig:
                             "shot_every", "max_expansions"):
                 if int(v) != v or v < 1:
                     raise ValueError(f"PlannerConfig.{f.name} must be an integer >= 1, got {v}")
+            elif f.name == "start_relax_depth":
+                if int(v) != v or v < 0:
+                    raise ValueError(f"PlannerConfig.start_relax_depth must be an integer >= 0, got {v}")
             elif f.name in ("safety_margin_m", "replan_margin_m", "steer_cost", "steer_change_cost",
                             "dubins_heuristic_within_m", "shot_always_within_m", "crop_margin_m",
                             "clearance_cost"):

@@ -127,3 +127,72 @@ def sample_dubins(start, word, lengths_m, radius_m: float, ds_m: float):
     if not poses:
         return np.zeros((0, 3)), np.zeros(0), np.zeros(0)
     return np.vstack(poses), np.concatenate(kappas), np.concatenate(arcs)
+
+
+def _mod(a: float) -> float:
+    return a % TWO_PI
+
+
+def dubins_path_scalar(start, goal, radius_m: float) -> tuple[tuple[int, int, int], np.ndarray] | None:
+    """``dubins_path`` for one start in plain floats (~10x faster than numpy on size-1 arrays);
+    the search calls it for every analytic expansion and near-goal heuristic."""
+    best = _best_word_scalar(start, goal, radius_m)
+    if best is None:
+        return None
+    k, t, p, q = best
+    return WORDS[k], np.array([t, p, q]) * radius_m
+
+
+def dubins_length_scalar(start, goal, radius_m: float) -> float:
+    best = _best_word_scalar(start, goal, radius_m)
+    return math.inf if best is None else (best[1] + best[2] + best[3]) * radius_m
+
+
+def _best_word_scalar(start, goal, radius_m: float):
+    dx, dy = goal[0] - start[0], goal[1] - start[1]
+    d = math.hypot(dx, dy) / radius_m
+    theta = _mod(math.atan2(dy, dx)) if d > 0 else 0.0
+    alpha = _mod(start[2] - theta)
+    beta = _mod(goal[2] - theta)
+    sa, sb, ca, cb = math.sin(alpha), math.sin(beta), math.cos(alpha), math.cos(beta)
+    c_ab = math.cos(alpha - beta)
+    d2 = d * d
+    best, best_len = None, math.inf
+
+    def consider(k, t, p, q):
+        nonlocal best, best_len
+        total = t + p + q
+        if total < best_len:
+            best, best_len = (k, t, p, q), total
+
+    p2 = 2 + d2 - 2 * c_ab + 2 * d * (sa - sb)  # LSL
+    if p2 >= 0:
+        tmp = math.atan2(cb - ca, d + sa - sb)
+        consider(0, _mod(tmp - alpha), math.sqrt(p2), _mod(beta - tmp))
+    p2 = 2 + d2 - 2 * c_ab + 2 * d * (sb - sa)  # RSR
+    if p2 >= 0:
+        tmp = math.atan2(ca - cb, d - sa + sb)
+        consider(1, _mod(alpha - tmp), math.sqrt(p2), _mod(tmp - beta))
+    p2 = -2 + d2 + 2 * c_ab + 2 * d * (sa + sb)  # LSR
+    if p2 >= 0:
+        p = math.sqrt(p2)
+        tmp = math.atan2(-ca - cb, d + sa + sb) - math.atan2(-2.0, p)
+        consider(2, _mod(tmp - alpha), p, _mod(tmp - _mod(beta)))
+    p2 = -2 + d2 + 2 * c_ab - 2 * d * (sa + sb)  # RSL
+    if p2 >= 0:
+        p = math.sqrt(p2)
+        tmp = math.atan2(ca + cb, d - sa - sb) - math.atan2(2.0, p)
+        consider(3, _mod(alpha - tmp), p, _mod(beta - tmp))
+    tmp0 = (6.0 - d2 + 2 * c_ab + 2 * d * (sa - sb)) / 8.0  # RLR
+    if abs(tmp0) <= 1:
+        phi = math.atan2(ca - cb, d - sa + sb)
+        p = _mod(TWO_PI - math.acos(tmp0))
+        t = _mod(alpha - phi + _mod(p / 2.0))
+        consider(4, t, p, _mod(alpha - beta - t + _mod(p)))
+    tmp0 = (6.0 - d2 + 2 * c_ab + 2 * d * (sb - sa)) / 8.0  # LRL
+    if abs(tmp0) <= 1:
+        phi = math.atan2(ca - cb, d + sa - sb)
+        p = _mod(TWO_PI - math.acos(tmp0))
+        t = _mod(-alpha - phi + p / 2.0)
+        consider(5, t, p, _mod(_mod(beta) - alpha - t + _mod(p)))
+    return best

@@ -16,10 +16,9 @@ def coarse_free(clearance_m: np.ndarray, factor: int, min_clearance_m: float) ->
     (so the smallest covering circle fits somewhere in it): never blocks a passage the search can use."""
     ny, nx = clearance_m.shape
     cy, cx = -(-ny // factor), -(-nx // factor)
-    pad = np.full((cy * factor, cx * factor), -np.inf)
-    pad[:ny, :nx] = clearance_m
-    best = pad.reshape(cy, factor, cx, factor).max(axis=(1, 3))
-    return best >= min_clearance_m
+    pad = np.zeros((cy * factor, cx * factor), dtype=bool)
+    pad[:ny, :nx] = clearance_m >= min_clearance_m
+    return pad.reshape(cy, factor, cx, factor).any(axis=3).any(axis=1)
 
 
 def holonomic_cost_to_go(free: np.ndarray, goal_cell: tuple[int, int], cell_m: float) -> np.ndarray:

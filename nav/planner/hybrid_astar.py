@@ -27,7 +27,7 @@ from nav.geometry import trailer_circles, vehicle_circles
 from nav.perception.grid import OccupancyGrid
 from nav.planner.collision import FootprintChecker
 from nav.planner.config import PlannerConfig
-from nav.planner.dubins import dubins_length, dubins_path, sample_dubins
+from nav.planner.dubins import dubins_length_scalar, dubins_path_scalar, sample_dubins
 from nav.planner.heuristic import coarse_free, holonomic_cost_to_go
 from nav.planner.path import Path
 from nav.planner.trailer import PrimitiveThetaTable, theta_along_arc
@@ -61,6 +61,15 @@ class _Primitives:
         self.theta = (
             PrimitiveThetaTable(kappas, s, params.l_fh_m, params.l_hr_m) if trailer_aware else None
         )
+        # vehicle circle centres and the hitch in the parent's frame (constant per primitive)
+        off = vehicle_circles(params, cfg.n_vehicle_circles).offsets_m
+        cy, sy = np.cos(dyaw), np.sin(dyaw)
+        self.vx = dx[..., None] + off * cy[..., None]  # (n_prim, n_samp, n_circles)
+        self.vy = dy[..., None] + off * sy[..., None]
+        self.hx = dx - params.l_fh_m * cy  # hitch x_h = x_f - l_fh e_psi
+        self.hy = dy - params.l_fh_m * sy
+        # trailer circle centres sit at x_h + (offset - l_hr) e_zeta
+        self.t_off = trailer_circles(params, cfg.n_trailer_circles).offsets_m - params.l_hr_m
 
 
 class HybridAStar:
@@ -119,6 +128,11 @@ class HybridAStar:
                         max(start[0], goal[0]) + margin, max(start[1], goal[1]) + margin)
         if sub.occupied.size == 0:
             return self._fail("start and goal lie outside the grid")
+        x0, y0, x1, y1 = grid.extent_xy
+        for name, p in (("start", start), ("goal", goal)):
+            if not (x0 <= p[0] < x1 and y0 <= p[1] < y1):
+                return self._fail(f"{name} ({p[0]:.2f}, {p[1]:.2f}) outside the grid "
+                                  f"[{x0:.1f}, {x1:.1f}] x [{y0:.1f}, {y1:.1f}]")
         chk = self.checker(sub)
 
         # goal, lead-in and pre-goal (the search target)
@@ -132,9 +146,10 @@ class HybridAStar:
         # 2D holonomic-with-obstacles heuristic on the search lattice (Dolgov's second heuristic)
         factor = max(1, int(round(cfg.xy_resolution_m / sub.resolution_m)))
         cell_m = factor * sub.resolution_m
-        min_r = min(self.vehicle.radius_m, self.trailer.radius_m if trailer_aware else np.inf)
-        # one fine cell of slack: a node's rear axle sits a few cm from its nearest circle centre
-        free_c = coarse_free(chk.clearance, factor, min_r + cfg.safety_margin_m - sub.resolution_m)
+        # every body circle must pass through the same passages, so the widest one decides; one fine
+        # cell of slack: a node's rear axle sits a few cm from its nearest circle centre
+        body_r = max(self.vehicle.radius_m, self.trailer.radius_m if trailer_aware else 0.0)
+        free_c = coarse_free(chk.clearance, factor, body_r + cfg.safety_margin_m - sub.resolution_m)
         ox, oy = sub.origin_xy
         gcell = (int((pre_goal[1] - oy) // cell_m), int((pre_goal[0] - ox) // cell_m))
         free_c[gcell] = True  # the pre-goal pose itself was checked exactly above
@@ -147,9 +162,16 @@ class HybridAStar:
 
         prim = self._primitives(trailer_aware)
         theta_max = self.theta_max()
+        # A start closer than the margin (after a fallback stop near a wall) may still leave: the
+        # first levels of the tree only need to stay no closer than the start already is.
+        c0 = float(chk.vehicle_clearance(start[0], start[1], start[2]))
+        if trailer_aware:
+            c0 = min(c0, float(chk.trailer_clearance(start[0], start[1], start[2], zeta0)))
+        start_margin = min(cfg.safety_margin_m, c0 - 0.5 * sub.resolution_m)  # half a cell: lookup quantisation
         r_shot = cfg.shot_radius_factor / self.kappa_max(trailer_aware)
         r_heur = 1.0 / self.kappa_max(trailer_aware)
         yaw_res = TWO_PI / cfg.yaw_bins
+        r_vehicle, r_trailer = self.vehicle.radius_m, self.trailer.radius_m
         clear_w = cfg.clearance_cost * cfg.step_m
         clear_pref = max(cfg.preferred_clearance_m, 1e-6)
 
@@ -165,6 +187,7 @@ class HybridAStar:
 
         # node storage (parallel lists)
         px_, py_, pyaw_, pz_, pg_, parent_, pk_ = [start[0]], [start[1]], [start[2]], [zeta0], [0.0], [-1], [cfg.n_steer // 2]
+        depth_ = [0]
         seg: list[tuple | None] = [None]
         heap = [(0.0, 0)]
         expansions = 0
@@ -204,14 +227,20 @@ class HybridAStar:
             cx = x + c * prim.dx - s * prim.dy
             cy = y + s * prim.dx + c * prim.dy
             cyaw = yaw + prim.dyaw
-            clear = chk.vehicle_clearance(cx, cy, cyaw).min(axis=1)
-            ok = clear >= cfg.safety_margin_m
+            need = start_margin if depth_[i] < cfg.start_relax_depth else cfg.safety_margin_m
+            clear = chk.primitive_clearance(x, y, yaw, prim.vx, prim.vy).min(axis=(1, 2)) - r_vehicle
+            ok = clear >= need
             cz = None
             if trailer_aware and ok.any():
                 th = prim.theta.lookup(_wrap(yaw - zeta))
                 cz = cyaw - th
-                clear = np.minimum(clear, chk.trailer_clearance(cx, cy, cyaw, cz).min(axis=1))
-                ok &= (np.abs(th) <= theta_max).all(axis=1) & (clear >= cfg.safety_margin_m)
+                # trailer circles: hitch (frame of the parent) + (offset - l_hr) e_zeta (world)
+                dz = cz - yaw  # zeta relative to the parent's yaw
+                ex_ = prim.hx[..., None] + prim.t_off * np.cos(dz)[..., None]
+                ey_ = prim.hy[..., None] + prim.t_off * np.sin(dz)[..., None]
+                ct = chk.primitive_clearance(x, y, yaw, ex_, ey_).min(axis=(1, 2)) - r_trailer
+                clear = np.minimum(clear, ct)
+                ok &= (np.abs(th) <= theta_max).all(axis=1) & (clear >= need)
             cand = np.flatnonzero(ok)
             if len(cand) == 0:
                 continue
@@ -219,13 +248,11 @@ class HybridAStar:
             hx = np.minimum(np.maximum(((ex - ox) // cell_m).astype(np.int64), 0), ncx - 1)
             hy = np.minimum(np.maximum(((ey - oy) // cell_m).astype(np.int64), 0), ncy - 1)
             h = h2d[hy, hx]
-            near_goal = np.hypot(gx - ex, gy - ey) <= cfg.dubins_heuristic_within_m
-            if near_goal.any():
+            if d_goal <= cfg.dubins_heuristic_within_m + cfg.step_m:
                 h = h.copy()
-                h[near_goal] = np.maximum(
-                    h[near_goal],
-                    dubins_length(np.stack([ex[near_goal], ey[near_goal], eyaw[near_goal]], 1), pre_goal, r_heur),
-                )
+                for j in range(len(cand)):
+                    if math.hypot(gx - ex[j], gy - ey[j]) <= cfg.dubins_heuristic_within_m:
+                        h[j] = max(h[j], dubins_length_scalar((ex[j], ey[j], eyaw[j]), pre_goal, r_heur))
             parent_kappa = pk_[i]
             near_cost = clear_w * np.maximum(0.0, 1.0 - clear[cand] / clear_pref)
             for j, p in enumerate(cand):
@@ -245,6 +272,7 @@ class HybridAStar:
                 pg_.append(gn)
                 parent_.append(i)
                 pk_.append(int(p))
+                depth_.append(depth_[i] + 1)
                 seg.append((cx, cy, cyaw, cz, p))  # references; sliced only for the final path
                 heapq.heappush(heap, (gn + cfg.heuristic_weight * h[j], len(px_) - 1))
         return self._fail("search space exhausted (goal unreachable)", expansions)
@@ -329,7 +357,7 @@ class HybridAStar:
 
     def _shot(self, chk, pose, zeta, target, r_shot, trailer_aware, theta_max):
         """Analytic expansion: a collision-free Dubins path from ``pose`` to ``target``, or None."""
-        res = dubins_path(np.asarray(pose), target, r_shot)
+        res = dubins_path_scalar(pose, target, r_shot)
         if res is None:
             return None
         word, lengths = res
@@ -413,5 +441,6 @@ def _resample(P: np.ndarray, Z: np.ndarray | None, spacing_m: float):
     out = np.stack([np.interp(su, s, P[:, 0]), np.interp(su, s, P[:, 1]), np.interp(su, s, yaw)], axis=1)
     z = None if Z is None else np.interp(su, s, Z)
     h = length / n if n else 0.0
+    length = float(np.sum(np.hypot(np.diff(out[:, 0]), np.diff(out[:, 1]))))  # of the poses returned
     kappa = np.concatenate([[0.0], np.diff(out[:, 2]) / h]) if h > 0 else np.zeros(len(out))
     return out, length, h, z, kappa

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from datagen import ros_msgs as R
-from datagen.mcap_import import BagMessage, McapImportError, bag_metadata, iter_bag
+from datagen.mcap_read import BagMessage, McapImportError, bag_metadata, iter_bag
 from nav.io.types import Command, Observation, PlanInfo, Scan
 from twin.params import SystemParams
 from twin.state import INPUT_DIM, IDELTA, IOMEGA, IPSI, IV, IX, IY, IZETA, STATE_DIM, unwrap_continue

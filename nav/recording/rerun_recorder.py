@@ -19,7 +19,7 @@ import uuid
 from pathlib import Path
 import numpy as np
 
-from datagen.mcap_export import default_file_mode
+from datagen.mcap_export import default_file_mode, grid_fingerprint
 from nav import geometry as G
 from nav.io.types import Command, Observation, PlanInfo, Scan
 from twin.params import SystemParams
@@ -103,7 +103,8 @@ class RerunRecorder:
         spawn: bool = False,
         recording_id: str | None = None,
         map_resolution_m: float = 0.1,
-        trace_every: int = 5,
+        trace_every: int = 10,
+        occupancy_period_s: float = 1.0,
     ) -> None:
         import rerun as rr
 
@@ -113,7 +114,8 @@ class RerunRecorder:
         self.params = params
         self.path = Path(path_rrd) if path_rrd is not None else None
         self.map_resolution_m = float(map_resolution_m)
-        self.trace_every = int(trace_every)
+        self.trace_every = int(trace_every)  # ticks between re-logs of the travelled trace
+        self.occupancy_period_s = float(occupancy_period_s)  # sim seconds between LiDAR-map re-logs
         self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id or str(uuid.uuid4()))
         self.tmp_path: Path | None = None
         if self.path is not None:
@@ -130,6 +132,7 @@ class RerunRecorder:
         self._n_obs = 0
         self._hits: set[tuple[int, int]] = set()
         self._hits_logged = 0
+        self._hits_logged_t_s = -math.inf
         self._grid_id: int | None = None
         self._log_static()
 
@@ -185,9 +188,10 @@ class RerunRecorder:
         if self._grid_id is None and pts.size:
             cells = np.floor(pts / self.map_resolution_m).astype(np.int64)
             self._hits.update(map(tuple, cells.tolist()))
-            if len(self._hits) > self._hits_logged:
+            due = scan.t_s - self._hits_logged_t_s >= self.occupancy_period_s
+            if len(self._hits) > self._hits_logged and due:  # the whole map, at most once a period
                 self._log_cells(np.array(sorted(self._hits), dtype=float), self.map_resolution_m, (0.0, 0.0))
-                self._hits_logged = len(self._hits)
+                self._hits_logged, self._hits_logged_t_s = len(self._hits), scan.t_s
 
     def _log_cells(self, cells_ij: np.ndarray, res_m: float, origin_xy) -> None:
         centres = (cells_ij + 0.5) * res_m + np.asarray(origin_xy, dtype=float)
@@ -218,8 +222,8 @@ class RerunRecorder:
         self._scalar(SOLVE_MS, info.solve_ms)
         om = np.asarray(info.omega_pred, dtype=float).ravel()
         grid = (info.extra or {}).get("grid")
-        if grid is not None and id(grid) != self._grid_id:
-            self._grid_id = id(grid)
+        if grid is not None and grid_fingerprint(grid) != self._grid_id:
+            self._grid_id = grid_fingerprint(grid)
             occ = np.asarray(grid.occupied, dtype=bool)
             iy, ix = np.nonzero(occ)
             self._log_cells(np.stack([ix, iy], axis=1).astype(float), float(grid.resolution_m), grid.origin_xy)

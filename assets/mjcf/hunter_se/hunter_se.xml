@@ -16,6 +16,8 @@
     <!-- wheel-speed PID: P = kv of the drive_*_p velocity actuators (physics rate, implicit);
          I gain and anti-windup clamp of the integral torque (evaluated by the twin at the sub-rate) -->
     <numeric name="drive_ki_nm_per_rad" data="40"/>
+    <!-- speed reference ramp of the drive controller (assumption, see README) -->
+    <numeric name="max_accel_m_s2" data="1.0"/>
     <numeric name="drive_i_max_nm" data="15"/>
   </custom>
 
@@ -33,6 +35,10 @@
       </default>
       <default class="hunter_wheel_joint">
         <joint type="hinge" axis="0 1 0" damping="0.01" armature="0.02"/>
+      </default>
+      <default class="hunter_drive_joint">
+        <!-- total motor torque (P + I actuators) per driven wheel -->
+        <joint type="hinge" axis="0 1 0" damping="0.01" armature="0.02" actuatorfrcrange="-20 20"/>
       </default>
       <default class="hunter_steer_joint">
         <joint type="hinge" axis="0 0 1" range="-0.9 0.9" damping="0.2" armature="0.01"/>
@@ -77,13 +83,13 @@
       </body>
       <body name="rl_wheel" pos="0 0.252 0">
         <inertial pos="0 0 0" mass="1.5" diaginertia="0.0076 0.0127 0.0076"/>
-        <joint name="rl_wheel" class="hunter_wheel_joint"/>
+        <joint name="rl_wheel" class="hunter_drive_joint"/>
         <geom name="rl_tyre" class="hunter_tyre"/>
         <geom class="hunter_visual" type="cylinder" size="0.13 0.05" zaxis="0 1 0"/>
       </body>
       <body name="rr_wheel" pos="0 -0.252 0">
         <inertial pos="0 0 0" mass="1.5" diaginertia="0.0076 0.0127 0.0076"/>
-        <joint name="rr_wheel" class="hunter_wheel_joint"/>
+        <joint name="rr_wheel" class="hunter_drive_joint"/>
         <geom name="rr_tyre" class="hunter_tyre"/>
         <geom class="hunter_visual" type="cylinder" size="0.13 0.05" zaxis="0 1 0"/>
       </body>

@@ -18,7 +18,7 @@
         <geom contype="2" conaffinity="2" group="3" density="0" rgba="0.2 0.5 0.8 0.4"/>
       </default>
       <default class="storage_box_skid">
-        <geom type="box" contype="1" conaffinity="0" group="4" condim="3" priority="2" density="0"
+        <geom type="sphere" size="0.02" contype="1" conaffinity="0" group="4" condim="3" priority="2" density="0"
               friction="0.36 0.005 0.0001" rgba="0.1 0.3 0.6 0.5"/>
       </default>
     </default>
@@ -36,8 +36,11 @@
       <geom class="storage_box_visual" type="capsule" fromto="0 0 0 -0.35 0 0" size="0.01"/>
       <geom name="footprint" class="storage_box_collision" type="box" size="0.325 0.25 0.21" pos="-0.675 0 0.01"/>
       <geom class="storage_box_visual" type="box" size="0.325 0.25 0.21" pos="-0.675 0 0.01"/>
-      <!-- the sliding base: a 1 cm thick box whose underside sits on the ground -->
-      <geom name="skid" class="storage_box_skid" size="0.32 0.245 0.005" pos="-0.675 0 -0.195"/>
+      <!-- the sliding base: four moulded feet (2 cm spheres) 3 cm inside the corners of the base -->
+      <geom name="skid_fl" class="storage_box_skid" pos="-0.38 0.19 -0.18"/>
+      <geom name="skid_fr" class="storage_box_skid" pos="-0.38 -0.19 -0.18"/>
+      <geom name="skid_rl" class="storage_box_skid" pos="-0.97 0.19 -0.18"/>
+      <geom name="skid_rr" class="storage_box_skid" pos="-0.97 -0.19 -0.18"/>
     </body>
   </worldbody>
 </mujoco>

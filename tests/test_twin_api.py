@@ -1,0 +1,247 @@
+"""The twin's contract: configs, compile-and-survive, determinism, info CLI, bad input, dm_env."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import mujoco
+import numpy as np
+import pytest
+
+from twin import TERRAINS, TRAILERS, Twin, TwinConfig
+from twin.config import (BoxObstacle, CircleObstacle, DynamicObstacle, FrictionPatch, NoiseConfig, PushConfig)
+from twin.errors import TwinConfigError
+from twin.params import SystemParams, system_params
+from twin.sim import CollisionReport, LaserScan, Observation
+from twin.state import IOMEGA, IPSI, IZETA, STATE_DIM
+
+PAYLOADS_KG = (0.0, 20.0)
+
+
+def _survive(cfg: TwinConfig, seconds: float) -> Twin:
+    tw = Twin(cfg)
+    tw.reset()
+    p = tw.params
+    rng = np.random.default_rng(cfg.seed)
+    n = int(round(seconds / p.control_dt_s))
+    for k in range(n):
+        if k % 10 == 0:  # new random in-range command every second
+            v = rng.uniform(-p.max_speed_m_s, p.max_speed_m_s)
+            delta = rng.uniform(-p.max_steer_rad, p.max_steer_rad)
+        o = tw.step(v, delta)
+        assert np.all(np.isfinite(o.state)) and np.all(np.isfinite(o.state_true))
+    assert np.all(np.isfinite(tw.data.qpos)) and np.all(np.isfinite(tw.data.qvel))
+    assert all(int(w.number) == 0 for w in tw.data.warning), [int(w.number) for w in tw.data.warning]
+    # the vehicle stayed on its wheels
+    assert tw.data.xmat[tw.ids.base_body][8] > 0.8
+    return tw
+
+
+@pytest.mark.parametrize("trailer", TRAILERS)
+@pytest.mark.parametrize("terrain", TERRAINS)
+def test_each_trailer_and_terrain_survives_random_commands(trailer: str, terrain: str) -> None:
+    _survive(TwinConfig(trailer=trailer, terrain=terrain, payload_kg=10.0, seed=2, lidar=False), 15.0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("trailer", TRAILERS)
+@pytest.mark.parametrize("payload_kg", PAYLOADS_KG)
+@pytest.mark.parametrize("terrain", TERRAINS)
+def test_every_combination_survives_60_s(trailer: str, payload_kg: float, terrain: str) -> None:
+    _survive(TwinConfig(trailer=trailer, terrain=terrain, payload_kg=payload_kg, seed=1, lidar=True), 60.0)
+
+
+def _rollout(cfg: TwinConfig, n: int = 80) -> np.ndarray:
+    tw = Twin(cfg)
+    tw.reset()
+    rng = np.random.default_rng(7)
+    rows = []
+    for _ in range(n):
+        o = tw.step(rng.uniform(-0.5, 1.2), rng.uniform(-0.6, 0.6))
+        rows.append(np.concatenate([o.state, o.state_true, o.input_meas, [o.hitch_angle_rad]]))
+    rows.append(tw.data.qpos.copy()[:STATE_DIM])
+    return np.concatenate(rows)
+
+
+def test_same_seed_is_bit_identical_and_seed_matters() -> None:
+    cfg = TwinConfig(trailer="flight_case", terrain="bumpy", payload_kg=15.0, seed=3,
+                     obstacles=(CircleObstacle(3.0, 1.0, 0.3),),
+                     dynamic=(DynamicObstacle(r=0.3, speed=1.0, waypoints=((5.0, -3.0), (5.0, 3.0))),),
+                     push=PushConfig(rate_hz=0.5), friction_patches=(FrictionPatch(-5, 5, -5, 5, 0.5),))
+    a, b = _rollout(cfg), _rollout(cfg)
+    assert np.array_equal(a, b)
+    c = _rollout(TwinConfig(**{**cfg.__dict__, "seed": 4}))
+    assert not np.array_equal(a, c)
+
+
+def test_observation_contract() -> None:
+    tw = Twin(TwinConfig(trailer="platform_trolley", obstacles=(BoxObstacle(4, 0, 0.3, 1.0, 0.5),)))
+    o = tw.reset()
+    assert isinstance(o, Observation) and o.t_s == 0.0 and tw.time_s == 0.0
+    assert o.state.shape == (5,) and o.state_true.shape == (5,) and o.input_meas.shape == (2,)
+    assert isinstance(o.scan, LaserScan) and o.scan.ranges.shape == (360,)
+    assert o.scan.range_min_m == 0.3 and o.scan.range_max_m == 20.0
+    assert math.isclose(o.scan.angle_increment_rad * len(o.scan.ranges), 2 * math.pi)
+    o = tw.step(0.5, 0.2)
+    assert math.isclose(o.t_s, 0.1) and np.allclose(o.input_cmd, [0.5, 0.2])
+    assert o.scan is not None  # 10 Hz LiDAR at a 10 Hz control step
+    o = tw.step(9.0, -3.0)  # clipped to the limits
+    assert np.allclose(o.input_cmd, [tw.params.max_speed_m_s, -tw.params.max_steer_rad])
+    assert np.allclose(tw.state_true(), o.state_true)
+    assert isinstance(tw.collision_report(), CollisionReport)
+    assert isinstance(tw.model, mujoco.MjModel) and isinstance(tw.data, mujoco.MjData)
+
+
+def test_measurements_are_noisy_like_the_sensors() -> None:
+    tw = Twin(TwinConfig(trailer="flight_case", lidar=False, seed=5))
+    tw.reset()
+    err = []
+    for _ in range(100):
+        o = tw.step(0.5, 0.1)
+        err.append(o.state - o.state_true)
+    err = np.array(err)
+    n = tw.cfg.noise
+    assert 0.3 * n.imu_yaw_rate_rad_s < np.std(err[:, IOMEGA]) < 3 * n.imu_yaw_rate_rad_s
+    assert 0.3 * n.pose_yaw_rad < np.std(err[:, IPSI]) < 3 * n.pose_yaw_rad
+    assert np.all(np.abs(err[:, IZETA]) < 0.1)
+
+
+def test_pushes_and_dynamic_obstacles_act() -> None:
+    base = TwinConfig(trailer="flight_case", lidar=True, noise=NoiseConfig.zero(),
+                      dynamic=(DynamicObstacle(r=0.3, speed=1.0, waypoints=((3.0, -2.0), (3.0, 2.0))),))
+    tw = Twin(base)
+    tw.reset()
+    y0 = tw.data.mocap_pos[0, 1]
+    for _ in range(10):
+        tw.step(0.0, 0.0)
+    assert abs(tw.data.mocap_pos[0, 1] - y0 - 1.0) < 0.05  # 1 m/s for 1 s along the waypoints
+    pushed = Twin(TwinConfig(**{**base.__dict__, "push": PushConfig(rate_hz=5.0, force_n=40.0)}))
+    calm = Twin(base)
+    for tw in (pushed, calm):
+        tw.reset()
+        for _ in range(30):
+            tw.step(0.5, 0.0)
+    assert abs(pushed.hitch_angle_true()) + abs(pushed.state_true()[IOMEGA]) > 10 * (
+        abs(calm.hitch_angle_true()) + abs(calm.state_true()[IOMEGA]) + 1e-4)
+
+
+def test_friction_patch_lowers_traction() -> None:
+    def spin(patches) -> float:
+        tw = Twin(TwinConfig(trailer="flight_case", lidar=False, friction_patches=patches))
+        tw.reset()
+        for _ in range(10):  # accelerating at the 1 m/s^2 ramp needs more traction than mu = 0.1 gives
+            tw.step(1.5, 0.0)
+        d, p = tw.data, tw.params
+        wheel = 0.5 * p.wheel_radius_m * (d.qvel[tw.ids.rear_wheel_dof[0]] + d.qvel[tw.ids.rear_wheel_dof[1]])
+        return wheel - float(d.qvel[tw.ids.root_dof])  # wheel surface speed minus ground speed
+
+    assert spin((FrictionPatch(-10, 10, -10, 10, 0.1),)) > spin(()) + 0.05
+
+
+# ------------------------------------------------------------------ parameters and the info CLI
+
+def test_system_params_are_read_from_the_model() -> None:
+    p = system_params("platform_trolley")
+    assert isinstance(p, SystemParams)
+    assert abs(p.wheelbase_m - 0.549) < 1e-9 and abs(p.front_track_m - 0.492) < 1e-9
+    assert abs(p.rear_track_m - 0.504) < 1e-9 and abs(p.wheel_radius_m - 0.13) < 1e-9
+    assert abs(p.vehicle_mass_kg - 43.6) < 1e-6 and abs(p.max_steer_rad - 0.6458) < 1e-9
+    assert p.timestep_s <= 0.002 and p.control_dt_s == 0.1
+    for t in TRAILERS:
+        q = system_params(t)
+        assert q.l_hr_m > q.trailer_length_m / 2 and q.l_fh_m > q.vehicle_rear_overhang_m
+        assert q.total_mass_kg == pytest.approx(q.vehicle_mass_kg + q.trailer_mass_kg, abs=1e-9)
+
+
+@pytest.mark.parametrize("trailer", TRAILERS)
+def test_info_20_kg_payload_adds_exactly_20_kg(trailer: str) -> None:
+    def info(payload: str) -> dict:
+        out = subprocess.run([sys.executable, "-m", "twin", "info", "--trailer", trailer, "--payload", payload],
+                             capture_output=True, text=True, check=True).stdout
+        return json.loads(out)
+
+    a, b = info("0"), info("20")
+    for key in ("trailer", "wheelbase_m", "l_fh_m", "l_hr_m", "vehicle_mass_kg", "trailer_mass_kg",
+                "payload_kg", "total_mass_kg", "timestep_s"):
+        assert key in a
+    assert b["total_mass_kg"] - a["total_mass_kg"] == pytest.approx(20.0, abs=1e-9)
+    assert b["payload_kg"] == 20.0 and b["trailer_mass_kg"] == a["trailer_mass_kg"]
+
+
+def test_payload_mass_is_in_the_dynamics() -> None:
+    tw = Twin(TwinConfig(trailer="flight_case", payload_kg=20.0, lidar=False))
+    assert float(tw.model.body_subtreemass[tw.ids.trailer_body]) == pytest.approx(tw.params.trailer_mass_kg + 20.0)
+    tw.set_payload(5.0)
+    assert float(tw.model.body_subtreemass[tw.ids.trailer_body]) == pytest.approx(tw.params.trailer_mass_kg + 5.0)
+    assert tw.params.payload_kg == 5.0
+
+
+# ------------------------------------------------------------------ bad input
+
+@pytest.mark.parametrize("kw, words", [
+    ({"trailer": "wheelbarrow"}, ["wheelbarrow", *TRAILERS]),
+    ({"payload_kg": -1.0}, ["payload_kg", ">= 0"]),
+    ({"terrain": "sand"}, ["sand", *TERRAINS]),
+    ({"physics_dt_s": 0.005}, ["physics_dt_s"]),
+])
+def test_bad_config_is_refused_with_one_line(kw: dict, words: list[str]) -> None:
+    with pytest.raises(TwinConfigError) as e:
+        TwinConfig(**kw)
+    msg = str(e.value)
+    assert "\n" not in msg and all(w in msg for w in words)
+    assert isinstance(e.value, ValueError)
+
+
+def test_system_params_refuses_bad_input() -> None:
+    with pytest.raises(TwinConfigError, match="platform_trolley"):
+        system_params("cart")
+    with pytest.raises(TwinConfigError, match="payload"):
+        system_params("suitcase", -5)
+
+
+@pytest.mark.parametrize("args, words", [
+    (["info", "--trailer", "cart"], ["cart", *TRAILERS]),
+    (["info", "--trailer", "suitcase", "--payload", "-3"], ["payload"]),
+    (["view", "--trailer", "suitcase", "--terrain", "moon"], ["moon", *TERRAINS]),
+])
+def test_cli_bad_input_one_line_nonzero(args: list[str], words: list[str]) -> None:
+    r = subprocess.run([sys.executable, "-m", "twin", *args], capture_output=True, text=True)
+    assert r.returncode != 0 and r.stdout == ""
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and all(w in lines[0] for w in words)
+
+
+def test_view_without_display_says_so() -> None:
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    r = subprocess.run([sys.executable, "-m", "twin", "view", "--trailer", "flight_case"],
+                       capture_output=True, text=True, env=env)
+    assert r.returncode != 0 and "display" in r.stderr.lower() and len(r.stderr.strip().splitlines()) == 1
+
+
+# ------------------------------------------------------------------ dm_env
+
+def test_dm_env_adapter() -> None:
+    import dm_env
+    from dm_env import test_utils  # noqa: F401  (ships with dm_env)
+
+    from twin.env import TrailerEnv
+
+    env = TrailerEnv(TwinConfig(trailer="suitcase", obstacles=(CircleObstacle(6, 0, 0.3),)), episode_steps=5)
+    assert isinstance(env, dm_env.Environment)
+    ts = env.reset()
+    assert ts.first()
+    spec = env.observation_spec()
+    for key, s in spec.items():
+        s.validate(ts.observation[key])
+    a = env.action_spec()
+    steps = 0
+    while not ts.last():
+        ts = env.step(np.clip([0.5, 0.1], a.minimum, a.maximum))
+        steps += 1
+    assert steps == 5 and ts.discount == 1.0  # truncated at the episode length
+    assert env.step([0.0, 0.0]).first()
