@@ -11,6 +11,12 @@ from twin.compose import Ids
 
 JACKKNIFE_MARGIN_RAD = 0.02  # |hitch yaw| within this of the mechanical stop counts as jackknife
 CLEARANCE_MAX_M = 50.0
+# Contacts are only inspected during a control step that starts with an obstacle within this
+# distance of the robot's bounding circles, or with |hitch angle| above SELF_CHECK_RAD. The margin
+# covers the robot's travel in one step at full speed plus trailer swing; moving obstacles add
+# their own travel.
+GATE_MARGIN_M = 0.6
+SELF_CHECK_RAD = 0.5
 
 _VEH, _TRL, _OBS = 1, 2, 4
 
@@ -24,9 +30,17 @@ class CollisionReport:
 
 
 class CollisionMonitor:
-    def __init__(self, m: mujoco.MjModel, ids: Ids, hitch_limit_rad: float) -> None:
+    def __init__(self, m: mujoco.MjModel, ids: Ids, hitch_limit_rad: float,
+                 dynamic_speeds_m_s: tuple[float, ...] = (), control_dt_s: float = 0.1) -> None:
         self.m = m
         self.ids = ids
+        # bounding circles in the xy plane: robot collision geoms and obstacles (vertical prisms)
+        self.robot_r = np.array([float(np.hypot(*m.geom_size[g][:2])) for g in ids.vehicle_collision_geoms
+                                 + ids.trailer_collision_geoms])
+        self.obst = np.array(ids.obstacle_geoms, dtype=int)
+        self.obst_r = np.array([xy_radius(m, g) for g in ids.obstacle_geoms])
+        self.margin = GATE_MARGIN_M + control_dt_s * max(dynamic_speeds_m_s, default=0.0)
+        self.active = True
         cls = np.zeros(m.ngeom, dtype=np.int8)
         cls[list(ids.vehicle_collision_geoms)] = _VEH
         cls[list(ids.trailer_collision_geoms)] = _TRL
@@ -43,10 +57,19 @@ class CollisionMonitor:
         self.self_collision = False
         self.pairs: set[tuple[int, int]] = set()
 
-    def begin_step(self) -> None:
+    def begin_step(self, d: mujoco.MjData) -> None:
+        """Reset the latches and decide whether contacts can matter during this control step."""
         self.reset()
+        self.active = abs(d.qpos[self.ids.hitch_yaw_qpos]) > SELF_CHECK_RAD
+        if not self.active and len(self.obst):
+            rob = d.geom_xpos[list(self.robot_geoms), :2]
+            obs = d.geom_xpos[self.obst, :2]
+            gap = np.linalg.norm(rob[:, None, :] - obs[None, :, :], axis=2) - self.robot_r[:, None] - self.obst_r[None, :]
+            self.active = bool(gap.min() < self.margin)
 
     def latch(self, d: mujoco.MjData) -> None:
+        if not self.active:
+            return
         n = d.ncon
         if n == 0:
             return
@@ -76,7 +99,19 @@ class CollisionMonitor:
         return float(best)
 
     def report(self, d: mujoco.MjData) -> CollisionReport:
+        active, self.active = self.active, True
         self.latch(d)
+        self.active = active
         names = tuple(sorted(f"{self.m.geom(a).name}|{self.m.geom(b).name}" for a, b in self.pairs))
         return CollisionReport(collision=self.collision, self_collision=self.self_collision,
                                min_clearance_m=self.min_clearance(d), contacts=names)
+
+
+def xy_radius(m: mujoco.MjModel, g: int) -> float:
+    """Radius of the xy-plane circle around a vertical obstacle prism (cylinder or box)."""
+    size = m.geom_size[g]
+    if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CYLINDER:
+        return float(size[0])
+    if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
+        return float(np.hypot(size[0], size[1]))
+    return float(m.geom_rbound[g])

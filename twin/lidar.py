@@ -31,7 +31,9 @@ class Lidar:
         self.dist = np.zeros(self.n, dtype=np.float64)
         self.vec = np.zeros(3 * self.n, dtype=np.float64)
         self.targets = np.array([g for g in range(m.ngeom) if m.geom_group[g] == N.GROUP_OBSTACLE], dtype=int)
-        self.rbound = m.geom_rbound[self.targets] if len(self.targets) else np.zeros(0)
+        from twin.collision import xy_radius
+
+        self.r_xy = np.array([xy_radius(m, g) for g in self.targets])
 
     def scan(self, d: mujoco.MjData) -> tuple[np.ndarray, tuple[float, float, float]]:
         """Ranges (inf = no return within [range_min, range_max]) and the LiDAR's world (x, y, yaw)."""
@@ -43,17 +45,20 @@ class Lidar:
             return r, pose
         dirs = self.vec.reshape(self.n, 3)
         np.matmul(self.local_dirs, R.T, out=dirs)
-        # Only beams that can meet an obstacle's bounding sphere are cast (exact: the others miss).
-        rel = d.geom_xpos[self.targets] - pnt  # (k, 3)
-        dist = np.linalg.norm(rel, axis=1)
-        near = dist < self.range_max_m + self.rbound
+        # Only beams whose xy projection passes an obstacle's xy circle are cast. Obstacles are
+        # vertical prisms, so this is exact for any LiDAR tilt: the other beams miss.
+        rel = d.geom_xpos[self.targets, :2] - pnt[:2]  # (k, 2)
+        dist = np.sqrt((rel * rel).sum(axis=1))
+        near = dist < self.range_max_m + self.r_xy
         if not near.any():
             return r, pose
-        rel, dist, rb = rel[near], dist[near], self.rbound[near]
+        rel, dist, rb = rel[near], dist[near], self.r_xy[near]
         inside = dist <= rb
         cos_lim = np.where(inside, -2.0, np.sqrt(np.clip(1.0 - (rb / np.maximum(dist, 1e-9)) ** 2, 0.0, 1.0)))
-        cosang = dirs @ (rel / np.maximum(dist, 1e-9)[:, None]).T  # (n, k)
-        cand = np.flatnonzero((cosang >= cos_lim[None, :] - 1e-9).any(axis=1))
+        dxy = dirs[:, :2]
+        norm = np.sqrt((dxy * dxy).sum(axis=1))
+        cosang = (dxy @ (rel / np.maximum(dist, 1e-9)[:, None]).T) / np.maximum(norm, 1e-9)[:, None]  # (n, k)
+        cand = np.flatnonzero((cosang >= cos_lim[None, :] - 1e-6).any(axis=1))
         if len(cand) == 0:
             return r, pose
         k = len(cand)

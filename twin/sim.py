@@ -85,7 +85,8 @@ class Twin:
         self._lidar = (Lidar(m, ids.lidar_site, cfg.lidar_beams, cfg.lidar_range_min_m, cfg.lidar_range_max_m)
                        if cfg.lidar else None)
         self._paths = [WaypointPath(o) for o in cfg.dynamic]
-        self._collisions = CollisionMonitor(m, ids, p.hitch_limit_rad)
+        self._collisions = CollisionMonitor(m, ids, p.hitch_limit_rad, tuple(o.speed for o in cfg.dynamic),
+                                            cfg.control_dt_s)
         self._patch_geoms = np.array(ids.ground_contact_geoms, dtype=int)
         self.reset()
 
@@ -157,7 +158,7 @@ class Twin:
             raise ValueError(f"command must be finite, got v={v_cmd!r}, delta={delta_cmd!r}")
         self._cmd = np.array([v, delta])
         self._apply_push()
-        self._collisions.begin_step()
+        self._collisions.begin_step(d)
         low, nsub, sub = self._low, self._n_sub, self._sub_steps
         dynamic, patches = bool(self._paths), bool(self.cfg.friction_patches)
         mon = self._collisions
