@@ -104,6 +104,13 @@ class TrailerMcapWriter:
         fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".tmp")
         self._fh = os.fdopen(fd, "wb")
         self.tmp_path: Path | None = Path(tmp)
+        try:
+            self._start(params, frames, run_info)
+        except BaseException:
+            self.abort()
+            raise
+
+    def _start(self, params: SystemParams, frames: R.FrameIds, run_info: Mapping[str, Any] | None) -> None:
         # mcap's own writer with the ros2 profile; messages encoded by datagen.ros_cdr (the same
         # bytes as mcap_ros2.writer.Writer, ~10x faster, see ros_cdr).
         self._writer = McapWriter(self._fh, chunk_size=1024 * 1024, compression=CompressionType.ZSTD,

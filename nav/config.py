@@ -36,6 +36,16 @@ class LoopConfig:
     # instead of overshooting it; never below creep speed until the path ends.
     goal_slowdown_m: float = 3.0
     creep_speed_m_s: float = 0.15
+    # The reference path continues this far straight past the vehicle goal: a reference that ends
+    # exactly on the goal pose makes the terminal cost (l_t) hold a vehicle that arrives slightly
+    # off line and askew still (turning onto the goal yaw within centimetres is infeasible), while
+    # driving on along the goal line lets it converge and the trailer centre pass the goal. The
+    # run ends when the trailer is within the goal tolerance.
+    goal_overrun_m: float = 1.0
+    # Stopped short: standing still (|v| below stop_speed_m_s) for stop_replan_s away from the goal
+    # triggers a replan from where the vehicle is.
+    stop_speed_m_s: float = 0.05
+    stop_replan_s: float = 3.0
     # Replan when the rear axle strays this far from the reference path (the MPC bends around
     # moving obstacles; beyond ~2 vehicle widths the old path is no longer a good reference).
     replan_deviation_m: float = 1.0

@@ -33,40 +33,56 @@ class Lidar:
         self.targets = np.array([g for g in range(m.ngeom) if m.geom_group[g] == N.GROUP_OBSTACLE], dtype=int)
         from twin.collision import xy_radius
 
-        self.r_xy = np.array([xy_radius(m, g) for g in self.targets])
+        self.r_xy_list = [xy_radius(m, g) for g in self.targets]
+        self.mask = np.zeros(self.n, dtype=bool)
 
     def scan(self, d: mujoco.MjData) -> tuple[np.ndarray, tuple[float, float, float]]:
         """Ranges (inf = no return within [range_min, range_max]) and the LiDAR's world (x, y, yaw)."""
         R = d.site_xmat[self.site].reshape(3, 3)
         pnt = d.site_xpos[self.site]
-        pose = (float(pnt[0]), float(pnt[1]), math.atan2(R[1, 0], R[0, 0]))
+        px, py = float(pnt[0]), float(pnt[1])
+        yaw = math.atan2(R[1, 0], R[0, 0])
         r = np.full(self.n, np.inf)
         if len(self.targets) == 0:
-            return r, pose
-        dirs = self.vec.reshape(self.n, 3)
-        np.matmul(self.local_dirs, R.T, out=dirs)
-        # Only beams whose xy projection passes an obstacle's xy circle are cast. Obstacles are
-        # vertical prisms, so this is exact for any LiDAR tilt: the other beams miss.
-        rel = d.geom_xpos[self.targets, :2] - pnt[:2]  # (k, 2)
-        dist = np.sqrt((rel * rel).sum(axis=1))
-        near = dist < self.range_max_m + self.r_xy
-        if not near.any():
-            return r, pose
-        rel, dist, rb = rel[near], dist[near], self.r_xy[near]
-        inside = dist <= rb
-        cos_lim = np.where(inside, -2.0, np.sqrt(np.clip(1.0 - (rb / np.maximum(dist, 1e-9)) ** 2, 0.0, 1.0)))
-        dxy = dirs[:, :2]
-        norm = np.sqrt((dxy * dxy).sum(axis=1))
-        cosang = (dxy @ (rel / np.maximum(dist, 1e-9)[:, None]).T) / np.maximum(norm, 1e-9)[:, None]  # (n, k)
-        cand = np.flatnonzero((cosang >= cos_lim[None, :] - 1e-6).any(axis=1))
-        if len(cand) == 0:
-            return r, pose
+            return r, (px, py, yaw)
+        # Only beams whose xy projection can pass an obstacle's xy circle are cast; obstacles are
+        # vertical prisms, so the others miss. Beam headings in the xy plane are yaw + beam angle
+        # up to second order in the LiDAR tilt (bumpy terrain); one beam and 0.02 rad of slack cover it.
+        rel = d.geom_xpos[self.targets, :2]
+        n, inc, amin = self.n, self.angle_increment_rad, self.angle_min_rad
+        mask = self.mask
+        mask[:] = False
+        reach = self.range_max_m
+        for (gx, gy), rb in zip(rel.tolist(), self.r_xy_list):
+            dx, dy = gx - px, gy - py
+            dist = math.hypot(dx, dy)
+            if dist - rb > reach:
+                continue
+            if dist <= rb:
+                mask[:] = True
+                break
+            half = math.asin(rb / dist) + 0.02
+            centre = (math.atan2(dy, dx) - yaw - amin) / inc
+            lo = int(math.floor(centre - half / inc)) - 1
+            hi = int(math.ceil(centre + half / inc)) + 1
+            if hi - lo >= n:
+                mask[:] = True
+                break
+            lo %= n
+            hi %= n
+            if lo <= hi:
+                mask[lo:hi + 1] = True
+            else:
+                mask[lo:] = True
+                mask[:hi + 1] = True
+        cand = np.flatnonzero(mask)
         k = len(cand)
-        vec = np.ascontiguousarray(dirs[cand]).ravel()
+        if k == 0:
+            return r, (px, py, yaw)
+        vec = (self.local_dirs[cand] @ R.T).ravel()
         geomid = self.geomid[:k]
         dst = self.dist[:k]
         mujoco.mj_multiRay(self.m, d, pnt, vec, self.geomgroup, 1, -1, geomid, dst, None, k, self.range_max_m)
-        hit = dst.copy()
-        hit[(geomid < 0) | (hit < self.range_min_m) | (hit > self.range_max_m)] = np.inf
+        hit = np.where((geomid < 0) | (dst < self.range_min_m), np.inf, dst)
         r[cand] = hit
-        return r, pose
+        return r, (px, py, yaw)

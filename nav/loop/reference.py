@@ -27,9 +27,19 @@ class PathTracker:
     index: int = 0  # last projection (segment start index)
 
     @classmethod
-    def from_poses(cls, poses: np.ndarray) -> PathTracker:
+    def from_poses(cls, poses: np.ndarray, overrun_m: float = 0.0, spacing_m: float = 0.1) -> PathTracker:
+        """Track ``poses``; ``overrun_m`` > 0 continues the path straight on along its final yaw,
+        so the reference does not force the vehicle to stop exactly on the goal pose (the run ends
+        when the trailer is within the goal tolerance, usually while still on the path)."""
         p = np.asarray(poses, dtype=float).reshape(-1, 3).copy()
         p[:, 2] = np.unwrap(p[:, 2])
+        if overrun_m > 0.0:
+            n = max(1, int(math.ceil(overrun_m / spacing_m)))
+            d = overrun_m * np.arange(1, n + 1) / n
+            yaw = p[-1, 2]
+            ext = np.stack([p[-1, 0] + d * math.cos(yaw), p[-1, 1] + d * math.sin(yaw),
+                            np.full(n, yaw)], axis=1)
+            p = np.concatenate([p, ext], axis=0)
         ds = np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1)
         return cls(poses=p, s_m=np.concatenate([[0.0], np.cumsum(ds)]))
 

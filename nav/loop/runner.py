@@ -108,6 +108,7 @@ def run_scenario(scenario, out_dir: str | os.PathLike, model_dir: str | os.PathL
     tracker: PathTracker | None = None
     path_obj = None  # the planner's own path object (for its blocked check)
     last_plan_failure = ""
+    stopped_s = 0.0
     replan_flag, plan_failures, last_plan_t = True, 0, -math.inf
     n_plans, n_fallbacks, n_ticks, n_active = 0, 0, 0, 0
     statuses: dict[str, int] = {}
@@ -181,6 +182,13 @@ def run_scenario(scenario, out_dir: str | os.PathLike, model_dir: str | os.PathL
             stack.residual_update()
             t_res = (time.perf_counter() - t0) * 1e3
 
+            # stopped short of the goal for a while: plan again from here
+            if abs(float(obs.input_meas[IV])) < lc.stop_speed_m_s:
+                stopped_s += dt_s
+                if stopped_s >= lc.stop_replan_s and tracker is not None:
+                    replan_flag, stopped_s = True, 0.0
+            else:
+                stopped_s = 0.0
             # planning: at start, after a fallback, when strayed or blocked (rate limited)
             t_plan = None
             pose = _pose(state)
@@ -198,7 +206,7 @@ def run_scenario(scenario, out_dir: str | os.PathLike, model_dir: str | os.PathL
                     poses = getattr(new_path, "poses", new_path)
                     if poses is not None and len(poses) >= 1:
                         path_obj = new_path
-                        tracker = PathTracker.from_poses(poses)
+                        tracker = PathTracker.from_poses(poses, overrun_m=lc.goal_overrun_m)
                         s0, dev = tracker.project(pose[:2])
                         plan_failures, replan_flag = 0, False
                         n_plans += 1
