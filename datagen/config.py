@@ -33,7 +33,8 @@ class RandomisationConfig:
 
     friction_range: tuple[float, float] = (0.5, 1.0)  # floor sliding friction coefficient
     terrains: tuple[str, ...] = ("flat", "bumpy")
-    terrain_weights: tuple[float, ...] = (0.75, 0.25)
+    # bumpy is a robustness condition and costs ~3x the physics time of flat floor per second
+    terrain_weights: tuple[float, ...] = (0.9, 0.1)
     push_probability: float = 0.3  # share of trajectories with random pushes on the trailer
     push_rate_hz_range: tuple[float, float] = (0.05, 0.2)  # Poisson rate of pushes when enabled
     push_force_n_range: tuple[float, float] = (10.0, 40.0)  # peak force of each push

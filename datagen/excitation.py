@@ -57,8 +57,8 @@ class ExcitationConfig:
     manoeuvre_weights: tuple[float, ...] = (0.26, 0.16, 0.10, 0.16, 0.16, 0.16)
     # like a person watching the trailer: ease off the steering above this fraction of the hitch
     # limit, counter-steer above the second (the MPC bounds |theta| at 0.85 of the limit)
-    hitch_guard_fraction: float = 0.65
-    hitch_counter_fraction: float = 0.88
+    hitch_guard_fraction: float = 0.72
+    hitch_counter_fraction: float = 0.9
     counter_steer_fraction: float = 0.6  # of the steering limit
     hitch_lookahead_s: float = 0.5  # the guard acts on the hitch angle anticipated this far ahead
     gentle_pull_fraction: float = 0.45  # above this fraction of the hitch limit ...

@@ -79,19 +79,35 @@ def iter_results(cfg: DatagenConfig, workers: int = 1) -> Iterator[TrajectoryRes
 # -------------------------------------------------------------------------------- signals
 
 
+class _SignalState:
+    signum: int = 0
+
+    def check(self) -> None:
+        """Raise if a signal arrived whose exception got swallowed (e.g. inside a GC callback)."""
+        if self.signum:
+            raise Interrupted(self.signum)
+
+
 @contextlib.contextmanager
-def _signals_raise() -> Iterator[None]:
-    """Turn SIGINT/SIGTERM into :class:`Interrupted` while generating (main thread only)."""
+def _signals_raise() -> Iterator[_SignalState]:
+    """Turn SIGINT/SIGTERM into :class:`Interrupted` while generating (main thread only).
+
+    The handler raises at once and also records the signal, and the caller checks the record after
+    every trajectory: an exception raised inside a finaliser or weakref callback is only printed
+    by Python, so the record makes sure an interrupted run still stops.
+    """
+    state = _SignalState()
     if threading.current_thread() is not threading.main_thread():
-        yield
+        yield state
         return
 
     def handler(signum: int, frame: Any) -> None:
+        state.signum = signum
         raise Interrupted(signum)
 
     old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        yield
+        yield state
     finally:
         for s, h in old.items():
             signal.signal(s, h)
@@ -115,12 +131,13 @@ def generate_dataset(cfg: DatagenConfig, out: str | os.PathLike, workers: int = 
     trajs = []
     events: list[dict[str, Any]] = []
     dropped: list[str] = []
-    with _signals_raise(), DatasetWriter(out, cfg.control_dt_s, cfg.to_dict(), overwrite, GENERATOR) as w:
+    with _signals_raise() as sig, DatasetWriter(out, cfg.control_dt_s, cfg.to_dict(), overwrite, GENERATOR) as w:
         bar = tqdm(total=cfg.trajectories, unit="traj", desc="datagen", disable=not progress,
                    file=sys.stderr, dynamic_ncols=True)
         try:
             with contextlib.closing(iter_results(cfg, workers)) as results:
                 for res in results:
+                    sig.check()
                     _report(res, events, dropped, bar)
                     if res.trajectory is not None:
                         w.add(res.trajectory)
@@ -129,11 +146,13 @@ def generate_dataset(cfg: DatagenConfig, out: str | os.PathLike, workers: int = 
                     bar.set_postfix(cut=sum(bool(t.attrs["cut"]) for t in trajs), dropped=len(dropped))
         finally:
             bar.close()
+        sig.check()
         stats = coverage_stats(trajs, cfg.control_dt_s)
         w.set_root_attr("events", events)
         w.set_root_attr("dropped", dropped)
         w.set_root_attr("coverage", json_safe(stats))
         w.set_root_attr("mujoco_version", _mujoco_version())
+        sig.check()
         path = w.commit()
     log.info("%s", format_coverage(stats))
     log.info("wrote %s (%d trajectories, %d steps)", path, len(trajs), stats.get("steps", 0))

@@ -19,7 +19,14 @@ from typing import Any
 
 import numpy as np
 
-from twin.state import IOMEGA, hitch_angle
+from twin.state import IDELTA, INPUT_DIM, IOMEGA, IV, STATE_DIM, hitch_angle
+
+try:
+    import mujoco
+
+    _BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
+except ImportError:  # pragma: no cover
+    _BADQACC = 0
 
 from .config import DatagenConfig
 from .excitation import Teleoperator
@@ -172,10 +179,10 @@ def _rollout(cfg: DatagenConfig, spec: TrajectorySpec, attempt: int) -> _Attempt
     op = Teleoperator(p, np.random.default_rng(exc_ss), cfg.excitation, cfg.control_dt_s, home_xy, radius_m)
     T = cfg.steps
     t = np.empty(T)
-    state = np.empty((T, 5))
-    state_true = np.empty((T, 5))
-    u_cmd = np.empty((T, 2))
-    u_meas = np.empty((T, 2))
+    state = np.empty((T, STATE_DIM))
+    state_true = np.empty((T, STATE_DIM))
+    u_cmd = np.empty((T, INPUT_DIM))
+    u_meas = np.empty((T, INPUT_DIM))
     obs = tw.reset()
     event: Event | None = None
     n = 0
@@ -184,7 +191,7 @@ def _rollout(cfg: DatagenConfig, spec: TrajectorySpec, attempt: int) -> _Attempt
         t[k] = obs.t_s
         state[k] = obs.state
         state_true[k] = obs.state_true
-        u_cmd[k] = (v, d)
+        u_cmd[k, IV], u_cmd[k, IDELTA] = v, d
         u_meas[k] = obs.input_meas
         n = k + 1
         obs = tw.step(v, d)
@@ -219,8 +226,6 @@ def arena(tw, cfg: DatagenConfig) -> tuple[tuple[float, float], float]:
     model = getattr(tw, "model", None)
     if model is None:
         return flat
-    import mujoco
-
     from twin import names
 
     gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, names.GROUND_GEOM)
@@ -232,9 +237,14 @@ def arena(tw, cfg: DatagenConfig) -> tuple[tuple[float, float], float]:
 
 
 def _check(tw, obs, p, attempt: int, step: int) -> Event | None:
+    """Why this attempt must stop after ``step`` (None: it may go on)."""
     x = obs.state_true
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(obs.state)) and np.all(np.isfinite(obs.input_meas))):
         return Event(attempt, step, "unstable", "non-finite state")
+    data = getattr(tw, "data", None)
+    if data is not None and data.warning[_BADQACC].number > 0:
+        # MuJoCo reset the state after a bad acceleration: whatever follows is not this trajectory
+        return Event(attempt, step, "unstable", "MuJoCo bad qacc (simulation reset)")
     if abs(x[IOMEGA]) > 20.0:
         return Event(attempt, step, "unstable", f"trailer yaw rate {x[IOMEGA]:.1f} rad/s")
     rep = tw.collision_report()

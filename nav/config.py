@@ -46,6 +46,8 @@ class LoopConfig:
     # triggers a replan from where the vehicle is.
     stop_speed_m_s: float = 0.05
     stop_replan_s: float = 3.0
+    # Recordings get the planner's map at each replan, cropped to the path's bounding box plus this.
+    record_map_margin_m: float = 4.0
     # Replan when the rear axle strays this far from the reference path (the MPC bends around
     # moving obstacles; beyond ~2 vehicle widths the old path is no longer a good reference).
     replan_deviation_m: float = 1.0

@@ -13,10 +13,11 @@ import numpy as np
 import pytest
 
 from datagen.config import DatagenConfig, DatagenConfigError
+from datagen.excitation import MANOEUVRES, ExcitationConfig
 from datagen.generate import generate_dataset
 from datagen.io import read_dataset
 from datagen import rollout as rollout_mod
-from twin.state import IPSI, IV, IX, IY
+from twin.state import INPUT_DIM, IPSI, IV, IX, IY, STATE_DIM, hitch_angle
 
 REPO = Path(__file__).resolve().parent.parent
 FIELDS = ("t", "state", "state_true", "input", "input_meas")
@@ -87,14 +88,40 @@ def test_recorded_motion_obeys_vehicle_kinematics(small_dataset: Path) -> None:
     err, step = np.concatenate(errs), np.concatenate(steps)
     moving = step > 0.02
     assert moving.mean() > 0.5
-    # within 10 % of the step (speed changes inside a tick) and a few mm of encoder noise
-    assert np.median(err[moving] / step[moving]) < 0.05, np.median(err[moving] / step[moving])
-    assert np.percentile(err, 95) < 0.1 * np.percentile(step, 95) + 0.005
+    # within a few % of the step (speed changes inside a tick, wheel-speed noise); a heading error
+    # of 0.3 rad alone would give 30 %
+    assert np.median(err[moving] / step[moving]) < 0.03, np.median(err[moving] / step[moving])
+    assert np.percentile(err, 95) < 0.05 * np.percentile(step, 95) + 0.005
     # the measured (noisy) state follows the same motion within the pose noise
     for tr in ds:
         noise = tr.attrs["noise"]["pose_xy_m"]
         d = np.linalg.norm(tr.state[:, [IX, IY]] - tr.state_true[:, [IX, IY]], axis=1)
         assert np.median(d) < 6 * noise + 0.05
+
+
+def test_jackknife_in_the_twin_is_cut_and_recorded(tmp_path: Path) -> None:
+    """Without the operator's hitch guard, full-lock cruising folds the trailer onto its stop."""
+    reckless = ExcitationConfig(manoeuvre_weights=tuple(1.0 if m == "cruise" else 0.0 for m in MANOEUVRES),
+                                straight_probability=0.0, steer_fraction_max=1.0, speed_min_m_s=0.8,
+                                hitch_guard_fraction=1.0, hitch_counter_fraction=1.0,
+                                lat_accel_max_m_s2=5.0, yaw_rate_max_rad_s=5.0)
+    cfg = DatagenConfig(trajectories=4, steps=250, seed=1, payloads_kg=(20.0,), excitation=reckless,
+                        max_attempts=1, min_keep_fraction=0.2, cut_margin_s=2.0)
+    ds = read_dataset(generate_dataset(cfg, tmp_path / "jk.h5", workers=1, progress=False))
+    events = ds.attrs["events"]
+    assert events and all(e["reason"] == "jackknife" for e in events), events
+    margin = int(round(cfg.cut_margin_s / cfg.control_dt_s))
+    kept = {tr.id: tr for tr in ds}
+    for e in events:
+        if e["action"] == "cut":
+            tr = kept[e["id"]]
+            assert tr.attrs["cut"] and tr.attrs["cut_reason"] == "jackknife"
+            assert len(tr) == e["step"] - margin == tr.attrs["cut_event_step"] - margin
+        else:
+            assert e["action"] == "discard" and e["id"] in ds.attrs["dropped"] and e["id"] not in kept
+    # what reaches training stays clear of the mechanical stop
+    for tr in ds:
+        assert np.abs(hitch_angle(tr.state_true)).max() < tr.attrs["hitch_limit_rad"] - 0.02
 
 
 def test_cut_regenerate_and_drop_logic(monkeypatch) -> None:
@@ -107,7 +134,8 @@ def test_cut_regenerate_and_drop_logic(monkeypatch) -> None:
         n_evt = plan[attempt]
         n = cfg_.steps if n_evt is None else n_evt
         arrays = {k: np.zeros((cfg_.steps,) + shp) for k, shp in
-                  (("state", (5,)), ("state_true", (5,)), ("input", (2,)), ("input_meas", (2,)))}
+                  (("state", (STATE_DIM,)), ("state_true", (STATE_DIM,)), ("input", (INPUT_DIM,)),
+                   ("input_meas", (INPUT_DIM,)))}
         arrays["t"] = np.arange(cfg_.steps) * cfg_.control_dt_s
         evt = None if n_evt is None else rollout_mod.Event(attempt, n_evt, "jackknife", "test")
         return rollout_mod._Attempt(arrays, n, evt, {"seed": 10 + attempt, "attempt": attempt,

@@ -106,21 +106,26 @@ def test_deterministic_for_a_seed() -> None:
     assert not np.array_equal(a, c)
 
 
-def test_hitch_guard_eases_steering_near_the_limit() -> None:
+def test_hitch_guard_counter_steers_near_the_limit() -> None:
     cfg = ExcitationConfig(manoeuvre_weights=tuple(1.0 if m == "cruise" else 0.0 for m in MANOEUVRES),
                            straight_probability=0.0, human_lag_s=0.0)
-    op = Teleoperator(P, np.random.default_rng(0), cfg, DT_S)
     x = np.zeros(STATE_DIM)
-    free = [op.command(k * DT_S, x, 0.0)[1] for k in range(20)]
-    sign = math.copysign(1.0, free[-1])
-    # the trailer folds towards the turn: theta has the steering's sign, near the limit
-    guarded = [op.command((20 + k) * DT_S, x, sign * 0.97 * P.hitch_limit_rad)[1] for k in range(20)]
-    assert abs(guarded[-1]) < 0.25 * abs(free[-1])
-    assert op.guard_fraction > 0.0
-    # folding the other way is not restricted
-    op2 = Teleoperator(P, np.random.default_rng(0), cfg, DT_S)
-    free2 = [op2.command(k * DT_S, x, -sign * 0.97 * P.hitch_limit_rad)[1] for k in range(20)]
-    assert free2[-1] == pytest.approx(free[-1])
+
+    def run(theta_frac: float, ticks: int = 25) -> tuple[list[float], Teleoperator]:
+        op = Teleoperator(P, np.random.default_rng(0), cfg, DT_S)
+        d0 = [op.command(k * DT_S, x, 0.0)[1] for k in range(10)][-1]
+        theta = math.copysign(theta_frac * P.hitch_limit_rad, d0)  # folding with the turn
+        return [d0] + [op.command((10 + k) * DT_S, x, theta)[1] for k in range(ticks)], op
+
+    free, op_free = run(0.0)
+    assert op_free.guard_fraction == 0.0 and abs(free[-1]) > 0.05
+    small, _ = run(0.3)  # well inside the limit: the operator is not disturbed
+    assert small[-1] == pytest.approx(free[-1])
+    folded, op = run(0.97)  # at the limit: steer against the fold, towards the trailer's heading
+    dmax = cfg.steer_fraction_max * P.max_steer_rad
+    assert folded[-1] * folded[0] < 0.0
+    assert abs(folded[-1]) == pytest.approx(cfg.counter_steer_fraction * dmax)
+    assert op.guard_fraction > 0.5
 
 
 def test_bad_config_is_refused() -> None:

@@ -88,14 +88,17 @@ def test_future_windows_are_the_next_n_samples():
     assert w[1, :2].tolist() == [8.0, 9.0] and np.isnan(w[1, 2])
 
 
-def test_tracking_errors_distance_to_path_and_time_indexed():
+def test_tracking_errors_are_distances_to_the_path():
     ref = np.stack([np.linspace(0, 10, 101), np.zeros(101)], axis=1)
     path = ref.copy()
     path[:, 1] = 0.1  # 0.1 m beside the path
-    path[:, 0] -= 0.3  # and 0.3 m behind in time
-    e = M.tracking_errors(path[5:], ref, ref_index=np.arange(5, 101))
-    assert e["mean_m"] == pytest.approx(0.1, abs=1e-9) and e["std_m"] == pytest.approx(0.0, abs=1e-9)
-    assert e["time_indexed"]["mean_m"] == pytest.approx(np.hypot(0.1, 0.3), abs=1e-9)
+    path[:, 0] -= 0.3  # lag along the path does not count
+    path[50:, 1] = -0.3
+    e = M.tracking_errors(path[5:], ref)
+    d = np.r_[np.full(45, 0.1), np.full(51, 0.3)]
+    assert e["mean_m"] == pytest.approx(d.mean()) and e["std_m"] == pytest.approx(d.std())
+    assert e["max_m"] == pytest.approx(0.3)
+    assert M.distance_to_polyline(np.array([[5.0, 2.0], [12.0, 0.0]]), ref) == pytest.approx([2.0, 2.0])
 
 
 def test_crossing_and_domination():

@@ -171,3 +171,41 @@ def test_mcap_recording_replays_through_replay_io(tmp_path):
     states = np.asarray(states)
     np.testing.assert_allclose(states[:, [0, 1, IPSI]], tr.state[:n, [0, 1, IPSI]], atol=1e-6)
     np.testing.assert_allclose(states[:, IZETA], tr.state[:n, IZETA], atol=1e-5)
+
+
+def test_twin_io_lock_step_with_ground_truth():
+    from nav.io import TwinIO
+    from twin.config import CircleObstacle, TwinConfig
+
+    io = TwinIO(TwinConfig(trailer="suitcase", obstacles=(CircleObstacle(x=3.0, y=0.0, r=0.3),), seed=1))
+    obs = io.reset()
+    assert obs.t_s == 0.0 and io.now_s() == 0.0
+    assert isinstance(obs.scan, Scan) and np.isfinite(obs.scan.ranges).any()
+    gt0 = io.ground_truth()
+    assert not gt0.collision and not gt0.jackknife and gt0.min_clearance_m > 1.5
+    for k in range(1, 11):
+        obs = io.send(Command(t_s=obs.t_s, v_m_s=0.6, delta_rad=0.0))
+        assert obs.t_s == pytest.approx(0.1 * k) and io.now_s() == pytest.approx(0.1 * k)
+    gt = io.ground_truth()
+    assert 0.3 < gt.state_true[0] < 0.8  # drove ~0.5 m in 1 s at 0.6 m/s (from rest)
+    assert gt.min_clearance_m < gt0.min_clearance_m - 0.3  # closer to the obstacle ahead
+    assert abs(obs.state[0] - gt.state_true[0]) < 0.1  # measured pose near the truth, not equal
+    assert io.params.trailer == "suitcase"
+    io.close()
+
+
+def test_only_the_twin_adapter_imports_the_simulator():
+    """The stack reaches a robot only through nav.io: no stack module imports twin.sim."""
+    import re
+    from pathlib import Path
+
+    nav_dir = Path(__file__).resolve().parents[1] / "nav"
+    pat = re.compile(r"^\s*(from\s+twin\.sim\b|import\s+twin\.sim\b|from\s+twin\s+import\s+.*\bsim\b)", re.M)
+    offenders = []
+    for f in nav_dir.rglob("*.py"):
+        rel = f.relative_to(nav_dir).as_posix()
+        if rel == "io/twin_io.py" or rel.startswith("experiments/"):
+            continue  # experiments evaluate the model on raw twin rollouts (not the robot stack)
+        if pat.search(f.read_text()):
+            offenders.append(rel)
+    assert offenders == []

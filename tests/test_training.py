@@ -299,6 +299,13 @@ def test_split_is_by_trajectory_deterministic_and_disjoint():
     assert not (set(s.train) & set(s.val) or set(s.train) & set(s.test) or set(s.val) & set(s.test))
     assert s == split_ids(list(reversed(ids)), (0.8, 0.1, 0.1), seed=0)
     assert s != split_ids(ids, (0.8, 0.1, 0.1), seed=1)
+    # stratified: two trailers, 20 each -> the 4 test (and val) trajectories are 2 + 2
+    strata = {i: ("trolley" if k % 2 else "case",) for k, i in enumerate(ids)}
+    for seed in range(5):
+        st = split_ids(ids, (0.8, 0.1, 0.1), seed=seed, strata=strata)
+        assert sorted(strata[i][0] for i in st.test) == ["case", "case", "trolley", "trolley"]
+        assert sorted(strata[i][0] for i in st.val) == ["case", "case", "trolley", "trolley"]
+        assert len(set(st.train) | set(st.val) | set(st.test)) == 40
 
 
 def test_windows_layout():

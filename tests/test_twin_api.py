@@ -245,3 +245,12 @@ def test_dm_env_adapter() -> None:
         steps += 1
     assert steps == 5 and ts.discount == 1.0  # truncated at the episode length
     assert env.step([0.0, 0.0]).first()
+
+
+def test_bench_function_returns_the_contract_keys() -> None:
+    from twin.bench import run_twin_bench
+
+    out = run_twin_bench(sim_s=1.0, repeats=1, trailers=("suitcase",))
+    assert set(out) == {"suitcase"}
+    r = out["suitcase"]
+    assert {"rtf", "overhead_vs_mj_step"} <= set(r) and r["rtf"] > 0 and r["overhead_vs_mj_step"] >= 0.8

@@ -203,3 +203,25 @@ def test_collision_with_obstacle_is_reported() -> None:
         rep = tw.collision_report()
         hit |= rep.collision
     assert hit and rep.min_clearance_m < 0.01
+
+
+def test_lidar_beam_preselection_equals_full_multiray_scan() -> None:
+    """The LiDAR casts only beams that can reach an obstacle; that must equal casting all 360."""
+    from twin.config import BoxObstacle
+
+    obst = (CircleObstacle(3, 0.5, 0.3), BoxObstacle(-2, 2, 0.5, 3, 0.4), CircleObstacle(0, -3, 1.0),
+            BoxObstacle(6, -1, 1.2, 0.5, 0.5))
+    tw = Twin(quiet(trailer="suitcase", terrain="bumpy", obstacles=obst, lidar=True))
+    tw.reset()
+    lid = tw._lidar
+    n = lid.n
+    for k in range(40):
+        tw.step(0.8, 0.5 * math.sin(k / 7))
+        m, d = tw.model, tw.data
+        R = d.site_xmat[lid.site].reshape(3, 3)
+        gid, dist = np.zeros(n, np.int32), np.zeros(n)
+        mujoco.mj_multiRay(m, d, d.site_xpos[lid.site], (lid.local_dirs @ R.T).ravel(), lid.geomgroup, 1, -1,
+                           gid, dist, None, n, lid.range_max_m)
+        full = np.where((gid < 0) | (dist < lid.range_min_m), np.inf, dist)
+        fast, _ = lid.scan(d)
+        assert np.array_equal(full, fast)

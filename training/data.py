@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import os
-from collections.abc import Iterable, Sequence
+from collections.abc import Hashable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -36,10 +36,15 @@ class Split:
         return {"train": list(self.train), "val": list(self.val), "test": list(self.test)}
 
 
-def split_ids(ids: Sequence[str], fractions: Sequence[float] = (0.8, 0.1, 0.1), seed: int = 0) -> Split:
-    """Seeded random split of trajectory ids by ``fractions`` (train, val, test).
+def split_ids(ids: Sequence[str], fractions: Sequence[float] = (0.8, 0.1, 0.1), seed: int = 0,
+              strata: Mapping[str, Hashable] | None = None) -> Split:
+    """Seeded split of trajectory ids by ``fractions`` (train, val, test), stratified.
 
-    Val and test get at least one trajectory each (so at least 3 trajectories are needed).
+    Ids are ordered by stratum (e.g. ``(trailer, terrain)``), shuffled within each stratum, and
+    val/test are taken at evenly spaced positions of that order (systematic sampling with a
+    seeded offset), so each set gets its share of every condition; with 40 trajectories of two
+    trailers the 4 test trajectories are 2 + 2, not whatever a shuffle gives. Val and test get at
+    least one trajectory each (so at least 3 trajectories are needed).
     """
     ids = sorted(ids)
     n = len(ids)
@@ -54,10 +59,32 @@ def split_ids(ids: Sequence[str], fractions: Sequence[float] = (0.8, 0.1, 0.1), 
     n_train = n - n_val - n_test
     if n_train < 1:
         raise DatasetError(f"{n} trajectories leave no training set for fractions {list(fractions)}")
-    perm = np.random.default_rng(seed).permutation(n)
-    pick = [ids[i] for i in perm]
-    return Split(tuple(sorted(pick[:n_train])), tuple(sorted(pick[n_train:n_train + n_val])),
-                 tuple(sorted(pick[n_train + n_val:])))
+    rng = np.random.default_rng(seed)
+    shuffle = dict(zip(ids, rng.permutation(n), strict=True))
+    key = (lambda i: (str(strata[i]), shuffle[i])) if strata else (lambda i: (shuffle[i],))
+    order = sorted(ids, key=key)
+    offset = rng.uniform()
+    taken: set[int] = set()
+
+    def pick(count: int, phase: float) -> list[str]:
+        out = []
+        for j in range(count):
+            pos = int((j + (offset + phase) % 1.0) * n / count) % n
+            while pos in taken:
+                pos = (pos + 1) % n
+            taken.add(pos)
+            out.append(order[pos])
+        return out
+
+    test = pick(n_test, 0.0)
+    val = pick(n_val, 0.5)
+    train = [order[i] for i in range(n) if i not in taken]
+    return Split(tuple(sorted(train)), tuple(sorted(val)), tuple(sorted(test)))
+
+
+def trajectory_strata(ds: Dataset, keys: Sequence[str] = ("trailer", "terrain")) -> dict[str, tuple]:
+    """Stratum of each trajectory: its values of ``keys`` (missing attributes count as None)."""
+    return {tr.id: tuple(tr.attrs.get(k) for k in keys) for tr in ds.trajectories}
 
 
 def trajectory_frames(traj: Trajectory) -> np.ndarray:

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from datagen.io import Dataset
-from training.data import Split, dataset_wheelbase, frame_stats, make_windows, split_ids
+from training.data import Split, dataset_wheelbase, frame_stats, make_windows, split_ids, trajectory_strata
 from training.evaluate import rolling_rmse
 from training.features import FOMEGA
 from training.model import NOMINAL_HIDDEN, NominalModel
@@ -48,6 +48,7 @@ class TrainConfig:
     min_epochs: int = 3
     grad_clip: float = 1.0  # max gradient norm (rolling BPTT through 30 steps can spike)
     split: tuple[float, float, float] = (0.8, 0.1, 0.1)
+    strata: tuple[str, ...] = ("trailer", "terrain")  # split stratified by these trajectory attrs
     seed: int = 0
     window_stride: int = 1  # training windows start every `stride` ticks (val/test: every tick)
     threads: int = 1  # 1 is fastest for these tiny matmuls on the shared 2-core box (3.3 s vs 32 s per epoch)
@@ -129,7 +130,7 @@ def train_nominal(ds: Dataset, cfg: TrainConfig = TrainConfig(),
 
 
 def _train(ds: Dataset, cfg: TrainConfig, log, progress: bool, t_start: float) -> TrainResult:
-    split = split_ids(ds.ids(), cfg.split, cfg.seed)
+    split = split_ids(ds.ids(), cfg.split, cfg.seed, trajectory_strata(ds, cfg.strata))
     by_id = {tr.id: tr for tr in ds.trajectories}
     sets = {name: [by_id[i] for i in getattr(split, name)] for name in ("train", "val", "test")}
     wheelbase_m = dataset_wheelbase(ds)
@@ -201,12 +202,24 @@ def _train(ds: Dataset, cfg: TrainConfig, log, progress: bool, t_start: float) -
 
     rmse = rolling_rmse(final, w_test)
     omega_std_test = float(np.std(np.concatenate([t.state[:, IOMEGA] for t in sets["test"]])))
+    by_condition = {}
+    strata = trajectory_strata(ds, cfg.strata)
+    for key in sorted({strata[t.id] for t in sets["test"]}, key=str):
+        trs = [t for t in sets["test"] if strata[t.id] == key]
+        w = make_windows(trs, cfg.n_f, cfg.horizon, 1)
+        if w.shape[0]:
+            std_c = float(np.std(np.concatenate([t.state[:, IOMEGA] for t in trs])))
+            r = rolling_rmse(final, w)
+            by_condition["/".join(str(k) for k in key)] = {
+                "trajectories": len(trs), "windows": int(w.shape[0]), "omega_std": std_c,
+                "rmse_at": rmse_summary(r, std_c)["rmse_at"]}
     wall = time.perf_counter() - t_start
     metrics = {
         "split": "test",
         "windows": int(w_test.shape[0]),
         "omega_std": omega_std_test,
         **rmse_summary(rmse, omega_std_test),
+        "by_condition": by_condition,
         "best_epoch": best[1],
         "epochs_run": len(history),
         "best_val_loss": best[0],

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -40,6 +41,8 @@ class CollisionMonitor:
         self.obst = np.array(ids.obstacle_geoms, dtype=int)
         self.obst_r = np.array([xy_radius(m, g) for g in ids.obstacle_geoms])
         self.margin = GATE_MARGIN_M + control_dt_s * max(dynamic_speeds_m_s, default=0.0)
+        self._robot = list(zip(ids.vehicle_collision_geoms + ids.trailer_collision_geoms, self.robot_r.tolist()))
+        self._obst = list(zip(ids.obstacle_geoms, self.obst_r.tolist()))
         self.active = True
         cls = np.zeros(m.ngeom, dtype=np.int8)
         cls[list(ids.vehicle_collision_geoms)] = _VEH
@@ -61,11 +64,22 @@ class CollisionMonitor:
         """Reset the latches and decide whether contacts can matter during this control step."""
         self.reset()
         self.active = abs(d.qpos[self.ids.hitch_yaw_qpos]) > SELF_CHECK_RAD
-        if not self.active and len(self.obst):
-            rob = d.geom_xpos[list(self.robot_geoms), :2]
-            obs = d.geom_xpos[self.obst, :2]
-            gap = np.linalg.norm(rob[:, None, :] - obs[None, :, :], axis=2) - self.robot_r[:, None] - self.obst_r[None, :]
-            self.active = bool(gap.min() < self.margin)
+        if self.active or not len(self.obst):
+            return
+        xpos = d.geom_xpos
+        if len(self.obst) <= 32:  # plain floats beat numpy for a handful of obstacles
+            margin = self.margin
+            for g, rr in self._robot:
+                rx, ry = float(xpos[g, 0]), float(xpos[g, 1])
+                for o, ro in self._obst:
+                    if math.hypot(float(xpos[o, 0]) - rx, float(xpos[o, 1]) - ry) - rr - ro < margin:
+                        self.active = True
+                        return
+            return
+        rob = xpos[list(self.robot_geoms), :2]
+        obs = xpos[self.obst, :2]
+        gap = np.linalg.norm(rob[:, None, :] - obs[None, :, :], axis=2) - self.robot_r[:, None] - self.obst_r[None, :]
+        self.active = bool(gap.min() < self.margin)
 
     def latch(self, d: mujoco.MjData) -> None:
         if not self.active:

@@ -35,6 +35,7 @@ class Lidar:
 
         self.r_xy_list = [xy_radius(m, g) for g in self.targets]
         self.mask = np.zeros(self.n, dtype=bool)
+        self.no_return = np.full(self.n, np.inf)
 
     def scan(self, d: mujoco.MjData) -> tuple[np.ndarray, tuple[float, float, float]]:
         """Ranges (inf = no return within [range_min, range_max]) and the LiDAR's world (x, y, yaw)."""
@@ -42,7 +43,7 @@ class Lidar:
         pnt = d.site_xpos[self.site]
         px, py = float(pnt[0]), float(pnt[1])
         yaw = math.atan2(R[1, 0], R[0, 0])
-        r = np.full(self.n, np.inf)
+        r = self.no_return.copy()
         if len(self.targets) == 0:
             return r, (px, py, yaw)
         # Only beams whose xy projection can pass an obstacle's xy circle are cast; obstacles are

@@ -37,6 +37,7 @@ HITCH_SITE = VEHICLE + "hitch"
 LIDAR_SITE = VEHICLE + "lidar"
 STEER_JOINTS = (VEHICLE + "fl_steer", VEHICLE + "fr_steer")  # (left, right)
 FRONT_WHEEL_BODIES = (VEHICLE + "fl_wheel", VEHICLE + "fr_wheel")
+FRONT_STEER_BODIES = (VEHICLE + "fl_steer", VEHICLE + "fr_steer")  # knuckles: their pos sets wheelbase/track
 REAR_WHEEL_BODIES = (VEHICLE + "rl_wheel", VEHICLE + "rr_wheel")
 REAR_WHEEL_JOINTS = (VEHICLE + "rl_wheel", VEHICLE + "rr_wheel")
 TYRE_GEOM = VEHICLE + "rl_tyre"  # any tyre: its sphere radius is the wheel radius

@@ -50,7 +50,7 @@ def params_from_model(m, trailer: str, control_dt_s: float) -> SystemParams:
     def bpos(name: str) -> "np.ndarray":
         return m.body_pos[m.body(name).id]  # relative to the parent body (the chassis for wheels)
 
-    fl, fr = bpos(N.FRONT_WHEEL_BODIES[0].replace("wheel", "steer")), bpos(N.FRONT_WHEEL_BODIES[1].replace("wheel", "steer"))
+    fl, fr = bpos(N.FRONT_STEER_BODIES[0]), bpos(N.FRONT_STEER_BODIES[1])
     rl, rr = bpos(N.REAR_WHEEL_BODIES[0]), bpos(N.REAR_WHEEL_BODIES[1])
     chassis = m.geom(N.CHASSIS_GEOM)
     footprint = m.geom(N.TRAILER_FOOTPRINT_GEOM)

@@ -7,6 +7,7 @@ State x = [x_f, y_f, psi, zeta, omega_zeta] (paper Sec. IV-A, names in twin.stat
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -15,7 +16,7 @@ import numpy as np
 
 from twin import names as N
 from twin.collision import CollisionMonitor, CollisionReport
-from twin.compose import Ids, _numeric, apply_friction, apply_payload, compile_model, ground_contact_friction
+from twin.compose import _numeric, apply_friction, apply_payload, compile_model, ground_contact_friction
 from twin.config import TwinConfig
 from twin.lidar import Lidar
 from twin.lowlevel import LowLevel, central_angle
@@ -80,21 +81,21 @@ class Twin:
         self._sub_steps = self._n_physics // self._n_sub
         self._scan_every = max(1, round(1.0 / (cfg.lidar_rate_hz * cfg.control_dt_s)))
         self._low = LowLevel(m, self.data, ids, p.wheelbase_m, p.front_track_m, p.rear_track_m, p.wheel_radius_m,
-                             p.max_steer_rate_rad_s, _numeric(m, N.NUM_MAX_ACCEL), _numeric(m, N.NUM_DRIVE_KI), _numeric(m, N.NUM_DRIVE_I_MAX),
-                             cfg.control_dt_s / self._n_sub)
+                             p.max_steer_rate_rad_s, _numeric(m, N.NUM_MAX_ACCEL), _numeric(m, N.NUM_DRIVE_KI),
+                             _numeric(m, N.NUM_DRIVE_I_MAX), cfg.control_dt_s / self._n_sub)
         self._lidar = (Lidar(m, ids.lidar_site, cfg.lidar_beams, cfg.lidar_range_min_m, cfg.lidar_range_max_m)
                        if cfg.lidar else None)
         self._paths = [WaypointPath(o) for o in cfg.dynamic]
         self._collisions = CollisionMonitor(m, ids, p.hitch_limit_rad, tuple(o.speed for o in cfg.dynamic),
                                             cfg.control_dt_s)
         self._patch_geoms = np.array(ids.ground_contact_geoms, dtype=int)
+        self._patch_scale = ground_contact_friction(m, ids, 1.0)  # material factor per contact geom
         self.reset()
 
     # ------------------------------------------------------------------ parametric variation
     def set_payload(self, payload_kg: float, offset_m: tuple[float, float] | None = None) -> None:
         """Change the payload without recompiling (call reset() afterwards for a clean start)."""
         from twin.config import validate
-        import dataclasses
 
         self.cfg = dataclasses.replace(self.cfg, payload_kg=float(payload_kg),
                                        payload_offset_m=self.cfg.payload_offset_m if offset_m is None else offset_m)
@@ -104,8 +105,6 @@ class Twin:
         self.params = params_from_model(self.model, self.cfg.trailer, self.cfg.control_dt_s)
 
     def set_friction(self, friction: float) -> None:
-        import dataclasses
-
         self.cfg = dataclasses.replace(self.cfg, friction=float(friction))
         apply_friction(self.model, self.ids, self.cfg.friction)
 
@@ -113,8 +112,6 @@ class Twin:
     def reset(self, seed: int | None = None) -> Observation:
         cfg, m, d, ids = self.cfg, self.model, self.data, self.ids
         if seed is not None:
-            import dataclasses
-
             self.cfg = cfg = dataclasses.replace(cfg, seed=int(seed))
         self._rng = np.random.default_rng(np.random.SeedSequence([int(cfg.seed), 0x5EED]))
         self._noise = SensorNoise(cfg.noise, self._rng, cfg.control_dt_s)
@@ -141,9 +138,9 @@ class Twin:
         self._cmd = np.zeros(2)
         self._collisions.reset()
         self._refresh_kinematics()
-        psi = _yaw_of(d.xmat[ids.base_body])
-        zeta = _yaw_of(d.xmat[ids.trailer_body])
-        self._psi, self._zeta = psi, zeta
+        # unwrapped yaws continue from the configured start yaw (which may lie outside (-pi, pi])
+        self._psi = yaw0 + _wrap(_yaw_of(d.xmat[ids.base_body]) - yaw0)
+        self._zeta = yaw0 + _wrap(_yaw_of(d.xmat[ids.trailer_body]) - yaw0)
         return self._observe()
 
     @property
@@ -152,10 +149,11 @@ class Twin:
 
     def step(self, v_cmd: float, delta_cmd: float) -> Observation:
         p, m, d = self.params, self.model, self.data
-        v = min(max(float(v_cmd), -p.max_speed_m_s), p.max_speed_m_s)
-        delta = min(max(float(delta_cmd), -p.max_steer_rad), p.max_steer_rad)
+        v, delta = float(v_cmd), float(delta_cmd)
         if not (math.isfinite(v) and math.isfinite(delta)):
             raise ValueError(f"command must be finite, got v={v_cmd!r}, delta={delta_cmd!r}")
+        v = min(max(v, -p.max_speed_m_s), p.max_speed_m_s)  # commands are clipped to the limits
+        delta = min(max(delta, -p.max_steer_rad), p.max_steer_rad)
         self._cmd = np.array([v, delta])
         self._apply_push()
         self._collisions.begin_step(d)
@@ -197,8 +195,7 @@ class Twin:
             inside = ((xy[:, 0] >= patch.x_min) & (xy[:, 0] <= patch.x_max)
                       & (xy[:, 1] >= patch.y_min) & (xy[:, 1] <= patch.y_max))
             mu[inside] = patch.friction
-        base = ground_contact_friction(m, self.ids, 1.0)  # material scale per geom
-        m.geom_friction[g, 0] = mu * base
+        m.geom_friction[g, 0] = mu * self._patch_scale
 
     def _apply_push(self) -> None:
         pc, d, tb = self.cfg.push, self.data, self.ids.trailer_body

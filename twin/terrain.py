@@ -13,8 +13,9 @@ from twin import names as N
 
 PAVER_LENGTH_M = 0.40  # along x; running bond (every other row shifted by half a paver)
 PAVER_WIDTH_M = 0.20
-PAVER_RAISE_MAX_M = 0.010  # uneven pavers: each raised by U(0, 10 mm)
-JOINT_DEPTH_M = 0.004  # joints between pavers sit 4 mm below nominal
+PAVER_RAISE_MAX_M = 0.008  # uneven pavers: each raised by U(0, 8 mm)
+JOINT_DEPTH_M = 0.003  # joints between pavers sit 3 mm below nominal
+EDGE_SMOOTH_CELLS = 1  # worn, chamfered paver edges: box filter of (2k+1)^2 cells before the dips
 MANHOLE_RADIUS_M = 0.30
 MANHOLE_DEPTH_M = 0.025
 MANHOLE_CENTRES_M = ((4.0, 0.0), (12.0, -1.0), (20.0, 1.5))
@@ -42,10 +43,22 @@ def terrain_height_grid(m: mujoco.MjModel, seed: int) -> tuple[np.ndarray, np.nd
     fy = np.mod(Y - y[0], PAVER_WIDTH_M)
     joint = (fx < 0.5 * cell_x) | (fy < 0.5 * cell_x)
     z = np.where(joint, -JOINT_DEPTH_M, z)
+    z = _box_filter(z, EDGE_SMOOTH_CELLS)
     for mx, my in MANHOLE_CENTRES_M:
         inside = (X - mx) ** 2 + (Y - my) ** 2 <= MANHOLE_RADIUS_M ** 2
         z = np.where(inside, -MANHOLE_DEPTH_M, z)
     return x, y, z
+
+
+def _box_filter(z: np.ndarray, k: int) -> np.ndarray:
+    if k <= 0:
+        return z
+    p = np.pad(z, k, mode="edge")
+    c = np.cumsum(np.cumsum(p, axis=0), axis=1)
+    c = np.pad(c, ((1, 0), (1, 0)))
+    w = 2 * k + 1
+    s = c[w:, w:] - c[:-w, w:] - c[w:, :-w] + c[:-w, :-w]
+    return s / (w * w)
 
 
 def write_bumpy_terrain(m: mujoco.MjModel, seed: int) -> None:

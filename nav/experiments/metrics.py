@@ -51,20 +51,11 @@ def error_stats(err_m: np.ndarray) -> dict[str, float]:
     return {"mean_m": float(e.mean()), "std_m": float(e.std()), "max_m": float(e.max())}
 
 
-def tracking_errors(trailer_xy: np.ndarray, ref_xy: np.ndarray, ref_index: np.ndarray | None = None) -> dict:
-    """Trailer position error against the figure-8 reference.
-
-    The headline numbers (mean/std/max) are the distance to the reference *path* (nearest point),
-    which is what the paper's tracked-path figure shows; with ``ref_index`` (the reference sample the
-    MPC was tracking at each tick) the time-indexed error, which also counts lag, is added.
-    """
+def tracking_errors(trailer_xy: np.ndarray, ref_xy: np.ndarray) -> dict:
+    """Trailer position error against the figure-8: distance of each trailer point to the reference
+    path (nearest point on the polyline), as ``{"mean_m", "std_m", "max_m"}`` (paper Table I)."""
     xy = np.asarray(trailer_xy, dtype=float)[:, :2]
-    out = error_stats(distance_to_polyline(xy, ref_xy))
-    if ref_index is not None:
-        r = np.asarray(ref_xy, dtype=float)[np.asarray(ref_index, dtype=int), :2]
-        ti = error_stats(np.hypot(*(xy - r).T))
-        out["time_indexed"] = ti
-    return out
+    return error_stats(distance_to_polyline(xy, ref_xy))
 
 
 def first_crossing(a: np.ndarray, b: np.ndarray) -> int | None:

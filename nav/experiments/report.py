@@ -82,12 +82,14 @@ def _track_section(metrics: dict, lines: list[str]) -> None:
     if "error" in tr:
         lines += [f"**Not run:** {tr['error']}", ""]
         return
+    details = metrics.get("meta", {}).get("details", {}).get("tracking", {})
     lines += [
-        "Trailer position error [m]: distance of the trailer point x_r to the reference path (the",
-        "time-indexed error, which also counts lag behind the moving reference, in the last column).",
+        "Trailer position error [m]: distance of the true trailer point x_r to the figure-8 over one lap.",
+        "The MPC's reference is sampled along the path from the trailer's projection at the reference",
+        "speed each tick; 'lap' says whether the lap was finished and in what time (nominal time in brackets).",
         "",
-        "| trailer | model | paper mean | paper std | paper max | ours mean | ours std | ours max | ours time-indexed mean |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| trailer | model | paper mean | paper std | paper max | ours mean | ours std | ours max | lap | MPC median ms |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for trailer in list(PAPER_TRACKING) + [t for t in tr if t not in PAPER_TRACKING]:
         per_model = tr.get(trailer, {"error": "not run"})
@@ -99,10 +101,13 @@ def _track_section(metrics: dict, lines: list[str]) -> None:
             if "error" in ours:
                 lines.append(f"| {trailer} | {model} | {_f(paper.get('mean_m'), 2)} | {_f(paper.get('std_m'), 2)} | {_f(paper.get('max_m'), 2)} | error: {ours['error']} | | | |")
                 continue
-            ti = ours.get("time_indexed", {})
+            d = details.get(f"{trailer}/{model}", {})
+            lap = "n/a" if not d else (
+                f"{'done' if d.get('completed') else 'NOT finished (' + _f(100 * d.get('progress_fraction', 0), 0) + ' %)'}"
+                f" {_f(d.get('lap_time_s'), 0)} s ({_f(d.get('lap_time_nominal_s'), 0)} s)")
             lines.append(
                 f"| {trailer} | {model} | {_f(paper.get('mean_m'), 2)} | {_f(paper.get('std_m'), 2)} | {_f(paper.get('max_m'), 2)} | "
-                f"{_f(ours.get('mean_m'))} | {_f(ours.get('std_m'))} | {_f(ours.get('max_m'))} | {_f(ti.get('mean_m'))} |"
+                f"{_f(ours.get('mean_m'))} | {_f(ours.get('std_m'))} | {_f(ours.get('max_m'))} | {lap} | {_f(d.get('mpc_ms_median'), 1)} |"
             )
     lines += [""]
     for trailer in tr:
@@ -224,6 +229,14 @@ def discussion(metrics: dict, n_c: int) -> list[str]:
                     f"paper's single real trajectory and our scripted course differ in turn rate and speed."
                 )
     tr = metrics.get("tracking", {})
+    details = metrics.get("meta", {}).get("details", {}).get("tracking", {})
+    for key, d in details.items():
+        if not d.get("completed", True):
+            out.append(
+                f"- Tracking, {key.replace('/', ', ')}: the lap was not finished ({100 * d.get('progress_fraction', 0):.0f} % "
+                f"of the path{', jackknife' if d.get('jackknife') else ''}); its error statistics cover only the driven part "
+                f"and are not comparable with Table I."
+            )
     if isinstance(tr, dict) and "error" not in tr:
         for trailer, pm in tr.items():
             if not isinstance(pm, dict) or "error" in pm or "nominal" not in pm or "weighted" not in pm:

@@ -1,8 +1,13 @@
 """Experiment 2, trailer trajectory tracking (paper Sec. VI-C, Table I, Fig. 'tracking').
 
-The trailer point x_r tracks a time-indexed figure-8 with the MPC in tracking mode
-(``MPCConfig(mode="tracking")``: stage cost ||x_r - x_r*||^2_Qref, no obstacle cost or constraint),
-closed loop in the twin through :class:`nav.io.TwinIO`. Two models as the MPC's model constraint
+The trailer point x_r tracks a figure-8 with the MPC in tracking mode (``MPCConfig(mode="tracking")``:
+stage cost ||x_r - x_r*_k||^2_Qref, no obstacle cost or constraint), closed loop in the twin through
+:class:`nav.io.TwinIO`. Each tick the reference x_r*_0..N is sampled along the figure-8 from the
+projection of the measured trailer point, at the reference speed (as ``nav.loop`` samples its
+path): a trailer that falls behind is not asked to catch up with a clock-driven target (which a
+forward-only vehicle can only do by cutting across, or not at all), so the error measures how
+well the model predicts where the trailer goes. Progress is checked separately: a run that does
+not finish the lap within twice its nominal time is reported as incomplete. Two models as the MPC's model constraint
 (eq. 7d): ``nominal`` (lambda_e = 0; the residual only measures sigma_f for the sigma_w scaling, as
 ``nav run --residual off`` does) and ``weighted`` (online residual, lambda_e(k) from eq. 8).
 """
@@ -22,22 +27,19 @@ from .metrics import tracking_errors
 from .trajectories import figure_eight, min_turn_radius_m
 
 MODELS: tuple[str, ...] = ("nominal", "weighted")
+_FINISH_M = 0.3  # the lap is done when the trailer's projection is this close to the path's end
+_SLOWDOWN_M = 1.5  # reference speed ramps down over the last metres (stop at the end of the lap)
+_CREEP_M_S = 0.1
 
 
 @dataclass
 class TrackingRun:
     trailer: str
     model: str
-    errors: dict  # {"mean_m","std_m","max_m","time_indexed": {...}}
+    errors: dict  # {"mean_m","std_m","max_m"}: distance of the true trailer point to the figure-8
     trailer_xy: np.ndarray  # (T, 2) true trailer point
     ref_xy: np.ndarray  # (K, 2)
     extras: dict = field(default_factory=dict)
-
-
-def _ref_window(ref: np.ndarray, t: int, n: int) -> np.ndarray:
-    """Reference samples t..t+N (held at the last sample past the end): ``(N+1, 2)``."""
-    idx = np.minimum(np.arange(t, t + n + 1), ref.shape[0] - 1)
-    return ref[idx, :2]
 
 
 def build_tracking_mpc(params, model, res, cfg: EvalConfig):
@@ -55,6 +57,7 @@ def run_tracking(trailer: str, model_kind: str, model, cfg: EvalConfig, io_facto
     if model_kind not in MODELS:
         raise ValueError(f"model_kind must be one of {MODELS}, got {model_kind!r}")
     from nav.geometry import trailer_xy, vehicle_pose_from_trailer_pose
+    from nav.loop.reference import PathTracker, sample_reference
     from nav.io.types import Command
     from training.residual import OnlineResidual, ResidualConfig
     from twin.config import TwinConfig
@@ -77,29 +80,39 @@ def run_tracking(trailer: str, model_kind: str, model, cfg: EvalConfig, io_facto
     mpc = (mpc_factory or build_tracking_mpc)(params, model, res, cfg)
     n_f, n = model.n_f, cfg.horizon_n
 
+    tracker = PathTracker.from_poses(ref)
+    speed = cfg.eight.speed_m_s
+    max_ticks = int(2.0 * ref.shape[0]) + 50
     obs = io.reset()
     x_hist: deque[np.ndarray] = deque([obs.state.copy()] * (n_f + 1), maxlen=n_f + 1)
     u_hist: deque[np.ndarray] = deque([np.zeros(INPUT_DIM)] * max(n_f, 1), maxlen=max(n_f, 1))
-    xy, solve_ms, s_e_log, cmds = [], [], [], []
+    xy, solve_ms, s_e_log, cmds, progress = [], [], [], [], []
     fails = 0
-    jackknifed = False
+    jackknifed = finished = False
     u = np.zeros(INPUT_DIM)
     try:
-        for t in range(ref.shape[0]):
+        for _ in range(max_ticks):
             gt = io.ground_truth()
             xy.append(np.asarray(trailer_xy(gt.state_true, params), dtype=float))
             if gt.jackknife:
                 jackknifed = True
                 break
+            # reference from the projection of the *measured* trailer point (the stack never sees truth)
+            s0, _ = tracker.project(np.asarray(trailer_xy(obs.state, params), dtype=float))
+            progress.append(s0)
+            if s0 >= tracker.length_m - _FINISH_M:
+                finished = True
+                break
+            ref_win, _ = sample_reference(tracker, s0, n, dt_s, speed, _SLOWDOWN_M, _CREEP_M_S, v_now_m_s=float(obs.input_meas[IV]))
             res.update()
             s_e = int(res.s_e) if model_kind == "weighted" else 0
             sigma_w = float(res.sigma_w) if np.isfinite(res.sigma_w) else 0.0
             t0 = time.perf_counter()
             # u_hist = u_{t-n_f}..u_{t-1}: u_0 is free and is applied over the next tick (lock-step twin)
             sol = mpc.solve(np.asarray(x_hist), np.asarray(u_hist)[-n_f:] if n_f else np.zeros((0, INPUT_DIM)),
-                            _ref_window(ref, t, n), np.zeros(5), None, s_e=s_e, sigma_w=sigma_w, w_res=res.weights_flat())
+                            ref_win[:, :2], np.zeros(5), None, s_e=s_e, sigma_w=sigma_w, w_res=res.weights_flat())
             solve_ms.append((time.perf_counter() - t0) * 1e3)
-            ok = bool(getattr(sol, "success", getattr(sol, "ok", False)))
+            ok = bool(getattr(sol, "ok", False))
             if ok:
                 u = np.asarray(sol.u0, dtype=float).copy()
             else:
@@ -116,7 +129,8 @@ def run_tracking(trailer: str, model_kind: str, model, cfg: EvalConfig, io_facto
         if close:
             close()
     path = np.asarray(xy)
-    errs = tracking_errors(path, ref[:, :2], ref_index=np.minimum(np.arange(path.shape[0]), ref.shape[0] - 1))
+    errs = tracking_errors(path, ref[:, :2])
+    lap_nominal_s = float(ref.shape[0] * dt_s)
     return TrackingRun(
         trailer=trailer,
         model=model_kind,
@@ -125,8 +139,10 @@ def run_tracking(trailer: str, model_kind: str, model, cfg: EvalConfig, io_facto
         ref_xy=ref[:, :2],
         extras={
             "ticks": int(path.shape[0]),
-            "ref_ticks": int(ref.shape[0]),
-            "completed": bool(path.shape[0] == ref.shape[0]),
+            "completed": bool(finished),
+            "progress_fraction": float(max(progress, default=0.0) / tracker.length_m),
+            "lap_time_s": float(path.shape[0] * dt_s),
+            "lap_time_nominal_s": lap_nominal_s,
             "solver_failures": int(fails),
             "jackknife": bool(jackknifed),
             "mpc_ms_median": float(np.median(solve_ms)) if solve_ms else float("nan"),

@@ -72,6 +72,9 @@ def write_json_atomic(path: str | os.PathLike, obj: Any) -> Path:
     p.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
     try:
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o666 & ~mask)  # mkstemp makes 0600; results get normal permissions
         with os.fdopen(fd, "w") as fh:
             json.dump(_json_safe(obj), fh, indent=2, allow_nan=False)
             fh.write("\n")

@@ -96,6 +96,11 @@
     </body>
   </worldbody>
 
+  <keyframe>
+    <!-- at rest on a flat floor: rear-axle centre at wheel-centre height, wheels straight -->
+    <key name="home" qpos="0 0 0.13 1 0 0 0  0 0  0 0 0 0" ctrl="0 0 0 0 0 0"/>
+  </keyframe>
+
   <actuator>
     <!-- steering servos: position loops on each knuckle; the twin feeds Ackermann angles -->
     <position name="steer_fl" joint="fl_steer" kp="60" kv="3" ctrlrange="-0.9 0.9" forcerange="-30 30"/>
