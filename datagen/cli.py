@@ -136,8 +136,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     from .generate import Interrupted, generate_dataset
     from .io import check_writable
 
+    from .rollout import check_twin_configs
+
     try:
         cfg = _build_config(args, _given_flags(argv))
+        check_twin_configs(cfg)  # TwinConfigError (a ValueError) names a value the twin refuses
     except (ValueError, DatagenConfigError) as exc:
         return _fail(str(exc))
     if args.workers < 1:

@@ -161,7 +161,7 @@ class Teleoperator:
 
     @property
     def guard_fraction(self) -> float:
-        """Fraction of ticks on which the hitch guard reduced the steering."""
+        """Fraction of ticks on which the hitch guard changed the steering."""
         return self.guard_ticks / max(self.ticks, 1)
 
     def manoeuvre_counts(self) -> dict[str, int]:
@@ -225,7 +225,7 @@ class Teleoperator:
     def _speed(self, hi: float | None = None) -> float:
         hi = self.v_max if hi is None else min(hi, self.v_max)
         lo = min(self.v_min, hi)
-        # transport is mostly slow: sample sqrt-uniform towards the low end
+        # transport is mostly slow: u^1.5 skews the draw towards the low end
         return float(lo + (hi - lo) * self.rng.random() ** 1.5)
 
     def _steer(self, state: np.ndarray) -> float:

@@ -20,10 +20,10 @@ from typing import Any
 
 from tqdm import tqdm
 
-from .config import DatagenConfig
+from .config import TRAINING_PAYLOAD_MAX_KG, DatagenConfig
 from .coverage import coverage_stats, format_coverage
 from .io import DatasetWriter, check_writable
-from .rollout import TrajectoryResult, generate_trajectory, json_safe
+from .rollout import TrajectoryResult, check_twin_configs, generate_trajectory, json_safe
 
 log = logging.getLogger("datagen")
 
@@ -49,7 +49,6 @@ def _worker_init(cfg: DatagenConfig) -> None:
     # the parent owns interruption: it terminates us and cleans up
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
 def _worker_run(index: int) -> TrajectoryResult:
@@ -128,6 +127,11 @@ def generate_dataset(cfg: DatagenConfig, out: str | os.PathLike, workers: int = 
     out = check_writable(out, overwrite)
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
+    check_twin_configs(cfg)  # a bad combination fails now (TwinConfigError), not in a worker
+    heavy = [p for p in cfg.payloads_kg if p > TRAINING_PAYLOAD_MAX_KG]
+    if heavy:
+        log.info("payloads %s kg exceed the training maximum %g kg: a beyond-training set",
+                 ", ".join(f"{p:g}" for p in heavy), TRAINING_PAYLOAD_MAX_KG)
     trajs = []
     events: list[dict[str, Any]] = []
     dropped: list[str] = []

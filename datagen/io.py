@@ -332,6 +332,7 @@ class DatasetWriter:
             if is_json:
                 json_keys.append(key)
         g.attrs[_JSON_ATTRS_KEY] = json.dumps(sorted(json_keys))
+        self._h5.flush()  # progress is on disk (in the temp file) as it is made
 
     def commit(self) -> Path:
         """Close the temp file and rename it onto the destination. Returns the destination."""

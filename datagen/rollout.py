@@ -114,6 +114,12 @@ def attempt_seeds(cfg: DatagenConfig, index: int, attempt: int) -> tuple[int, np
 # twin configuration (the only place that knows TwinConfig's fields)
 
 
+def check_twin_configs(cfg: DatagenConfig) -> None:
+    """Build (not compile) every trajectory's TwinConfig: its validation names any bad value."""
+    for i in range(cfg.trajectories):
+        twin_config(cfg, trajectory_spec(cfg, i), 0)
+
+
 def _scaled(dc: Any, scale: float) -> Any:
     """A copy of a frozen dataclass with every float field multiplied by ``scale``."""
     changes = {f.name: getattr(dc, f.name) * scale for f in dataclasses.fields(dc)
@@ -239,7 +245,8 @@ def arena(tw, cfg: DatagenConfig) -> tuple[tuple[float, float], float]:
 def _check(tw, obs, p, attempt: int, step: int) -> Event | None:
     """Why this attempt must stop after ``step`` (None: it may go on)."""
     x = obs.state_true
-    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(obs.state)) and np.all(np.isfinite(obs.input_meas))):
+    # one sum is finite iff every term is (inf - inf is nan): cheaper than three isfinite passes
+    if not math.isfinite(float(x.sum() + obs.state.sum() + obs.input_meas.sum())):
         return Event(attempt, step, "unstable", "non-finite state")
     data = getattr(tw, "data", None)
     if data is not None and data.warning[_BADQACC].number > 0:
@@ -250,8 +257,8 @@ def _check(tw, obs, p, attempt: int, step: int) -> Event | None:
     rep = tw.collision_report()
     if rep.self_collision:
         th = hitch_angle(x)
-        return Event(attempt, step, "jackknife", f"theta {math.degrees(th):.1f} deg; "
-                     + ",".join(rep.contacts[:3]))
+        contacts = f"; contacts {','.join(rep.contacts[:3])}" if rep.contacts else ""
+        return Event(attempt, step, "jackknife", f"theta {math.degrees(th):.1f} deg{contacts}")
     if rep.collision:
         return Event(attempt, step, "collision", ",".join(rep.contacts[:3]))
     return None
@@ -311,5 +318,5 @@ def generate_trajectory(cfg: DatagenConfig, index: int) -> TrajectoryResult:
     return TrajectoryResult(index, Trajectory(id=spec.id, attrs=attrs, **arrays), events)
 
 
-__all__ = ["Event", "TrajectoryResult", "TrajectorySpec", "attempt_seeds", "generate_trajectory",
+__all__ = ["Event", "TrajectoryResult", "TrajectorySpec", "attempt_seeds", "check_twin_configs", "generate_trajectory",
            "trajectory_spec", "twin_config"]

@@ -309,6 +309,7 @@ def load_scenario(path: str | os.PathLike, check_geometry: bool = True) -> Scena
     except OSError as exc:
         raise ScenarioError(f"{where}: unreadable ({exc.strerror})") from None
     sc = parse_scenario(data, where)
+    sc.twin_config()  # the twin's own validation ([noise], [push], patches), as a ScenarioError
     if check_geometry:
         check_scenario_geometry(sc)
     return sc

@@ -249,3 +249,34 @@ def test_reference_sampling_ramps_and_stops_at_path_end():
     assert reference_speed(0.0, 0.8, 3.0, 0.15) == 0.0
     y = yaw_near(np.array([0.1, 0.2]), 2 * np.pi + 0.05)
     assert y[0] == pytest.approx(2 * np.pi + 0.1) and y[1] - y[0] == pytest.approx(0.1)
+
+
+def test_stack_runs_against_a_replayed_log(tmp_path):
+    """The same loop on nav.io.ReplayIO: open loop over a log, ends cleanly at its end."""
+    from datagen.io import Dataset, Trajectory, write_dataset
+    from nav.io import ReplayIO
+
+    n = 25
+    t = np.arange(n) * 0.1
+    state = np.zeros((n, 5))
+    state[:, IX] = 0.5 * t
+    tr = Trajectory(id="straight", t=t, state=state, state_true=state, input=np.tile([0.5, 0.0], (n, 1)),
+                    input_meas=np.tile([0.5, 0.0], (n, 1)),
+                    attrs=dict(trailer="platform_trolley", payload_kg=0.0, friction=0.8, terrain="flat",
+                               seed=0, wheelbase_m=0.55, l_fh_m=0.35, l_hr_m=0.9))
+    write_dataset(tmp_path / "log.h5", Dataset(dt_s=0.1, config={}, trajectories=[tr]))
+    io = ReplayIO(tmp_path / "log.h5")
+    io.params = PARAMS  # a log carries no parameter record of this test robot
+    res = run_scenario(_scenario(goal=(30.0, 0.0)), tmp_path / "out", "unused", io=io,
+                       stack=StandInStack(), recorder=_NoRec())
+    assert res["failure_reason"] == "end_of_log" and not res["success"]
+    assert len(io.sent) == n - 1 and res["ticks"] == n
+    assert all(c.v_m_s > 0.0 for c in io.sent[1:])  # the stand-in stack drove towards the goal
+    assert res["collision"] is False and res["min_clearance_m"] is None  # nothing to judge with
+
+
+class _NoRec:
+    def observation(self, o): pass
+    def command(self, c): pass
+    def plan(self, i): pass
+    def close(self): pass

@@ -72,6 +72,29 @@ def test_dataset_contents_and_randomisation(small_dataset: Path) -> None:
     assert "coverage" in ds.attrs and ds.attrs["coverage"]["steps"] == ds.n_steps_total
 
 
+def test_root_config_regenerates_the_dataset(small_dataset: Path, tmp_path: Path) -> None:
+    """`--config` with a dataset's root config JSON rebuilds it bit for bit (CLI in-process)."""
+    import json
+
+    from datagen.cli import main
+
+    cfg_json = tmp_path / "cfg.json"
+    cfg_json.write_text(json.dumps(read_dataset(small_dataset).config))
+    out = tmp_path / "again.h5"
+    assert main(["--out", str(out), "--config", str(cfg_json), "--workers", "2", "--no-progress"]) == 0
+    a, b = read_dataset(small_dataset), read_dataset(out)
+    assert a.config == b.config and a.ids() == b.ids()
+    for ta, tb in zip(a, b):
+        for name in FIELDS:
+            np.testing.assert_array_equal(getattr(ta, name), getattr(tb, name))
+    # a flag given on the command line overrides the file
+    short = tmp_path / "short.h5"
+    assert main(["--out", str(short), "--config", str(cfg_json), "--trajectories", "1", "--no-progress"]) == 0
+    c = read_dataset(short)
+    assert len(c) == 1 and c.config["steps"] == a.config["steps"]
+    np.testing.assert_array_equal(c.trajectories[0].state, a.trajectories[0].state)
+
+
 def test_recorded_motion_obeys_vehicle_kinematics(small_dataset: Path) -> None:
     """x_f advances by v e_psi dt (rear axle centre, no lateral slip), from the recorded data alone."""
     ds = read_dataset(small_dataset)
@@ -205,7 +228,7 @@ def test_cli_bad_input_one_line_no_file(tmp_path: Path, case: str, args: list[st
     assert (tmp_path / "existing.h5").read_bytes() == b"keep me"
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_signal_mid_run_leaves_no_complete_file(tmp_path: Path, sig: signal.Signals) -> None:
     out = tmp_path / "big.h5"
     env = dict(os.environ, OMP_NUM_THREADS="1")

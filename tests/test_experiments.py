@@ -57,17 +57,17 @@ def test_turn_course_refuses_a_radius_the_vehicle_cannot_steer():
 
 
 def test_figure_eight_is_time_indexed_at_the_reference_speed():
-    eight = FigureEight(a_m=8.0, b_m=6.0, speed_m_s=0.5, laps=1.0)
+    eight = FigureEight(a_m=12.0, b_m=8.0, speed_m_s=0.5, laps=1.0)
     ref = figure_eight(eight, 0.1, ramp_s=2.0)
     step = np.hypot(*np.diff(ref[:, :2], axis=0).T)
     assert step[40:-2] == pytest.approx(0.05, rel=0.02)  # 0.5 m/s * 0.1 s after the ramp
     assert step[0] < 0.01  # starts from rest
     assert np.linalg.norm(ref[-1, :2] - ref[0, :2]) < 0.06  # closed loop back at the crossing
-    assert ref[:, 0].max() == pytest.approx(8.0, abs=0.01) and ref[:, 0].min() == pytest.approx(-8.0, abs=0.01)
+    assert ref[:, 0].max() == pytest.approx(12.0, abs=0.01) and ref[:, 0].min() == pytest.approx(-12.0, abs=0.01)
     # both lobes: the path turns left and right (heading derivative changes sign)
     turn = np.diff(ref[:, 2])
     assert (turn > 1e-3).any() and (turn < -1e-3).any()
-    assert min_turn_radius_m(ref) == pytest.approx(1.94, abs=0.05)  # analytic minimum of this lemniscate
+    assert min_turn_radius_m(ref) == pytest.approx(2.99, abs=0.05)  # analytic minimum of this lemniscate
 
 
 # ----------------------------------------------------------------------------- metrics
@@ -317,3 +317,21 @@ def test_metrics_json_is_strict(tmp_path):
 
     write_json_atomic(tmp_path / "m.json", {"a": np.float64("nan"), "b": np.arange(3), "c": np.bool_(True)})
     assert json.loads((tmp_path / "m.json").read_text()) == {"a": None, "b": [0, 1, 2], "c": True}
+
+
+def test_ablations_reuse_the_training_runs_stored_in_the_checkpoint(tmp_path):
+    from nav.experiments.ablations import from_checkpoint
+    from training.checkpoint import save_nominal
+
+    m = _model()
+    r_main, r_single, r_nf0 = [0.05] * 30, [0.06] * 30, [0.07] * 30
+    info = {"training": {"config": {"loss": "rolling", "n_f": 3}},
+            "metrics": {"test": {"rmse_omega": r_main, "windows": 100},
+                        "ablations": {"loss_single": {"loss": "single", "n_f": 3, "rmse_omega": r_single},
+                                      "n_f_0": {"loss": "rolling", "n_f": 0, "rmse_omega": r_nf0}}}}
+    save_nominal(m, tmp_path / "ck", info)
+    ab = from_checkpoint(tmp_path / "ck")
+    assert ab["loss"]["rolling_nf3"]["rmse_omega"] == r_main and ab["loss"]["single_nf3"]["rmse_omega"] == r_single
+    assert ab["history"]["rolling_nf0"]["rmse_omega"] == r_nf0
+    save_nominal(m, tmp_path / "bare")
+    assert from_checkpoint(tmp_path / "bare") is None  # a placeholder: the ablation models get trained instead

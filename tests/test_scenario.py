@@ -192,3 +192,11 @@ def test_twin_config_mirrors_scenario(tmp_path):
     assert len(cfg.obstacles) == 2 and isinstance(cfg.obstacles[0], tc.CircleObstacle)
     assert isinstance(cfg.obstacles[1], tc.BoxObstacle) and cfg.obstacles[1].length == 2.0
     assert len(cfg.dynamic) == 1 and cfg.dynamic[0].speed == 1.0
+
+
+def test_twin_sections_are_validated_on_load(tmp_path):
+    base = 'trailer = "suitcase"\nstart = { x = 0.0, y = 0.0 }\ngoal = { x = 5.0, y = 0.0 }\n'
+    ok = load_scenario(_write(tmp_path, base + "[noise]\npose_xy_m = 0.02\n", "ok.toml"), check_geometry=False)
+    assert ok.twin_config().noise.pose_xy_m == 0.02
+    with pytest.raises(ScenarioError, match=r"bad.toml: .*pose_xyz_m"):
+        load_scenario(_write(tmp_path, base + "[noise]\npose_xyz_m = 0.02\n", "bad.toml"), check_geometry=False)

@@ -153,3 +153,9 @@ def load_dataset(path: str | os.PathLike, n_f: int, horizon: int) -> Dataset:
         raise DatasetError(f"{where}: no trajectory has the {need} steps a window needs (n_f={n_f}, N={horizon})")
     dataset_wheelbase(ds, where)
     return ds
+
+
+def dataset_split(ds: Dataset, fractions: Sequence[float] = (0.8, 0.1, 0.1), seed: int = 0,
+                  strata_keys: Sequence[str] = ("trailer", "terrain")) -> Split:
+    """The split :func:`training.train.train_nominal` uses (stratified by ``strata_keys``)."""
+    return split_ids(ds.ids(), fractions, seed, trajectory_strata(ds, strata_keys) if strata_keys else None)

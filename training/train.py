@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from datagen.io import Dataset
-from training.data import Split, dataset_wheelbase, frame_stats, make_windows, split_ids, trajectory_strata
+from training.data import Split, dataset_split, dataset_wheelbase, frame_stats, make_windows, trajectory_strata
 from training.evaluate import rolling_rmse
 from training.features import FOMEGA
 from training.model import NOMINAL_HIDDEN, NominalModel
@@ -130,7 +130,7 @@ def train_nominal(ds: Dataset, cfg: TrainConfig = TrainConfig(),
 
 
 def _train(ds: Dataset, cfg: TrainConfig, log, progress: bool, t_start: float) -> TrainResult:
-    split = split_ids(ds.ids(), cfg.split, cfg.seed, trajectory_strata(ds, cfg.strata))
+    split = dataset_split(ds, cfg.split, cfg.seed, cfg.strata)
     by_id = {tr.id: tr for tr in ds.trajectories}
     sets = {name: [by_id[i] for i in getattr(split, name)] for name in ("train", "val", "test")}
     wheelbase_m = dataset_wheelbase(ds)

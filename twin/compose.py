@@ -31,7 +31,55 @@ def build_spec(cfg: TwinConfig) -> mujoco.MjSpec:
     scene.attach(_load(N.PAYLOAD_FILE), prefix=N.PAYLOAD, site=scene.site(N.PAYLOAD_MOUNT_SITE))
     _add_static_obstacles(scene, cfg.obstacles)
     _add_dynamic_obstacles(scene, cfg.dynamic)
+    _explicit_contact_pairs(scene)
     return scene
+
+
+def _mixed_pair(spec: mujoco.MjSpec, a: mujoco.MjsGeom, b: mujoco.MjsGeom) -> None:
+    """Add the explicit pair (a, b) with the parameters MuJoCo's dynamic contact would mix for it.
+
+    Mixing (MuJoCo "Contact parameters"): the geom with the higher ``priority`` gives every parameter;
+    at equal priority condim and friction are the maxima and solref/solimp the solmix-weighted means.
+    """
+    if a.priority != b.priority:
+        hi = a if a.priority > b.priority else b
+        condim, fr = hi.condim, np.array(hi.friction, dtype=float)
+        solref, solimp = np.array(hi.solref, dtype=float), np.array(hi.solimp, dtype=float)
+    else:
+        condim = max(a.condim, b.condim)
+        fr = np.maximum(np.array(a.friction, dtype=float), np.array(b.friction, dtype=float))
+        wa = a.solmix / (a.solmix + b.solmix) if a.solmix + b.solmix > 0 else 0.5
+        solref = wa * np.array(a.solref, dtype=float) + (1 - wa) * np.array(b.solref, dtype=float)
+        solimp = wa * np.array(a.solimp, dtype=float) + (1 - wa) * np.array(b.solimp, dtype=float)
+    spec.add_pair(geomname1=a.name, geomname2=b.name, condim=int(condim),
+                  friction=[fr[0], fr[0], fr[1], fr[2], fr[2]], solref=solref.tolist(), solimp=solimp.tolist(),
+                  margin=max(a.margin, b.margin), gap=max(a.gap, b.gap))
+
+
+def _explicit_contact_pairs(spec: mujoco.MjSpec) -> None:
+    """Replace contype/conaffinity filtering by the explicit list of pairs that can touch.
+
+    Only these can touch (the same set the bitmasks allowed): robot tyres/skids (group 4) with the
+    ground geoms (group 0), and the robot's collision geoms (group 3) with every obstacle, static or
+    moving (group 1). Vehicle vs trailer stays contact-free as before (the trailer is the vehicle's
+    child body, so MuJoCo's parent filter already excluded it; jackknife is the hitch stop, see
+    twin/collision.py). With every bitmask zero MuJoCo skips its broadphase/midphase, which was
+    a third of ``mj_collision`` on these models (see twin/README in docs/readme/twin.md).
+    Pair friction is a pair parameter: ``apply_friction`` writes ``pair_friction`` at run time.
+    """
+    ground = [g for g in spec.geoms if g.group == N.GROUP_GROUND and (g.contype or g.conaffinity)]
+    tyres = [g for g in spec.geoms if g.group == N.GROUP_ROBOT_GROUND_CONTACT]
+    bodies = [g for g in spec.geoms if g.group == N.GROUP_ROBOT_COLLISION]
+    obstacles = [g for g in spec.geoms if g.group == N.GROUP_OBSTACLE]
+    for t in tyres:
+        for g in ground:
+            _mixed_pair(spec, t, g)
+    for b in bodies:
+        for o in obstacles:
+            _mixed_pair(spec, b, o)
+    for g in ground + tyres + bodies + obstacles:
+        g.contype = 0
+        g.conaffinity = 0
 
 
 def _obstacle_geom_defaults(g: mujoco.MjsGeom) -> None:
@@ -90,6 +138,7 @@ class Ids:
     payload_mount_site: int
     ground_geoms: tuple[int, ...]
     ground_contact_geoms: tuple[int, ...]  # robot tyres / skids (group 4)
+    ground_contact_pairs: tuple[tuple[int, ...], ...]  # per ground-contact geom: its explicit pairs with the ground
     vehicle_collision_geoms: tuple[int, ...]
     trailer_collision_geoms: tuple[int, ...]
     obstacle_geoms: tuple[int, ...]
@@ -150,6 +199,8 @@ def resolve_ids(m: mujoco.MjModel) -> Ids:
         plate_body=m.body(N.PLATE_BODY).id, plate_geom=m.geom(N.PLATE_GEOM).id,
         payload_mount_site=m.site(N.PAYLOAD_MOUNT_SITE).id,
         ground_geoms=ground, ground_contact_geoms=contact,
+        ground_contact_pairs=tuple(tuple(int(p) for p in range(m.npair) if g in (m.pair_geom1[p], m.pair_geom2[p]))
+                                   for g in contact),
         vehicle_collision_geoms=vcol, trailer_collision_geoms=tcol, obstacle_geoms=obst,
         dynamic_mocap=mocap, vehicle_bodies=tuple(vehicle_bodies), trailer_bodies=tuple(trailer_bodies),
         swivel_qpos=tuple(int(m.jnt_qposadr[j]) for j in range(m.njnt)
@@ -193,11 +244,19 @@ def ground_contact_friction(m: mujoco.MjModel, ids: Ids, floor_friction: float) 
     return out
 
 
+def set_ground_contact_friction(m: mujoco.MjModel, ids: Ids, mu: np.ndarray) -> None:
+    """Sliding friction of each tyre/skid geom (and of its explicit pairs with the ground, whose
+    two tangential coefficients are what the contacts use)."""
+    m.geom_friction[list(ids.ground_contact_geoms), 0] = mu
+    for k, pairs in enumerate(ids.ground_contact_pairs):
+        m.pair_friction[list(pairs), :2] = mu[k]
+
+
 def apply_friction(m: mujoco.MjModel, ids: Ids, floor_friction: float) -> None:
     """Floor friction: tyre/skid geoms have contact priority 2, so their coefficient is the contact's."""
     for g in ids.ground_geoms:
         m.geom_friction[g, 0] = floor_friction
-    m.geom_friction[list(ids.ground_contact_geoms), 0] = ground_contact_friction(m, ids, floor_friction)
+    set_ground_contact_friction(m, ids, ground_contact_friction(m, ids, floor_friction))
 
 
 def compile_model(cfg: TwinConfig) -> tuple[mujoco.MjModel, Ids]:

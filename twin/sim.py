@@ -16,7 +16,8 @@ import numpy as np
 
 from twin import names as N
 from twin.collision import CollisionMonitor, CollisionReport
-from twin.compose import _numeric, apply_friction, apply_payload, compile_model, ground_contact_friction
+from twin.compose import (_numeric, apply_friction, apply_payload, compile_model, ground_contact_friction,
+                          set_ground_contact_friction)
 from twin.config import TwinConfig
 from twin.lidar import Lidar
 from twin.lowlevel import LowLevel, central_angle
@@ -195,7 +196,7 @@ class Twin:
             inside = ((xy[:, 0] >= patch.x_min) & (xy[:, 0] <= patch.x_max)
                       & (xy[:, 1] >= patch.y_min) & (xy[:, 1] <= patch.y_max))
             mu[inside] = patch.friction
-        m.geom_friction[g, 0] = mu * self._patch_scale
+        set_ground_contact_friction(m, self.ids, mu * self._patch_scale)
 
     def _apply_push(self) -> None:
         pc, d, tb = self.cfg.push, self.data, self.ids.trailer_body

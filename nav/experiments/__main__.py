@@ -10,6 +10,23 @@ from .config import CONDITION_NAMES, EvalConfig, reduced_config
 from .runner import SECTIONS
 
 
+def _report_only(out_dir: str) -> int:
+    import json
+    from pathlib import Path
+
+    from .report import write_report
+
+    path = Path(out_dir) / "metrics.json"
+    try:
+        metrics = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        print(f"error: {path}: cannot read metrics ({type(exc).__name__}: {str(exc).splitlines()[0]})", file=sys.stderr)
+        return 2
+    n_c = EvalConfig().n_c
+    print(f"wrote {write_report(metrics, Path(out_dir), n_c, metrics.get('meta', {}))}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     ap = argparse.ArgumentParser(prog="python -m nav.experiments", description="The paper's experiments in the twin -> reports/")
@@ -21,9 +38,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--data", default=None, help="dataset for the ablation models (default data/rollouts.h5)")
     ap.add_argument("--no-rerun", action="store_true", help="skip the Rerun recordings of the transport legs")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--report-only", action="store_true", help="rewrite OUT/REPORT.md from an existing OUT/metrics.json")
     ap.add_argument("--workers", type=int, default=2, help="processes for the independent experiment tasks (default 2)")
     a = ap.parse_args(argv)
 
+    if a.report_only:
+        return _report_only(a.out)
     sections = tuple(s.strip() for s in a.only.split(",") if s.strip())
     bad = [s for s in sections if s not in SECTIONS]
     if bad:

@@ -3,10 +3,13 @@ ablation comes out of the generalization drive itself (runner).
 
 * loss: the nominal MLP trained with the rolling loss of Alg. 1 vs teacher-forced single-step MSE;
 * history: n_f = 3 (paper) vs n_f = 0 (latest frame only);
-both with the same reduced training budget on the same dataset and split, scored by the rolling
-RMSE of omega_zeta on the held-out test trajectories (what ``training eval`` computes) and on one
-generalization drive beyond the training distribution. Trained variants are cached under
-``<out>/ablation_models/<variant>/`` with their config and reused when it matches.
+scored by the rolling RMSE of omega_zeta on the held-out test trajectories (what ``training eval``
+computes). ``python -m training`` already trains both one-factor variants beside the main model
+with the full budget and the same split, and stores their test RMSE in the checkpoint
+(``model.json`` metrics ``test`` / ``ablations``): those are reused when present. Otherwise
+(e.g. a placeholder checkpoint) small variants are trained here with one quick budget, scored the
+same way and on one generalization drive beyond the training distribution, and cached under
+``<out>/ablation_models/<variant>/`` (reused while their config and dataset are unchanged).
 * residual_off: one transport leg with ``--residual off`` beside the same leg with it on.
 """
 
@@ -73,6 +76,38 @@ def _gen_curves(model, cfg: EvalConfig) -> dict:
     cond = {c.name: c for c in CONDITIONS}[GEN_CONDITION]
     run = run_condition(cond, model, dataclasses.replace(cfg, n_c_ablation=(cfg.n_c,)))
     return {"nominal": run.rmse["nominal"], "weighted": run.rmse["weighted"]}
+
+
+def from_checkpoint(model_dir: Path) -> dict | None:
+    """``{"loss": ..., "history": ...}`` from the training run's own ablations, or None if absent."""
+    from training.checkpoint import read_checkpoint_info
+
+    m = read_checkpoint_info(model_dir).get("metrics") or {}
+    test, abl = m.get("test"), m.get("ablations") or {}
+    if not test or "rmse_omega" not in test:
+        return None
+    by_kind = {}
+    for name, a in abl.items():
+        if isinstance(a, dict) and "rmse_omega" in a:
+            by_kind[(a.get("loss"), int(a.get("n_f", -1)))] = a | {"variant": name}
+    main_cfg = (read_checkpoint_info(model_dir).get("training") or {}).get("config") or {}
+    main_key = (main_cfg.get("loss", "rolling"), int(main_cfg.get("n_f", 3)))
+    main = {"rmse_omega": test["rmse_omega"], "windows": test.get("windows"),
+            "note": f"main model {model_dir} (loss={main_key[0]}, n_f={main_key[1]})"}
+
+    def entry(a: dict) -> dict:
+        return {"rmse_omega": a["rmse_omega"], "note": f"training ablation '{a['variant']}' (loss={a.get('loss')}, n_f={a.get('n_f')}), same split",
+                "train_wall_s": a.get("train_wall_s")}
+
+    loss = {"rolling_nf3": main}
+    hist = {"rolling_nf3": main}
+    if ("single", 3) in by_kind:
+        loss["single_nf3"] = entry(by_kind[("single", 3)])
+    if ("rolling", 0) in by_kind:
+        hist["rolling_nf0"] = entry(by_kind[("rolling", 0)])
+    if len(loss) < 2 and len(hist) < 2:
+        return None
+    return {"loss": loss, "history": hist, "source": f"{model_dir}/model.json metrics (python -m training)"}
 
 
 def _data_path(cfg: EvalConfig) -> Path:

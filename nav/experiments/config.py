@@ -74,11 +74,12 @@ class FigureEight:
     """Trailer reference for the tracking experiment (paper Table I): Gerono lemniscate
     ``x = a sin(s), y = b sin(s) cos(s)``, re-parameterised to constant speed."""
 
-    # 16 m x 6 m, 43 m per lap; tightest radius of curvature 1.9 m (near the lobe ends), 2.6x the
-    # vehicle's minimum turning radius, so the trailer can follow it without touching the hitch limit.
-    a_m: float = 8.0  # half width
-    b_m: float = 6.0  # lobe height scale (lobe half-height b / 2)
-    speed_m_s: float = 0.6  # walking-pace transport speed: one lap in ~75 s
+    # 24 m x 8 m, 62 m per lap; tightest radius of curvature 3.0 m (near the lobe ends), 4x the
+    # vehicle's minimum turning radius. (A 16 m x 6 m eight, radius 1.9 m, drove the flight case to
+    # the hitch bound at the lobe ends with every model: a test of the hitch limit, not of tracking.)
+    a_m: float = 12.0  # half width
+    b_m: float = 8.0  # lobe height scale (lobe half-height b / 2)
+    speed_m_s: float = 0.6  # walking-pace transport speed: one lap in ~105 s
     laps: float = 1.0
 
 

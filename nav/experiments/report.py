@@ -16,6 +16,11 @@ _TITLES = {c.name: c.label for c in CONDITIONS}
 _TRAINED = {c.name: c.trained for c in CONDITIONS}
 
 
+def _failed(r) -> bool:
+    """A task-failure entry ``{"error": ...}`` (a run result also has an "error" key, empty on success)."""
+    return isinstance(r, dict) and bool(r.get("error")) and "success" not in r and "nominal" not in r and "mean_m" not in r
+
+
 def _f(x, nd: int = 3) -> str:
     try:
         v = float(x)
@@ -131,7 +136,7 @@ def _transport_section(metrics: dict, lines: list[str]) -> None:
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in legs:
-        if "error" in r:
+        if _failed(r):
             lines.append(f"| {r.get('scenario', '?')} | error: {r['error']} |")
             continue
         mpc = r.get("mpc_ms", {})
@@ -143,7 +148,7 @@ def _transport_section(metrics: dict, lines: list[str]) -> None:
     lines.append("")
     for r in legs:
         name = r.get("scenario")
-        if name and "error" not in r:
+        if name and not _failed(r):
             lines.append(f"![omega {name}](transport_{name}_omega.png) ![controls {name}](transport_{name}_controls.png)")
     lines.append("")
 
@@ -185,90 +190,147 @@ def _ablation_section(metrics: dict, lines: list[str]) -> None:
         lines.append("")
     ro = ab.get("residual_off")
     if isinstance(ro, dict):
-        lines += ["**Residual off** (same transport leg, `--residual off` vs on):", ""]
-        if "error" in ro:
+        lines += [f"**Residual off** (transport leg {ro.get('leg', '?')}, `--residual off` vs on):", ""]
+        if _failed(ro):
             lines += [f"Not run: {ro['error']}", ""]
         else:
             lines += ["| residual | success | collision | min clearance m | goal error m | time s |", "|---|---|---|---|---|---|"]
             for name, r in ro.items():
-                if isinstance(r, dict) and "error" not in r:
+                if isinstance(r, dict) and not _failed(r):
                     lines.append(f"| {name} | {r.get('success')} | {r.get('collision')} | {_f(r.get('min_clearance_m'), 2)} | {_f(r.get('goal_error_m'), 2)} | {_f(r.get('time_s'), 1)} |")
                 elif isinstance(r, dict):
                     lines.append(f"| {name} | error: {r['error']} | | | | |")
             lines.append("")
 
 
+def _gen_discussion(gen: dict, n_c: int, details: dict) -> list[str]:
+    out: list[str] = []
+    checks = generalization_checks(gen, n_c)
+    if not checks:
+        return out
+    strict = [c for c, v in checks.items() if v["weighted_le_nominal"]]
+    if len(strict) == len(checks):
+        out.append("- Generalization: weighted <= nominal at every horizon in every condition, as in the paper.")
+    for cond, v in checks.items():
+        nom = np.asarray(gen[cond]["nominal"], dtype=float)
+        unw = np.asarray(gen[cond]["unweighted"], dtype=float)
+        wei = np.asarray(gen[cond]["weighted"], dtype=float)
+        d = details.get(cond, {})
+        gain = 100.0 * (1.0 - wei.mean() / nom.mean())
+        parts = [f"- {cond}: mean RMSE over 1..N weighted {wei.mean():.3f} vs nominal {nom.mean():.3f} rad/s "
+                 f"(weighted {'better' if gain >= 0 else 'worse'} by {abs(gain):.0f} %)"]
+        if not v["weighted_le_nominal"]:
+            excess = 100.0 * np.max((wei - nom) / nom)
+            parts.append(f"; weighted is worse than nominal at steps {_ranges(v['weighted_worse_steps'])} (by up to {excess:.1f} %), "
+                         f"so the paper's 'never worse' does not hold here")
+        parts.append(f"; f + e vs f at k = 1: {unw[0]:.3f} vs {nom[0]:.3f}")
+        cs = v["crossover_step"]
+        parts.append(f"; f + e stops beating f at step {cs}" if cs is not None else "; f + e beats f up to N")
+        if d:
+            parts.append(f"; s_e = 1 in {100 * d.get('s_e_fraction', 0):.0f} % of the ticks")
+        out.append("".join(parts) + ".")
+    worse_k1 = [c for c, v in checks.items() if not v["unweighted_beats_nominal_step1"]]
+    if worse_k1:
+        out.append(
+            f"- Where f + e is worse than f at k = 1 ({', '.join(worse_k1)}), the residual is still switched on most of the "
+            f"time: s_e (eq. 8) compares rolling MSEs over the last n_e = 15 ticks, and there the residual helps with the "
+            f"drift of the rolled-out omega while it hurts the next step (compare the mid-horizon columns of the table). "
+            f"Probable cause of the one-step loss (not verified in isolation): the residual "
+            f"is refitted every tick on only the last n_t = 200 ticks of measured (noisy) omega, so it partly fits noise "
+            f"and the regime of the previous turn; this is a property of the online learner's settings "
+            f"(training.residual.ResidualConfig: lr, steps per tick), which the paper does not give."
+        )
+    late = [c for c, v in checks.items() if not _TRAINED.get(c, True) and v["crossover_step"] is not None and v["crossover_step"] < n_c - 5]
+    if late:
+        out.append(
+            f"- The paper places the f + e / f crossover after step 15 (justifying n_c = 15); in {', '.join(late)} it comes "
+            f"earlier, so in the twin a shorter cut-off would do as well (see the n_c ablation)."
+        )
+    return out
+
+
+def _ranges(steps: list[int]) -> str:
+    """[1, 2, 3, 7] -> '1-3, 7'."""
+    if not steps:
+        return ""
+    out, start, prev = [], steps[0], steps[0]
+    for k in steps[1:] + [None]:
+        if k is not None and k == prev + 1:
+            prev = k
+            continue
+        out.append(f"{start}-{prev}" if prev > start else f"{start}")
+        if k is not None:
+            start = prev = k
+    return ", ".join(out)
+
+
 def discussion(metrics: dict, n_c: int) -> list[str]:
     """Bullets, each computed from the numbers: where we agree with the paper and where not, and why."""
     out: list[str] = []
+    details = metrics.get("meta", {}).get("details", {})
     gen = metrics.get("generalization", {})
     if isinstance(gen, dict) and "error" not in gen:
-        checks = generalization_checks(gen, n_c)
-        bad = [c for c, v in checks.items() if not v["weighted_le_nominal"]]
-        if bad:
-            out.append(
-                f"- Weighted is worse than nominal at some steps in {', '.join(bad)}. The eq. 8 switch s_e is "
-                f"decided from the last n_e steps, so right after a turn begins the residual is still fitted "
-                f"to the previous regime; when it is switched on but stale, eq. 7d adds its error for k < n_c."
-            )
-        else:
-            out.append("- Weighted <= nominal at every horizon in every condition run, as in the paper.")
-        for cond, v in checks.items():
-            if _TRAINED.get(cond, True):
-                continue
-            if not v["unweighted_beats_nominal_step1"]:
-                out.append(
-                    f"- {cond}: f + e does not beat f at k = 1. In the twin the nominal model already predicts "
-                    f"this condition well (small one-step error), so there is little for the residual to correct."
-                )
-            cs = v["crossover_step"]
-            if cs is not None and abs(cs - n_c) > 7:
-                out.append(
-                    f"- {cond}: the f + e / f crossover is at step {cs}, not near n_c = {n_c} as in the paper. "
-                    f"The crossover depends on how fast the residual's error grows when it is rolled out; the "
-                    f"paper's single real trajectory and our scripted course differ in turn rate and speed."
-                )
+        out += _gen_discussion(gen, n_c, details.get("generalization", {}))
     tr = metrics.get("tracking", {})
-    details = metrics.get("meta", {}).get("details", {}).get("tracking", {})
-    for key, d in details.items():
+    tdet = details.get("tracking", {})
+    for key, d in tdet.items():
         if not d.get("completed", True):
+            why = "jackknife" if d.get("jackknife") else ("stalled" if d.get("stalled") else "time out")
             out.append(
-                f"- Tracking, {key.replace('/', ', ')}: the lap was not finished ({100 * d.get('progress_fraction', 0):.0f} % "
-                f"of the path{', jackknife' if d.get('jackknife') else ''}); its error statistics cover only the driven part "
-                f"and are not comparable with Table I."
+                f"- Tracking, {key.replace('/', ', ')}: the lap was NOT finished ({why} after {100 * d.get('progress_fraction', 0):.0f} % "
+                f"of the path; max |hitch| {_f(d.get('max_abs_hitch_rad'), 2)} rad, steering-rate RMS {_f(d.get('steer_rate_rms_rad_s'), 2)} rad/s). "
+                f"Its error statistics cover only the driven part and are not comparable with Table I. The same MPC, reference "
+                f"and trailer with the other model behave differently (see the table), so the model constraint is implicated. "
+                f"A probable mechanism (not verified in isolation): the optimiser exploits the residual's sensitivity to the "
+                f"inputs, learned from only the last 20 s of closed-loop data, and drives the hitch towards its bound, where "
+                f"the one-iteration RTI then stops the vehicle."
             )
     if isinstance(tr, dict) and "error" not in tr:
         for trailer, pm in tr.items():
-            if not isinstance(pm, dict) or "error" in pm or "nominal" not in pm or "weighted" not in pm:
+            if not isinstance(pm, dict) or _failed(pm) or "nominal" not in pm or "weighted" not in pm or _failed(pm["nominal"]) or _failed(pm["weighted"]):
                 continue
             nm, wm = pm["nominal"].get("mean_m", float("nan")), pm["weighted"].get("mean_m", float("nan"))
-            paper_w = PAPER_TRACKING.get(trailer, {}).get("weighted", {}).get("mean_m", float("nan"))
-            if not (wm < nm):
-                out.append(
-                    f"- Tracking, {trailer}: weighted ({_f(wm)} m) does not beat nominal ({_f(nm)} m). In the twin "
-                    f"the nominal model was trained on this trailer's own simulated physics, so its error is "
-                    f"small and the residual has little to add (the paper's nominal model met real castors)."
-                )
+            paper = PAPER_TRACKING.get(trailer, {})
+            paper_w, paper_n = paper.get("weighted", {}).get("mean_m", float("nan")), paper.get("nominal", {}).get("mean_m", float("nan"))
+            done = all(tdet.get(f"{trailer}/{k}", {}).get("completed", True) for k in ("nominal", "weighted"))
+            if wm < nm:
+                out.append(f"- Tracking, {trailer}: weighted beats nominal ({_f(wm)} vs {_f(nm)} m mean), as in Table I "
+                           f"({paper_w:.2f} vs {paper_n:.2f} m).")
             else:
-                out.append(f"- Tracking, {trailer}: weighted beats nominal ({_f(wm)} vs {_f(nm)} m mean), as in Table I.")
-            if math.isfinite(wm) and wm > paper_w:
+                out.append(f"- Tracking, {trailer}: weighted ({_f(wm)} m) does NOT beat nominal ({_f(nm)} m), unlike Table I.")
+            if done and math.isfinite(wm) and wm <= paper_w:
                 out.append(
-                    f"- Tracking, {trailer}: our weighted mean error {_f(wm)} m is above the paper's {paper_w:.2f} m. "
-                    f"Our figure-8 and speed are our choice (the paper gives neither size nor speed); a tighter "
-                    f"curve or a faster reference raises the error of any model."
+                    f"- Tracking, {trailer}: our errors are below the paper's ({_f(wm)} vs {paper_w:.2f} m weighted). Expected in "
+                    f"sim-to-sim: the nominal model was trained on the same simulated physics it is tested on, and the "
+                    f"figure-8 size and speed (ours: eval_config.json) are not given in the paper."
                 )
+            elif done and math.isfinite(wm) and wm > paper_w:
+                out.append(f"- Tracking, {trailer}: our weighted mean error {_f(wm)} m is above the paper's {paper_w:.2f} m.")
     legs = metrics.get("transport", [])
     if isinstance(legs, list) and legs:
-        failed = [r.get("scenario", "?") for r in legs if not r.get("success") or r.get("collision")]
-        if failed:
-            out.append(f"- Transport: {', '.join(failed)} did not reach the goal collision-free (see the per-leg result JSON and run.rrd).")
+        bad = [r for r in legs if _failed(r) or not r.get("success") or r.get("collision")]
+        for r in bad:
+            out.append(f"- Transport, {r.get('scenario', '?')}: not delivered collision-free "
+                       f"({r.get('failure_reason') or r.get('error') or 'see result.json'}; run.mcap / run.rrd in transport/).")
+        if not bad:
+            out.append(f"- Transport: all {len(legs)} legs delivered with zero collisions and no jackknife (twin ground truth), as in the paper.")
         meds = [r.get("mpc_ms", {}).get("median") for r in legs if isinstance(r.get("mpc_ms"), dict)]
-        meds = [m for m in meds if m is not None and math.isfinite(float(m))]
+        meds = [float(m) for m in meds if m is not None and math.isfinite(float(m))]
         if meds:
             out.append(
-                f"- MPC solve time: median {np.median(meds):.1f} ms per solve over the legs (CasADi condensed QP, one RTI "
-                f"iteration, on this machine) vs the paper's ~{PAPER_MPC_MS:.0f} ms with ACADOS on an i7-1165G7."
+                f"- MPC solve time: median {np.median(meds):.1f} ms per solve over the legs (CasADi-generated C, condensed dense "
+                f"QP, one RTI iteration, on {metrics.get('meta', {}).get('machine', 'this machine')}, sharing the CPU with the "
+                f"other experiments) vs the paper's ~{PAPER_MPC_MS:.0f} ms with ACADOS on an i7-1165G7."
             )
+    ro = metrics.get("ablations", {}).get("residual_off")
+    if isinstance(ro, dict) and isinstance(ro.get("on"), dict) and isinstance(ro.get("off"), dict) and not _failed(ro["on"]) and not _failed(ro["off"]):
+        on, off = ro["on"], ro["off"]
+        out.append(
+            f"- Residual off on {ro.get('leg')}: success {off.get('success')} (on: {on.get('success')}), min clearance "
+            f"{_f(off.get('min_clearance_m'), 2)} m (on: {_f(on.get('min_clearance_m'), 2)} m). "
+            + ("In the twin the nominal model alone is enough for this leg." if off.get("success") and not off.get("collision") else
+               "Without the residual the leg fails, as the paper's argument predicts.")
+        )
     return out
 
 

@@ -104,8 +104,14 @@ def run_evaluation(model_dir: str | Path, out_dir: str | Path, cfg: EvalConfig, 
                 f_off = (off_leg, pool.submit("transport", str(off_leg), md, od, dataclasses.replace(cfg, rerun=False), False, "_residual_off"))
             except Exception as exc:  # noqa: BLE001
                 metrics["ablations"]["residual_off"] = errors.add("ablations/residual_off", f"{type(exc).__name__}: {exc}", "")
-            f_var = [(name, pool.submit("ablation_variant", name, ov, md, cfg, od)) for name, ov in VARIANTS]
-            f_ship = pool.submit("ablation_shipped", md, cfg)
+            from .ablations import from_checkpoint
+
+            reuse = from_checkpoint(model_dir)
+            if reuse is not None:
+                metrics["ablations"].update(reuse)
+            else:
+                f_var = [(name, pool.submit("ablation_variant", name, ov, md, cfg, od)) for name, ov in VARIANTS]
+                f_ship = pool.submit("ablation_shipped", md, cfg)
         f_track = [((tr, kind), pool.submit("tracking", tr, kind, md, cfg))
                    for tr in (cfg.tracking_trailers if "tracking" in sections else ()) for kind in ("nominal", "weighted")]
         f_gen = [(c, pool.submit("generalization", c, md, cfg)) for c in (cfg.conditions if "generalization" in sections else ())]
@@ -179,9 +185,12 @@ def run_evaluation(model_dir: str | Path, out_dir: str | Path, cfg: EvalConfig, 
                 st, r, tb = pool.result(f)
                 variants[name] = r if st == "ok" else errors.add(f"ablations/{name}", r, tb)
                 log(f"  {name}: " + (f"test RMSE k=1 {r['rmse_omega'][0]:.4f}, k=30 {r['rmse_omega'][-1]:.4f} rad/s" if st == "ok" else f"FAILED {r}"))
-            st, r, tb = pool.result(f_ship)
-            shipped = r if st == "ok" else errors.add("ablations/shipped", r, tb)
-            metrics["ablations"].update(assemble(variants, shipped))
+            if f_ship is not None:
+                st, r, tb = pool.result(f_ship)
+                shipped = r if st == "ok" else errors.add("ablations/shipped", r, tb)
+                metrics["ablations"].update(assemble(variants, shipped))
+            else:
+                log(f"  loss / history: reused from {metrics['ablations'].get('source')}")
             if f_off is not None:
                 leg, f = f_off
                 st, r, tb = pool.result(f)

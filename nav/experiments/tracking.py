@@ -30,6 +30,8 @@ MODELS: tuple[str, ...] = ("nominal", "weighted")
 _FINISH_M = 0.3  # the lap is done when the trailer's projection is this close to the path's end
 _SLOWDOWN_M = 1.5  # reference speed ramps down over the last metres (stop at the end of the lap)
 _CREEP_M_S = 0.1
+_STALL_S = 15.0  # give up (incomplete) when the trailer advanced less than _STALL_PROGRESS_M in this time
+_STALL_PROGRESS_M = 0.5
 
 
 @dataclass
@@ -86,9 +88,9 @@ def run_tracking(trailer: str, model_kind: str, model, cfg: EvalConfig, io_facto
     obs = io.reset()
     x_hist: deque[np.ndarray] = deque([obs.state.copy()] * (n_f + 1), maxlen=n_f + 1)
     u_hist: deque[np.ndarray] = deque([np.zeros(INPUT_DIM)] * max(n_f, 1), maxlen=max(n_f, 1))
-    xy, solve_ms, s_e_log, cmds, progress = [], [], [], [], []
+    xy, solve_ms, s_e_log, cmds, progress, hitch = [], [], [], [], [], []
     fails = 0
-    jackknifed = finished = False
+    jackknifed = finished = stalled = False
     u = np.zeros(INPUT_DIM)
     try:
         for _ in range(max_ticks):
@@ -100,8 +102,13 @@ def run_tracking(trailer: str, model_kind: str, model, cfg: EvalConfig, io_facto
             # reference from the projection of the *measured* trailer point (the stack never sees truth)
             s0, _ = tracker.project(np.asarray(trailer_xy(obs.state, params), dtype=float))
             progress.append(s0)
+            hitch.append(abs(float(obs.hitch_angle_rad)))
             if s0 >= tracker.length_m - _FINISH_M:
                 finished = True
+                break
+            back = int(round(_STALL_S / dt_s))
+            if len(progress) > back and s0 - progress[-1 - back] < _STALL_PROGRESS_M:
+                stalled = True
                 break
             ref_win, _ = sample_reference(tracker, s0, n, dt_s, speed, _SLOWDOWN_M, _CREEP_M_S, v_now_m_s=float(obs.input_meas[IV]))
             res.update()
@@ -144,7 +151,10 @@ def run_tracking(trailer: str, model_kind: str, model, cfg: EvalConfig, io_facto
             "lap_time_s": float(path.shape[0] * dt_s),
             "lap_time_nominal_s": lap_nominal_s,
             "solver_failures": int(fails),
+            "max_abs_hitch_rad": float(max(hitch, default=0.0)),
+            "steer_rate_rms_rad_s": float(np.sqrt(np.mean(np.diff(np.asarray(cmds)[:, IDELTA]) ** 2)) / dt_s) if len(cmds) > 2 else 0.0,
             "jackknife": bool(jackknifed),
+            "stalled": bool(stalled),
             "mpc_ms_median": float(np.median(solve_ms)) if solve_ms else float("nan"),
             "mpc_ms_p99": float(np.percentile(solve_ms, 99)) if solve_ms else float("nan"),
             "s_e_fraction": float(np.mean(s_e_log)) if s_e_log else 0.0,

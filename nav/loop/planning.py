@@ -78,8 +78,9 @@ class PathManager:
             self.tracker = PathTracker.from_poses(poses, overrun_m=lc.goal_overrun_m)
             self.s0_m, _ = self.tracker.project(pose[:2])
             self.failures, self.replan_flag = 0, False
+            if self.n_plans == 0:  # the first plan spans the whole course
+                self.planned_length_m = self.tracker.length_m - lc.goal_overrun_m
             self.n_plans += 1
-            self.planned_length_m = self.tracker.length_m - lc.goal_overrun_m
         else:
             self.failures += 1
             self.last_failure = str(getattr(stack, "plan_failure", ""))

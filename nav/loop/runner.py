@@ -151,7 +151,11 @@ class _Loop:
                 return
             cmd_u, status = self.tick(obs, np.asarray(x_hist), np.asarray(u_hist)[len(u_hist) - n_f:])
             t0 = time.perf_counter()
-            obs = self.rio.send(Command(t_s=obs.t_s, v_m_s=float(cmd_u[IV]), delta_rad=float(cmd_u[IDELTA])))
+            try:
+                obs = self.rio.send(Command(t_s=obs.t_s, v_m_s=float(cmd_u[IV]), delta_rad=float(cmd_u[IDELTA])))
+            except EOFError:  # a replayed log ran out (nav.io.ReplayFinished)
+                judge.fail("end_of_log")
+                return
             self.times.io.append((time.perf_counter() - t0) * 1e3)
             # history: the state measured now, the command applied from the previous one
             x_hist.append(obs.state.copy())
@@ -234,7 +238,7 @@ def _result(scenario, judge: Judge, loop: _Loop, residual: bool, model_dir, erro
         "collision": bool(judge.collision),
         "jackknife": bool(judge.jackknife),
         "min_clearance_m": float(judge.min_clearance_m) if math.isfinite(judge.min_clearance_m) else None,
-        "time_s": float(t_end),
+        "time_s": round(float(t_end), 6),
         "goal_error_m": float(judge.goal_error_m),
         "path_length_m": float(judge.travelled_m),
         "mpc_ms": {"median": mpc["median"], "p99": mpc["p99"], "max": mpc["max"]},
@@ -253,7 +257,7 @@ def _result(scenario, judge: Judge, loop: _Loop, residual: bool, model_dir, erro
         "fallbacks": loop.n_fallbacks,
         "solver_status": loop.statuses,
         "trailer_path_length_m": float(judge.trailer_travelled_m),
-        "planned_path_length_m": float(loop.paths.planned_length_m),
+        "planned_path_length_m": float(loop.paths.planned_length_m),  # first plan (whole course)
         "max_abs_hitch_rad": float(judge.hitch_max_rad),
         "timing_ms": loop.times.summary(),
         "wall_s": float(wall_s),

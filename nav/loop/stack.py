@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from twin.state import IOMEGA
+
 
 @dataclass
 class SolveResult:
@@ -57,9 +59,9 @@ class NavStack:
         mpc_cfg = dataclasses.replace(cfg.mpc, n_f=int(self.model.n_f), dt_s=float(params.control_dt_s))
         self.mpc = MPC(params, nominal_casadi(self.model), residual_casadi(self.residual),
                        self.residual.n_w, mpc_cfg)
-        self.n_f = int(self.model.n_f)
-        self.N = int(cfg.mpc.N)
-        self.dt_s = float(cfg.mpc.dt_s)
+        self.n_f = int(mpc_cfg.n_f)
+        self.N = int(mpc_cfg.N)
+        self.dt_s = float(mpc_cfg.dt_s)
 
     # -- perception ---------------------------------------------------------------------------
     def perceive(self, scan, state: np.ndarray) -> np.ndarray:
@@ -111,14 +113,16 @@ class NavStack:
     # -- MPC (eq. 7) --------------------------------------------------------------------------
     def solve(self, x_hist: np.ndarray, u_hist: np.ndarray, ref_poses: np.ndarray,
               ref_speeds: np.ndarray, x_ter: np.ndarray, obstacles: np.ndarray) -> SolveResult:
+        """One solve from the measured history (7b-c: x_hist (n_f+1, 5), u_hist (n_f, 2)), the
+        rear-axle reference (N+1 poses; the MPC tracks their positions, l_s), x_ter (l_t) and the
+        obstacle circles (7e), with this tick's s_e, sigma_w and residual weights as parameters.
+        ``ref_speeds`` is implied by the spacing of the reference and unused by this MPC."""
         t0 = time.perf_counter()
         sol = self.mpc.solve(x_hist, u_hist, np.asarray(ref_poses)[:, :2], x_ter, obstacles,
                              s_e=float(self.s_e), sigma_w=float(self.sigma_w),
                              w_res=self.residual.weights_flat())
         ms = (time.perf_counter() - t0) * 1e3
         x_pred = np.asarray(sol.x_pred, dtype=float)
-        from twin.state import IOMEGA
-
         return SolveResult(
             ok=bool(sol.ok), u0=np.asarray(sol.u0, dtype=float), horizon=x_pred,
             omega_pred=x_pred[1:, IOMEGA].copy(), status=str(sol.status), solve_ms=ms,

@@ -7,7 +7,10 @@
 <mujoco model="bumpy">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.002" integrator="implicitfast" cone="pyramidal" impratio="10"
-          solver="Newton" iterations="30" ls_iterations="10" tolerance="1e-8"/>
+          solver="Newton" iterations="30" ls_iterations="10" tolerance="1e-8">
+    <!-- vehicle + trailer form one constraint island: island discovery only costs time (README) -->
+    <flag island="disable"/>
+  </option>
   <visual><global offwidth="1280" offheight="720"/></visual>
   <asset>
     <!-- size: radius_x radius_y elevation_z base_z; the heightfield spans z in [-0.03, +0.012] m -->

@@ -8,7 +8,10 @@
        in MuJoCo 4.0.1 the Newton solver with cone="elliptic" and impratio > 1 lets driven sphere
        wheels slip and bounce (see README) -->
   <option timestep="0.002" integrator="implicitfast" cone="pyramidal" impratio="10"
-          solver="Newton" iterations="30" ls_iterations="10" tolerance="1e-8"/>
+          solver="Newton" iterations="30" ls_iterations="10" tolerance="1e-8">
+    <!-- vehicle + trailer form one constraint island: island discovery only costs time (README) -->
+    <flag island="disable"/>
+  </option>
   <visual><global offwidth="1280" offheight="720"/></visual>
   <asset>
     <texture name="grid" type="2d" builtin="checker" rgb1="0.55 0.55 0.55" rgb2="0.45 0.45 0.45" width="512" height="512"/>
