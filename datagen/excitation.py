@@ -205,7 +205,8 @@ class Teleoperator:
         Below ``hitch_guard_fraction`` of the hitch limit the target passes unchanged; from there to
         ``hitch_counter_fraction`` it fades into a counter-steer of ``counter_steer_fraction`` of the
         steering limit, against theta's sign: towards the trailer's heading, so the vehicle follows
-        the trailer and the hitch unfolds (d(theta)/dt falls with delta).
+        the trailer and the hitch unfolds (kinematically d(theta)/dt falls with delta). Straightening
+        instead when a castor trailer swings out of the turn was tried and folded more trailers.
         """
         lim = self.params.hitch_limit_rad
         g0 = self.cfg.hitch_guard_fraction * lim

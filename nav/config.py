@@ -56,8 +56,9 @@ class LoopConfig:
     # Do not replan more often than this (hybrid A* costs tens of ms; a pedestrian crossing the
     # path must not trigger a replan every tick).
     replan_min_interval_s: float = 1.0
-    # Unreachable goal: give up after this many planning failures in a row (with the vehicle
-    # stopped), reporting failure_reason "no_path" instead of waiting for the time limit.
+    # Unreachable goal: give up after this many planning failures without the trailer getting
+    # closer to the goal in between (stall_progress_m), reporting failure_reason "no_path"
+    # instead of waiting for the time limit.
     max_plan_failures: int = 4
     # Stalled: no progress of the trailer towards the goal by stall_progress_m within stall_s.
     stall_s: float = 30.0

@@ -66,12 +66,23 @@ def test_narrow_corridor(tmp_path):
 
 
 def test_unreachable_goal_is_a_clean_failure(tmp_path):
+    """Start inside a closed yard, goal outside: the planner fails, the run ends as no_path."""
     t0 = time.perf_counter()
     res = _run("ci_unreachable.toml", tmp_path)
+    assert not res["success"]
+    assert res["failure_reason"] == "no_path", res["failure_reason"]
+    assert not res["collision"] and not res["jackknife"]
+    assert res["time_s"] < 15.0  # max_plan_failures replans, not the 60 s time limit
+    assert res["path_length_m"] < 2.0
+    assert time.perf_counter() - t0 < 60.0
+
+
+def test_unreachable_goal_behind_unseen_walls_ends_before_time_limit(tmp_path):
+    """Goal in a closed pen seen from outside: exploring around it ends as a decided failure."""
+    res = _run("ci_unreachable_pen.toml", tmp_path)
     assert not res["success"]
     # the planner gives up (no_path) once the pen is mapped; circling it to look for a way in
     # without getting closer ends as "stalled": either way a decided failure, not the time limit
     assert res["failure_reason"] in ("no_path", "stalled"), res["failure_reason"]
     assert not res["collision"] and not res["jackknife"]
-    assert res["time_s"] < 50.0  # ends before the 60 s time limit
-    assert time.perf_counter() - t0 < 120.0
+    assert res["time_s"] < 90.0  # time limit 120 s

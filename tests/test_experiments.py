@@ -236,12 +236,14 @@ def test_report_puts_paper_numbers_beside_ours_and_flags_differences(tmp_path):
     text = path.read_text()
     assert "0.16" in text and "0.06" in text and "0.22" in text  # paper Table I
     assert "1/1" in text  # transport tally
-    assert "Weighted <= nominal at every horizon" in text
+    assert "weighted <= nominal at every horizon in every condition" in text
     c = generalization_checks(m["generalization"], 15)["storage_box"]
     assert c["weighted_le_nominal"] and c["unweighted_beats_nominal_step1"] and c["crossover_step"] == 5  # 0.01 + 0.004 k = 0.02 + 0.002 k at k = 5
     text_bad = write_report(_synthetic_metrics(weighted_worse=True), tmp_path, 15, {}).read_text()
-    assert "Weighted is worse than nominal at some steps" in text_bad
-    assert "crossover is at step 5, not near n_c = 15" in text_bad  # honest about our curve
+    assert "weighted is worse than nominal at steps 20 " in text_bad
+    assert "'never worse' does not hold" in text_bad
+    assert "in storage_box it comes earlier" in text_bad  # crossover at 5, far from n_c = 15: said so
+    assert "Transport: all 1 legs delivered" in text_bad
 
 
 def test_plots_write_png_files(tmp_path):

@@ -28,7 +28,7 @@ def reduced_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("reports")
     lines: list[str] = []
     cfg = reduced_config(legs_glob=str(REPO / "scenarios" / "leg*.toml"))
-    metrics, code = run_evaluation(MODEL, out, cfg, log=lines.append)
+    metrics, code = run_evaluation(MODEL, out, cfg, log=lines.append, workers=2)  # the process pool, as make evaluate
     return out, metrics, code, lines
 
 

@@ -11,7 +11,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import casadi as ca
 import h5py
 import numpy as np
 import pytest
@@ -221,6 +220,27 @@ def test_online_residual_cuts_synthetic_drift_within_200_steps(trained):
         assert sw == (sf if se == 0 else sw)
     assert s_e[100:].mean() > 0.5
     assert np.all(res.lambdas(30)[15:] == 0.0) and res.lambdas(30)[0] == res.s_e
+
+
+def test_numpy_adam_matches_torch_adam():
+    """The online trainer's hand-written backprop + Adam equals torch autograd + torch.optim.Adam."""
+    from training.residual import FlatMLPAdam, ResidualNet
+    rng = np.random.default_rng(1)
+    net = ResidualNet(16, (32, 16), np.zeros(16), np.ones(16), 1.0, seed=3)
+    w0 = rng.normal(0.0, 0.3, net.n_w)
+    net.load_flat(w0)
+    x, y = rng.normal(size=(200, 16)), rng.normal(size=200)
+    opt_t = torch.optim.Adam(net.parameters(), lr=3e-3)
+    opt_n = FlatMLPAdam(16, (32, 16), w0, lr=3e-3)
+    xt, yt = torch.from_numpy(x), torch.from_numpy(y)
+    for _ in range(5):
+        opt_t.zero_grad()
+        loss_t = torch.mean((net(xt) - yt) ** 2)
+        loss_t.backward()
+        opt_t.step()
+        loss_n = opt_n.step(x, y)
+        assert loss_n == pytest.approx(float(loss_t.detach()), rel=1e-12)
+    np.testing.assert_allclose(opt_n.w, net.weights_flat(), rtol=0, atol=1e-12)
 
 
 def test_online_residual_stays_off_without_drift(trained):

@@ -9,8 +9,16 @@ from datagen.io import DatasetError
 from training.checkpoint import CheckpointError
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """argparse that reports bad usage as one line (``training: error: ...``), exit status 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        print(f"training: error: {message} (see {self.prog} --help)", file=sys.stderr)
+        raise SystemExit(2)
+
+
 def _train_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m training",
+    p = _OneLineParser(prog="python -m training",
                                 description="Train the nominal trailer model (paper Alg. 1). "
                                             "Evaluate a model: python -m training eval --help")
     p.add_argument("--data", required=True, help="schema-v1 HDF5 dataset (python -m datagen)")
@@ -27,7 +35,7 @@ def _train_parser() -> argparse.ArgumentParser:
 
 
 def _eval_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m training eval",
+    p = _OneLineParser(prog="python -m training eval",
                                 description="Rolling RMSE of omega_zeta per step 1..N over every window of a dataset")
     p.add_argument("--model", required=True, help="checkpoint folder")
     p.add_argument("--data", required=True, help="schema-v1 HDF5 dataset")

@@ -148,25 +148,83 @@ class ResidualNet(nn.Module):
         return lambda z: scale * mlp_numpy(layers, (np.asarray(z, dtype=np.float64) - mean) / std)
 
 
+class FlatMLPAdam:
+    """Adam on the flat weight vector of a tanh MLP, with hand-written backprop (numpy, float64).
+
+    The online residual takes a few full-batch steps on <= 200 pairs every tick; at that size
+    torch's per-op dispatch dominates, so this is ~5x cheaper per step. It computes exactly what
+    ``torch.optim.Adam`` (default betas/eps, no weight decay) does on ``mean((mlp(x) - y)^2)``
+    (tested against torch).
+    """
+
+    def __init__(self, n_in: int, hidden: Sequence[int], w0: np.ndarray, lr: float,
+                 betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8) -> None:
+        self.layout = residual_layout(n_in, hidden)
+        self.w = np.array(w0, dtype=np.float64)
+        self.g = np.zeros_like(self.w)
+        self.m = np.zeros_like(self.w)
+        self.v = np.zeros_like(self.w)
+        self.lr, (self.b1, self.b2), self.eps = float(lr), betas, float(eps)
+        self.t = 0
+        # views into w and g, per layer (W (out, in), b (out,))
+        self._wv = [self._views(self.w, i) for i in range(len(self.layout) // 2)]
+        self._gv = [self._views(self.g, i) for i in range(len(self.layout) // 2)]
+
+    def _views(self, vec: np.ndarray, layer: int) -> tuple[np.ndarray, np.ndarray]:
+        (_, ws, wo), (_, bs, bo) = self.layout[2 * layer], self.layout[2 * layer + 1]
+        return vec[wo : wo + ws[0] * ws[1]].reshape(ws), vec[bo : bo + bs[0]]
+
+    def loss_grad(self, x: np.ndarray, y: np.ndarray) -> float:
+        """Fill ``self.g`` with d/dw mean((mlp(x) - y)^2); returns the loss."""
+        acts = [x]
+        h = x
+        n_layers = len(self._wv)
+        for i, (w, b) in enumerate(self._wv):
+            h = h @ w.T + b
+            if i < n_layers - 1:
+                h = np.tanh(h)
+            acts.append(h)
+        err = acts[-1][:, 0] - y
+        d = (2.0 / y.shape[0]) * err[:, None]  # dL/d(output)
+        for i in range(n_layers - 1, -1, -1):
+            gw, gb = self._gv[i]
+            np.matmul(d.T, acts[i], out=gw)
+            np.sum(d, axis=0, out=gb)
+            if i > 0:
+                d = (d @ self._wv[i][0]) * (1.0 - acts[i] ** 2)  # through tanh
+        return float(np.mean(err ** 2))
+
+    def step(self, x: np.ndarray, y: np.ndarray) -> float:
+        loss = self.loss_grad(x, y)
+        self.t += 1
+        self.m *= self.b1
+        self.m += (1.0 - self.b1) * self.g
+        self.v *= self.b2
+        self.v += (1.0 - self.b2) * self.g ** 2
+        m_hat = self.m / (1.0 - self.b1 ** self.t)
+        denom = np.sqrt(self.v / (1.0 - self.b2 ** self.t)) + self.eps
+        self.w -= self.lr * m_hat / denom
+        return loss
+
+
 class OnlineResidual:
     """Online residual learner for one run (paper Sec. IV-B "Residual Kinematics", Sec. V-B).
 
     Per 10 Hz tick: ``observe(state, input)`` with the measured state and the input applied over
     the tick that starts there, then ``update()``. Read ``s_e``, ``sigma_*``, ``lambdas()``,
-    ``weights_flat()`` for the MPC. Torch threads are the caller's choice (1 is fastest here).
+    ``weights_flat()`` for the MPC. Training runs in numpy (:class:`FlatMLPAdam`); ``net`` is the
+    equivalent torch module (for torch rollouts and CasADi construction).
     """
 
     def __init__(self, model: NominalModel, cfg: ResidualConfig = ResidualConfig()) -> None:
         self.model = model
         self.cfg = cfg
         self._nominal = model.numpy_params()
-        self.net = ResidualNet.for_model(model, cfg)
-        try:  # the fused CPU kernel is ~2x faster for these tiny tensors
-            self.opt = torch.optim.Adam(self.net.parameters(), lr=cfg.lr, fused=True)
-        except (RuntimeError, TypeError):
-            self.opt = torch.optim.Adam(self.net.parameters(), lr=cfg.lr)
+        self._net = ResidualNet.for_model(model, cfg)
+        self._opt = FlatMLPAdam(self._net.n_in, self._net.hidden, self._net.weights_flat(), cfg.lr)
+        self._net_stale = False
         self._frames: deque[np.ndarray] = deque(maxlen=max(cfg.n_t, cfg.n_e) + model.n_f + 1)
-        self._e_fn = self.net.numpy_fn()
+        self._e_fn = self._net.numpy_fn()
         self.s_e: int = 0
         self.sigma_f: float = float("nan")
         self.sigma_fe: float = float("nan")
@@ -178,7 +236,20 @@ class OnlineResidual:
     # ------------------------------------------------------------------ data
     @property
     def n_w(self) -> int:
-        return self.net.n_w
+        return self._net.n_w
+
+    @property
+    def net(self) -> ResidualNet:
+        """The torch module with the current weights (synced on access)."""
+        if self._net_stale:
+            self._net.load_flat(self._opt.w)
+            self._net_stale = False
+        return self._net
+
+    def _numpy_fn(self):
+        layers = [(w.copy(), b.copy()) for w, b in self._opt._wv]
+        mean, std, scale = self._net._np_mean, self._net._np_std, self._net.out_scale
+        return lambda z: scale * mlp_numpy(layers, (np.asarray(z, dtype=np.float64) - mean) / std)
 
     @property
     def n_frames(self) -> int:
@@ -208,17 +279,14 @@ class OnlineResidual:
         t0 = time.perf_counter()
         z, target = self.training_pairs()
         if z.shape[0] > 0 and self.cfg.steps_per_update > 0:
-            zt = torch.from_numpy(z)
-            tt = torch.from_numpy(target)
-            inv_scale2 = 1.0 / self.net.out_scale ** 2
-            with torch.enable_grad():
-                for _ in range(self.cfg.steps_per_update):
-                    self.opt.zero_grad(set_to_none=True)
-                    loss = torch.mean((self.net(zt) - tt) ** 2) * inv_scale2
-                    loss.backward()
-                    self.opt.step()
-            self.last_loss = float(loss.detach())
-            self._e_fn = self.net.numpy_fn()
+            net = self._net
+            zn = (z - net._np_mean) / net._np_std
+            y = target / net.out_scale  # loss in units of the nominal's output scale
+            for _ in range(self.cfg.steps_per_update):
+                loss = self._opt.step(zn, y)
+            self.last_loss = loss
+            self._e_fn = self._numpy_fn()
+            self._net_stale = True
             self.n_updates += 1
         self._evaluate()
         self.last_update_ms = (time.perf_counter() - t0) * 1e3
@@ -252,9 +320,13 @@ class OnlineResidual:
 
     def weights_flat(self) -> np.ndarray:
         """The parameter vector w for :func:`training.casadi_model.residual_casadi`."""
-        return self.net.weights_flat()
+        return self._opt.w.copy()
 
     def load_flat(self, w: np.ndarray) -> None:
         """Set the residual weights from a flat vector w (e.g. replaying a logged run)."""
-        self.net.load_flat(w)
-        self._e_fn = self.net.numpy_fn()
+        w = np.asarray(w, dtype=np.float64)
+        if w.shape != self._opt.w.shape:
+            raise ValueError(f"weight vector must have shape {self._opt.w.shape}, got {w.shape}")
+        self._opt.w[:] = w
+        self._e_fn = self._numpy_fn()
+        self._net_stale = True

@@ -1,13 +1,18 @@
 """Twin benchmark: real-time factor per trailer and overhead over bare mujoco.mj_step.
 
-rtf = simulated seconds per second of one core (LiDAR at 10 Hz, default sensor noise, four
-obstacles, random in-range commands). overhead_vs_mj_step = the twin's time / the time of bare
-``mujoco.mj_step`` for the same number of physics steps on the same model, measured in the same
-process, interleaved with the twin runs. Medians over ``repeats``.
+As DESIGN.md defines them (wall-clock time, one core, LiDAR at 10 Hz, default sensor noise, four
+obstacles, random in-range commands held 1 s each, medians over ``repeats``):
 
-Time is the thread's CPU time (``time.thread_time``): on a dedicated core it equals wall time, and
-on a shared machine (CI, several engineers on two cores) it is not inflated by other processes'
-time slices. ``rtf_wall`` is reported beside it.
+- ``rtf`` = simulated seconds per wall-clock second of ``Twin.step``;
+- ``overhead_vs_mj_step`` = the twin's wall time / the wall time of bare ``mujoco.mj_step`` for
+  the same physics steps on the same model, measured in the same process and interleaved with the
+  twin per control step (bare runs from a copy of the twin's state; the copy is not timed), so
+  drift in machine load hits both alike.
+
+Extra keys, for shared machines where other processes' time slices inflate wall time: ``rtf_cpu``
+and ``overhead_vs_mj_step_cpu`` are the same ratios on this thread's CPU time
+(``time.thread_time``); ``mj_step_us`` / ``mj_step_us_cpu`` are the bare cost of one physics step
+(wall / CPU); ``rtf_wall`` repeats ``rtf`` (older key). Call with ``OMP_NUM_THREADS=1``.
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ from twin.config import CircleObstacle, TwinConfig
 from twin.sim import Twin
 
 
-def _bench_one(trailer: str, sim_s: float, seed: int) -> tuple[float, float]:
+def _bench_one(trailer: str, sim_s: float, seed: int) -> dict[str, float]:
     obstacles = tuple(CircleObstacle(x=4.0 + 3.0 * i, y=(-1.0) ** i * 2.0, r=0.4) for i in range(4))
     tw = Twin(TwinConfig(trailer=trailer, payload_kg=10.0, obstacles=obstacles, seed=seed, lidar=True))
     tw.reset()
@@ -32,38 +37,38 @@ def _bench_one(trailer: str, sim_s: float, seed: int) -> tuple[float, float]:
     rng = np.random.default_rng(seed)
     cmds = np.c_[rng.uniform(-0.3, 1.0, n), rng.uniform(-p.max_steer_rad, p.max_steer_rad, n)]
     cmds = np.repeat(cmds[::10], 10, axis=0)[:n]  # hold each command 1 s
-    # Interleaved per control step: bare mj_step runs the very same physics from a copy of the
-    # twin's state (the copy is not timed), then the twin steps; drift in machine load hits both.
     m = tw.model
     bare = mujoco.MjData(m)
     steps = round(p.control_dt_s / p.timestep_s)
-    twin_cpu = bare_cpu = twin_wall = 0.0
+    twin_wall = bare_wall = twin_cpu = bare_cpu = 0.0
+    wall, cpu = time.perf_counter, time.thread_time
     for v, dl in cmds:
         mujoco.mj_copyData(bare, m, tw.data)
-        t0 = time.thread_time()
+        c0, w0 = cpu(), wall()
         mujoco.mj_step(m, bare, nstep=steps)
-        t1 = time.thread_time()
-        w0 = time.perf_counter()
+        w1, c1 = wall(), cpu()
         tw.step(v, dl)
-        twin_wall += time.perf_counter() - w0
-        twin_cpu += time.thread_time() - t1
-        bare_cpu += t1 - t0
+        w2, c2 = wall(), cpu()
+        bare_wall += w1 - w0
+        bare_cpu += c1 - c0
+        twin_wall += w2 - w1
+        twin_cpu += c2 - c1
     sim_s = n * p.control_dt_s
-    return sim_s / twin_cpu, twin_cpu / bare_cpu, sim_s / twin_wall
+    nphys = n * steps
+    return {"rtf": sim_s / twin_wall, "overhead_vs_mj_step": twin_wall / bare_wall,
+            "rtf_cpu": sim_s / twin_cpu, "overhead_vs_mj_step_cpu": twin_cpu / bare_cpu,
+            "mj_step_us": 1e6 * bare_wall / nphys, "mj_step_us_cpu": 1e6 * bare_cpu / nphys}
 
 
 def run_twin_bench(sim_s: float = 20.0, repeats: int = 3, trailers: tuple[str, ...] = TRAILERS) -> dict:
-    """{TRAILER: {"rtf": median, "overhead_vs_mj_step": median, "rtf_wall": median}}."""
+    """{TRAILER: {"rtf", "overhead_vs_mj_step", "rtf_cpu", "overhead_vs_mj_step_cpu", "mj_step_us",
+    "mj_step_us_cpu", "rtf_wall"}}: medians over ``repeats`` runs of ``sim_s`` simulated seconds."""
     out = {}
     for trailer in trailers:
-        rtf, ovh, wall = [], [], []
-        for r in range(repeats):
-            a, b, c = _bench_one(trailer, sim_s, seed=r)
-            rtf.append(a)
-            ovh.append(b)
-            wall.append(c)
-        out[trailer] = {"rtf": float(statistics.median(rtf)), "overhead_vs_mj_step": float(statistics.median(ovh)),
-                        "rtf_wall": float(statistics.median(wall))}
+        runs = [_bench_one(trailer, sim_s, seed=r) for r in range(repeats)]
+        med = {k: float(statistics.median(r[k] for r in runs)) for k in runs[0]}
+        med["rtf_wall"] = med["rtf"]
+        out[trailer] = med
     return out
 
 

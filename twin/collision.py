@@ -20,6 +20,8 @@ GATE_MARGIN_M = 0.6
 SELF_CHECK_RAD = 0.5
 
 _VEH, _TRL, _OBS = 1, 2, 4
+_HIT_CODES = frozenset((_VEH | _OBS, _TRL | _OBS, _VEH | _TRL))  # robot vs obstacle, vehicle vs trailer
+_PY_LATCH_MAX = 32  # contacts up to which latch() classifies them in plain Python
 
 
 @dataclass(frozen=True)
@@ -50,6 +52,7 @@ class CollisionMonitor:
         if ids.obstacle_geoms:
             cls[list(ids.obstacle_geoms)] = _OBS
         self.cls = cls
+        self._cls_list = cls.tolist()
         self.mask = cls != 0  # geoms whose contacts matter (everything but tyres/skids vs ground)
         self.limit = hitch_limit_rad - JACKKNIFE_MARGIN_RAD
         self.robot_geoms = ids.vehicle_collision_geoms + ids.trailer_collision_geoms
@@ -88,21 +91,27 @@ class CollisionMonitor:
         if n == 0:
             return
         g = d.contact.geom[:n]
-        if not self.mask[g].any():
-            if abs(d.qpos[self.ids.hitch_yaw_qpos]) >= self.limit:
-                self.self_collision = True
-            return
-        c = self.cls[g]
-        code = c[:, 0] | c[:, 1]
-        hit = (code == (_VEH | _OBS)) | (code == (_TRL | _OBS))
-        selfhit = code == (_VEH | _TRL)
-        if hit.any() or selfhit.any():
-            self.collision |= bool(hit.any())
-            self.self_collision |= bool(selfhit.any())
-            for a, b in g[hit | selfhit]:
-                self.pairs.add((int(min(a, b)), int(max(a, b))))
-        hq = self.ids.hitch_yaw_qpos
-        if abs(d.qpos[hq]) >= self.limit:
+        if n <= _PY_LATCH_MAX:  # a few ground contacts (flat floor): plain Python beats numpy
+            cl = self._cls_list
+            for a, b in g.tolist():
+                code = cl[a] | cl[b]
+                if code in _HIT_CODES:
+                    if code == _VEH | _TRL:
+                        self.self_collision = True
+                    else:
+                        self.collision = True
+                    self.pairs.add((min(a, b), max(a, b)))
+        elif self.mask[g].any():
+            c = self.cls[g]
+            code = c[:, 0] | c[:, 1]
+            hit = (code == (_VEH | _OBS)) | (code == (_TRL | _OBS))
+            selfhit = code == (_VEH | _TRL)
+            if hit.any() or selfhit.any():
+                self.collision |= bool(hit.any())
+                self.self_collision |= bool(selfhit.any())
+                for a, b in g[hit | selfhit]:
+                    self.pairs.add((int(min(a, b)), int(max(a, b))))
+        if abs(d.qpos[self.ids.hitch_yaw_qpos]) >= self.limit:
             self.self_collision = True
 
     def min_clearance(self, d: mujoco.MjData) -> float:

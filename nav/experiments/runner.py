@@ -95,13 +95,16 @@ def run_evaluation(model_dir: str | Path, out_dir: str | Path, cfg: EvalConfig, 
         f_legs = [(p, pool.submit("transport", str(p), md, od, cfg)) for p in legs]
         do_ablate = "ablations" in sections and cfg.ablations
         f_var: list = []
-        f_off = f_ship = None
+        f_off = f_ship = f_on = None
         if do_ablate:
             from .ablations import VARIANTS, residual_leg
 
             try:
                 off_leg = residual_leg(cfg)
-                f_off = (off_leg, pool.submit("transport", str(off_leg), md, od, dataclasses.replace(cfg, rerun=False), False, "_residual_off"))
+                quiet = dataclasses.replace(cfg, rerun=False)
+                f_off = (off_leg, pool.submit("transport", str(off_leg), md, od, quiet, False, "_residual_off"))
+                # the "on" run is the transport leg itself; run it here when transport is not part of this call
+                f_on = None if "transport" in sections else pool.submit("transport", str(off_leg), md, od, quiet, True, "_residual_on")
             except Exception as exc:  # noqa: BLE001
                 metrics["ablations"]["residual_off"] = errors.add("ablations/residual_off", f"{type(exc).__name__}: {exc}", "")
             from .ablations import from_checkpoint
@@ -195,6 +198,9 @@ def run_evaluation(model_dir: str | Path, out_dir: str | Path, cfg: EvalConfig, 
                 leg, f = f_off
                 st, r, tb = pool.result(f)
                 on = next((x for x in metrics["transport"] if isinstance(x, dict) and x.get("scenario") and leg.stem.startswith(str(x.get("scenario")))), None)
+                if f_on is not None:
+                    st_on, r_on, tb_on = pool.result(f_on)
+                    on = r_on if st_on == "ok" else errors.add("ablations/residual_on", r_on, tb_on)
                 metrics["ablations"]["residual_off"] = {
                     "leg": leg.stem,
                     "on": on if on is not None else {"error": "leg not run with the residual on"},

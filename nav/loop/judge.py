@@ -32,6 +32,7 @@ class Judge:
     hitch_max_rad: float = 0.0
     travelled_m: float = 0.0  # rear axle
     trailer_travelled_m: float = 0.0
+    progressed: bool = False  # this update got the trailer stall_progress_m closer than ever before
     _prev: tuple[np.ndarray, np.ndarray] | None = None
     _best: tuple[float, float] = field(default=(math.inf, 0.0))  # (goal distance, t) of last progress
 
@@ -63,7 +64,8 @@ class Judge:
             self.reason = "time_limit"
             return True
         best_d, best_t = self._best
-        if self.goal_error_m < best_d - self.loop.stall_progress_m:
+        self.progressed = self.goal_error_m < best_d - self.loop.stall_progress_m
+        if self.progressed:
             self._best = (self.goal_error_m, t_run_s)
         elif t_run_s - best_t > self.loop.stall_s:
             self.reason = "stalled"

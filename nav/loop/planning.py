@@ -3,7 +3,8 @@
 Plans at the start; replans when the remaining path is blocked on the latest static map, when the
 rear axle strays more than ``replan_deviation_m`` from it, after a solver fallback, or after
 standing still away from the goal for ``stop_replan_s``; never more often than
-``replan_min_interval_s``. Counts consecutive planning failures (an unreachable goal).
+``replan_min_interval_s``. Counts planning failures since the trailer last got closer to the goal
+(an unreachable goal).
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ class PathManager:
         self.tracker: PathTracker | None = None
         self.path = None  # the planner's own path object (for its blocked check)
         self.replan_flag = True
-        self.failures = 0  # consecutive
+        self.failures = 0  # since the trailer last got closer to the goal
         self.last_failure = ""
         self.last_plan_t = -math.inf
         self.n_plans = 0
@@ -46,6 +47,12 @@ class PathManager:
 
     def request_replan(self) -> None:
         self.replan_flag = True
+
+    def note_progress(self) -> None:
+        """The trailer got closer to the goal: earlier planning failures were transient (a
+        pedestrian on the path). Failures without progress in between mean the goal is
+        unreachable, even if the planner now and then finds a path into still unseen space."""
+        self.failures = 0
 
     def update(self, stack, obs) -> PlanStep:
         lc, state = self.lc, obs.state
@@ -77,7 +84,7 @@ class PathManager:
             self.path = new_path
             self.tracker = PathTracker.from_poses(poses, overrun_m=lc.goal_overrun_m)
             self.s0_m, _ = self.tracker.project(pose[:2])
-            self.failures, self.replan_flag = 0, False
+            self.replan_flag = False
             if self.n_plans == 0:  # the first plan spans the whole course
                 self.planned_length_m = self.tracker.length_m - lc.goal_overrun_m
             self.n_plans += 1

@@ -146,6 +146,8 @@ class _Loop:
             self.t_run_s = obs.t_s - t_start
             if judge.update(self.t_run_s, obs, self.rio.ground_truth()):
                 return
+            if judge.progressed:
+                self.paths.note_progress()
             if self.paths.unreachable:
                 judge.fail("no_path")
                 return
