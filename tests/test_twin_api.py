@@ -253,4 +253,7 @@ def test_bench_function_returns_the_contract_keys() -> None:
     out = run_twin_bench(sim_s=1.0, repeats=1, trailers=("suitcase",))
     assert set(out) == {"suitcase"}
     r = out["suitcase"]
-    assert {"rtf", "overhead_vs_mj_step"} <= set(r) and r["rtf"] > 0 and r["overhead_vs_mj_step"] >= 0.8
+    assert {"rtf", "overhead_vs_mj_step", "rtf_cpu", "overhead_vs_mj_step_cpu"} <= set(r) and r["rtf"] > 0
+    # the twin cannot cost less than the physics it runs; checked on CPU time, since the wall-clock
+    # ratio of a 1 s run on a shared machine is dominated by other processes' time slices
+    assert r["overhead_vs_mj_step"] > 0 and r["overhead_vs_mj_step_cpu"] >= 0.8

@@ -322,7 +322,24 @@ def discussion(metrics: dict, n_c: int) -> list[str]:
                 f"QP, one RTI iteration, on {metrics.get('meta', {}).get('machine', 'this machine')}, sharing the CPU with the "
                 f"other experiments) vs the paper's ~{PAPER_MPC_MS:.0f} ms with ACADOS on an i7-1165G7."
             )
-    ro = metrics.get("ablations", {}).get("residual_off")
+    ab = metrics.get("ablations", {})
+    for key, a, b, claim in (("loss", "rolling_nf3", "single_nf3", "the rolling loss (Alg. 1) beats single-step training at long horizons"),
+                             ("history", "rolling_nf3", "rolling_nf0", "the n_f = 3 history beats the latest frame alone")):
+        blk = ab.get(key)
+        if not isinstance(blk, dict) or not isinstance(blk.get(a), dict) or not isinstance(blk.get(b), dict):
+            continue
+        ya, yb = blk[a].get("rmse_omega"), blk[b].get("rmse_omega")
+        if not ya or not yb:
+            continue
+        holds = ya[-1] < yb[-1]
+        out.append(f"- Ablation {key}: at k = {len(ya)} {a} {ya[-1]:.3f} vs {b} {yb[-1]:.3f} rad/s (k = 1: {ya[0]:.3f} vs {yb[0]:.3f}); "
+                   f"the paper's premise that {claim} {'holds' if holds else 'does NOT hold'} here.")
+    nc = ab.get("n_c")
+    if isinstance(nc, dict) and nc and "error" not in nc:
+        best = {cond: min(curves, key=lambda k: float(np.nanmean(curves[k]))) for cond, curves in nc.items()}
+        out.append("- Ablation n_c: lowest mean RMSE over the horizon with n_c = " + ", ".join(f"{v} ({c})" for c, v in best.items())
+                   + "; 'unweighted' = f + e at every step.")
+    ro = ab.get("residual_off")
     if isinstance(ro, dict) and isinstance(ro.get("on"), dict) and isinstance(ro.get("off"), dict) and not _failed(ro["on"]) and not _failed(ro["off"]):
         on, off = ro["on"], ro["off"]
         out.append(
