@@ -337,3 +337,92 @@ def test_ablations_reuse_the_training_runs_stored_in_the_checkpoint(tmp_path):
     assert ab["history"]["rolling_nf0"]["rmse_omega"] == r_nf0
     save_nominal(m, tmp_path / "bare")
     assert from_checkpoint(tmp_path / "bare") is None  # a placeholder: the ablation models get trained instead
+
+
+# ----------------------------------------------------------------------------- tracking loop logic
+class _PathIO:
+    """Fake RobotIO: the trailer point advances along the given path by v * dt per command (or not at all)."""
+
+    def __init__(self, params, ref, move: bool):
+        from nav.geometry import vehicle_pose_from_trailer_pose
+
+        self.params, self.ref, self.move, self.s = params, ref, move, 0.0
+        self._pose = lambda p: vehicle_pose_from_trailer_pose(p, params)
+        self.arc = np.r_[0.0, np.cumsum(np.hypot(*np.diff(ref[:, :2], axis=0).T))]
+
+    def _state(self):
+        p = np.array([np.interp(self.s, self.arc, self.ref[:, k]) for k in range(3)])
+        x = np.zeros(5)
+        x[[0, 1, 2]] = self._pose(p)
+        x[3] = p[2]
+        return x
+
+    def _obs(self):
+        from nav.io.types import Observation
+
+        return Observation(t_s=0.0, state=self._state(), input_meas=np.zeros(2), hitch_angle_rad=0.0, imu_yaw_rad=0.0, imu_yaw_rate_rad_s=0.0)
+
+    def reset(self):
+        return self._obs()
+
+    def send(self, cmd):
+        if self.move:
+            self.s += cmd.v_m_s * self.params.control_dt_s
+        return self._obs()
+
+    def ground_truth(self):
+        from nav.io.types import GroundTruth
+
+        return GroundTruth(t_s=0.0, state_true=self._state(), collision=False, jackknife=False, min_clearance_m=9.0, contacts=())
+
+
+class _ConstMPC:
+    def __init__(self, v):
+        self.v, self.refs = v, []
+
+    def solve(self, x_hist, u_hist, ref_xy, x_ter, obstacles, **kw):
+        self.refs.append(np.asarray(ref_xy))
+
+        class S:
+            ok, u0 = True, np.array([self.v, 0.0])
+
+        return S()
+
+
+@pytest.mark.parametrize("move", [True, False])
+def test_tracking_loop_finishes_the_lap_or_reports_a_stall(move, monkeypatch):
+    import nav.experiments.tracking as T
+    from nav.experiments.trajectories import figure_eight
+
+    cfg = reduced_config(eight=FigureEight(laps=0.15, speed_m_s=0.6))
+    p = synthetic_params(trailer="platform_trolley")
+    monkeypatch.setattr("twin.params.system_params", lambda trailer, payload_kg=0.0: p)
+    ref = figure_eight(cfg.eight, p.control_dt_s)
+    mpc = _ConstMPC(0.6)
+    run = T.run_tracking("platform_trolley", "nominal", _model(), cfg, io_factory=lambda c: _PathIO(p, ref, move),
+                         mpc_factory=lambda *a: mpc)
+    assert mpc.refs[0].shape == (31, 2)
+    if move:  # perfect follower: finishes in about the nominal lap time, ~zero error
+        assert run.extras["completed"] and not run.extras["stalled"]
+        assert run.errors["max_m"] < 0.02
+        assert abs(run.extras["lap_time_s"] - run.extras["lap_time_nominal_s"]) < 3.0
+        # the reference starts at the trailer's projection and runs ahead at 0.6 m/s * 0.1 s
+        assert np.hypot(*np.diff(mpc.refs[50], axis=0).T) == pytest.approx(0.06, abs=0.005)
+    else:  # a trailer that never moves is a stall, not a perfect score
+        assert not run.extras["completed"] and run.extras["stalled"]
+        assert run.extras["lap_time_s"] == pytest.approx(15.0, abs=0.5)
+
+
+def test_report_says_which_model_is_implicated_when_a_lap_is_not_finished(tmp_path):
+    from nav.experiments.report import discussion
+
+    m = _synthetic_metrics()
+    m["tracking"]["flight_case"] = {"nominal": {"mean_m": 0.1, "std_m": 0.1, "max_m": 0.3}, "weighted": {"mean_m": 0.5, "std_m": 0.1, "max_m": 1.0}}
+    det = {"flight_case/nominal": {"completed": True}, "flight_case/weighted": {"completed": False, "stalled": True, "progress_fraction": 0.3}}
+    m["meta"] = {"details": {"tracking": det}}
+    text = "\n".join(discussion(m, 15))
+    assert "flight_case, weighted: the lap was NOT finished (stalled after 30 %" in text
+    assert "with the nominal model finished the lap" in text
+    assert "flight_case: no Table I comparison" in text
+    det["flight_case/nominal"] = {"completed": False, "stalled": True, "progress_fraction": 0.6}
+    assert "Both models fail on this trailer" in "\n".join(discussion(m, 15))

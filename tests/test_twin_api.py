@@ -257,3 +257,72 @@ def test_bench_function_returns_the_contract_keys() -> None:
     # the twin cannot cost less than the physics it runs; checked on CPU time, since the wall-clock
     # ratio of a 1 s run on a shared machine is dominated by other processes' time slices
     assert r["overhead_vs_mj_step"] > 0 and r["overhead_vs_mj_step_cpu"] >= 0.8
+
+
+# ---------------------------------------------------------------- explicit contact pairs (performance)
+
+def _bitmask_pairs(m: mujoco.MjModel) -> set[tuple[int, int]]:
+    """Geom pairs MuJoCo's default filtering lets collide: bitmasks, same weld body, parent filter."""
+    weld, parent = m.body_weldid, m.body_parentid
+    out = set()
+    for a in range(m.ngeom):
+        for b in range(a + 1, m.ngeom):
+            if not (m.geom_contype[a] & m.geom_conaffinity[b] or m.geom_contype[b] & m.geom_conaffinity[a]):
+                continue
+            wa, wb = weld[m.geom_bodyid[a]], weld[m.geom_bodyid[b]]
+            if wa == wb:
+                continue
+            if wa and wb and (wa == weld[parent[wb]] or wb == weld[parent[wa]]):
+                continue
+            if m.geom_type[a] in (mujoco.mjtGeom.mjGEOM_PLANE, mujoco.mjtGeom.mjGEOM_HFIELD) and \
+                    m.geom_type[b] in (mujoco.mjtGeom.mjGEOM_PLANE, mujoco.mjtGeom.mjGEOM_HFIELD):
+                continue  # no collision function (and both are static anyway)
+            out.add((a, b))
+    return out
+
+
+@pytest.mark.parametrize("terrain", TERRAINS)
+def test_explicit_pairs_are_the_bitmask_contacts_with_the_same_parameters(terrain: str, monkeypatch) -> None:
+    import twin.compose as C
+
+    cfg = TwinConfig(trailer="platform_trolley", terrain=terrain, friction=0.6, lidar=False,
+                     obstacles=(CircleObstacle(0.8, 0.0, 0.3), BoxObstacle(-0.9, 0.35, 0.2, 0.6, 0.3)),
+                     dynamic=(DynamicObstacle(r=0.3, speed=0.5, waypoints=((3.0, 0.0), (5.0, 0.0))),))
+    new, ids = C.compile_model(cfg)
+    monkeypatch.setattr(C, "_explicit_contact_pairs", lambda spec: None)
+    old, old_ids = C.compile_model(cfg)
+    C.apply_friction(old, old_ids, cfg.friction)
+    assert new.npair > 0 and not new.geom_contype.any() and not new.geom_conaffinity.any()
+    pairs = {tuple(sorted((int(a), int(b)))) for a, b in zip(new.pair_geom1, new.pair_geom2)}
+    # robot geoms with robot geoms or obstacles with obstacles: no dofs meet or none existed before
+    robot = set(ids.vehicle_collision_geoms + ids.trailer_collision_geoms + ids.ground_contact_geoms)
+    relevant = {p for p in _bitmask_pairs(old) if robot & set(p)}
+    assert pairs == relevant
+    # same contacts, same parameters: one forward pass with the chassis and the deck inside obstacles
+    dn, do = mujoco.MjData(new), mujoco.MjData(old)
+    for m, d in ((new, dn), (old, do)):
+        mujoco.mj_resetData(m, d)
+        d.qpos[ids.root_qpos + 2] = 0.1295
+        d.qpos[ids.root_qpos + 3] = 1.0
+        mujoco.mj_forward(m, d)
+    def contacts(d):
+        c = d.contact
+        return sorted((tuple(sorted(c.geom[i])), i) for i in range(d.ncon) if robot & set(c.geom[i]))
+    cn, co = contacts(dn), contacts(do)
+    assert [g for g, _ in cn] == [g for g, _ in co]
+    touching = {o for g, _ in cn for o in g if o in ids.obstacle_geoms}
+    assert len(touching) == 2  # both obstacles, one against the chassis and one against the deck
+    for f in ("dist", "friction", "solref", "solimp", "mu", "dim", "pos", "frame"):
+        a = np.array([getattr(dn.contact, f)[i] for _, i in cn])
+        b = np.array([getattr(do.contact, f)[i] for _, i in co])
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12, err_msg=f)
+
+
+def test_friction_reaches_the_ground_pairs() -> None:
+    tw = Twin(TwinConfig(trailer="storage_box", lidar=False))
+    tw.set_friction(0.5)
+    m, ids = tw.model, tw.ids
+    for k, g in enumerate(ids.ground_contact_geoms):
+        assert np.all(m.pair_friction[list(ids.ground_contact_pairs[k]), :2] == m.geom_friction[g, 0])
+    skid = [g for g in ids.ground_contact_geoms if m.geom(g).name.startswith("trailer/skid")][0]
+    assert m.geom_friction[skid, 0] == pytest.approx(0.5 * 0.45)  # skid material factor (storage_box.xml)

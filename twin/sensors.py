@@ -21,14 +21,20 @@ class SensorNoise:
         self.reset()
 
     def reset(self) -> None:
-        self.drift_xy = np.zeros(2)
+        self.drift_x = 0.0
+        self.drift_y = 0.0
         self.imu_bias = 0.0
 
-    def tick(self) -> np.ndarray:
-        """Advance the random walks one control step; returns the 9 white-noise draws of this tick."""
+    def tick(self) -> list[float]:
+        """Advance the random walks one control step; returns the 9 white-noise draws of this tick.
+
+        Plain floats (the same IEEE arithmetic as numpy scalars, so the same numbers): this runs
+        every control step."""
         c = self.cfg
-        w = self.rng.standard_normal(12)
-        self.drift_xy += c.pose_drift_m_per_sqrt_s * self.sqrt_dt * w[0:2]
+        w = self.rng.standard_normal(12).tolist()
+        k = c.pose_drift_m_per_sqrt_s * self.sqrt_dt
+        self.drift_x += k * w[0]
+        self.drift_y += k * w[1]
         self.imu_bias += c.imu_yaw_bias_rad_per_sqrt_s * self.sqrt_dt * w[2]
         return w[3:]
 
@@ -37,8 +43,8 @@ class SensorNoise:
         """(pose-and-IMU state (5,), hitch angle, IMU yaw, IMU yaw rate, v, delta), all measured."""
         c = self.cfg
         w = self.tick()
-        xm = x_m + self.drift_xy[0] + c.pose_xy_m * w[0]
-        ym = y_m + self.drift_xy[1] + c.pose_xy_m * w[1]
+        xm = x_m + self.drift_x + c.pose_xy_m * w[0]
+        ym = y_m + self.drift_y + c.pose_xy_m * w[1]
         psim = psi + c.pose_yaw_rad * w[2]
         imu_yaw = zeta + self.imu_bias + c.imu_yaw_rad * w[3]
         imu_rate = omega + c.imu_yaw_rate_rad_s * w[4]

@@ -109,6 +109,10 @@ def run_condition(cond: Condition, model, cfg: EvalConfig, residual_factory=None
     st = np.asarray(starts, dtype=int)
     target = future_windows(ref[:, IOMEGA], st, horizon_n)
     rmse = {n: rmse_per_step(preds[n][st], target).tolist() for n in names}
+    # the other convention as a cross-check (measured <-> ground truth): k = 1 and k = N only
+    other = truth if cfg.truth == "measured" else states
+    target_o = future_windows(other[:, IOMEGA], st, horizon_n)
+    cross = {n: rmse_per_step(preds[n][st], target_o)[[0, -1]].tolist() for n in ("nominal", "unweighted", "weighted")}
     t_s = np.arange(n_steps + 1) * dt_s
     return ConditionRun(
         name=cond.name,
@@ -125,6 +129,7 @@ def run_condition(cond: Condition, model, cfg: EvalConfig, residual_factory=None
             "omega_std": float(np.std(ref[:, IOMEGA])),
             "max_abs_hitch_rad": float(np.max(np.abs(frame_features(states[:-1], inputs)[:, 0]))),
             "residual_update_ms_median": float(np.median(update_ms)) if update_ms.size else float("nan"),
+            "rmse_vs_" + ("true" if cfg.truth == "measured" else "measured") + "_k1_kN": cross,
         },
     )
 

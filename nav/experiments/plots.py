@@ -66,8 +66,9 @@ def plot_generalization_grid(per_cond: dict[str, dict[str, list[float]]], titles
 
 def plot_tracking(ref_xy: np.ndarray, paths: dict[str, np.ndarray], title: str, path: Path) -> Path:
     """Tracked trailer paths (one line per model) over the figure-8 reference."""
-    fig, ax = plt.subplots(figsize=(5.0, 4.0))
     ref = np.asarray(ref_xy)
+    span = np.ptp(ref[:, :2], axis=0) + 1e-9
+    fig, ax = plt.subplots(figsize=(7.0, max(2.5, min(7.0, 7.0 * span[1] / span[0]) + 1.0)))
     ax.plot(ref[:, 0], ref[:, 1], color="k", ls="--", lw=1.0, label="reference")
     colors = {"nominal": "tab:blue", "weighted": "tab:green"}
     for name, xy in paths.items():

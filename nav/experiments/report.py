@@ -230,13 +230,17 @@ def _gen_discussion(gen: dict, n_c: int, details: dict) -> list[str]:
             parts.append(f"; s_e = 1 in {100 * d.get('s_e_fraction', 0):.0f} % of the ticks")
         out.append("".join(parts) + ".")
     worse_k1 = [c for c, v in checks.items() if not v["unweighted_beats_nominal_step1"]]
+    same_vs_true = [c for c in worse_k1 if (x := details.get(c, {}).get("rmse_vs_true_k1_kN")) and x["unweighted"][0] > x["nominal"][0]]
+    if same_vs_true:
+        out.append(f"- Scored against the twin's ground-truth omega instead of the measured one, f + e is still worse than f at "
+                   f"k = 1 in {', '.join(same_vs_true)}: the one-step loss is not an artefact of sensor noise in the target.")
     if worse_k1:
         out.append(
             f"- Where f + e is worse than f at k = 1 ({', '.join(worse_k1)}), the residual is still switched on most of the "
             f"time: s_e (eq. 8) compares rolling MSEs over the last n_e = 15 ticks, and there the residual helps with the "
             f"drift of the rolled-out omega while it hurts the next step (compare the mid-horizon columns of the table). "
             f"Probable cause of the one-step loss (not verified in isolation): the residual "
-            f"is refitted every tick on only the last n_t = 200 ticks of measured (noisy) omega, so it partly fits noise "
+            f"is refitted every tick on only the last n_t = 200 ticks of measured (noisy) states, so it partly fits noise "
             f"and the regime of the previous turn; this is a property of the online learner's settings "
             f"(training.residual.ResidualConfig: lr, steps per tick), which the paper does not give."
         )
@@ -275,16 +279,24 @@ def discussion(metrics: dict, n_c: int) -> list[str]:
     tdet = details.get("tracking", {})
     for key, d in tdet.items():
         if not d.get("completed", True):
+            trailer, model = key.split("/", 1)
+            other = tdet.get(f"{trailer}/{'nominal' if model == 'weighted' else 'weighted'}", {})
             why = "jackknife" if d.get("jackknife") else ("stalled" if d.get("stalled") else "time out")
-            out.append(
-                f"- Tracking, {key.replace('/', ', ')}: the lap was NOT finished ({why} after {100 * d.get('progress_fraction', 0):.0f} % "
-                f"of the path; max |hitch| {_f(d.get('max_abs_hitch_rad'), 2)} rad, steering-rate RMS {_f(d.get('steer_rate_rms_rad_s'), 2)} rad/s). "
-                f"Its error statistics cover only the driven part and are not comparable with Table I. The same MPC, reference "
-                f"and trailer with the other model behave differently (see the table), so the model constraint is implicated. "
-                f"A probable mechanism (not verified in isolation): the optimiser exploits the residual's sensitivity to the "
-                f"inputs, learned from only the last 20 s of closed-loop data, and drives the hitch towards its bound, where "
-                f"the one-iteration RTI then stops the vehicle."
-            )
+            text = (f"- Tracking, {trailer}, {model}: the lap was NOT finished ({why} after {100 * d.get('progress_fraction', 0):.0f} % "
+                    f"of the path; max |hitch| {_f(d.get('max_abs_hitch_rad'), 2)} rad, steering-rate RMS "
+                    f"{_f(d.get('steer_rate_rms_rad_s'), 2)} rad/s); its error statistics cover only the driven part. ")
+            if other and other.get("completed", True):
+                text += (f"The same MPC, reference and trailer with the {'nominal' if model == 'weighted' else 'weighted'} model finished "
+                         f"the lap, so this model in eq. 7d is implicated; a probable mechanism (not verified in isolation): the "
+                         f"optimiser exploits the residual's sensitivity to the inputs, learned from only the last 20 s of "
+                         f"closed-loop data.")
+            else:
+                text += ("Both models fail on this trailer, which points to the tracking set-up rather than the residual. "
+                         "What the runs show: the four-castor trailer sways, the MPC brakes to v = 0 once driving on would move "
+                         "the trailer point away from its reference, and it does not start again. Probable mechanism: at v = 0 "
+                         "the steering has no effect on the linearised prediction (its gradient vanishes), so the one-iteration "
+                         "RTI can only trade speed against a growing error and standing still stays locally optimal.")
+            out.append(text)
     if isinstance(tr, dict) and "error" not in tr:
         for trailer, pm in tr.items():
             if not isinstance(pm, dict) or _failed(pm) or "nominal" not in pm or "weighted" not in pm or _failed(pm["nominal"]) or _failed(pm["weighted"]):
@@ -293,6 +305,9 @@ def discussion(metrics: dict, n_c: int) -> list[str]:
             paper = PAPER_TRACKING.get(trailer, {})
             paper_w, paper_n = paper.get("weighted", {}).get("mean_m", float("nan")), paper.get("nominal", {}).get("mean_m", float("nan"))
             done = all(tdet.get(f"{trailer}/{k}", {}).get("completed", True) for k in ("nominal", "weighted"))
+            if not done:
+                out.append(f"- Tracking, {trailer}: no Table I comparison (a lap was not finished, see above).")
+                continue
             if wm < nm:
                 out.append(f"- Tracking, {trailer}: weighted beats nominal ({_f(wm)} vs {_f(nm)} m mean), as in Table I "
                            f"({paper_w:.2f} vs {paper_n:.2f} m).")
