@@ -26,7 +26,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,6 +34,7 @@ from typing import Any
 import h5py
 import numpy as np
 
+from datagen.atomic import temp_path_beside
 from twin.state import INPUT_NAMES, INPUT_UNITS, STATE_NAMES, STATE_UNITS
 
 SCHEMA_VERSION = 1
@@ -250,12 +250,6 @@ def check_writable(path: str | os.PathLike, overwrite: bool = False) -> Path:
     return p
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
 class DatasetWriter:
     """Stream trajectories into a schema-v1 file; atomic on :meth:`commit`.
 
@@ -281,10 +275,7 @@ class DatasetWriter:
             raise DatasetError(f"{self.path}: dt_s must be positive, got {dt_s!r}")
         self.overwrite = overwrite
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".tmp")
-        os.close(fd)
-        self.tmp_path: Path | None = Path(tmp)
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; the dataset gets normal permissions
+        self.tmp_path: Path | None = temp_path_beside(self.path)
         self._ids: set[str] = set()
         try:
             self._h5 = h5py.File(self.tmp_path, "w")

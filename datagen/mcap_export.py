@@ -15,7 +15,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -26,6 +25,7 @@ from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 
 from datagen import ros_msgs as R
+from datagen.atomic import temp_path_beside
 from datagen.ros_cdr import encoder_for
 from twin.params import SystemParams
 from twin.state import IDELTA, IOMEGA, IPSI, IV, IX, IY, IZETA, STATE_NAMES, hitch_angle
@@ -69,13 +69,6 @@ def kinematic_yaw_rate(v_m_s: float, delta_rad: float, params: SystemParams) -> 
     return float(v_m_s) * math.tan(float(delta_rad)) / params.wheelbase_m
 
 
-def default_file_mode() -> int:
-    """0666 minus the process umask: what a plain ``open(path, "w")`` would have created."""
-    mask = os.umask(0)
-    os.umask(mask)
-    return 0o666 & ~mask
-
-
 # --------------------------------------------------------------------------------------------
 
 
@@ -101,9 +94,8 @@ class TrailerMcapWriter:
         self.frames = frames
         self.t0_ns = int(t0_ns)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".tmp")
-        self._fh = os.fdopen(fd, "wb")
-        self.tmp_path: Path | None = Path(tmp)
+        self.tmp_path: Path | None = temp_path_beside(self.path)
+        self._fh = open(self.tmp_path, "wb")
         try:
             self._start(params, frames, run_info)
         except BaseException:
@@ -302,7 +294,6 @@ class TrailerMcapWriter:
         try:
             self._writer.finish()
             self._fh.close()
-            os.chmod(self.tmp_path, default_file_mode())  # mkstemp makes 0600
             os.replace(self.tmp_path, self.path)
         except BaseException:
             self.abort()

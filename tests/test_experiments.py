@@ -315,7 +315,7 @@ def test_cli_bad_section_is_refused(tmp_path):
 
 
 def test_metrics_json_is_strict(tmp_path):
-    from nav.experiments.io_util import write_json_atomic
+    from datagen.atomic import write_json_atomic
 
     write_json_atomic(tmp_path / "m.json", {"a": np.float64("nan"), "b": np.arange(3), "c": np.bool_(True)})
     assert json.loads((tmp_path / "m.json").read_text()) == {"a": None, "b": [0, 1, 2], "c": True}

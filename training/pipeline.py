@@ -5,9 +5,9 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
+
 
 from training.checkpoint import CheckpointError, MODEL_JSON, save_nominal
 from training.data import file_sha256, load_dataset
@@ -111,18 +111,3 @@ def run_training(data_path: str | os.PathLike, out_dir: str | os.PathLike, cfg: 
     return metrics
 
 
-def write_json_atomic(path: str | os.PathLike, doc: dict) -> Path:
-    p = Path(path)
-    if p.is_dir():
-        raise IsADirectoryError(f"{p}: is a directory, expected a .json file path")
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(doc, f, indent=2, allow_nan=False)
-            f.write("\n")
-        os.replace(tmp, p)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return p

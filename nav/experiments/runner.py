@@ -19,7 +19,9 @@ from typing import Any
 
 from . import tasks
 from .config import CONDITIONS, EvalConfig
-from .io_util import machine_description, write_json_atomic
+from datagen.atomic import write_json_atomic
+
+from .io_util import machine_description
 
 SECTIONS: tuple[str, ...] = ("generalization", "tracking", "transport", "ablations")
 

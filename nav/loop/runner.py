@@ -33,7 +33,8 @@ from nav.io.recorders import RecordingIO
 from nav.io.types import Command, Observation, PlanInfo, Recorder, RobotIO
 from nav.loop.judge import Judge
 from nav.loop.planning import PathManager
-from nav.loop.result import TickTimes, order_result, stats_ms, write_json_atomic
+from datagen.atomic import write_json_atomic
+from nav.loop.result import TickTimes, order_result, stats_ms
 from twin.state import IDELTA, INPUT_DIM, IV, STATE_DIM
 
 

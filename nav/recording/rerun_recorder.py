@@ -14,12 +14,12 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 import uuid
 from pathlib import Path
 import numpy as np
 
-from datagen.mcap_export import default_file_mode, grid_fingerprint
+from datagen.atomic import temp_path_beside
+from datagen.mcap_export import grid_fingerprint
 from nav import geometry as G
 from nav.io.types import Command, Observation, PlanInfo, Scan
 from twin.params import SystemParams
@@ -120,9 +120,7 @@ class RerunRecorder:
         self.tmp_path: Path | None = None
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".tmp")
-            os.close(fd)
-            self.tmp_path = Path(tmp)
+            self.tmp_path = temp_path_beside(self.path)
             self.rec.save(self.tmp_path, default_blueprint=blueprint())
         if spawn:
             self.rec.spawn(default_blueprint=blueprint())
@@ -242,7 +240,6 @@ class RerunRecorder:
         self.rec.flush()
         self.rec.disconnect()
         if self.tmp_path is not None and self.path is not None:
-            os.chmod(self.tmp_path, default_file_mode())  # mkstemp makes 0600
             os.replace(self.tmp_path, self.path)
             self.tmp_path = None
 

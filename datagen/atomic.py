@@ -1,0 +1,73 @@
+"""Atomic file output, shared by every package that writes results (datasets, bags, JSON).
+
+A writer streams into a hidden temporary file beside the target and renames it into place only
+when it is complete, so an interrupted run never leaves a half-file that looks whole.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def default_file_mode() -> int:
+    """0666 minus the process umask: what a plain ``open(path, "w")`` would have created."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+def temp_path_beside(path: str | os.PathLike) -> Path:
+    """Create an empty hidden temporary file next to ``path`` (same filesystem, so ``os.replace``
+    is atomic) with normal permissions (``mkstemp`` alone makes 0600), and return its path."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
+    os.close(fd)
+    os.chmod(tmp, default_file_mode())
+    return Path(tmp)
+
+
+def json_safe(v: Any) -> Any:
+    """numpy -> Python, NaN/inf -> None (strict JSON)."""
+    if isinstance(v, dict):
+        return {str(k): json_safe(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [json_safe(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return json_safe(v.tolist())
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, (float, np.floating)):
+        f = float(v)
+        return f if math.isfinite(f) else None
+    if isinstance(v, Path):
+        return str(v)
+    return v
+
+
+def write_json_atomic(path: str | os.PathLike, obj: Any) -> Path:
+    """Write strict JSON (see ``json_safe``) to ``path`` through a temporary file and a rename."""
+    p = Path(path)
+    if p.is_dir():
+        raise IsADirectoryError(f"{p}: is a directory, expected a .json file path")
+    tmp = temp_path_beside(p)
+    try:
+        with open(tmp, "w") as fh:
+            json.dump(json_safe(obj), fh, indent=2, allow_nan=False)
+            fh.write("\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, p)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return p
