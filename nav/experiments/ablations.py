@@ -60,11 +60,11 @@ def _train_or_load(name: str, overrides: dict, data_path: Path, out: Path, cfg: 
 
 
 def _test_rmse(model, data_path: Path, seed: int) -> dict:
-    from training.data import load_dataset, make_windows, split_ids
+    from training.data import dataset_split, load_dataset, make_windows
     from training.evaluate import rolling_rmse
 
     ds = load_dataset(data_path, model.n_f, model.horizon)
-    split = split_ids(ds.ids(), (0.8, 0.1, 0.1), seed)
+    split = dataset_split(ds, (0.8, 0.1, 0.1), seed)  # the very split training used (stratified)
     test = [t for t in ds.trajectories if t.id in set(split.test)]
     w = make_windows(test, model.n_f, model.horizon, 1)
     return {"rmse_omega": [float(v) for v in rolling_rmse(model, w)], "windows": int(w.shape[0])}
