@@ -180,6 +180,43 @@ class _KinematicTwin:
         return self._obs()
 
 
+class _KinematicIO:
+    """The kinematic plant behind the nav.io RobotIO surface the experiment drives (reset/send/ground_truth)."""
+
+    def __init__(self, params):
+        self.twin = _KinematicTwin(params)
+        self.params = params
+        self.t_s = 0.0
+        self.closed = False
+
+    def _obs(self, o):
+        class Obs:  # noqa: N801
+            pass
+
+        out = Obs()
+        out.t_s, out.state = self.t_s, o.state
+        return out
+
+    def reset(self):
+        self.t_s = 0.0
+        return self._obs(self.twin.reset())
+
+    def send(self, cmd):
+        self.t_s += self.params.control_dt_s
+        return self._obs(self.twin.step(cmd.v_m_s, cmd.delta_rad))
+
+    def ground_truth(self):
+        class GT:  # noqa: N801
+            pass
+
+        gt = GT()
+        gt.state_true = self.twin.x.copy()
+        return gt
+
+    def close(self):
+        self.closed = True
+
+
 def test_generalization_scores_three_models_and_residual_learns(monkeypatch):
     import torch
 
@@ -200,7 +237,9 @@ def test_generalization_scores_three_models_and_residual_learns(monkeypatch):
         pytest.skip("twin.config.TwinConfig not available")
     p = synthetic_params()
     cfg = EvalConfig(course=TurnCourse(turns=(1, -1), straight_s=3.0, lead_in_s=3.0, speed_m_s=0.6))
-    run = G.run_condition(CONDITIONS[0], model, cfg, twin_factory=lambda c: _KinematicTwin(p))
+    ios = []
+    run = G.run_condition(CONDITIONS[0], model, cfg, io_factory=lambda c: ios.append(_KinematicIO(p)) or ios[-1])
+    assert ios[0].closed
     for k in ("nominal", "unweighted", "weighted", "weighted_nc5", "weighted_nc30"):
         assert len(run.rmse[k]) == 30 and np.all(np.isfinite(run.rmse[k]))
     assert run.extras["s_e_fraction"] > 0.1  # the switch did turn the residual on

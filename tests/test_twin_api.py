@@ -120,12 +120,18 @@ def test_pushes_and_dynamic_obstacles_act() -> None:
     assert abs(tw.data.mocap_pos[0, 1] - y0 - 1.0) < 0.05  # 1 m/s for 1 s along the waypoints
     pushed = Twin(TwinConfig(**{**base.__dict__, "push": PushConfig(rate_hz=5.0, force_n=40.0)}))
     calm = Twin(base)
+    swing = {}
     for tw in (pushed, calm):
         tw.reset()
-        for _ in range(30):
-            tw.step(0.5, 0.0)
-    assert abs(pushed.hitch_angle_true()) + abs(pushed.state_true()[IOMEGA]) > 10 * (
-        abs(calm.hitch_angle_true()) + abs(calm.state_true()[IOMEGA]) + 1e-4)
+        rates = []
+        for k in range(30):
+            o = tw.step(0.5, 0.0)
+            if k >= 15:  # past the castors' swivel to trail from their random parked angles
+                rates.append(abs(o.state_true[IOMEGA]))
+        swing[tw is pushed] = float(np.mean(rates))
+    # castor dry friction holds a calm case's yaw (it may crab at a small hitch angle after the start,
+    # twin.castors); 40 N pushes at 5 Hz keep swinging it
+    assert swing[True] > 5 * (swing[False] + 1e-4)
 
 
 def test_friction_patch_lowers_traction() -> None:

@@ -225,3 +225,41 @@ def test_lidar_beam_preselection_equals_full_multiray_scan() -> None:
         full = np.where((gid < 0) | (dist < lid.range_min_m), np.inf, dist)
         fast, _ = lid.scan(d)
         assert np.array_equal(full, fast)
+
+
+@pytest.mark.parametrize("payload_kg", [0.0, 20.0])
+def test_flight_case_comes_to_rest_when_the_tow_stops(payload_kg: float) -> None:
+    """Coulomb swivel and rolling friction (twin.castors): once the vehicle has stopped after a turn,
+    the case's yaw rate is below 0.05 rad/s within 0.5 s and stays there (viscous-only castors kept
+    it rotating at 0.3-0.5 rad/s for > 1.5 s)."""
+    tw = Twin(quiet(trailer="flight_case", payload_kg=payload_kg))
+    tw.reset()
+    for _ in range(40):  # 4 s turning left at 0.6 m/s
+        o = tw.step(0.6, 0.4)
+    assert o.state_true[IOMEGA] > 0.2  # the case was yawing with the vehicle
+    rates, speeds = [], []
+    for _ in range(30):
+        o = tw.step(0.0, 0.4)
+        rates.append(abs(o.state_true[IOMEGA]))
+        speeds.append(abs(o.input_meas[0]))
+    # vehicle at rest from k_stop on (1 m/s^2 ramp: ~0.6 s; the wheel-speed loop settles within 5 cm/s)
+    k_stop = next(k for k in range(len(speeds)) if max(speeds[k:]) < 0.05)
+    assert k_stop <= 10
+    assert max(rates[k_stop + 5:]) < 0.05  # 0.5 s after the vehicle stopped, and for 2 s after
+
+
+@pytest.mark.parametrize("payload_kg", [0.0, 20.0])
+def test_flight_case_settles_inside_the_hitch_limit_in_a_gentle_turn(payload_kg: float) -> None:
+    """v = 0.6 m/s, delta = 0.25 (radius ~2 m, lateral acceleration ~0.17 m/s^2): the case trails
+    inside the turn at a steady hitch angle well inside the 74.5 deg stop."""
+    tw = Twin(quiet(trailer="flight_case", payload_kg=payload_kg))
+    tw.reset()
+    theta = []
+    for _ in range(200):
+        tw.step(0.6, 0.25)
+        theta.append(tw.hitch_angle_true())
+    last = np.array(theta[-50:])  # last 5 s
+    lim = tw.params.hitch_limit_rad
+    assert max(abs(t) for t in theta) < 0.6 * lim
+    assert np.all(last > 0.0)  # trails on the inside of a left turn, not swung out
+    assert float(np.ptp(last)) < math.radians(3.0)  # settled: < 3 deg peak to peak

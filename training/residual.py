@@ -1,8 +1,21 @@
 """Residual kinematics e (paper eq. 5), its online trainer, and the eq. 8 weighting.
 
 ``e_omega(z_k)`` is a small MLP (hidden 32-16, tanh; Sec. VI-B) on the same feature vector as the
-nominal ``f_omega`` (normalised with the nominal model's statistics), trained online to predict
-the nominal's one-step error ``omega_{k+1} - f_omega(z_k)`` on the latest ``n_t = 200`` ticks.
+nominal ``f_omega`` (normalised with the nominal model's statistics), trained online on the latest
+``n_t = 200`` ticks to correct the nominal's error ``omega_{k+1} - f_omega(z_k)``.
+
+Online loss (our choice, Alg. 1 applied to the residual): the MSE of omega_zeta *rolled out* by
+f + e over ``loss_horizon = h`` ticks from every measured history in the window, predictions fed
+back (exact backprop through f and e, :func:`rolling_loss_grad`), plus a weight decay toward the
+initial weights (whose output layer is zero, i.e. toward e = 0 = "trust the nominal"). Why not the
+one-step (teacher-forced) loss: on the twin the measured omega carries IMU noise (0.01 rad/s) in
+both the target omega_{k+1} and the input omega_k, so the one-step target of the increment model
+is mostly differenced noise (lag-1 autocorrelation about -0.4 for the trained trailers) and, for
+the wheel-less box and the heavy flight case, stick-slip that z cannot explain; a 1089-weight
+net fitted to 200 such targets every tick chases them and makes f + e *worse* than f at k = 1.
+In an h-step rollout the noise enters once, not per step, and only the error that persists over
+several ticks (the part that accumulates in the MPC's horizon) pays off. ``loss_horizon = 1`` is
+exactly the one-step loss.
 
 Weighted combination (eq. 7, eq. 8)::
 
@@ -11,7 +24,11 @@ Weighted combination (eq. 7, eq. 8)::
 
 with sigma_f, sigma_fe, sigma_w the MSE of omega_zeta *rolling*-predicted over the last ``n_e``
 ticks by f, by f + e and by the weighted model, all started from the measured history at
-``t - n_e`` and driven by the recorded inputs.
+``t - n_e`` and driven by the recorded inputs. ``sigma_eval = "prequential"`` (default) rolls f + e
+with the residual as it was when that prediction could have been made (the newest weights that
+had seen no target inside the n_e window), so s_e judges out-of-sample predictions: the current
+weights have just been fitted on these very ticks, and judging them there ("in_sample", the old
+behaviour) switched s_e on 60-90 % of the time on the twin while f + e was worse than f.
 
 Weight vector ``w`` (what :func:`training.casadi_model.residual_casadi` takes as a parameter):
 for each layer in order, ``W`` (out x in) flattened row-major, then ``b`` (out); see
@@ -29,11 +46,12 @@ import numpy as np
 import torch
 from torch import nn
 
-from training.features import FDELTA, FOMEGA, FRAME_DIM, FV, frame_features, stack_history
+from training.features import FDELTA, FOMEGA, FRAME_DIM, FTHETA, FV, frame_features, stack_history
 from training.model import MLP, NominalModel, mlp_numpy
 from training.rollout import rollout_frames_numpy
 
 RESIDUAL_HIDDEN: tuple[int, ...] = (32, 16)  # paper Sec. VI-B
+SIGMA_EVAL_MODES: tuple[str, ...] = ("prequential", "in_sample")
 
 
 @dataclass(frozen=True)
@@ -46,7 +64,11 @@ class ResidualConfig:
     n_c: int = 15  # lambda_e cutoff step
     hidden: tuple[int, ...] = RESIDUAL_HIDDEN
     lr: float = 3e-3  # Adam, kept across ticks (our choice: fast enough to track a drift in ~50 ticks)
-    steps_per_update: int = 4  # gradient steps per 10 Hz tick (full batch of <= n_t pairs)
+    steps_per_update: int = 1  # gradient steps per 10 Hz tick (0: never train; e stays 0)
+    loss_horizon: int = 10  # h: rolling-loss length in ticks (1 = one-step teacher-forced loss)
+    max_windows: int = 32  # rollout windows per gradient step (strided over the n_t window, rotating)
+    weight_decay: float = 1e-2  # L2 toward the initial weights (zero output layer: toward e = 0)
+    sigma_eval: str = "prequential"  # "prequential" (out-of-sample) | "in_sample" (current weights)
     horizon: int = 30  # N, length of lambdas() for the MPC
     seed: int = 0
 
@@ -55,6 +77,10 @@ class ResidualConfig:
             raise ValueError("n_t, n_e, n_c must be >= 1 and steps_per_update >= 0")
         if not self.epsilon > 0.0 or not self.lr > 0.0:
             raise ValueError("epsilon and lr must be positive")
+        if self.loss_horizon < 1 or self.max_windows < 1 or not self.weight_decay >= 0.0:
+            raise ValueError("loss_horizon and max_windows must be >= 1 and weight_decay >= 0")
+        if self.sigma_eval not in SIGMA_EVAL_MODES:
+            raise ValueError(f"sigma_eval must be one of {', '.join(SIGMA_EVAL_MODES)}, got {self.sigma_eval!r}")
 
 
 def lambda_e(k: int | float, s_e: int | float, n_c: int | float) -> float:
@@ -196,6 +222,11 @@ class FlatMLPAdam:
 
     def step(self, x: np.ndarray, y: np.ndarray) -> float:
         loss = self.loss_grad(x, y)
+        self.apply_grad()
+        return loss
+
+    def apply_grad(self) -> None:
+        """One Adam update of ``w`` with the gradient now in ``self.g``."""
         self.t += 1
         self.m *= self.b1
         self.m += (1.0 - self.b1) * self.g
@@ -204,7 +235,90 @@ class FlatMLPAdam:
         m_hat = self.m / (1.0 - self.b1 ** self.t)
         denom = np.sqrt(self.v / (1.0 - self.b2 ** self.t)) + self.eps
         self.w -= self.lr * m_hat / denom
-        return loss
+
+
+def rolling_loss_grad(nominal: dict, n_f: int, dt_s: float, wheelbase_m: float, predict_increment: bool,
+                      layers: Sequence[tuple[np.ndarray, np.ndarray]], grads: Sequence[tuple[np.ndarray, np.ndarray]],
+                      z_mean: np.ndarray, z_std: np.ndarray, out_scale: float,
+                      hist: np.ndarray, future_u: np.ndarray, target: np.ndarray) -> float:
+    """Rolling (Alg. 1) loss of f + e over h ticks and its exact gradient w.r.t. e's weights.
+
+    ``loss = mean_{b,k} (omega_hat_{b,k} - target_{b,k})^2 / out_scale^2`` where omega_hat is the
+    rollout of :func:`training.rollout.rollout_frames_numpy` with ``lambdas = 1`` (eq. 4 theta row,
+    predictions fed back into z). Backprop runs through both MLPs and the theta recursion; the
+    nominal's weights are constants. ``layers`` are e's (W, b) in normalised units (output times
+    ``out_scale`` is e); the gradient is written into ``grads`` (same shapes, e.g. the views of
+    :class:`FlatMLPAdam`). hist ``(B, n_f+1, 4)``, future_u ``(B, h-1, 2)``, target ``(B, h)``.
+    """
+    batch, h = target.shape
+    n_hist = n_f + 1
+    win = np.empty((batch, n_hist + h, FRAME_DIM))
+    win[:, :n_hist] = hist
+    win[:, n_hist : n_hist + h - 1, FV] = future_u[..., 0]
+    win[:, n_hist : n_hist + h - 1, FDELTA] = future_u[..., 1]
+    f_layers = nominal["layers"]
+    fz_mean, fz_std, f_mean, f_std = nominal["z_mean"], nominal["z_std"], nominal["out_mean"], nominal["out_std"]
+    i_omega = FRAME_DIM * n_f + FOMEGA
+    u_win = win[:, n_f : n_f + h]
+    dpsi = u_win[..., FV] * np.tan(u_win[..., FDELTA]) * (dt_s / wheelbase_m)  # eq. 4 psi row, known inputs
+    n_lf, n_le = len(f_layers), len(layers)
+    acts_f, acts_e = [], []
+    for k in range(h):  # forward
+        z = win[:, k : k + n_hist].reshape(batch, -1)
+        a = (z - fz_mean) / fz_std
+        af = [a]
+        for i, (w, b) in enumerate(f_layers):
+            a = a @ w.T + b
+            if i < n_lf - 1:
+                a = np.tanh(a)
+                af.append(a)
+        omega_next = f_mean + f_std * a[:, 0]
+        if predict_increment:
+            omega_next = omega_next + z[:, i_omega]
+        a = (z - z_mean) / z_std
+        ae = [a]
+        for i, (w, b) in enumerate(layers):
+            a = a @ w.T + b
+            if i < n_le - 1:
+                a = np.tanh(a)
+                ae.append(a)
+        prev = win[:, n_f + k]
+        win[:, n_hist + k, FTHETA] = prev[:, FTHETA] + dpsi[:, k] - dt_s * prev[:, FOMEGA]  # eq. 4 theta
+        win[:, n_hist + k, FOMEGA] = omega_next + out_scale * a[:, 0]
+        acts_f.append(af)
+        acts_e.append(ae)
+    err = win[:, n_hist:, FOMEGA] - target
+    loss = float(np.mean(err ** 2)) / out_scale ** 2
+    g_theta = np.zeros((batch, n_hist + h))
+    g_omega = np.zeros((batch, n_hist + h))
+    g_omega[:, n_hist:] = (2.0 / (batch * h * out_scale ** 2)) * err
+    for gw, gb in grads:
+        gw[...] = 0.0
+        gb[...] = 0.0
+    for k in range(h - 1, -1, -1):  # backward through time
+        j = n_hist + k  # the frame predicted at step k; all its downstream uses are already in
+        g_theta[:, j - 1] += g_theta[:, j]
+        g_omega[:, j - 1] -= dt_s * g_theta[:, j]
+        g = g_omega[:, j]
+        ae, af = acts_e[k], acts_f[k]
+        d = (out_scale * g)[:, None]
+        for i in range(n_le - 1, -1, -1):
+            gw, gb = grads[i]
+            gw += d.T @ ae[i]
+            gb += d.sum(axis=0)
+            if i > 0:
+                d = (d @ layers[i][0]) * (1.0 - ae[i] ** 2)
+        dz = (d @ layers[0][0]) / z_std
+        d = (f_std * g)[:, None]
+        for i in range(n_lf - 1, 0, -1):
+            d = (d @ f_layers[i][0]) * (1.0 - af[i] ** 2)
+        dz += (d @ f_layers[0][0]) / fz_std
+        if predict_increment:
+            dz[:, i_omega] += g
+        dz = dz.reshape(batch, n_hist, FRAME_DIM)
+        g_theta[:, k : k + n_hist] += dz[..., FTHETA]
+        g_omega[:, k : k + n_hist] += dz[..., FOMEGA]
+    return loss
 
 
 class OnlineResidual:
@@ -225,6 +339,11 @@ class OnlineResidual:
         self._net_stale = False
         self._frames: deque[np.ndarray] = deque(maxlen=max(cfg.n_t, cfg.n_e) + model.n_f + 1)
         self._e_fn = self._net.numpy_fn()
+        self._w0 = self._opt.w.copy()  # weight-decay anchor: the initial weights (e = 0)
+        self._n_seen = 0  # frames observed in total (the deque saturates)
+        # (frames seen when trained, residual fn): the prequential sigma_fe needs the residual as it
+        # was before it saw the n_e evaluation ticks (at most n_e + 2 updates old)
+        self._snapshots: deque[tuple[int, object]] = deque([(0, self._e_fn)], maxlen=cfg.n_e + 3)
         self.s_e: int = 0
         self.sigma_f: float = float("nan")
         self.sigma_fe: float = float("nan")
@@ -262,6 +381,7 @@ class OnlineResidual:
     def observe(self, state: np.ndarray, inp: np.ndarray) -> None:
         """Append one tick: measured state ``(5,)`` at t_k and the input ``(2,)`` applied from t_k."""
         self._frames.append(frame_features(np.asarray(state, dtype=np.float64), np.asarray(inp, dtype=np.float64)))
+        self._n_seen += 1
 
     def training_pairs(self) -> tuple[np.ndarray, np.ndarray]:
         """``(z_k (P, n_in), omega_{k+1} - f_omega(z_k) (P,))`` for the latest ``P <= n_t`` ticks."""
@@ -273,28 +393,68 @@ class OnlineResidual:
         omega_next = frames[n_f + 1:, FOMEGA][-self.cfg.n_t:]
         return z, omega_next - self.model.f_omega_numpy(z, self._nominal)
 
+    def training_windows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Rollout windows of the latest ``n_t`` ticks for the rolling loss.
+
+        Returns ``(hist (W, n_f+1, 4), future_u (W, h-1, 2), target omega (W, h))`` with
+        ``h = min(loss_horizon, available)``: window ``i`` starts from the measured frames
+        ``i..i+n_f`` and its targets are the measured omega of the next h frames; every target lies
+        in the latest n_t ticks. Empty (W = 0) until ``n_f + 2`` frames are in.
+        """
+        n_f = self.model.n_f
+        frames = np.asarray(self._frames)[-(self.cfg.n_t + n_f + 1):]
+        h = min(self.cfg.loss_horizon, frames.shape[0] - n_f - 1)
+        if h < 1:
+            return np.zeros((0, n_f + 1, FRAME_DIM)), np.zeros((0, 0, 2)), np.zeros((0, 0))
+        win = np.lib.stride_tricks.sliding_window_view(frames, (n_f + 1 + h, FRAME_DIM))[:, 0]
+        return win[:, : n_f + 1], win[:, n_f + 1 : -1][..., [FV, FDELTA]], win[:, n_f + 1 :, FOMEGA]
+
     # ------------------------------------------------------------------ learning
     def update(self) -> None:
-        """A few Adam steps on the latest n_t ticks, then sigma_f, sigma_fe, sigma_w and s_e."""
+        """``steps_per_update`` Adam steps of the rolling loss on the latest n_t ticks, then sigmas, s_e."""
         t0 = time.perf_counter()
-        z, target = self.training_pairs()
-        if z.shape[0] > 0 and self.cfg.steps_per_update > 0:
-            net = self._net
-            zn = (z - net._np_mean) / net._np_std
-            y = target / net.out_scale  # loss in units of the nominal's output scale
-            for _ in range(self.cfg.steps_per_update):
-                loss = self._opt.step(zn, y)
-            self.last_loss = loss
-            self._e_fn = self._numpy_fn()
-            self._net_stale = True
-            self.n_updates += 1
+        if self.cfg.steps_per_update > 0:
+            hist, fut_u, target = self.training_windows()
+            n_win = hist.shape[0]
+            if n_win > 0:
+                # at most max_windows windows per step: a stride over the window, its offset
+                # rotating tick by tick so every start is used
+                stride = -(-n_win // self.cfg.max_windows)
+                sel = slice((self.n_updates % stride), None, stride)
+                hist, fut_u, target = hist[sel], fut_u[sel], target[sel]
+                opt, net, wd = self._opt, self._net, self.cfg.weight_decay
+                for _ in range(self.cfg.steps_per_update):
+                    loss = rolling_loss_grad(self._nominal, self.model.n_f, self.model.dt_s, self.model.wheelbase_m,
+                                             self.model.predict_increment, opt._wv, opt._gv, net._np_mean,
+                                             net._np_std, net.out_scale, hist, fut_u, target)
+                    if wd > 0.0:
+                        opt.g += wd * (opt.w - self._w0)  # d/dw of (wd / 2) ||w - w0||^2
+                    opt.apply_grad()
+                self.last_loss = loss
+                self._e_fn = self._numpy_fn()
+                self._net_stale = True
+                self.n_updates += 1
+                self._snapshots.append((self._n_seen, self._e_fn))
         self._evaluate()
         self.last_update_ms = (time.perf_counter() - t0) * 1e3
+
+    def _evaluation_residual(self):
+        """The residual sigma_fe is computed with (see ``sigma_eval``); None: no honest one yet."""
+        if self.cfg.sigma_eval == "in_sample":
+            return self._e_fn
+        # the newest residual trained on frames up to the start of the n_e window only (it has seen
+        # none of the omegas it is judged on): the rollout it could have predicted there
+        limit = self._n_seen - self.cfg.n_e
+        for n_seen, fn in reversed(self._snapshots):
+            if n_seen <= limit:
+                return fn
+        return None
 
     def _evaluate(self) -> None:
         """Rolling MSEs of omega over the last n_e ticks (f, f + e, weighted) and the s_e rule."""
         n_f, n_e = self.model.n_f, self.cfg.n_e
-        if len(self._frames) < n_f + n_e + 1:
+        e_fn = self._evaluation_residual()
+        if len(self._frames) < n_f + n_e + 1 or e_fn is None:
             self.s_e = 0
             self.sigma_f = self.sigma_fe = self.sigma_w = float("nan")
             return
@@ -302,7 +462,7 @@ class OnlineResidual:
         hist = np.broadcast_to(frames[: n_f + 1], (3, n_f + 1, FRAME_DIM))
         future_u = np.broadcast_to(frames[n_f + 1 : -1][:, [FV, FDELTA]], (3, n_e - 1, 2))
         lam = np.stack([np.zeros(n_e), np.ones(n_e), lambda_schedule(1, self.cfg.n_c, n_e)])
-        _, omega = rollout_frames_numpy(self.model, hist, future_u, self._e_fn, lam, self._nominal)
+        _, omega = rollout_frames_numpy(self.model, hist, future_u, e_fn, lam, self._nominal)
         mse = np.mean((omega - frames[n_f + 1:, FOMEGA]) ** 2, axis=1)
         self.sigma_f, self.sigma_fe = float(mse[0]), float(mse[1])
         # eq. 8 switch: the residual is trusted only when it clearly beats the nominal model
@@ -330,3 +490,4 @@ class OnlineResidual:
         self._opt.w[:] = w
         self._e_fn = self._numpy_fn()
         self._net_stale = True
+        self._snapshots.append((self._n_seen, self._e_fn))

@@ -14,6 +14,7 @@ import mujoco
 import numpy as np
 
 from twin import names as N
+from twin.castors import TrailerWheels, apply_castor_friction, trailer_wheels
 from twin.config import BoxObstacle, CircleObstacle, TwinConfig
 
 
@@ -146,6 +147,7 @@ class Ids:
     vehicle_bodies: tuple[int, ...]
     trailer_bodies: tuple[int, ...]
     swivel_qpos: tuple[int, ...]  # castor swivel joints (trailer joints named swivel_*)
+    trailer_wheels: TrailerWheels  # tyres, spin/swivel dofs (twin.castors: load-proportional dry friction)
 
 
 def _numeric(m: mujoco.MjModel, name: str, default: float | None = None) -> float:
@@ -205,6 +207,7 @@ def resolve_ids(m: mujoco.MjModel) -> Ids:
         dynamic_mocap=mocap, vehicle_bodies=tuple(vehicle_bodies), trailer_bodies=tuple(trailer_bodies),
         swivel_qpos=tuple(int(m.jnt_qposadr[j]) for j in range(m.njnt)
                           if m.joint(j).name.startswith(N.TRAILER + N.SWIVEL_JOINT_PREFIX)),
+        trailer_wheels=trailer_wheels(m, tuple(trailer_bodies)),
     )
 
 
@@ -227,6 +230,8 @@ def apply_payload(m: mujoco.MjModel, ids: Ids, payload_kg: float, offset_m: tupl
     m.geom_size[ids.plate_geom] = (r, h / 2, 0.0)
     m.geom_pos[ids.plate_geom] = (0.0, 0.0, h / 2)
     m.geom_rgba[ids.plate_geom, 3] = 1.0 if payload_kg > 0 else 0.0
+    # castor swivel / rolling dry friction is proportional to each wheel's static load (twin.castors)
+    apply_castor_friction(m, ids.trailer_wheels, ids.root_qpos, float(m.geom(N.TYRE_GEOM).size[0]))
 
 
 def skid_friction_scale(m: mujoco.MjModel) -> float:

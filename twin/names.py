@@ -63,6 +63,8 @@ TRAILER_FOOTPRINT_GEOM = TRAILER + "footprint"
 SWIVEL_JOINT_PREFIX = "swivel_"  # castor swivel joints: swivel_fl, swivel_fr, ...
 SKID_GEOM_PREFIX = "skid"  # sliding contact geoms of wheel-less trailers
 NUM_SKID_FRICTION_SCALE = TRAILER + "skid_friction_scale"
+NUM_SWIVEL_FRICTION_ARM = TRAILER + "swivel_friction_arm_m"  # mu_b * r_b of a castor swivel bearing
+NUM_ROLLING_RESISTANCE = TRAILER + "rolling_resistance"  # C_rr of the trailer wheels
 
 # payload
 PLATE_BODY = PAYLOAD + "plate"

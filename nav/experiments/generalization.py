@@ -1,12 +1,21 @@
 """Experiment 1, model generalization (paper Sec. VI-C, Fig. 'generalization' (a)-(f)).
 
 The vehicle drives a scripted course of straights and 90 deg turns open loop in the twin (no MPC,
-so every model sees the same trajectory). At every 10 Hz tick the online residual learns exactly as
-it does in navigation (``OnlineResidual.observe`` then ``update``), and from that tick the hybrid
-model is unrolled 1..N steps with the inputs that were really applied afterwards, three ways:
-nominal f, unweighted f + e, and weighted f + lambda_e(k) e (eq. 7d, eq. 8 with the residual's own
-s_e at that tick). The RMSE of omega_zeta per prediction step over all ticks is the paper's curve.
-The weighted model for other cut-off steps n_c comes from the same unroll (ablation).
+so every model sees the same trajectory), through :class:`nav.io.TwinIO` like the navigation stack
+(nav reaches the twin only through nav.io). Because the drive is open loop it does not depend on the
+models, so it is recorded first (:func:`drive_course`) and the models are scored on the log
+(:func:`score_drive`), tick by tick exactly as the navigation loop (nav.loop.runner) runs them:
+
+    tick k:  res.update()        (learns on frames 0..k-1; s_e, sigma from those only)
+             predict from k      (measured history k-n_f..k, inputs applied at k..k+N-1)
+             res.observe(x_k, u_k)
+
+so the residual that predicts from tick k is the very one navigation would hand the MPC at tick k,
+and nothing after tick k (no omega_{k+1}) has reached it. From each tick the hybrid model is
+unrolled 1..N steps three ways: nominal f, unweighted f + e, weighted f + lambda_e(k) e (eq. 7d,
+eq. 8 with the residual's own s_e at that tick). The RMSE of omega_zeta per prediction step over
+all ticks is the paper's curve. The weighted model for other cut-off steps n_c comes from the same
+unroll (ablation).
 """
 
 from __future__ import annotations
@@ -16,6 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from nav.io import Command
 from training.features import frame_features
 from twin.params import SystemParams
 from twin.state import IDELTA, IOMEGA, IV
@@ -47,39 +57,56 @@ def residual_fn(res):
     return fn
 
 
-def run_condition(cond: Condition, model, cfg: EvalConfig, residual_factory=None, twin_factory=None) -> ConditionRun:
-    """Drive the turn course with one trailer/payload and score the rolling predictions.
+@dataclass
+class Drive:
+    """One open-loop drive: measured and true states ``(T+1, 5)`` and the inputs ``(T, 2)`` applied."""
 
-    ``residual_factory(model) -> OnlineResidual`` and ``twin_factory(TwinConfig) -> Twin`` default
-    to the real ones; tests pass their own.
+    states: np.ndarray
+    truth: np.ndarray
+    inputs: np.ndarray
+    dt_s: float
+
+
+def _twin_io(twin_cfg):
+    from nav.io import TwinIO
+
+    return TwinIO(twin_cfg)
+
+
+def drive_course(io, inputs: np.ndarray) -> Drive:
+    """Apply ``inputs`` one per control tick through a :class:`nav.io.types.RobotIO`.
+
+    The measured state comes from the observations, the true state from ``io.ground_truth()``
+    (judging only; NaN when the robot has none).
     """
-    from twin.config import TwinConfig
+    n_steps = inputs.shape[0]
+    states = np.empty((n_steps + 1, 5))
+    truth = np.full((n_steps + 1, 5), np.nan)
 
-    if twin_factory is None:
-        from twin.sim import Twin as twin_factory  # noqa: N813
-    if residual_factory is None:
-        from training.residual import OnlineResidual, ResidualConfig
+    def record(k: int, obs) -> None:
+        states[k] = obs.state
+        gt = io.ground_truth() if hasattr(io, "ground_truth") else None
+        if gt is not None:
+            truth[k] = gt.state_true
 
-        def residual_factory(m):
-            return OnlineResidual(m, ResidualConfig(n_c=cfg.n_c))
+    obs = io.reset()
+    record(0, obs)
+    for k in range(n_steps):
+        obs = io.send(Command(t_s=float(obs.t_s), v_m_s=float(inputs[k, IV]), delta_rad=float(inputs[k, IDELTA])))
+        record(k + 1, obs)
+    return Drive(states=states, truth=truth, inputs=np.asarray(inputs, dtype=np.float64), dt_s=float(io.params.control_dt_s))
 
-    tw = twin_factory(
-        TwinConfig(trailer=cond.trailer, payload_kg=cond.payload_kg, friction=cfg.friction, lidar=False, seed=cfg.seed)
-    )
-    params: SystemParams = tw.params
-    dt_s = params.control_dt_s
-    if abs(dt_s - model.dt_s) > 1e-9:
-        raise ValueError(f"twin control_dt_s={dt_s} differs from the model's dt_s={model.dt_s}")
-    inputs = turn_course_inputs(params, cfg.course, dt_s)
+
+def score_drive(model, drive: Drive, res, cfg: EvalConfig) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray]:
+    """Rolling predictions of every variant from every tick, with the residual learning online.
+
+    Returns ``(preds {variant: (T, N)} (NaN where no full window), starts (M,), s_e (T,),
+    update_ms (T,))``. Tick order as in navigation (module docstring).
+    """
+    states, inputs = drive.states, drive.inputs
     n_steps = inputs.shape[0]
     horizon_n, n_f = cfg.horizon_n, model.n_f
-    res = residual_factory(model)
     e_fn = residual_fn(res)
-
-    obs = tw.reset()
-    states = np.empty((n_steps + 1, 5))
-    truth = np.empty((n_steps + 1, 5))
-    states[0], truth[0] = obs.state, obs.state_true
     s_e = np.zeros(n_steps)
     update_ms = np.zeros(n_steps)
     names, _ = variant_lambdas(0.0, horizon_n, cfg.n_c_ablation)
@@ -87,10 +114,8 @@ def run_condition(cond: Condition, model, cfg: EvalConfig, residual_factory=None
     preds = {n: np.full((n_steps, horizon_n), np.nan) for n in names}
     starts = []
     for k in range(n_steps):
-        u = inputs[k]
-        res.observe(states[k], u)
         t0 = time.perf_counter()
-        res.update()
+        res.update()  # learns on frames 0..k-1 only
         update_ms[k] = 1e3 * (time.perf_counter() - t0)
         s_e[k] = float(res.s_e)
         if k >= n_f and k + horizon_n <= n_steps:
@@ -102,11 +127,47 @@ def run_condition(cond: Condition, model, cfg: EvalConfig, residual_factory=None
             for name, row in zip(vnames + ["weighted"], omega):
                 preds[name][k] = row
             starts.append(k)
-        obs = tw.step(float(u[IV]), float(u[IDELTA]))
-        states[k + 1], truth[k + 1] = obs.state, obs.state_true
+        res.observe(states[k], inputs[k])  # frame (x_k, u_k): u_k is applied from t_k on
+    return preds, np.asarray(starts, dtype=int), s_e, update_ms
+
+
+def run_condition(cond: Condition, model, cfg: EvalConfig, residual_factory=None, io_factory=None) -> ConditionRun:
+    """Drive the turn course with one trailer/payload and score the rolling predictions.
+
+    ``residual_factory(model) -> OnlineResidual`` and ``io_factory(TwinConfig) -> RobotIO`` (with
+    ``params`` and, for the ground-truth cross-check, ``ground_truth()``) default to the real ones
+    (:class:`nav.io.TwinIO`); tests pass their own.
+    """
+    from twin.config import TwinConfig
+
+    if io_factory is None:
+        io_factory = _twin_io
+    if residual_factory is None:
+        from training.residual import OnlineResidual, ResidualConfig
+
+        def residual_factory(m):
+            return OnlineResidual(m, ResidualConfig(n_c=cfg.n_c, horizon=cfg.horizon_n))
+
+    io = io_factory(
+        TwinConfig(trailer=cond.trailer, payload_kg=cond.payload_kg, friction=cfg.friction, lidar=False, seed=cfg.seed)
+    )
+    try:
+        params: SystemParams = io.params
+        dt_s = params.control_dt_s
+        if abs(dt_s - model.dt_s) > 1e-9:
+            raise ValueError(f"twin control_dt_s={dt_s} differs from the model's dt_s={model.dt_s}")
+        inputs = turn_course_inputs(params, cfg.course, dt_s)
+        drive = drive_course(io, inputs)
+    finally:
+        close = getattr(io, "close", None)
+        if close is not None:
+            close()
+    n_steps, horizon_n = inputs.shape[0], cfg.horizon_n
+    preds, st, s_e, update_ms = score_drive(model, drive, residual_factory(model), cfg)
+    names = list(preds)
+    states, truth = drive.states, drive.truth
 
     ref = states if cfg.truth == "measured" else truth
-    st = np.asarray(starts, dtype=int)
     target = future_windows(ref[:, IOMEGA], st, horizon_n)
     rmse = {n: rmse_per_step(preds[n][st], target).tolist() for n in names}
     # the other convention as a cross-check (measured <-> ground truth): k = 1 and k = N only

@@ -117,7 +117,7 @@ def run_tracking(trailer: str, model_kind: str, model, cfg: EvalConfig, io_facto
             t0 = time.perf_counter()
             # u_hist = u_{t-n_f}..u_{t-1}: u_0 is free and is applied over the next tick (lock-step twin)
             sol = mpc.solve(np.asarray(x_hist), np.asarray(u_hist)[-n_f:] if n_f else np.zeros((0, INPUT_DIM)),
-                            ref_win[:, :2], np.zeros(5), None, s_e=s_e, sigma_w=sigma_w, w_res=res.weights_flat())
+                            ref_win[:, :3], np.zeros(5), None, s_e=s_e, sigma_w=sigma_w, w_res=res.weights_flat())
             solve_ms.append((time.perf_counter() - t0) * 1e3)
             ok = bool(getattr(sol, "ok", False))
             if ok:

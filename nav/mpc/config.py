@@ -46,6 +46,22 @@ class MPCConfig:
     # Q_du on [dv, ddelta] per step: 1 / (0.2 m/s)^2 and 1 / (0.1 rad)^2 scale -> smooth commands,
     # the castor trailers need it (paper Sec. V-C).
     Q_du: tuple[float, float] = (5.0, 20.0)
+    # --- tracking-mode progress term (mode="tracking" only; ignored in navigation) -----------------
+    # The paper's tracking objective is ||x_r - x_r*||^2_Qref alone. With the reference re-sampled
+    # each tick from the trailer's projection, that objective has no memory of lost time: once a
+    # swinging castor trailer lies off the path and points away from it, every forward motion
+    # raises the horizon's position error and v = 0 is the *true* optimum of the horizon problem
+    # (measured before this term: flight case stalled at 24-68 % of the figure-8, every QP "ok",
+    # no slack, no fallback). A speed-tracking term makes standing still never optimal:
+    #   Q_v_ref |v_k - v*_k|^2, v*_k = reference speed (spacing of x_r*_k / dt): 1 / (0.32 m/s)^2 = 10.
+    # Standing through the horizon at v* = 0.6 m/s costs 30 * 10 * 0.36 ~ 110, more than the detour
+    # back to the path costs in position error; a 0.03 m/s mismatch (vehicle vs trailer-point speed
+    # on the eight's 3 m radius) costs 0.01 per stage, negligible against Q_ref (measured: platform
+    # trolley errors unchanged, Q_v_ref in 2..20 all finish the lap; README mpc.md).
+    # Q_yaw_ref |zeta_k - heading*_k|^2 aligns the trailer's yaw with the path; default off: a castor
+    # trailer's yaw is not the path tangent (side slip), and 1..4 doubled the trolley's error.
+    Q_yaw_ref: float = 0.0
+    Q_v_ref: float = 10.0
     # sigma_w scaling law (paper: "diagonal entries scale with sigma_w"): every sigma_w-scaled
     # weight is multiplied by  s(sigma_w) = 1 + sigma_w / sigma_w_ref.  sigma_w is the MSE of omega
     # (rad/s)^2 of the weighted model over the last n_e steps; sigma_w_ref = 1e-3 (rad/s)^2 is
@@ -107,6 +123,13 @@ class MPCConfig:
     soft_strategy: Literal["hard_first", "soft_only"] = "hard_first"
     # fallback command when the QP fails: brake to v = 0, hold the last steering angle
     fallback_v_m_s: float = 0.0
+    # Recovery from standstill (RTI from v = 0 is a poor linearisation point: v tan(delta) makes the
+    # steering sensitivity vanish). When the solution stands still (max v < restart_v_m_s) while the
+    # reference moves (v* > restart_v_m_s), the solver also takes one SQP step from a forward guess
+    # (v ramped at accel_max to the reference speed, current steering) and keeps the lower true
+    # cost. Cold starts from standstill (first call, after a fallback brake or a reset) use the
+    # same forward guess, so a fallback never becomes a permanent stop.
+    restart_v_m_s: float = 0.05
     compile_flags: tuple[str, ...] = field(default=("-O2", "-fPIC", "-shared"))
 
     def __post_init__(self) -> None:

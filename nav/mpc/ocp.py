@@ -31,14 +31,19 @@ import numpy as np
 
 from nav.mpc.config import MPCConfig
 from nav.mpc.model import BodyCircles, TrailerModel
-from twin.state import STATE_DIM
+from twin.state import IV, IZETA, STATE_DIM
 
 # Run-time weight vector (a parameter of the generated code, so weights and the sigma_w scaling
 # never recompile). Order fixed here and only here.
 WEIGHT_FIELDS: tuple[tuple[str, int], ...] = (
     ("Q_t", STATE_DIM), ("Q_ref", 2), ("Q_u", 2), ("Q_du", 2),
     ("lambda_f", 1), ("lambda_r", 1), ("gamma_f_m", 1), ("gamma_r_m", 1), ("d_safe_m", 1),
+    ("Q_yaw_ref", 1), ("Q_v_ref", 1),
 )
+# Rows of the per-stage reference parameter REF (4, N+1): the point x*_k (rear axle in navigation,
+# trailer point in tracking), the path heading at it and the reference speed into it (tracking only).
+REF_ROWS = 4
+REF_XY, REF_HEADING, REF_SPEED = slice(0, 2), 2, 3
 SIGMA_SCALED = ("Q_u", "Q_du", "lambda_f", "lambda_r")  # eq. 7a: scaled by s(sigma_w)
 
 
@@ -100,7 +105,7 @@ def build_ocp(model: TrailerModel, cfg: MPCConfig, circles: BodyCircles) -> OCPF
     v = ca.vertcat(xi, u)
     lam = ca.SX.sym("lam")
     w = ca.SX.sym("w", model.n_w)
-    ref = ca.SX.sym("ref", 2)
+    ref = ca.SX.sym("ref", REF_ROWS)
     wts = ca.SX.sym("wts", n_weights())
     obs = ca.SX.sym("obs", 3, M)
     x_ter = ca.SX.sym("x_ter", STATE_DIM)
@@ -149,7 +154,16 @@ def build_ocp(model: TrailerModel, cfg: MPCConfig, circles: BodyCircles) -> OCPF
 
     def position_residual(x, rf):
         pos = model.trailer_point(x) if tracking else x[0:2]
-        return ca.sqrt(W["Q_ref"]) * (pos - rf)
+        return ca.sqrt(W["Q_ref"]) * (pos - rf[REF_XY])
+
+    def tracking_regularisers(x, rf, uu=None):
+        """Tracking mode: trailer yaw to the path heading, speed to the reference speed (config)."""
+        if not tracking:
+            return []
+        out = [ca.sqrt(W["Q_yaw_ref"]) * (x[IZETA] - rf[REF_HEADING])]
+        if uu is not None:
+            out.append(ca.sqrt(W["Q_v_ref"]) * (uu[IV] - rf[REF_SPEED]))
+        return out
 
     def state_constraints(x):
         h = [model.hitch_angle(x)]
@@ -161,6 +175,7 @@ def build_ocp(model: TrailerModel, cfg: MPCConfig, circles: BodyCircles) -> OCPF
     u_prev = xi[lay.prev_input()]
     r_stage = ca.vertcat(
         position_residual(xi, ref),
+        *tracking_regularisers(xi, ref, u),
         ca.sqrt(W["Q_u"]) * u,
         ca.sqrt(W["Q_du"]) * (u - u_prev),
         *obstacle_residuals(xi),
@@ -179,7 +194,7 @@ def build_ocp(model: TrailerModel, cfg: MPCConfig, circles: BodyCircles) -> OCPF
 
     # --- terminal node k = N over xi_N ------------------------------------------------------------
     if tracking:
-        r_term = position_residual(xi, ref)
+        r_term = ca.vertcat(position_residual(xi, ref), *tracking_regularisers(xi, ref))
     else:
         r_term = ca.sqrt(W["Q_t"]) * (xi[0:STATE_DIM] - x_ter)  # l_t
     idx_ct = _cols(ca.jacobian(r_term, xi).sparsity())
@@ -197,7 +212,7 @@ def build_ocp(model: TrailerModel, cfg: MPCConfig, circles: BodyCircles) -> OCPF
     xi0 = ca.MX.sym("xi0", nx)
     U = ca.MX.sym("U", nu, N)
     LAM = ca.MX.sym("LAM", 1, N)
-    REF = ca.MX.sym("REF", 2, N + 1)
+    REF = ca.MX.sym("REF", REF_ROWS, N + 1)
     WTS = ca.MX.sym("WTS", n_weights())
     OBS = ca.MX.sym("OBS", 3, M)
     Wm = ca.MX.sym("W", model.n_w)

@@ -117,7 +117,8 @@ class Condenser:
             # columns beyond c + nu stay zero (causality)
 
     def build(self, out: dict, U: np.ndarray, u_lb: np.ndarray, u_ub: np.ndarray, rate: np.ndarray,
-              u_prev: np.ndarray, hitch_max: float, yaw_max: float, fix_u0: np.ndarray | None) -> dict:
+              u_prev: np.ndarray, hitch_max: float, yaw_max: float, fix_u0: np.ndarray | None,
+              yaw_max0: float | None = None) -> dict:
         """Condensed cost and rows around the linearisation point. ``out``: reshaped lin outputs."""
         nx, nu, N, nU = self.nx, self.nu, self.N, self.nU
         self.sensitivities(out["A"], out["B"])
@@ -153,6 +154,9 @@ class Condenser:
         for i in range(nu):
             yaw_rows[np.arange(N), nu * np.arange(N) + i] = yaw_grad[:, i]
         yaw_val = out["hs"][:, self.row_yaw]
+        yaw_bound = np.full(N, yaw_max)
+        if yaw_max0 is not None:  # k = 0 relative to the input being applied (never infeasible)
+            yaw_bound[0] = max(yaw_max, yaw_max0)
         # rate rows
         Uf = U.reshape(-1, order="F")  # [u_0; u_1; ...]
         dU_prev = self.R @ Uf
@@ -173,7 +177,7 @@ class Condenser:
             ubx[:nu] = fix_u0 - Uf[:nu]
         return dict(H=H, g=g, rate_rows=self.R, rate_lo=lo_r, rate_hi=hi_r,
                     hitch_rows=hitch_rows, hitch_lo=-hitch_max - hitch_val, hitch_hi=hitch_max - hitch_val,
-                    yaw_rows=yaw_rows, yaw_lo=-yaw_max - yaw_val, yaw_hi=yaw_max - yaw_val,
+                    yaw_rows=yaw_rows, yaw_lo=-yaw_bound - yaw_val, yaw_hi=yaw_bound - yaw_val,
                     obs_rows=obs_rows.reshape(N * self.n_keep, nU), obs_lo=-obs_val.reshape(-1),
                     lbx=lbx, ubx=ubx, obs_val=obs_val, hitch_val=hitch_val, yaw_val=yaw_val)
 

@@ -26,7 +26,7 @@ import numpy as np
 from nav.mpc.codegen import compile_functions
 from nav.mpc.config import MPCConfig
 from nav.mpc.model import BodyCircles, TrailerModel
-from nav.mpc.ocp import build_ocp, weight_vector
+from nav.mpc.ocp import REF_HEADING, REF_ROWS, REF_SPEED, REF_XY, build_ocp, weight_vector
 from nav.mpc.qp import Condenser
 from twin.params import SystemParams
 from twin.state import IDELTA, INPUT_DIM, IPSI, IV, IX, IY, IZETA, STATE_DIM
@@ -162,7 +162,9 @@ class MPC:
         u_hist = self._check("u_hist", u_hist, (n_f, INPUT_DIM))
         if not (np.isfinite(s_e) and np.isfinite(sigma_w)):
             raise ValueError(f"MPC.solve: s_e and sigma_w must be finite, got {s_e}, {sigma_w}")
-        ref = self._check("ref_xy", ref_xy, (N + 1, 2))
+        ref_in = np.asarray(ref_xy, dtype=float)
+        ref_cols = ref_in.shape[1] if ref_in.ndim == 2 and ref_in.shape[1] in (2, 3) else 2
+        ref_in = self._check("ref_xy", ref_xy, (N + 1, ref_cols))
         x_ter = self._check("x_ter", x_ter, (STATE_DIM,)).copy()
         w = np.zeros(self.n_w) if w_res is None else self._check("w_res", w_res, (self.n_w,))
         xi0 = lay.lift(x_hist, u_hist)
@@ -173,49 +175,47 @@ class MPC:
         obs = self._obstacles(obstacles, xi0)
         lam = np.asarray(cfg.lambda_e(float(s_e)))[None, :]  # eq. 8 (parameter, no rebuild)
         wts = weight_vector(cfg, float(sigma_w))
-        args_tail = (lam, ref.T, wts, obs, w, x_ter)
+        ref = self._reference(ref_in, xi0)
+        args_tail = (lam, ref, wts, obs, w, x_ter)
+        # bounds relative to a measured state that is already outside them (7f-g stay feasible:
+        # the hitch bound is never tighter than the current |theta|, the k = 0 yaw-rate bound
+        # never tighter than the yaw rate of the input being applied)
+        theta0 = float(xi0[IPSI] - xi0[IZETA])
+        hitch_max = max(self.hitch_max_rad, abs(theta0))
+        yaw_prev = abs(float(u_prev[IV] * np.tan(u_prev[IDELTA]) / self.params.wheelbase_m))
+        yaw_max0 = max(self.yaw_max_rad_s, yaw_prev)
+        v_ref_max = float(np.max(ref[REF_SPEED, :N]))
 
-        # warm start: previous solution shifted by one sample
+        # warm start: previous solution shifted by one sample; cold start: a forward guess
         if self._U_warm is not None:
             U = np.concatenate([self._U_warm[:, 1:], self._U_warm[:, -1:]], axis=1)
-        else:
+        elif u_prev[IV] < cfg.restart_v_m_s:  # cold start from standstill (first call, after a fallback)
+            U = self._forward_guess(u_prev, ref[REF_SPEED, :N])
+        else:  # cold start while moving: hold the input being applied
             U = np.tile(np.clip(u_prev, self.u_lb, self.u_ub)[:, None], (1, N))
         U = np.clip(U, self.u_lb[:, None], self.u_ub[:, None])
         if fix_u0 is not None:
             U[:, 0] = fix_u0  # eq. 7c (may lie outside the box: it is a measurement)
 
-        status, ok, soft, slack_max, iters = "ok", True, False, 0.0, 0
         timing = {"lin_ms": 0.0, "condense_ms": 0.0, "qp_ms": 0.0}
-        qp_status = ""
-        try:
-            for it in range(cfg.sqp_iters):
-                ta = time.perf_counter()
-                out = self._unpack_lin(self._lin(xi0, U, *args_tail))
-                tb = time.perf_counter()
-                d = self.condenser.build(out, U, self.u_lb, self.u_ub, self.rate, u_prev,
-                                         self.hitch_max_rad, self.yaw_max_rad_s, fix_u0)
-                tc = time.perf_counter()
-                timing["lin_ms"] += (tb - ta) * 1e3
-                timing["condense_ms"] += (tc - tb) * 1e3
-                res = None
-                if cfg.soft_strategy == "hard_first":
-                    res = self.condenser.solve_hard(d)
-                if res is None or not res.ok:
-                    res = self.condenser.solve_soft(d)
-                timing["qp_ms"] += (time.perf_counter() - tc) * 1e3
-                qp_status = res.status
-                iters = it + 1
-                if not res.ok:
-                    ok, status = False, f"qp failed: {res.status}"
-                    break
-                soft = soft or res.soft
-                slack_max = max(slack_max, float(np.max(res.slack, initial=0.0)))
-                step = res.dU.reshape(N, nu).T
-                U = U + step
-                if np.max(np.abs(step)) < cfg.sqp_tol:
-                    break
-        except (RuntimeError, ValueError, np.linalg.LinAlgError) as exc:  # solver-side failure
-            ok, status = False, f"solver error: {str(exc).splitlines()[0][:120]}"
+        bounds = (u_prev, hitch_max, yaw_max0, fix_u0)
+        U, ok, status, soft, slack_max, iters, qp_status = self._sqp(xi0, U, args_tail, bounds, timing,
+                                                                     cfg.sqp_iters)
+        restarted = False
+        if ok and np.max(U[IV, :]) < cfg.restart_v_m_s and v_ref_max > cfg.restart_v_m_s:
+            # standstill while the reference moves: one more SQP step from a forward guess, keep the
+            # lower true cost (v = 0 is a stationary point of the GN model in the steering)
+            U2 = np.clip(self._forward_guess(u_prev, ref[REF_SPEED, :N]), self.u_lb[:, None], self.u_ub[:, None])
+            if fix_u0 is not None:
+                U2[:, 0] = fix_u0
+            U2, ok2, _st2, soft2, sl2, it2, qs2 = self._sqp(xi0, U2, args_tail, bounds, timing, cfg.sqp_iters)
+            if ok2 and np.all(np.isfinite(U2)):
+                c1 = self._true_cost(xi0, U, args_tail, hitch_max)
+                c2 = self._true_cost(xi0, U2, args_tail, hitch_max)
+                if c2 < c1:
+                    U, soft, slack_max, qp_status, restarted = U2, soft2, sl2, qs2, True
+                    status = "ok (restarted from a forward guess)"
+            iters += it2
 
         if ok and not np.all(np.isfinite(U)):
             ok, status = False, "non-finite step"
@@ -239,8 +239,95 @@ class MPC:
             solve_ms=(time.perf_counter() - t0) * 1e3, cost=float(cost), ok=ok, iterations=iters,
             soft=soft, max_slack=slack_max, fallback=fallback, min_obstacle_distance_m=min_d,
             max_abs_hitch_rad=float(np.max(np.abs(hx[:, self.ocp.row_hitch]))),
-            info={**timing, "qp_status": qp_status, "cpu_ms": (time.thread_time() - c0) * 1e3},
+            info={**timing, "qp_status": qp_status, "cpu_ms": (time.thread_time() - c0) * 1e3,
+                  "restarted": restarted},
         )
+
+    def _sqp(self, xi0, U, args_tail, bounds, timing: dict, n_iter: int):
+        """Gauss-Newton SQP steps from ``U``: -> (U, ok, status, soft, max_slack, iterations, qp_status)."""
+        cfg, N, nu = self.cfg, self.cfg.N, self.layout.nu
+        u_prev, hitch_max, yaw_max0, fix_u0 = bounds
+        status, ok, soft, slack_max, iters, qp_status = "ok", True, False, 0.0, 0, ""
+        try:
+            for it in range(n_iter):
+                ta = time.perf_counter()
+                out = self._unpack_lin(self._lin(xi0, U, *args_tail))
+                tb = time.perf_counter()
+                d = self.condenser.build(out, U, self.u_lb, self.u_ub, self.rate, u_prev,
+                                         hitch_max, self.yaw_max_rad_s, fix_u0, yaw_max0=yaw_max0)
+                tc = time.perf_counter()
+                timing["lin_ms"] += (tb - ta) * 1e3
+                timing["condense_ms"] += (tc - tb) * 1e3
+                res = None
+                if cfg.soft_strategy == "hard_first":
+                    res = self.condenser.solve_hard(d)
+                if res is None or not res.ok:
+                    res = self.condenser.solve_soft(d)
+                timing["qp_ms"] += (time.perf_counter() - tc) * 1e3
+                qp_status = res.status
+                iters = it + 1
+                if not res.ok:
+                    ok, status = False, f"qp failed: {res.status}"
+                    break
+                soft = soft or res.soft
+                slack_max = max(slack_max, float(np.max(res.slack, initial=0.0)))
+                step = res.dU.reshape(N, nu).T
+                U = U + step
+                if np.max(np.abs(step)) < cfg.sqp_tol:
+                    break
+        except (RuntimeError, ValueError, np.linalg.LinAlgError) as exc:  # solver-side failure
+            ok, status = False, f"solver error: {str(exc).splitlines()[0][:120]}"
+        return U, ok, status, soft, slack_max, iters, qp_status
+
+    def _true_cost(self, xi0, U, args_tail, hitch_max: float) -> float:
+        """eq. 7a at the rollout of U plus the exact L1 penalty of the hitch (7f) and obstacle (7e)
+        violations, k = 1..N (what the soft QP minimises, evaluated on the nonlinear model)."""
+        X, cost, hs, ht = self._unpack_eval(self._eval(xi0, U, *args_tail))
+        hx = np.concatenate([hs[1:], ht[None]], axis=0)
+        viol = np.maximum(np.abs(hx[:, self.ocp.row_hitch]) - hitch_max, 0.0)
+        if hx[:, self.ocp.rows_obs].size:
+            viol = viol + np.max(np.maximum(-hx[:, self.ocp.rows_obs], 0.0), axis=1)
+        return float(cost + self.cfg.slack_l1 * np.sum(viol)) if np.all(np.isfinite(X)) else float("inf")
+
+    def _reference(self, ref_in: np.ndarray, xi0: np.ndarray) -> np.ndarray:
+        """REF (4, N+1): points, path heading (on zeta_0's branch) and the speed into the next point."""
+        N, dt = self.cfg.N, self.cfg.dt_s
+        out = np.zeros((REF_ROWS, N + 1))
+        xy = ref_in[:, :2]
+        out[REF_XY, :] = xy.T
+        seg = np.diff(xy, axis=0)
+        dist = np.hypot(seg[:, 0], seg[:, 1])
+        out[REF_SPEED, :N] = dist / dt
+        if ref_in.shape[1] == 3:
+            head = np.unwrap(ref_in[:, 2])
+        else:  # tangent of the polyline; where it does not move, the last known tangent (or zeta_0)
+            head = np.full(N + 1, np.nan)
+            moving = dist > 1e-6
+            head[:N][moving] = np.arctan2(seg[moving, 1], seg[moving, 0])
+            last = float(xi0[IZETA])
+            for k in range(N + 1):
+                if np.isnan(head[k]):
+                    head[k] = last
+                last = head[k]
+            head = np.unwrap(head)
+        # branch nearest the current trailer yaw (zeta is unwrapped)
+        z0 = float(xi0[IZETA])
+        head = head + (z0 + np.mod(head[0] - z0 + np.pi, 2.0 * np.pi) - np.pi - head[0])
+        out[REF_HEADING, :] = head
+        return out
+
+    def _forward_guess(self, u_prev: np.ndarray, v_ref: np.ndarray) -> np.ndarray:
+        """A feasible forward input guess (nu, N): v ramped at the acceleration bound from the last
+        input towards the reference speed, steering held."""
+        N = self.cfg.N
+        U = np.tile(np.clip(u_prev, self.u_lb, self.u_ub)[:, None], (1, N)).astype(float)
+        v = float(U[IV, 0])
+        dv = float(self.rate[IV])
+        for k in range(N):
+            target = float(np.clip(v_ref[k], self.u_lb[IV], self.u_ub[IV]))
+            v = v + float(np.clip(target - v, -dv, dv))
+            U[IV, k] = v
+        return U
 
     def _fallback_inputs(self, u_prev: np.ndarray, fix_u0) -> np.ndarray:
         """Brake, hold steering (held over the horizon so x_pred shows the stop)."""

@@ -6,6 +6,13 @@
 -->
 <mujoco model="platform_trolley">
   <compiler angle="radian" autolimits="true"/>
+  <custom>
+    <!-- dry friction written into dof_frictionloss by twin.castors, proportional to each wheel's static
+         load N: swivel bearing torque = swivel_friction_arm_m * N (mu_b 0.05 x r_b 30 mm swivel race), rolling
+         resistance = rolling_resistance * N at the contact (hard castors on a hard floor). README.md -->
+    <numeric name="swivel_friction_arm_m" data="0.0015"/>
+    <numeric name="rolling_resistance" data="0.03"/>
+  </custom>
   <default>
     <default class="trolley">
       <default class="trolley_visual">
@@ -19,10 +26,10 @@
               density="0" friction="0.8 0.005 0.0001" rgba="0.1 0.1 0.1 0.5"/>
       </default>
       <default class="trolley_wheel_joint">
-        <joint type="hinge" axis="0 1 0" damping="0.002" armature="0.0005"/>
+        <joint type="hinge" axis="0 1 0" damping="0.0005" armature="0.0005" solreffriction="0.004 1" solimpfriction="0.99 0.999 0.001 0.5 2"/>
       </default>
       <default class="trolley_swivel_joint">
-        <joint type="hinge" axis="0 0 1" damping="0.005" armature="0.002"/>
+        <joint type="hinge" axis="0 0 1" damping="0.005" armature="0.002" solreffriction="0.004 1" solimpfriction="0.99 0.999 0.001 0.5 2"/>
       </default>
     </default>
   </default>
