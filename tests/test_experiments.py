@@ -249,6 +249,43 @@ def test_generalization_scores_three_models_and_residual_learns(monkeypatch):
     assert set(s) == {"nominal", "unweighted", "weighted"}
 
 
+def test_generalization_residual_sees_only_the_past_in_navigation_order():
+    """At tick k the residual that predicts has learned on frames 0..k-1 (update before observe, as
+    nav.loop does), s_e of that tick is recorded, and no state after x_k reaches it."""
+    from nav.experiments import generalization as G
+
+    class Spy:
+        def __init__(self):
+            self.frames, self.log, self.s_e = [], [], 0
+
+        def observe(self, x, u):
+            self.frames.append(np.array(x))
+
+        def update(self):
+            self.s_e = len(self.frames) % 2  # a switch that depends on what was seen
+            self.log.append(("update", len(self.frames)))
+
+        def e_omega_numpy(self, z):
+            self.log.append(("predict", len(self.frames)))
+            return np.zeros(np.atleast_2d(z).shape[0])
+
+    rng = np.random.default_rng(0)
+    n = 60
+    drive = G.Drive(states=rng.normal(0, 0.1, (n + 1, 5)), truth=np.full((n + 1, 5), np.nan),
+                    inputs=np.tile([0.5, 0.1], (n, 1)), dt_s=0.1)
+    cfg = EvalConfig(horizon_n=10, n_c=5, n_c_ablation=(5,))
+    spy = Spy()
+    preds, starts, s_e, _ = G.score_drive(_model(), drive, spy, cfg)
+    assert starts[0] == 3 and starts[-1] == n - 10
+    seen = [c for kind, c in spy.log if kind == "predict"]
+    assert sorted(set(seen)) == list(starts)  # predictions from tick k made with frames 0..k-1 observed
+    ups = [c for kind, c in spy.log if kind == "update"]
+    assert ups == list(range(n))  # update at tick k sees frames 0..k-1 only
+    assert np.array_equal(s_e, np.arange(n) % 2)
+    np.testing.assert_array_equal(spy.frames[-1], drive.states[n - 1])  # x_T never observed before the end
+    assert np.all(np.isfinite(preds["nominal"][starts])) and np.all(np.isnan(preds["nominal"][: starts[0]]))
+
+
 # ----------------------------------------------------------------------------- report and plots
 def _synthetic_metrics(weighted_worse: bool = False) -> dict:
     k = np.arange(1, 31)

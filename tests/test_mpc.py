@@ -306,7 +306,7 @@ def test_condensed_sensitivities_match_finite_differences(nav_mpc):
     lam = np.asarray(mpc.cfg.lambda_e(1.0))[None, :]
     from nav.mpc.ocp import weight_vector
 
-    tail = (lam, _straight_ref().T, weight_vector(mpc.cfg, 1e-3), mpc._obstacles(None, xi0), w, np.zeros(5))
+    tail = (lam, mpc._reference(_straight_ref(), xi0), weight_vector(mpc.cfg, 1e-3), mpc._obstacles(None, xi0), w, np.zeros(5))
     out = mpc._unpack_lin(mpc._lin(xi0, U, *tail))
     mpc.condenser.sensitivities(out["A"], out["B"])
     S = mpc.condenser.T[:, : mpc.layout.nx, :].copy()  # (N+1, nx, 2N)
@@ -330,7 +330,7 @@ def test_condensed_gradient_matches_finite_differences_of_the_cost(nav_mpc):
 
     obs = mpc._obstacles(np.array([[1.5, 0.4, 0.3], [2.0, -0.8, 0.2]]), xi0)
     ref = _straight_ref()
-    tail = (np.asarray(mpc.cfg.lambda_e(1.0))[None, :], ref.T, weight_vector(mpc.cfg, 1e-3), obs, w,
+    tail = (np.asarray(mpc.cfg.lambda_e(1.0))[None, :], mpc._reference(ref, xi0), weight_vector(mpc.cfg, 1e-3), obs, w,
             terminal_state(ref))
     out = mpc._unpack_lin(mpc._lin(xi0, U, *tail))
     d = mpc.condenser.build(out, U, mpc.u_lb, mpc.u_ub, mpc.rate, uh[-1], mpc.hitch_max_rad,

@@ -260,6 +260,32 @@ def test_flight_case_settles_inside_the_hitch_limit_in_a_gentle_turn(payload_kg:
         theta.append(tw.hitch_angle_true())
     last = np.array(theta[-50:])  # last 5 s
     lim = tw.params.hitch_limit_rad
-    assert max(abs(t) for t in theta) < 0.6 * lim
+    # measured 42-44 deg (0 / 20 kg): the swivels' dry friction holds the castors near the turn-entry
+    # angle, above the 24 deg of an axle at the castor centroid (Coulomb hysteresis, flight_case README)
+    assert max(abs(t) for t in theta) < 0.7 * lim
     assert np.all(last > 0.0)  # trails on the inside of a left turn, not swung out
     assert float(np.ptp(last)) < math.radians(3.0)  # settled: < 3 deg peak to peak
+
+
+def test_castor_friction_is_load_proportional_and_follows_set_payload() -> None:
+    """twin.castors: swivel torque = mu_b r_b N and rolling loss = C_rr r N from the static wheel loads;
+    set_payload recomputes them exactly as a fresh model with that payload would."""
+    light = Twin(quiet(trailer="flight_case", payload_kg=0.0))
+    heavy = Twin(quiet(trailer="flight_case", payload_kg=20.0))
+    w = light.ids.trailer_wheels
+    swivels = [s for s in w.swivel_dofs if s >= 0]
+    assert len(swivels) == 4 and len(w.spin_dofs) == 4
+    fl_light, fl_heavy = light.model.dof_frictionloss, heavy.model.dof_frictionloss
+    g = 9.81
+    # the four castors carry the case's weight less what the hitch takes: 20 kg adds ~20 kg g in total
+    arm = float(light.model.numeric("trailer/swivel_friction_arm_m").data[0])
+    added_n = (fl_heavy[swivels].sum() - fl_light[swivels].sum()) / arm
+    assert 0.7 * 20 * g < added_n < 1.1 * 20 * g
+    assert np.all(fl_heavy[list(w.spin_dofs)] > 1.5 * fl_light[list(w.spin_dofs)])
+    assert 0.01 < fl_light[swivels].min() and fl_heavy[swivels].max() < 0.2  # N m: real case castors
+    light.set_payload(20.0)
+    assert np.array_equal(light.model.dof_frictionloss, heavy.model.dof_frictionloss)
+    light.reset(), heavy.reset()
+    for _ in range(20):
+        a, b = light.step(0.5, 0.3), heavy.step(0.5, 0.3)
+    assert np.array_equal(a.state_true, b.state_true)

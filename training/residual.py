@@ -64,11 +64,14 @@ class ResidualConfig:
     n_c: int = 15  # lambda_e cutoff step
     hidden: tuple[int, ...] = RESIDUAL_HIDDEN
     lr: float = 3e-3  # Adam, kept across ticks (our choice: fast enough to track a drift in ~50 ticks)
-    steps_per_update: int = 1  # gradient steps per 10 Hz tick (0: never train; e stays 0)
-    loss_horizon: int = 10  # h: rolling-loss length in ticks (1 = one-step teacher-forced loss)
-    max_windows: int = 32  # rollout windows per gradient step (strided over the n_t window, rotating)
+    # Our choices below (the paper gives none), tuned on the twin's generalization course and the
+    # analytic drift test, within the 5 ms per-tick budget (~3 ms median on the 2-core machine):
+    steps_per_update: int = 3  # gradient steps per 10 Hz tick (0: never train; e stays 0)
+    loss_horizon: int = 5  # h: rolling-loss ticks; the first third of n_c, where lambda_e >= 2/3
+    #                        (1 = the one-step teacher-forced loss; 10-15 were no better, 2-3x dearer)
+    max_windows: int = 16  # rollout windows per gradient step (strided over the n_t window, rotating)
     weight_decay: float = 1e-2  # L2 toward the initial weights (zero output layer: toward e = 0)
-    sigma_eval: str = "prequential"  # "prequential" (out-of-sample) | "in_sample" (current weights)
+    sigma_eval: str = "prequential"  # "prequential" (out-of-sample, default) | "in_sample" (old)
     horizon: int = 30  # N, length of lambdas() for the MPC
     seed: int = 0
 

@@ -74,6 +74,7 @@ def _numeric(m: mujoco.MjModel, name: str) -> float:
 def static_wheel_loads_n(m: mujoco.MjModel, wheels: TrailerWheels, root_qpos: int, wheel_radius_m: float) -> np.ndarray:
     """Normal force (N) on each trailer tyre with the rig at rest on a flat floor (see module doc)."""
     d = mujoco.MjData(m)
+    mujoco.mj_setConst(m, d)  # masses may just have changed (payload): stale invweight0 would change the settle
     saved_friction = m.pair_friction.copy()
     m.pair_friction[:, :2] = 1.0  # the floor friction barely moves static loads; fixed so they depend on payload only
     d.qpos[root_qpos:root_qpos + 3] = (FAR_X_M, 0.0, wheel_radius_m + 0.0005)

@@ -62,6 +62,7 @@ class MPCConfig:
     # trailer's yaw is not the path tangent (side slip), and 1..4 doubled the trolley's error.
     Q_yaw_ref: float = 0.0
     Q_v_ref: float = 10.0
+    Q_sway: float = 1.0
     # sigma_w scaling law (paper: "diagonal entries scale with sigma_w"): every sigma_w-scaled
     # weight is multiplied by  s(sigma_w) = 1 + sigma_w / sigma_w_ref.  sigma_w is the MSE of omega
     # (rad/s)^2 of the weighted model over the last n_e steps; sigma_w_ref = 1e-3 (rad/s)^2 is

@@ -31,14 +31,14 @@ import numpy as np
 
 from nav.mpc.config import MPCConfig
 from nav.mpc.model import BodyCircles, TrailerModel
-from twin.state import IV, IZETA, STATE_DIM
+from twin.state import IOMEGA, IV, IZETA, STATE_DIM
 
 # Run-time weight vector (a parameter of the generated code, so weights and the sigma_w scaling
 # never recompile). Order fixed here and only here.
 WEIGHT_FIELDS: tuple[tuple[str, int], ...] = (
     ("Q_t", STATE_DIM), ("Q_ref", 2), ("Q_u", 2), ("Q_du", 2),
     ("lambda_f", 1), ("lambda_r", 1), ("gamma_f_m", 1), ("gamma_r_m", 1), ("d_safe_m", 1),
-    ("Q_yaw_ref", 1), ("Q_v_ref", 1),
+    ("Q_yaw_ref", 1), ("Q_v_ref", 1), ("Q_sway", 1),
 )
 # Rows of the per-stage reference parameter REF (4, N+1): the point x*_k (rear axle in navigation,
 # trailer point in tracking), the path heading at it and the reference speed into it (tracking only).
@@ -163,6 +163,9 @@ def build_ocp(model: TrailerModel, cfg: MPCConfig, circles: BodyCircles) -> OCPF
         out = [ca.sqrt(W["Q_yaw_ref"]) * (x[IZETA] - rf[REF_HEADING])]
         if uu is not None:
             out.append(ca.sqrt(W["Q_v_ref"]) * (uu[IV] - rf[REF_SPEED]))
+            # hitch rate d theta / dt = v tan(delta) / l - omega_zeta: zero in a steady turn, the
+            # trailer's swing relative to the vehicle otherwise
+            out.append(ca.sqrt(W["Q_sway"]) * (model.yaw_rate(uu) - x[IOMEGA]))
         return out
 
     def state_constraints(x):

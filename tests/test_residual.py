@@ -1,0 +1,230 @@
+"""training.residual: the rolling residual loss, the prequential sigma/s_e, the weight-decay anchor.
+
+Analytic plants only (training.synthetic) and random nominal models: seconds, no twin.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from training.features import FOMEGA
+from training.model import NominalModel
+from training.residual import (FlatMLPAdam, OnlineResidual, ResidualConfig, ResidualNet, rolling_loss_grad,
+                               s_e_rule)
+from training.rollout import rollout_frames_numpy, rollout_frames_torch
+from training.synthetic import SyntheticParams, SyntheticPlant, excitation
+from twin.state import IOMEGA
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    old = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(old)
+
+
+def _model(seed: int = 0, predict_increment: bool = True) -> NominalModel:
+    torch.manual_seed(seed)
+    m = NominalModel(n_f=3, dt_s=0.1, wheelbase_m=0.5, predict_increment=predict_increment,
+                     frame_mean=[0.0, 0.0, 0.5, 0.0], frame_std=[0.4, 0.3, 0.3, 0.3], out_std=0.05)
+    m.eval()
+    return m
+
+
+def _windows(rng, batch: int, h: int):
+    hist = np.stack([rng.normal(0, 0.3, (batch, 4)), rng.normal(0, 0.2, (batch, 4)),
+                     rng.uniform(0.2, 0.8, (batch, 4)), rng.normal(0, 0.2, (batch, 4))], axis=-1)
+    fut = np.stack([rng.uniform(0.2, 0.8, (batch, h - 1)), rng.normal(0, 0.2, (batch, h - 1))], axis=-1)
+    return hist, fut, rng.normal(0, 0.2, (batch, h))
+
+
+@pytest.mark.parametrize("predict_increment", [True, False])
+def test_rolling_loss_gradient_equals_torch_autograd(predict_increment):
+    """Hand-written BPTT through f, e and the theta row == torch autograd of the rollout training uses."""
+    model = _model(1, predict_increment)
+    net = ResidualNet.for_model(model)
+    rng = np.random.default_rng(0)
+    w = rng.normal(0.0, 0.3, net.n_w)
+    net.load_flat(w)
+    hist, fut, target = _windows(rng, 24, 7)
+    opt = FlatMLPAdam(net.n_in, net.hidden, w, 1e-3)
+    loss = rolling_loss_grad(model.numpy_params(), model.n_f, model.dt_s, model.wheelbase_m, predict_increment,
+                             opt._wv, opt._gv, net._np_mean, net._np_std, net.out_scale, hist, fut, target)
+    _, om = rollout_frames_torch(model, torch.from_numpy(hist), torch.from_numpy(fut), residual=net, lambdas=1.0)
+    lt = torch.mean((om - torch.from_numpy(target)) ** 2) / net.out_scale ** 2
+    net.zero_grad()
+    lt.backward()
+    g_t = np.concatenate([p.grad.numpy().reshape(-1) for layer in net.mlp.layers for p in (layer.weight, layer.bias)])
+    assert loss == pytest.approx(float(lt.detach()), rel=1e-12)
+    np.testing.assert_allclose(opt.g, g_t, rtol=1e-9, atol=1e-9 * np.abs(g_t).max())
+    # and the forward is the rollout the MPC / experiments use (numpy)
+    _, om_np = rollout_frames_numpy(model, hist, fut, net.numpy_fn(), 1.0)
+    assert np.mean((om_np - target) ** 2) / net.out_scale ** 2 == pytest.approx(loss, rel=1e-12)
+
+
+def test_loss_horizon_one_is_the_one_step_loss():
+    """h = 1: the rolling loss is exactly the teacher-forced MSE of e against omega_{k+1} - f(z_k)."""
+    model = _model(2)
+    net = ResidualNet.for_model(model)
+    rng = np.random.default_rng(3)
+    w = rng.normal(0.0, 0.3, net.n_w)
+    hist, fut, target = _windows(rng, 40, 1)
+    a = FlatMLPAdam(net.n_in, net.hidden, w, 1e-3)
+    b = FlatMLPAdam(net.n_in, net.hidden, w, 1e-3)
+    loss_r = rolling_loss_grad(model.numpy_params(), model.n_f, model.dt_s, model.wheelbase_m, True,
+                               a._wv, a._gv, net._np_mean, net._np_std, net.out_scale, hist, fut, target)
+    z = hist.reshape(hist.shape[0], -1)
+    y = (target[:, 0] - model.f_omega_numpy(z)) / net.out_scale
+    loss_1 = b.loss_grad((z - net._np_mean) / net._np_std, y)
+    assert loss_r == pytest.approx(loss_1, rel=1e-12)
+    np.testing.assert_allclose(a.g, b.g, rtol=1e-10, atol=1e-14)
+
+
+def test_training_windows_are_aligned_and_inside_n_t():
+    """Window i: history = measured frames, targets = the measured omega of the next h frames, z_k -> omega_{k+1}."""
+    model = _model()
+    cfg = ResidualConfig(n_t=50, loss_horizon=5)
+    res = OnlineResidual(model, cfg)
+    rng = np.random.default_rng(0)
+    states = rng.normal(0.0, 0.2, (120, 5))
+    inputs = rng.normal(0.0, 0.2, (120, 2))
+    for x, u in zip(states, inputs):
+        res.observe(x, u)
+    hist, fut, target = res.training_windows()
+    assert hist.shape == (50 - 5 + 1, 4, 4) and fut.shape == (46, 4, 2) and target.shape == (46, 5)
+    np.testing.assert_array_equal(target[-1], states[-5:, IOMEGA])  # the newest target is the newest omega
+    np.testing.assert_array_equal(hist[-1, -1, FOMEGA], states[-6, IOMEGA])  # ...predicted from the frame before
+    np.testing.assert_array_equal(fut[-1], inputs[-5:-1])  # with the inputs applied in between
+    np.testing.assert_array_equal(target[0], states[-50:-45, IOMEGA])  # oldest target: n_t ticks back
+    # early on the horizon shrinks to what is there, and nothing before n_f + 2 frames
+    res2 = OnlineResidual(model, cfg)
+    for x, u in zip(states[:4], inputs[:4]):
+        res2.observe(x, u)
+        assert res2.training_windows()[0].shape[0] == 0
+    res2.observe(states[4], inputs[4])
+    h, _, t = res2.training_windows()
+    assert h.shape[0] == 1 and t.shape == (1, 1)
+
+
+def _noise_run(model, cfg: ResidualConfig, ticks: int = 300, seed: int = 5):
+    """The plant the nominal was fitted to, plus white omega measurement noise: nothing to learn."""
+    plant = SyntheticPlant(SyntheticParams(), 0.1, seed)
+    u = excitation(ticks, np.random.default_rng(seed))
+    rng = np.random.default_rng(seed + 1)
+    res = OnlineResidual(model, cfg)
+    s_e, ratio = [], []
+    for k in range(ticks):
+        x = plant.x.copy()
+        x[IOMEGA] += rng.normal(0.0, 0.02)
+        res.update()
+        s_e.append(res.s_e)
+        ratio.append(res.sigma_fe / res.sigma_f if res.sigma_f > 0 else np.nan)
+        res.observe(x, u[k])
+        plant.step(u[k])
+    return np.array(s_e), np.array(ratio), res
+
+
+def _fit_nominal_to_plant():
+    from training.synthetic import synthetic_dataset
+    from training.train import TrainConfig, train_nominal
+    return train_nominal(synthetic_dataset(n_traj=8, steps=300, seed=0), TrainConfig(max_epochs=4, threads=1)).model
+
+
+@pytest.fixture(scope="module")
+def plant_model():
+    torch.set_num_threads(1)
+    return _fit_nominal_to_plant()
+
+
+def test_prequential_sigma_is_not_fooled_by_noise_fitting(plant_model):
+    """On pure measurement noise the in-sample sigma_fe (weights just fitted on those ticks) claims a
+    gain that is not there; the prequential one does not, so s_e stays (mostly) off."""
+    cfg_in = ResidualConfig(sigma_eval="in_sample", steps_per_update=6, weight_decay=0.0, lr=1e-2, loss_horizon=1)
+    cfg_pq = dataclasses.replace(cfg_in, sigma_eval="prequential")
+    se_in, r_in, _ = _noise_run(plant_model, cfg_in)
+    se_pq, r_pq, _ = _noise_run(plant_model, cfg_pq)
+    late = slice(150, None)
+    # in-sample, the typical tick "halves" the error (ratio < epsilon): fitted noise, not skill
+    assert np.nanmedian(r_in[late]) < 0.5 < np.nanmedian(r_pq[late])
+    assert se_pq[late].mean() < se_in[late].mean() - 0.2
+
+
+def test_prequential_residual_has_not_seen_the_evaluation_window(plant_model):
+    """sigma_fe is the rollout of the newest residual trained before the n_e window started."""
+    cfg = ResidualConfig()
+    plant = SyntheticPlant(SyntheticParams(bias_omega_rad_s=0.08, gain_omega=0.7), 0.1, 3)
+    u = excitation(80, np.random.default_rng(3))
+    res = OnlineResidual(plant_model, cfg)
+    for k in range(80):
+        res.update()
+        res.observe(plant.x.copy(), u[k])
+        plant.step(u[k])
+    fn = res._evaluation_residual()
+    used = [n for n, f in res._snapshots if f is fn][0]
+    assert used <= res._n_seen - cfg.n_e  # trained on frames before the window only
+    assert used == max(n for n, _ in res._snapshots if n <= res._n_seen - cfg.n_e)  # the newest such
+    # and recomputing sigma_fe with it reproduces the reported value; s_e follows eq. 8 exactly
+    res._evaluate()
+    assert res.s_e == s_e_rule(res.sigma_f, res.sigma_fe, cfg.epsilon)
+    # no honest estimate before n_e ticks of data beyond the first residual: s_e = 0
+    fresh = OnlineResidual(plant_model, cfg)
+    for k in range(cfg.n_e + plant_model.n_f):
+        fresh.observe(plant.x.copy(), u[k])
+        fresh.update()
+        assert fresh.s_e == 0
+
+
+def test_untrained_residual_is_exactly_the_nominal_and_weight_decay_pulls_back(plant_model):
+    """e = 0 at the start (zero output layer); with nothing to learn the weight decay keeps e small."""
+    res = OnlineResidual(plant_model, ResidualConfig())
+    z = np.random.default_rng(0).normal(size=(5, plant_model.n_in))
+    np.testing.assert_array_equal(res.e_omega_numpy(z), 0.0)
+    _, _, res_wd = _noise_run(plant_model, ResidualConfig(), ticks=250)
+    _, _, res_0 = _noise_run(plant_model, ResidualConfig(weight_decay=0.0), ticks=250)
+    w0 = res_wd._w0
+    assert np.linalg.norm(res_wd.weights_flat() - w0) < np.linalg.norm(res_0.weights_flat() - w0)
+
+
+def test_rolling_residual_beats_nominal_over_the_horizon_under_drift(plant_model):
+    """Out-of-sample: after 150 ticks of a drift, f + e rolled 10 steps beats f (predicted before seeing)."""
+    plant = SyntheticPlant(SyntheticParams(bias_omega_rad_s=0.06, gain_omega=0.75), 0.1, 11)
+    n = 260
+    u = excitation(n, np.random.default_rng(11))
+    xs = np.empty((n + 1, 5))
+    xs[0] = plant.x
+    for k in range(n):
+        plant.step(u[k])
+        xs[k + 1] = plant.x
+    res = OnlineResidual(plant_model, ResidualConfig())
+    from training.features import frame_features
+    err_f, err_fe = [], []
+    for k in range(n):
+        res.update()
+        if k >= 150 and k + 10 <= n:
+            hist = frame_features(xs[k - 3 : k + 1], u[k - 3 : k + 1])
+            lam = np.stack([np.zeros(10), np.ones(10)])
+            _, om = rollout_frames_numpy(plant_model, np.stack([hist, hist]), np.stack([u[k + 1 : k + 10]] * 2),
+                                         res.e_omega_numpy, lam)
+            tgt = xs[k + 1 : k + 11, IOMEGA]
+            err_f.append(np.mean((om[0] - tgt) ** 2))
+            err_fe.append(np.mean((om[1] - tgt) ** 2))
+        res.observe(xs[k], u[k])
+    assert np.mean(err_fe) < 0.5 * np.mean(err_f)
+
+
+def test_config_rejects_bad_values():
+    for bad in (dict(loss_horizon=0), dict(max_windows=0), dict(weight_decay=-1.0), dict(sigma_eval="future")):
+        with pytest.raises(ValueError):
+            ResidualConfig(**bad)
+
+
+def test_update_median_within_budget(plant_model):
+    """The per-tick update (3 rolling-loss Adam steps + sigmas) stays well inside the 10 Hz tick."""
+    from training.bench import run_residual_bench
+    r = run_residual_bench(ticks=60, warmup=205)
+    assert r["median"] < 10.0  # target 5 ms (make bench); loose here, the test machine is shared
