@@ -341,3 +341,94 @@ def test_condensed_gradient_matches_finite_differences_of_the_cost(nav_mpc):
     cm = mpc._unpack_eval(mpc._eval(xi0, U - eps * dU, *tail))[1]
     assert d["g"] @ dU.reshape(-1, order="F") == pytest.approx((cp - cm) / (2 * eps), rel=1e-5)
     assert np.all(np.linalg.eigvalsh(d["H"]) > 0.0)  # Gauss-Newton + Levenberg: positive definite
+
+
+# --- regression: the tracking-mode stall (issue 5/6: flight case stopped for good on the figure-8) --
+
+@pytest.fixture(scope="module")
+def tracking_mpc():
+    return standin_mpc(cfg=MPCConfig(mode="tracking"))
+
+
+def _trailer_point(st: np.ndarray, params) -> np.ndarray:
+    return np.array([st[IX] - params.l_fh_m * np.cos(st[IPSI]) - params.l_hr_m * np.cos(st[IZETA]),
+                     st[IY] - params.l_fh_m * np.sin(st[IPSI]) - params.l_hr_m * np.sin(st[IZETA])])
+
+
+def test_state_outside_hitch_bound_gives_finite_forward_command(tracking_mpc):
+    """A measured hitch angle beyond the bound (7f) must not make the QP infeasible or stop the
+    robot: the bound is relative to the measured state, the solve is hard-feasible and drives on."""
+    mpc, w = tracking_mpc
+    mpc.reset_warm_start()
+    xh, uh = _history(v=0.5)
+    theta0 = mpc.hitch_max_rad + 0.15
+    xh[:, IZETA] = -theta0  # psi = 0: theta = psi - zeta beyond the bound over the whole history
+    params = mpc.params
+    x_r = _trailer_point(xh[-1], params)
+    ref = np.stack([x_r[0] + 0.05 * np.arange(N + 1), np.full(N + 1, x_r[1])], axis=1)
+    sol = mpc.solve(xh, uh, ref, np.zeros(STATE_DIM), None, 0.0, 1e-3, w)
+    assert sol.ok and not sol.fallback, sol.status
+    assert np.all(np.isfinite(sol.u0)) and np.all(np.isfinite(sol.x_pred))
+    assert sol.u0[IV] > 0.2  # drives on (the old fixed bound: slack QP, braking)
+    assert sol.max_slack < 1e-6  # feasible without slack: never tighter than the measured state
+    theta = sol.x_pred[1:, IPSI] - sol.x_pred[1:, IZETA]
+    assert np.max(np.abs(theta)) <= theta0 + 1e-4  # and not made worse
+
+
+def test_fallback_recovers_from_a_forward_guess(tracking_mpc, monkeypatch):
+    """After a fallback (brake, hold steering) the next solve starts from a forward guess and
+    drives on instead of braking forever."""
+    mpc, w = tracking_mpc
+    mpc.reset_warm_start()
+    xh, uh = _history(v=0.5)
+    ref = np.stack([xh[-1, IX] - 0.85 + 0.05 * np.arange(N + 1), np.zeros(N + 1)], axis=1)
+    from nav.mpc.qp import QPResult
+
+    def broken(d):
+        return QPResult(dU=np.full(mpc.condenser.nU, np.nan), slack=np.zeros(N), ok=False, status="forced", soft=True)
+
+    with monkeypatch.context() as m:
+        m.setattr(mpc.condenser, "solve_hard", broken)
+        m.setattr(mpc.condenser, "solve_soft", broken)
+        sol = mpc.solve(xh, uh, ref, np.zeros(STATE_DIM), None, 0.0, 1e-3, w)
+    assert sol.fallback and sol.u0[IV] == pytest.approx(0.0)
+    uh2 = np.vstack([uh[1:], sol.u0])  # the robot applied the brake
+    xh2 = np.vstack([xh[1:], xh[-1]])
+    sol2 = mpc.solve(xh2, uh2, ref, np.zeros(STATE_DIM), None, 0.0, 1e-3, w)
+    assert sol2.ok and not sol2.fallback, sol2.status
+    assert sol2.u0[IV] > 0.05 and sol2.u_pred[:, IV].max() > 0.3
+
+
+def _stall_course(cfg: MPCConfig, lag_max_m: float, ticks: int = 80):
+    """Closed loop on the stand-in plant from rest, vehicle and trailer pointing 0.8 rad away from
+    a straight trailer reference 0.3 m to the side (the geometry of the measured flight-case stall)."""
+    from nav.mpc.reference import bounded_lag_progress
+
+    mpc, w = standin_mpc(cfg=cfg)
+    plant = KinematicPlant(mpc, 0.0, w)
+    x0 = np.zeros(STATE_DIM)
+    x0[IPSI] = x0[IZETA] = 0.8
+    y_line = _trailer_point(x0, mpc.params)[1] - 0.3
+    xs, us = [x0.copy()] * (N_F + 1), [np.zeros(2)] * N_F
+    s_ref, v_ref, dt = -np.inf, 0.5, cfg.dt_s
+    vs = []
+    for _ in range(ticks):
+        tr = _trailer_point(xs[-1], mpc.params)
+        s_ref = bounded_lag_progress(s_ref, tr[0], v_ref * dt, lag_max_m)
+        ref = np.stack([s_ref + v_ref * dt * np.arange(N + 1), np.full(N + 1, y_line)], axis=1)
+        sol = mpc.solve(np.array(xs[-(N_F + 1):]), np.array(us[-N_F:]), ref, np.zeros(STATE_DIM), None, 0.0, 1e-3, w)
+        assert sol.ok, sol.status
+        xs.append(plant.step(np.array(xs[-(N_F + 1):]), np.array(us[-N_F:]), sol.u0))
+        us.append(sol.u0.copy())
+        vs.append(sol.u0[IV])
+    return abs(_trailer_point(xs[-1], mpc.params)[1] - y_line), float(np.mean(vs))
+
+
+def test_tracking_never_stalls_off_the_path():
+    """The trailer-position objective alone, re-sampled from the trailer's projection, makes
+    standing still the horizon optimum here (the old formulation stalls); the progress term and the
+    time-indexed, bounded-lag reference drive the trailer back onto the path."""
+    err_new, v_new = _stall_course(MPCConfig(mode="tracking"), lag_max_m=1.0)
+    assert v_new > 0.3 and err_new < 0.1, (v_new, err_new)
+    err_old, v_old = _stall_course(MPCConfig(mode="tracking", Q_v_ref=0.0, Q_sway=0.0), lag_max_m=0.0)
+    assert v_old < 0.15 and err_old > 0.2, (v_old, err_old)  # the failure this guards against

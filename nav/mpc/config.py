@@ -62,7 +62,19 @@ class MPCConfig:
     # trailer's yaw is not the path tangent (side slip), and 1..4 doubled the trolley's error.
     Q_yaw_ref: float = 0.0
     Q_v_ref: float = 10.0
+    # Q_sway |v_k tan(delta_k) / l - omega_zeta,k|^2: the hitch rate d theta / dt, zero in a steady
+    # turn and the trailer's swing relative to the vehicle otherwise. 1 / (1 rad/s)^2: a weak
+    # damping request so the position objective does not whip the trailer point onto the path
+    # (flight case, 4 twin seeds: every lap finished, nominal mean 0.06 -> 0.04 m; 4 and 10 made it
+    # worse on seed 0: too little steering authority left in the lobes).
     Q_sway: float = 1.0
+    # Tracking mode only: a speed floor v_k >= fraction * v*_k (reachable from the applied speed at
+    # accel_max, so never infeasible; 0 where the reference stops at the end of the lap). The terms
+    # above make a stop costly, but with the rig pointing >~0.5 rad away from the path a 3 s horizon
+    # still finds standing cheaper than the turn back (measured on the stand-in plant); the floor
+    # makes standstill infeasible, and once moving the position cost turns the rig back. 1/3: the
+    # MPC may slow to a third of the reference speed (0.2 m/s at 0.6) to let a swinging trailer settle.
+    tracking_min_speed_fraction: float = 1.0 / 3.0
     # sigma_w scaling law (paper: "diagonal entries scale with sigma_w"): every sigma_w-scaled
     # weight is multiplied by  s(sigma_w) = 1 + sigma_w / sigma_w_ref.  sigma_w is the MSE of omega
     # (rad/s)^2 of the weighted model over the last n_e steps; sigma_w_ref = 1e-3 (rad/s)^2 is

@@ -185,6 +185,7 @@ class MPC:
         yaw_prev = abs(float(u_prev[IV] * np.tan(u_prev[IDELTA]) / self.params.wheelbase_m))
         yaw_max0 = max(self.yaw_max_rad_s, yaw_prev)
         v_ref_max = float(np.max(ref[REF_SPEED, :N]))
+        U_lb = self._stage_lower_bounds(u_prev, ref[REF_SPEED, :N])
 
         # warm start: previous solution shifted by one sample; cold start: a forward guess
         if self._U_warm is not None:
@@ -193,19 +194,19 @@ class MPC:
             U = self._forward_guess(u_prev, ref[REF_SPEED, :N])
         else:  # cold start while moving: hold the input being applied
             U = np.tile(np.clip(u_prev, self.u_lb, self.u_ub)[:, None], (1, N))
-        U = np.clip(U, self.u_lb[:, None], self.u_ub[:, None])
+        U = np.clip(U, U_lb, self.u_ub[:, None])
         if fix_u0 is not None:
             U[:, 0] = fix_u0  # eq. 7c (may lie outside the box: it is a measurement)
 
         timing = {"lin_ms": 0.0, "condense_ms": 0.0, "qp_ms": 0.0}
-        bounds = (u_prev, hitch_max, yaw_max0, fix_u0)
+        bounds = (u_prev, hitch_max, yaw_max0, fix_u0, U_lb)
         U, ok, status, soft, slack_max, iters, qp_status = self._sqp(xi0, U, args_tail, bounds, timing,
                                                                      cfg.sqp_iters)
         restarted = False
         if ok and np.max(U[IV, :]) < cfg.restart_v_m_s and v_ref_max > cfg.restart_v_m_s:
             # standstill while the reference moves: one more SQP step from a forward guess, keep the
             # lower true cost (v = 0 is a stationary point of the GN model in the steering)
-            U2 = np.clip(self._forward_guess(u_prev, ref[REF_SPEED, :N]), self.u_lb[:, None], self.u_ub[:, None])
+            U2 = np.clip(self._forward_guess(u_prev, ref[REF_SPEED, :N]), U_lb, self.u_ub[:, None])
             if fix_u0 is not None:
                 U2[:, 0] = fix_u0
             U2, ok2, _st2, soft2, sl2, it2, qs2 = self._sqp(xi0, U2, args_tail, bounds, timing, cfg.sqp_iters)
@@ -246,14 +247,14 @@ class MPC:
     def _sqp(self, xi0, U, args_tail, bounds, timing: dict, n_iter: int):
         """Gauss-Newton SQP steps from ``U``: -> (U, ok, status, soft, max_slack, iterations, qp_status)."""
         cfg, N, nu = self.cfg, self.cfg.N, self.layout.nu
-        u_prev, hitch_max, yaw_max0, fix_u0 = bounds
+        u_prev, hitch_max, yaw_max0, fix_u0, U_lb = bounds
         status, ok, soft, slack_max, iters, qp_status = "ok", True, False, 0.0, 0, ""
         try:
             for it in range(n_iter):
                 ta = time.perf_counter()
                 out = self._unpack_lin(self._lin(xi0, U, *args_tail))
                 tb = time.perf_counter()
-                d = self.condenser.build(out, U, self.u_lb, self.u_ub, self.rate, u_prev,
+                d = self.condenser.build(out, U, U_lb, self.u_ub, self.rate, u_prev,
                                          hitch_max, self.yaw_max_rad_s, fix_u0, yaw_max0=yaw_max0)
                 tc = time.perf_counter()
                 timing["lin_ms"] += (tb - ta) * 1e3
@@ -315,6 +316,18 @@ class MPC:
         head = head + (z0 + np.mod(head[0] - z0 + np.pi, 2.0 * np.pi) - np.pi - head[0])
         out[REF_HEADING, :] = head
         return out
+
+    def _stage_lower_bounds(self, u_prev: np.ndarray, v_ref: np.ndarray) -> np.ndarray:
+        """Input lower bounds per stage (nu, N). Tracking mode: v_k >= tracking_min_speed_fraction
+        v*_k, reachable from the last input at the acceleration bound (so never infeasible)."""
+        N = self.cfg.N
+        lb = np.tile(self.u_lb[:, None], (1, N))
+        frac = self.cfg.tracking_min_speed_fraction
+        if self.cfg.mode == "tracking" and frac > 0.0:
+            reach = float(u_prev[IV]) + self.rate[IV] * np.arange(1, N + 1)
+            v_min = np.minimum(np.minimum(frac * np.asarray(v_ref, dtype=float), reach), self.u_ub[IV])
+            lb[IV] = np.maximum(lb[IV], v_min)
+        return lb
 
     def _forward_guess(self, u_prev: np.ndarray, v_ref: np.ndarray) -> np.ndarray:
         """A feasible forward input guess (nu, N): v ramped at the acceleration bound from the last
