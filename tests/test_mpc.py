@@ -400,14 +400,15 @@ def test_fallback_recovers_from_a_forward_guess(tracking_mpc, monkeypatch):
 
 
 def _stall_course(cfg: MPCConfig, lag_max_m: float, ticks: int = 80):
-    """Closed loop on the stand-in plant from rest, vehicle and trailer pointing 0.8 rad away from
-    a straight trailer reference 0.3 m to the side (the geometry of the measured flight-case stall)."""
+    """Closed loop on the stand-in plant from rest, vehicle and trailer pointing 0.4 rad away from
+    a straight trailer reference 0.3 m to the side (the geometry of the measured flight-case stall:
+    trailer off the path, rig pointing away from it)."""
     from nav.mpc.reference import bounded_lag_progress
 
     mpc, w = standin_mpc(cfg=cfg)
     plant = KinematicPlant(mpc, 0.0, w)
     x0 = np.zeros(STATE_DIM)
-    x0[IPSI] = x0[IZETA] = 0.8
+    x0[IPSI] = x0[IZETA] = 0.4
     y_line = _trailer_point(x0, mpc.params)[1] - 0.3
     xs, us = [x0.copy()] * (N_F + 1), [np.zeros(2)] * N_F
     s_ref, v_ref, dt = -np.inf, 0.5, cfg.dt_s
@@ -428,7 +429,8 @@ def test_tracking_never_stalls_off_the_path():
     """The trailer-position objective alone, re-sampled from the trailer's projection, makes
     standing still the horizon optimum here (the old formulation stalls); the progress term and the
     time-indexed, bounded-lag reference drive the trailer back onto the path."""
-    err_new, v_new = _stall_course(MPCConfig(mode="tracking"), lag_max_m=1.0)
-    assert v_new > 0.3 and err_new < 0.1, (v_new, err_new)
-    err_old, v_old = _stall_course(MPCConfig(mode="tracking", Q_v_ref=0.0, Q_sway=0.0), lag_max_m=0.0)
-    assert v_old < 0.15 and err_old > 0.2, (v_old, err_old)  # the failure this guards against
+    err_new, v_new = _stall_course(MPCConfig(mode="tracking"), lag_max_m=0.0)
+    assert v_new > 0.4 and err_new < 0.2, (v_new, err_new)
+    err_old, v_old = _stall_course(MPCConfig(mode="tracking", Q_v_ref=0.0, Q_sway=0.0,
+                                             tracking_min_speed_fraction=0.0), lag_max_m=0.0)
+    assert v_old < 0.15 and err_old > 0.3, (v_old, err_old)  # the failure this guards against

@@ -46,34 +46,32 @@ class MPCConfig:
     # Q_du on [dv, ddelta] per step: 1 / (0.2 m/s)^2 and 1 / (0.1 rad)^2 scale -> smooth commands,
     # the castor trailers need it (paper Sec. V-C).
     Q_du: tuple[float, float] = (5.0, 20.0)
-    # --- tracking-mode progress term (mode="tracking" only; ignored in navigation) -----------------
-    # The paper's tracking objective is ||x_r - x_r*||^2_Qref alone. With the reference re-sampled
-    # each tick from the trailer's projection, that objective has no memory of lost time: once a
-    # swinging castor trailer lies off the path and points away from it, every forward motion
-    # raises the horizon's position error and v = 0 is the *true* optimum of the horizon problem
-    # (measured before this term: flight case stalled at 24-68 % of the figure-8, every QP "ok",
-    # no slack, no fallback). A speed-tracking term makes standing still never optimal:
-    #   Q_v_ref |v_k - v*_k|^2, v*_k = reference speed (spacing of x_r*_k / dt): 1 / (0.32 m/s)^2 = 10.
-    # Standing through the horizon at v* = 0.6 m/s costs 30 * 10 * 0.36 ~ 110, more than the detour
-    # back to the path costs in position error; a 0.03 m/s mismatch (vehicle vs trailer-point speed
-    # on the eight's 3 m radius) costs 0.01 per stage, negligible against Q_ref (measured: platform
-    # trolley errors unchanged, Q_v_ref in 2..20 all finish the lap; README mpc.md).
-    # Q_yaw_ref |zeta_k - heading*_k|^2 aligns the trailer's yaw with the path; default off: a castor
-    # trailer's yaw is not the path tangent (side slip), and 1..4 doubled the trolley's error.
-    Q_yaw_ref: float = 0.0
+    # --- tracking-mode terms (mode="tracking" only; ignored in navigation) -------------------------
+    # The paper's tracking objective is ||x_r - x_r*||^2_Qref alone. Steering moves the trailer point
+    # the wrong way first (the hitch sits l_fh behind the rear axle: non-minimum phase), and with the
+    # reference re-sampled each tick from the trailer's projection the objective has no memory of
+    # lost time. So once a swinging castor trailer lies off the path with the rig pointing away
+    # from it, the turn back raises the 3 s horizon's position error and v = 0 is the *true* optimum
+    # of the horizon problem (measured on the under-damped flight case: stalled at 24-68 % of the
+    # figure-8, every QP "ok", no slack, no fallback, cost of standing < any constant forward input).
+    # Q_yaw_ref |zeta_k - heading*_k|^2: the trailer's yaw to the path heading at x_r*_k. It tells
+    # the horizon which way the trailer must point, which the position error alone cannot see in
+    # 3 s. 1 / (1 rad)^2: under-damped flight case (old twin, 3 seeds) every lap finished, mean
+    # 0.05-0.07 m; 0 stalled, 2-4 finished with 0.09-0.15 m (a castor trailer's yaw is not exactly
+    # the path tangent, so a heavy weight fights the position term).
+    Q_yaw_ref: float = 1.0
+    # Q_v_ref |v_k - v*_k|^2, v*_k = reference speed (spacing of x_r*_k / dt): 1 / (0.32 m/s)^2 = 10.
+    # Standing through the horizon at v* = 0.6 m/s costs 30 * 10 * 0.36 ~ 110; a 0.03 m/s mismatch
+    # (vehicle vs trailer-point speed on the eight's 3 m radius) costs 0.01 per stage.
     Q_v_ref: float = 10.0
-    # Q_sway |v_k tan(delta_k) / l - omega_zeta,k|^2: the hitch rate d theta / dt, zero in a steady
-    # turn and the trailer's swing relative to the vehicle otherwise. 1 / (1 rad/s)^2: a weak
-    # damping request so the position objective does not whip the trailer point onto the path
-    # (flight case, 4 twin seeds: every lap finished, nominal mean 0.06 -> 0.04 m; 4 and 10 made it
-    # worse on seed 0: too little steering authority left in the lobes).
-    Q_sway: float = 1.0
-    # Tracking mode only: a speed floor v_k >= fraction * v*_k (reachable from the applied speed at
-    # accel_max, so never infeasible; 0 where the reference stops at the end of the lap). The terms
-    # above make a stop costly, but with the rig pointing >~0.5 rad away from the path a 3 s horizon
-    # still finds standing cheaper than the turn back (measured on the stand-in plant); the floor
-    # makes standstill infeasible, and once moving the position cost turns the rig back. 1/3: the
-    # MPC may slow to a third of the reference speed (0.2 m/s at 0.6) to let a swinging trailer settle.
+    # Q_sway |v_k tan(delta_k) / l - omega_zeta,k|^2 (the hitch rate: zero in a steady turn, the
+    # trailer's swing relative to the vehicle otherwise). Off: 1-10 did not help the under-damped
+    # flight case (laps stalled with it and Q_yaw_ref = 0) and cost steering authority.
+    Q_sway: float = 0.0
+    # A speed floor v_k >= fraction * v*_k (reachable from the applied speed at accel_max, so never
+    # infeasible; 0 where the reference stops at the end of the lap) makes standstill infeasible
+    # rather than only costly. 1/3: the MPC may slow to 0.2 m/s at v* = 0.6 m/s to let a swinging
+    # trailer settle (neutral on the figure-8 errors, measured).
     tracking_min_speed_fraction: float = 1.0 / 3.0
     # sigma_w scaling law (paper: "diagonal entries scale with sigma_w"): every sigma_w-scaled
     # weight is multiplied by  s(sigma_w) = 1 + sigma_w / sigma_w_ref.  sigma_w is the MSE of omega
@@ -136,12 +134,10 @@ class MPCConfig:
     soft_strategy: Literal["hard_first", "soft_only"] = "hard_first"
     # fallback command when the QP fails: brake to v = 0, hold the last steering angle
     fallback_v_m_s: float = 0.0
-    # Recovery from standstill (RTI from v = 0 is a poor linearisation point: v tan(delta) makes the
-    # steering sensitivity vanish). When the solution stands still (max v < restart_v_m_s) while the
-    # reference moves (v* > restart_v_m_s), the solver also takes one SQP step from a forward guess
-    # (v ramped at accel_max to the reference speed, current steering) and keeps the lower true
-    # cost. Cold starts from standstill (first call, after a fallback brake or a reset) use the
-    # same forward guess, so a fallback never becomes a permanent stop.
+    # Tracking mode, cold start from standstill (first call, after a fallback brake or a reset, last
+    # v below this): the warm start is a forward guess (v ramped at accel_max to the reference speed, steering held)
+    # instead of v = 0, where v tan(delta) makes the GN steering sensitivity vanish; so a fallback
+    # never becomes a permanent stop.
     restart_v_m_s: float = 0.05
     compile_flags: tuple[str, ...] = field(default=("-O2", "-fPIC", "-shared"))
 

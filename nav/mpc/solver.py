@@ -184,13 +184,15 @@ class MPC:
         hitch_max = max(self.hitch_max_rad, abs(theta0))
         yaw_prev = abs(float(u_prev[IV] * np.tan(u_prev[IDELTA]) / self.params.wheelbase_m))
         yaw_max0 = max(self.yaw_max_rad_s, yaw_prev)
-        v_ref_max = float(np.max(ref[REF_SPEED, :N]))
         U_lb = self._stage_lower_bounds(u_prev, ref[REF_SPEED, :N])
 
         # warm start: previous solution shifted by one sample; cold start: a forward guess
         if self._U_warm is not None:
             U = np.concatenate([self._U_warm[:, 1:], self._U_warm[:, -1:]], axis=1)
-        elif u_prev[IV] < cfg.restart_v_m_s:  # cold start from standstill (first call, after a fallback)
+        elif cfg.mode == "tracking" and u_prev[IV] < cfg.restart_v_m_s:
+            # tracking: cold start from standstill (first call, after a fallback) from a forward
+            # guess. Navigation keeps v = 0: its loop replans after a fallback, and a robot that
+            # starts up slowly lets perception confirm the walls before it moves.
             U = self._forward_guess(u_prev, ref[REF_SPEED, :N])
         else:  # cold start while moving: hold the input being applied
             U = np.tile(np.clip(u_prev, self.u_lb, self.u_ub)[:, None], (1, N))
@@ -202,22 +204,6 @@ class MPC:
         bounds = (u_prev, hitch_max, yaw_max0, fix_u0, U_lb)
         U, ok, status, soft, slack_max, iters, qp_status = self._sqp(xi0, U, args_tail, bounds, timing,
                                                                      cfg.sqp_iters)
-        restarted = False
-        if ok and np.max(U[IV, :]) < cfg.restart_v_m_s and v_ref_max > cfg.restart_v_m_s:
-            # standstill while the reference moves: one more SQP step from a forward guess, keep the
-            # lower true cost (v = 0 is a stationary point of the GN model in the steering)
-            U2 = np.clip(self._forward_guess(u_prev, ref[REF_SPEED, :N]), U_lb, self.u_ub[:, None])
-            if fix_u0 is not None:
-                U2[:, 0] = fix_u0
-            U2, ok2, _st2, soft2, sl2, it2, qs2 = self._sqp(xi0, U2, args_tail, bounds, timing, cfg.sqp_iters)
-            if ok2 and np.all(np.isfinite(U2)):
-                c1 = self._true_cost(xi0, U, args_tail, hitch_max)
-                c2 = self._true_cost(xi0, U2, args_tail, hitch_max)
-                if c2 < c1:
-                    U, soft, slack_max, qp_status, restarted = U2, soft2, sl2, qs2, True
-                    status = "ok (restarted from a forward guess)"
-            iters += it2
-
         if ok and not np.all(np.isfinite(U)):
             ok, status = False, "non-finite step"
         fallback = not ok
@@ -240,8 +226,7 @@ class MPC:
             solve_ms=(time.perf_counter() - t0) * 1e3, cost=float(cost), ok=ok, iterations=iters,
             soft=soft, max_slack=slack_max, fallback=fallback, min_obstacle_distance_m=min_d,
             max_abs_hitch_rad=float(np.max(np.abs(hx[:, self.ocp.row_hitch]))),
-            info={**timing, "qp_status": qp_status, "cpu_ms": (time.thread_time() - c0) * 1e3,
-                  "restarted": restarted},
+            info={**timing, "qp_status": qp_status, "cpu_ms": (time.thread_time() - c0) * 1e3},
         )
 
     def _sqp(self, xi0, U, args_tail, bounds, timing: dict, n_iter: int):
@@ -279,16 +264,6 @@ class MPC:
         except (RuntimeError, ValueError, np.linalg.LinAlgError) as exc:  # solver-side failure
             ok, status = False, f"solver error: {str(exc).splitlines()[0][:120]}"
         return U, ok, status, soft, slack_max, iters, qp_status
-
-    def _true_cost(self, xi0, U, args_tail, hitch_max: float) -> float:
-        """eq. 7a at the rollout of U plus the exact L1 penalty of the hitch (7f) and obstacle (7e)
-        violations, k = 1..N (what the soft QP minimises, evaluated on the nonlinear model)."""
-        X, cost, hs, ht = self._unpack_eval(self._eval(xi0, U, *args_tail))
-        hx = np.concatenate([hs[1:], ht[None]], axis=0)
-        viol = np.maximum(np.abs(hx[:, self.ocp.row_hitch]) - hitch_max, 0.0)
-        if hx[:, self.ocp.rows_obs].size:
-            viol = viol + np.max(np.maximum(-hx[:, self.ocp.rows_obs], 0.0), axis=1)
-        return float(cost + self.cfg.slack_l1 * np.sum(viol)) if np.all(np.isfinite(X)) else float("inf")
 
     def _reference(self, ref_in: np.ndarray, xi0: np.ndarray) -> np.ndarray:
         """REF (4, N+1): points, path heading (on zeta_0's branch) and the speed into the next point."""
