@@ -399,24 +399,22 @@ def test_fallback_recovers_from_a_forward_guess(tracking_mpc, monkeypatch):
     assert sol2.u0[IV] > 0.05 and sol2.u_pred[:, IV].max() > 0.3
 
 
-def _stall_course(cfg: MPCConfig, lag_max_m: float, ticks: int = 80):
+def _stall_course(cfg: MPCConfig, ticks: int = 80):
     """Closed loop on the stand-in plant from rest, vehicle and trailer pointing 0.4 rad away from
     a straight trailer reference 0.3 m to the side (the geometry of the measured flight-case stall:
     trailer off the path, rig pointing away from it)."""
-    from nav.mpc.reference import bounded_lag_progress
-
     mpc, w = standin_mpc(cfg=cfg)
     plant = KinematicPlant(mpc, 0.0, w)
     x0 = np.zeros(STATE_DIM)
     x0[IPSI] = x0[IZETA] = 0.4
     y_line = _trailer_point(x0, mpc.params)[1] - 0.3
     xs, us = [x0.copy()] * (N_F + 1), [np.zeros(2)] * N_F
-    s_ref, v_ref, dt = -np.inf, 0.5, cfg.dt_s
+    v_ref, dt = 0.5, cfg.dt_s
     vs = []
     for _ in range(ticks):
         tr = _trailer_point(xs[-1], mpc.params)
-        s_ref = bounded_lag_progress(s_ref, tr[0], v_ref * dt, lag_max_m)
-        ref = np.stack([s_ref + v_ref * dt * np.arange(N + 1), np.full(N + 1, y_line)], axis=1)
+        # sampled from the trailer's projection at the reference speed, as nav.experiments.tracking
+        ref = np.stack([tr[0] + v_ref * dt * np.arange(N + 1), np.full(N + 1, y_line)], axis=1)
         sol = mpc.solve(np.array(xs[-(N_F + 1):]), np.array(us[-N_F:]), ref, np.zeros(STATE_DIM), None, 0.0, 1e-3, w)
         assert sol.ok, sol.status
         xs.append(plant.step(np.array(xs[-(N_F + 1):]), np.array(us[-N_F:]), sol.u0))
@@ -426,11 +424,11 @@ def _stall_course(cfg: MPCConfig, lag_max_m: float, ticks: int = 80):
 
 
 def test_tracking_never_stalls_off_the_path():
-    """The trailer-position objective alone, re-sampled from the trailer's projection, makes
-    standing still the horizon optimum here (the old formulation stalls); the progress term and the
-    time-indexed, bounded-lag reference drive the trailer back onto the path."""
-    err_new, v_new = _stall_course(MPCConfig(mode="tracking"), lag_max_m=0.0)
+    """The trailer-position objective alone makes standing still the horizon optimum here (the old
+    formulation stalls for good); the trailer-yaw and speed terms and the speed floor (tracking
+    mode defaults) drive the trailer back onto the path."""
+    err_new, v_new = _stall_course(MPCConfig(mode="tracking"))
     assert v_new > 0.4 and err_new < 0.2, (v_new, err_new)
     err_old, v_old = _stall_course(MPCConfig(mode="tracking", Q_v_ref=0.0, Q_sway=0.0,
-                                             tracking_min_speed_fraction=0.0), lag_max_m=0.0)
+                                             Q_yaw_ref=0.0, tracking_min_speed_fraction=0.0))
     assert v_old < 0.15 and err_old > 0.3, (v_old, err_old)  # the failure this guards against

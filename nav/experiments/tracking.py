@@ -32,12 +32,6 @@ _SLOWDOWN_M = 1.5  # reference speed ramps down over the last metres (stop at th
 _CREEP_M_S = 0.1
 _STALL_S = 15.0  # give up (incomplete) when the trailer advanced less than _STALL_PROGRESS_M in this time
 _STALL_PROGRESS_M = 0.5
-# The reference point is time-indexed (it advances at the reference speed each tick) but may run at
-# most this far ahead of the trailer's projection (nav.mpc.reference.bounded_lag_progress): about
-# the vehicle-plus-hitch length, i.e. ~1.7 s of lag at 0.6 m/s, so a stopped trailer sees up to 1 m
-# of error per stage and standing still is never the horizon's optimum, while a trailer that fell
-# far behind is not asked to cut across the eight to a far-away target.
-_LAG_MAX_M = 1.0
 
 
 @dataclass
@@ -65,7 +59,7 @@ def run_tracking(trailer: str, model_kind: str, model, cfg: EvalConfig, io_facto
     if model_kind not in MODELS:
         raise ValueError(f"model_kind must be one of {MODELS}, got {model_kind!r}")
     from nav.geometry import trailer_xy, vehicle_pose_from_trailer_pose
-    from nav.loop.reference import PathTracker, reference_speed, sample_reference
+    from nav.loop.reference import PathTracker, sample_reference
     from nav.io.types import Command
     from training.residual import OnlineResidual, ResidualConfig
     from twin.config import TwinConfig
@@ -88,10 +82,7 @@ def run_tracking(trailer: str, model_kind: str, model, cfg: EvalConfig, io_facto
     mpc = (mpc_factory or build_tracking_mpc)(params, model, res, cfg)
     n_f, n = model.n_f, cfg.horizon_n
 
-    from nav.mpc.reference import bounded_lag_progress
-
     tracker = PathTracker.from_poses(ref)
-    s_ref = 0.0
     speed = cfg.eight.speed_m_s
     max_ticks = int(2.0 * ref.shape[0]) + 50
     obs = io.reset()
@@ -119,10 +110,8 @@ def run_tracking(trailer: str, model_kind: str, model, cfg: EvalConfig, io_facto
             if len(progress) > back and s0 - progress[-1 - back] < _STALL_PROGRESS_M:
                 stalled = True
                 break
-            # time-indexed with a bounded lag: the reference speed at s_ref (ramped down at the end)
-            v_here = float(reference_speed(tracker.length_m - s_ref, speed, _SLOWDOWN_M, _CREEP_M_S))
-            s_ref = bounded_lag_progress(s_ref, s0, v_here * dt_s if len(progress) > 1 else 0.0, _LAG_MAX_M)
-            ref_win, _ = sample_reference(tracker, s_ref, n, dt_s, speed, _SLOWDOWN_M, _CREEP_M_S, v_now_m_s=float(obs.input_meas[IV]))
+            # [x_r*, y_r*, path heading]: the heading feeds MPCConfig.Q_yaw_ref (tracking mode)
+            ref_win, _ = sample_reference(tracker, s0, n, dt_s, speed, _SLOWDOWN_M, _CREEP_M_S, v_now_m_s=float(obs.input_meas[IV]))
             res.update()
             s_e = int(res.s_e) if model_kind == "weighted" else 0
             sigma_w = float(res.sigma_w) if np.isfinite(res.sigma_w) else 0.0

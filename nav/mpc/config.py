@@ -56,10 +56,12 @@ class MPCConfig:
     # figure-8, every QP "ok", no slack, no fallback, cost of standing < any constant forward input).
     # Q_yaw_ref |zeta_k - heading*_k|^2: the trailer's yaw to the path heading at x_r*_k. It tells
     # the horizon which way the trailer must point, which the position error alone cannot see in
-    # 3 s. 1 / (1 rad)^2: under-damped flight case (old twin, 3 seeds) every lap finished, mean
-    # 0.05-0.07 m; 0 stalled, 2-4 finished with 0.09-0.15 m (a castor trailer's yaw is not exactly
-    # the path tangent, so a heavy weight fights the position term).
-    Q_yaw_ref: float = 1.0
+    # 3 s. 1 / (2 rad)^2 = 0.25, the lightest weight measured that finishes every lap: under-damped
+    # flight case (twin before the castor-friction change, seeds 0-3) all laps finished, mean
+    # 0.04-0.08 m, where 0 stalled at 24-68 %; 1-4 also finished but a castor trailer's yaw is not
+    # the path tangent (side slip), so heavier weights fight the position term (damped twin,
+    # flight case: 0.024 m at 0.25, 0.034 at 0.5, 0.05 at 1).
+    Q_yaw_ref: float = 0.25
     # Q_v_ref |v_k - v*_k|^2, v*_k = reference speed (spacing of x_r*_k / dt): 1 / (0.32 m/s)^2 = 10.
     # Standing through the horizon at v* = 0.6 m/s costs 30 * 10 * 0.36 ~ 110; a 0.03 m/s mismatch
     # (vehicle vs trailer-point speed on the eight's 3 m radius) costs 0.01 per stage.

@@ -55,16 +55,3 @@ def terminal_state(ref_xy: np.ndarray, goal_state=None, reach_m: float | None = 
     x[IX], x[IY], x[IPSI], x[IZETA] = ref[-1, 0], ref[-1, 1], yaw, yaw
     return x
 
-
-def bounded_lag_progress(s_clock_m: float, s_proj_m: float, step_m: float, lag_max_m: float) -> float:
-    """Arc length of a time-indexed reference point that may run at most ``lag_max_m`` ahead of
-    the tracked point's projection ``s_proj_m`` (tracking mode, paper Table I).
-
-    The reference advances by ``step_m`` (= v_ref dt) per tick like a clock, never falls behind
-    the projection (a point already past it is not asked to wait) and never runs more than
-    ``lag_max_m`` ahead (a trailer that fell behind is not asked to cut across to a far-away
-    target). A reference re-sampled from the projection alone (lag 0) forgets lost time: a
-    stopped trailer then sees no more error than a moving one, and standing still can be the
-    horizon optimum; the bounded lag makes a stop cost up to ``lag_max_m`` of error per stage.
-    """
-    return float(min(max(s_clock_m + step_m, s_proj_m), s_proj_m + lag_max_m))
