@@ -432,3 +432,23 @@ def test_tracking_never_stalls_off_the_path():
     err_old, v_old = _stall_course(MPCConfig(mode="tracking", Q_v_ref=0.0, Q_sway=0.0,
                                              Q_yaw_ref=0.0, tracking_min_speed_fraction=0.0))
     assert v_old < 0.15 and err_old > 0.3, (v_old, err_old)  # the failure this guards against
+
+
+def test_cold_start_converges_before_real_time_iteration(nav_mpc):
+    """A cold start (no solution to shift) runs up to cold_start_sqp_iters SQP steps, RTI one.
+
+    One Gauss-Newton step from a guess can leave the horizon far from the optimum; converging the
+    first solve lands on the same solution a fully converged SQP finds."""
+    mpc, w = nav_mpc
+    assert mpc.cfg.sqp_iters == 1 and mpc.cfg.cold_start_sqp_iters > 1
+    path, goal, obs = bench_course(mpc.cfg.M)
+    xh, uh = _history(v=0.5)
+    ref = path_window(path, xh[-1, :2], N + 1, 0.08)
+    mpc.reset_warm_start()
+    cold = mpc.solve(xh, uh, ref, terminal_state(ref), obs, 1.0, 1e-3, w)
+    warm = mpc.solve(xh, uh, ref, terminal_state(ref), obs, 1.0, 1e-3, w)
+    assert cold.ok and warm.ok
+    assert 1 < cold.iterations <= mpc.cfg.cold_start_sqp_iters, cold.iterations
+    assert warm.iterations == 1
+    # re-solving the same problem from the converged cold start barely moves the inputs
+    np.testing.assert_allclose(warm.u_pred[1:], cold.u_pred[1:], atol=2e-2)

@@ -129,6 +129,11 @@ class MPCConfig:
     # --- solver (RTI) -----------------------------------------------------------------------------
     sqp_iters: int = 1  # real-time iteration: one Gauss-Newton SQP step per sample (as ACADOS RTI)
     sqp_tol: float = 1e-6  # stop early when the step's inf-norm is below this (only if sqp_iters > 1)
+    # A cold start (first solve, after a fallback or reset_warm_start) has no previous solution to
+    # shift, and one Gauss-Newton step from a guess can land far from the optimum (seen in a 2 m
+    # corridor: the first step swung the horizon towards a wall and RTI followed it). As ACADOS
+    # users do, converge the first solve with a few full SQP steps, then continue with RTI.
+    cold_start_sqp_iters: int = 5
     levenberg: float = 1e-6  # added to the Hessian diagonal (keeps the dense Cholesky well posed)
     qp_solver: str = "daqp"  # CasADi conic plugin for the condensed dense QP
     # "soft_only": always solve the slack QP; "hard_first": try the (smaller) hard QP first and fall
@@ -152,6 +157,7 @@ class MPCConfig:
             "M": self.M >= 1,
             "obstacle_rows": self.obstacle_rows >= 1,
             "sqp_iters": self.sqp_iters >= 1,
+            "cold_start_sqp_iters": self.cold_start_sqp_iters >= 1,
             "hitch_margin": 0.0 < self.hitch_margin <= 1.0,
             "sigma_w_ref": self.sigma_w_ref > 0.0,
             "mode": self.mode in ("navigation", "tracking"),

@@ -187,7 +187,8 @@ class MPC:
         U_lb = self._stage_lower_bounds(u_prev, ref[REF_SPEED, :N])
 
         # warm start: previous solution shifted by one sample; cold start: a forward guess
-        if self._U_warm is not None:
+        cold = self._U_warm is None
+        if not cold:
             U = np.concatenate([self._U_warm[:, 1:], self._U_warm[:, -1:]], axis=1)
         elif cfg.mode == "tracking" and u_prev[IV] < cfg.restart_v_m_s:
             # tracking: cold start from standstill (first call, after a fallback) from a forward
@@ -202,8 +203,9 @@ class MPC:
 
         timing = {"lin_ms": 0.0, "condense_ms": 0.0, "qp_ms": 0.0}
         bounds = (u_prev, hitch_max, yaw_max0, fix_u0, U_lb)
+        n_iters = max(cfg.sqp_iters, cfg.cold_start_sqp_iters) if cold else cfg.sqp_iters
         U, ok, status, soft, slack_max, iters, qp_status = self._sqp(xi0, U, args_tail, bounds, timing,
-                                                                     cfg.sqp_iters)
+                                                                     n_iters)
         if ok and not np.all(np.isfinite(U)):
             ok, status = False, "non-finite step"
         fallback = not ok
