@@ -5,7 +5,7 @@ from nav.recording import McapRecorder, RerunRecorder, MultiRecorder, NullRecord
 rec = open_recorders(out_dir, params, rerun=True)   # run.mcap (+ run.rrd); a MultiRecorder
 ```
 ``python -m nav replay run.mcap [--out run.rrd]`` renders a recorded bag into Rerun
-(:func:`nav.recording.replay.main`). Topics and entity paths: docs/readme/recordings.md.
+(:func:`nav.recording.replay.main`). Topics and entity paths: README.md ("Recordings").
 """
 
 from __future__ import annotations

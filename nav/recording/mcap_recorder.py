@@ -2,7 +2,7 @@
 
 A thin adapter from :mod:`nav.io.types` to :class:`datagen.mcap_export.TrailerMcapWriter`, which
 owns the topic layout (shared with dataset rollouts and with the importer, see
-docs/readme/recordings.md). The bag is written to a temporary file and renamed on :meth:`close`.
+README.md ("Recordings")). The bag is written to a temporary file and renamed on :meth:`close`.
 """
 
 from __future__ import annotations

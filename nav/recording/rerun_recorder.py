@@ -4,7 +4,7 @@ Layout (:func:`blueprint`): the top-down map on the left (occupancy, obstacle ci
 trailer footprints, LiDAR points, reference path, MPC horizon, travelled trace), the trailer
 yaw-rate panel (measured, one-step prediction, s_e) and the inputs panel (v, delta: command and
 measured) stacked on the right. The timeline is ``sim_time`` (duration, seconds since the run
-start). Entity paths are the constants below (documented in docs/readme/recordings.md).
+start). Entity paths are the constants below (documented in README.md ("Recordings")).
 
 The map lives under ``/world/map``, which carries a static mirror ``diag(1, -1, 1)`` so that map +y
 points up on screen (Rerun's 2D views are y-down).
