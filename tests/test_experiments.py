@@ -477,13 +477,17 @@ def test_tracking_loop_finishes_the_lap_or_reports_a_stall(move, monkeypatch):
     mpc = _ConstMPC(0.6)
     run = T.run_tracking("platform_trolley", "nominal", _model(), cfg, io_factory=lambda c: _PathIO(p, ref, move),
                          mpc_factory=lambda *a: mpc)
-    assert mpc.refs[0].shape == (31, 2)
+    # tracking mode: trailer reference x, y and the path heading (the MPC's trailer-yaw term)
+    assert mpc.refs[0].shape == (31, 3)
+    seg = np.diff(mpc.refs[0][:, :2], axis=0)
+    heading = np.arctan2(seg[:, 1], seg[:, 0])
+    assert np.max(np.abs(np.angle(np.exp(1j * (mpc.refs[0][:-1, 2] - heading))))) < 0.1
     if move:  # perfect follower: finishes in about the nominal lap time, ~zero error
         assert run.extras["completed"] and not run.extras["stalled"]
         assert run.errors["max_m"] < 0.02
         assert abs(run.extras["lap_time_s"] - run.extras["lap_time_nominal_s"]) < 3.0
         # the reference starts at the trailer's projection and runs ahead at 0.6 m/s * 0.1 s
-        assert np.hypot(*np.diff(mpc.refs[50], axis=0).T) == pytest.approx(0.06, abs=0.005)
+        assert np.hypot(*np.diff(mpc.refs[50][:, :2], axis=0).T) == pytest.approx(0.06, abs=0.005)
     else:  # a trailer that never moves is a stall, not a perfect score
         assert not run.extras["completed"] and run.extras["stalled"]
         assert run.extras["lap_time_s"] == pytest.approx(15.0, abs=0.5)
