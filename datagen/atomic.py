@@ -71,3 +71,24 @@ def write_json_atomic(path: str | os.PathLike, obj: Any) -> Path:
         tmp.unlink(missing_ok=True)
         raise
     return p
+
+
+class AtomicWriterMixin:
+    """``with`` support for writers that stream into a temporary file: a clean exit calls
+    ``close()`` (which renames the file into place), an exception calls ``abort()`` (which removes
+    it), so an interrupted ``with`` block never leaves a file that looks complete."""
+
+    def close(self) -> None:  # pragma: no cover - implemented by the writer
+        raise NotImplementedError
+
+    def abort(self) -> None:  # pragma: no cover - implemented by the writer
+        raise NotImplementedError
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()

@@ -25,7 +25,7 @@ from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 
 from datagen import ros_msgs as R
-from datagen.atomic import temp_path_beside
+from datagen.atomic import AtomicWriterMixin, temp_path_beside
 from datagen.ros_cdr import encoder_for
 from twin.params import SystemParams
 from twin.state import IDELTA, IOMEGA, IPSI, IV, IX, IY, IZETA, STATE_NAMES, hitch_angle
@@ -72,7 +72,7 @@ def kinematic_yaw_rate(v_m_s: float, delta_rad: float, params: SystemParams) -> 
 # --------------------------------------------------------------------------------------------
 
 
-class TrailerMcapWriter:
+class TrailerMcapWriter(AtomicWriterMixin):
     """Typed, atomic ROS 2 MCAP writer for one run.
 
     Times are seconds since the run start (``t_s``) and land on the bag clock as
@@ -240,7 +240,7 @@ class TrailerMcapWriter:
         grid: Any = None,
     ) -> None:
         """Planner output of one tick: markers, horizon, predicted yaw rates, solver stats, map."""
-        t_ns, fr = self.ns(t_s), self.frames
+        t_ns = self.ns(t_s)
         hz = np.asarray(horizon, dtype=float).reshape(-1, len(STATE_NAMES))
         self.write("markers", t_ns, self._plan_markers(t_ns, np.asarray(obstacles, float),
                                                        np.asarray(ref_path, float), hz))
@@ -314,15 +314,6 @@ class TrailerMcapWriter:
         except FileNotFoundError:
             pass
         self.tmp_path = None
-
-    def __enter__(self) -> TrailerMcapWriter:
-        return self
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        if exc_type is None:
-            self.close()
-        else:
-            self.abort()
 
 
 def record_rollout_mcap(

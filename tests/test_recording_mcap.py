@@ -208,7 +208,7 @@ def test_rerun_native_ros2_loader_decodes_every_topic(run):
 def test_readme_topic_table_lists_every_topic():
     from pathlib import Path
 
-    doc = (Path(__file__).resolve().parents[1] / "docs" / "readme" / "recordings.md").read_text()
+    doc = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     for key, spec in R.TOPICS.items():
         assert f"| `{spec.topic}` | `{spec.type}` | `{key}` |" in doc, spec.topic
 

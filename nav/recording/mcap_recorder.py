@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from datagen.atomic import AtomicWriterMixin
 from datagen.mcap_export import TrailerMcapWriter
 from datagen.ros_msgs import FrameIds, float64_array_msg
 from nav.io.types import Command, GroundTruth, Observation, PlanInfo
@@ -21,7 +22,7 @@ from twin.params import SystemParams
 from twin.state import IPSI, IX, IY, STATE_NAMES
 
 
-class McapRecorder:
+class McapRecorder(AtomicWriterMixin):
     """:class:`nav.io.types.Recorder` writing a ROS 2 MCAP (cdr + ros2msg) bag.
 
     ``run_info`` (e.g. scenario, friction, terrain, seed, payload_kg) goes into the bag's
@@ -83,13 +84,4 @@ class McapRecorder:
 
     def abort(self) -> None:
         self.writer.abort()
-
-    def __enter__(self) -> McapRecorder:
-        return self
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        if exc_type is None:
-            self.close()
-        else:
-            self.abort()
 

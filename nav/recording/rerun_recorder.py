@@ -18,7 +18,7 @@ import uuid
 from pathlib import Path
 import numpy as np
 
-from datagen.atomic import temp_path_beside
+from datagen.atomic import AtomicWriterMixin, temp_path_beside
 from datagen.mcap_export import grid_fingerprint
 from nav import geometry as G
 from nav.io.types import Command, Observation, PlanInfo, Scan
@@ -88,7 +88,7 @@ def blueprint():
     )
 
 
-class RerunRecorder:
+class RerunRecorder(AtomicWriterMixin):
     """:class:`nav.io.types.Recorder` writing a Rerun recording.
 
     ``RerunRecorder("run.rrd", params)`` saves to a file (atomically: a temporary file renamed on
@@ -254,15 +254,6 @@ class RerunRecorder:
             if self.tmp_path is not None:
                 self.tmp_path.unlink(missing_ok=True)
                 self.tmp_path = None
-
-    def __enter__(self) -> RerunRecorder:
-        return self
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        if exc_type is None:
-            self.close()
-        else:
-            self.abort()
 
 
 def rrd_entity_paths(path: str | os.PathLike) -> dict[str, int]:
