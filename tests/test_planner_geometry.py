@@ -11,21 +11,10 @@ from twin.state import IPSI, IX, IY, IZETA, STATE_DIM
 
 
 def nav_test_params() -> SystemParams:
-    """The platform trolley from the compiled MJCF when the twin provides it; otherwise a
-    stand-in record with HUNTER SE-like numbers (test fixture only, never used by the library)."""
-    try:
-        from twin.params import system_params  # type: ignore[attr-defined]
+    """The platform trolley's parameter record, read from the compiled MJCF."""
+    from twin.params import system_params
 
-        return system_params("platform_trolley")
-    except (ImportError, AttributeError, FileNotFoundError):
-        return SystemParams(
-            trailer="platform_trolley", wheelbase_m=0.549, front_track_m=0.492, rear_track_m=0.504,
-            wheel_radius_m=0.13, l_fh_m=0.35, l_hr_m=0.8, max_steer_rad=0.6458,
-            max_steer_rate_rad_s=2.0, max_speed_m_s=1.5, hitch_limit_rad=1.2, vehicle_mass_kg=40.0,
-            trailer_mass_kg=12.0, payload_kg=0.0, total_mass_kg=52.0, timestep_s=0.002,
-            control_dt_s=0.1, vehicle_length_m=0.82, vehicle_width_m=0.64,
-            vehicle_rear_overhang_m=0.15, trailer_length_m=0.9, trailer_width_m=0.6,
-        )
+    return system_params("platform_trolley")
 
 
 @pytest.fixture

@@ -23,19 +23,10 @@ from twin.state import INPUT_DIM, IX, IY, STATE_DIM
 
 
 def bench_params() -> SystemParams:
-    """A platform-trolley-like system (used when the twin's ``system_params`` is not available)."""
-    try:
-        from twin.params import system_params  # type: ignore[attr-defined]
+    """The platform trolley's parameter record, read from the compiled MJCF."""
+    from twin.params import system_params
 
-        return system_params("platform_trolley")
-    except Exception:  # the twin engineer fills system_params(); until then a stand-in record
-        return SystemParams(
-            trailer="platform_trolley", wheelbase_m=0.55, front_track_m=0.5, rear_track_m=0.5,
-            wheel_radius_m=0.1, l_fh_m=0.25, l_hr_m=0.75, max_steer_rad=0.5,
-            max_steer_rate_rad_s=1.0, max_speed_m_s=1.5, hitch_limit_rad=1.4, vehicle_mass_kg=35.0,
-            trailer_mass_kg=12.0, payload_kg=0.0, total_mass_kg=47.0, timestep_s=0.002,
-            control_dt_s=0.1, vehicle_length_m=0.82, vehicle_width_m=0.64,
-            vehicle_rear_overhang_m=0.15, trailer_length_m=0.9, trailer_width_m=0.6)
+    return system_params("platform_trolley")
 
 
 def standin_mpc(params: SystemParams | None = None, cfg: MPCConfig | None = None,
