@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from twin import TERRAINS, TRAILERS
+from twin.config import BoxObstacle, CircleObstacle, DynamicObstacle
 
 
 class ScenarioError(ValueError):
@@ -46,32 +47,6 @@ class Goal:
 
 
 @dataclass(frozen=True)
-class CircleSpec:
-    x: float
-    y: float
-    r: float
-    type: str = "circle"
-
-
-@dataclass(frozen=True)
-class BoxSpec:
-    x: float
-    y: float
-    length: float
-    width: float
-    yaw: float = 0.0
-    type: str = "box"
-
-
-@dataclass(frozen=True)
-class DynamicSpec:
-    r: float
-    speed: float
-    waypoints: tuple[tuple[float, float], ...]
-    loop: bool = True
-
-
-@dataclass(frozen=True)
 class Scenario:
     name: str
     trailer: str
@@ -83,8 +58,8 @@ class Scenario:
     time_limit_s: float = 120.0
     seed: int = 0
     description: str = ""
-    obstacles: tuple[CircleSpec | BoxSpec, ...] = ()
-    dynamic: tuple[DynamicSpec, ...] = ()
+    obstacles: tuple[CircleObstacle | BoxObstacle, ...] = ()  # the twin's own obstacle records
+    dynamic: tuple[DynamicObstacle, ...] = ()
     noise: dict[str, Any] | None = None
     push: dict[str, Any] | None = None
     friction_patches: tuple[dict[str, Any], ...] = ()
@@ -95,20 +70,9 @@ class Scenario:
         """The twin's :class:`twin.config.TwinConfig` for this scenario (overrides: extra fields)."""
         from twin import config as tc
 
-        obstacles = []
-        for ob in self.obstacles:
-            if isinstance(ob, CircleSpec):
-                obstacles.append(tc.CircleObstacle(x=ob.x, y=ob.y, r=ob.r))
-            else:
-                obstacles.append(tc.BoxObstacle(x=ob.x, y=ob.y, yaw=ob.yaw, length=ob.length,
-                                                width=ob.width))
-        dynamic = tuple(
-            tc.DynamicObstacle(r=d.r, speed=d.speed, waypoints=d.waypoints, loop=d.loop)
-            for d in self.dynamic
-        )
         kw: dict[str, Any] = dict(
             trailer=self.trailer, payload_kg=self.payload_kg, friction=self.friction,
-            terrain=self.terrain, obstacles=tuple(obstacles), dynamic=dynamic,
+            terrain=self.terrain, obstacles=self.obstacles, dynamic=self.dynamic,
             start=(self.start.x, self.start.y, self.start.yaw), seed=self.seed,
         )
         where = self.source or self.name
@@ -219,7 +183,7 @@ def parse_scenario(data: dict[str, Any], where: str = "<scenario>") -> Scenario:
                 rd.number(gl, "yaw", "goal", 0.0),
                 rd.number(gl, "tolerance_m", "goal", 0.5, lo=0.0, lo_open=True))
 
-    obstacles: list[CircleSpec | BoxSpec] = []
+    obstacles: list[CircleObstacle | BoxObstacle] = []
     raw_obs = data.get("obstacles", [])
     if not isinstance(raw_obs, list):
         raise rd.fail("obstacles", "must be an array of tables ([[obstacles]])")
@@ -229,18 +193,18 @@ def parse_scenario(data: dict[str, Any], where: str = "<scenario>") -> Scenario:
         kind = ob.get("type", "circle")
         if kind == "circle":
             rd.keys(ob, {"type", "x", "y", "r"}, fld)
-            obstacles.append(CircleSpec(rd.number(ob, "x", fld), rd.number(ob, "y", fld),
-                                        rd.number(ob, "r", fld, lo=0.0, lo_open=True)))
+            obstacles.append(CircleObstacle(x=rd.number(ob, "x", fld), y=rd.number(ob, "y", fld),
+                                            r=rd.number(ob, "r", fld, lo=0.0, lo_open=True)))
         elif kind == "box":
             rd.keys(ob, {"type", "x", "y", "yaw", "length", "width"}, fld)
-            obstacles.append(BoxSpec(rd.number(ob, "x", fld), rd.number(ob, "y", fld),
-                                     rd.number(ob, "length", fld, lo=0.0, lo_open=True),
-                                     rd.number(ob, "width", fld, lo=0.0, lo_open=True),
-                                     rd.number(ob, "yaw", fld, 0.0)))
+            obstacles.append(BoxObstacle(x=rd.number(ob, "x", fld), y=rd.number(ob, "y", fld),
+                                         yaw=rd.number(ob, "yaw", fld, 0.0),
+                                         length=rd.number(ob, "length", fld, lo=0.0, lo_open=True),
+                                         width=rd.number(ob, "width", fld, lo=0.0, lo_open=True)))
         else:
             raise rd.fail(f"{fld}.type", f"unknown obstacle type {kind!r} (circle or box)")
 
-    dynamic: list[DynamicSpec] = []
+    dynamic: list[DynamicObstacle] = []
     raw_dyn = data.get("dynamic", [])
     if not isinstance(raw_dyn, list):
         raise rd.fail("dynamic", "must be an array of tables ([[dynamic]])")
@@ -259,7 +223,7 @@ def parse_scenario(data: dict[str, Any], where: str = "<scenario>") -> Scenario:
         loop = dy.get("loop", True)
         if not isinstance(loop, bool):
             raise rd.fail(f"{fld}.loop", f"must be true or false, got {loop!r}")
-        dynamic.append(DynamicSpec(
+        dynamic.append(DynamicObstacle(
             r=rd.number(dy, "r", fld, lo=0.0, lo_open=True),
             speed=rd.number(dy, "speed", fld, lo=0.0),
             waypoints=tuple((float(w[0]), float(w[1])) for w in wps), loop=loop))
@@ -351,7 +315,7 @@ def footprint_hits(sc: Scenario, polygons: list[np.ndarray]) -> int | None:
 
     for i, ob in enumerate(sc.obstacles):
         for poly in polygons:
-            if isinstance(ob, CircleSpec):
+            if isinstance(ob, CircleObstacle):
                 hit = _polygon_circle_overlap(poly, ob.x, ob.y, ob.r)
             else:
                 box = rectangle_corners(np.array([ob.x, ob.y]), ob.yaw, ob.length, ob.width)

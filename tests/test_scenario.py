@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from nav.scenario import (BoxSpec, CircleSpec, Scenario, ScenarioError, check_scenario_geometry,
+from twin.config import BoxObstacle, CircleObstacle
+from nav.scenario import (Scenario, ScenarioError, check_scenario_geometry,
                           load_scenario, parse_scenario)
 from twin.params import SystemParams
 
@@ -67,8 +68,8 @@ def test_good_file_parses_into_frozen_scenario(tmp_path):
     assert sc.payload_kg == 20.0 and sc.time_limit_s == 120.0
     assert (sc.start.x, sc.start.y, sc.start.yaw) == (0.0, 0.0, 0.0)
     assert (sc.goal.x, sc.goal.y, sc.goal.tolerance_m) == (40.0, 5.0, 0.5)
-    assert sc.obstacles[0] == CircleSpec(10.0, 0.5, 0.4)
-    assert isinstance(sc.obstacles[1], BoxSpec) and sc.obstacles[1].yaw == 0.3
+    assert sc.obstacles[0] == CircleObstacle(x=10.0, y=0.5, r=0.4)
+    assert isinstance(sc.obstacles[1], BoxObstacle) and sc.obstacles[1].yaw == 0.3
     assert sc.dynamic[0].waypoints == ((20.0, -3.0), (20.0, 3.0)) and sc.dynamic[0].loop
     with pytest.raises(AttributeError):
         sc.trailer = "suitcase"  # frozen
