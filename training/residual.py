@@ -177,6 +177,34 @@ class ResidualNet(nn.Module):
         return lambda z: scale * mlp_numpy(layers, (np.asarray(z, dtype=np.float64) - mean) / std)
 
 
+def _mlp_forward(x: np.ndarray, layers: Sequence[tuple[np.ndarray, np.ndarray]]
+                 ) -> tuple[np.ndarray, list[np.ndarray]]:
+    """tanh MLP with a linear output layer: the output and the input of every layer (for backprop)."""
+    acts = [x]
+    a = x
+    for i, (w, b) in enumerate(layers):
+        a = a @ w.T + b
+        if i < len(layers) - 1:
+            a = np.tanh(a)
+            acts.append(a)
+    return a, acts
+
+
+def _mlp_backward(d: np.ndarray, layers: Sequence[tuple[np.ndarray, np.ndarray]], acts: list[np.ndarray],
+                  grads: Sequence[tuple[np.ndarray, np.ndarray]] | None = None,
+                  input_grad: bool = True) -> np.ndarray | None:
+    """Backpropagate d = dL/d(output) through :func:`_mlp_forward`'s MLP. Adds the weight gradients
+    into ``grads`` when given; returns dL/d(input) (None when ``input_grad`` is False)."""
+    for i in range(len(layers) - 1, -1, -1):
+        if grads is not None:
+            gw, gb = grads[i]
+            gw += d.T @ acts[i]
+            gb += d.sum(axis=0)
+        if i > 0:
+            d = (d @ layers[i][0]) * (1.0 - acts[i] ** 2)  # through tanh
+    return d @ layers[0][0] if input_grad else None
+
+
 class FlatMLPAdam:
     """Adam on the flat weight vector of a tanh MLP, with hand-written backprop (numpy, float64).
 
@@ -205,22 +233,10 @@ class FlatMLPAdam:
 
     def loss_grad(self, x: np.ndarray, y: np.ndarray) -> float:
         """Fill ``self.g`` with d/dw mean((mlp(x) - y)^2); returns the loss."""
-        acts = [x]
-        h = x
-        n_layers = len(self._wv)
-        for i, (w, b) in enumerate(self._wv):
-            h = h @ w.T + b
-            if i < n_layers - 1:
-                h = np.tanh(h)
-            acts.append(h)
-        err = acts[-1][:, 0] - y
-        d = (2.0 / y.shape[0]) * err[:, None]  # dL/d(output)
-        for i in range(n_layers - 1, -1, -1):
-            gw, gb = self._gv[i]
-            np.matmul(d.T, acts[i], out=gw)
-            np.sum(d, axis=0, out=gb)
-            if i > 0:
-                d = (d @ self._wv[i][0]) * (1.0 - acts[i] ** 2)  # through tanh
+        out, acts = _mlp_forward(x, self._wv)
+        err = out[:, 0] - y
+        self.g[...] = 0.0
+        _mlp_backward((2.0 / y.shape[0]) * err[:, None], self._wv, acts, self._gv, input_grad=False)
         return float(np.mean(err ** 2))
 
     def step(self, x: np.ndarray, y: np.ndarray) -> float:
@@ -264,30 +280,17 @@ def rolling_loss_grad(nominal: dict, n_f: int, dt_s: float, wheelbase_m: float, 
     i_omega = FRAME_DIM * n_f + FOMEGA
     u_win = win[:, n_f : n_f + h]
     dpsi = u_win[..., FV] * np.tan(u_win[..., FDELTA]) * (dt_s / wheelbase_m)  # eq. 4 psi row, known inputs
-    n_lf, n_le = len(f_layers), len(layers)
     acts_f, acts_e = [], []
     for k in range(h):  # forward
         z = win[:, k : k + n_hist].reshape(batch, -1)
-        a = (z - fz_mean) / fz_std
-        af = [a]
-        for i, (w, b) in enumerate(f_layers):
-            a = a @ w.T + b
-            if i < n_lf - 1:
-                a = np.tanh(a)
-                af.append(a)
-        omega_next = f_mean + f_std * a[:, 0]
+        out_f, af = _mlp_forward((z - fz_mean) / fz_std, f_layers)
+        omega_next = f_mean + f_std * out_f[:, 0]
         if predict_increment:
             omega_next = omega_next + z[:, i_omega]
-        a = (z - z_mean) / z_std
-        ae = [a]
-        for i, (w, b) in enumerate(layers):
-            a = a @ w.T + b
-            if i < n_le - 1:
-                a = np.tanh(a)
-                ae.append(a)
+        out_e, ae = _mlp_forward((z - z_mean) / z_std, layers)
         prev = win[:, n_f + k]
         win[:, n_hist + k, FTHETA] = prev[:, FTHETA] + dpsi[:, k] - dt_s * prev[:, FOMEGA]  # eq. 4 theta
-        win[:, n_hist + k, FOMEGA] = omega_next + out_scale * a[:, 0]
+        win[:, n_hist + k, FOMEGA] = omega_next + out_scale * out_e[:, 0]
         acts_f.append(af)
         acts_e.append(ae)
     err = win[:, n_hist:, FOMEGA] - target
@@ -304,18 +307,8 @@ def rolling_loss_grad(nominal: dict, n_f: int, dt_s: float, wheelbase_m: float, 
         g_omega[:, j - 1] -= dt_s * g_theta[:, j]
         g = g_omega[:, j]
         ae, af = acts_e[k], acts_f[k]
-        d = (out_scale * g)[:, None]
-        for i in range(n_le - 1, -1, -1):
-            gw, gb = grads[i]
-            gw += d.T @ ae[i]
-            gb += d.sum(axis=0)
-            if i > 0:
-                d = (d @ layers[i][0]) * (1.0 - ae[i] ** 2)
-        dz = (d @ layers[0][0]) / z_std
-        d = (f_std * g)[:, None]
-        for i in range(n_lf - 1, 0, -1):
-            d = (d @ f_layers[i][0]) * (1.0 - af[i] ** 2)
-        dz += (d @ f_layers[0][0]) / fz_std
+        dz = _mlp_backward((out_scale * g)[:, None], layers, ae, grads) / z_std
+        dz += _mlp_backward((f_std * g)[:, None], f_layers, af) / fz_std
         if predict_increment:
             dz[:, i_omega] += g
         dz = dz.reshape(batch, n_hist, FRAME_DIM)
