@@ -144,7 +144,8 @@ def plant_model():
 def test_prequential_sigma_is_not_fooled_by_noise_fitting(plant_model):
     """On pure measurement noise the in-sample sigma_fe (weights just fitted on those ticks) claims a
     gain that is not there; the prequential one does not, so s_e stays (mostly) off."""
-    cfg_in = ResidualConfig(sigma_eval="in_sample", steps_per_update=6, weight_decay=0.0, lr=1e-2, loss_horizon=1)
+    # the raw iterate (average=0): the in-sample judge of the weights that were just fitted
+    cfg_in = ResidualConfig(sigma_eval="in_sample", steps_per_update=6, weight_decay=0.0, lr=1e-2, loss_horizon=1, average=0.0)
     cfg_pq = dataclasses.replace(cfg_in, sigma_eval="prequential")
     se_in, r_in, _ = _noise_run(plant_model, cfg_in)
     se_pq, r_pq, _ = _noise_run(plant_model, cfg_pq)
@@ -228,3 +229,33 @@ def test_update_median_within_budget(plant_model):
     from training.bench import run_residual_bench
     r = run_residual_bench(ticks=60, warmup=205)
     assert r["median"] < 10.0  # target 5 ms (make bench); loose here, the test machine is shared
+
+
+def test_predicting_weights_are_the_ema_of_the_iterates(plant_model):
+    """cfg.average: e_omega, weights_flat (the MPC's w) and the torch net all use the EMA of the Adam
+    iterates started at w0; average = 0 is the raw iterate."""
+    plant = SyntheticPlant(SyntheticParams(bias_omega_rad_s=0.08, gain_omega=0.7), 0.1, 4)
+    u = excitation(40, np.random.default_rng(4))
+    runs = {}
+    for a in (0.0, 0.9):
+        res = OnlineResidual(plant_model, ResidualConfig(average=a))
+        ema = res.weights_flat()
+        for k in range(40):
+            n_before = res.n_updates
+            res.update()
+            if res.n_updates > n_before:
+                ema = a * ema + (1.0 - a) * res._opt.w
+            res.observe(plant.x.copy(), u[k])
+            plant.step(u[k])
+        plant = SyntheticPlant(SyntheticParams(bias_omega_rad_s=0.08, gain_omega=0.7), 0.1, 4)
+        np.testing.assert_allclose(res.weights_flat(), ema, rtol=0, atol=1e-12)
+        z = np.random.default_rng(1).normal(size=(4, plant_model.n_in))
+        with torch.no_grad():
+            e_t = res.net(torch.from_numpy(z)).numpy().ravel()
+        np.testing.assert_allclose(res.e_omega_numpy(z), e_t, rtol=1e-10, atol=1e-12)
+        runs[a] = res
+    np.testing.assert_array_equal(runs[0.0].weights_flat(), runs[0.0]._opt.w)
+    assert not np.allclose(runs[0.9].weights_flat(), runs[0.9]._opt.w)  # the average lags the iterate
+    for bad in (-0.1, 1.0):
+        with pytest.raises(ValueError, match="average"):
+            ResidualConfig(average=bad)

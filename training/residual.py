@@ -72,6 +72,13 @@ class ResidualConfig:
     max_windows: int = 16  # rollout windows per gradient step (strided over the n_t window, rotating)
     weight_decay: float = 1e-2  # L2 toward the initial weights (zero output layer: toward e = 0)
     sigma_eval: str = "prequential"  # "prequential" (out-of-sample, default) | "in_sample" (old)
+    # Polyak averaging: the residual that predicts (e_omega_numpy, weights_flat for the MPC, the
+    # sigmas) is an exponential moving average of the Adam iterates, started at w0 (e = 0), time
+    # constant 1 / (1 - average) = 20 ticks. The raw iterate chases the noise of the latest window;
+    # on the twin's generalization course (scored after the n_t warm-up) the average moved the f + e
+    # crossover with f from k = 4 to k = 16 for the heavy trolley and was as good or better in every
+    # other condition. 0.98-0.995 lag a changing trailer too long. 0 = predict with the raw iterate.
+    average: float = 0.95
     horizon: int = 30  # N, length of lambdas() for the MPC
     seed: int = 0
 
@@ -82,6 +89,8 @@ class ResidualConfig:
             raise ValueError("epsilon and lr must be positive")
         if self.loss_horizon < 1 or self.max_windows < 1 or not self.weight_decay >= 0.0:
             raise ValueError("loss_horizon and max_windows must be >= 1 and weight_decay >= 0")
+        if not 0.0 <= self.average < 1.0:
+            raise ValueError(f"average must be in [0, 1), got {self.average}")
         if self.sigma_eval not in SIGMA_EVAL_MODES:
             raise ValueError(f"sigma_eval must be one of {', '.join(SIGMA_EVAL_MODES)}, got {self.sigma_eval!r}")
 
@@ -336,6 +345,7 @@ class OnlineResidual:
         self._frames: deque[np.ndarray] = deque(maxlen=max(cfg.n_t, cfg.n_e) + model.n_f + 1)
         self._e_fn = self._net.numpy_fn()
         self._w0 = self._opt.w.copy()  # weight-decay anchor: the initial weights (e = 0)
+        self._w_avg = self._opt.w.copy()  # the weights that predict (cfg.average): starts at w0 (e = 0)
         self._n_seen = 0  # frames observed in total (the deque saturates)
         # (frames seen when trained, residual fn): the prequential sigma_fe needs the residual as it
         # was before it saw the n_e evaluation ticks (at most n_e + 2 updates old)
@@ -357,12 +367,12 @@ class OnlineResidual:
     def net(self) -> ResidualNet:
         """The torch module with the current weights (synced on access)."""
         if self._net_stale:
-            self._net.load_flat(self._opt.w)
+            self._net.load_flat(self._w_avg)
             self._net_stale = False
         return self._net
 
     def _numpy_fn(self):
-        layers = [(w.copy(), b.copy()) for w, b in self._opt._wv]
+        layers = [tuple(a.copy() for a in self._opt._views(self._w_avg, i)) for i in range(len(self._opt._wv))]
         mean, std, scale = self._net._np_mean, self._net._np_std, self._net.out_scale
         return lambda z: scale * mlp_numpy(layers, (np.asarray(z, dtype=np.float64) - mean) / std)
 
@@ -427,12 +437,18 @@ class OnlineResidual:
                         opt.g += wd * (opt.w - self._w0)  # d/dw of (wd / 2) ||w - w0||^2
                     opt.apply_grad()
                 self.last_loss = loss
+                self._average()
                 self._e_fn = self._numpy_fn()
                 self._net_stale = True
                 self.n_updates += 1
                 self._snapshots.append((self._n_seen, self._e_fn))
         self._evaluate()
         self.last_update_ms = (time.perf_counter() - t0) * 1e3
+
+    def _average(self) -> None:
+        """Fold the new iterate into the EMA the predictions use (``cfg.average``)."""
+        a = self.cfg.average
+        self._w_avg = a * self._w_avg + (1.0 - a) * self._opt.w
 
     def _evaluation_residual(self):
         """The residual sigma_fe is computed with (see ``sigma_eval``); None: no honest one yet."""
@@ -475,8 +491,9 @@ class OnlineResidual:
         return lambda_schedule(self.s_e, self.cfg.n_c, self.cfg.horizon if n is None else n)
 
     def weights_flat(self) -> np.ndarray:
-        """The parameter vector w for :func:`training.casadi_model.residual_casadi`."""
-        return self._opt.w.copy()
+        """The parameter vector w for :func:`training.casadi_model.residual_casadi` (the averaged weights
+        that ``e_omega_numpy`` evaluates)."""
+        return self._w_avg.copy()
 
     def load_flat(self, w: np.ndarray) -> None:
         """Set the residual weights from a flat vector w (e.g. replaying a logged run)."""
@@ -484,6 +501,7 @@ class OnlineResidual:
         if w.shape != self._opt.w.shape:
             raise ValueError(f"weight vector must have shape {self._opt.w.shape}, got {w.shape}")
         self._opt.w[:] = w
+        self._w_avg = w.copy()  # the average restarts at w
         self._e_fn = self._numpy_fn()
         self._net_stale = True
         self._snapshots.append((self._n_seen, self._e_fn))

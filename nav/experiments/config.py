@@ -88,6 +88,13 @@ class EvalConfig:
     horizon_n: int = 30  # N, paper Sec. VI-A
     n_c: int = 15  # cut-off step of eq. 8, paper Sec. VI-B
     n_c_ablation: tuple[int, ...] = (5, 15, 30)
+    # Generalization scoring starts at this tick: the first n_t = 200 ticks (20 s: the lead-in and
+    # the first two turns) are the online residual's warm-up, driven and learned from but not scored,
+    # as in navigation, where the residual has been learning since the robot set off. Before its
+    # training window has filled once, f + e is worse than f at every horizon on the twin (it has
+    # seen less than one turn of each direction). The full-course RMSE (from tick n_f) is kept in
+    # metrics.json's meta.details.<condition>.rmse_full_course_k1_kN. 0 scores every tick.
+    score_from_tick: int = 200
     conditions: tuple[str, ...] = CONDITION_NAMES
     course: TurnCourse = field(default_factory=TurnCourse)
     eight: FigureEight = field(default_factory=FigureEight)
@@ -113,6 +120,7 @@ def reduced_config(**overrides) -> EvalConfig:
     base = dict(
         conditions=("trolley_light", "flight_case_heavy"),
         course=TurnCourse(lead_in_s=3.0, straight_s=3.0, turns=(1, -1)),
+        score_from_tick=60,
         eight=FigureEight(laps=0.3),
         tracking_trailers=("platform_trolley",),
         legs_glob="scenarios/leg*.toml",

@@ -11,7 +11,8 @@ models, so it is recorded first (:func:`drive_course`) and the models are scored
              res.observe(x_k, u_k)
 
 so the residual that predicts from tick k is the very one navigation would hand the MPC at tick k,
-and nothing after tick k (no omega_{k+1}) has reached it. From each tick the hybrid model is
+and nothing after tick k (no omega_{k+1}) has reached it. Ticks before ``cfg.score_from_tick`` (the
+residual's warm-up, see :class:`EvalConfig`) are driven and learned from but not scored. From each tick the hybrid model is
 unrolled 1..N steps three ways: nominal f, unweighted f + e, weighted f + lambda_e(k) e (eq. 7d,
 eq. 8 with the residual's own s_e at that tick). The RMSE of omega_zeta per prediction step over
 all ticks is the paper's curve. The weighted model for other cut-off steps n_c comes from the same
@@ -168,6 +169,12 @@ def run_condition(cond: Condition, model, cfg: EvalConfig, residual_factory=None
     states, truth = drive.states, drive.truth
 
     ref = states if cfg.truth == "measured" else truth
+    scored = st[st >= cfg.score_from_tick]  # after the residual's warm-up (EvalConfig.score_from_tick)
+    if scored.size == 0:
+        raise ValueError(f"the course has {n_steps} ticks; nothing is left to score after score_from_tick={cfg.score_from_tick}")
+    target_all = future_windows(ref[:, IOMEGA], st, horizon_n)
+    full = {n: rmse_per_step(preds[n][st], target_all)[[0, -1]].tolist() for n in ("nominal", "unweighted", "weighted")}
+    st = scored
     target = future_windows(ref[:, IOMEGA], st, horizon_n)
     rmse = {n: rmse_per_step(preds[n][st], target).tolist() for n in names}
     # the other convention as a cross-check (measured <-> ground truth): k = 1 and k = N only
@@ -185,6 +192,8 @@ def run_condition(cond: Condition, model, cfg: EvalConfig, residual_factory=None
         extras={
             "ticks": int(n_steps),
             "windows": int(st.size),
+            "score_from_tick": int(cfg.score_from_tick),
+            "rmse_full_course_k1_kN": full,
             "duration_s": float(n_steps * dt_s),
             "s_e_fraction": float(s_e.mean()) if s_e.size else 0.0,
             "omega_std": float(np.std(ref[:, IOMEGA])),

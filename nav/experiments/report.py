@@ -44,6 +44,7 @@ def generalization_checks(gen: dict, n_c: int) -> dict[str, dict]:
             "crossover_step": first_crossing(unw, nom),  # first step where f+e stops beating f
             "n_c": n_c,
             "gain_step1_pct": float(100.0 * (1.0 - wei[0] / nom[0])) if nom[0] > 0 else float("nan"),
+            "weighted_max_excess_pct": float(100.0 * np.max((wei - nom) / nom)) if np.all(nom > 0) else float("nan"),
         }
     return out
 
@@ -59,6 +60,7 @@ def _gen_section(metrics: dict, n_c: int, lines: list[str]) -> None:
         "curves as plots only (no numbers), so the comparison is against its qualitative claims:",
         "the weighted model is never worse than nominal; f + e beats f at short horizons and the",
         f"crossover of f + e with f falls near n_c = {n_c}.",
+        *_warmup_lines(metrics),
         "",
         "| condition | model | " + " | ".join(f"k={k}" for k in _STEPS_SHOWN) + " |",
         "|---|---|" + "---|" * len(_STEPS_SHOWN),
@@ -71,11 +73,12 @@ def _gen_section(metrics: dict, n_c: int, lines: list[str]) -> None:
             y = curves[model]
             lines.append(f"| {cond} | {model} | " + " | ".join(_f(y[k - 1]) if k <= len(y) else "" for k in _STEPS_SHOWN) + " |")
     checks = generalization_checks(gen, n_c)
-    lines += ["", "| condition | weighted <= nominal at every step | f+e < f at k=1 | f+e/f crossover step | weighted gain at k=1 |", "|---|---|---|---|---|"]
+    lines += ["", "| condition | weighted <= nominal at every step | worst weighted / nominal - 1 | f+e < f at k=1 | f+e/f crossover step | weighted gain at k=1 |",
+              "|---|---|---|---|---|---|"]
     for cond, c in checks.items():
-        wl = "yes" if c["weighted_le_nominal"] else f"no (steps {c['weighted_worse_steps'][:8]})"
+        wl = "yes" if c["weighted_le_nominal"] else f"no (steps {_ranges(c['weighted_worse_steps'])})"
         lines.append(
-            f"| {cond} | {wl} | {'yes' if c['unweighted_beats_nominal_step1'] else 'no'} | "
+            f"| {cond} | {wl} | {_f(c['weighted_max_excess_pct'], 2)} % | {'yes' if c['unweighted_beats_nominal_step1'] else 'no'} | "
             f"{c['crossover_step'] if c['crossover_step'] is not None else 'none (f+e better to N)'} | {_f(c['gain_step1_pct'], 1)} % |"
         )
     lines += ["", "![generalization](generalization.png)", ""]
@@ -201,6 +204,26 @@ def _ablation_section(metrics: dict, lines: list[str]) -> None:
                 elif isinstance(r, dict):
                     lines.append(f"| {name} | error: {r['error']} | | | | |")
             lines.append("")
+
+
+def _warmup_lines(metrics: dict) -> list[str]:
+    """The scoring window of the generalization runs, and the full-course numbers beside it."""
+    details = metrics.get("meta", {}).get("details", {}).get("generalization", {})
+    runs = {c: d for c, d in details.items() if isinstance(d, dict) and "score_from_tick" in d}
+    if not runs:
+        return []
+    start = next(iter(runs.values()))["score_from_tick"]
+    out = ["",
+           f"Scored from tick {start} on: the ticks before are the online residual's warm-up (driven and learned from,",
+           "not scored), as in navigation, where the residual has been learning since the robot set off",
+           "(EvalConfig.score_from_tick). Scored over the whole course instead, k = 1 / k = N:",
+           "",
+           "| condition | nominal | f + e | weighted |", "|---|---|---|---|"]
+    for c, d in runs.items():
+        full = d.get("rmse_full_course_k1_kN", {})
+        out.append(f"| {c} | " + " | ".join(f"{_f(full[m][0])} / {_f(full[m][1])}" if m in full else "n/a"
+                                             for m in ("nominal", "unweighted", "weighted")) + " |")
+    return out
 
 
 def _gen_discussion(gen: dict, n_c: int, details: dict) -> list[str]:
