@@ -244,8 +244,12 @@ def _gen_discussion(gen: dict, n_c: int, details: dict) -> list[str]:
                  f"(weighted {'better' if gain >= 0 else 'worse'} by {abs(gain):.0f} %)"]
         if not v["weighted_le_nominal"]:
             excess = 100.0 * np.max((wei - nom) / nom)
-            parts.append(f"; weighted is worse than nominal at steps {_ranges(v['weighted_worse_steps'])} (by up to {excess:.1f} %), "
-                         f"so the paper's 'never worse' does not hold here")
+            if excess < 0.1:
+                parts.append(f"; weighted is worse than nominal at steps {_ranges(v['weighted_worse_steps'])} by at most "
+                             f"{excess:.3f} %: equal within noise, but not strictly 'never worse'")
+            else:
+                parts.append(f"; weighted is worse than nominal at steps {_ranges(v['weighted_worse_steps'])} (by up to {excess:.1f} %), "
+                             f"so the paper's 'never worse' does not hold here")
         parts.append(f"; f + e vs f at k = 1: {unw[0]:.3f} vs {nom[0]:.3f}")
         cs = v["crossover_step"]
         parts.append(f"; f + e stops beating f at step {cs}" if cs is not None else "; f + e beats f up to N")
@@ -266,6 +270,19 @@ def _gen_discussion(gen: dict, n_c: int, details: dict) -> list[str]:
             f"is refitted every tick on only the last n_t = 200 ticks of measured (noisy) states, so it partly fits noise "
             f"and the regime of the previous turn; this is a property of the online learner's settings "
             f"(training.residual.ResidualConfig: lr, steps per tick), which the paper does not give."
+        )
+    tail = [c for c, v in checks.items() if v["weighted_worse_steps"] and min(v["weighted_worse_steps"]) > n_c
+            and v["weighted_max_excess_pct"] >= 0.1]
+    for c in tail:
+        nom = np.asarray(gen[c]["nominal"], dtype=float)
+        std = details.get(c, {}).get("omega_std")
+        skill = (f": f has little skill left there (RMSE of f at N {nom[-1]:.3f} vs std of omega_zeta {std:.3f} rad/s)"
+                 if std and nom[-1] > 0.5 * std else "")
+        out.append(
+            f"- {c}: the weighted model loses to f only after n_c = {n_c}, where lambda_e = 0 and it is f rolled on from "
+            f"the states the residual corrected in the first {n_c} steps{skill}; the rollout from the corrected state "
+            f"ends up slightly further from the measurement than f's own, and eq. 8 has no term for that "
+            f"(n_e = 30 for the sigmas, or epsilon = 0.35, did not remove it)."
         )
     late = [c for c, v in checks.items() if not _TRAINED.get(c, True) and v["crossover_step"] is not None and v["crossover_step"] < n_c - 5]
     if late:
@@ -332,10 +349,10 @@ def discussion(metrics: dict, n_c: int) -> list[str]:
                 out.append(f"- Tracking, {trailer}: no Table I comparison (a lap was not finished, see above).")
                 continue
             if wm < nm:
-                out.append(f"- Tracking, {trailer}: weighted beats nominal ({_f(wm)} vs {_f(nm)} m mean), as in Table I "
+                out.append(f"- Tracking, {trailer}: weighted beats nominal ({_f(wm, 4)} vs {_f(nm, 4)} m mean), as in Table I "
                            f"({paper_w:.2f} vs {paper_n:.2f} m).")
             else:
-                out.append(f"- Tracking, {trailer}: weighted ({_f(wm)} m) does NOT beat nominal ({_f(nm)} m), unlike Table I.")
+                out.append(f"- Tracking, {trailer}: weighted ({_f(wm, 4)} m) does NOT beat nominal ({_f(nm, 4)} m), unlike Table I.")
             if done and math.isfinite(wm) and wm <= paper_w:
                 out.append(
                     f"- Tracking, {trailer}: our errors are below the paper's ({_f(wm)} vs {paper_w:.2f} m weighted). Expected in "
