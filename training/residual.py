@@ -76,8 +76,10 @@ class ResidualConfig:
     # sigmas) is an exponential moving average of the Adam iterates, started at w0 (e = 0), time
     # constant 1 / (1 - average) = 20 ticks. The raw iterate chases the noise of the latest window;
     # on the twin's generalization course (scored after the n_t warm-up) the average moved the f + e
-    # crossover with f from k = 4 to k = 16 for the heavy trolley and was as good or better in every
-    # other condition. 0.98-0.995 lag a changing trailer too long. 0 = predict with the raw iterate.
+    # crossover with f from k = 4 to k = 16 for the heavy trolley, helped the storage box, and was
+    # within a few percent of the raw iterate elsewhere (slightly worse at k = 5 for the heavy flight
+    # case and the suitcase). 20 ticks keep it following a change of trailer or floor within ~2 s
+    # (0.98 gave similar curves; 0.995 and up lag). 0 = predict with the raw iterate.
     average: float = 0.95
     horizon: int = 30  # N, length of lambdas() for the MPC
     seed: int = 0
