@@ -16,6 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from stand_ins import stand_in_params
+
 from nav.experiments import metrics as M
 from nav.experiments.config import EvalConfig, FigureEight, TurnCourse, reduced_config
 from nav.experiments.rolling import lambda_profile, predict_variants, variant_lambdas
@@ -28,13 +30,10 @@ REPO = Path(__file__).resolve().parents[1]
 
 def synthetic_params(**kw) -> SystemParams:
     """A plausible parameter record for tests that must not depend on the MJCF."""
-    base = dict(trailer="platform_trolley", wheelbase_m=0.55, front_track_m=0.49, rear_track_m=0.5, wheel_radius_m=0.13,
-                l_fh_m=0.35, l_hr_m=0.8, max_steer_rad=0.65, max_steer_rate_rad_s=2.0, max_speed_m_s=1.5,
-                hitch_limit_rad=1.4, vehicle_mass_kg=43.6, trailer_mass_kg=12.0, payload_kg=0.0, total_mass_kg=55.6,
-                timestep_s=0.002, control_dt_s=0.1, vehicle_length_m=0.98, vehicle_width_m=0.74,
-                vehicle_rear_overhang_m=0.2, trailer_length_m=0.9, trailer_width_m=0.6)
+    base = dict(l_hr_m=0.8, trailer_mass_kg=12.0, total_mass_kg=55.6, vehicle_length_m=0.98, vehicle_width_m=0.74,
+                vehicle_rear_overhang_m=0.2)
     base.update(kw)
-    return SystemParams(**base)
+    return stand_in_params(**base)
 
 
 # ----------------------------------------------------------------------------- courses

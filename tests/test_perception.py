@@ -4,31 +4,18 @@ moving obstacles followed, and the occupancy grid the planner reads."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
 
 from nav import geometry as g
 from nav.perception import OccupancyGrid, Perception, PerceptionConfig
+from twin.sim import LaserScan
 from twin.state import IPSI, IX, IY, IZETA, STATE_DIM
 
 from test_planner_geometry import nav_test_params
 
 LIDAR_AHEAD_M = 0.3  # where the synthetic LiDAR sits, ahead of the rear axle
-
-
-@dataclass(frozen=True)
-class FakeScan:
-    """The fields of twin.sim.LaserScan that perception reads."""
-
-    t_s: float
-    angle_min_rad: float
-    angle_increment_rad: float
-    range_min_m: float
-    range_max_m: float
-    ranges: np.ndarray
-    lidar_pose: tuple[float, float, float]
 
 
 def _ray_circle(o, d, c, r):
@@ -62,7 +49,7 @@ def raycast(pose, circles=(), segments=(), n_beams=720, range_max=20.0, range_mi
     for a, b in segments:
         rng = np.minimum(rng, _ray_segment(o, d, np.asarray(a, float), np.asarray(b, float)))
     rng[rng > range_max] = np.inf
-    return FakeScan(t_s, -math.pi, 2 * math.pi / n_beams, range_min, range_max, rng, (x, y, yaw))
+    return LaserScan(t_s, -math.pi, 2 * math.pi / n_beams, range_min, range_max, rng, (x, y, yaw))
 
 
 def trailer_segments(state, params):

@@ -20,12 +20,7 @@ from training.synthetic import SyntheticParams, SyntheticPlant, excitation
 from twin.state import IOMEGA
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _model(seed: int = 0, predict_increment: bool = True) -> NominalModel:

@@ -33,12 +33,7 @@ REPO = Path(__file__).resolve().parents[1]
 FAST = TrainConfig(max_epochs=4, threads=1)
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")
