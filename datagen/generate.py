@@ -20,7 +20,7 @@ from typing import Any
 
 from tqdm import tqdm
 
-from ttutil.shutdown import Interrupted, deferred_signals, exit_with_parent, graceful_shutdown
+from ttutil.shutdown import Interrupted, exit_with_parent, graceful_shutdown, spawning_workers
 
 from .config import TRAINING_PAYLOAD_MAX_KG, DatagenConfig
 from .coverage import CoverageAccumulator, format_coverage
@@ -62,7 +62,7 @@ def iter_results(cfg: DatagenConfig, workers: int = 1) -> Generator[TrajectoryRe
     ctx = mp.get_context("spawn")  # no inherited MuJoCo/h5py/tqdm state in the workers
     pool = None
     try:
-        with deferred_signals():  # a signal while spawning is raised once every worker is started
+        with spawning_workers():  # a signal while spawning is raised once every worker is started
             pool = ctx.Pool(workers, initializer=_worker_init, initargs=(cfg,))
         yield from pool.imap(_worker_run, range(cfg.trajectories), chunksize=1)
         pool.close()

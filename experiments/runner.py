@@ -59,9 +59,9 @@ class _Pool:
     def submit(self, fn_name: str, *args) -> Future | tuple:
         if self.ex is None:
             return tasks.call(fn_name, *args)
-        from ttutil.shutdown import deferred_signals
+        from ttutil.shutdown import spawning_workers
 
-        with deferred_signals():  # submit may spawn a worker: a signal is raised once it is started
+        with spawning_workers():  # submit may spawn a worker: a signal is raised once it is started
             return self.ex.submit(tasks.call, fn_name, *args)
 
     @staticmethod

@@ -202,3 +202,46 @@ def test_deferred_block_raises_the_signal_when_it_ends() -> None:
         time.sleep(0.05)  # the handler has run: recorded, not raised
         reached.append("end of the deferred block")
     assert reached and ei.value.signum == int(signal.SIGTERM)
+
+
+def _mujoco_import_report() -> tuple[str | None, bool]:
+    """In a pool worker: import MuJoCo; (MUJOCO_GL as the worker sees it, whether GLFW was loaded)."""
+    import mujoco  # noqa: F401
+
+    return os.environ.get("MUJOCO_GL"), "glfw" in sys.modules
+
+
+def test_workers_import_mujoco_without_gl_probes(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Workers started inside spawning_workers() inherit WORKER_ENV: their `import mujoco` loads no GLFW,
+    whose library search starts `python -c` probes that a worker stopped mid-import leaves behind,
+    printing EOFError/BrokenPipeError tracebacks after the command's one line (the datagen flake)."""
+    import multiprocessing as mp
+
+    from ttutil.shutdown import WORKER_ENV, spawning_workers
+
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(1) as pool:  # positive control: a worker started outside the block loads GLFW
+        assert pool.apply(_mujoco_import_report) == (None, True)
+    with spawning_workers():
+        assert os.environ["MUJOCO_GL"] == WORKER_ENV["MUJOCO_GL"] == "disable"
+        pool = ctx.Pool(1)
+    assert "MUJOCO_GL" not in os.environ  # the parent's own environment is restored
+    with pool:
+        assert pool.apply(_mujoco_import_report) == ("disable", False)
+    monkeypatch.setenv("MUJOCO_GL", "egl")  # a user's own choice is kept
+    with spawning_workers():
+        assert os.environ["MUJOCO_GL"] == "egl"
+    assert os.environ["MUJOCO_GL"] == "egl"
+
+
+def test_spawning_workers_defers_a_signal_and_restores_the_environment(monkeypatch: pytest.MonkeyPatch) -> None:
+    from ttutil.shutdown import spawning_workers
+
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    reached = []
+    with pytest.raises(Interrupted), graceful_shutdown(), spawning_workers():
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(0.05)  # the handler has run: recorded, not raised
+        reached.append("end of the block")
+    assert reached and "MUJOCO_GL" not in os.environ

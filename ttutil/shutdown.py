@@ -26,8 +26,8 @@ The first signal raises; further signals while the program is cleaning up are re
 (cleanup is short and must not itself be cut off). SIGKILL cannot be caught: a process killed that
 way leaves its hidden ``.NAME.*.tmp`` files behind (never a file that looks complete).
 
-Worker processes call :func:`exit_with_parent` so that they stop when their parent dies, even by
-SIGKILL.
+Worker processes are started inside :func:`spawning_workers` (signals deferred, :data:`WORKER_ENV`
+inherited) and call :func:`exit_with_parent` so that they stop when their parent dies, even by SIGKILL.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ import os
 import signal
 import sys
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from typing import Any
 
 #: The signals that stop a long-running command (SIGHUP too: a closed terminal is an interruption).
@@ -198,6 +198,34 @@ def run_interruptible(prog: str, fn: Callable[[], int], kept: str | Callable[[],
 
 # ---------------------------------------------------------------------------------------- workers
 
+#: Environment every worker process inherits (unless the user set the variable). ``MUJOCO_GL``:
+#: ``import mujoco`` otherwise looks for an OpenGL (GLFW) library by starting one ``python -c`` probe
+#: per candidate library file, each talking to the importer over pipes. A worker stopped while it is
+#: still importing (the pool is terminated on SIGINT/SIGTERM) orphans its probes, which then die with an
+#: ``EOFError`` or ``BrokenPipeError`` traceback on the terminal, after the command's one line. No worker
+#: renders; this also saves those interpreter starts at every worker's start.
+WORKER_ENV: dict[str, str] = {"MUJOCO_GL": "disable"}
+
+
+@contextlib.contextmanager
+def spawning_workers(env: Mapping[str, str] = WORKER_ENV) -> Iterator[None]:
+    """Wrap the step that starts worker processes (a pool's constructor, a lazy executor's submit).
+
+    Inside, signals are deferred (:func:`deferred_signals`: a pool cut off while spawning leaves
+    children that die with tracebacks on a half-written pipe), and ``os.environ`` holds those entries
+    of ``env`` that the user has not set, so the workers inherit them (:data:`WORKER_ENV`). The
+    environment is restored on exit; a deferred signal is raised after that.
+    """
+    added = {k: v for k, v in env.items() if k not in os.environ}
+    os.environ.update(added)
+    try:
+        with deferred_signals():
+            yield
+    finally:
+        for k in added:
+            os.environ.pop(k, None)
+
+
 _PR_SET_PDEATHSIG = 1
 
 
@@ -238,6 +266,7 @@ def exit_with_parent(poll_s: float = 0.5, parent_pid: int | None = None) -> None
 
 __all__ = [
     "STOP_SIGNALS",
+    "WORKER_ENV",
     "deferred_signals",
     "Interrupted",
     "ShutdownState",
@@ -248,4 +277,5 @@ __all__ = [
     "exit_with_parent",
     "graceful_shutdown",
     "run_interruptible",
+    "spawning_workers",
 ]
