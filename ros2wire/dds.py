@@ -256,6 +256,35 @@ class Publisher:
         """Number of readers matched right now (0 until discovery has found one)."""
         return len(self._writer.get_matched_subscriptions())
 
+    def wait_for_readers(self, timeout_s: float, n: int = 1) -> bool:
+        """Block until at least ``n`` readers are matched (True) or ``timeout_s`` has passed (False).
+
+        Durability is volatile: a sample goes to the readers this writer has matched when it is
+        written, so a message written before discovery has found a reader never reaches that reader.
+        Call this before a first message that matters. The other direction needs nothing: a reliable
+        Cyclone reader that matches this writer later still asks for every sample kept for it.
+        (A best-effort reader gets only what arrives after it has matched the writer.)"""
+        from cyclonedds.core import DDSStatus, WaitSet
+        from cyclonedds.util import duration
+
+        if self.matched() >= n:
+            return True
+        t_end = time.monotonic() + float(timeout_s)
+        ws = WaitSet(self._writer.get_participant())
+        self._writer.set_status_mask(DDSStatus.PublicationMatched)
+        ws.attach(self._writer)
+        try:
+            while self.matched() < n:
+                left = t_end - time.monotonic()
+                if left <= 0:
+                    return False
+                ws.wait(duration(seconds=left))  # wakes on every change of the matched set
+                self._writer.take_status(DDSStatus.PublicationMatched)
+            return True
+        finally:
+            ws.detach(self._writer)
+            ws.__del__()  # cyclonedds keeps entities in a registry: delete it explicitly
+
     def flush(self, timeout_s: float = 0.2) -> bool:
         """Wait until every reliable reader has acknowledged what was written (True) or timeout."""
         from cyclonedds.util import duration

@@ -145,29 +145,37 @@ def test_default_config_is_loopback_and_user_config_is_respected(monkeypatch):
 
 
 def test_two_processes_exchange_only_over_loopback_unicast(loopback_env):
-    """A publisher and a subscriber in two processes: the samples arrive, and Cyclone's own trace
-    of both shows only 127.0.0.1 as an address (own address, peers, every locator used) and no
-    multicast SPDP."""
+    """A publisher and a subscriber in two processes: every sample arrives, in order, and Cyclone's
+    own trace of both shows only 127.0.0.1 as an address (own address, peers, every locator used)
+    and no multicast SPDP.
+
+    Why no sample can be lost, however loaded the machine: the writer writes only once it has
+    matched the reader (wait_for_readers; a volatile writer sends nothing to a reader it has not
+    found yet); both ends are reliable, so a reader whose own side of discovery finishes later still
+    asks for every sample kept for it (a best-effort reader would silently miss those: the old flake
+    lost the first sample that way); both histories hold all samples, so a process that is not
+    scheduled for a while overwrites none; and the writer stays until the reader has acknowledged
+    everything (flush) instead of a fixed time."""
     script = textwrap.dedent("""
         import sys, time
         from ros2wire import dds, msgs
         role, n_msgs = sys.argv[1], 20
         node = dds.Node(role)
+        qos = dds.QosProfile(reliable=True, depth=n_msgs)
         if role == "pub":
-            pub = node.publisher("/cmd_ackermann", "ackermann_msgs/msg/AckermannDriveStamped")
-            t0 = time.monotonic()
-            while pub.matched() == 0 and time.monotonic() - t0 < 20:
-                time.sleep(0.01)
+            pub = node.publisher("/cmd_ackermann", "ackermann_msgs/msg/AckermannDriveStamped", qos=qos)
+            if not pub.wait_for_readers(30.0):
+                sys.exit("pub: no reader matched within 30 s")
             for i in range(n_msgs):
                 pub.publish(msgs.ackermann_msg(i, msgs.FrameIds(), 0.1 * i, 0.0))
                 time.sleep(0.02)
-            pub.flush(2.0)
+            print("acked", pub.flush(30.0))
         else:
             got = []
             node.subscription("/cmd_ackermann", "ackermann_msgs/msg/AckermannDriveStamped",
-                              lambda m: got.append(round(m.drive.speed, 3)))
+                              lambda m: got.append(round(m.drive.speed, 3)), qos=qos)
             t0 = time.monotonic()
-            while time.monotonic() - t0 < 20 and len(got) < n_msgs:
+            while time.monotonic() - t0 < 60 and len(got) < n_msgs:
                 node.spin_once(0.1)
             print(got)
         node.close()
@@ -185,8 +193,9 @@ def test_two_processes_exchange_only_over_loopback_unicast(loopback_env):
         procs.append(
             subprocess.Popen([sys.executable, "-c", script, role], env=env, cwd=REPO, stdout=subprocess.PIPE, text=True)
         )
-    out = procs[0].communicate(timeout=60)[0]
-    procs[1].wait(timeout=60)
+    out = procs[0].communicate(timeout=120)[0]
+    pub_out = procs[1].communicate(timeout=120)[0]
+    assert procs[1].returncode == 0 and pub_out.strip().splitlines()[-1] == "acked True", pub_out
     assert [round(0.1 * i, 3) for i in range(20)] == eval(out.strip().splitlines()[-1])
     for log in logs:
         text = log.read_text()
@@ -259,3 +268,71 @@ def test_scenario_ros2_table_is_validated(tmp_path):
     p.write_text(text + '\n[ros2]\ncomand = "twist"\n')
     with pytest.raises(ScenarioError, match=r"s\.toml: ros2\.comand: unknown field"):
         load_scenario(p)
+
+
+def test_wait_for_readers_blocks_until_discovery_has_matched_one(loopback_env):
+    a, b = dds.Node("wait_pub"), dds.Node("wait_sub")
+    try:
+        pub = a.publisher("/wait_test", "geometry_msgs/msg/Twist")
+        assert pub.matched() == 0 and pub.wait_for_readers(0.2) is False  # nobody there: times out
+        b.subscription("/wait_test", "geometry_msgs/msg/Twist", qos=dds.QosProfile(reliable=True))
+        assert pub.wait_for_readers(30.0) is True and pub.matched() == 1
+        assert pub.wait_for_readers(0.0) is True  # already matched: no wait
+    finally:
+        a.close()
+        b.close()
+
+
+def _fake_robot_without_command_subscriber(stop):
+    """Odometry, hitch IMU and joint states every 20 ms, but no /cmd_ackermann subscriber."""
+    import threading
+    import time
+
+    node = dds.Node("deaf_robot")
+    pubs = {
+        "odom": node.publisher("/odom", "nav_msgs/msg/Odometry"),
+        "imu": node.publisher("/hitch/imu", "sensor_msgs/msg/Imu"),
+        "joints": node.publisher("/joint_states", "sensor_msgs/msg/JointState"),
+    }
+
+    def run() -> None:
+        while not stop.is_set():
+            t_ns = time.time_ns()
+            pubs["odom"].publish(msgs.odometry_msg(t_ns, F, 0.0, 0.0, 0.0, 0.0, 0.0))
+            pubs["imu"].publish(msgs.imu_msg(t_ns, F, 0.0, 0.0))
+            pubs["joints"].publish({"header": msgs.header(t_ns, "base_link"), "name": ["hitch"], "position": [0.0]})
+            stop.wait(0.02)
+        node.close()
+
+    th = threading.Thread(target=run, daemon=True)
+    th.start()
+    return th
+
+
+def test_nav_does_not_start_before_its_commands_have_a_subscriber(loopback_env):
+    """Ros2IO.reset() waits for the robot's command subscription too: a command written before
+    discovery has matched one is lost (volatile). A robot that never subscribes is refused by name."""
+    import threading
+
+    from stand_ins import stand_in_params
+
+    from nav.io.ros2_io import RobotLost, Ros2Config, Ros2IO
+
+    stop = threading.Event()
+    th = _fake_robot_without_command_subscriber(stop)
+    io = Ros2IO(stand_in_params(), Ros2Config(connect_timeout_s=3.0, need_scan=False))
+    try:
+        with pytest.raises(RobotLost, match=r"^no robot: no subscriber on /cmd_ackermann within 3 s"):
+            io.reset()
+        # the same robot once it listens: reset returns (the sensors were there all along)
+        listener = dds.Node("late_listener")
+        listener.subscription("/cmd_ackermann", "ackermann_msgs/msg/AckermannDriveStamped", qos=dds.QosProfile())
+        try:
+            assert io.reset().hitch_angle_rad == pytest.approx(0.0)
+            assert io._cmd_pub.matched() == 1
+        finally:
+            listener.close()
+    finally:
+        io.node.close()
+        stop.set()
+        th.join(timeout=10)

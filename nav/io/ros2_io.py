@@ -153,15 +153,20 @@ class Ros2IO:
 
     # ----------------------------------------------------------------------------- RobotIO
     def reset(self) -> Observation:
-        """Wait for the robot's first pose, hitch IMU, joint states (and scan + laser mount)."""
+        """Wait for the robot's first pose, hitch IMU, joint states (and scan + laser mount), and for
+        the robot's command subscription: the command writer is volatile, so a first command written
+        before discovery has matched a subscriber would never reach the robot."""
         t_end = time.monotonic() + self.cfg.connect_timeout_s
         while True:
             missing = self._missing()
-            if not missing:
+            deaf = not self._cmd_pub.matched()
+            if not missing and not deaf:
                 break
             if time.monotonic() > t_end:
+                what = [f"nothing on {', '.join(missing)}"] if missing else []
+                what += [f"no subscriber on {self._cmd_pub.topic}"] if deaf else []
                 raise RobotLost(
-                    f"no robot: nothing on {', '.join(missing)} within "
+                    f"no robot: {'; '.join(what)} within "
                     f"{self.cfg.connect_timeout_s:g} s (DDS domain {self.node.domain})"
                 )
             self.node.spin_once(0.05)
