@@ -18,6 +18,7 @@ from twin import names as N
 from twin.castors import TrailerWheels, apply_castor_friction, contact_normal_forces_n, settle_at_rest, trailer_wheels
 from twin.config import BoxObstacle, CircleObstacle, TwinConfig
 from twin.errors import TwinConfigError
+from twin.slider import SlidingFeet, sliding_feet
 
 
 def _load(path) -> mujoco.MjSpec:
@@ -167,6 +168,7 @@ class Ids:
     trailer_wheels: TrailerWheels  # tyres, spin/swivel dofs (twin.castors: load-dependent dry friction)
     trailer_ground_geoms: tuple[int, ...]  # trailer tyres and skids/feet (the static-load supports)
     trailer_tyre_slots: tuple[int, ...]  # index of each trailer tyre in ground_contact_geoms
+    sliding_feet: SlidingFeet  # feet whose dry friction is twin.slider's (isotropic Coulomb), none for wheels
 
 
 def _numeric(m: mujoco.MjModel, name: str, default: float | None = None) -> float:
@@ -245,6 +247,7 @@ def resolve_ids(m: mujoco.MjModel) -> Ids:
         trailer_wheels=wheels,
         trailer_ground_geoms=tuple(g for g in contact if m.geom_bodyid[g] in tset),
         trailer_tyre_slots=tuple(contact.index(g) for g in wheels.tyre_geoms),
+        sliding_feet=sliding_feet(m),
     )
 
 

@@ -36,6 +36,7 @@ from twin.lowlevel import LowLevel, central_angle
 from twin.obstacles import WaypointPath
 from twin.params import SystemParams, params_from_model
 from twin.sensors import SensorNoise
+from twin.slider import Slider
 from twin.state import IOMEGA, IPSI, IX, IY, IZETA, STATE_DIM
 
 __all__ = ["Twin", "Observation", "LaserScan", "CollisionReport", "HealthReport"]
@@ -145,6 +146,8 @@ class Twin:
         self._health = HealthMonitor(cfg.control_dt_s)
         self._drive_tyres = [m.geom(n).id for n in N.REAR_TYRE_GEOMS]
         self._wheel_loads = WheelLoads(m, ids.trailer_wheels, self._settled_wheel_loads())
+        # sliding feet (storage box): isotropic dry friction refreshed at the low-level rate (twin.slider)
+        self.slider: Slider | None = Slider(m, ids.sliding_feet) if ids.sliding_feet.geoms else None
         self.reset()
 
     # ------------------------------------------------------------------ parametric variation
@@ -211,6 +214,8 @@ class Twin:
         apply_friction(m, ids, cfg.friction)
         self._wheel_loads.reset()
         self._apply_tyre_load_friction()
+        if self.slider is not None:
+            self.slider.reset()
         self._update_dynamic(0.0)
         self._low.update(0.0, 0.0)
         mujoco.mj_step(m, d, nstep=round(SETTLE_S / cfg.physics_dt_s))
@@ -251,7 +256,7 @@ class Twin:
         self._collisions.begin_step(d)
         low, nsub, sub = self._low, self._n_sub, self._sub_steps
         dynamic, patches = bool(self._paths), bool(self.cfg.friction_patches)
-        mon, err = self._collisions, self._errors
+        mon, err, slider = self._collisions, self._errors, self.slider
         for _ in range(nsub):
             if err is None:
                 low.update(v, delta)
@@ -261,6 +266,8 @@ class Twin:
                 self._update_dynamic(d.time)
             if patches:
                 self._update_patches()
+            if slider is not None:
+                slider.refresh(d)
             mujoco.mj_step(m, d, nstep=sub)
             mon.latch(d)
             if err is not None:

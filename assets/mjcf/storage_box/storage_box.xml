@@ -8,6 +8,8 @@
   <custom>
     <!-- polypropylene on floor slides with ~0.45 x the tyre/floor friction coefficient (README) -->
     <numeric name="skid_friction_scale" data="0.45"/>
+    <!-- sliding feet (twin/slider.py): below this speed a foot's friction is a stiff damper (stiction, README) -->
+    <numeric name="slide_stiction_speed_m_s" data="0.005"/>
   </custom>
   <default>
     <default class="storage_box">
@@ -18,8 +20,16 @@
         <geom contype="2" conaffinity="2" group="3" density="0" rgba="0.2 0.5 0.8 0.4"/>
       </default>
       <default class="storage_box_skid">
-        <geom type="sphere" size="0.02" contype="1" conaffinity="0" group="4" condim="3" priority="2" density="0"
+        <!-- condim 1: the contact gives the normal force only; the dry friction is the feet's slide_* actuators
+             (twin/slider.py: isotropic Coulomb friction from each foot's contact normal force). The friction
+             coefficient stays here: the twin writes floor friction x skid_friction_scale into it -->
+        <geom type="sphere" size="0.02" contype="1" conaffinity="0" group="4" condim="1" priority="2" density="0"
               friction="0.36 0.005 0.0001" rgba="0.1 0.3 0.6 0.5"/>
+      </default>
+      <default class="storage_box_slide">
+        <!-- a foot's friction force along one axis of its slide_* site: F = -c v (biasprm[2] = -c, force range
+             +-limit), c and the limit refreshed from the contact normal force by twin/slider.py -->
+        <general biastype="affine" biasprm="0 0 0" gainprm="0" forcelimited="true" forcerange="-1e-9 1e-9"/>
       </default>
     </default>
   </default>
@@ -50,7 +60,23 @@
       <geom name="skid_fr" class="storage_box_skid" pos="-0.38 -0.19 -0.18"/>
       <geom name="skid_rl" class="storage_box_skid" pos="-0.97 0.19 -0.18"/>
       <geom name="skid_rr" class="storage_box_skid" pos="-0.97 -0.19 -0.18"/>
+      <!-- each foot's contact point (the sphere's lowest point, on the floor): the friction acts there, along
+           the box's x and y axes (declared sliding by the slide_<foot>_x / _y actuators below) -->
+      <site name="slide_fl" pos="-0.38 0.19 -0.2" size="0.005"/>
+      <site name="slide_fr" pos="-0.38 -0.19 -0.2" size="0.005"/>
+      <site name="slide_rl" pos="-0.97 0.19 -0.2" size="0.005"/>
+      <site name="slide_rr" pos="-0.97 -0.19 -0.2" size="0.005"/>
       </body>
     </body>
   </worldbody>
+  <actuator>
+    <general name="slide_fl_x" class="storage_box_slide" site="slide_fl" gear="1 0 0 0 0 0"/>
+    <general name="slide_fl_y" class="storage_box_slide" site="slide_fl" gear="0 1 0 0 0 0"/>
+    <general name="slide_fr_x" class="storage_box_slide" site="slide_fr" gear="1 0 0 0 0 0"/>
+    <general name="slide_fr_y" class="storage_box_slide" site="slide_fr" gear="0 1 0 0 0 0"/>
+    <general name="slide_rl_x" class="storage_box_slide" site="slide_rl" gear="1 0 0 0 0 0"/>
+    <general name="slide_rl_y" class="storage_box_slide" site="slide_rl" gear="0 1 0 0 0 0"/>
+    <general name="slide_rr_x" class="storage_box_slide" site="slide_rr" gear="1 0 0 0 0 0"/>
+    <general name="slide_rr_y" class="storage_box_slide" site="slide_rr" gear="0 1 0 0 0 0"/>
+  </actuator>
 </mujoco>

@@ -1,0 +1,226 @@
+"""Isotropic dry (Coulomb) friction for trailer feet that slide on the floor (the storage box).
+
+Why not MuJoCo's contact friction: with the pyramidal cone the friction limit is a square in the contact
+frame, and for a plane contact that frame is fixed in the world, so a box dragged at 45 deg to the floor's
+axes sees a different drag than one dragged along them (measured 0.90 / 1.12 / 0.83 x mu N at 0 / 22.5 /
+45 deg); and sliding contacts chatter (all four feet loaded in only 12-30 % of the steps, under every cone,
+impratio, solref and foot shape tried). The elliptic cone is isotropic, but it is a global option and it
+makes the HUNTER's driven sphere wheels slip (``assets/mjcf/scenes/README.md``).
+
+Mechanism (here): a sliding foot's contact is frictionless (``condim="1"``: the normal force only, which
+does not chatter), and its dry friction is produced by two MuJoCo actuators with a **site transmission**
+at the foot's contact point (site ``slide_<foot>``), one along each of the site's x and y axes
+(``slide_<foot>_x``, ``slide_<foot>_y``, ``gear`` (1 0 0 0 0 0) / (0 1 0 0 0 0)). A site actuator's velocity
+is the site's velocity along its axis, and its affine bias ``biasprm = (0, 0, -c)`` is a damper
+``F = -c v``, clipped to its force range. At every low-level tick of the twin (50 Hz by default,
+``Twin.step``), :meth:`Slider.refresh` reads each foot's actual contact normal force ``N_i`` (``efc_force``
+of its contacts), its friction coefficient ``mu_i`` and its slip velocity ``v_i`` (the two actuator
+velocities) and writes, for both of the foot's actuators,
+
+    c_i = mu_i N_i / v_lin,i,   v_lin,i = max(v_s, mu_i g dt)
+
+and the force ranges below. So ``F_i = -c_i v_i`` (the same ``c_i`` on both axes: antiparallel to the slip)
+below the stiction speed ``v_lin``, and the force range's ``mu_i N_i`` above it: Coulomb friction at every
+physics step between refreshes, whatever the box's heading or the floor's axes (isotropic by
+construction). ``integrator="implicitfast"`` integrates an unclipped actuator's velocity term implicitly,
+so the stiff damper is stable at the 2 ms physics step (explicit Euler diverges); a clipped actuator is an
+explicit constant force, and ``v_lin >= mu g dt`` (the speed Coulomb friction takes out in one physics
+step) guarantees that it cannot carry a foot through zero into the opposite clip (no limit cycle at rest).
+
+- **Force limits** (``actuator_forcerange``): a per-axis clamp is a rectangle. While a foot slides
+  (``|v_i| >= v_lin``) the rectangle's corner is put at ``mu_i N_i v_i / |v_i|``: the force is exactly
+  ``mu_i N_i`` along the sliding direction and never exceeds ``mu_i N_i`` in any direction (every point of
+  that rectangle lies inside the friction circle; if the slip turns within a tick the force stays in it).
+  In stiction (``|v_i| < v_lin``) the limits are ``mu_i N_i`` on each axis.
+- **Stiction**: below ``v_lin`` the friction is the damper: a tangential load ``F < mu_i N_i`` makes the foot
+  creep at ``F v_lin / (mu_i N_i)``; a load above ``mu_i N_i`` makes it slide. ``v_s`` is
+  ``<numeric name="slide_stiction_speed_m_s">``; on the box ``v_lin`` is 7-9 mm/s (``mu g dt`` binds). The one
+  departure from a friction circle: a break-away along a diagonal of the box's axes can be resisted by up
+  to ``sqrt(2) mu_i N_i`` until the next refresh (at most one low-level tick) switches the foot to sliding.
+- **Friction coefficient** ``mu_i``: the foot geom's own coefficient (``geom_friction[:, 0]``), which the
+  twin writes from the floor friction, the trailer's ``skid_friction_scale`` and any friction patch.
+- The friction acts along the box's axes at the contact point, so it lies in the floor's plane while the
+  box is level (on the bumpy pavers the box tilts by about 1 deg: cos 1 deg = 0.9998).
+- ``N_i`` and the sliding direction are those of the last refresh (at most 20 ms old).
+
+Any trailer declares a foot sliding with a ``condim="1"`` geom ``skid_<foot>``, a site ``slide_<foot>`` at
+its contact point and the two actuators (``assets/mjcf/storage_box/storage_box.xml``); the refresh is
+vectorised (one numpy pass over the contacts, no per-foot Python loop).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from twin import names as N
+from twin.errors import TwinConfigError
+
+__all__ = ["SlidingFeet", "Slider", "sliding_feet"]
+
+DEFAULT_STICTION_SPEED_M_S = 0.002
+
+
+@dataclass(frozen=True)
+class SlidingFeet:
+    """The trailer's sliding feet: per foot its name, skid geom, slide site and x / y friction actuators."""
+
+    names: tuple[str, ...]
+    geoms: tuple[int, ...]
+    sites: tuple[int, ...]
+    act_x: tuple[int, ...]
+    act_y: tuple[int, ...]
+
+
+def sliding_feet(m: mujoco.MjModel) -> SlidingFeet:
+    """Every foot declared sliding: actuator ``slide_<foot>_x`` (and ``_y``) on site ``slide_<foot>``, geom
+    ``skid_<foot>``. TwinConfigError (one line) on an inconsistent declaration."""
+    prefix = N.TRAILER + N.SLIDE_PREFIX
+    names, geoms, sites, ax, ay = [], [], [], [], []
+    for a in range(m.nu):
+        name = m.actuator(a).name
+        if not (name.startswith(prefix) and name.endswith("_x")):
+            continue
+        foot = name[len(prefix) : -2]
+        try:
+            a_y = int(m.actuator(f"{prefix}{foot}_y").id)
+            g = int(m.geom(f"{N.TRAILER}{N.SKID_GEOM_PREFIX}_{foot}").id)
+        except KeyError as e:
+            raise TwinConfigError(
+                f"sliding foot {foot!r}: needs actuators {prefix}{foot}_x/_y and a geom skid_{foot}"
+            ) from e
+        site = int(m.actuator_trnid[a, 0])
+        for act, axis in ((a, 0), (a_y, 1)):
+            want = np.zeros(6)
+            want[axis] = 1.0
+            if m.actuator_trntype[act] != mujoco.mjtTrn.mjTRN_SITE or int(m.actuator_trnid[act, 0]) != site:
+                raise TwinConfigError(f"sliding foot {foot!r}: both actuators must act on site {prefix}{foot}")
+            if not np.array_equal(m.actuator_gear[act], want):
+                raise TwinConfigError(
+                    f"sliding foot {foot!r}: actuator {m.actuator(act).name} needs gear {want.tolist()}"
+                )
+        if int(m.geom_condim[g]) != 1:
+            raise TwinConfigError(
+                f"sliding foot {foot!r}: geom skid_{foot} must be condim 1 (the slider is its friction)"
+            )
+        names.append(foot)
+        geoms.append(g)
+        sites.append(site)
+        ax.append(a)
+        ay.append(a_y)
+    # one block of actuators, x then y for each foot: the refresh writes them through array views
+    if ax and (ay != [a + 1 for a in ax] or ax != list(range(ax[0], ax[0] + 2 * len(ax), 2))):
+        raise TwinConfigError(
+            "sliding feet: declare their actuators as one block, slide_<foot>_x then slide_<foot>_y for each foot"
+        )
+    return SlidingFeet(tuple(names), tuple(geoms), tuple(sites), tuple(ax), tuple(ay))
+
+
+def stiction_speed_m_s(m: mujoco.MjModel) -> float:
+    try:
+        return float(m.numeric(N.NUM_SLIDE_STICTION_SPEED).data[0])
+    except KeyError:
+        return DEFAULT_STICTION_SPEED_M_S
+
+
+class Slider:
+    """Writes the sliding feet's friction actuators from their contact loads and slip speeds (module doc)."""
+
+    def __init__(self, m: mujoco.MjModel, feet: SlidingFeet) -> None:
+        self.m = m
+        self.feet = feet
+        self.v_s = stiction_speed_m_s(m)
+        if not self.v_s > 0.0:
+            raise TwinConfigError(f"{N.NUM_SLIDE_STICTION_SPEED} must be > 0, got {self.v_s}")
+        n = len(feet.geoms)
+        self._geoms = np.array(feet.geoms, dtype=int)
+        self._slot_of_geom = np.zeros(m.ngeom, dtype=int)
+        self._slot_of_geom[self._geoms] = np.arange(1, n + 1)
+        # explicit pairs only (the composed twin zeroes every contype/conaffinity): their condim is checked here
+        # once; feet that can also touch through the bitmasks get the check at every refresh
+        for p in range(m.npair):
+            if (m.pair_geom1[p] in feet.geoms or m.pair_geom2[p] in feet.geoms) and int(m.pair_dim[p]) != 1:
+                raise TwinConfigError(
+                    f"contact pair {p} of a sliding foot has condim {int(m.pair_dim[p])}: it must be 1 (contact "
+                    "friction would add to the slider's)"
+                )
+        self._check_dims = bool(np.any(m.geom_contype[self._geoms] | m.geom_conaffinity[self._geoms]))
+        self._body = int(m.geom_bodyid[feet.geoms[0]]) if n else 0
+        self._g_dt = -float(m.opt.gravity[2]) * float(m.opt.timestep)
+        a0 = feet.act_x[0] if n else 0
+        self._acts = slice(a0, a0 + 2 * n)  # the feet's actuators: one block, (x, y) per foot (sliding_feet)
+        # views into the model's arrays (written in place at every refresh)
+        self._bias_c = m.actuator_biasprm[self._acts, 2].reshape(n, 2)  # -c per foot and axis
+        self._range = m.actuator_forcerange[self._acts].reshape(n, 2, 2)  # (foot, axis, lower/upper)
+        self._ax = np.array(feet.act_x, dtype=int)
+        self._ay = np.array(feet.act_y, dtype=int)
+        self.loads_n = np.zeros(n)
+        self.slip_m_s = np.zeros((n, 2))  # (v_x, v_y) along each foot's site axes at the last refresh
+        self.n_refresh = 0
+        self.n_all_loaded = 0
+
+    def __len__(self) -> int:
+        return len(self.feet.geoms)
+
+    def reset(self) -> None:
+        """Stiction at each foot's share of the weight of the body carrying the feet (and its subtree: the
+        payload), until the first refresh reads the actual contact loads."""
+        share = float(self.m.body_subtreemass[self._body]) * -float(self.m.opt.gravity[2]) / max(len(self), 1)
+        self.loads_n = np.full(len(self), share)
+        self.slip_m_s = np.zeros((len(self), 2))
+        self.n_refresh = 0
+        self.n_all_loaded = 0
+        self._write(self.loads_n, self.slip_m_s)
+
+    def refresh(self, d: mujoco.MjData) -> None:
+        """Read each foot's contact normal force and slip velocity now and write the friction they imply."""
+        con = d.contact
+        foot = self._slot_of_geom[con.geom.ravel()]  # 1 + foot index of each contact's two geoms, 0: not a foot
+        slot = foot[0::2] + foot[1::2]  # a contact touches at most one foot
+        adr = con.efc_address
+        if self._check_dims and (con.dim[slot > 0] != 1).any():
+            raise TwinConfigError(
+                f"a sliding foot's contact has condim {int(con.dim[slot > 0].max())}: it must be 1 (contact friction "
+                "would add to the slider's; give the foot geom the higher priority)"
+            )
+        # condim 1: each contact's one constraint row is its normal force (slot 0 collects the other contacts)
+        loads: np.ndarray = np.bincount(slot, weights=d.efc_force[adr] * (adr >= 0), minlength=len(self) + 1)[1:]
+        slip = d.actuator_velocity[self._acts].reshape(-1, 2).copy()
+        self.loads_n = loads
+        self.slip_m_s = slip
+        self.n_refresh += 1
+        self.n_all_loaded += bool(loads.all())  # normal forces are >= 0: all > 0
+        self._write(loads, slip)
+
+    def _write(self, loads_n: np.ndarray, slip_m_s: np.ndarray) -> None:
+        # few numpy calls on 4-element arrays (each costs ~1 us): no np.where / einsum / per-foot loop
+        mu = self.m.geom_friction[self._geoms, 0]
+        f_max = mu * loads_n  # mu_i N_i (contact normal forces are >= 0)
+        v_lin = np.maximum(mu * self._g_dt, self.v_s)  # linear_zone_m_s()
+        speed = np.hypot(slip_m_s[:, 0], slip_m_s[:, 1])
+        c = f_max / v_lin  # above v_lin the force range (below) is what binds: Coulomb friction
+        self._bias_c[:] = -c[:, None]
+        # rectangle limits: corner at mu N v/|v| while sliding (|F| <= mu N everywhere), mu N per axis in stiction:
+        # |v_axis| / max(|v|, v_lin) <= 1 is the direction cosine while sliding; in stiction the max with 1 wins
+        cosines = np.abs(slip_m_s) / np.maximum(speed, v_lin)[:, None]
+        lim = f_max[:, None] * np.maximum(cosines, (speed < v_lin)[:, None])
+        self._range[:, :, 1] = lim
+        np.negative(lim, out=self._range[:, :, 0])
+
+    def linear_zone_m_s(self) -> np.ndarray:
+        """Each foot's stiction speed: ``max(v_s, mu_i g dt)``, at least the speed Coulomb friction takes out in one
+        physics step, so that the saturated (explicit) force cannot carry a foot through zero into a limit cycle."""
+        return np.maximum(self.v_s, self.m.geom_friction[self._geoms, 0] * self._g_dt)
+
+    def forces_world_n(self, d: mujoco.MjData) -> np.ndarray:
+        """(n, 3) friction force on each foot now, in world axes (from ``actuator_force``; after mj_step it is the
+        force of the last physics step)."""
+        f = d.actuator_force
+        xm = d.site_xmat[list(self.feet.sites)].reshape(-1, 3, 3)
+        return f[self._ax][:, None] * xm[:, :, 0] + f[self._ay][:, None] * xm[:, :, 1]
+
+    def all_loaded_fraction(self) -> float:
+        """Share of the refreshes since reset at which every foot carried a contact load (> 0)."""
+        return self.n_all_loaded / self.n_refresh if self.n_refresh else float("nan")
