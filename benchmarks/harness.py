@@ -85,11 +85,24 @@ def _twin(raw: Any) -> dict:
     if not isinstance(raw, dict) or not raw:
         raise TypeError(f"twin bench returned {type(raw).__name__}, expected {{trailer: {{rtf, overhead_vs_mj_step}}}}")
     raw = raw.get("twin", raw)
-    return {
-        str(t): {"rtf": _num(v["rtf"]), "overhead_vs_mj_step": _num(v["overhead_vs_mj_step"])}
-        for t, v in raw.items()
-        if isinstance(v, dict)
-    }
+    out = {}
+    for t, v in raw.items():
+        if not isinstance(v, dict):
+            continue
+        e = {"rtf": _num(v["rtf"]), "overhead_vs_mj_step": _num(v["overhead_vs_mj_step"])}
+        # where mj_step itself is the limit (docs/benchmarks.md): its cost, the ceiling it sets, its profile
+        for k in ("rtf_cpu", "mj_step_us_cpu", "rtf_bare_mj_step_cpu"):
+            if k in v:
+                e[k] = _num(v[k])
+        share = v.get("profile", {}).get("share_of_mj_step") if isinstance(v.get("profile"), dict) else None
+        if isinstance(share, dict):
+            for k, stage in (("solver_share", "fwdConstraint"), ("position_share", "fwdPosition")):
+                if stage in share:
+                    e[k] = _num(share[stage])
+            if "collision" in share:
+                e["collision_share"] = _num(share["collision"])
+        out[str(t)] = e
+    return out
 
 
 def _dds(raw: Any) -> dict:
@@ -351,6 +364,21 @@ def format_table(bench: dict) -> str:
     mpc = bench.get("mpc_ms")
     if isinstance(mpc, dict) and "obstacles" in mpc:
         lines.append(f"(MPC timed with {mpc['obstacles']} obstacle circles; paper: ~20 ms with ACADOS on an i7-1165G7)")
+    tw = bench.get("twin")
+    if isinstance(tw, dict) and "error" not in tw:
+        for t, v in tw.items():
+            if isinstance(v, dict) and "mj_step_us_cpu" in v and "rtf_bare_mj_step_cpu" in v:
+                line = (
+                    f"twin {t}: CPU-time rtf {v.get('rtf_cpu', float('nan')):.0f}x; bare mj_step "
+                    f"{v['mj_step_us_cpu']:.1f} us per 2 ms step caps it at {v['rtf_bare_mj_step_cpu']:.0f}x"
+                )
+                if "solver_share" in v:
+                    line += (
+                        f" (of mj_step: constraint solver {100 * v['solver_share']:.0f} %, position stage "
+                        f"{100 * v.get('position_share', float('nan')):.0f} % incl. collision "
+                        f"{100 * v.get('collision_share', float('nan')):.0f} %)"
+                    )
+                lines.append(line)
     sc = bench.get("datagen_scaling")
     if isinstance(sc, dict) and "error" not in sc:
         parts = []

@@ -74,14 +74,20 @@ def _bench_one(trailer: str, sim_s: float, seed: int) -> dict[str, float]:
     }
 
 
-def run_twin_bench(sim_s: float = 20.0, repeats: int = 3, trailers: tuple[str, ...] = TRAILERS) -> dict:
+def run_twin_bench(
+    sim_s: float = 20.0, repeats: int = 3, trailers: tuple[str, ...] = TRAILERS, profile: bool = True
+) -> dict:
     """{TRAILER: {"rtf", "overhead_vs_mj_step", "rtf_cpu", "overhead_vs_mj_step_cpu", "mj_step_us",
-    "mj_step_us_cpu", "rtf_wall"}}: medians over ``repeats`` runs of ``sim_s`` simulated seconds."""
+    "mj_step_us_cpu", "rtf_bare_mj_step", "rtf_bare_mj_step_cpu", "rtf_wall", "profile"}}: medians over
+    ``repeats`` runs of ``sim_s`` simulated seconds; ``profile`` (unless ``profile=False``) is
+    :func:`mj_step_profile` of the trailer, where bare ``mj_step``'s time goes."""
     out = {}
     for trailer in trailers:
         runs = [_bench_one(trailer, sim_s, seed=r) for r in range(repeats)]
-        med = {k: float(statistics.median(r[k] for r in runs)) for k in runs[0]}
+        med: dict = {k: float(statistics.median(r[k] for r in runs)) for k in runs[0]}
         med["rtf_wall"] = med["rtf"]
+        if profile:
+            med["profile"] = mj_step_profile(trailer)
         out[trailer] = med
     return out
 

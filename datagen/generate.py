@@ -1,7 +1,8 @@
 """Parallel dataset generation: trajectories in worker processes, streamed into one atomic HDF5 file.
 
-Results come back in index order (``imap``), so the file is the same whatever the worker count;
-the destination appears only when every trajectory is written (temp file + rename). SIGINT and
+Results are written in index order (workers may finish them in another), so the file is the same
+whatever the worker count; the destination appears only when every trajectory is written (temp file
++ rename). SIGINT and
 SIGTERM abort cleanly: the workers are terminated and the temp file removed. The same loop writes
 the results of the Ray backend (:mod:`datagen.ray_backend`), so both write the same file.
 """
@@ -9,9 +10,11 @@ the results of the Ray backend (:mod:`datagen.ray_backend`), so both write the s
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
 import multiprocessing as mp
 import os
+import queue
 import signal
 import sys
 from collections.abc import Callable, Generator
@@ -26,6 +29,7 @@ from .config import TRAINING_PAYLOAD_MAX_KG, DatagenConfig
 from .coverage import CoverageAccumulator, format_coverage
 from .io import DatasetWriter, check_writable
 from .rollout import TrajectoryResult, check_twin_configs, generate_trajectory, json_safe
+from .schedule import dispatch_block, dispatch_order
 
 log = logging.getLogger("datagen")
 
@@ -52,19 +56,61 @@ def _worker_run(index: int) -> TrajectoryResult:
     return generate_trajectory(_WORKER_CFG, index)
 
 
+_Done = queue.SimpleQueue[tuple[int, TrajectoryResult | None, BaseException | None]]
+
+
+def _finished(done: _Done, index: int, res: TrajectoryResult) -> None:  # the pool's result thread
+    done.put((index, res, None))
+
+
+def _failed(done: _Done, index: int, err: BaseException) -> None:
+    done.put((index, None, err))
+
+
 def iter_results(cfg: DatagenConfig, workers: int = 1) -> Generator[TrajectoryResult, None, None]:
-    """Every trajectory of ``cfg`` in index order, computed by ``workers`` processes."""
+    """Every trajectory of ``cfg`` in index order, computed by ``workers`` processes.
+
+    Parallel runs hand trajectories out in :func:`dispatch_order` and keep at most
+    :func:`dispatch_block` submitted and not yet yielded (finished ones wait for their turn), so a slow
+    trajectory does not stall the others and the driver's memory stays bounded."""
     workers = max(1, min(int(workers), cfg.trajectories))
     if workers == 1:
         for i in range(cfg.trajectories):
             yield generate_trajectory(cfg, i)
         return
+    n = cfg.trajectories
+    block = dispatch_block(workers)
+    order = dispatch_order(cfg, block)
+    done: _Done = queue.SimpleQueue()
     ctx = mp.get_context("spawn")  # no inherited MuJoCo/h5py/tqdm state in the workers
     pool = None
     try:
         with spawning_workers():  # a signal while spawning is raised once every worker is started
             pool = ctx.Pool(workers, initializer=_worker_init, initargs=(cfg,))
-        yield from pool.imap(_worker_run, range(cfg.trajectories), chunksize=1)
+        ready: dict[int, TrajectoryResult] = {}
+        submitted = nxt = 0
+        while nxt < n:
+            while submitted < n and submitted - nxt < block:
+                i = order[submitted]
+                pool.apply_async(
+                    _worker_run,
+                    (i,),
+                    callback=functools.partial(_finished, done, i),
+                    error_callback=functools.partial(_failed, done, i),
+                )
+                submitted += 1
+            if nxt in ready:
+                yield ready.pop(nxt)
+                nxt += 1
+                continue
+            try:  # a short timeout keeps the main thread responsive to signals
+                i, res, err = done.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            if err is not None:
+                raise err
+            assert res is not None
+            ready[i] = res
         pool.close()
     except BaseException:
         if pool is not None:

@@ -8,7 +8,8 @@ memory stays flat however many trajectories a run has; results that arrive out o
 Two ways to run:
 
 - no address: a private local Ray instance for this run, bound to 127.0.0.1 only (every Ray server
-  listens on loopback; nothing contacts another address), no dashboard, usage statistics off;
+  listens on loopback; nothing contacts another address), no dashboard, usage statistics off, its
+  workers at normal priority (Ray's default is nice 15);
 - ``address``: connect to a running cluster (``ray start --head ...``; see docs/datagen.md). Every
   node must run the same trailer-twin code, assets and MuJoCo: each task returns a fingerprint of
   its worker's environment and the driver refuses results computed by a different one, because the
@@ -32,8 +33,10 @@ from typing import Any
 
 from .config import DatagenConfig
 from .rollout import TrajectoryResult, generate_trajectory
+from .schedule import dispatch_block, dispatch_order
 
 LOOPBACK = "127.0.0.1"
+WORKER_NICENESS_ENV = "RAY_worker_niceness"  # Ray's own (case-sensitive) name of its config variable
 # the code a trajectory depends on (the fingerprint covers these and the MJCF assets)
 _FINGERPRINT_PACKAGES = ("ttutil", "twin", "datagen")
 
@@ -67,6 +70,10 @@ def init_local_ray(num_cpus: int) -> Any:
     ray = import_ray(local=True)
     import logging
 
+    # Ray starts its workers at nice 15 (its default worker_niceness), so on a machine with anything
+    # else running they get the CPU last: a private instance runs this job's tasks at normal priority,
+    # as the local pool's processes run (a user-set RAY_worker_niceness is kept)
+    os.environ.setdefault(WORKER_NICENESS_ENV, "0")
     ray.init(
         address="local",
         num_cpus=int(num_cpus),
@@ -166,27 +173,30 @@ def iter_results_ray(
 ) -> Generator[TrajectoryResult, None, None]:
     """Every trajectory of ``cfg`` in index order, one Ray task each (1 CPU).
 
+    Tasks are submitted in :func:`datagen.schedule.dispatch_order` (costly ones first in each window).
     At most ``workers`` tasks are submitted and unfinished at any time (the run's parallelism,
-    whatever the cluster's size), and at most ``window`` (default ``4 x workers``) are submitted and
+    whatever the cluster's size), and at most ``window`` (default ``8 x workers``) are submitted and
     not yet yielded: finished results wait there for their turn, so a slow trajectory does not stall
     the others and the driver's memory is bounded. Stopping early (exception, signal, ``close()``)
     cancels every outstanding task and waits until Ray has stopped them."""
     n = cfg.trajectories
     workers = max(1, int(workers))
-    window = max(workers, int(window or 4 * workers))
+    window = max(workers, int(window or dispatch_block(workers)))
+    order = dispatch_order(cfg, window)  # costly trajectories first in each window
     want = environment_fingerprint()
     task = ray.remote(num_cpus=1, max_retries=3)(_run_trajectory).options(name="datagen_trajectory")
     cfg_ref = ray.put(cfg)
     pending: dict[int, Any] = {}  # index -> ObjectRef of an unfinished task
     ready: dict[int, TrajectoryResult] = {}  # finished, waiting for their turn
-    nxt_submit = nxt_yield = 0
+    submitted = nxt_yield = 0
     try:
         while nxt_yield < n:
-            while nxt_submit < n and len(pending) < workers and nxt_submit - nxt_yield < window:
-                pending[nxt_submit] = task.remote(cfg_ref, nxt_submit)
+            while submitted < n and len(pending) < workers and submitted - nxt_yield < window:
+                i = order[submitted]
+                pending[i] = task.remote(cfg_ref, i)
                 if on_submit is not None:
-                    on_submit(nxt_submit)
-                nxt_submit += 1
+                    on_submit(i)
+                submitted += 1
             if nxt_yield in ready:
                 yield ready.pop(nxt_yield)
                 nxt_yield += 1
@@ -224,6 +234,7 @@ def iter_results_ray(
 
 __all__ = [
     "LOOPBACK",
+    "WORKER_NICENESS_ENV",
     "RayBackendError",
     "environment_fingerprint",
     "import_ray",

@@ -166,3 +166,31 @@ def test_training_section_trains_on_the_dataset_the_datagen_section_made(tmp_pat
     ctx.paper_dataset = made
     assert ctx.train_data() == str(made)
     assert BenchContext(data_path="given.h5", workdir=tmp_path, paper_dataset=made).train_data() == "given.h5"
+
+
+def test_twin_entry_carries_the_mj_step_ceiling_and_profile_and_the_table_prints_them():
+    prof = {"share_of_mj_step": {"fwdPosition": 0.4, "fwdConstraint": 0.45, "collision": 0.1}, "max_ncon": 8}
+    twin = {
+        "platform_trolley": {
+            "rtf": 60.0,
+            "overhead_vs_mj_step": 1.3,
+            "rtf_cpu": 80.0,
+            "mj_step_us_cpu": 18.0,
+            "rtf_bare_mj_step_cpu": 111.1,
+            "profile": prof,
+        }
+    }
+    bench, _ = collect(fns=_fake_fns(twin=lambda: twin), log=lambda s: None)
+    assert bench["twin"]["platform_trolley"] == {
+        "rtf": 60.0,
+        "overhead_vs_mj_step": 1.3,
+        "rtf_cpu": 80.0,
+        "mj_step_us_cpu": 18.0,
+        "rtf_bare_mj_step_cpu": 111.1,
+        "solver_share": 0.45,
+        "position_share": 0.4,
+        "collision_share": 0.1,
+    }
+    table = format_table(bench)
+    assert "bare mj_step 18.0 us per 2 ms step caps it at 111x" in table
+    assert "constraint solver 45 %" in table and "collision 10 %" in table

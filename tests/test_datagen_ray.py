@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import signal
+import sys
 import threading
 import time
 from pathlib import Path
@@ -18,7 +19,7 @@ import pytest
 from datagen.config import DatagenConfig
 from datagen.generate import Interrupted, generate_dataset
 from datagen.io import FIELDS, read_dataset
-from datagen.ray_backend import init_local_ray
+from datagen.ray_backend import WORKER_NICENESS_ENV, init_local_ray
 
 SMALL = dict(trajectories=4, steps=80, seed=5)
 
@@ -100,6 +101,22 @@ def _unspecified(ip: str) -> bool:
 
 
 # ---------------------------------------------------------------------------- tests
+
+
+def test_private_instance_runs_its_workers_at_normal_priority(ray_instance) -> None:
+    """Ray's default starts workers at nice 15 (every other process first); the private instance does not."""
+    from ray import cloudpickle
+
+    def niceness() -> int:
+        return os.nice(0)
+
+    module = sys.modules[__name__]
+    cloudpickle.register_pickle_by_value(module)  # the workers cannot import this test module
+    try:
+        got = ray_instance.get(ray_instance.remote(num_cpus=1)(niceness).remote())
+    finally:
+        cloudpickle.unregister_pickle_by_value(module)
+    assert got == int(os.environ.get(WORKER_NICENESS_ENV, "0"))
 
 
 @pytest.mark.slow

@@ -338,12 +338,28 @@ def ground_contact_friction(m: mujoco.MjModel, ids: Ids, floor_friction: float) 
     return out
 
 
-def set_ground_contact_friction(m: mujoco.MjModel, ids: Ids, mu: np.ndarray) -> None:
+def ground_friction_index(ids: Ids) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(tyre/skid geom ids, their explicit pairs' ids, the geom slot each pair belongs to): the index arrays
+    that let :func:`set_ground_contact_friction` write every coefficient in two array assignments."""
+    geoms = np.array(ids.ground_contact_geoms, dtype=np.int64)
+    pairs = np.array([p for ps in ids.ground_contact_pairs for p in ps], dtype=np.int64)
+    owner = np.array([k for k, ps in enumerate(ids.ground_contact_pairs) for _ in ps], dtype=np.int64)
+    return geoms, pairs, owner
+
+
+def set_ground_contact_friction(
+    m: mujoco.MjModel,
+    ids: Ids,
+    mu: np.ndarray,
+    index: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+) -> None:
     """Sliding friction of each tyre/skid geom (and of its explicit pairs with the ground, whose
-    two tangential coefficients are what the contacts use)."""
-    m.geom_friction[list(ids.ground_contact_geoms), 0] = mu
-    for k, pairs in enumerate(ids.ground_contact_pairs):
-        m.pair_friction[list(pairs), :2] = mu[k]
+    two tangential coefficients are what the contacts use). ``index``: :func:`ground_friction_index`
+    of ``ids``, precomputed by callers that write every control step."""
+    geoms, pairs, owner = ground_friction_index(ids) if index is None else index
+    mu = np.asarray(mu, dtype=float)
+    m.geom_friction[geoms, 0] = mu
+    m.pair_friction[pairs, :2] = mu[owner, None]
 
 
 def apply_friction(m: mujoco.MjModel, ids: Ids, floor_friction: float) -> None:

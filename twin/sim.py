@@ -25,6 +25,7 @@ from twin.compose import (
     apply_payload,
     compile_model,
     ground_contact_friction,
+    ground_friction_index,
     set_ground_contact_friction,
 )
 from twin.config import TwinConfig
@@ -145,6 +146,13 @@ class Twin:
         self._material_scale = self._patch_scale.copy()
         self._health = HealthMonitor(cfg.control_dt_s)
         self._drive_tyres = [m.geom(n).id for n in N.REAR_TYRE_GEOMS]
+        # drive-tyre slot (0 left, 1 right) of each geom id, -1 for every other geom: finds the drive
+        # tyres' contacts in one array lookup instead of a Python pass over every contact
+        self._drive_slot = np.full(m.ngeom, -1, dtype=np.int64)
+        self._drive_slot[self._drive_tyres] = np.arange(len(self._drive_tyres))
+        # live views (MjData's arrays keep their memory for its lifetime; mj_resetData zeros in place)
+        self._warning_number = self.data.warning.number
+        self._gc_index = ground_friction_index(ids)
         self._wheel_loads = WheelLoads(m, ids.trailer_wheels, self._settled_wheel_loads())
         # sliding feet (storage box): isotropic dry friction refreshed at the low-level rate (twin.slider)
         self.slider: Slider | None = Slider(m, ids.sliding_feet) if ids.sliding_feet.geoms else None
@@ -280,7 +288,7 @@ class Twin:
 
     # ------------------------------------------------------------------ internals
     def _check_diverged(self, when: str) -> None:
-        if self.data.warning.number[_RESET_WARNING_IDX].any():  # one array read, not one per warning
+        if self._warning_number[_RESET_WARNING_IDX].any():  # one array read, not one per warning
             raise TwinDivergedError(
                 f"twin simulation diverged ({when}, {self.cfg.trailer}, {self.cfg.payload_kg:g} kg): MuJoCo reset "
                 f"it ({_last_mujoco_warning[0].split('. ')[0] or 'unstable'}); the configuration is not physical"
@@ -304,22 +312,27 @@ class Twin:
     def _drive_slip_m_s(self, off_ground_m_s: float) -> float:
         """Mean tangential speed of the drive tyres' material at their ground contacts (twin.health)."""
         m, d = self.model, self.data
-        tyres = self._drive_tyres
         slip = [off_ground_m_s, off_ground_m_s]
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g = int(c.geom2) if int(c.geom2) in tyres else int(c.geom1)
-            if g not in tyres:
-                continue
-            b = int(m.geom_bodyid[g])
+        n = d.ncon
+        if n == 0:
+            return off_ground_m_s
+        con = d.contact
+        pair = self._drive_slot[con.geom[:n]]  # (n, 2) drive-tyre slot of each side, -1 elsewhere
+        slot = np.where(pair[:, 1] >= 0, pair[:, 1], pair[:, 0])  # geom2 checked first, then geom1
+        rows = np.flatnonzero(slot >= 0)
+        if len(rows) == 0:
+            return off_ground_m_s
+        pos, frame = con.pos, con.frame
+        for i, k in zip(rows.tolist(), slot[rows].tolist(), strict=True):
+            b = int(m.geom_bodyid[self._drive_tyres[k]])
             w0, w1, w2 = d.cvel[b, :3].tolist()
-            r0, r1, r2 = (c.pos - d.subtree_com[m.body_rootid[b]]).tolist()
+            r0, r1, r2 = (pos[i] - d.subtree_com[m.body_rootid[b]]).tolist()
             # velocity of the tyre material at the contact point: v + w x r (the cross product written
             # out: the same floating-point operations as np.cross, without its per-call overhead)
             v = d.cvel[b, 3:] + np.array((w1 * r2 - w2 * r1, w2 * r0 - w0 * r2, w0 * r1 - w1 * r0))
-            n = c.frame[:3]
-            vt = v - (v @ n) * n
-            slip[tyres.index(g)] = float(math.sqrt(vt @ vt))
+            nrm = frame[i, :3]
+            vt = v - (v @ nrm) * nrm
+            slip[k] = float(math.sqrt(vt @ vt))
         return 0.5 * (slip[0] + slip[1])
 
     def _apply_tyre_load_friction(self) -> None:
@@ -330,7 +343,7 @@ class Twin:
         self._patch_scale = self._material_scale.copy()
         self._patch_scale[slots] *= self._wheel_loads.mu_factors()
         if not self.cfg.friction_patches:
-            set_ground_contact_friction(self.model, self.ids, self.cfg.friction * self._patch_scale)
+            set_ground_contact_friction(self.model, self.ids, self.cfg.friction * self._patch_scale, self._gc_index)
 
     def _refresh_kinematics(self) -> None:
         """Positions/velocities of the current qpos/qvel (mj_step leaves them one physics step behind)."""
@@ -358,7 +371,7 @@ class Twin:
                 & (xy[:, 1] <= patch.y_max)
             )
             mu[inside] = patch.friction
-        set_ground_contact_friction(m, self.ids, mu * self._patch_scale)
+        set_ground_contact_friction(m, self.ids, mu * self._patch_scale, self._gc_index)
 
     def _apply_push(self) -> None:
         pc, d, tb = self.cfg.push, self.data, self.ids.trailer_body
