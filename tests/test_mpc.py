@@ -496,3 +496,36 @@ def test_cold_start_converges_before_real_time_iteration(nav_mpc):
     assert warm.iterations == 1
     # re-solving the same problem from the converged cold start barely moves the inputs
     np.testing.assert_allclose(warm.u_pred[1:], cold.u_pred[1:], atol=2e-2)
+
+
+def test_input_rate_weight_is_per_mode():
+    """Q_du is the navigation value; the tracking experiment packs Q_du_tracking (its figures' value)."""
+    from nav.mpc.ocp import WEIGHT_FIELDS, weight_vector
+
+    start = sum(n for name, n in WEIGHT_FIELDS[: [f for f, _ in WEIGHT_FIELDS].index("Q_du")])
+    sigma_w = 2e-3
+    nav, trk = MPCConfig(Q_du=(5.0, 30.0)), MPCConfig(mode="tracking", Q_du=(5.0, 30.0), Q_du_tracking=(4.0, 20.0))
+    s = nav.sigma_scale(sigma_w)
+    np.testing.assert_allclose(weight_vector(nav, sigma_w)[start : start + 2], np.array([5.0, 30.0]) * s)
+    np.testing.assert_allclose(weight_vector(trk, sigma_w)[start : start + 2], np.array([4.0, 20.0]) * s)
+
+
+def test_steering_rate_weight_smooths_the_steering(nav_mpc):
+    """A heavier steering-rate weight (run-time parameter, same compiled code) turns in more gently
+    towards a reference 0.4 m to the side: a smaller first steering step and horizon steering rates,
+    every step within the servo's rate bound read from SystemParams."""
+    mpc, w = nav_mpc
+    heavy, _ = standin_mpc(cfg=MPCConfig(Q_du=(mpc.cfg.Q_du[0], 4.0 * mpc.cfg.Q_du[1])))
+    assert heavy.code_key == mpc.code_key
+    xh, uh = _history(v=0.6, y=0.4)
+    ref = _straight_ref(x0=0.3)
+    rates = []
+    for m in (mpc, heavy):
+        m.reset_warm_start()
+        sol = m.solve(xh, uh, ref, terminal_state(ref), None, s_e=1.0, sigma_w=1e-3, w_res=w)
+        assert sol.ok, sol.status
+        d = np.diff(np.concatenate([[uh[-1, IDELTA]], sol.u_pred[:, IDELTA]]))
+        assert np.all(np.abs(d) <= mpc.params.max_steer_rate_rad_s * mpc.cfg.dt_s + 1e-6)
+        rates.append(d)
+    assert np.abs(rates[0]).max() > 1e-3  # the light weight does steer towards the reference
+    assert np.sqrt(np.mean(rates[1] ** 2)) < 0.9 * np.sqrt(np.mean(rates[0] ** 2))

@@ -47,9 +47,17 @@ class MPCConfig:
     # Q_u on [v, delta]: a small pull of the inputs to zero (eq. 7a l_i). Small on v so the robot does
     # not stall (0.1 at v = 1 m/s costs 0.1 per stage against ~10 per stage for 0.1 m lag).
     Q_u: tuple[float, float] = (0.1, 0.5)
-    # Q_du on [dv, ddelta] per step: 1 / (0.2 m/s)^2 and 1 / (0.1 rad)^2 scale -> smooth commands,
-    # the castor trailers need it (paper Sec. V-C).
-    Q_du: tuple[float, float] = (5.0, 20.0)
+    # Q_du on [dv, ddelta] per step (navigation mode): 1 / (0.45 m/s)^2 and 1 / (0.18 rad)^2 -> smooth
+    # commands, the castor trailers need it (paper Sec. V-C). The steering entry was 20 (the tracking
+    # value below); 30 measured on scenarios/nav_slalom.toml, seeds 3 / 4 / 5 (RMS steering rate, rad/s):
+    # 0.410 / 0.302 / 0.337 at 20 -> 0.247 / 0.284 / 0.320 at 30 (max 1.00 / 0.81 / 0.98 -> 0.75 / 0.79 /
+    # 0.94, RMS rate change 1.76 / 1.34 / 1.48 -> 0.88 / 1.25 / 1.48 rad/s^2), rear-axle distance to the
+    # reference RMS 0.22 / 0.16 / 0.18 -> 0.17 / 0.19 / 0.21 m; 40 with Q_ddu (25, 150) gave 0.296 / 0.357
+    # / 0.309, Q_ddu (25, 150) with 30 let the hitch reach 0.86-1.0 rad (a sluggish steering).
+    Q_du: tuple[float, float] = (5.0, 30.0)
+    # Q_du in mode="tracking" (the Table-I experiment, whose figures were measured with it): kept at
+    # 1 / (0.45 m/s)^2 and 1 / (0.22 rad)^2, the value before the navigation one was raised.
+    Q_du_tracking: tuple[float, float] = (5.0, 20.0)
     # Q_ddu on the change of the input rate [v_k - 2 v_{k-1} + v_{k-2}, same for delta] (k = 0 uses
     # the applied history: the lifted frames hold u_{-1}, u_{-2}); navigation mode only (the
     # tracking experiment keeps the paper's objective). Not in the paper: real-time

@@ -16,7 +16,8 @@ term depends on (found from the symbolic sparsity, not typed), which the condens
 
 Costs (eq. 7a), each written as a least-squares residual r with cost |r|^2 (Gauss-Newton):
   l_s = |x^f_k - x^f*_k|^2_{Q_ref}           k = 1..N-1   (tracking: trailer point x^r, k = 1..N)
-  l_i = |u_k|^2_{Q_u} + |u_k - u_{k-1}|^2_{Q_du}   k = 0..N-1 (u_{-1} = measured, from the lifting)
+  l_i = |u_k|^2_{Q_u} + |u_k - u_{k-1}|^2_{Q_du}   k = 0..N-1 (u_{-1} = measured, from the lifting;
+        Q_du per mode: MPCConfig.Q_du in navigation, Q_du_tracking in the tracking experiment)
         + |u_k - 2 u_{k-1} + u_{k-2}|^2_{Q_ddu}     (input-rate change, navigation mode; u_{-2} lifted)
   l_o = sum_pairs lambda s(sigma_w) exp(-d / gamma)  -> r = sqrt(lambda s) exp(-d / (2 gamma))
   l_t = |x_N - x_ter|^2_{Q_t}
@@ -68,7 +69,9 @@ def weight_vector(cfg: MPCConfig, sigma_w: float) -> np.ndarray:
     s = cfg.sigma_scale(sigma_w)
     out = []
     for name, n in WEIGHT_FIELDS:
-        val = np.atleast_1d(np.asarray(getattr(cfg, name), dtype=float))
+        # the input-rate weight is per mode (MPCConfig.Q_du navigation, Q_du_tracking the experiment's)
+        src = "Q_du_tracking" if name == "Q_du" and cfg.mode == "tracking" else name
+        val = np.atleast_1d(np.asarray(getattr(cfg, src), dtype=float))
         if val.size != n:
             raise ValueError(f"MPCConfig.{name} must have {n} entries")
         out.append(val * (s if name in SIGMA_SCALED else 1.0))
