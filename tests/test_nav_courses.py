@@ -32,6 +32,17 @@ pytestmark = pytest.mark.slow
 
 _RESULTS: dict[str, dict] = {}
 
+# smoothness of the stack before the rate terms on nav_slalom (main a11ce5a, same twin, model and seed;
+# docs/navigation.md "Smooth commands"): the slalom must stay smoother on every measure
+EARLIER_SLALOM_SMOOTHNESS = {
+    "v_rate_rms_m_s2": 0.562,
+    "v_rate_max_m_s2": 1.0,
+    "v_rate_change_rms_m_s3": 6.22,
+    "delta_rate_rms_rad_s": 0.390,
+    "delta_rate_max_rad_s": 1.0,
+    "delta_rate_change_rms_rad_s2": 4.92,
+}
+
 
 def _run(path: Path, out: Path) -> dict:
     return run_scenario(load_scenario(path), out, MODEL, residual=True)
@@ -69,6 +80,10 @@ def test_course_reaches_goal_without_collision_or_jackknife(path, tmp_path):
         assert res["max_abs_hitch_rad"] <= abs(sc.start.hitch_rad) + 0.05, why
     if sc.dynamic and any(abs(w.waypoints[0][0] - w.waypoints[-1][0]) < 1e-6 for w in sc.dynamic):
         assert res["yield_ticks"] > 0, why  # a crossing walker: it waited for it
+    if path.stem == "nav_slalom":
+        sm = res["smoothness"]
+        worse = {k: (sm[k], v) for k, v in EARLIER_SLALOM_SMOOTHNESS.items() if sm[k] >= v}
+        assert not worse, f"smoother than before on every measure; not on (now, before): {worse}"
 
 
 def _burn(stop_at: float) -> None:
