@@ -158,11 +158,14 @@ def residual_leg(cfg: EvalConfig) -> Path:
 def error_source_variants(cfg: EvalConfig) -> list[tuple[str, EvalConfig]]:
     """The error-source ablation of tracking (twin.latency): ``no_<group>`` for each group of
     ErrorSources.GROUPS (that group off, the rest on), ``all_off`` (the ideal twin) and
-    ``no_compensation`` (all on, the stack's latency compensation off). "all_on" is the tracking run."""
+    ``no_compensation`` (all on, the stack's latency compensation off), ``no_servo_compensation`` (the delays
+    compensated, the servo lag not). "all_on" is the tracking run."""
     from twin.latency import ErrorSources
 
     out = [(f"no_{g}", dataclasses.replace(cfg, errors=cfg.errors.without(g))) for g in ErrorSources.GROUPS]
     out.append(("all_off", dataclasses.replace(cfg, errors=ErrorSources())))
     if cfg.latency_compensation:
         out.append(("no_compensation", dataclasses.replace(cfg, latency_compensation=False)))
+        if cfg.servo_compensation and cfg.errors.steer_servo_tau_s > 0.0:
+            out.append(("no_servo_compensation", dataclasses.replace(cfg, servo_compensation=False)))
     return out

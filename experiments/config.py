@@ -154,6 +154,9 @@ class EvalConfig:
     errors: ErrorSources = field(default_factory=ErrorSources.robot)
     # the stack's latency compensation (nav.compensation) with the sources' mean delays
     latency_compensation: bool = True
+    # ... including the steering servo's lag, as a dead time of steer_servo_tau_s on the steering
+    # (nav.compensation); False compensates the delays only (the servo-lag ablation)
+    servo_compensation: bool = True
     # Ablation of the error sources in tracking (trailer, model): all on, each group off
     # (ErrorSources.GROUPS), all off, and compensation off; () skips it.
     error_ablation: tuple[tuple[str, str], ...] = (("platform_trolley", "weighted"),)
@@ -175,6 +178,11 @@ class EvalConfig:
     ablations: bool = True
     ablation_data: str = "data/rollouts.h5"
     ablation_epochs: int | None = None  # None: the training package's quick-ablation default
+    # payload sensitivity of the twin (twin.sensitivity): RMS differences heavy vs light on its fixed
+    # course, per trailer (() = every trailer) -> reports/payload_sensitivity.{md,json}
+    sensitivity_heavy_kg: float = 60.0
+    sensitivity_light_kg: float = 10.0
+    sensitivity_trailers: tuple[str, ...] = ()
     reduced: bool = False
 
     def to_dict(self) -> dict:
@@ -196,6 +204,7 @@ def reduced_config(**overrides) -> EvalConfig:
         legs_time_limit_s=25.0,
         rerun=False,
         ablations=False,
+        sensitivity_trailers=("platform_trolley",),
         reduced=True,
     )
     base.update(overrides)

@@ -248,7 +248,8 @@ def _track_section(metrics: dict, lines: list[str]) -> None:
         lines += [
             "**What each error source contributes** (same lap, one group of twin.latency.ErrorSources switched off "
             "at a time; 'all_off' = the ideal lock-step twin; 'no_compensation' = all on, the stack's latency "
-            "compensation off). Mean / max trailer error [m]:",
+            "compensation off; 'no_servo_compensation' = the delays compensated, the steering servo's lag not). "
+            "Mean / max trailer error [m]:",
             "",
             "| run | variant | mean m | max m | mean vs all on | lap |",
             "|---|---|---|---|---|---|",
@@ -587,13 +588,18 @@ def _new_discussion(metrics: dict) -> list[str]:
             rel = {
                 n: 100.0 * (r["mean_m"] - on) / on
                 for n, r in runs.items()
-                if n.startswith("no_") and n != "no_compensation" and isinstance(r, dict) and "mean_m" in r
+                if n.startswith("no_")
+                and n not in ("no_compensation", "no_servo_compensation")
+                and isinstance(r, dict)
+                and "mean_m" in r
             }
             off = runs.get("all_off", {}).get("mean_m")
             nc = runs.get("no_compensation", {}).get("mean_m")
+            ns = runs.get("no_servo_compensation", {}).get("mean_m")
             txt = (
                 f"- Error sources, {key}: mean error all on {on:.4f} m, all off (ideal twin) {_f(off, 4)} m"
                 + (f", compensation off {nc:.4f} m" if nc else "")
+                + (f", servo lag not compensated {ns:.4f} m" if ns else "")
                 + "; change of the mean error with one group off "
                 "(the compensation then uses the remaining delays): "
                 + ", ".join(f"{n[3:]} {v:+.0f} %" for n, v in rel.items())
@@ -777,6 +783,29 @@ def discussion(metrics: dict, n_c: int) -> list[str]:
     return out
 
 
+def _sensitivity_section(metrics: dict, lines: list[str]) -> None:
+    """Payload sensitivity of the twin (twin.sensitivity), before (recorded) and now (measured)."""
+    sens = metrics.get("sensitivity")
+    if not isinstance(sens, dict):
+        return
+    lines += ["## 5. Payload sensitivity of the twin (`twin.sensitivity`)", ""]
+    if "error" in sens:
+        lines += [f"**Not run:** {sens['error']}", ""]
+        return
+    from twin.sensitivity import markdown_table
+
+    h, lt = float(sens["heavy_kg"]), float(sens["light_kg"])
+    lines += [
+        f"One fixed open-loop turning course per trailer, {h:g} kg vs {lt:g} kg (flat floor, friction 0.8, no noise):",
+        "RMS differences of the hitch angle and the trailer yaw rate. 'before' is the same measurement on the",
+        "physics before the tow bar and the load-dependent castor laws (recorded); 'now' is this tree.",
+        "A measurement, not a target. Also in `payload_sensitivity.md` / `.json`.",
+        "",
+        *markdown_table(sens["trailers"], h, lt).rstrip("\n").split("\n"),
+        "",
+    ]
+
+
 def write_report(metrics: dict, out_dir: Path, n_c: int, header: dict) -> Path:
     lines = [
         "# trailer-twin: the paper's experiments in the twin",
@@ -794,6 +823,7 @@ def write_report(metrics: dict, out_dir: Path, n_c: int, header: dict) -> Path:
     _transport_section(metrics, lines)
     _regression_section(metrics, lines)
     _ablation_section(metrics, lines)
+    _sensitivity_section(metrics, lines)
     lines += (
         ["## Discussion", ""]
         + (discussion(metrics, n_c) or ["- Nothing to compare (no experiment produced numbers)."])

@@ -24,7 +24,7 @@ from . import tasks
 from .config import CONDITIONS, EvalConfig
 from .io_util import machine_description
 
-SECTIONS: tuple[str, ...] = ("generalization", "tracking", "transport", "ablations")
+SECTIONS: tuple[str, ...] = ("generalization", "tracking", "transport", "ablations", "sensitivity")
 
 
 class _Errors:
@@ -169,6 +169,7 @@ def run_evaluation(
                 for tr, kind in cfg.error_ablation
                 for name, vcfg in error_source_variants(cfg)
             ]
+        f_sens = pool.submit("sensitivity", cfg) if "sensitivity" in sections else None
         f_gen = [
             (c, pool.submit("generalization", c, md, cfg))
             for c in (cfg.conditions if "generalization" in sections else ())
@@ -176,7 +177,7 @@ def run_evaluation(
 
         # ---- collect ----------------------------------------------------------------------------
         if f_gen:
-            log("[1/4] generalization (open-loop turn course, online residual)")
+            log("[1/5] generalization (open-loop turn course, online residual)")
         nc_curves: dict = {}
         for name, f in f_gen:
             st, run, tb = pool.result(f)
@@ -212,7 +213,7 @@ def run_evaluation(
             metrics["ablations"]["n_c"] = nc_curves
 
         if f_track:
-            log("[2/4] tracking (figure-8, MPC tracking mode, nominal vs weighted)")
+            log("[2/5] tracking (figure-8, MPC tracking mode, nominal vs weighted)")
         paths: dict = {}
         refs: dict = {}
         for (tr, kind), f in f_track:
@@ -255,7 +256,7 @@ def run_evaluation(
             metrics["ablations"]["error_sources"] = abl
 
         if f_legs:
-            log("[3/4] transport legs (nav.loop.run_scenario)")
+            log("[3/5] transport legs (nav.loop.run_scenario)")
         for p, f in f_legs:
             st, r, tb = pool.result(f)
             if st != "ok":
@@ -285,7 +286,7 @@ def run_evaluation(
             metrics["regression"].append(r)
 
         if do_ablate:
-            log("[4/4] ablations (loss, history, n_c, residual off)")
+            log("[4/5] ablations (loss, history, n_c, residual off)")
             from .ablations import assemble
 
             variants = {}
@@ -329,6 +330,30 @@ def run_evaluation(
                     f"  residual off on {leg.stem}: success on={(on or {}).get('success')} "
                     f"off={r.get('success') if st == 'ok' else 'FAILED'}"
                 )
+        if f_sens is not None:
+            log("[5/5] payload sensitivity of the twin (twin.sensitivity)")
+            st, r, tb = pool.result(f_sens)
+            if st != "ok":
+                metrics["sensitivity"] = errors.add("sensitivity", r, tb)
+                log(f"  payload sensitivity: FAILED {r}")
+            else:
+                from twin.sensitivity import markdown_table, write_text_atomic
+
+                metrics["sensitivity"] = {
+                    "heavy_kg": cfg.sensitivity_heavy_kg,
+                    "light_kg": cfg.sensitivity_light_kg,
+                    "trailers": r,
+                }
+                write_json_atomic(out / "payload_sensitivity.json", metrics["sensitivity"])
+                write_text_atomic(
+                    str(out / "payload_sensitivity.md"),
+                    markdown_table(r, cfg.sensitivity_heavy_kg, cfg.sensitivity_light_kg),
+                )
+                for tr, v in r.items():
+                    log(
+                        f"  {tr}: RMS hitch {v['rms_hitch_deg']:.2f} deg, yaw rate {v['rms_yaw_rate_rad_s']:.3f} rad/s "
+                        f"({cfg.sensitivity_heavy_kg:g} vs {cfg.sensitivity_light_kg:g} kg)"
+                    )
     except BaseException:  # interrupted or crashed: no metrics.json / REPORT.md; earlier ones stay
         pool.terminate()
         raise

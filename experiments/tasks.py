@@ -44,11 +44,22 @@ def _model(model_dir: str):
 
 def call(fn_name: str, *args) -> tuple[str, Any, str]:
     """Run task ``fn_name`` -> ``("ok", value, "")`` or ``("error", "<Type>: <line>", traceback)``."""
+    import sys
+    import time
+
+    t0, c0 = time.perf_counter(), time.process_time()
+    what = " ".join(str(a)[:60] for a in args[:2] if isinstance(a, str))
     try:
         return "ok", globals()[fn_name](*args), ""
     except Exception as exc:  # noqa: BLE001 - reported by the runner
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
         return "error", f"{type(exc).__name__}{': ' + msg if msg else ''}", traceback.format_exc()
+    finally:
+        print(
+            f"  [task] {fn_name} {what}: cpu {time.process_time() - c0:.1f} s, wall {time.perf_counter() - t0:.1f} s",
+            file=sys.stderr,
+            flush=True,
+        )
 
 
 def generalization(cond_name: str, model_dir: str, cfg: EvalConfig):
@@ -80,3 +91,12 @@ def ablation_shipped(model_dir: str, cfg: EvalConfig) -> dict:
     from .ablations import shipped_entry
 
     return shipped_entry(_model(model_dir), Path(model_dir), cfg)
+
+
+def sensitivity(cfg: EvalConfig) -> dict:
+    """Payload sensitivity of the twin (twin.sensitivity) on its fixed turning course."""
+    from twin import TRAILERS
+    from twin.sensitivity import payload_sensitivity
+
+    trailers = cfg.sensitivity_trailers or TRAILERS
+    return payload_sensitivity(cfg.sensitivity_heavy_kg, cfg.sensitivity_light_kg, tuple(trailers))

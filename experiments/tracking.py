@@ -103,7 +103,14 @@ def run_tracking(
     n_f, n = model.n_f, cfg.horizon_n
     src = cfg.errors
     lat = (
-        (src.pose_latency_s, src.imu_latency_s, src.command_latency_s) if cfg.latency_compensation else (0.0, 0.0, 0.0)
+        (
+            src.pose_latency_s,
+            src.imu_latency_s,
+            src.command_latency_s,
+            src.steer_servo_tau_s if cfg.servo_compensation else 0.0,
+        )
+        if cfg.latency_compensation
+        else (0.0, 0.0, 0.0, 0.0)
     )
 
     def comp(xh: np.ndarray, uh: np.ndarray) -> np.ndarray:  # nav.compensation (a copy when all are 0)

@@ -108,6 +108,7 @@ def run_leg(path: Path, model_dir: Path, out: Path, cfg: EvalConfig, residual: b
                 comp_pose_latency_s=e.pose_latency_s,
                 comp_imu_latency_s=e.imu_latency_s,
                 comp_cmd_latency_s=e.command_latency_s,
+                comp_steer_lag_s=e.steer_servo_tau_s if cfg.servo_compensation else 0.0,
             )
             sc = dataclasses.replace(sc, nav=dict(sc.nav, loop=loop))
     run_dir = out / "transport" / f"{sc.name}{tag}"

@@ -8,6 +8,17 @@ interval (u_{j-1}, and u_{j-2} where the interval reaches back past t_{j-1} + cm
 the vehicle with the kinematic rows of eq. 4 (x_f' = v cos psi, y_f' = v sin psi, psi' = v tan(delta)
 / l), the trailer yaw with its measured rate (zeta' = omega), omega held. The shifted frames are
 again dt apart and each starts where its command acts, as the model was trained (lock-step).
+
+Steering-servo lag (``steer_lag_s``, twin.latency ``steer_servo_tau_s``): behind the rate limit the
+steering angle follows its reference through a first-order lag ``1 / (tau s + 1)``, which the
+lock-step model (eq. 4, 7d: delta_k acts from t_k) does not have. At the frequencies a steering
+command contains (well below 1 / tau = 12.5 rad/s at tau = 0.08 s) the lag is a dead time of tau:
+its phase ``atan(w tau)`` equals the dead time's ``w tau`` to within 1 % for ``w tau < 0.17``, and
+its gain is 1 to within 1.5 %. So the steering acts ``cmd_latency + tau`` after it is sent and each
+frame is shifted to that instant: over the interval the vehicle turns with the steering commands
+delayed by ``cmd_latency + tau`` and moves with the speed commands delayed by ``cmd_latency`` (the
+speed has no servo lag; it enters the MPC's first stage ``tau`` late, a position error of
+``tau`` x the speed change over one step, <= 4 mm at the 0.5 m/s^2 ramp).
 """
 
 from __future__ import annotations
@@ -45,27 +56,35 @@ def compensate_history(
     pose_latency_s: float,
     imu_latency_s: float,
     cmd_latency_s: float,
+    steer_lag_s: float = 0.0,
 ) -> np.ndarray:
     """The measured history ``x_hist (n_f+1, 5)`` (frame i at t_{k-n_f+i}) shifted to the instants its
     commands act (module docstring). ``u_hist (n_f, 2)`` are u_{k-n_f}..u_{k-1}; the command before
-    the oldest is taken equal to it. All latencies 0 returns a copy."""
+    the oldest is taken equal to it. ``steer_lag_s``: the steering servo's time constant, treated
+    as a dead time on the steering (module docstring). All latencies 0 returns a copy."""
     x_hist = np.array(x_hist, dtype=np.float64)
     u = np.asarray(u_hist, dtype=np.float64).reshape(-1, 2)
     n = x_hist.shape[0]
-    if pose_latency_s <= 0.0 and imu_latency_s <= 0.0 and cmd_latency_s <= 0.0:
+    steer_lag_s = max(float(steer_lag_s), 0.0)
+    if pose_latency_s <= 0.0 and imu_latency_s <= 0.0 and cmd_latency_s <= 0.0 and steer_lag_s <= 0.0:
         return x_hist
+    steer_delay_s = cmd_latency_s + steer_lag_s  # when a steering command acts (dead-time view of the lag)
+
+    def command(i: int, tau: float, delay_s: float) -> np.ndarray:
+        # the command acting at relative time tau < delay (tau = 0 is t_j): u_m acts over
+        # [t_m + delay, t_{m+1} + delay), so m = j - ceil((delay - tau) / dt); u_hist[i - 1] is u_{j-1}
+        idx = i - int(math.ceil((delay_s - tau) / dt_s))
+        return u[min(max(idx, 0), u.shape[0] - 1)]
+
     for i in range(n):
-        # the command acting at relative time tau < cmd (tau = 0 is t_j): u_m acts over
-        # [t_m + cmd, t_{m+1} + cmd), so m = j - ceil((cmd - tau) / dt); u_hist[i - 1] is u_{j-1}
+
         def inputs_at(tau: float, i: int = i) -> tuple[float, float]:
-            idx = i - int(math.ceil((cmd_latency_s - tau) / dt_s))
             if u.shape[0] == 0:
                 return 0.0, 0.0
-            idx = min(max(idx, 0), u.shape[0] - 1)
-            return float(u[idx, 0]), float(u[idx, 1])
+            return float(command(i, tau, cmd_latency_s)[0]), float(command(i, tau, steer_delay_s)[1])
 
-        _shift(x_hist[i], inputs_at, -pose_latency_s, cmd_latency_s, wheelbase_m, (IX,))
-        _shift(x_hist[i], inputs_at, -imu_latency_s, cmd_latency_s, wheelbase_m, (IZETA,))
+        _shift(x_hist[i], inputs_at, -pose_latency_s, steer_delay_s, wheelbase_m, (IX,))
+        _shift(x_hist[i], inputs_at, -imu_latency_s, steer_delay_s, wheelbase_m, (IZETA,))
     return x_hist
 
 

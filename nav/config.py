@@ -88,6 +88,9 @@ class LoopConfig:
     comp_pose_latency_s: float = 0.0
     comp_imu_latency_s: float = 0.0
     comp_cmd_latency_s: float = 0.0
+    # ... and the steering servo's time constant (twin.latency steer_servo_tau_s), compensated as a
+    # dead time on the steering (nav.compensation); 0 = off
+    comp_steer_lag_s: float = 0.0
     # Yielding to crossing walkers (nav.loop.yielding): look this far ahead in time along the
     # walkers' constant-velocity predictions (the MPC horizon is 3 s; a little more lets it brake
     # from cruise speed with room to spare) ...

@@ -712,3 +712,25 @@ def test_regression_courses_are_globbed_and_reported():
     with tempfile.TemporaryDirectory() as d:
         text = write_report(metrics, Path(d), 15, {}).read_text()
     assert "Delivered without collision or jackknife: **1/2**" in text and "RuntimeError: boom" in text
+
+
+def test_payload_sensitivity_table_has_before_and_now_and_the_cli_refuses_bad_trailers(tmp_path):
+    from twin.sensitivity import BEFORE, markdown_table
+
+    now = {
+        "flight_case": {"rms_hitch_deg": 3.351, "rms_yaw_rate_rad_s": 0.0251, "max_abs_hitch_heavy_deg": 40.0},
+        "luggage_cart": {"rms_hitch_deg": 1.0, "rms_yaw_rate_rad_s": 0.01, "max_abs_hitch_heavy_deg": 20.0},
+    }
+    lines = markdown_table(now).splitlines()
+    assert len(lines) == 4 and "before" in lines[0]
+    assert lines[2].startswith(f"| flight_case | {BEFORE['flight_case']['rms_hitch_deg']:.2f} deg | 3.35 deg |")
+    assert "| luggage_cart | n/a | 1.00 deg |" in lines[3]  # no record of the old physics for it
+    assert "n/a" in markdown_table(now, 80.0, 10.0).splitlines()[2]  # 'before' was 60 vs 10 kg only
+    p = subprocess.run(
+        [sys.executable, "-m", "twin.sensitivity", "--trailers", "wheelbarrow", "--md", str(tmp_path / "t.md")],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+    )
+    assert p.returncode == 2 and "wheelbarrow" in p.stderr and len(p.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "t.md").exists()

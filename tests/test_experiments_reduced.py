@@ -83,3 +83,16 @@ def test_reduced_transport_leg_result_and_plots(reduced_run):
     assert (out / f"transport_{name}_omega.png").exists() and (out / f"transport_{name}_controls.png").exists()
     s = np.load(out / "transport" / name / "series.npz")
     assert s["t_s"].size > 50 and np.isfinite(s["omega_pred"]).sum() > 50
+
+
+def test_reduced_payload_sensitivity_is_measured_and_written(reduced_run):
+    out, metrics, _, _ = reduced_run
+    sens = metrics["sensitivity"]
+    assert (sens["heavy_kg"], sens["light_kg"]) == (60.0, 10.0)
+    r = sens["trailers"]["platform_trolley"]
+    # the same course with 60 vs 10 kg: not identical runs, and a hitch angle that stays physical
+    assert r["rms_hitch_deg"] > 0.0 and r["rms_yaw_rate_rad_s"] > 0.0 and r["max_abs_hitch_heavy_deg"] < 90.0
+    table = (out / "payload_sensitivity.md").read_text()
+    assert "| platform_trolley | 0.11 deg |" in table  # the recorded 'before' beside the measurement
+    assert json.loads((out / "payload_sensitivity.json").read_text())["trailers"]["platform_trolley"] == r
+    assert "## 5. Payload sensitivity" in (out / "REPORT.md").read_text()

@@ -327,6 +327,19 @@ def test_adaptive_lambda_is_the_clipped_least_squares_weight():
     best = grid[np.argmin([((d[:, 0] + g * big_d[:, 0]) ** 2).sum() for g in grid])]
     assert lam[0] == pytest.approx(best, abs=1e-3) and 0.0 < lam[0] < 1.0
     assert lam[1] == 0.0 and lam[2] == 0.0 and lam[3] == 1.0
+    # "select": f + e where it beat f on the windows (LS weight > 1/2), the LS weight elsewhere
+    big_d[:, 0] = -1.6 * d[:, 0]  # f + e over-corrects by 60 %: better than f, LS weight 1 / 1.6
+    big_d2 = big_d.copy()
+    big_d2[:, 1] = -3.0 * d[:, 1]  # f + e over-corrects by 200 %: worse than f, LS weight 1 / 3
+    ls = adaptive_lambda((d * big_d2).sum(0), (big_d2**2).sum(0))
+    sel = adaptive_lambda((d * big_d2).sum(0), (big_d2**2).sum(0), rule="select")
+    assert ls[0] == pytest.approx(1 / 1.6) and sel[0] == 1.0
+    assert ls[1] == pytest.approx(1 / 3) and sel[1] == ls[1]
+    assert sel[2] == 0.0 and sel[3] == 1.0
+    with pytest.raises(ValueError, match="rule"):
+        adaptive_lambda(np.zeros(2), np.ones(2), rule="best")
+    with pytest.raises(ValueError, match="adaptive_rule"):
+        ResidualConfig(adaptive_rule="best")
 
 
 def _drift_run(
@@ -380,8 +393,8 @@ def test_adaptive_is_never_much_worse_than_the_better_of_f_and_f_plus_e(plant_mo
     """Out of sample, for a residual that has stopped learning (the rule itself): with nothing to learn
     (noise) adaptive <= 1.05 min(f, f + e) at every k; under a drift the residual pays off, lambda is
     high early, adaptive beats f at k = 1..5 and beats eq. 8 over the horizon. (Under the drift the
-    1.05 bound does NOT hold at every k: measured worst ratio 1.10 and 1.43 for seeds 11 and 12; see
-    the module docstring.)"""
+    1.05 bound does NOT hold at every k: measured worst ratio 1.05 and 1.33 for seeds 11 and 12 with
+    the default "select" rule, 1.10 and 1.43 with "least_squares"; see the module docstring.)"""
     cfg = ResidualConfig(horizon=20, track_adaptive=True)
     params = SyntheticParams(bias_omega_rad_s=0.06, gain_omega=0.75) if case == "drift" else SyntheticParams()
     rmse, res = _drift_run(

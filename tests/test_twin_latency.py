@@ -194,3 +194,37 @@ def test_latency_compensation_recovers_the_state_where_the_command_acts():
     assert np.all(comp_err < 0.3 * raw_err), (raw_err, comp_err)
     zero = compensate_history(meas[:4], u[:3], p.control_dt_s, p.wheelbase_m, 0.0, 0.0, 0.0)
     np.testing.assert_array_equal(zero, meas[:4])
+
+
+def test_servo_lag_compensation_shifts_to_where_the_steering_acts():
+    """nav.compensation with steer_lag_s (the servo lag as a dead time on the steering): on a
+    kinematic bicycle whose speed acts cmd_latency and whose steering acts cmd_latency + lag after it
+    is sent, measured with a pose latency, each compensated frame is the state at t_j + cmd + lag
+    (exact up to the integration); without the lag term it is the state cmd + lag - cmd earlier."""
+    from nav.compensation import compensate_history
+
+    dt, ell, cmd, lag, pose_lat = 0.1, 0.65, 0.06, 0.08, 0.05
+    rng = np.random.default_rng(4)
+    u = np.column_stack([0.5 + 0.2 * rng.random(40), 0.4 * rng.uniform(-1.0, 1.0, 40)])  # u_m sent at m dt
+    h = 1e-4
+
+    def state_at(t_s: float) -> np.ndarray:  # integrate the bicycle from rest at the origin, t = 0
+        x = np.zeros(5)
+        for i in range(int(round(t_s / h))):
+            tau = (i + 0.5) * h
+            mv, md = int(np.floor((tau - cmd) / dt)), int(np.floor((tau - cmd - lag) / dt))
+            v = u[mv, 0] if mv >= 0 else 0.0
+            d = u[md, 1] if md >= 0 else 0.0
+            x[IX] += v * math.cos(x[IPSI]) * h
+            x[1] += v * math.sin(x[IPSI]) * h
+            x[IPSI] += v * math.tan(d) / ell * h
+        return x
+
+    j = 12
+    meas = np.array([state_at(m * dt - pose_lat) for m in range(j - 3, j + 1)])  # frames j-3..j as measured
+    comp = compensate_history(meas, u[j - 3 : j], dt, ell, pose_lat, 0.0, cmd, lag)
+    target = state_at(j * dt + cmd + lag)
+    np.testing.assert_allclose(comp[-1, [IX, 1, IPSI]], target[[IX, 1, IPSI]], atol=2e-3)
+    no_lag = compensate_history(meas, u[j - 3 : j], dt, ell, pose_lat, 0.0, cmd)
+    assert abs(no_lag[-1, IPSI] - target[IPSI]) > 5.0 * abs(comp[-1, IPSI] - target[IPSI])
+    np.testing.assert_array_equal(no_lag, compensate_history(meas, u[j - 3 : j], dt, ell, pose_lat, 0.0, cmd, 0.0))

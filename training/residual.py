@@ -38,25 +38,47 @@ d_k = omega_f,k - omega_k and the residual's contribution D_k = omega_fe,k - ome
 sums S_dD(k) of d_k D_k and S_DD(k) of D_k^2, exponentially forgotten (time constant
 ``adaptive_memory_ticks`` = 20 ticks)::
 
-    lambda_e(k) = clip(-S_dD(k) / S_DD(k), 0, 1)
+    lambda_LS(k) = clip(-S_dD(k) / S_DD(k), 0, 1)
 
-the least-squares weight of the prediction omega_f + lambda D over the remembered windows: it
+is the least-squares weight of the prediction omega_f + lambda D over the remembered windows: it
 minimises their k-step MSE of f + lambda e (to first order in lambda: the rollout feeds lambda e back;
 the interpolation between the f and f + e rollouts is exact at lambda = 0 and 1), so on those
-windows it is never worse than the better of f (lambda = 0) and f + e (lambda = 1) at any k. For the
-first ``adaptive_min_windows`` windows lambda_e = 0 (trust the nominal).
+windows it is never worse than the better of f (lambda = 0) and f + e (lambda = 1) at any k. The
+rule used (``adaptive_rule = "select"``, default) is::
+
+    lambda_e(k) = 1              where S_DD(k) + 2 S_dD(k) < 0   (f + e beat f on the windows)
+                  lambda_LS(k)   elsewhere
+
+Why not lambda_LS everywhere (``adaptive_rule = "least_squares"``, the first version): the LS weight
+is biased low out of sample, by two effects the windows cannot measure. (1) D is the contribution of
+a residual that is at least N ticks old (prequential), and the one the MPC uses now has learned since;
+(2) D carries noise (measurement noise in the history, the residual's own fitting noise) that does not
+correlate with d, which inflates S_DD and attenuates -S_dD / S_DD toward 0 (the errors-in-variables
+bias of a regression slope). Where the windows show f + e itself better than f at step k (equivalent
+to an unclipped LS weight above 1/2), the aim "never much worse than the better of f and f + e" is
+met by f + e itself, so no shrinkage is applied there; where f + e was worse than f the LS weight
+(< 1/2) keeps what part of e helped. On the windows, the rule's MSE is min(f, f + e) where it selects
+f + e and below both elsewhere, so the in-sample bound still holds. For the first
+``adaptive_min_windows`` windows lambda_e = 0 (trust the nominal).
 
 Out of sample the bound is not guaranteed, and measured it is not met everywhere: the windows judge
 the residual as it was N ticks ago (a residual that is still improving is trusted late), the
 remembered manoeuvres differ from the next one, and the first-order interpolation is least exact far
 out. Measured worst adaptive / min(f, f + e) over k = 1..30 on the twin's generalization course
-(before the physics change; suitcase, flight case 10 kg, storage box, pushes): prequential as above
-1.07, 1.00, 1.39, 1.16; ``adaptive_eval = "current"`` (the current residual on the last 8 windows,
-ends 4 ticks apart, memory 3 ticks: in-sample, as these windows are in its training window) 1.46,
-1.22, 1.11, 1.14. Prequential is the default: it is the honest (out-of-sample) estimate, consistent
-with sigma_fe, and costs one rollout of 2 x N steps per tick. On the analytic plant with the
-residual frozen (tests/test_residual.py) it meets 1.05 on pure noise but not under a drift
-(1.10, 1.43 for two seeds), where it still beats eq. 8 by far.
+(before the physics change, LS rule; suitcase, flight case 10 kg, storage box, pushes): prequential as
+above 1.07, 1.00, 1.39, 1.16; ``adaptive_eval = "current"`` (the current residual on the last 8
+windows, ends 4 ticks apart, memory 3 ticks: in-sample, as these windows are in its training window)
+1.46, 1.22, 1.11, 1.14. Prequential is the default: it is the honest (out-of-sample) estimate,
+consistent with sigma_fe, and costs one rollout of 2 x N steps per tick. With the physics of the tow
+bar and the castor laws, same course and error sources, LS -> select: storage box 1.216 -> 1.170
+(seeds 1, 2: 1.180 -> 1.175, 1.203 -> 1.154), luggage cart 1.099 -> 1.023, low-friction turns 1.045
+-> 1.043, trolley 10 kg 1.021 -> 1.004, off-centre payload 1.010 -> 1.007, pushes 1.000 -> 1.005,
+flight case 40 kg 1.006 -> 0.999, suitcase 0.996 -> 1.000: the box stays above 1.05 (f + e is the
+best model there at every k, and the windows, judging a residual 30+ ticks old, select it late at
+k >= 20). Longer memories (50, 100 ticks) helped the box and hurt the luggage cart (LS: 1.153 / 1.138;
+select: 1.086 / 1.089); 20 ticks is kept. On the analytic plant with the residual frozen
+(tests/test_residual.py) both rules meet 1.05 on pure noise (select 1.018, 1.047 for two seeds); under
+a drift neither does (LS 1.105, 1.428; select 1.051, 1.332), where both beat eq. 8 by far.
 
 Weight vector ``w`` (what :func:`training.casadi_model.residual_casadi` takes as a parameter):
 for each layer in order, ``W`` (out x in) flattened row-major, then ``b`` (out); see
@@ -82,6 +104,7 @@ from twin import paper
 RESIDUAL_HIDDEN: tuple[int, ...] = (32, 16)  # paper Sec. VI-B
 SIGMA_EVAL_MODES: tuple[str, ...] = ("prequential", "in_sample")
 WEIGHTINGS: tuple[str, ...] = ("eq8", "adaptive")  # the paper's eq. 8 | per-step lambda from measured error
+ADAPTIVE_RULES: tuple[str, ...] = ("select", "least_squares")  # see adaptive_lambda
 
 
 @dataclass(frozen=True)
@@ -134,6 +157,10 @@ class ResidualConfig:
     adaptive_eval: str = "prequential"
     # adaptive: lambda_e stays 0 (trust the nominal) for the first ticks with complete windows (n_e).
     adaptive_min_windows: int = 15
+    # adaptive: "select" (default): f + e (lambda = 1) at the steps where the remembered windows show
+    # it better than f, the least-squares weight elsewhere; "least_squares": the clipped LS weight
+    # everywhere (module docstring, "Adaptive weighting", for why and the measured difference)
+    adaptive_rule: str = "select"
 
     def __post_init__(self) -> None:
         if self.n_t < 1 or self.n_e < 1 or self.n_c < 1 or self.steps_per_update < 0:
@@ -148,6 +175,8 @@ class ResidualConfig:
             raise ValueError(f"sigma_eval must be one of {', '.join(SIGMA_EVAL_MODES)}, got {self.sigma_eval!r}")
         if self.adaptive_eval not in ("current", "prequential"):
             raise ValueError(f"adaptive_eval must be 'current' or 'prequential', got {self.adaptive_eval!r}")
+        if self.adaptive_rule not in ADAPTIVE_RULES:
+            raise ValueError(f"adaptive_rule must be one of {', '.join(ADAPTIVE_RULES)}, got {self.adaptive_rule!r}")
         if self.weighting not in WEIGHTINGS:
             raise ValueError(f"weighting must be one of {', '.join(WEIGHTINGS)}, got {self.weighting!r}")
         if (
@@ -183,16 +212,23 @@ def lambda_schedule(s_e: int | float, n_c: int, n: int) -> np.ndarray:
     return np.array([lambda_e(k, s_e, n_c) for k in range(n)], dtype=np.float64)
 
 
-def adaptive_lambda(s_dD: np.ndarray, s_DD: np.ndarray) -> np.ndarray:
-    """``clip(-S_dD / S_DD, 0, 1)`` per step (0 where the residual contributed nothing, S_DD = 0).
+def adaptive_lambda(s_dD: np.ndarray, s_DD: np.ndarray, rule: str = "least_squares") -> np.ndarray:
+    """Per-step lambda from the remembered sums (0 where the residual contributed nothing, S_DD = 0).
 
-    The least-squares lambda of ``omega_f + lambda (omega_fe - omega_f)`` against the measured omega;
-    see the module docstring ("Adaptive weighting")."""
+    ``"least_squares"``: ``clip(-S_dD / S_DD, 0, 1)``, the least-squares lambda of
+    ``omega_f + lambda (omega_fe - omega_f)`` against the measured omega. ``"select"``: 1 where f + e
+    beats f on the remembered windows (``S_dd + 2 S_dD + S_DD < S_dd``, i.e. the unclipped LS weight
+    exceeds 1/2), the LS weight elsewhere. See the module docstring ("Adaptive weighting")."""
     s_dD = np.asarray(s_dD, dtype=np.float64)
     s_DD = np.asarray(s_DD, dtype=np.float64)
     with np.errstate(invalid="ignore", divide="ignore"):
         lam = np.where(s_DD > 0.0, -s_dD / np.where(s_DD > 0.0, s_DD, 1.0), 0.0)
-    return np.clip(np.nan_to_num(lam, nan=0.0), 0.0, 1.0)
+    lam = np.clip(np.nan_to_num(lam, nan=0.0), 0.0, 1.0)
+    if rule == "select":
+        lam = np.where((s_DD > 0.0) & (2.0 * s_dD + s_DD < 0.0), 1.0, lam)
+    elif rule != "least_squares":
+        raise ValueError(f"rule must be one of {', '.join(ADAPTIVE_RULES)}, got {rule!r}")
+    return lam
 
 
 def residual_layout(n_in: int, hidden: Sequence[int] = RESIDUAL_HIDDEN) -> list[tuple[str, tuple[int, ...], int]]:
@@ -630,7 +666,7 @@ class OnlineResidual:
         self._ad_dd = beta * self._ad_dd + (d**2).mean(axis=0)
         self._ad_windows += 1
         if self._ad_windows >= cfg.adaptive_min_windows:
-            self._ad_lam = adaptive_lambda(self._ad_dD, self._ad_DD)
+            self._ad_lam = adaptive_lambda(self._ad_dD, self._ad_DD, cfg.adaptive_rule)
 
     def adaptive_lambdas(self, n: int | None = None) -> np.ndarray:
         """The adaptive ``lambda_e(k)``, k = 0..n-1 (default N; past N the last value is held)."""

@@ -1,11 +1,12 @@
 """Payload sensitivity of the twin on one fixed turning course (a measurement, not a tuning target).
 
-``python -m twin.sensitivity [--heavy 60 --light 10] [--json PATH]`` drives every trailer over the same
+``python -m twin.sensitivity [--heavy 60 --light 10] [--json PATH] [--md PATH]`` drives every trailer over the same
 open-loop course twice (flat floor, friction 0.8, zero sensor noise, castors parked straight, seed 0) and
 reports the RMS difference between the heavy and the light run of the hitch angle (deg) and of the
 trailer yaw rate omega_zeta (rad/s). The course: 3 s straight at 0.6 m/s, then 27 s of slaloms and
 turns (steering 0.45 sin(2 pi t / 9 s) + 0.2 sin(2 pi t / 3.1 s), speed 0.6 + 0.3 sin(2 pi t / 7 s) m/s),
-then 5 s of a hard left at 0.8 m/s.
+then 5 s of a hard left at 0.8 m/s. ``make evaluate`` writes the table (:func:`markdown_table`, with the
+``BEFORE`` column) to ``reports/payload_sensitivity.md``.
 """
 
 from __future__ import annotations
@@ -17,9 +18,20 @@ import sys
 
 import numpy as np
 
+from ttutil.atomic import write_json_atomic
 from twin import TRAILERS
 
 COURSE_S = 35.0
+
+# The same measurement (this module, 60 vs 10 kg) on the twin's physics before the tow bar, the
+# suspension and the load-dependent castor laws (docs/twin.md "Payload sensitivity"): the "before"
+# column of the table. A record of that physics, not recomputable from this tree.
+BEFORE: dict[str, dict[str, float]] = {
+    "platform_trolley": {"rms_hitch_deg": 0.11, "rms_yaw_rate_rad_s": 0.032},
+    "flight_case": {"rms_hitch_deg": 0.56, "rms_yaw_rate_rad_s": 0.004},
+    "suitcase": {"rms_hitch_deg": 3.49, "rms_yaw_rate_rad_s": 0.029},
+    "storage_box": {"rms_hitch_deg": 20.0, "rms_yaw_rate_rad_s": 0.44},
+}
 
 
 def course_command(t_s: float) -> tuple[float, float]:
@@ -76,13 +88,61 @@ def payload_sensitivity(
     return out
 
 
+def markdown_table(
+    now: dict[str, dict[str, float]], heavy_kg: float = 60.0, light_kg: float = 10.0, before: dict | None = None
+) -> str:
+    """The payload-sensitivity table (markdown): per trailer, RMS hitch-angle and trailer-yaw-rate
+    differences heavy vs light, before (``BEFORE``, only for 60 vs 10 kg) and now."""
+    if before is None:
+        before = BEFORE if (heavy_kg, light_kg) == (60.0, 10.0) else {}
+
+    def _b(tr: str, key: str, fmt: str, unit: str) -> str:
+        v = before.get(tr, {}).get(key)
+        return "n/a" if v is None else f"{format(v, fmt)} {unit}"
+
+    lines = [
+        f"| trailer | RMS hitch-angle difference, before | now | RMS trailer-yaw-rate difference, before | now |"
+        f" max hitch angle {heavy_kg:g} kg |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for tr, r in now.items():
+        lines.append(
+            f"| {tr} | {_b(tr, 'rms_hitch_deg', '.2f', 'deg')} | {r['rms_hitch_deg']:.2f} deg | "
+            f"{_b(tr, 'rms_yaw_rate_rad_s', '.3f', 'rad/s')} | {r['rms_yaw_rate_rad_s']:.3f} rad/s | "
+            f"{r['max_abs_hitch_heavy_deg']:.1f} deg |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def write_text_atomic(path: str, text: str) -> None:
+    """``text`` to ``path`` through a temporary file beside it (nothing half-written)."""
+    import os
+
+    from ttutil.atomic import temp_path_beside
+
+    tmp = temp_path_beside(path)
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m twin.sensitivity", description=__doc__.splitlines()[0])
     p.add_argument("--heavy", type=float, default=60.0, help="heavy payload, kg")
     p.add_argument("--light", type=float, default=10.0, help="light payload, kg")
     p.add_argument("--trailers", default=",".join(TRAILERS))
+    p.add_argument("--json", default=None, help="also write the numbers to this JSON file")
+    p.add_argument("--md", default=None, help="also write the markdown table to this file")
     args = p.parse_args(argv)
-    res = payload_sensitivity(args.heavy, args.light, tuple(args.trailers.split(",")))
+    trailers = tuple(t.strip() for t in args.trailers.split(",") if t.strip())
+    bad = [t for t in trailers if t not in TRAILERS]
+    if bad:
+        print(f"error: --trailers: unknown trailer(s) {','.join(bad)} (valid: {','.join(TRAILERS)})", file=sys.stderr)
+        return 2
+    res = payload_sensitivity(args.heavy, args.light, trailers)
+    if args.json:
+        write_json_atomic(args.json, res)
+    if args.md:
+        write_text_atomic(args.md, markdown_table(res, args.heavy, args.light))
     print(json.dumps(res, indent=2))
     return 0
 

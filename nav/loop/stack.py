@@ -75,7 +75,12 @@ class NavStack:
         self.N = int(cfg.mpc.N)
         self.dt_s = float(cfg.mpc.dt_s)
         lp = cfg.loop  # latency compensation (nav.compensation; all 0 = off)
-        self.latency_s = (float(lp.comp_pose_latency_s), float(lp.comp_imu_latency_s), float(lp.comp_cmd_latency_s))
+        self.latency_s = (
+            float(lp.comp_pose_latency_s),
+            float(lp.comp_imu_latency_s),
+            float(lp.comp_cmd_latency_s),
+            float(lp.comp_steer_lag_s),
+        )
         self._u_prev = np.zeros(2)  # the last command, for the residual frame's compensation
 
     # -- perception ---------------------------------------------------------------------------
