@@ -119,13 +119,18 @@ def castor_law(m: mujoco.MjModel) -> CastorLaw:
 
 
 def contact_normal_forces_n(m: mujoco.MjModel, d: mujoco.MjData, geoms: tuple[int, ...]) -> np.ndarray:
-    """Sum of the contact normal forces (N) on each of ``geoms`` now."""
+    """Sum of the contact normal forces (N) on each of ``geoms`` now (``mujoco.mj_contactForce``'s normal part).
+
+    One array read of the contacts' geom pairs, then mj_contactForce only for the contacts of ``geoms``: with a
+    handful of contacts this is cheaper than a numpy pass (and than one MjContact view per contact)."""
     index = {g: k for k, g in enumerate(geoms)}
     loads = np.zeros(len(geoms))
+    nc = d.ncon
+    if nc == 0 or not index:
+        return loads
     f = np.zeros(6)
-    for i in range(d.ncon):
-        c = d.contact[i]
-        k = index.get(int(c.geom2), index.get(int(c.geom1), -1))
+    for i, (g1, g2) in enumerate(d.contact.geom[:nc].tolist()):
+        k = index.get(g2, index.get(g1, -1))
         if k >= 0:
             mujoco.mj_contactForce(m, d, i, f)
             loads[k] += f[0]
@@ -154,13 +159,11 @@ def static_wheel_loads_n(m: mujoco.MjModel, wheels: TrailerWheels, root_qpos: in
 def write_wheel_friction(m: mujoco.MjModel, wheels: TrailerWheels, law: CastorLaw, loads_n: np.ndarray) -> None:
     """Swivel and rolling dry friction (N m) of every trailer wheel for the normal loads ``loads_n``."""
     n = np.maximum(loads_n, 0.0)
-    tau = law.swivel_torque_nm(n)
-    roll = law.rolling_force_n(n)
     fl = m.dof_frictionloss
-    for k, (spin, swivel, r) in enumerate(zip(wheels.spin_dofs, wheels.swivel_dofs, wheels.radii_m, strict=False)):
-        fl[spin] = r * roll[k]  # rolling resistance F_rr at the contact, times r
-        if swivel >= 0:
-            fl[swivel] = tau[k]
+    fl[list(wheels.spin_dofs)] = np.asarray(wheels.radii_m) * law.rolling_force_n(n)  # F_rr at the contact, x r
+    castors = [k for k, s in enumerate(wheels.swivel_dofs) if s >= 0]
+    if castors:
+        fl[[wheels.swivel_dofs[k] for k in castors]] = law.swivel_torque_nm(n[castors])
 
 
 def apply_castor_friction(
@@ -178,7 +181,10 @@ def apply_castor_friction(
 
 
 class WheelLoads:
-    """Refreshes the trailer wheels' friction from their actual contact loads (called once per control step)."""
+    """Refreshes the trailer wheels' friction from their actual contact loads (called once per control step).
+
+    The per-step work is a few wheels, so it runs on Python floats with the indices resolved once here: cheaper
+    than numpy calls on 2-4-element arrays (``write_wheel_friction`` is the same law, for the static loads)."""
 
     def __init__(self, m: mujoco.MjModel, wheels: TrailerWheels, static_loads_n: np.ndarray) -> None:
         self.m = m
@@ -186,6 +192,11 @@ class WheelLoads:
         self.law = castor_law(m)
         self.static = np.asarray(static_loads_n, float).copy()
         self.loads_n = self.static.copy()
+        self._index = {g: k for k, g in enumerate(wheels.tyre_geoms)}
+        self._fl_dofs = list(wheels.spin_dofs) + [s for s in wheels.swivel_dofs if s >= 0]
+        self._castor = [k for k, s in enumerate(wheels.swivel_dofs) if s >= 0]
+        self._radii = np.asarray(wheels.radii_m)
+        self._f = np.zeros(6)
 
     def reset(self) -> None:
         self.loads_n = self.static.copy()
@@ -194,11 +205,26 @@ class WheelLoads:
 
     def refresh(self, d: mujoco.MjData) -> np.ndarray:
         """Read the tyre loads now, write the friction they imply; returns the loads (N)."""
-        if self.wheels.tyre_geoms:
-            self.loads_n = contact_normal_forces_n(self.m, d, self.wheels.tyre_geoms)
-            write_wheel_friction(self.m, self.wheels, self.law, self.loads_n)
+        if not self._index:
+            return self.loads_n
+        m, index, f, law = self.m, self._index, self._f, self.law
+        loads = [0.0] * len(index)
+        nc = d.ncon
+        if nc:
+            for i, (g1, g2) in enumerate(d.contact.geom[:nc].tolist()):  # contact_normal_forces_n, inlined
+                k = index.get(g2, index.get(g1, -1))
+                if k >= 0:
+                    mujoco.mj_contactForce(m, d, i, f)
+                    loads[k] += float(f[0])
+        self.loads_n = np.array(loads)
+        n = [max(x, 0.0) for x in loads]
+        roll = (self._radii * law.rolling_force_n(np.array(n))).tolist()  # numpy's pow: the same bits as before
+        swivel = [law.preload_nm + law.arm_m * n[k] for k in self._castor]
+        m.dof_frictionloss[self._fl_dofs] = roll + swivel  # write_wheel_friction's numbers
         return self.loads_n
 
     def mu_factors(self) -> np.ndarray:
-        """Load-sensitivity factor of each tyre's friction coefficient for the current loads."""
-        return self.law.mu_factor(self.loads_n)
+        """Load-sensitivity factor of each tyre's friction coefficient for the current loads (CastorLaw.mu_factor)."""
+        p, ref = self.law.mu_sensitivity, self.law.ref_load_n
+        lo, hi = MU_FACTOR_RANGE
+        return np.array([min(max(1.0 + p * (x / ref - 1.0), lo), hi) for x in self.loads_n.tolist()])
