@@ -79,7 +79,8 @@ def test_course_reaches_goal_without_collision_or_jackknife(path, tmp_path):
     if abs(sc.start.hitch_rad) > 0.0:  # from the swung-out start the hitch only came back
         assert res["max_abs_hitch_rad"] <= abs(sc.start.hitch_rad) + 0.05, why
     if sc.dynamic and any(abs(w.waypoints[0][0] - w.waypoints[-1][0]) < 1e-6 for w in sc.dynamic):
-        assert res["yield_ticks"] > 0, why  # a crossing walker: it waited for it
+        # a crossing walker: it waited for it, or planned around its prediction (passing behind)
+        assert res["yield_ticks"] > 0 or res["planner"]["mover_aware_plans"] > 0, why
     if path.stem == "nav_slalom":
         sm = res["smoothness"]
         worse = {k: (sm[k], v) for k, v in EARLIER_SLALOM_SMOOTHNESS.items() if sm[k] >= v}

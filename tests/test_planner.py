@@ -135,9 +135,10 @@ def test_enclosed_goal_returns_none_quickly(planner, params):
 
 
 def test_dead_end_needing_a_u_turn_hits_the_budget(params):
-    """2D-reachable but not drivable forward: a dead-end slot whose goal faces the way in."""
+    """2D-reachable but not drivable forward: a dead-end slot whose goal faces the way in
+    (forward-only: reversing switched off; tests/test_planner_reverse.py reverses)."""
     # an expansion budget, not a time budget, so the outcome does not depend on the machine's load
-    cfg = PlannerConfig(max_expansions=1500, time_budget_s=600.0)
+    cfg = PlannerConfig(max_expansions=1500, time_budget_s=600.0, reverse="off")
     pl = HybridAStar(params, cfg)
     grid = OccupancyGrid.empty((0.0, 0.0), (30.0, 12.0), 0.1).with_border()
     grid = grid.with_boxes([[22.0, 5.0, 0.0, 8.0, 0.3], [22.0, 7.0, 0.0, 8.0, 0.3], [26.0, 6.0, 0.0, 0.3, 2.3]])

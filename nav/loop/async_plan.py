@@ -49,12 +49,14 @@ def _expansions(stack, path) -> int:
     return int(n or 0)
 
 
-def _run_search(stack, grid, pose, goal, zeta, wall_budget_s: float | None) -> tuple[object | None, str, int, float]:
+def _run_search(
+    stack, grid, pose, goal, zeta, wall_budget_s: float | None, movers=None
+) -> tuple[object | None, str, int, float]:
     t0 = time.perf_counter()
-    if wall_budget_s is None:
-        path = stack.plan(grid, pose, goal, zeta)
-    else:
-        path = stack.plan(grid, pose, goal, zeta, wall_budget_s=wall_budget_s)
+    kw: dict = {} if wall_budget_s is None else {"wall_budget_s": wall_budget_s}
+    if movers is not None:  # (moving obstacles, start speed): only passed when there are any
+        kw["movers"], kw["start_speed_m_s"] = movers
+    path = stack.plan(grid, pose, goal, zeta, **kw)
     ms = (time.perf_counter() - t0) * 1e3
     poses = getattr(path, "poses", path)
     ok = poses is not None and len(poses) >= 1
@@ -77,7 +79,9 @@ class LockstepPlanner:
     def busy(self) -> bool:
         return self._request is not None or self._done is not None
 
-    def submit(self, tick: int, grid, pose: np.ndarray, goal: np.ndarray, zeta_rad: float) -> None:
+    def submit(self, tick: int, grid, pose: np.ndarray, goal: np.ndarray, zeta_rad: float, movers=None) -> None:
+        """``movers``: None, or ``((K, 5) [x, y, r, vx, vy], start speed m/s)`` for the planner's
+        moving-obstacle check (``NavStack.plan``)."""
         if self.busy:
             raise RuntimeError("LockstepPlanner.submit: a plan is already in progress")
         self._request = (
@@ -86,15 +90,16 @@ class LockstepPlanner:
             np.asarray(pose, dtype=float).copy(),
             np.asarray(goal, dtype=float).copy(),
             float(zeta_rad),
+            _copy_movers(movers),
         )
 
     def work(self) -> None:
         """Run a pending search now: call it between ticks (outside the tick's timed section)."""
         if self._request is None:
             return
-        tick, grid, pose, goal, zeta = self._request
+        tick, grid, pose, goal, zeta, movers = self._request
         self._request = None
-        path, failure, n_exp, ms = _run_search(self.stack, grid, pose, goal, zeta, None)
+        path, failure, n_exp, ms = _run_search(self.stack, grid, pose, goal, zeta, None, movers)
         delay = max(1, math.ceil(n_exp / self.rate))
         self._done = PlanOutcome(tick, path, failure, n_exp, ms, grid, deliver_tick=tick + delay)
 
@@ -126,7 +131,7 @@ class ThreadPlanner:
         with self._lock:
             return self._thread is not None
 
-    def submit(self, tick: int, grid, pose: np.ndarray, goal: np.ndarray, zeta_rad: float) -> None:
+    def submit(self, tick: int, grid, pose: np.ndarray, goal: np.ndarray, zeta_rad: float, movers=None) -> None:
         if self.busy:
             raise RuntimeError("ThreadPlanner.submit: a plan is already in progress")
         args = (
@@ -135,12 +140,15 @@ class ThreadPlanner:
             np.asarray(pose, dtype=float).copy(),
             np.asarray(goal, dtype=float).copy(),
             float(zeta_rad),
+            _copy_movers(movers),
         )
 
         def target() -> None:
-            tick_, grid_, pose_, goal_, zeta_ = args
+            tick_, grid_, pose_, goal_, zeta_, movers_ = args
             try:
-                path, failure, n_exp, ms = _run_search(self.stack, grid_, pose_, goal_, zeta_, self.wall_budget_s)
+                path, failure, n_exp, ms = _run_search(
+                    self.stack, grid_, pose_, goal_, zeta_, self.wall_budget_s, movers_
+                )
             except Exception as exc:  # a crash in the search is a failed plan, reported, never silent
                 path, failure, n_exp, ms = None, f"planner error: {type(exc).__name__}: {exc}", 0, 0.0
             with self._lock:
@@ -167,6 +175,14 @@ class ThreadPlanner:
             t = self._thread
         if t is not None:
             t.join(timeout=self.wall_budget_s + 1.0)
+
+
+def _copy_movers(movers):
+    if movers is None:
+        return None
+    mv, v0 = movers
+    mv = np.asarray(mv, dtype=float).reshape(-1, 5)
+    return (mv.copy(), float(v0)) if len(mv) else None
 
 
 def make_planner_executor(stack, planner_cfg, realtime: bool):

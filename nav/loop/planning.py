@@ -48,10 +48,12 @@ class PathManager:
         self.last_failure = ""
         self.last_plan_t = -math.inf
         self.n_plans = 0
+        self.n_mover_plans = 0  # delivered paths that keep clear of the walkers' predictions
         self.planned_length_m = 0.0
         self._stopped_s = 0.0
         self.s0_m = 0.0  # projection of the rear axle on the path this tick
         self.yielding = False  # this tick's reference waits for a crossing walker
+        self._was_yielding = False
         self.n_straighten = 0  # straightening manoeuvres driven
         self.plan_ms: list[float] = []  # per delivered search
         self.expansions: list[int] = []
@@ -65,8 +67,12 @@ class PathManager:
         unreachable, even if the planner now and then finds a path into still unseen space."""
         self.failures = 0
 
-    def update(self, stack, obs, tick: int = 0) -> PlanStep:
-        """Deliver a finished plan whose time has come, then request a new one when needed."""
+    def update(self, stack, obs, tick: int = 0, movers: np.ndarray | None = None) -> PlanStep:
+        """Deliver a finished plan whose time has come, then request a new one when needed.
+
+        ``movers`` (K, 5) ``[x, y, r, vx, vy]``: tracked moving obstacles; a new search avoids them
+        at the time it reaches each node (the planner passes behind a crossing walker where it can,
+        else the loop yields)."""
         lc, state = self.lc, obs.state
         if self.executor is None:
             from nav.planner.config import PlannerConfig
@@ -99,7 +105,10 @@ class PathManager:
             or stack.path_blocked(self.path, grid, self.tracker.index)
         )
         if need:
-            self.executor.submit(tick, grid, pose, self.goal_f, float(state[IZETA]))
+            mv = None
+            if movers is not None and len(movers):
+                mv = (np.asarray(movers, dtype=float), float(obs.input_meas[IV]))
+            self.executor.submit(tick, grid, pose, self.goal_f, float(state[IZETA]), movers=mv)
             self.last_plan_t = obs.t_s
             step.requested = True
         return step
@@ -138,6 +147,7 @@ class PathManager:
             self.path = out.path
             self.tracker = PathTracker.from_poses(poses, overrun_m=lc.goal_overrun_m)
             self.replan_flag = False
+            self.n_mover_plans += int(getattr(out.path, "n_movers", 0) > 0)
             if self.n_plans == 0:  # the first plan spans the whole course
                 self.planned_length_m = self.tracker.length_m - lc.goal_overrun_m
             self.n_plans += 1
@@ -168,7 +178,10 @@ class PathManager:
             from nav.loop.yielding import train_extent_m, yield_stop_m
 
             stop = yield_stop_m(self.tracker, self.s0_m, movers, train_extent_m(params), lc.cruise_speed_m_s, lc)
+            if stop is not None and not self._was_yielding:
+                self.request_replan()  # a walker will cross the path: look for a way behind it
             self.yielding = stop is not None
+        self._was_yielding = self.yielding
         ref, speeds = sample_reference(
             self.tracker,
             self.s0_m,

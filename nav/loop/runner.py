@@ -396,12 +396,13 @@ class _Loop:
         stack.residual_update()  # eq. 5, 8: s_e, sigma_w, w for this solve
         t_res = (time.perf_counter() - t0) * 1e3
 
-        plan = paths.update(stack, obs, self.n_ticks)  # delivers / requests; never searches here
+        movers = _movers(stack, circles)
+        plan = paths.update(stack, obs, self.n_ticks, movers)  # delivers / requests; never searches here
 
         t0 = time.perf_counter()
         sol, ref = None, np.zeros((0, 3))
         if paths.tracker is not None:
-            ref, speeds, x_ter = paths.reference(state, self.N, _movers(stack, circles), getattr(stack, "params", None))
+            ref, speeds, x_ter = paths.reference(state, self.N, movers, getattr(stack, "params", None))
             sol = stack.solve(x_hist, u_hist, ref, speeds, x_ter, circles)
         t_mpc = (time.perf_counter() - t0) * 1e3
 
@@ -515,6 +516,7 @@ def _result(
             "mode": type(loop.paths.executor).__name__,
             "requests_delivered": len(loop.paths.plan_ms),
             "expansions": [int(n) for n in loop.paths.expansions],
+            "mover_aware_plans": int(loop.paths.n_mover_plans),
         },
         # the closed loop only: setup (robot, model, MPC codegen/compile, recorders) is reported apart
         "wall_s": float(wall_s),

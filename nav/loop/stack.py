@@ -102,12 +102,22 @@ class NavStack:
 
     # -- planning -----------------------------------------------------------------------------
     def plan(
-        self, grid, start_pose: np.ndarray, goal_pose: np.ndarray, zeta_rad: float, wall_budget_s: float | None = None
+        self,
+        grid,
+        start_pose: np.ndarray,
+        goal_pose: np.ndarray,
+        zeta_rad: float,
+        wall_budget_s: float | None = None,
+        movers: np.ndarray | None = None,
+        start_speed_m_s: float = 0.0,
     ):
         """A :class:`nav.planner.Path` (rear-axle ``poses`` (K, 3)), or None when the planner finds
         none (it never hangs: a node budget bounds it); ``plan_failure`` then says why.
         ``wall_budget_s``: a wall-clock safety net (None: none, the search is bounded by its node
-        expansions only, so the outcome does not depend on machine load)."""
+        expansions only, so the outcome does not depend on machine load). ``movers`` (K, 5)
+        ``[x, y, r, vx, vy]``: tracked walkers, avoided at the time each node is reached at the
+        loop's cruise speed (from ``start_speed_m_s``). Reverse segments only when this MPC can
+        command a negative speed (``tracks_reverse``)."""
         import math
 
         return self.planner.plan(
@@ -117,7 +127,17 @@ class NavStack:
             trailer_aware=True,
             start_zeta_rad=float(zeta_rad),
             wall_budget_s=math.inf if wall_budget_s is None else wall_budget_s,
+            movers=movers,
+            speed_m_s=float(self.cfg.loop.cruise_speed_m_s),
+            start_speed_m_s=float(start_speed_m_s),
+            allow_reverse=self.tracks_reverse,
         )
+
+    @property
+    def tracks_reverse(self) -> bool:
+        """Whether this stack can drive a reverse segment: its MPC's speed bound allows v < 0
+        (``MPCConfig.v_min_m_s``; 0 by default, so plans stay forward-only in the loop)."""
+        return float(self.cfg.mpc.v_min_m_s) < 0.0
 
     @property
     def hitch_plan_limit_rad(self) -> float:

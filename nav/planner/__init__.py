@@ -1,4 +1,5 @@
-"""Global planner: forward hybrid A* for the Ackermann vehicle towing a trailer (paper Sec. III(c))."""
+"""Global planner: hybrid A* for the Ackermann vehicle towing a trailer (paper Sec. III(c)); forward, with
+reverse primitives for rigid-axle trailers, time-aware around tracked walkers."""
 
 from nav.planner.config import PlannerConfig
 from nav.planner.hybrid_astar import HybridAStar

@@ -38,6 +38,30 @@ class PlannerConfig:
     preferred_clearance_m: float = 0.5  # closer than this: keeps the reference off obstacles
     #                                     (Dolgov's Voronoi-field idea, simplified), room for d_safe
     dubins_heuristic_within_m: float = 6.0  # Dubins length dominates the 2D heuristic only near the goal
+    # --- reversing (rigid-axle trailers only: PlannerConfig.reverse) ---
+    # "auto": reverse primitives when the trailer's MJCF has a rigid axle (SystemParams.l_axle_m, the
+    # ``axle`` site), whose no-slip point makes the reversing kinematics exact; castor trailers (no
+    # axle: their yaw is set by castor friction, not a kinematic constraint) stay forward-only.
+    # "off": forward-only for every trailer.
+    reverse: str = "auto"
+    reverse_cost_factor: float = 3.0  # a metre reversed costs 3 driven forward: reversing a trailer
+    #                                    is unstable (the hitch angle grows), slow and hard to track,
+    #                                    so it is chosen only where forward driving is much longer
+    direction_change_cost_m: float = 4.0  # per cusp (stop, change gear, start), in metres of driving
+    reverse_speed_m_s: float = 0.3  # the speed a reverse segment is planned (and timed) at
+    # --- moving obstacles (tracked walkers), checked against the time each node is reached ---
+    # A node's arrival time follows from its path length and the planned speed (cruise speed,
+    # reached from the current speed at the robot's acceleration limit; reverse segments at
+    # reverse_speed_m_s, plus a stop per cusp); there the walker's constant-velocity prediction
+    # must keep the covering circles' radius + safety_margin_m + its uncertainty radius, which grows
+    # with time: mover_radius0_m + mover_radius_rate_m_s * t. Static obstacles are unchanged.
+    mover_horizon_s: float = 6.0  # predictions beyond this are not checked: the loop replans sooner,
+    #                               and a 0.9 m/s walker's position is uncertain by metres by then
+    mover_radius0_m: float = 0.1  # the tracker's position uncertainty (scan clustering, ~1 cell)
+    mover_radius_rate_m_s: float = 0.15  # walkers change speed and heading: ~15 % of 1 m/s
+    mover_max_detour_m: float = 2.0  # a walker-aware path at most this much longer than the static
+    #                                  one (passing behind a walker is a swerve of a metre or two;
+    #                                  more would be a loop to kill time, where waiting is better)
     # --- analytic expansion (Dubins shot) ---
     shot_always_within_m: float = 8.0  # try the shot from every node this close to the goal
     shot_every: int = 8  # ... and from every 8th node further away when the straight line looks open
@@ -70,6 +94,12 @@ class PlannerConfig:
             if f.name == "async_mode":
                 if v not in ("auto", "lockstep", "thread"):
                     raise ValueError(f"PlannerConfig.async_mode must be auto, lockstep or thread, got {v!r}")
+            elif f.name == "reverse":
+                if v not in ("auto", "off"):
+                    raise ValueError(f"PlannerConfig.reverse must be auto or off, got {v!r}")
+            elif f.name == "reverse_cost_factor":
+                if v < 1.0:
+                    raise ValueError(f"PlannerConfig.reverse_cost_factor must be >= 1, got {v}")
             elif f.name == "goal_lead_in_m":
                 if v is not None and v < 0:
                     raise ValueError(f"PlannerConfig.goal_lead_in_m must be >= 0 or None, got {v}")
@@ -96,6 +126,10 @@ class PlannerConfig:
                 "shot_always_within_m",
                 "crop_margin_m",
                 "clearance_cost",
+                "direction_change_cost_m",
+                "mover_radius0_m",
+                "mover_radius_rate_m_s",
+                "mover_max_detour_m",
             ):
                 if v < 0:
                     raise ValueError(f"PlannerConfig.{f.name} must be >= 0, got {v}")

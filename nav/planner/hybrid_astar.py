@@ -1,6 +1,6 @@
-"""Hybrid A* (Dolgov, Thrun, Montemerlo, Diebel 2010) for the Ackermann vehicle towing a trailer,
-forward driving only (paper Sec. III(c): "An initial collision-free path for the Ackermann steering
-vehicle is generated using hybrid A*").
+"""Hybrid A* (Dolgov, Thrun, Montemerlo, Diebel 2010) for the Ackermann vehicle towing a trailer
+(paper Sec. III(c): "An initial collision-free path for the Ackermann steering vehicle is generated
+using hybrid A*").
 
 - Lattice: coarse (x, y, yaw) cells; each node keeps its continuous pose (and trailer yaw).
 - Motion primitives: arcs of length ``step_m`` at ``n_steer`` curvatures in [-k_max, k_max],
@@ -17,6 +17,14 @@ vehicle is generated using hybrid A*").
 - Analytic expansion: a Dubins shot to the pre-goal, then a straight lead-in to the goal so the
   trailer arrives aligned.
 - Collisions: covering circles against a distance transform (scipy.ndimage), vectorised.
+- Reversing: for a trailer with a rigid axle (``can_reverse``), when the forward search fails, a
+  second search adds the arcs driven backwards, with their own cost factor and a cusp penalty; the
+  hitch limit is checked at every sample (the hitch angle grows in reverse). Castor trailers stay
+  forward-only.
+- Moving obstacles: with ``movers``, every sample is also checked against each walker's
+  constant-velocity prediction at the time the train reaches it (path length / planned speed),
+  with an uncertainty radius growing with time; taken when the detour is short, else the static
+  plan (the loop yields).
 - Budgets: expansions and wall time are bounded; an unreachable goal returns None quickly
   (usually at once, from the 2D Dijkstra).
 """
@@ -26,6 +34,7 @@ from __future__ import annotations
 import heapq
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -46,8 +55,82 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % TWO_PI - math.pi
 
 
+# failures that another try (without movers, with reverse) cannot change
+_NO_RETRY = ("start and goal lie outside", "start (", "goal (", "goal pose in collision", "time budget")
+
+
+class _MoverCheck:
+    """Clearance of the covering circles to tracked moving obstacles at the time they are reached.
+
+    Time along a plan: forward at ``speed_m_s``, reverse at ``PlannerConfig.reverse_speed_m_s``, a
+    cusp costs ``cusp_s`` (braking to a stop and starting again at the acceleration limit), and the
+    start lags a constant-speed run by the ramp from ``start_speed_m_s`` to ``speed_m_s``. Each
+    mover's constant-velocity prediction ``p + v t`` is blocked with the radius
+    ``r + mover_radius0_m + mover_radius_rate_m_s * t`` up to ``mover_horizon_s``."""
+
+    def __init__(self, movers: np.ndarray, planner: HybridAStar, speed_m_s: float, start_speed_m_s: float) -> None:
+        cfg, p = planner.cfg, planner.params
+        self.m = movers
+        self.v_f = float(speed_m_s)
+        self.v_r = float(min(cfg.reverse_speed_m_s, speed_m_s))
+        a = float(p.max_accel_m_s2) if p.max_accel_m_s2 else math.inf
+        v0 = min(max(float(start_speed_m_s), 0.0), self.v_f)
+        # a ramp v0 -> v (at a) lags a run at constant v by (v - v0)^2 / (2 a v); a stop and a start,
+        # v -> 0 -> v', by (v + v') / (2 a)
+        self.t_start_s = (self.v_f - v0) ** 2 / (2.0 * a * self.v_f)
+        self.cusp_s = (self.v_f + self.v_r) / (2.0 * a)
+        self.horizon_s = float(cfg.mover_horizon_s)
+        self.r0, self.rate = float(cfg.mover_radius0_m), float(cfg.mover_radius_rate_m_s)
+        self._dt: dict[int, np.ndarray] = {}
+
+    def sample_dt_s(self, prim: _Primitives) -> np.ndarray:
+        """(n_prim, n_samp) time from the parent node to each sample of each primitive."""
+        key = id(prim)
+        if key not in self._dt:
+            speed = np.where(prim.signs > 0, self.v_f, self.v_r)
+            self._dt[key] = prim.s[None, :] / speed[:, None]
+        return self._dt[key]
+
+    def clearance(self, wx: np.ndarray, wy: np.ndarray, t_s: np.ndarray, radius_m: float) -> np.ndarray:
+        """Smallest (distance - radii) over the last two axes of circle centres ``wx, wy`` (..., S, C)
+        at times ``t_s`` (..., S) and over the movers: (...) in metres (+inf where all are beyond the
+        horizon)."""
+        t = np.asarray(t_s, dtype=float)
+        far = t > self.horizon_s
+        out = np.full(t.shape, np.inf)
+        for x, y, r, vx, vy in self.m:
+            px, py = x + vx * t, y + vy * t
+            d = np.hypot(wx - px[..., None], wy - py[..., None]).min(axis=-1)
+            d = d - (radius_m + r + self.r0 + self.rate * t)
+            out = np.minimum(out, np.where(far, np.inf, d))
+        return out.min(axis=-1)
+
+    def segment_clear(self, chk: FootprintChecker, poses, zeta, t_s: np.ndarray, margin_m: float) -> bool:
+        """Whether a sampled segment (poses (n, 3), trailer yaw (n,) or None) reached at times
+        ``t_s`` (n,) keeps ``margin_m`` to every mover."""
+        if not np.any(t_s <= self.horizon_s):
+            return True
+        pl = chk.params
+        off = chk.vehicle.offsets_m
+        c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+        wx, wy = poses[:, :1] + off * c, poses[:, 1:2] + off * s
+        ok = self.clearance(wx[None], wy[None], t_s[None], chk.vehicle.radius_m)[0] >= margin_m
+        if zeta is not None:
+            cz, sz = np.cos(zeta)[:, None], np.sin(zeta)[:, None]
+            hx, hy = poses[:, :1] - pl.l_fh_m * c, poses[:, 1:2] - pl.l_fh_m * s
+            toff = chk.trailer.offsets_m - pl.l_hr_m
+            ok &= (
+                self.clearance((hx + toff * cz)[None], (hy + toff * sz)[None], t_s[None], chk.trailer.radius_m)[0]
+                >= margin_m
+            )
+        return bool(ok)
+
+
 class _Primitives:
-    """Arcs in the parent's frame: local (dx, dy, dyaw) at ``n_samp`` points, and their costs."""
+    """Arcs in the parent's frame: local (dx, dy, dyaw) at ``n_samp`` points, and their costs.
+
+    ``signs`` (n_prim,): +1 forward, -1 reverse (the rear axle moves along ``-e_psi``: samples at
+    signed arc length ``-s``; the yaw still changes by ``kappa * s_signed``)."""
 
     def __init__(
         self,
@@ -57,21 +140,37 @@ class _Primitives:
         cfg: PlannerConfig,
         params: SystemParams,
         trailer_aware: bool,
+        signs: np.ndarray | None = None,
     ) -> None:
         n_samp = max(1, int(math.ceil(step_m / spacing_m - 1e-9)))
         s = step_m * np.arange(1, n_samp + 1) / n_samp
+        sg = np.ones(len(kappas)) if signs is None else np.asarray(signs, dtype=float)
         k = kappas[:, None]
-        dyaw = k * s[None, :]
+        ss = sg[:, None] * s[None, :]  # signed arc length of each sample
+        dyaw = k * ss
         safe_k = np.where(np.abs(k) < 1e-12, 1.0, k)
-        dx = np.where(np.abs(k) < 1e-12, s[None, :], np.sin(dyaw) / safe_k)
+        dx = np.where(np.abs(k) < 1e-12, ss, np.sin(dyaw) / safe_k)
         dy = np.where(np.abs(k) < 1e-12, 0.0, (1.0 - np.cos(dyaw)) / safe_k)
         self.kappas = kappas
+        self.signs = sg
         self.dx, self.dy, self.dyaw = dx, dy, dyaw
         self.s = s
         k_max = float(np.max(np.abs(kappas)))
-        self.base_cost = step_m * (1.0 + cfg.steer_cost * np.abs(kappas) / k_max)
-        self.change_cost = cfg.steer_change_cost * np.abs(kappas[:, None] - kappas[None, :]) / k_max
-        self.theta = PrimitiveThetaTable(kappas, s, params.l_fh_m, params.l_pivot_m) if trailer_aware else None
+        rev = np.where(sg < 0, cfg.reverse_cost_factor, 1.0)
+        self.base_cost = step_m * rev * (1.0 + cfg.steer_cost * np.abs(kappas) / k_max)
+        # steering change between parent and child primitive, plus a cusp where the direction flips;
+        # the last row is the start node's (straight, no direction yet: no cusp cost)
+        n = len(kappas)
+        change = np.zeros((n + 1, n))
+        change[:n] = cfg.steer_change_cost * np.abs(kappas[:, None] - kappas[None, :]) / k_max
+        change[:n] += cfg.direction_change_cost_m * (sg[:, None] != sg[None, :])
+        change[n] = cfg.steer_change_cost * np.abs(kappas) / k_max
+        self.change_cost = change
+        self.start_row = n
+        self.node_sign = np.append(sg, 0.0)  # direction a node was reached in, by its pk index
+        self.theta = (
+            PrimitiveThetaTable(kappas, s, params.l_fh_m, params.l_pivot_m, signs=sg) if trailer_aware else None
+        )
         # vehicle circle centres and the hitch in the parent's frame (constant per primitive)
         off = vehicle_circles(params, cfg.n_vehicle_circles).offsets_m
         cy, sy = np.cos(dyaw), np.sin(dyaw)
@@ -94,7 +193,7 @@ class HybridAStar:
         self.vehicle = vehicle_circles(params, cfg.n_vehicle_circles)
         self.trailer = trailer_circles(params, cfg.n_trailer_circles)
         self.kappa_max_vehicle = math.tan(params.max_steer_rad) / params.wheelbase_m
-        self._prims: dict[bool, _Primitives] = {}
+        self._prims: dict[tuple[bool, bool], _Primitives] = {}
         self.last_failure = ""  # why the last plan() returned None
         self.last_expansions = 0
 
@@ -111,13 +210,23 @@ class HybridAStar:
         c = self.cfg.goal_lead_in_m
         return self.params.l_fh_m + self.params.l_pivot_m if c is None else float(c)
 
-    def _primitives(self, trailer_aware: bool) -> _Primitives:
-        if trailer_aware not in self._prims:
-            kappas = np.linspace(-1.0, 1.0, self.cfg.n_steer) * self.kappa_max(trailer_aware)
-            self._prims[trailer_aware] = _Primitives(
-                kappas, self.cfg.step_m, self.cfg.path_spacing_m, self.cfg, self.params, trailer_aware
+    @property
+    def can_reverse(self) -> bool:
+        """Whether this trailer may be planned in reverse: it has a rigid axle in its MJCF
+        (``SystemParams.l_axle_m``, the ``axle`` site) and ``PlannerConfig.reverse`` is "auto".
+        Castor trailers have no kinematic constraint that makes reversing them predictable."""
+        return self.cfg.reverse == "auto" and self.params.l_axle_m is not None
+
+    def _primitives(self, trailer_aware: bool, reverse: bool = False) -> _Primitives:
+        key = (trailer_aware, reverse)
+        if key not in self._prims:
+            one = np.linspace(-1.0, 1.0, self.cfg.n_steer) * self.kappa_max(trailer_aware)
+            kappas = np.concatenate([one, one]) if reverse else one
+            signs = np.concatenate([np.ones(len(one)), -np.ones(len(one))]) if reverse else np.ones(len(one))
+            self._prims[key] = _Primitives(
+                kappas, self.cfg.step_m, self.cfg.path_spacing_m, self.cfg, self.params, trailer_aware, signs
             )
-        return self._prims[trailer_aware]
+        return self._prims[key]
 
     def checker(self, grid: OccupancyGrid) -> FootprintChecker:
         return FootprintChecker(grid, self.params, self.vehicle, self.trailer, self.cfg.safety_margin_m)
@@ -131,13 +240,61 @@ class HybridAStar:
         trailer_aware: bool = True,
         start_zeta_rad: float | None = None,
         wall_budget_s: float | None = None,
+        movers: np.ndarray | None = None,
+        speed_m_s: float | None = None,
+        start_speed_m_s: float = 0.0,
+        allow_reverse: bool = True,
     ) -> Path | None:
         """Plan the rear axle from ``start_pose`` to ``goal_pose`` (both ``(x, y, yaw)``).
 
         ``start_zeta_rad``: the trailer's yaw at the start (default: straight behind). The search is
         bounded by ``max_expansions``; ``wall_budget_s`` is a wall-clock safety net on top (None:
         ``time_budget_s``; ``math.inf``: none, for reproducible runs). Returns None (and sets
-        ``last_failure``) when the goal is blocked, unreachable, or a budget runs out."""
+        ``last_failure``) when the goal is blocked, unreachable, or a budget runs out.
+
+        ``movers`` (K, 5) ``[x, y, r, vx, vy]``: tracked moving obstacles, checked at the time each
+        node is reached (``speed_m_s``: the planned forward speed, required with movers;
+        ``start_speed_m_s``: the speed now). When no path keeps clear of their predictions, the
+        plan is made on the static map alone (the loop then yields: nav.loop.yielding); the same when
+        the walker-aware path is more than ``mover_max_detour_m`` longer. When the
+        forward-only search finds nothing and the trailer has a rigid axle (``can_reverse``), it runs
+        again with reverse primitives (``allow_reverse=False``: never, e.g. for a controller that cannot
+        track them). Each search has its own ``max_expansions``; ``expansions`` / ``last_expansions``
+        count every search run."""
+        mv = None
+        if movers is not None and len(np.asarray(movers).reshape(-1, 5)):
+            if speed_m_s is None or not speed_m_s > 0.0:
+                raise ValueError(f"HybridAStar.plan: movers need a planned speed_m_s > 0, got {speed_m_s}")
+            mv = _MoverCheck(np.asarray(movers, dtype=float).reshape(-1, 5), self, float(speed_m_s), start_speed_m_s)
+        tries = [False] + ([True] if self.can_reverse and allow_reverse else [])
+        total, failures = 0, []
+        for rev in tries:
+            path = self._search(grid, start_pose, goal_pose, trailer_aware, start_zeta_rad, wall_budget_s, None, rev)
+            total += self.last_expansions
+            if path is None:
+                failures.append(self.last_failure)
+                if self.last_failure.startswith(_NO_RETRY):
+                    break  # the same for every try: the goal or start itself is the problem
+                continue
+            if mv is not None:
+                # the same search against the walkers' predictions; taken only when its detour is
+                # short (a longer one would be a loop to kill time: waiting, the yielding, is better)
+                aware = self._search(grid, start_pose, goal_pose, trailer_aware, start_zeta_rad, wall_budget_s, mv, rev)
+                total += self.last_expansions
+                if aware is not None and aware.length_m <= path.length_m + self.cfg.mover_max_detour_m:
+                    path = replace(aware, n_movers=len(mv.m))
+            self.last_failure = ""
+            self.last_expansions = total
+            return replace(path, expansions=total)
+        self.last_expansions = total
+        self.last_failure = failures[0] if len(failures) == 1 else failures[-1] + f" (after {len(failures)} tries)"
+        return None
+
+    def _search(
+        self, grid, start_pose, goal_pose, trailer_aware, start_zeta_rad, wall_budget_s, mv, reverse
+    ) -> Path | None:
+        """One hybrid-A* search (see ``plan``); ``mv``: the moving-obstacle check or None;
+        ``reverse``: with reverse primitives."""
         t0 = time.perf_counter()
         cfg = self.cfg
         wall_s = cfg.time_budget_s if wall_budget_s is None else float(wall_budget_s)
@@ -189,7 +346,7 @@ class HybridAStar:
         if not (0 <= scell[0] < ncy and 0 <= scell[1] < ncx) or not np.isfinite(near).any():
             return self._fail("goal unreachable (2D heuristic: no passage wide enough)")
 
-        prim = self._primitives(trailer_aware)
+        prim = self._primitives(trailer_aware, reverse)
         theta_max = self.theta_max()
         # A start closer than the margin (after a fallback stop near a wall) may still leave: the
         # first levels of the tree only need to stay no closer than the start already is.
@@ -222,8 +379,9 @@ class HybridAStar:
             [zeta0],
             [0.0],
             [-1],
-            [cfg.n_steer // 2],
+            [prim.start_row],
         )
+        pt_ = [mv.t_start_s if mv is not None else 0.0]  # arrival time at each node (moving obstacles)
         depth_ = [0]
         seg: list[tuple | None] = [None]
         heap = [(0.0, 0)]
@@ -236,7 +394,7 @@ class HybridAStar:
             if expansions % 64 == 0 and time.perf_counter() - t0 > wall_s:
                 return self._fail(f"time budget ({wall_s} s) spent", expansions)
             _, i = heapq.heappop(heap)
-            x, y, yaw, zeta, g = px_[i], py_[i], pyaw_[i], pz_[i], pg_[i]
+            x, y, yaw, zeta, g, t_node = px_[i], py_[i], pyaw_[i], pz_[i], pg_[i], pt_[i]
             k = key_of(x, y, yaw) if i else -1
             if k >= 0:
                 if closed[k]:
@@ -246,16 +404,22 @@ class HybridAStar:
 
             d_goal = math.hypot(gx - x, gy - y)
             if d_goal <= cfg.goal_tolerance_m and abs(_wrap(yaw - gyaw)) <= cfg.goal_yaw_tolerance_rad:
-                tail = self._straight_to(chk, (x, y, yaw), zeta, pre_goal, trailer_aware, theta_max)
+                t_go = t_node + (mv.cusp_s if mv is not None and prim.node_sign[pk_[i]] < 0 else 0.0)
+                tail = self._straight_to(chk, (x, y, yaw), zeta, pre_goal, trailer_aware, theta_max, mv, t_go)
                 if tail is not None:
-                    return self._finish(t0, i, tail, lead, parent_, seg, start, zeta0, trailer_aware, chk, expansions)
+                    return self._finish(
+                        t0, i, tail, lead, parent_, seg, start, zeta0, trailer_aware, chk, expansions, prim, mv, t_go
+                    )
             cell_h = h2d[min(max(int((y - oy) // cell_m), 0), ncy - 1), min(max(int((x - ox) // cell_m), 0), ncx - 1)]
             if d_goal <= cfg.shot_always_within_m or (
                 expansions % cfg.shot_every == 0 and cell_h <= 1.05 * d_goal + 2.0 * cell_m
             ):
-                shot = self._shot(chk, (x, y, yaw), zeta, pre_goal, r_shot, trailer_aware, theta_max)
+                t_go = t_node + (mv.cusp_s if mv is not None and prim.node_sign[pk_[i]] < 0 else 0.0)
+                shot = self._shot(chk, (x, y, yaw), zeta, pre_goal, r_shot, trailer_aware, theta_max, mv, t_go)
                 if shot is not None:
-                    return self._finish(t0, i, shot, lead, parent_, seg, start, zeta0, trailer_aware, chk, expansions)
+                    return self._finish(
+                        t0, i, shot, lead, parent_, seg, start, zeta0, trailer_aware, chk, expansions, prim, mv, t_go
+                    )
 
             # expand all primitives at once
             c, s = math.cos(yaw), math.sin(yaw)
@@ -279,6 +443,20 @@ class HybridAStar:
                 # recovery: never beyond the angle the node already has (module docstring)
                 bound = max(theta_max, abs(_wrap(yaw - zeta)))
                 ok &= (np.abs(th) <= bound).all(axis=1) & (clear >= need)
+            t_child = None
+            if mv is not None and ok.any():
+                # arrival time at each sample; a cusp (direction change) costs a stop and a start
+                cusp = (prim.signs * prim.node_sign[pk_[i]]) < 0  # the start node has no direction yet
+                t_child = t_node + mv.sample_dt_s(prim) + mv.cusp_s * cusp[:, None]
+                c_, s_ = math.cos(yaw), math.sin(yaw)
+                wx = x + c_ * prim.vx - s_ * prim.vy
+                wy = y + s_ * prim.vx + c_ * prim.vy
+                mclear = mv.clearance(wx, wy, t_child, r_vehicle)
+                if cz is not None:
+                    mclear = np.minimum(
+                        mclear, mv.clearance(x + c_ * ex_ - s_ * ey_, y + s_ * ex_ + c_ * ey_, t_child, r_trailer)
+                    )
+                ok &= mclear >= cfg.safety_margin_m
             cand = np.flatnonzero(ok)
             if len(cand) == 0:
                 continue
@@ -311,6 +489,7 @@ class HybridAStar:
                 parent_.append(i)
                 pk_.append(int(p))
                 depth_.append(depth_[i] + 1)
+                pt_.append(float(t_child[p, -1]) if t_child is not None else 0.0)
                 seg.append((cx, cy, cyaw, cz, p))  # references; sliced only for the final path
                 heapq.heappush(heap, (gn + cfg.heuristic_weight * h[j], len(px_) - 1))
         return self._fail("search space exhausted (goal unreachable)", expansions)
@@ -420,22 +599,25 @@ class HybridAStar:
             theta, s_base, start = float(seg[-1]), float(arcs[end]), end + 1
         return th
 
-    def _check_segment(self, chk, poses, kappas, arcs, theta0, trailer_aware, theta_max):
-        """(poses, zeta or None) if the segment (starting with hitch angle ``theta0``) is free and the
-        hitch stays within limits, else None."""
+    def _check_segment(self, chk, poses, kappas, arcs, theta0, trailer_aware, theta_max, mv=None, t0_s=0.0):
+        """(poses, zeta or None) if the forward segment (starting with hitch angle ``theta0``) is free
+        and the hitch stays within limits, else None; with ``mv`` also clear of the movers, the
+        segment starting at time ``t0_s``."""
         if not chk.vehicle_free(poses[:, 0], poses[:, 1], poses[:, 2]).all():
             return None
-        if not trailer_aware:
-            return poses, None
-        th = self._trailer_along(poses, kappas, arcs, theta0)
-        if np.any(np.abs(th) > max(theta_max, abs(theta0))):  # recovery: no growth beyond the start
-            return None
-        zeta = poses[:, 2] - th
-        if not chk.trailer_free(poses[:, 0], poses[:, 1], poses[:, 2], zeta).all():
+        zeta = None
+        if trailer_aware:
+            th = self._trailer_along(poses, kappas, arcs, theta0)
+            if np.any(np.abs(th) > max(theta_max, abs(theta0))):  # recovery: no growth beyond the start
+                return None
+            zeta = poses[:, 2] - th
+            if not chk.trailer_free(poses[:, 0], poses[:, 1], poses[:, 2], zeta).all():
+                return None
+        if mv is not None and not mv.segment_clear(chk, poses, zeta, t0_s + arcs / mv.v_f, self.cfg.safety_margin_m):
             return None
         return poses, zeta
 
-    def _shot(self, chk, pose, zeta, target, r_shot, trailer_aware, theta_max):
+    def _shot(self, chk, pose, zeta, target, r_shot, trailer_aware, theta_max, mv=None, t0_s=0.0):
         """Analytic expansion: a collision-free Dubins path from ``pose`` to ``target``, or None."""
         res = dubins_path_scalar(pose, target, r_shot)
         if res is None:
@@ -443,19 +625,19 @@ class HybridAStar:
         word, lengths = res
         poses, kappas, arcs = sample_dubins(pose, word, lengths, r_shot, self.cfg.path_spacing_m)
         if len(poses) == 0:
-            return np.zeros((0, 3)), (np.zeros(0) if trailer_aware else None), zeta
-        out = self._check_segment(chk, poses, kappas, arcs, _wrap(pose[2] - zeta), trailer_aware, theta_max)
+            return np.zeros((0, 3)), (np.zeros(0) if trailer_aware else None), zeta, 0.0
+        out = self._check_segment(chk, poses, kappas, arcs, _wrap(pose[2] - zeta), trailer_aware, theta_max, mv, t0_s)
         if out is None:
             return None
         p, z = out
-        return p, z, (float(z[-1]) if z is not None else float(p[-1, 2]))
+        return p, z, (float(z[-1]) if z is not None else float(p[-1, 2])), float(arcs[-1])
 
-    def _straight_to(self, chk, pose, zeta, target, trailer_aware, theta_max):
+    def _straight_to(self, chk, pose, zeta, target, trailer_aware, theta_max, mv=None, t0_s=0.0):
         """A node already at the pre-goal: close the last few cm with a straight piece (or nothing)."""
         d = math.hypot(target[0] - pose[0], target[1] - pose[1])
         n = int(math.ceil(d / self.cfg.path_spacing_m))
         if n == 0:
-            return np.zeros((0, 3)), (np.zeros(0) if trailer_aware else None), zeta
+            return np.zeros((0, 3)), (np.zeros(0) if trailer_aware else None), zeta, 0.0
         t = np.arange(1, n + 1) / n
         poses = np.stack(
             [
@@ -465,13 +647,17 @@ class HybridAStar:
             ],
             axis=1,
         )
-        out = self._check_segment(chk, poses, np.zeros(n), t * d, _wrap(pose[2] - zeta), trailer_aware, theta_max)
+        out = self._check_segment(
+            chk, poses, np.zeros(n), t * d, _wrap(pose[2] - zeta), trailer_aware, theta_max, mv, t0_s
+        )
         if out is None:
             return None
         p, z = out
-        return p, z, (float(z[-1]) if z is not None else float(p[-1, 2]))
+        return p, z, (float(z[-1]) if z is not None else float(p[-1, 2])), float(d)
 
-    def _finish(self, t0, i, tail, lead, parent_, seg, start, zeta0, trailer_aware, chk, expansions) -> Path | None:
+    def _finish(
+        self, t0, i, tail, lead, parent_, seg, start, zeta0, trailer_aware, chk, expansions, prim, mv, t_tail_s
+    ) -> Path | None:
         chain = []
         while i > 0:
             chain.append(i)
@@ -481,8 +667,12 @@ class HybridAStar:
             np.stack([seg[j][0][seg[j][4]], seg[j][1][seg[j][4]], seg[j][2][seg[j][4]]], 1) for j in chain
         ]
         zetas: list[np.ndarray] = [np.array([zeta0])] + [seg[j][3][seg[j][4]] for j in chain] if trailer_aware else []
-        tail_poses, tail_zeta, zeta_end = tail
+        # direction of the motion that reaches each pose (+1 forward, -1 reverse; the start: that of
+        # the first segment)
+        dirs = [np.full(len(seg[j][0][seg[j][4]]), prim.signs[seg[j][4]]) for j in chain]
+        tail_poses, tail_zeta, zeta_end, tail_len = tail
         poses.append(tail_poses)
+        dirs.append(np.ones(len(tail_poses)))
         if trailer_aware:
             zetas.append(tail_zeta)
         lead_poses, lead_arcs = lead
@@ -496,15 +686,20 @@ class HybridAStar:
                 _wrap(lead_poses[0, 2] - zeta_end),
                 trailer_aware,
                 self.theta_max(),
+                mv,
+                t_tail_s + (tail_len / mv.v_f if mv is not None else 0.0),
             )
             if out is None:
-                return self._fail("lead-in to the goal blocked for the trailer", expansions)
+                return self._fail("lead-in to the goal blocked for the trailer (or by a walker)", expansions)
             poses.append(out[0])
+            dirs.append(np.ones(len(out[0])))
             if trailer_aware:
                 zetas.append(out[1])
         P = np.vstack([p for p in poses if len(p)])
         Z = np.concatenate([z for z in zetas if z is not None and len(z)]) if trailer_aware else None
-        path = _resample(P, Z, self.cfg.path_spacing_m)
+        D_moves = np.concatenate([d for d in dirs if len(d)]) if any(len(d) for d in dirs) else np.ones(0)
+        D = np.concatenate([[D_moves[0] if len(D_moves) else 1.0], D_moves])
+        path = _resample(P, Z, self.cfg.path_spacing_m, D)
         plan_ms = (time.perf_counter() - t0) * 1e3
         self.last_expansions = expansions
         return Path(
@@ -516,6 +711,7 @@ class HybridAStar:
             expansions=expansions,
             plan_ms=plan_ms,
             trailer_aware=trailer_aware,
+            direction=path[5],
         )
 
 
@@ -526,20 +722,36 @@ def _pose(p, name: str) -> np.ndarray:
     return a
 
 
-def _resample(P: np.ndarray, Z: np.ndarray | None, spacing_m: float):
-    """Uniform arc-length resampling: (poses, length, spacing, zeta, curvature)."""
+def _resample(P: np.ndarray, Z: np.ndarray | None, spacing_m: float, D: np.ndarray | None = None):
+    """Uniform arc-length resampling: (poses, length, spacing, zeta, curvature, direction).
+
+    ``D`` (K,): the direction (+1 / -1) of the motion reaching each raw pose (None: all forward);
+    arc length counts distance travelled, so a cusp is a pose where the direction flips. Each
+    resampled pose takes the direction of the raw segment it lies on; a cusp pose is kept exactly
+    (the turning point must be driven to). Curvature is signed per unit of signed arc length
+    (``dpsi/ds``, ``ds = v dt``), the steering curvature in either direction."""
     yaw = np.unwrap(P[:, 2])
+    D = np.ones(len(P)) if D is None else np.asarray(D, dtype=float)
     ds = np.hypot(np.diff(P[:, 0]), np.diff(P[:, 1]))
     keep = np.concatenate([[True], ds > 1e-9])
-    P, yaw = P[keep], yaw[keep]
+    P, yaw, D = P[keep], yaw[keep], D[keep]
     Z = None if Z is None else np.unwrap(Z[keep])
     s = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(P[:, 0]), np.diff(P[:, 1])))])
     length = float(s[-1])
     n = max(1, int(math.ceil(length / spacing_m - 1e-9)))
     su = np.linspace(0.0, length, n + 1)
+    cusps = np.flatnonzero(D[1:-1] != D[2:]) + 1  # raw poses where the motion reverses
+    if len(cusps):  # snap the nearest resampled pose onto each cusp
+        j = np.clip(np.rint(s[cusps] / (length / n)).astype(np.int64), 1, n - 1)
+        su[j] = s[cusps]
     out = np.stack([np.interp(su, s, P[:, 0]), np.interp(su, s, P[:, 1]), np.interp(su, s, yaw)], axis=1)
     z = None if Z is None else np.interp(su, s, Z)
     h = length / n if n else 0.0
+    if len(s) > 1:
+        d = D[np.clip(np.searchsorted(s, su, side="left"), 1, len(s) - 1)]
+        d[0] = d[1]
+    else:
+        d = np.ones(len(su))
     length = float(np.sum(np.hypot(np.diff(out[:, 0]), np.diff(out[:, 1]))))  # of the poses returned
-    kappa = np.concatenate([[0.0], np.diff(out[:, 2]) / h]) if h > 0 else np.zeros(len(out))
-    return out, length, h, z, kappa
+    kappa = np.concatenate([[0.0], np.diff(out[:, 2]) / h * d[1:]]) if h > 0 else np.zeros(len(out))
+    return out, length, h, z, kappa, d

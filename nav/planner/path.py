@@ -12,11 +12,15 @@ from twin.params import SystemParams
 
 @dataclass(frozen=True)
 class Path:
-    """A forward path of the vehicle's rear axle.
+    """A path of the vehicle's rear axle (forward, or with reverse segments for a rigid-axle trailer).
 
     ``poses`` (K, 3) ``[x_f, y_f, psi]`` with unwrapped yaw, ``spacing_m`` apart along the path (the
     first pose is the start); ``trailer_yaw_rad`` (K,) the kinematic trailer's zeta along it (None for
-    a vehicle-only plan); ``curvature_1_m`` (K,) signed curvature of the segment ending at each pose.
+    a vehicle-only plan); ``curvature_1_m`` (K,) signed curvature of the segment ending at each pose;
+    ``direction`` (K,) +1 where the rear axle reaches the pose driving forward, -1 in reverse (None:
+    all forward). Arc length (``length_m``, ``spacing_m``) counts distance travelled. ``n_movers``:
+    how many tracked moving obstacles it keeps clear of at the times it reaches them (0: none given,
+    or no such path existed and it was planned against the static map only).
     """
 
     poses: np.ndarray
@@ -27,9 +31,30 @@ class Path:
     expansions: int
     plan_ms: float
     trailer_aware: bool
+    direction: np.ndarray | None = None
+    n_movers: int = 0  # moving obstacles the path was checked against at its arrival times
 
     def __len__(self) -> int:
         return len(self.poses)
+
+    @property
+    def reverses(self) -> bool:
+        """Whether any part of the path is driven in reverse."""
+        return self.direction is not None and bool(np.any(self.direction < 0))
+
+    def segments(self) -> list[tuple[int, int, int]]:
+        """``(first, last, direction)`` pose indices (inclusive) of each stretch driven in one
+        direction; consecutive stretches share their cusp pose."""
+        d = np.ones(len(self.poses)) if self.direction is None else np.asarray(self.direction)
+        if len(d) < 2:
+            return [(0, len(d) - 1, 1)]
+        out, first = [], 0
+        for k in range(2, len(d)):
+            if d[k] != d[k - 1]:
+                out.append((first, k - 1, int(d[k - 1])))
+                first = k - 1
+        out.append((first, len(d) - 1, int(d[-1])))
+        return out
 
     @property
     def states(self) -> np.ndarray:

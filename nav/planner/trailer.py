@@ -5,9 +5,14 @@ tracks with the learned model (eq. 4).
 
 With the hitch ``x_h = x_f - l_fh e_psi`` and ``x_r = x_h - l_hr e_zeta`` (Sec. III), no lateral
 velocity at ``x_r`` gives ``omega_zeta = (v sin theta - l_fh omega_psi cos theta) / l_hr`` with
-``omega_psi = v kappa`` (kappa = tan(delta)/l). Per unit arc length of the rear axle (v > 0):
-``dtheta/ds = kappa - (sin theta - l_fh kappa cos theta) / l_hr``, which depends on theta and kappa
-only: the same arc from any pose with the same hitch angle moves theta identically.
+``omega_psi = v kappa`` (kappa = tan(delta)/l). Per unit of signed arc length of the rear axle
+(``ds = v dt``): ``dtheta/ds = kappa - (sin theta - l_fh kappa cos theta) / l_hr``, which depends on
+theta and kappa only: the same arc from any pose with the same hitch angle moves theta identically.
+The same equation holds in reverse (v < 0, s decreasing): there the ``-sin(theta)/l_hr`` term
+makes the hitch angle grow instead of decay (the trailer jackknifes unless steered), which is why the
+planner checks the hitch limit at every sample of a reverse primitive. For a rigid-axle trailer the
+no-slip point is the axle (``SystemParams.l_pivot_m``), exactly; for castor trailers it is only an
+approximation, valid forward, so only rigid-axle trailers are ever planned in reverse.
 """
 
 from __future__ import annotations
@@ -52,28 +57,38 @@ def theta_along_arc(
 class PrimitiveThetaTable:
     """theta(theta0, s_k) along each lattice primitive, tabulated once over theta0 in [-pi, pi].
 
+    ``s_samples_m`` (n_samp,) arc lengths (> 0) along each primitive; ``signs`` (n_prim,) +1 for a
+    forward primitive, -1 for a reverse one (its samples lie at ``-s``); None: all forward.
     ``lookup(theta0)`` -> ``(n_prim, n_samp)`` by linear interpolation in theta0 (0.25 deg grid, so the
     interpolation error is far below the hitch margin)."""
 
     def __init__(
-        self, kappas: np.ndarray, s_samples_m: np.ndarray, l_fh_m: float, l_hr_m: float, n_theta: int = 1441
+        self,
+        kappas: np.ndarray,
+        s_samples_m: np.ndarray,
+        l_fh_m: float,
+        l_hr_m: float,
+        n_theta: int = 1441,
+        signs: np.ndarray | None = None,
     ) -> None:
         self.theta_grid = np.linspace(-math.pi, math.pi, n_theta)
         self.dtheta = self.theta_grid[1] - self.theta_grid[0]
         table = np.empty((n_theta, len(kappas), len(s_samples_m)))
         # vectorised RK4 over all theta0 at once, per primitive
+        sg = np.ones(len(kappas)) if signs is None else np.asarray(signs, dtype=float)
         for p, kappa in enumerate(kappas):
             th = self.theta_grid.copy()
             s_now = 0.0
             for k, s_target in enumerate(s_samples_m):
                 while s_now < s_target - 1e-12:
-                    h = min(0.02, s_target - s_now)
+                    step = min(0.02, s_target - s_now)
+                    h = sg[p] * step  # signed: a reverse primitive integrates towards negative s
                     k1 = dtheta_ds(th, kappa, l_fh_m, l_hr_m)
                     k2 = dtheta_ds(th + 0.5 * h * k1, kappa, l_fh_m, l_hr_m)
                     k3 = dtheta_ds(th + 0.5 * h * k2, kappa, l_fh_m, l_hr_m)
                     k4 = dtheta_ds(th + h * k3, kappa, l_fh_m, l_hr_m)
                     th = th + h * (k1 + 2 * k2 + 2 * k3 + k4) / 6.0
-                    s_now += h
+                    s_now += step
                 table[:, p, k] = th
         self.table = table
 
