@@ -10,6 +10,7 @@ walker where the static-map plan would drive through it.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,9 +19,12 @@ from test_planner import true_clearance
 from nav.perception import OccupancyGrid
 from nav.planner import HybridAStar, PlannerConfig, trailer_goal_to_vehicle_goal
 from nav.planner.trailer import PrimitiveThetaTable, dtheta_ds
+from nav.scenario import load_scenario
 from twin import TRAILERS
 from twin import geometry as g
 from twin.params import system_params
+
+BAY = Path(__file__).resolve().parents[1] / "scenarios" / "plan_reverse_bay.toml"
 
 
 @pytest.fixture(scope="module")
@@ -29,11 +33,13 @@ def trolley():
 
 
 def dead_end_bay(params):
-    """A 2.5 m wide bay open to the west, closed at x = 24 m; the train stands in it facing the end
-    wall, and its goal lies west of the bay, facing west."""
-    grid = OccupancyGrid.empty((0.0, 0.0), (30.0, 14.0), 0.1).with_border()
-    grid = grid.with_boxes([[19.0, 5.6, 0.0, 10.0, 0.3], [19.0, 8.4, 0.0, 10.0, 0.3], [24.0, 7.0, 0.0, 0.3, 3.1]])
-    return grid, [21.5, 7.0, 0.0], trailer_goal_to_vehicle_goal([4.0, 7.0, math.pi], params)
+    """scenarios/plan_reverse_bay.toml on a 0.1 m grid: a 2.5 m wide bay open to the west; the train
+    stands in it facing the end wall, and its goal lies west of the bay, facing west."""
+    sc = load_scenario(BAY, check_geometry=False)
+    grid = OccupancyGrid.empty((-15.0, -8.0), (35.0, 16.0), 0.1)  # origin, size
+    grid = grid.with_boxes([[o.x, o.y, o.yaw, o.length, o.width] for o in sc.obstacles])
+    start = [sc.start.x, sc.start.y, sc.start.yaw]
+    return grid, start, trailer_goal_to_vehicle_goal([sc.goal.x, sc.goal.y, sc.goal.yaw], params)
 
 
 def _wrap(a):
@@ -95,13 +101,14 @@ def test_only_rigid_axle_trailers_may_reverse():
 def test_dead_end_bay_only_reversing_reaches_the_goal(trolley):
     pl = HybridAStar(trolley, PlannerConfig(time_budget_s=600.0))
     grid, start, goal = dead_end_bay(trolley)
+    assert load_scenario(BAY).trailer == "platform_trolley"  # its geometry checked against the MJCF
     path = pl.plan(grid, start, goal, start_zeta_rad=0.0)
     assert path is not None, pl.last_failure
     assert path.reverses and path.direction[1] < 0  # it backs out first ...
     segs = path.segments()
     assert [d for _, _, d in segs] == [-1, 1], segs  # ... once, then drives forward to the goal
     cusp = segs[0][1]
-    assert path.poses[cusp, 0] < 14.0 + 1.0  # the cusp is (about) out of the bay
+    assert path.poses[cusp, 0] < 4.0 + 1.0  # the cusp is (about) out of the bay (its mouth: x = 4 m)
     assert np.hypot(*(path.poses[-1, :2] - goal[:2])) < 1e-6
     # collision-free (independent check) and the hitch within the planner's limit, reverse included
     dv, dt = true_clearance(grid, path, trolley)
