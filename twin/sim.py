@@ -150,6 +150,9 @@ class Twin:
         # tyres' contacts in one array lookup instead of a Python pass over every contact
         self._drive_slot = np.full(m.ngeom, -1, dtype=np.int64)
         self._drive_slot[self._drive_tyres] = np.arange(len(self._drive_tyres))
+        self._drive_bodies = [int(m.geom_bodyid[g]) for g in self._drive_tyres]
+        self._drive_roots = [int(m.body_rootid[b]) for b in self._drive_bodies]
+        self._tyre_slots = np.array(ids.trailer_tyre_slots, dtype=np.int64)
         # live views (MjData's arrays keep their memory for its lifetime; mj_resetData zeros in place)
         self._warning_number = self.data.warning.number
         self._gc_index = ground_friction_index(ids)
@@ -311,7 +314,7 @@ class Twin:
 
     def _drive_slip_m_s(self, off_ground_m_s: float) -> float:
         """Mean tangential speed of the drive tyres' material at their ground contacts (twin.health)."""
-        m, d = self.model, self.data
+        d = self.data
         slip = [off_ground_m_s, off_ground_m_s]
         n = d.ncon
         if n == 0:
@@ -322,14 +325,14 @@ class Twin:
         rows = np.flatnonzero(slot >= 0)
         if len(rows) == 0:
             return off_ground_m_s
-        pos, frame = con.pos, con.frame
+        pos, frame, cvel, com = con.pos, con.frame, d.cvel, d.subtree_com
         for i, k in zip(rows.tolist(), slot[rows].tolist(), strict=True):
-            b = int(m.geom_bodyid[self._drive_tyres[k]])
-            w0, w1, w2 = d.cvel[b, :3].tolist()
-            r0, r1, r2 = (pos[i] - d.subtree_com[m.body_rootid[b]]).tolist()
+            b = self._drive_bodies[k]
+            w0, w1, w2 = cvel[b, :3].tolist()
+            r0, r1, r2 = (pos[i] - com[self._drive_roots[k]]).tolist()
             # velocity of the tyre material at the contact point: v + w x r (the cross product written
             # out: the same floating-point operations as np.cross, without its per-call overhead)
-            v = d.cvel[b, 3:] + np.array((w1 * r2 - w2 * r1, w2 * r0 - w0 * r2, w0 * r1 - w1 * r0))
+            v = cvel[b, 3:] + np.array((w1 * r2 - w2 * r1, w2 * r0 - w0 * r2, w0 * r1 - w1 * r0))
             nrm = frame[i, :3]
             vt = v - (v @ nrm) * nrm
             slip[k] = float(math.sqrt(vt @ vt))
@@ -337,8 +340,8 @@ class Twin:
 
     def _apply_tyre_load_friction(self) -> None:
         """Load-sensitive friction of the trailer tyres (twin.castors): scales their material factor."""
-        slots = list(self.ids.trailer_tyre_slots)
-        if not slots:
+        slots = self._tyre_slots
+        if not len(slots):
             return
         self._patch_scale = self._material_scale.copy()
         self._patch_scale[slots] *= self._wheel_loads.mu_factors()
