@@ -173,8 +173,9 @@ def test_no_stall_and_little_slip_with_60_kg_at_friction_05(trailer: str, terrai
 
 @pytest.mark.slow
 def test_storage_box_stall_is_reported_where_traction_cannot_drag_it() -> None:
-    """63 kg box at skid friction 0.45 x 0.5 needs 139 N; the rear tyres give 0.5 x ~220 N: it must stall,
-    and the health report must say so. 20 kg (51 N of drag) is dragged without stalling."""
+    """63 kg box at skid friction 0.45 x 0.5 needs 139 N; the rear tyres give at most ~130 N (0.5 x 214 N at rest
+    plus the drawbar pull's load transfer, test_twin_slider): it must stall, and the health report must say so.
+    20 kg (50 N of drag) is dragged without stalling."""
     heavy, _, _ = _drive("storage_box", 60.0, "flat", 15.0)
     assert heavy.health_report().stall
     light, slip, speed = _drive("storage_box", 20.0, "flat", 30.0)

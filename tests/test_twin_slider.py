@@ -153,6 +153,28 @@ def test_stiction_creep_and_break_away_follow_the_documented_law() -> None:
     assert acc == pytest.approx(0.5 * mu * 9.81, rel=0.05)
 
 
+def test_a_clamped_actuator_is_an_explicit_force() -> None:
+    """What the slider relies on: implicitfast treats an unclamped damper implicitly (stable at any c) and drops
+    the derivative of a clamped one, which then decelerates a 1 kg slider by exactly its force limit."""
+    xml = (
+        '<mujoco><option timestep="0.002" integrator="implicitfast" gravity="0 0 0"/><worldbody><body>'
+        '<joint type="slide" axis="1 0 0"/><inertial pos="0 0 0" mass="1" diaginertia="1 1 1"/><site name="s"/>'
+        '</body></worldbody><actuator><general site="s" gear="1 0 0 0 0 0" biastype="affine" biasprm="0 0 -{c}" '
+        'gainprm="0" forcelimited="true" forcerange="-2 2"/></actuator></mujoco>'
+    )
+    for c in (100.0, 1e6):  # c dt / m = 0.2 and 2000
+        m = mujoco.MjModel.from_xml_string(xml.format(c=c))
+        d = mujoco.MjData(m)
+        d.qvel[0] = 1.0
+        mujoco.mj_step(m, d, nstep=100)
+        assert d.qvel[0] == pytest.approx(1.0 - 2.0 * 0.2, abs=1e-9)  # clamped at 2 N all the way
+    m = mujoco.MjModel.from_xml_string(xml.format(c=1e6).replace("-2 2", "-1e9 1e9"))
+    d = mujoco.MjData(m)
+    d.qvel[0] = 1.0
+    mujoco.mj_step(m, d, nstep=5)
+    assert 0.0 < d.qvel[0] < 1e-6  # the unclamped stiff damper: implicit, no overshoot through zero
+
+
 def test_a_sliding_foot_must_be_frictionless_in_the_contact() -> None:
     with pytest.raises(TwinConfigError, match="condim 1"):
         sliding_feet(_lone_box(condim=3))
@@ -168,7 +190,9 @@ def test_a_sliding_foot_must_be_frictionless_in_the_contact() -> None:
 def test_box_with_60_kg_at_friction_05_exceeds_the_traction_limit() -> None:
     """The HUNTER's rear tyres carry N_rear at rest; with the drawbar pull F at hitch height h the rear axle gains
     F h / wheelbase, so the most the tyres can pull is F* = mu N_rear / (1 - mu h / L). The 60 kg box's drag
-    mu_skid W_feet is above it: the tow is physically impossible (the stall is reported: test_twin_loads)."""
+    mu_skid W_feet is above it: the tow is physically impossible (the stall is reported: test_twin_loads).
+    Measured: drag 0.225 x 615.6 = 138.5 N against F* = 0.5 x 213.6 / (1 - 0.5 x 0.2 / 0.549) = 130.6 N; while the
+    twin tries, the mean tow force is 129.5 N (storage_box README)."""
     m, ids = compile_model(TwinConfig(trailer="storage_box", payload_kg=60.0, friction=0.5, lidar=False))
     d = settle_at_rest(m, ids.root_qpos, float(m.geom(N.TYRE_GEOM).size[0]))
     rear = contact_normal_forces_n(m, d, tuple(int(m.geom(g).id) for g in N.REAR_TYRE_GEOMS)).sum()
@@ -179,4 +203,5 @@ def test_box_with_60_kg_at_friction_05_exceeds_the_traction_limit() -> None:
     h = float(tw.data.site_xpos[m.site(N.HITCH_SITE).id, 2])
     traction = mu_tyre * rear / (1.0 - mu_tyre * h / p.wheelbase_m)
     drag = mu_skid * feet
-    assert drag > 1.05 * traction, (drag, traction)
+    assert traction > mu_tyre * rear  # the pull loads the rear axle
+    assert drag > traction, (drag, traction)

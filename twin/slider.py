@@ -24,8 +24,9 @@ below the stiction speed ``v_lin``, and the force range's ``mu_i N_i`` above it:
 physics step between refreshes, whatever the box's heading or the floor's axes (isotropic by
 construction). ``integrator="implicitfast"`` integrates an unclipped actuator's velocity term implicitly,
 so the stiff damper is stable at the 2 ms physics step (explicit Euler diverges); a clipped actuator is an
-explicit constant force, and ``v_lin >= mu g dt`` (the speed Coulomb friction takes out in one physics
-step) guarantees that it cannot carry a foot through zero into the opposite clip (no limit cycle at rest).
+explicit constant force (MuJoCo 4.0.1 drops a clamped actuator's derivative; tested), and ``v_lin >= mu g dt``
+(the speed Coulomb friction takes out in one physics step) guarantees that it cannot carry a foot through
+zero into the opposite clip (no limit cycle at rest).
 
 - **Force limits** (``actuator_forcerange``): a per-axis clamp is a rectangle. While a foot slides
   (``|v_i| >= v_lin``) the rectangle's corner is put at ``mu_i N_i v_i / |v_i|``: the force is exactly
@@ -34,17 +35,19 @@ step) guarantees that it cannot carry a foot through zero into the opposite clip
   In stiction (``|v_i| < v_lin``) the limits are ``mu_i N_i`` on each axis.
 - **Stiction**: below ``v_lin`` the friction is the damper: a tangential load ``F < mu_i N_i`` makes the foot
   creep at ``F v_lin / (mu_i N_i)``; a load above ``mu_i N_i`` makes it slide. ``v_s`` is
-  ``<numeric name="slide_stiction_speed_m_s">``; on the box ``v_lin`` is 7-9 mm/s (``mu g dt`` binds). The one
-  departure from a friction circle: a break-away along a diagonal of the box's axes can be resisted by up
-  to ``sqrt(2) mu_i N_i`` until the next refresh (at most one low-level tick) switches the foot to sliding.
+  ``<numeric name="slide_stiction_speed_m_s">``; on the box ``v_lin`` is 5 mm/s at floor friction 0.5 and
+  7-9 mm/s at 0.8-1.0 (where ``mu g dt`` binds). The one departure from a friction circle: a break-away
+  along a diagonal of the box's axes can be resisted by up to ``sqrt(2) mu_i N_i`` until the next refresh
+  (at most one low-level tick) switches the foot to sliding.
 - **Friction coefficient** ``mu_i``: the foot geom's own coefficient (``geom_friction[:, 0]``), which the
   twin writes from the floor friction, the trailer's ``skid_friction_scale`` and any friction patch.
 - The friction acts along the box's axes at the contact point, so it lies in the floor's plane while the
-  box is level (on the bumpy pavers the box tilts by about 1 deg: cos 1 deg = 0.9998).
+  box is level (on the bumpy pavers it tilts by 0.4 deg median, 0.9 deg at most: cos 0.9 deg = 0.9999).
 - ``N_i`` and the sliding direction are those of the last refresh (at most 20 ms old).
 
 Any trailer declares a foot sliding with a ``condim="1"`` geom ``skid_<foot>``, a site ``slide_<foot>`` at
-its contact point and the two actuators (``assets/mjcf/storage_box/storage_box.xml``); the refresh is
+its contact point and the two actuators, declared as one block of x, y pairs
+(``assets/mjcf/storage_box/storage_box.xml``); the refresh is
 vectorised (one numpy pass over the contacts, no per-foot Python loop).
 """
 
@@ -60,7 +63,7 @@ from twin.errors import TwinConfigError
 
 __all__ = ["SlidingFeet", "Slider", "sliding_feet"]
 
-DEFAULT_STICTION_SPEED_M_S = 0.002
+DEFAULT_STICTION_SPEED_M_S = 0.005
 
 
 @dataclass(frozen=True)
