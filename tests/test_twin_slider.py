@@ -205,3 +205,35 @@ def test_box_with_60_kg_at_friction_05_exceeds_the_traction_limit() -> None:
     drag = mu_skid * feet
     assert traction > mu_tyre * rear  # the pull loads the rear axle
     assert drag > traction, (drag, traction)
+
+
+def test_box_rollouts_are_bit_identical_and_patches_set_the_feet_friction() -> None:
+    """Same seed, same run (also after a second reset of the same twin: the slider's state is reset); a friction
+    patch changes the coefficient the slider reads (the feet's geom friction)."""
+    from twin.config import FrictionPatch
+
+    cfg = TwinConfig(
+        trailer="storage_box",
+        terrain="bumpy",
+        payload_kg=15.0,
+        seed=3,
+        lidar=False,
+        friction_patches=(FrictionPatch(-50, 50, -50, 50, 0.5),),
+    )
+
+    def rollout(tw: Twin) -> np.ndarray:
+        tw.reset()
+        rng = np.random.default_rng(7)
+        rows = []
+        for _ in range(60):
+            o = tw.step(rng.uniform(-0.5, 1.2), rng.uniform(-0.6, 0.6))
+            rows.append(np.concatenate([o.state, o.state_true, tw.data.actuator_force]))
+        return np.concatenate(rows)
+
+    tw = Twin(cfg)
+    a = rollout(tw)
+    assert np.array_equal(a, rollout(tw))
+    assert np.array_equal(a, rollout(Twin(cfg)))
+    assert tw.slider is not None
+    feet = list(tw.slider.feet.geoms)
+    np.testing.assert_allclose(tw.model.geom_friction[feet, 0], 0.5 * 0.45)  # patch x skid_friction_scale
