@@ -321,7 +321,7 @@ def test_experiments_reduced(tmp_path: Path, sig: signal.Signals) -> None:
         ],
         cwd=tmp_path,
     )
-    p.wait_for(p.line("[1/4]"), "first section line")
+    p.wait_for(p.line("[1/"), "first section line")  # "[1/N] ...": whatever the number of sections
     time.sleep(0.5)  # let the workers pick up their tasks (the point is to stop them mid-task)
     workers = [int(c) for c in Path(f"/proc/{p.p.pid}/task/{p.p.pid}/children").read_text().split()]
     rc, after = p.interrupt(sig)
