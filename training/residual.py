@@ -70,15 +70,17 @@ above 1.07, 1.00, 1.39, 1.16; ``adaptive_eval = "current"`` (the current residua
 windows, ends 4 ticks apart, memory 3 ticks: in-sample, as these windows are in its training window)
 1.46, 1.22, 1.11, 1.14. Prequential is the default: it is the honest (out-of-sample) estimate,
 consistent with sigma_fe, and costs one rollout of 2 x N steps per tick. With the physics of the tow
-bar and the castor laws, same course and error sources, LS -> select: storage box 1.216 -> 1.170
-(seeds 1, 2: 1.180 -> 1.175, 1.203 -> 1.154), luggage cart 1.099 -> 1.023, low-friction turns 1.045
--> 1.043, trolley 10 kg 1.021 -> 1.004, off-centre payload 1.010 -> 1.007, pushes 1.000 -> 1.005,
-flight case 40 kg 1.006 -> 0.999, suitcase 0.996 -> 1.000: the box stays above 1.05 (f + e is the
-best model there at every k, and the windows, judging a residual 30+ ticks old, select it late at
-k >= 20). Longer memories (50, 100 ticks) helped the box and hurt the luggage cart (LS: 1.153 / 1.138;
-select: 1.086 / 1.089); 20 ticks is kept. On the analytic plant with the residual frozen
-(tests/test_residual.py) both rules meet 1.05 on pure noise (select 1.018, 1.047 for two seeds); under
-a drift neither does (LS 1.105, 1.428; select 1.051, 1.332), where both beat eq. 8 by far.
+bar and the castor laws (the box before its slider), same course and error sources, LS -> select:
+storage box 1.216 -> 1.170 (seeds 1, 2: 1.180 -> 1.175, 1.203 -> 1.154), luggage cart 1.099 ->
+1.023, low-friction turns 1.045 -> 1.043, trolley 10 kg 1.021 -> 1.004, off-centre payload 1.010 ->
+1.007, pushes 1.000 -> 1.005, flight case 40 kg 1.006 -> 0.999, suitcase 0.996 -> 1.000: that box
+stayed above 1.05 (f + e was the best model there at every k, and the windows, judging a residual
+30+ ticks old, select it late at k >= 20); with the box's slider physics every condition is <= 1.043
+(``make evaluate``, docs/evaluation.md). Longer memories (50, 100 ticks) helped the old box and hurt
+the luggage cart (LS: 1.153 / 1.138; select: 1.086 / 1.089); 20 ticks is kept. On the analytic
+plant with the residual frozen (tests/test_residual.py) both rules meet 1.05 on pure noise (select
+1.018, 1.047 for two seeds); under a drift neither does (LS 1.105, 1.428; select 1.051, 1.332),
+where both beat eq. 8 by far.
 
 Weight vector ``w`` (what :func:`training.casadi_model.residual_casadi` takes as a parameter):
 for each layer in order, ``W`` (out x in) flattened row-major, then ``b`` (out); see
