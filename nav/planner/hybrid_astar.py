@@ -260,7 +260,7 @@ class HybridAStar:
         forward-only search finds nothing and the trailer has a rigid axle (``can_reverse``), it runs
         again with reverse primitives (``allow_reverse=False``: never, e.g. for a controller that cannot
         track them). Each search has its own ``max_expansions``; ``expansions`` / ``last_expansions``
-        count every search run."""
+        count every search run; the wall-clock budget is shared by all of them."""
         mv = None
         if movers is not None and len(np.asarray(movers).reshape(-1, 5)):
             if speed_m_s is None or not speed_m_s > 0.0:
@@ -268,8 +268,13 @@ class HybridAStar:
             mv = _MoverCheck(np.asarray(movers, dtype=float).reshape(-1, 5), self, float(speed_m_s), start_speed_m_s)
         tries = [False] + ([True] if self.can_reverse and allow_reverse else [])
         total, failures = 0, []
+        t_end = time.perf_counter() + (self.cfg.time_budget_s if wall_budget_s is None else float(wall_budget_s))
+
+        def left_s() -> float:  # the wall-clock safety net covers all the searches of this call
+            return max(0.0, t_end - time.perf_counter())
+
         for rev in tries:
-            path = self._search(grid, start_pose, goal_pose, trailer_aware, start_zeta_rad, wall_budget_s, None, rev)
+            path = self._search(grid, start_pose, goal_pose, trailer_aware, start_zeta_rad, left_s(), None, rev)
             total += self.last_expansions
             if path is None:
                 failures.append(self.last_failure)
@@ -279,7 +284,7 @@ class HybridAStar:
             if mv is not None:
                 # the same search against the walkers' predictions; taken only when its detour is
                 # short (a longer one would be a loop to kill time: waiting, the yielding, is better)
-                aware = self._search(grid, start_pose, goal_pose, trailer_aware, start_zeta_rad, wall_budget_s, mv, rev)
+                aware = self._search(grid, start_pose, goal_pose, trailer_aware, start_zeta_rad, left_s(), mv, rev)
                 total += self.last_expansions
                 if aware is not None and aware.length_m <= path.length_m + self.cfg.mover_max_detour_m:
                     path = replace(aware, n_movers=len(mv.m))
