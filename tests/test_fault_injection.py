@@ -97,11 +97,20 @@ class Proc:
         return rc, [ln for ln in self.err[n_err:] if ln.strip() and "\r" not in ln]
 
 
-def _check(rc: int, after: list[str], sig: signal.Signals, prefix: str) -> str:
+def _check(rc: int, after: list[str], sig: signal.Signals, prefix: str, progress: str | None = None) -> str:
+    """Exit status 128 + signal and exactly one line from the interruption, the last on stderr.
+
+    ``after`` counts the lines from the moment the signal was sent, but the signal is handled a little
+    later and the pump threads lag: a command that keeps printing progress lines on stderr (``progress``)
+    may print one or two more before it handles the signal. Those leading progress lines are its
+    normal output, not part of what the interruption prints."""
     assert rc == 128 + int(sig), after
-    assert len(after) == 1, after
-    assert after[0].startswith(f"{prefix}: interrupted by {sig.name}"), after
-    return after[0]
+    lines = list(after)
+    while progress is not None and len(lines) > 1 and progress in lines[0]:
+        lines.pop(0)
+    assert len(lines) == 1, after
+    assert lines[0].startswith(f"{prefix}: interrupted by {sig.name}"), after
+    return lines[0]
 
 
 def _tmp_files(folder: Path) -> list[str]:
@@ -185,7 +194,7 @@ def test_import_mcap(tmp_path: Path, long_bag: Path, sig: signal.Signals) -> Non
     p = Proc(["-m", "datagen", "import-mcap", *([long_bag] * 40), "--out", out, "--overwrite"], cwd=tmp_path)
     p.wait_for(p.line("import-mcap: read"), "first bag read")
     rc, after = p.interrupt(sig)
-    _check(rc, after, sig, "import-mcap")
+    _check(rc, after, sig, "import-mcap", progress="import-mcap: read")
     assert out.read_bytes() == b"an earlier dataset"
     assert _tmp_files(tmp_path) == []
 
@@ -285,7 +294,7 @@ def test_nav_run(tmp_path: Path, sig: signal.Signals) -> None:
     )
     p.wait_for(p.line("ci_short: tick 1"), "first tick")
     rc, after = p.interrupt(sig)
-    line = _check(rc, after, sig, "nav")
+    line = _check(rc, after, sig, "nav", progress="nav: ci_short: tick")
     assert "no bag kept" in line and "previous" in line
     assert marker.read_text() == "closed"
     res = json.loads((out / "result.json").read_text())

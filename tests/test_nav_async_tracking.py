@@ -5,6 +5,7 @@ per-stage predicted obstacle positions."""
 from __future__ import annotations
 
 import math
+import threading
 import time
 
 import numpy as np
@@ -33,14 +34,15 @@ class _Path:
 class _Stack:
     """Counts searches; the n-th search reports ``expansions[n]`` node expansions."""
 
-    def __init__(self, expansions, sleep_s: float = 0.0) -> None:
-        self.expansions, self.sleep_s, self.calls = list(expansions), sleep_s, []
+    def __init__(self, expansions, release: threading.Event | None = None) -> None:
+        self.expansions, self.release, self.calls = list(expansions), release, []
 
     plan_failure = "none"
 
     def plan(self, grid, pose, goal, zeta, wall_budget_s=None):
         self.calls.append(wall_budget_s)
-        time.sleep(self.sleep_s)
+        if self.release is not None:  # a long search: it ends when the test says so
+            assert self.release.wait(timeout=60.0), "the test never released the search"
         n = self.expansions[len(self.calls) - 1]
         return _Path(n) if n >= 0 else None
 
@@ -66,19 +68,21 @@ def test_lockstep_delivery_tick_follows_the_expansion_count_not_the_clock():
 
 
 def test_thread_executor_keeps_the_loop_running_while_it_plans():
-    stack = _Stack([100], sleep_s=0.3)
+    release = threading.Event()
+    stack = _Stack([100], release=release)
     ex = ThreadPlanner(stack, wall_budget_s=1.5)
     ex.submit(0, None, np.zeros(3), np.ones(3), 0.0)
-    t0 = time.perf_counter()
-    polls = 0
+    for tick in range(10):  # the caller goes on ticking while the search (blocked) runs
+        assert ex.poll(tick) is None and ex.busy
+    release.set()
+    deadline = time.monotonic() + 60.0
     out = None
     while out is None:
-        out = ex.poll(polls)
-        polls += 1
+        assert time.monotonic() < deadline, "the released search never delivered"
+        out = ex.poll(10)
         time.sleep(0.01)
-    assert polls > 5  # the caller went on ticking while the search ran
-    assert out.path is not None and stack.calls == [1.5]  # real time: the wall-clock net is passed
-    assert time.perf_counter() - t0 >= 0.3
+    assert out.path is not None and out.deliver_tick == 10 and not ex.busy
+    assert stack.calls == [1.5]  # real time: the wall-clock net is passed
 
 
 def test_executor_choice():

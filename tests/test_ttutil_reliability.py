@@ -245,3 +245,16 @@ def test_spawning_workers_defers_a_signal_and_restores_the_environment(monkeypat
         time.sleep(0.05)  # the handler has run: recorded, not raised
         reached.append("end of the block")
     assert reached and "MUJOCO_GL" not in os.environ
+
+
+def test_importing_the_twin_keeps_mujoco_headless() -> None:
+    """`import twin` (before any project module imports mujoco) sets MUJOCO_GL=disable unless set:
+    no GLFW, so no `python -c` library probes to orphan; a user's own value is respected."""
+    code = "import sys, twin.sim, mujoco; print('glfw' in sys.modules, __import__('os').environ['MUJOCO_GL'])"
+    env = {k: v for k, v in _env().items() if k != "MUJOCO_GL"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert out.stdout.split() == ["False", "disable"], out.stderr
+    out = subprocess.run(
+        [sys.executable, "-c", code], env={**env, "MUJOCO_GL": "glfw"}, capture_output=True, text=True, timeout=120
+    )
+    assert out.stdout.split() == ["True", "glfw"], out.stderr

@@ -1,5 +1,14 @@
 """trailer-twin: the MuJoCo digital twin of an Ackermann vehicle towing a trailer."""
 
+import os as _os
+
+# The twin never renders. With MUJOCO_GL unset, `import mujoco` loads GLFW, whose library search
+# starts one `python -c` probe per candidate library; a process stopped by a signal during that
+# import leaves the probes to die with EOFError/BrokenPipeError tracebacks on the terminal. Every
+# project module imports mujoco after this package, so "disable" here keeps them (and the workers
+# they start, which inherit it) headless. A user's own MUJOCO_GL (to render: glfw, egl) is kept.
+_os.environ.setdefault("MUJOCO_GL", "disable")
+
 TRAILERS: tuple[str, ...] = ("platform_trolley", "flight_case", "suitcase", "storage_box", "luggage_cart")
 TERRAINS: tuple[str, ...] = ("flat", "bumpy")
 
