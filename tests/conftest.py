@@ -2,7 +2,17 @@
 
 from __future__ import annotations
 
+import signal
+
 import pytest
+
+# A test session started as a background job of a non-interactive shell (`make test &`, nohup, some CI
+# runners) inherits SIGINT ignored, and so would every program a test starts. The programs rightly keep
+# an ignored SIGINT ignored (ttutil.shutdown), so the tests that interrupt them would wait in vain: give
+# the session the default disposition back (handled signals reset to SIG_DFL across exec, so the
+# subprocesses get it too).
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture
