@@ -84,14 +84,7 @@ class LockstepPlanner:
         moving-obstacle check (``NavStack.plan``)."""
         if self.busy:
             raise RuntimeError("LockstepPlanner.submit: a plan is already in progress")
-        self._request = (
-            int(tick),
-            grid,
-            np.asarray(pose, dtype=float).copy(),
-            np.asarray(goal, dtype=float).copy(),
-            float(zeta_rad),
-            _copy_movers(movers),
-        )
+        self._request = _snapshot(tick, grid, pose, goal, zeta_rad, movers)
 
     def work(self) -> None:
         """Run a pending search now: call it between ticks (outside the tick's timed section)."""
@@ -134,14 +127,7 @@ class ThreadPlanner:
     def submit(self, tick: int, grid, pose: np.ndarray, goal: np.ndarray, zeta_rad: float, movers=None) -> None:
         if self.busy:
             raise RuntimeError("ThreadPlanner.submit: a plan is already in progress")
-        args = (
-            int(tick),
-            grid,
-            np.asarray(pose, dtype=float).copy(),
-            np.asarray(goal, dtype=float).copy(),
-            float(zeta_rad),
-            _copy_movers(movers),
-        )
+        args = _snapshot(tick, grid, pose, goal, zeta_rad, movers)
 
         def target() -> None:
             tick_, grid_, pose_, goal_, zeta_, movers_ = args
@@ -177,12 +163,14 @@ class ThreadPlanner:
             t.join(timeout=self.wall_budget_s + 1.0)
 
 
-def _copy_movers(movers):
-    if movers is None:
-        return None
-    mv, v0 = movers
-    mv = np.asarray(mv, dtype=float).reshape(-1, 5)
-    return (mv.copy(), float(v0)) if len(mv) else None
+def _snapshot(tick: int, grid, pose: np.ndarray, goal: np.ndarray, zeta_rad: float, movers):
+    """A plan request with its own copies of the caller's arrays (the loop goes on changing them)."""
+    if movers is not None:
+        mv, v0 = movers
+        mv = np.asarray(mv, dtype=float).reshape(-1, 5)
+        movers = (mv.copy(), float(v0)) if len(mv) else None
+    pose_c, goal_c = np.asarray(pose, dtype=float).copy(), np.asarray(goal, dtype=float).copy()
+    return int(tick), grid, pose_c, goal_c, float(zeta_rad), movers
 
 
 def make_planner_executor(stack, planner_cfg, realtime: bool):
