@@ -338,6 +338,7 @@ def test_condensed_sensitivities_match_finite_differences(nav_mpc):
         mpc._obstacles(None, xi0),
         w,
         np.zeros(5),
+        np.zeros((1, N)),  # KIN: the learned omega row
     )
     out = mpc._unpack_lin(mpc._lin(xi0, U, *tail))
     mpc.condenser.sensitivities(out["A"], out["B"])
@@ -369,6 +370,7 @@ def test_condensed_gradient_matches_finite_differences_of_the_cost(nav_mpc):
         obs,
         w,
         terminal_state(ref),
+        np.zeros((1, N)),
     )
     out = mpc._unpack_lin(mpc._lin(xi0, U, *tail))
     d = mpc.condenser.build(out, U, mpc.u_lb, mpc.u_ub, mpc.rate, uh[-1], mpc.hitch_max_rad, mpc.yaw_max_rad_s, None)

@@ -91,6 +91,14 @@ class MPCConfig:
     # trailer's swing relative to the vehicle otherwise). Off: 1-10 did not help the under-damped
     # flight case (laps stalled with it and Q_yaw_ref = 0) and cost steering authority.
     Q_sway: float = 0.0
+    # Q_zeta_reverse |zeta_k - zeta*_k|^2 on reverse stages (navigation mode; zeta*: the planned
+    # trailer yaw, REF_HEADING): the trailer leads when backing up and its hitch angle is unstable;
+    # with the rear-axle position error alone the vehicle held the line while the trailer
+    # jackknifed to the hitch bound. The position term of a reverse stage is the trailer's axle (it
+    # leads). Measured on tests/test_mpc_reverse.py's straight reverse line from theta0 = 0.15 / -0.3 rad
+    # (hitch peak, axle offset after 4.5 m): 2 -> 0.38 / 0.78 rad, 0.02 / 0.03 m; 5 -> 0.34 / 0.72 rad,
+    # 0.06 / 0.09 m; 10 -> slower still (0.10 m); 50 held zeta straight with the axle 0.3 m off the line.
+    Q_zeta_reverse: float = 5.0
     # A speed floor v_k >= fraction * v*_k (reachable from the applied speed at accel_max, so never
     # infeasible; 0 where the reference stops at the end of the lap) makes standstill infeasible
     # rather than only costly. 1/3: the MPC may slow to 0.2 m/s at v* = 0.6 m/s to let a swinging
@@ -119,7 +127,14 @@ class MPCConfig:
     # yaw-rate bound |v tan(delta) / l| <= (7g): 1.0 rad/s, a comfortable turn rate of a small
     # Ackermann robot at ~1 m/s that keeps castor trailers from whipping around.
     yaw_rate_max_rad_s: float = 1.0
-    v_min_m_s: float = 0.0  # forward driving only (Sec. III: the planner plans forward motion)
+    v_min_m_s: float = 0.0  # forward segments: v >= 0 (the learned model is valid forward only)
+    # Reverse segments (solve(direction=-1), a rigid-axle trailer's plan): v in [-v_max_reverse, 0],
+    # predicted with the kinematic trailer (nav.mpc.model). 0.4 m/s: the planner times reverse
+    # segments at PlannerConfig.reverse_speed_m_s = 0.3 m/s and the loop's reference runs at it; the
+    # bound leaves the MPC a third more to catch up a lag. Backing up, the hitch angle's unstable mode
+    # grows as exp(|v| t / l_pivot): 1.22 m for the trolley gives a time constant of 3 s at 0.4 m/s,
+    # 30 control periods, well inside what a 10 Hz loop with a 3 s horizon can hold. 0 = never reverse.
+    v_max_reverse_m_s: float = 0.4
     # v_max: min(this, SystemParams.max_speed_m_s); 1.0 m/s is the paper's low-speed transport.
     v_max_m_s: float = 1.0
     # |dv| <= accel_max dt per step (rate bound in U): None = the drive's speed ramp read from the
@@ -186,6 +201,7 @@ class MPCConfig:
             "hitch_margin": 0.0 < self.hitch_margin <= 1.0,
             "sigma_w_ref": self.sigma_w_ref > 0.0,
             "mode": self.mode in ("navigation", "tracking"),
+            "v_max_reverse_m_s": self.v_max_reverse_m_s >= 0.0,
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:

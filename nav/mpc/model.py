@@ -144,24 +144,40 @@ class TrailerModel:
         cur = ca.vertcat(*_frame_sym(theta, xi[IOMEGA], u))
         return ca.vertcat(*frames, cur)
 
-    def step(self, xi, u, lam_e, w):
-        """Lifted transition xi_{k+1} (eq. 7d)."""
+    def step(self, xi, u, lam_e, w, kin=0.0):
+        """Lifted transition xi_{k+1} (eq. 7d). ``kin`` in [0, 1] blends the omega row from the
+        learned model (0, eq. 4-5) to the kinematic rigid-axle trailer (1, :meth:`kinematic_omega`),
+        the model of a reverse segment (the MLPs never saw v < 0); the Ackermann rows are the same."""
         p = self.params
         dt = self.dt_s
         z = self.features(xi, u)
-        omega_next = self.f_omega(z) + lam_e * self.e_omega(z, w)  # eq. 7d, 8
+        omega_learned = self.f_omega(z) + lam_e * self.e_omega(z, w)  # eq. 7d, 8
         x = [None] * STATE_DIM
         v, delta = u[IV], u[IDELTA]
         x[IX] = xi[IX] + v * ca.cos(xi[IPSI]) * dt  # eq. 4
         x[IY] = xi[IY] + v * ca.sin(xi[IPSI]) * dt
         x[IPSI] = xi[IPSI] + v * ca.tan(delta) * dt / p.wheelbase_m
         x[IZETA] = xi[IZETA] + xi[IOMEGA] * dt
-        x[IOMEGA] = omega_next
+        omega_kin = self.kinematic_omega(x[IPSI] - x[IZETA], u)
+        x[IOMEGA] = (1.0 - kin) * omega_learned + kin * omega_kin
         lay = self.layout
         frames = [xi[lay.frame(j)] for j in range(1, lay.n_f)]
         if lay.n_f > 0:
             frames.append(ca.vertcat(*_frame_sym(xi[IPSI] - xi[IZETA], xi[IOMEGA], u)))
         return ca.vertcat(*x, *frames)
+
+    def kinematic_omega(self, theta, u):
+        """Trailer yaw rate of the kinematic rigid-axle trailer (no side slip at its axle):
+
+            omega_zeta = (v sin(theta) - l_fh omega_psi cos(theta)) / l_pivot,  omega_psi = v tan(delta) / l
+
+        (the hitch point's velocity across the tow bar over the hitch-to-axle distance
+        ``SystemParams.l_pivot_m``; nav.planner.trailer has the same model per unit arc length). It
+        holds for either sign of v; in reverse the ``sin(theta)`` term makes the hitch angle grow.
+        The step evaluates it at theta_{k+1} with u_k held (the yaw rate the trailer has at t_{k+1})."""
+        p = self.params
+        omega_psi = u[IV] * ca.tan(u[IDELTA]) / p.wheelbase_m
+        return (u[IV] * ca.sin(theta) - p.l_fh_m * omega_psi * ca.cos(theta)) / p.l_pivot_m
 
     def omega_row(self) -> int:
         """Row of xi_{k+1} that the MLPs produce (all others are the Ackermann rows or shifts)."""
@@ -174,6 +190,14 @@ class TrailerModel:
         ex_zeta = ca.vertcat(ca.cos(xi[IZETA]), ca.sin(xi[IZETA]))
         xf = ca.vertcat(xi[IX], xi[IY])
         return xf - p.l_fh_m * ex_psi - p.l_hr_m * ex_zeta
+
+    def pivot_point(self, xi):
+        """The trailer's no-slip point (its rigid axle, ``SystemParams.l_pivot_m`` behind the hitch):
+        the point a reverse segment tracks (it leads when backing up)."""
+        p = self.params
+        ex_psi = ca.vertcat(ca.cos(xi[IPSI]), ca.sin(xi[IPSI]))
+        ex_zeta = ca.vertcat(ca.cos(xi[IZETA]), ca.sin(xi[IZETA]))
+        return ca.vertcat(xi[IX], xi[IY]) - p.l_fh_m * ex_psi - p.l_pivot_m * ex_zeta
 
     def circle_centres(self, xi, circles: BodyCircles):
         """[(centre (2,), radius), ...] vehicle circles first, then trailer circles."""

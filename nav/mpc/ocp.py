@@ -3,10 +3,11 @@
 Nothing here solves anything: it builds two functions that the solver module code-generates once
 and calls every sample,
 
-* ``roll(xi0, U, LAM, w) -> X``: the rollout of eq. 7d (mapaccum over the compiled step), so the
-  reported prediction *is* the model rollout with lambda_e(k);
+* ``roll(xi0, U, LAM, w, KIN) -> X``: the rollout of eq. 7d (mapaccum over the compiled step), so the
+  reported prediction *is* the model rollout with lambda_e(k) (KIN (1, N): per stage, 0 = the learned
+  omega row, 1 = the kinematic rigid-axle trailer of a reverse segment, nav.mpc.model.TrailerModel.step);
 * ``evaluate(...)``: rollout, cost and constraint values at a point (the reported solution);
-* ``lin(xi0, U, LAM, REF, wts, obs, w, x_ter) -> (...)``: everything one Gauss-Newton SQP step needs
+* ``lin(xi0, U, LAM, REF, wts, obs, w, x_ter, KIN) -> (...)``: everything one Gauss-Newton SQP step needs
   at a linearisation point (X, stage Jacobians A_k, B_k, reduced Gauss-Newton Hessians/gradients
   of the cost, constraint values and Jacobians), evaluated as *maps* of small SX stage functions
   (never expand the whole NLP into one SX).
@@ -15,7 +16,8 @@ Per-stage functions are over v = (xi_k, u_k). Their outputs are *reduced* to the
 term depends on (found from the symbolic sparsity, not typed), which the condensing uses.
 
 Costs (eq. 7a), each written as a least-squares residual r with cost |r|^2 (Gauss-Newton):
-  l_s = |x^f_k - x^f*_k|^2_{Q_ref}           k = 1..N-1   (tracking: trailer point x^r, k = 1..N)
+  l_s = |x^f_k - x^f*_k|^2_{Q_ref}           k = 1..N-1   (tracking: trailer point x^r, k = 1..N;
+        reverse stages, KIN = 1: the trailer's axle x^p, + |zeta_k - zeta*_k|^2_{Q_zeta_reverse})
   l_i = |u_k|^2_{Q_u} + |u_k - u_{k-1}|^2_{Q_du}   k = 0..N-1 (u_{-1} = measured, from the lifting;
         Q_du per mode: MPCConfig.Q_du in navigation, Q_du_tracking in the tracking experiment)
         + |u_k - 2 u_{k-1} + u_{k-2}|^2_{Q_ddu}     (input-rate change, navigation mode; u_{-2} lifted)
@@ -56,6 +58,7 @@ WEIGHT_FIELDS: tuple[tuple[str, int], ...] = (
     ("Q_yaw_ref", 1),
     ("Q_v_ref", 1),
     ("Q_sway", 1),
+    ("Q_zeta_reverse", 1),
 )
 # Rows of the per-stage reference parameter REF (4, N+1): the point x*_k (rear axle in navigation,
 # trailer point in tracking), the path heading at it and the reference speed into it (tracking only).
@@ -123,6 +126,7 @@ def build_ocp(model: TrailerModel, cfg: MPCConfig, circles: BodyCircles) -> OCPF
     u = ca.SX.sym("u", nu)
     v = ca.vertcat(xi, u)
     lam = ca.SX.sym("lam")
+    kin = ca.SX.sym("kin")  # 0: learned omega row, 1: kinematic trailer (reverse segments)
     w = ca.SX.sym("w", model.n_w)
     ref = ca.SX.sym("ref", REF_ROWS)
     wts = ca.SX.sym("wts", n_weights())
@@ -132,8 +136,8 @@ def build_ocp(model: TrailerModel, cfg: MPCConfig, circles: BodyCircles) -> OCPF
     tracking = cfg.mode == "tracking"
 
     # --- dynamics (eq. 7d) ------------------------------------------------------------------------
-    xi_next = model.step(xi, u, lam, w)
-    step = ca.Function("mpc_step", [xi, u, lam, w], [xi_next])
+    xi_next = model.step(xi, u, lam, w, kin)
+    step = ca.Function("mpc_step", [xi, u, lam, w, kin], [xi_next])
     # Jacobian of eq. 7d. Only the omega row goes through the MLPs: take it by one reverse sweep
     # (ca.gradient) instead of letting a 17-column forward-mode Jacobian evaluate the MLP 19 times.
     row_omega = model.omega_row()
@@ -144,7 +148,7 @@ def build_ocp(model: TrailerModel, cfg: MPCConfig, circles: BodyCircles) -> OCPF
     row_of[row_omega] = g_omega
     rows = [row_of[i] for i in range(nx)]
     J_step = ca.densify(ca.vertcat(*rows))
-    step_jac = ca.Function("mpc_step_jac", [xi, u, lam, w], [J_step[:, 0:nx], J_step[:, nx : nx + nu]])
+    step_jac = ca.Function("mpc_step_jac", [xi, u, lam, w, kin], [J_step[:, 0:nx], J_step[:, nx : nx + nu]])
 
     # --- geometry terms -----------------------------------------------------------------------------
     def pair_distances(x):
@@ -171,7 +175,8 @@ def build_ocp(model: TrailerModel, cfg: MPCConfig, circles: BodyCircles) -> OCPF
         return out
 
     def position_residual(x, rf):
-        pos = model.trailer_point(x) if tracking else x[0:2]
+        # navigation: the rear axle forward; on reverse stages (KIN = 1) the trailer's axle, which leads
+        pos = model.trailer_point(x) if tracking else (1.0 - kin) * x[0:2] + kin * model.pivot_point(x)
         return ca.sqrt(W["Q_ref"]) * (pos - rf[REF_XY])
 
     def tracking_regularisers(x, rf, uu=None):
@@ -185,6 +190,14 @@ def build_ocp(model: TrailerModel, cfg: MPCConfig, circles: BodyCircles) -> OCPF
             # trailer's swing relative to the vehicle otherwise
             out.append(ca.sqrt(W["Q_sway"]) * (model.yaw_rate(uu) - x[IOMEGA]))
         return out
+
+    def reverse_residuals(x, rf):
+        """Navigation mode, reverse stages (KIN = 1): the trailer's yaw to its reference (REF_HEADING
+        holds zeta* there), a damping term next to the trailer-axle position error. Backing up,
+        the trailer leads and its hitch angle is unstable. Zero on forward stages (KIN = 0)."""
+        if tracking:
+            return []
+        return [ca.sqrt(W["Q_zeta_reverse"] * kin) * (x[IZETA] - rf[REF_HEADING])]
 
     def state_constraints(x):
         h = [model.hitch_angle(x)]
@@ -202,6 +215,7 @@ def build_ocp(model: TrailerModel, cfg: MPCConfig, circles: BodyCircles) -> OCPF
     r_stage = ca.vertcat(
         position_residual(xi, ref),
         *tracking_regularisers(xi, ref, u),
+        *reverse_residuals(xi, ref),
         ca.sqrt(W["Q_u"]) * u,
         ca.sqrt(W["Q_du"]) * (u - u_prev),
         *rate_change,
@@ -215,8 +229,10 @@ def build_ocp(model: TrailerModel, cfg: MPCConfig, circles: BodyCircles) -> OCPF
     rows_obs = slice(2, h_stage.numel())
     idx_hs = _cols(ca.jacobian(h_stage, v).sparsity())
     Jh_s = ca.densify(ca.jacobian(h_stage, v)[:, idx_hs.tolist()])
-    stage_val = ca.Function("mpc_stage_val", [xi, u, ref, wts, obs], [ca.sumsqr(r_stage), h_stage])
-    stage = ca.Function("mpc_stage", [xi, u, ref, wts, obs], [ca.densify(H_s), ca.densify(g_s), c_s, h_stage, Jh_s])
+    stage_val = ca.Function("mpc_stage_val", [xi, u, ref, wts, obs, kin], [ca.sumsqr(r_stage), h_stage])
+    stage = ca.Function(
+        "mpc_stage", [xi, u, ref, wts, obs, kin], [ca.densify(H_s), ca.densify(g_s), c_s, h_stage, Jh_s]
+    )
 
     # --- terminal node k = N over xi_N ------------------------------------------------------------
     if tracking:
@@ -242,32 +258,33 @@ def build_ocp(model: TrailerModel, cfg: MPCConfig, circles: BodyCircles) -> OCPF
     OBS = ca.MX.sym("OBS", 3, M * (N + 1))  # per-stage predicted obstacle circles (module docstring)
     Wm = ca.MX.sym("W", model.n_w)
     XT = ca.MX.sym("XTER", STATE_DIM)
+    KIN = ca.MX.sym("KIN", 1, N)
 
     roll_acc = step.mapaccum("mpc_roll_acc", N)
-    Xn = roll_acc(xi0, U, LAM, ca.repmat(Wm, 1, N))
+    Xn = roll_acc(xi0, U, LAM, ca.repmat(Wm, 1, N), KIN)
     X = ca.horzcat(xi0, Xn)
-    roll = ca.Function("mpc_roll", [xi0, U, LAM, Wm], [X])
+    roll = ca.Function("mpc_roll", [xi0, U, LAM, Wm, KIN], [X])
 
     Xk = X[:, 0:N]
-    A, B = step_jac.map(N, "serial")(Xk, U, LAM, Wm)
+    A, B = step_jac.map(N, "serial")(Xk, U, LAM, Wm, KIN)
     OBS_s, OBS_t = OBS[:, 0 : M * N], OBS[:, M * N :]
-    Hs, gs, cs, hs, Jhs = stage.map(N, "serial")(Xk, U, REF[:, 0:N], WTS, OBS_s)
+    Hs, gs, cs, hs, Jhs = stage.map(N, "serial")(Xk, U, REF[:, 0:N], WTS, OBS_s, KIN)
     Ht, gt, ct, ht, Jht = term(X[:, N], REF[:, N], WTS, OBS_t, XT)
     cost = ca.sum2(cs) + ct
     lin = ca.Function(
         "mpc_lin",
-        [xi0, U, LAM, REF, WTS, OBS, Wm, XT],
+        [xi0, U, LAM, REF, WTS, OBS, Wm, XT, KIN],
         [X, A, B, Hs, gs, hs, Jhs, Ht, gt, ht, Jht, cost],
-        ["xi0", "U", "LAM", "REF", "WTS", "OBS", "W", "XTER"],
+        ["xi0", "U", "LAM", "REF", "WTS", "OBS", "W", "XTER", "KIN"],
         ["X", "A", "B", "Hs", "gs", "hs", "Jhs", "Ht", "gt", "ht", "Jht", "cost"],
     )
-    cs_v, hs_v = stage_val.map(N, "serial")(Xk, U, REF[:, 0:N], WTS, OBS_s)
+    cs_v, hs_v = stage_val.map(N, "serial")(Xk, U, REF[:, 0:N], WTS, OBS_s, KIN)
     ct_v, ht_v = term_val(X[:, N], REF[:, N], WTS, OBS_t, XT)
     evaluate = ca.Function(
         "mpc_eval",
-        [xi0, U, LAM, REF, WTS, OBS, Wm, XT],
+        [xi0, U, LAM, REF, WTS, OBS, Wm, XT, KIN],
         [X, ca.sum2(cs_v) + ct_v, hs_v, ht_v],
-        ["xi0", "U", "LAM", "REF", "WTS", "OBS", "W", "XTER"],
+        ["xi0", "U", "LAM", "REF", "WTS", "OBS", "W", "XTER", "KIN"],
         ["X", "cost", "hs", "ht"],
     )
     return OCPFunctions(

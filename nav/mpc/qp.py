@@ -202,14 +202,16 @@ class Condenser:
         # keep k = 0 consistent with the box even if the measured u_{-1} lies outside it
         lo_r = -rate_full - dU_prev
         hi_r = rate_full - dU_prev
-        # u_lb may vary over the stages ((nu, N): tracking mode's minimum speed)
+        # u_lb, u_ub may vary over the stages ((nu, N): tracking mode's minimum speed, a reverse
+        # segment's speed bound relaxed from the applied speed)
         lb_stage = np.broadcast_to(np.asarray(u_lb, dtype=float).reshape(nu, -1), (nu, N))
-        lo0 = np.minimum(u_prev - rate, u_ub) - u_prev
+        ub_stage = np.broadcast_to(np.asarray(u_ub, dtype=float).reshape(nu, -1), (nu, N))
+        lo0 = np.minimum(u_prev - rate, ub_stage[:, 0]) - u_prev
         hi0 = np.maximum(u_prev + rate, lb_stage[:, 0]) - u_prev
         lo_r[:nu] = lo0 - dU_prev[:nu]
         hi_r[:nu] = hi0 - dU_prev[:nu]
         lbx = lb_stage.reshape(-1, order="F") - Uf
-        ubx = np.tile(u_ub, N) - Uf
+        ubx = ub_stage.reshape(-1, order="F") - Uf
         if fix_u0 is not None:  # eq. 7c literal: u_0 is the input already being applied
             lo_r[:nu], hi_r[:nu] = -INF, INF
             lbx[:nu] = fix_u0 - Uf[:nu]

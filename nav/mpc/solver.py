@@ -11,6 +11,12 @@ the command to apply now (the lock-step twin applies a command over the next dt)
 (n_f + 1, 2) the last row is u_t, fixed as in eq. 7c (a robot that is already executing u_t while
 the solver runs); the command returned is then u_1.
 
+Direction (``solve(direction=-1)``, a reverse segment of a rigid-axle trailer's plan): the speed
+bound becomes [-v_max_reverse, 0] (each stage's bound relaxed to what the acceleration bound can
+reach from the applied speed, so the switch at a cusp never makes the QP infeasible), and the omega
+row of the prediction is the kinematic rigid-axle trailer (``KIN`` = 1, nav.mpc.model) instead of
+the learned model, which never saw v < 0. Forward solves are unchanged (``KIN`` = 0).
+
 Failure never raises: a failed or non-finite QP gives the safe fallback (brake to
 ``fallback_v_m_s``, hold the last steering angle), ``ok = False`` and the warm start is dropped.
 """
@@ -135,8 +141,11 @@ class MPC:
         self.rate[IDELTA] = steer_rate * cfg.dt_s
         self.hitch_max_rad = params.hitch_limit_rad * cfg.hitch_margin
         self.yaw_max_rad_s = cfg.yaw_rate_max_rad_s
+        # reverse segments: |v| <= v_max_reverse (MPCConfig; 0 = this MPC never reverses)
+        self.v_rev_max_m_s = min(float(cfg.v_max_reverse_m_s), float(params.max_speed_m_s))
         self.n_w = int(n_w)
         self._U_warm: np.ndarray | None = None  # (nu, N)
+        self._direction = 1  # of the warm start
 
     # -- helpers -----------------------------------------------------------------------------------------
     def reset_warm_start(self) -> None:
@@ -203,6 +212,7 @@ class MPC:
         w_res=None,
         lambdas=None,
         obstacle_velocities=None,
+        direction: int = 1,
     ) -> MPCSolution:
         t0 = time.perf_counter()
         c0 = time.thread_time()  # CPU time of this thread: separates preemption from work
@@ -224,6 +234,13 @@ class MPC:
         ref_in = self._check("ref_xy", ref_xy, (N + 1, ref_cols))
         x_ter = self._check("x_ter", x_ter, (STATE_DIM,)).copy()
         w = np.zeros(self.n_w) if w_res is None else self._check("w_res", w_res, (self.n_w,))
+        if direction not in (1, -1):
+            raise ValueError(f"MPC.solve: direction must be 1 (forward) or -1 (reverse), got {direction!r}")
+        if direction < 0 and self.v_rev_max_m_s <= 0.0:
+            raise ValueError("MPC.solve: direction=-1 but MPCConfig.v_max_reverse_m_s is 0 (no reverse driving)")
+        if direction != self._direction:  # the shifted solution of the other direction is no warm start
+            self._U_warm = None
+            self._direction = direction
         xi0 = lay.lift(x_hist, u_hist)
         u_prev = xi0[lay.prev_input()]
         # x_ter angles to the branch nearest the current (unwrapped) angles
@@ -235,8 +252,9 @@ class MPC:
         else:  # any per-step weights, e.g. the adaptive weighting (training.residual): same parameter
             lam = np.clip(self._check("lambdas", lambdas, (N,)), 0.0, 1.0)[None, :]
         wts = weight_vector(cfg, float(sigma_w))
-        ref = self._reference(ref_in, xi0)
-        args_tail = (lam, ref, wts, obs, w, x_ter)
+        ref = self._reference(ref_in, xi0, direction)
+        kin = np.full((1, N), 1.0 if direction < 0 else 0.0)  # the omega row's model (module docstring)
+        args_tail = (lam, ref, wts, obs, w, x_ter, kin)
         # bounds relative to a measured state that is already outside them (7f-g stay feasible:
         # the hitch bound is never tighter than the current |theta|, the k = 0 yaw-rate bound
         # never tighter than the yaw rate of the input being applied)
@@ -244,7 +262,7 @@ class MPC:
         hitch_max = max(self.hitch_max_rad, abs(theta0))
         yaw_prev = abs(float(u_prev[IV] * np.tan(u_prev[IDELTA]) / self.params.wheelbase_m))
         yaw_max0 = max(self.yaw_max_rad_s, yaw_prev)
-        U_lb = self._stage_lower_bounds(u_prev, ref[REF_SPEED, :N])
+        U_lb, U_ub = self._stage_bounds(u_prev, ref[REF_SPEED, :N], direction)
 
         # warm start: previous solution shifted by one sample; cold start: a forward guess
         U_warm = self._U_warm
@@ -258,19 +276,19 @@ class MPC:
             U = self._forward_guess(u_prev, ref[REF_SPEED, :N])
         else:  # cold start while moving: hold the input being applied
             U = np.tile(np.clip(u_prev, self.u_lb, self.u_ub)[:, None], (1, N))
-        U = np.clip(U, U_lb, self.u_ub[:, None])
+        U = np.clip(U, U_lb, U_ub)
         if fix_u0 is not None:
             U[:, 0] = fix_u0  # eq. 7c (may lie outside the box: it is a measurement)
 
         timing = {"lin_ms": 0.0, "condense_ms": 0.0, "qp_ms": 0.0}
-        bounds = (u_prev, hitch_max, yaw_max0, fix_u0, U_lb)
+        bounds = (u_prev, hitch_max, yaw_max0, fix_u0, U_lb, U_ub)
         n_iters = max(cfg.sqp_iters, cfg.cold_start_sqp_iters) if cold else cfg.sqp_iters
         U, ok, status, soft, slack_max, iters, qp_status = self._sqp(xi0, U, args_tail, bounds, timing, n_iters)
         if ok and not np.all(np.isfinite(U)):
             ok, status = False, "non-finite step"
         fallback = not ok
         if fallback:
-            U = self._fallback_inputs(u_prev, fix_u0)
+            U = self._fallback_inputs(u_prev, fix_u0, U_lb, U_ub)
             self._U_warm = None
         else:
             self._U_warm = U.copy()
@@ -303,7 +321,7 @@ class MPC:
     def _sqp(self, xi0, U, args_tail, bounds, timing: dict, n_iter: int):
         """Gauss-Newton SQP steps from ``U``: -> (U, ok, status, soft, max_slack, iterations, qp_status)."""
         cfg, N, nu = self.cfg, self.cfg.N, self.layout.nu
-        u_prev, hitch_max, yaw_max0, fix_u0, U_lb = bounds
+        u_prev, hitch_max, yaw_max0, fix_u0, U_lb, U_ub = bounds
         status, ok, soft, slack_max, iters, qp_status = "ok", True, False, 0.0, 0, ""
         try:
             for it in range(n_iter):
@@ -311,7 +329,7 @@ class MPC:
                 out = self._unpack_lin(self._lin(xi0, U, *args_tail))
                 tb = time.perf_counter()
                 d = self.condenser.build(
-                    out, U, U_lb, self.u_ub, self.rate, u_prev, hitch_max, self.yaw_max_rad_s, fix_u0, yaw_max0=yaw_max0
+                    out, U, U_lb, U_ub, self.rate, u_prev, hitch_max, self.yaw_max_rad_s, fix_u0, yaw_max0=yaw_max0
                 )
                 tc = time.perf_counter()
                 timing["lin_ms"] += (tb - ta) * 1e3
@@ -337,8 +355,10 @@ class MPC:
             ok, status = False, f"solver error: {str(exc).splitlines()[0][:120]}"
         return U, ok, status, soft, slack_max, iters, qp_status
 
-    def _reference(self, ref_in: np.ndarray, xi0: np.ndarray) -> np.ndarray:
-        """REF (4, N+1): points, path heading (on zeta_0's branch) and the speed into the next point."""
+    def _reference(self, ref_in: np.ndarray, xi0: np.ndarray, direction: int = 1) -> np.ndarray:
+        """REF (4, N+1): points, path heading (on zeta_0's branch) and the speed into the next point.
+        In reverse (``direction`` -1) the polyline's tangent points along the travel, opposite to
+        the heading of the train: the heading is the tangent turned by pi."""
         N, dt = self.cfg.N, self.cfg.dt_s
         out = np.zeros((REF_ROWS, N + 1))
         xy = ref_in[:, :2]
@@ -351,7 +371,7 @@ class MPC:
         else:  # tangent of the polyline; where it does not move, the last known tangent (or zeta_0)
             head = np.full(N + 1, np.nan)
             moving = dist > 1e-6
-            head[:N][moving] = np.arctan2(seg[moving, 1], seg[moving, 0])
+            head[:N][moving] = np.arctan2(seg[moving, 1], seg[moving, 0]) + (np.pi if direction < 0 else 0.0)
             last = float(xi0[IZETA])
             for k in range(N + 1):
                 if np.isnan(head[k]):
@@ -364,17 +384,26 @@ class MPC:
         out[REF_HEADING, :] = head
         return out
 
-    def _stage_lower_bounds(self, u_prev: np.ndarray, v_ref: np.ndarray) -> np.ndarray:
-        """Input lower bounds per stage (nu, N). Tracking mode: v_k >= tracking_min_speed_fraction
-        v*_k, reachable from the last input at the acceleration bound (so never infeasible)."""
+    def _stage_bounds(self, u_prev: np.ndarray, v_ref: np.ndarray, direction: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        """Input bounds per stage ``(lb (nu, N), ub (nu, N))``. Tracking mode: v_k >=
+        tracking_min_speed_fraction v*_k, reachable from the last input at the acceleration bound
+        (so never infeasible). Reverse (``direction`` -1): v_k in [-v_max_reverse, 0]. Either
+        direction: a speed bound the applied speed lies beyond (the first ticks after a cusp) is
+        relaxed to what the acceleration bound reaches from it by stage k."""
         N = self.cfg.N
         lb = np.tile(self.u_lb[:, None], (1, N))
+        ub = np.tile(self.u_ub[:, None], (1, N))
+        if direction < 0:
+            lb[IV], ub[IV] = -self.v_rev_max_m_s, 0.0
         frac = self.cfg.tracking_min_speed_fraction
-        if self.cfg.mode == "tracking" and frac > 0.0:
-            reach = float(u_prev[IV]) + self.rate[IV] * np.arange(1, N + 1)
-            v_min = np.minimum(np.minimum(frac * np.asarray(v_ref, dtype=float), reach), self.u_ub[IV])
+        reach = self.rate[IV] * np.arange(1, N + 1)
+        v0 = float(u_prev[IV])
+        if self.cfg.mode == "tracking" and frac > 0.0 and direction > 0:
+            v_min = np.minimum(np.minimum(frac * np.asarray(v_ref, dtype=float), v0 + reach), self.u_ub[IV])
             lb[IV] = np.maximum(lb[IV], v_min)
-        return lb
+        lb[IV] = np.minimum(lb[IV], v0 + reach)  # v0 above ub: ramps down at the acceleration bound
+        ub[IV] = np.maximum(ub[IV], v0 - reach)
+        return lb, ub
 
     def _forward_guess(self, u_prev: np.ndarray, v_ref: np.ndarray) -> np.ndarray:
         """A feasible forward input guess (nu, N): v ramped at the acceleration bound from the last
@@ -389,9 +418,9 @@ class MPC:
             U[IV, k] = v
         return U
 
-    def _fallback_inputs(self, u_prev: np.ndarray, fix_u0) -> np.ndarray:
+    def _fallback_inputs(self, u_prev: np.ndarray, fix_u0, lb: np.ndarray, ub: np.ndarray) -> np.ndarray:
         """Brake, hold steering (held over the horizon so x_pred shows the stop)."""
-        u = np.clip(u_prev, self.u_lb, self.u_ub).copy()
+        u = np.clip(u_prev, lb[:, 0], ub[:, 0]).copy()
         u[IV] = self.cfg.fallback_v_m_s
         U = np.tile(u[:, None], (1, self.cfg.N))
         if fix_u0 is not None:
