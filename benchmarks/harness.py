@@ -159,8 +159,9 @@ def _run(component: str, fn: Callable[[], Any], convert: Callable[[Any], Any], r
 
 
 def _scaling(raw: Any) -> dict:
-    """``{BACKEND: {WORKERS: {wall_s, efficiency}}, "ray_overhead_vs_local": {WORKERS: f}}``; a backend
-    that failed keeps its ``{"error": ...}`` entry."""
+    """``{BACKEND: {WORKERS: {wall_s, efficiency[, startup_s]}}, "ray_overhead_vs_local": {WORKERS: f}}``
+    (``startup_s``: the local pool's worker start-up, inside its wall time); a backend that failed keeps
+    its ``{"error": ...}`` entry."""
     if not isinstance(raw, dict):
         raise TypeError(f"datagen scaling bench returned {type(raw).__name__}")
     out: dict[str, Any] = {}
@@ -172,7 +173,12 @@ def _scaling(raw: Any) -> dict:
             out[backend] = {"error": str(v["error"])}
         else:
             out[backend] = {
-                str(n): {"wall_s": _num(r["wall_s"]), "efficiency": _num(r["efficiency"])} for n, r in v.items()
+                str(n): {
+                    "wall_s": _num(r["wall_s"]),
+                    "efficiency": _num(r["efficiency"]),
+                    **({"startup_s": _num(r["startup_s"])} if "startup_s" in r else {}),
+                }
+                for n, r in v.items()
             }
     ov = raw.get("ray_overhead_vs_local")
     out["ray_overhead_vs_local"] = (
@@ -385,7 +391,14 @@ def format_table(bench: dict) -> str:
         for backend in ("local", "ray"):
             v = sc.get(backend, {})
             if isinstance(v, dict) and "error" not in v:
-                parts.append(f"{backend} " + ", ".join(f"{n} worker(s) {r['wall_s']:.1f} s" for n, r in v.items()))
+                parts.append(
+                    f"{backend} "
+                    + ", ".join(
+                        f"{n} worker(s) {r['wall_s']:.1f} s"
+                        + (f" (of it worker start-up {r['startup_s']:.2f} s)" if "startup_s" in r else "")
+                        for n, r in v.items()
+                    )
+                )
         if parts:
             lines.append("datagen scaling: " + "; ".join(parts))
     dds = bench.get("dds_roundtrip_ms")

@@ -15,21 +15,22 @@ import logging
 import multiprocessing as mp
 import os
 import queue
-import signal
 import sys
+import time
 from collections.abc import Callable, Generator
 from pathlib import Path
 from typing import Any
 
 from tqdm import tqdm
 
-from ttutil.shutdown import Interrupted, exit_with_parent, graceful_shutdown, spawning_workers
+from ttutil.shutdown import Interrupted, graceful_shutdown, spawning_workers
 
 from .config import TRAINING_PAYLOAD_MAX_KG, DatagenConfig
 from .coverage import CoverageAccumulator, format_coverage
 from .io import DatasetWriter, check_writable
 from .rollout import TrajectoryResult, check_twin_configs, generate_trajectory, json_safe
 from .schedule import dispatch_block, dispatch_order
+from .worker import worker_init, worker_run
 
 log = logging.getLogger("datagen")
 
@@ -38,22 +39,30 @@ GENERATOR = "trailer-twin datagen"
 
 # -------------------------------------------------------------------------------- workers
 
-_WORKER_CFG: DatagenConfig | None = None
+
+def _new_pool(cfg: DatagenConfig, workers: int, ready: Any = None) -> Any:
+    """The local pool: ``workers`` spawned processes (no inherited MuJoCo/h5py/tqdm state) that import
+    only :mod:`datagen.worker`; started with signals deferred (a signal while spawning is raised once
+    every worker is started). ``ready``: see :func:`datagen.worker.worker_init`."""
+    ctx = mp.get_context("spawn")
+    with spawning_workers():
+        return ctx.Pool(workers, initializer=worker_init, initargs=(cfg, ready))
 
 
-def _worker_init(cfg: DatagenConfig) -> None:
-    global _WORKER_CFG
-    _WORKER_CFG = cfg
-    # the parent owns interruption: it terminates us and cleans up; if it dies (even by SIGKILL)
-    # we stop too instead of computing for nobody
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    exit_with_parent()
-
-
-def _worker_run(index: int) -> TrajectoryResult:
-    assert _WORKER_CFG is not None
-    return generate_trajectory(_WORKER_CFG, index)
+def pool_startup_s(cfg: DatagenConfig, workers: int) -> float:
+    """Wall seconds from starting the local pool until all its ``workers`` processes are ready to take a
+    trajectory (interpreter, imports, initializer): what a parallel run pays before its first result,
+    and a 1-worker run (computed in this process) does not."""
+    ctx = mp.get_context("spawn")
+    ready = ctx.SimpleQueue()
+    t0 = time.perf_counter()
+    pool = _new_pool(cfg, workers, ready)
+    try:
+        stamps = [ready.get()[1] for _ in range(workers)]
+    finally:
+        pool.terminate()
+        pool.join()
+    return max(stamps) - t0
 
 
 _Done = queue.SimpleQueue[tuple[int, TrajectoryResult | None, BaseException | None]]
@@ -82,18 +91,16 @@ def iter_results(cfg: DatagenConfig, workers: int = 1) -> Generator[TrajectoryRe
     block = dispatch_block(workers)
     order = dispatch_order(cfg, block)
     done: _Done = queue.SimpleQueue()
-    ctx = mp.get_context("spawn")  # no inherited MuJoCo/h5py/tqdm state in the workers
     pool = None
     try:
-        with spawning_workers():  # a signal while spawning is raised once every worker is started
-            pool = ctx.Pool(workers, initializer=_worker_init, initargs=(cfg,))
+        pool = _new_pool(cfg, workers)
         ready: dict[int, TrajectoryResult] = {}
         submitted = nxt = 0
         while nxt < n:
             while submitted < n and submitted - nxt < block:
                 i = order[submitted]
                 pool.apply_async(
-                    _worker_run,
+                    worker_run,
                     (i,),
                     callback=functools.partial(_finished, done, i),
                     error_callback=functools.partial(_failed, done, i),
@@ -299,4 +306,4 @@ def _mujoco_version() -> str:
         return "unknown"
 
 
-__all__ = ["BACKENDS", "GENERATOR", "Interrupted", "generate_dataset", "iter_results"]
+__all__ = ["BACKENDS", "GENERATOR", "Interrupted", "generate_dataset", "iter_results", "pool_startup_s"]

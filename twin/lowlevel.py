@@ -78,6 +78,7 @@ class LowLevel:
         self.pa_l, self.pa_r = ids.drive_p_act
         self.ia_l, self.ia_r = ids.drive_i_act
         self.wd_l, self.wd_r = ids.rear_wheel_dof
+        self._ctrl, self._qvel = d.ctrl, d.qvel  # views (MjData's arrays keep their memory for its lifetime)
         self.reset()
 
     def reset(self) -> None:
@@ -85,23 +86,30 @@ class LowLevel:
         self.v_ref = 0.0
         self.i_l = 0.0
         self.i_r = 0.0
+        self._refs: tuple[float, float] | None = None  # (delta_ref, v_ref) of the cached wheel setpoints
+        self._wheels = (0.0, 0.0, 0.0, 0.0)  # (left, right steer angles, left, right wheel speeds)
 
     def update(self, v_cmd: float, delta_cmd: float) -> None:
-        d = self.d
         err = delta_cmd - self.delta_ref
         s = self.step_rad
         self.delta_ref += s if err > s else (-s if err < -s else err)
         ev = v_cmd - self.v_ref
         sv = self.step_v
         self.v_ref += sv if ev > sv else (-sv if ev < -sv else ev)
-        left, right = ackermann_wheel_angles(self.delta_ref, self.l, self.tf)
-        ctrl = d.ctrl
+        refs = (self.delta_ref, self.v_ref)
+        if refs != self._refs:  # the references moved: new wheel angles and speeds (held commands: reused)
+            self._refs = refs
+            self._wheels = (
+                *ackermann_wheel_angles(self.delta_ref, self.l, self.tf),
+                *rear_wheel_speeds(self.v_ref, self.delta_ref, self.l, self.tr, self.r),
+            )
+        left, right, w_l, w_r = self._wheels
+        ctrl = self._ctrl
         ctrl[self.sa_l] = left
         ctrl[self.sa_r] = right
-        w_l, w_r = rear_wheel_speeds(self.v_ref, self.delta_ref, self.l, self.tr, self.r)
         ctrl[self.pa_l] = w_l
         ctrl[self.pa_r] = w_r
-        qvel = d.qvel
+        qvel = self._qvel
         im = self.i_max
         i_l = self.i_l + self.ki_dt * (w_l - qvel[self.wd_l])
         i_r = self.i_r + self.ki_dt * (w_r - qvel[self.wd_r])

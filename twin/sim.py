@@ -46,7 +46,7 @@ __all__ = ["Twin", "Observation", "LaserScan", "CollisionReport", "HealthReport"
 # qpos/qvel/qacc; the twin refuses to go on instead (TwinDivergedError). Their counters in
 # data.warning are read once per control tick.
 _RESET_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC)
-_RESET_WARNING_IDX = np.array([int(k) for k in _RESET_WARNINGS])
+_W_QPOS, _W_QVEL, _W_QACC = (int(k) for k in _RESET_WARNINGS)
 _MJ_LOG = logging.getLogger("twin.mujoco")
 _last_mujoco_warning: list[str] = [""]
 
@@ -150,12 +150,19 @@ class Twin:
         # tyres' contacts in one array lookup instead of a Python pass over every contact
         self._drive_slot = np.full(m.ngeom, -1, dtype=np.int64)
         self._drive_slot[self._drive_tyres] = np.arange(len(self._drive_tyres))
+        self._drive_slot_list: list[int] = self._drive_slot.tolist()
         self._drive_bodies = [int(m.geom_bodyid[g]) for g in self._drive_tyres]
         self._drive_roots = [int(m.body_rootid[b]) for b in self._drive_bodies]
         self._tyre_slots = np.array(ids.trailer_tyre_slots, dtype=np.int64)
         # live views (MjData's arrays keep their memory for its lifetime; mj_resetData zeros in place)
         self._warning_number = self.data.warning.number
         self._gc_index = ground_friction_index(ids)
+        # what _apply_tyre_load_friction writes (set_ground_contact_friction's arrays, as views and lists)
+        self._gc_owner_list: list[int] = self._gc_index[2].tolist()
+        self._geom_mu = m.geom_friction[:, 0]
+        self._pair_mu = m.pair_friction[:, :2]
+        self._tyre_slots_list: list[int] = self._tyre_slots.tolist()
+        self._material_scale_list: list[float] = self._material_scale.tolist()
         self._wheel_loads = WheelLoads(m, ids.trailer_wheels, self._settled_wheel_loads())
         # sliding feet (storage box): isotropic dry friction refreshed at the low-level rate (twin.slider)
         self.slider: Slider | None = Slider(m, ids.sliding_feet) if ids.sliding_feet.geoms else None
@@ -237,7 +244,7 @@ class Twin:
         self._push_left = 0
         self._push_force = np.zeros(3)
         d.xfrc_applied[:] = 0.0
-        self._cmd = np.zeros(2)
+        self._cmd = (0.0, 0.0)
         self._collisions.reset()
         self._health.reset()
         self._refresh_kinematics()
@@ -262,7 +269,7 @@ class Twin:
             raise ValueError(f"command must be finite, got v={v_cmd!r}, delta={delta_cmd!r}")
         v = min(max(v, -p.max_speed_m_s), p.max_speed_m_s)  # commands are clipped to the limits
         delta = min(max(delta, -p.max_steer_rad), p.max_steer_rad)
-        self._cmd = np.array([v, delta])
+        self._cmd = (v, delta)
         self._apply_push()
         self._collisions.begin_step(d)
         low, nsub, sub = self._low, self._n_sub, self._sub_steps
@@ -291,7 +298,8 @@ class Twin:
 
     # ------------------------------------------------------------------ internals
     def _check_diverged(self, when: str) -> None:
-        if self._warning_number[_RESET_WARNING_IDX].any():  # one array read, not one per warning
+        wn = self._warning_number
+        if wn[_W_QPOS] or wn[_W_QVEL] or wn[_W_QACC]:  # scalar reads: cheaper than a fancy index + any()
             raise TwinDivergedError(
                 f"twin simulation diverged ({when}, {self.cfg.trailer}, {self.cfg.payload_kg:g} kg): MuJoCo reset "
                 f"it ({_last_mujoco_warning[0].split('. ')[0] or 'unstable'}); the configuration is not physical"
@@ -316,37 +324,48 @@ class Twin:
         """Mean tangential speed of the drive tyres' material at their ground contacts (twin.health)."""
         d = self.data
         slip = [off_ground_m_s, off_ground_m_s]
-        n = d.ncon
-        if n == 0:
+        if d.ncon == 0:
             return off_ground_m_s
         con = d.contact
-        pair = self._drive_slot[con.geom[:n]]  # (n, 2) drive-tyre slot of each side, -1 elsewhere
-        slot = np.where(pair[:, 1] >= 0, pair[:, 1], pair[:, 0])  # geom2 checked first, then geom1
-        rows = np.flatnonzero(slot >= 0)
-        if len(rows) == 0:
-            return off_ground_m_s
+        slot_of = self._drive_slot_list
         pos, frame, cvel, com = con.pos, con.frame, d.cvel, d.subtree_com
-        for i, k in zip(rows.tolist(), slot[rows].tolist(), strict=True):
+        for i, (g1, g2) in enumerate(con.geom.tolist()):
+            k = slot_of[g2]  # drive-tyre slot, geom2 checked first, then geom1; -1: not a drive tyre
+            if k < 0:
+                k = slot_of[g1]
+                if k < 0:
+                    continue
             b = self._drive_bodies[k]
-            w0, w1, w2 = cvel[b, :3].tolist()
-            r0, r1, r2 = (pos[i] - com[self._drive_roots[k]]).tolist()
-            # velocity of the tyre material at the contact point: v + w x r (the cross product written
-            # out: the same floating-point operations as np.cross, without its per-call overhead)
-            v = cvel[b, 3:] + np.array((w1 * r2 - w2 * r1, w2 * r0 - w0 * r2, w0 * r1 - w1 * r0))
-            nrm = frame[i, :3]
-            vt = v - (v @ nrm) * nrm
-            slip[k] = float(math.sqrt(vt @ vt))
+            w0, w1, w2, u0, u1, u2 = cvel[b].tolist()
+            p0, p1, p2 = pos[i].tolist()
+            c0, c1, c2 = com[self._drive_roots[k]].tolist()
+            r0, r1, r2 = p0 - c0, p1 - c1, p2 - c2
+            # velocity of the tyre material at the contact point: v + w x r, less its normal part; Python
+            # floats (a contact or two per tyre): the same operations as the numpy expressions they replace
+            v0, v1, v2 = u0 + (w1 * r2 - w2 * r1), u1 + (w2 * r0 - w0 * r2), u2 + (w0 * r1 - w1 * r0)
+            n0, n1, n2 = frame[i, :3].tolist()
+            vn = v0 * n0 + v1 * n1 + v2 * n2
+            t0, t1, t2 = v0 - vn * n0, v1 - vn * n1, v2 - vn * n2
+            slip[k] = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
         return 0.5 * (slip[0] + slip[1])
 
     def _apply_tyre_load_friction(self) -> None:
         """Load-sensitive friction of the trailer tyres (twin.castors): scales their material factor."""
-        slots = self._tyre_slots
-        if not len(slots):
+        slots = self._tyre_slots_list
+        if not slots:
             return
-        self._patch_scale = self._material_scale.copy()
-        self._patch_scale[slots] *= self._wheel_loads.mu_factors()
+        # Python floats on a few geoms (runs every control step): the same products as the numpy form
+        # (material factor x load factor, then x floor friction)
+        scale = self._material_scale_list.copy()
+        for s, f in zip(slots, self._wheel_loads.mu_factors().tolist(), strict=True):
+            scale[s] *= f
+        self._patch_scale = np.array(scale)
         if not self.cfg.friction_patches:
-            set_ground_contact_friction(self.model, self.ids, self.cfg.friction * self._patch_scale, self._gc_index)
+            fr = self.cfg.friction
+            mu = [fr * x for x in scale]
+            geoms, pairs, owner = self._gc_index
+            self._geom_mu[geoms] = mu
+            self._pair_mu[pairs] = [(mu[o], mu[o]) for o in self._gc_owner_list]
 
     def _refresh_kinematics(self) -> None:
         """Positions/velocities of the current qpos/qvel (mj_step leaves them one physics step behind)."""
@@ -451,8 +470,11 @@ class Twin:
             else:
                 ranges, pose, scan_t = self._errors.scan(self._lidar, self.model, d, scan_t)
             sigma = self.cfg.noise.lidar_range_m
-            if sigma > 0:
-                ranges = ranges + sigma * self._rng.standard_normal(ranges.shape)
+            if sigma > 0:  # ranges + sigma * N(0, 1), computed in the draws' own array (the same numbers)
+                noisy = self._rng.standard_normal(ranges.shape)
+                noisy *= sigma
+                noisy += ranges
+                ranges = noisy
             lid = self._lidar
             scan = LaserScan(
                 t_s=scan_t,
@@ -467,7 +489,7 @@ class Twin:
             t_s=float(d.time),
             state=meas,
             state_true=xt,
-            input_cmd=self._cmd.copy(),
+            input_cmd=np.array(self._cmd),
             input_meas=np.array([vm, dm]),
             hitch_angle_rad=_wrap(theta_m),
             imu_yaw_rad=float(imu_yaw),

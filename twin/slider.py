@@ -47,8 +47,9 @@ zero into the opposite clip (no limit cycle at rest).
 
 Any trailer declares a foot sliding with a ``condim="1"`` geom ``skid_<foot>``, a site ``slide_<foot>`` at
 its contact point and the two actuators, declared as one block of x, y pairs
-(``assets/mjcf/storage_box/storage_box.xml``); the refresh is
-vectorised (one numpy pass over the contacts, no per-foot Python loop).
+(``assets/mjcf/storage_box/storage_box.xml``). The refresh runs at every low-level tick, so it works on
+Python floats (a handful of feet and contacts: cheaper than numpy calls on 4-element arrays, the same
+IEEE operations) and writes the actuators' parameters in two array assignments.
 """
 
 from __future__ import annotations
@@ -155,8 +156,14 @@ class Slider:
         a0 = feet.act_x[0] if n else 0
         self._acts = slice(a0, a0 + 2 * n)  # the feet's actuators: one block, (x, y) per foot (sliding_feet)
         # views into the model's arrays (written in place at every refresh)
-        self._bias_c = m.actuator_biasprm[self._acts, 2].reshape(n, 2)  # -c per foot and axis
-        self._range = m.actuator_forcerange[self._acts].reshape(n, 2, 2)  # (foot, axis, lower/upper)
+        self._bias_flat = m.actuator_biasprm[self._acts, 2]  # -c of each actuator (x, y per foot)
+        self._range_flat = m.actuator_forcerange[self._acts].reshape(-1)  # (lower, upper) of each actuator
+        assert np.shares_memory(self._range_flat, m.actuator_forcerange)  # a view: written in place
+        self._mu = m.geom_friction[:, 0]  # view: the coefficients the twin writes
+        self._d: mujoco.MjData | None = None
+        self._vel = np.zeros(0)
+        self._geoms_list = list(feet.geoms)
+        self._slot_list = self._slot_of_geom.tolist()
         self._ax = np.array(feet.act_x, dtype=int)
         self._ay = np.array(feet.act_y, dtype=int)
         self.loads_n = np.zeros(n)
@@ -180,37 +187,62 @@ class Slider:
     def refresh(self, d: mujoco.MjData) -> None:
         """Read each foot's contact normal force and slip velocity now and write the friction they imply."""
         con = d.contact
-        foot = self._slot_of_geom[con.geom.ravel()]  # 1 + foot index of each contact's two geoms, 0: not a foot
-        slot = foot[0::2] + foot[1::2]  # a contact touches at most one foot
-        adr = con.efc_address
-        if self._check_dims and (con.dim[slot > 0] != 1).any():
-            raise TwinConfigError(
-                f"a sliding foot's contact has condim {int(con.dim[slot > 0].max())}: it must be 1 (contact friction "
-                "would add to the slider's; give the foot geom the higher priority)"
-            )
-        # condim 1: each contact's one constraint row is its normal force (slot 0 collects the other contacts)
-        loads: np.ndarray = np.bincount(slot, weights=d.efc_force[adr] * (adr >= 0), minlength=len(self) + 1)[1:]
-        slip = d.actuator_velocity[self._acts].reshape(-1, 2).copy()
-        self.loads_n = loads
-        self.slip_m_s = slip
+        if self._check_dims:
+            foot = self._slot_of_geom[con.geom.ravel()]
+            slot = foot[0::2] + foot[1::2]
+            if (con.dim[slot > 0] != 1).any():
+                raise TwinConfigError(
+                    f"a sliding foot's contact has condim {int(con.dim[slot > 0].max())}: it must be 1 (contact "
+                    "friction would add to the slider's; give the foot geom the higher priority)"
+                )
+        # condim 1: each contact's one constraint row is its normal force, summed per foot in contact order
+        # (the same additions as a bincount over the contacts); Python floats: a handful of feet and contacts
+        nf = len(self._geoms_list)
+        loads = [0.0] * nf
+        n = d.ncon
+        if n:
+            slot_of, efc = self._slot_list, d.efc_force
+            for (g1, g2), a in zip(con.geom.tolist(), con.efc_address.tolist(), strict=True):
+                k = slot_of[g1] + slot_of[g2]  # 1 + foot index (a contact touches at most one foot), 0: not a foot
+                if k and a >= 0:
+                    loads[k - 1] += efc.item(a)
+        if d is not self._d:  # views into this MjData's fixed-size arrays, made once
+            self._d, self._vel = d, d.actuator_velocity[self._acts]
+        vel = self._vel  # (x, y) per foot
+        self.loads_n = np.array(loads)
+        self.slip_m_s = vel.reshape(-1, 2).copy()
         self.n_refresh += 1
-        self.n_all_loaded += bool(loads.all())  # normal forces are >= 0: all > 0
-        self._write(loads, slip)
+        self.n_all_loaded += all(loads)  # normal forces are >= 0: all > 0
+        self._write_floats(loads, vel.tolist(), np.hypot(vel[0::2], vel[1::2]).tolist())
 
     def _write(self, loads_n: np.ndarray, slip_m_s: np.ndarray) -> None:
-        # few numpy calls on 4-element arrays (each costs ~1 us): no np.where / einsum / per-foot loop
-        mu = self.m.geom_friction[self._geoms, 0]
-        f_max = mu * loads_n  # mu_i N_i (contact normal forces are >= 0)
-        v_lin = np.maximum(mu * self._g_dt, self.v_s)  # linear_zone_m_s()
-        speed = np.hypot(slip_m_s[:, 0], slip_m_s[:, 1])
-        c = f_max / v_lin  # above v_lin the force range (below) is what binds: Coulomb friction
-        self._bias_c[:] = -c[:, None]
-        # rectangle limits: corner at mu N v/|v| while sliding (|F| <= mu N everywhere), mu N per axis in stiction:
-        # |v_axis| / max(|v|, v_lin) <= 1 is the direction cosine while sliding; in stiction the max with 1 wins
-        cosines = np.abs(slip_m_s) / np.maximum(speed, v_lin)[:, None]
-        lim = f_max[:, None] * np.maximum(cosines, (speed < v_lin)[:, None])
-        self._range[:, :, 1] = lim
-        np.negative(lim, out=self._range[:, :, 0])
+        s = np.asarray(slip_m_s, float)
+        self._write_floats(np.asarray(loads_n, float).tolist(), s.ravel().tolist(), np.hypot(s[:, 0], s[:, 1]).tolist())
+
+    def _write_floats(self, loads_n: list[float], vel: list[float], speed: list[float]) -> None:
+        # per foot i: f_max = mu_i N_i, v_lin = max(mu_i g dt, v_s) (linear_zone_m_s), damper c = f_max / v_lin
+        # (above v_lin the force range is what binds: Coulomb friction); rectangle limits with the corner at
+        # mu N v/|v| while sliding (|F| <= mu N everywhere), mu N per axis in stiction: |v_axis| / max(|v|, v_lin)
+        # <= 1 is the direction cosine while sliding; in stiction the max with 1 wins. Python floats on a handful
+        # of feet: the same IEEE operations as the numpy expressions they replace (np.hypot kept for |v|)
+        mu = self._mu[self._geoms].tolist()
+        g_dt, v_s = self._g_dt, self.v_s
+        bias: list[float] = []
+        rng: list[float] = []
+        for i, (mu_i, n_i, sp) in enumerate(zip(mu, loads_n, speed, strict=True)):
+            f_max = mu_i * n_i
+            v_lin = mu_i * g_dt
+            v_lin = v_lin if v_lin > v_s else v_s
+            c = -(f_max / v_lin)
+            bias += (c, c)
+            stick = 1.0 if sp < v_lin else 0.0
+            den = sp if sp > v_lin else v_lin
+            cx, cy = abs(vel[2 * i]) / den, abs(vel[2 * i + 1]) / den
+            lx = f_max * (cx if cx > stick else stick)
+            ly = f_max * (cy if cy > stick else stick)
+            rng += (-lx, lx, -ly, ly)
+        self._bias_flat[:] = bias
+        self._range_flat[:] = rng
 
     def linear_zone_m_s(self) -> np.ndarray:
         """Each foot's stiction speed: ``max(v_s, mu_i g dt)``, at least the speed Coulomb friction takes out in one
