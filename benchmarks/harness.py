@@ -89,7 +89,7 @@ def _twin(raw: Any) -> dict:
     for t, v in raw.items():
         if not isinstance(v, dict):
             continue
-        e = {"rtf": _num(v["rtf"]), "overhead_vs_mj_step": _num(v["overhead_vs_mj_step"])}
+        e: dict[str, Any] = {"rtf": _num(v["rtf"]), "overhead_vs_mj_step": _num(v["overhead_vs_mj_step"])}
         # where mj_step itself is the limit (docs/benchmarks.md): its cost, the ceiling it sets, its profile
         for k in ("rtf_cpu", "mj_step_us_cpu", "rtf_bare_mj_step_cpu"):
             if k in v:
@@ -101,6 +101,11 @@ def _twin(raw: Any) -> dict:
                     e[k] = _num(share[stage])
             if "collision" in share:
                 e["collision_share"] = _num(share["collision"])
+        sp = v.get("step_profile")
+        if isinstance(sp, dict) and "python_us" in sp:  # the twin's own cost per control tick, and its parts
+            e["step_python_us"] = _num(sp["python_us"])
+            e["step_mj_step_us"] = _num(sp["mj_step_us"])
+            e["step_parts_us"] = {str(k): _num(x) for k, x in sp.get("parts_us", {}).items()}
         out[str(t)] = e
     return out
 
@@ -385,6 +390,13 @@ def format_table(bench: dict) -> str:
                         f"{100 * v.get('collision_share', float('nan')):.0f} %)"
                     )
                 lines.append(line)
+            if isinstance(v, dict) and "step_python_us" in v:
+                parts = v.get("step_parts_us", {})
+                shown = [(k, x) for k, x in sorted(parts.items(), key=lambda kv: -kv[1]) if x >= 1.0][:6]
+                lines.append(
+                    f"twin {t}: Twin.step's own cost {v['step_python_us']:.0f} us per tick against mj_step's "
+                    f"{v['step_mj_step_us']:.0f} us (" + ", ".join(f"{k} {x:.0f}" for k, x in shown) + ")"
+                )
     sc = bench.get("datagen_scaling")
     if isinstance(sc, dict) and "error" not in sc:
         parts = []

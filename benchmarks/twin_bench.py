@@ -20,6 +20,11 @@ alone allows (simulated seconds per second of bare physics: no twin can be faste
 collision, velocity, actuation, acceleration, constraint solver; CPU time) for the same model and
 state, to show where physics time goes when ``mj_step`` is the limit
 (``python -m benchmarks.twin_bench --profile``).
+
+:func:`twin_step_profile` splits the twin's own per-tick cost (``Twin.step`` less its ``mj_step`` calls: what
+``overhead_vs_mj_step`` measures) into its parts, timed inside the running loop (the parts' cost there, after
+the physics steps have evicted Python's working set, is 2-3x a warm micro-benchmark's), medians per control
+tick in microseconds (``python -m benchmarks.twin_bench --step-profile``).
 """
 
 from __future__ import annotations
@@ -80,7 +85,8 @@ def run_twin_bench(
     """{TRAILER: {"rtf", "overhead_vs_mj_step", "rtf_cpu", "overhead_vs_mj_step_cpu", "mj_step_us",
     "mj_step_us_cpu", "rtf_bare_mj_step", "rtf_bare_mj_step_cpu", "rtf_wall", "profile"}}: medians over
     ``repeats`` runs of ``sim_s`` simulated seconds; ``profile`` (unless ``profile=False``) is
-    :func:`mj_step_profile` of the trailer, where bare ``mj_step``'s time goes."""
+    :func:`mj_step_profile` of the trailer, where bare ``mj_step``'s time goes, and ``step_profile``
+    :func:`twin_step_profile`, where the twin's own time per tick goes."""
     out = {}
     for trailer in trailers:
         runs = [_bench_one(trailer, sim_s, seed=r) for r in range(repeats)]
@@ -88,8 +94,97 @@ def run_twin_bench(
         med["rtf_wall"] = med["rtf"]
         if profile:
             med["profile"] = mj_step_profile(trailer)
+            med["step_profile"] = twin_step_profile(trailer)
         out[trailer] = med
     return out
+
+
+# Twin.step's parts (attribute path on the twin -> name); nested ones ("of which") are inside the one above them
+STEP_PARTS: tuple[tuple[str, str], ...] = (
+    ("_collisions.begin_step", "collision_gate"),
+    ("_low.update", "low_level"),
+    ("slider.refresh", "slider"),
+    ("_collisions.latch", "contact_latch"),
+    ("_refresh_kinematics", "kinematics"),
+    ("_update_health_and_loads", "health_and_tyre_loads"),
+    ("_drive_slip_m_s", "of_which_drive_slip"),
+    ("_wheel_loads.refresh", "of_which_wheel_loads"),
+    ("_apply_tyre_load_friction", "of_which_tyre_friction"),
+    ("_observe", "observe"),
+    ("_lidar.scan", "of_which_lidar_scan"),
+    ("_noise.measure", "of_which_noise"),
+)
+
+
+def twin_step_profile(trailer: str, sim_s: float = 10.0, seed: int = 0) -> dict:
+    """``{"python_us": f, "mj_step_us": f, "parts_us": {part: f}, "rest_us": f}``: the twin's per-tick cost in
+    the bench's conditions (``_bench_one``), medians over the control ticks of ``sim_s`` seconds. Each part of
+    ``Twin.step`` (:data:`STEP_PARTS`) is wrapped on this twin's own objects and timed with ``perf_counter``
+    (a few tens of ns per call, so the wrapping itself costs ~1-2 us per tick); ``python_us`` is the whole
+    step less its ``mj_step`` calls, ``rest_us`` what no part covers (the step's own lines, the push, the
+    divergence check). Only this twin is instrumented: nothing changes in its physics."""
+    obstacles = tuple(CircleObstacle(x=4.0 + 3.0 * i, y=(-1.0) ** i * 2.0, r=0.4) for i in range(4))
+    tw = Twin(TwinConfig(trailer=trailer, payload_kg=10.0, obstacles=obstacles, seed=seed, lidar=True))
+    tw.reset()
+    p = tw.params
+    n = int(round(sim_s / p.control_dt_s))
+    rng = np.random.default_rng(seed)
+    cmds = np.c_[rng.uniform(-0.3, 1.0, n), rng.uniform(-p.max_steer_rad, p.max_steer_rad, n)]
+    cmds = np.repeat(cmds[::10], 10, axis=0)[:n]
+    clock = time.perf_counter_ns
+    tick: dict[str, int] = {}
+
+    def wrap(obj: object, attr: str, key: str) -> None:
+        fn = getattr(obj, attr)
+
+        def timed(*a, **k):
+            t0 = clock()
+            try:
+                return fn(*a, **k)
+            finally:
+                tick[key] = tick.get(key, 0) + clock() - t0
+
+        setattr(obj, attr, timed)
+
+    for path, key in STEP_PARTS:
+        *owner, attr = path.split(".")
+        obj: object | None = tw
+        for o in owner:
+            obj = getattr(obj, o, None)
+        if obj is not None and hasattr(obj, attr):
+            wrap(obj, attr, key)
+    per_tick: dict[str, list[float]] = {}
+    mj_step = mujoco.mj_step
+
+    def timed_mj_step(m, d, nstep=1):
+        t0 = clock()
+        mj_step(m, d, nstep=nstep)
+        tick["mj_step"] = tick.get("mj_step", 0) + clock() - t0
+
+    mujoco.mj_step = timed_mj_step  # the twin calls mujoco.mj_step: restored below
+    try:
+        for v, dl in cmds:
+            tick.clear()
+            t0 = clock()
+            tw.step(v, dl)
+            total = clock() - t0
+            mj = tick.pop("mj_step", 0)
+            per_tick.setdefault("python", []).append((total - mj) / 1e3)
+            per_tick.setdefault("mj_step", []).append(mj / 1e3)
+            top = sum(v for k, v in tick.items() if not k.startswith("of_which"))
+            per_tick.setdefault("rest", []).append((total - mj - top) / 1e3)
+            for _, key in STEP_PARTS:
+                if key in tick or key in per_tick:
+                    per_tick.setdefault(key, []).append(tick.get(key, 0) / 1e3)
+    finally:
+        mujoco.mj_step = mj_step
+    med = {k: float(statistics.median(v)) for k, v in per_tick.items()}
+    return {
+        "python_us": med.pop("python"),
+        "mj_step_us": med.pop("mj_step"),
+        "rest_us": med.pop("rest"),
+        "parts_us": med,
+    }
 
 
 MJ_STAGES: tuple[str, ...] = ("fwdPosition", "fwdVelocity", "fwdActuation", "fwdAcceleration", "fwdConstraint")
@@ -151,5 +246,7 @@ if __name__ == "__main__":
 
     if "--profile" in sys.argv:
         print(json.dumps({t: mj_step_profile(t) for t in TRAILERS}, indent=2))
+    elif "--step-profile" in sys.argv:
+        print(json.dumps({t: twin_step_profile(t) for t in TRAILERS}, indent=2))
     else:
         print(json.dumps(run_twin_bench(), indent=2))

@@ -194,3 +194,31 @@ def test_twin_entry_carries_the_mj_step_ceiling_and_profile_and_the_table_prints
     table = format_table(bench)
     assert "bare mj_step 18.0 us per 2 ms step caps it at 111x" in table
     assert "constraint solver 45 %" in table and "collision 10 %" in table
+
+
+def test_twin_entry_carries_the_step_profile_and_the_table_prints_it():
+    step = {"python_us": 150.0, "mj_step_us": 800.0, "rest_us": 14.0, "parts_us": {"observe": 60.0, "slider": 0.4}}
+    twin = {"storage_box": {"rtf": 90.0, "overhead_vs_mj_step": 1.2, "step_profile": step}}
+    bench, _ = collect(fns=_fake_fns(twin=lambda: twin), log=lambda s: None)
+    e = bench["twin"]["storage_box"]
+    assert e["step_python_us"] == 150.0 and e["step_mj_step_us"] == 800.0
+    assert e["step_parts_us"] == {"observe": 60.0, "slider": 0.4}
+    table = format_table(bench)
+    assert "Twin.step's own cost 150 us per tick against mj_step's 800 us (observe 60)" in table
+
+
+def test_twin_step_profile_times_the_parts_of_a_real_step_and_leaves_mj_step_as_it_was():
+    import mujoco
+
+    from benchmarks.twin_bench import twin_step_profile
+
+    before = mujoco.mj_step
+    prof = twin_step_profile("storage_box", sim_s=1.0)
+    assert mujoco.mj_step is before  # restored
+    parts = prof["parts_us"]
+    for k in ("low_level", "slider", "observe", "of_which_lidar_scan", "health_and_tyre_loads"):
+        assert parts[k] > 0.0, k
+    assert parts["of_which_lidar_scan"] < parts["observe"]  # nested inside it
+    assert "of_which_wheel_loads" not in parts  # the box has no trailer tyres
+    assert prof["python_us"] > 0.0 and prof["mj_step_us"] > 0.0
+    assert prof["rest_us"] < prof["python_us"]

@@ -40,6 +40,8 @@ from twin.sensors import SensorNoise
 from twin.slider import Slider
 from twin.state import IOMEGA, IPSI, IX, IY, IZETA, STATE_DIM
 
+assert (IX, IY, IPSI, IZETA, IOMEGA) == (0, 1, 2, 3, 4)  # Twin._observe builds the state in this order
+
 __all__ = ["Twin", "Observation", "LaserScan", "CollisionReport", "HealthReport"]
 
 # MuJoCo resets the whole simulation (time back to 0) when it meets NaN/inf/huge values in
@@ -142,8 +144,8 @@ class Twin:
             m, ids, p.hitch_limit_rad, tuple(o.speed for o in cfg.dynamic), cfg.control_dt_s
         )
         self._patch_geoms = np.array(ids.ground_contact_geoms, dtype=int)
-        self._patch_scale = ground_contact_friction(m, ids, 1.0)  # material factor per contact geom
-        self._material_scale = self._patch_scale.copy()
+        self._material_scale = ground_contact_friction(m, ids, 1.0)  # material factor per contact geom
+        self._patch_scale: list[float] = self._material_scale.tolist()
         self._health = HealthMonitor(cfg.control_dt_s)
         self._drive_tyres = [m.geom(n).id for n in N.REAR_TYRE_GEOMS]
         # drive-tyre slot (0 left, 1 right) of each geom id, -1 for every other geom: finds the drive
@@ -311,11 +313,12 @@ class Twin:
         d, ids = self.data, self.ids
         q = d.qvel
         r = self.params.wheel_radius_m
-        rim = 0.5 * r * (q[ids.rear_wheel_dof[0]] + q[ids.rear_wheel_dof[1]])
-        xm = d.xmat[ids.base_body]
+        rim = 0.5 * r * (q.item(ids.rear_wheel_dof[0]) + q.item(ids.rear_wheel_dof[1]))
+        xm, b = d.xmat, ids.base_body
         a = ids.root_dof
-        body = q[a] * xm[0] + q[a + 1] * xm[3] + q[a + 2] * xm[6]  # free joint: world linear velocity of base
-        self._health.update(float(d.time), float(rim), float(body), self._drive_slip_m_s(abs(rim - body)))
+        # free joint: world linear velocity of base, along its heading
+        body = q.item(a) * xm.item(b, 0) + q.item(a + 1) * xm.item(b, 3) + q.item(a + 2) * xm.item(b, 6)
+        self._health.update(float(d.time), rim, body, self._drive_slip_m_s(abs(rim - body)))
         if ids.trailer_wheels.tyre_geoms:
             self._wheel_loads.refresh(d)
             self._apply_tyre_load_friction()
@@ -359,7 +362,7 @@ class Twin:
         scale = self._material_scale_list.copy()
         for s, f in zip(slots, self._wheel_loads.mu_factors().tolist(), strict=True):
             scale[s] *= f
-        self._patch_scale = np.array(scale)
+        self._patch_scale = scale  # friction patches (_update_patches) scale their coefficients by it
         if not self.cfg.friction_patches:
             fr = self.cfg.friction
             mu = [fr * x for x in scale]
@@ -393,7 +396,7 @@ class Twin:
                 & (xy[:, 1] <= patch.y_max)
             )
             mu[inside] = patch.friction
-        set_ground_contact_friction(m, self.ids, mu * self._patch_scale, self._gc_index)
+        set_ground_contact_friction(m, self.ids, mu * np.array(self._patch_scale), self._gc_index)
 
     def _apply_push(self) -> None:
         pc, d, tb = self.cfg.push, self.data, self.ids.trailer_body
@@ -446,19 +449,27 @@ class Twin:
         return x
 
     def _observe(self) -> Observation:
+        # scalar reads as Python floats (.item): the same numbers as numpy scalars, without their per-operation cost
         d, ids, p = self.data, self.ids, self.params
-        self._psi += _wrap(_yaw_of(d.xmat[ids.base_body]) - self._psi)  # continue unwrapped angles
-        self._zeta += _wrap(_yaw_of(d.xmat[ids.trailer_body]) - self._zeta)
+        xm = d.xmat
+        b, tb = ids.base_body, ids.trailer_body
+        self._psi += _wrap(math.atan2(xm.item(b, 3), xm.item(b, 0)) - self._psi)  # continue unwrapped angles
+        self._zeta += _wrap(math.atan2(xm.item(tb, 3), xm.item(tb, 0)) - self._zeta)
         if self._errors is not None:
             self._record_truth(self._errors)  # the exact end-of-step sample (replaces the last sub-step's)
-        xt = self.state_true()
-        theta = _wrap(self._psi - self._zeta)
-        qvel = d.qvel
-        v_true = 0.5 * p.wheel_radius_m * (qvel[ids.rear_wheel_dof[0]] + qvel[ids.rear_wheel_dof[1]])
-        delta_true = central_angle(d.qpos[ids.steer_qpos[0]], d.qpos[ids.steer_qpos[1]], p.wheelbase_m, p.front_track_m)
+        pos = d.xpos
+        x_m, y_m, omega = pos.item(b, 0), pos.item(b, 1), d.cvel.item(tb, 2)  # as state_true()
+        psi, zeta = self._psi, self._zeta
+        xt = np.array((x_m, y_m, psi, zeta, omega))  # (IX, IY, IPSI, IZETA, IOMEGA) = (0, ..., 4)
+        theta = _wrap(psi - zeta)
+        qvel, qpos = d.qvel, d.qpos
+        v_true = 0.5 * p.wheel_radius_m * (qvel.item(ids.rear_wheel_dof[0]) + qvel.item(ids.rear_wheel_dof[1]))
+        delta_true = central_angle(
+            qpos.item(ids.steer_qpos[0]), qpos.item(ids.steer_qpos[1]), p.wheelbase_m, p.front_track_m
+        )
         if self._errors is None:
             meas, theta_m, imu_yaw, imu_rate, vm, dm = self._noise.measure(
-                xt[IX], xt[IY], xt[IPSI], xt[IZETA], xt[IOMEGA], theta, v_true, delta_true
+                x_m, y_m, psi, zeta, omega, theta, v_true, delta_true
             )
         else:  # twin.latency: what the sensors deliver now is the truth of some time ago
             meas, theta_m, imu_yaw, imu_rate, vm, dm = self._noise.measure(*self._errors.measured_truth(float(d.time)))
