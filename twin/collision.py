@@ -54,7 +54,6 @@ class CollisionMonitor:
         robot_geoms = ids.vehicle_collision_geoms + ids.trailer_collision_geoms
         self._robot = list(zip(robot_geoms, self.robot_r.tolist(), strict=False))
         self._obst = list(zip(ids.obstacle_geoms, self.obst_r.tolist(), strict=False))
-        self._gate_geoms = np.array([g for g, _ in self._robot] + [o for o, _ in self._obst], dtype=np.int64)
         self.active = True
         cls = np.zeros(m.ngeom, dtype=np.int8)
         cls[list(ids.vehicle_collision_geoms)] = _VEH
@@ -82,12 +81,10 @@ class CollisionMonitor:
         xpos = d.geom_xpos
         if len(self.obst) <= 32:  # plain floats beat numpy for a handful of obstacles
             margin = self.margin
-            # every position in one read (robot geoms, then obstacles)
-            xy = xpos[self._gate_geoms, :2].tolist()
-            obst = [(ox, oy, ro) for (ox, oy), (_, ro) in zip(xy[len(self._robot) :], self._obst, strict=True)]
-            for (rx, ry), (_, rr) in zip(xy, self._robot, strict=False):
-                for ox, oy, ro in obst:
-                    if math.hypot(ox - rx, oy - ry) - rr - ro < margin:
+            for g, rr in self._robot:
+                rx, ry = float(xpos[g, 0]), float(xpos[g, 1])
+                for o, ro in self._obst:
+                    if math.hypot(float(xpos[o, 0]) - rx, float(xpos[o, 1]) - ry) - rr - ro < margin:
                         self.active = True
                         return
             return

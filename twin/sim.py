@@ -292,16 +292,19 @@ class Twin:
             mon.latch(d)
             if err is not None:
                 self._record_truth(err)
-        self._check_diverged(f"t = {(self._k + 1) * self.cfg.control_dt_s:.2f} s")
+        self._check_diverged(None)  # the time of this step, formatted only if it diverged
         self._k += 1
         self._refresh_kinematics()
         self._update_health_and_loads()
         return self._observe()
 
     # ------------------------------------------------------------------ internals
-    def _check_diverged(self, when: str) -> None:
+    def _check_diverged(self, when: str | None) -> None:
+        """``when``: where in the episode (None: the end of the control step being taken)."""
         wn = self._warning_number
         if wn[_W_QPOS] or wn[_W_QVEL] or wn[_W_QACC]:  # scalar reads: cheaper than a fancy index + any()
+            if when is None:
+                when = f"t = {(self._k + 1) * self.cfg.control_dt_s:.2f} s"
             raise TwinDivergedError(
                 f"twin simulation diverged ({when}, {self.cfg.trailer}, {self.cfg.payload_kg:g} kg): MuJoCo reset "
                 f"it ({_last_mujoco_warning[0].split('. ')[0] or 'unstable'}); the configuration is not physical"

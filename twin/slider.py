@@ -161,13 +161,13 @@ class Slider:
         assert np.shares_memory(self._range_flat, m.actuator_forcerange)  # a view: written in place
         self._mu = m.geom_friction[:, 0]  # view: the coefficients the twin writes
         self._d: mujoco.MjData | None = None
-        self._vel = np.zeros(0)
+        self._vel = self._vx = self._vy = np.zeros(0)
         self._geoms_list = list(feet.geoms)
         self._slot_list = self._slot_of_geom.tolist()
         self._ax = np.array(feet.act_x, dtype=int)
         self._ay = np.array(feet.act_y, dtype=int)
-        self.loads_n = np.zeros(n)
-        self.slip_m_s = np.zeros((n, 2))  # (v_x, v_y) along each foot's site axes at the last refresh
+        self._loads: list[float] = [0.0] * n  # each foot's load and (v_x, v_y) at the last refresh
+        self._slip: list[float] = [0.0] * (2 * n)
         self.n_refresh = 0
         self.n_all_loaded = 0
 
@@ -178,8 +178,8 @@ class Slider:
         """Stiction at each foot's share of the weight of the body carrying the feet (and its subtree: the
         payload), until the first refresh reads the actual contact loads."""
         share = float(self.m.body_subtreemass[self._body]) * -float(self.m.opt.gravity[2]) / max(len(self), 1)
-        self.loads_n = np.full(len(self), share)
-        self.slip_m_s = np.zeros((len(self), 2))
+        self._loads = [share] * len(self)
+        self._slip = [0.0] * (2 * len(self))
         self.n_refresh = 0
         self.n_all_loaded = 0
         self._write(self.loads_n, self.slip_m_s)
@@ -207,13 +207,23 @@ class Slider:
                 if k and a >= 0:
                     loads[k - 1] += efc.item(a)
         if d is not self._d:  # views into this MjData's fixed-size arrays, made once
-            self._d, self._vel = d, d.actuator_velocity[self._acts]
-        vel = self._vel  # (x, y) per foot
-        self.loads_n = np.array(loads)
-        self.slip_m_s = vel.reshape(-1, 2).copy()
+            vel = d.actuator_velocity[self._acts]
+            self._d, self._vel, self._vx, self._vy = d, vel, vel[0::2], vel[1::2]
+        v = self._vel.tolist()  # (x, y) per foot
+        self._loads, self._slip = loads, v  # loads_n / slip_m_s, made into arrays when read
         self.n_refresh += 1
         self.n_all_loaded += all(loads)  # normal forces are >= 0: all > 0
-        self._write_floats(loads, vel.tolist(), np.hypot(vel[0::2], vel[1::2]).tolist())
+        self._write_floats(loads, v, np.hypot(self._vx, self._vy).tolist())
+
+    @property
+    def loads_n(self) -> np.ndarray:
+        """(n,) each foot's contact normal force (N) at the last refresh (at reset: its share of the weight)."""
+        return np.array(self._loads)
+
+    @property
+    def slip_m_s(self) -> np.ndarray:
+        """(n, 2) each foot's slip velocity (v_x, v_y) along its site's axes at the last refresh."""
+        return np.array(self._slip).reshape(-1, 2)
 
     def _write(self, loads_n: np.ndarray, slip_m_s: np.ndarray) -> None:
         s = np.asarray(slip_m_s, float)
