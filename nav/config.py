@@ -65,6 +65,11 @@ class LoopConfig:
     # triggers a replan from where the vehicle is.
     stop_speed_m_s: float = 0.05
     stop_replan_s: float = 3.0
+    # A segment of a plan with reverse driving ends at a cusp: the next segment (the other direction)
+    # is taken once the rear axle is this close to the segment's end and |v| < stop_speed_m_s
+    # (nav.loop.planning). 0.3 m: the MPC stops on its reference end within a few cm; the rest is
+    # room for the stop that sensor noise and the drive's speed ramp make less exact.
+    cusp_tolerance_m: float = 0.3
     # Recordings get the planner's map at each replan, cropped to the path's bounding box plus this.
     record_map_margin_m: float = 4.0
     # Replan when the rear axle strays this far from the reference path (the MPC bends around
@@ -112,6 +117,8 @@ class LoopConfig:
             raise ValueError(f"creep_speed_m_s must be in [0, cruise_speed_m_s], got {self.creep_speed_m_s}")
         if self.max_plan_failures < 1:
             raise ValueError(f"max_plan_failures must be >= 1, got {self.max_plan_failures}")
+        if not self.cusp_tolerance_m > 0.0:
+            raise ValueError(f"cusp_tolerance_m must be > 0 m, got {self.cusp_tolerance_m}")
         if not (self.stall_s > 0.0 and self.stop_replan_s > 0.0):
             raise ValueError("stall_s and stop_replan_s must be > 0 s")
 

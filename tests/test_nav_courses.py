@@ -10,6 +10,7 @@ course runs again while another process keeps both cores busy: its result must b
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import multiprocessing as mp
 import os
@@ -21,8 +22,9 @@ from pathlib import Path
 import pytest
 
 from nav.loop import run_scenario
-from nav.scenario import load_scenario
+from nav.scenario import check_scenario_geometry, load_scenario
 from twin import TRAILERS
+from twin.params import system_params
 
 REPO = Path(__file__).resolve().parents[1]
 MODEL = REPO / "models" / "nominal"
@@ -81,10 +83,28 @@ def test_course_reaches_goal_without_collision_or_jackknife(path, tmp_path):
     if sc.dynamic and any(abs(w.waypoints[0][0] - w.waypoints[-1][0]) < 1e-6 for w in sc.dynamic):
         # a crossing walker: it waited for it, or planned around its prediction (passing behind)
         assert res["yield_ticks"] > 0 or res["planner"]["mover_aware_plans"] > 0, why
+    if path.stem == "nav_reverse_bay":  # a dead end: only backing out of it reaches the goal
+        assert res["reverse_plans"] >= 1 and res["cusps"] >= 1 and res["reverse_m"] > 4.0, why
+        assert res["speed_command_min_m_s"] < -0.2 and res["reverse_hitch_aborts"] == 0, why
+        assert res["max_abs_hitch_reverse_rad"] < 1.04, why  # within the planner's limit while backing up
+    if system_params(sc.trailer).l_axle_m is None:  # castor trailers never reverse
+        assert res["reverse_plans"] == 0 and res["cusps"] == 0 and res["speed_command_min_m_s"] >= 0.0, why
     if path.stem == "nav_slalom":
         sm = res["smoothness"]
         worse = {k: (sm[k], v) for k, v in EARLIER_SLALOM_SMOOTHNESS.items() if sm[k] >= v}
         assert not worse, f"smoother than before on every measure; not on (now, before): {worse}"
+
+
+@pytest.mark.parametrize("trailer", [t for t in TRAILERS if system_params(t).l_axle_m is None][:1])
+def test_castor_trailer_in_the_dead_end_bay_never_reverses(trailer, tmp_path):
+    """The reversing course with a castor trailer: no plan backs it out (no rigid axle), so the run
+    ends as a clean no_path and no speed command was ever negative."""
+    sc = dataclasses.replace(load_scenario(REPO / "scenarios" / "nav_reverse_bay.toml"), trailer=trailer)
+    check_scenario_geometry(sc)
+    res = run_scenario(sc, tmp_path / trailer, MODEL, residual=True)
+    assert not res["success"] and res["failure_reason"] == "no_path", res["failure_reason"]
+    assert res["reverse_plans"] == 0 and res["cusps"] == 0 and res["speed_command_min_m_s"] >= 0.0
+    assert not res["collision"] and not res["jackknife"]
 
 
 def _burn(stop_at: float) -> None:

@@ -167,6 +167,25 @@ def test_wall_becomes_several_circles(params):
     assert np.all(circles[:, 1] - circles[:, 2] > 2.0 - cfg.max_circle_radius_m - cfg.circle_margin_m)
 
 
+def test_dead_end_bay_circles_cover_the_walls_not_the_bay(params):
+    """Two side walls joined by an end wall are one U-shaped cluster: cut along its length only, each
+    slice would hold both side walls and its circle would cover the bay between them."""
+    cfg = PerceptionConfig()
+    per = Perception(params, cfg)
+    s = state_at(1.0, 0.0, 0.0)  # inside the bay, facing its end wall
+    bay = [((-3.0, 1.65), (4.0, 1.65)), ((-3.0, -1.65), (4.0, -1.65)), ((4.0, -1.65), (4.0, 1.65))]
+    pose = lidar_pose(s)
+    per.update(raycast(pose, segments=bay), s)
+    circles = per.circles
+    assert circles[:, 2].max() < 1.0  # (slices at the corners are L-shaped, a little over the cap)
+    pts = surface_points(pose, segments=bay)
+    pts = pts[np.linalg.norm(pts - pose[:2], axis=1) <= cfg.cluster_range_m]
+    assert covered(pts, circles).all()
+    # the bay's axis (y = 0) stays free up to a circle (0.7 m) before the end wall
+    for x in np.arange(-3.0, 3.3, 0.1):
+        assert np.all(np.hypot(circles[:, 0] - x, circles[:, 1]) > circles[:, 2]), x
+
+
 def test_moving_obstacle_is_followed_and_leaves_no_ghost(params):
     per = Perception(params)
     s = state_at(0.0, 0.0, 0.0)

@@ -96,6 +96,8 @@ def test_only_rigid_axle_trailers_may_reverse():
         PlannerConfig(reverse="always")
     with pytest.raises(ValueError, match="reverse_cost_factor"):
         PlannerConfig(reverse_cost_factor=0.5)
+    with pytest.raises(ValueError, match="reverse_hitch_limit_fraction"):
+        PlannerConfig(reverse_hitch_limit_fraction=0.9)
 
 
 def test_dead_end_bay_only_reversing_reaches_the_goal(trolley):
@@ -115,6 +117,9 @@ def test_dead_end_bay_only_reversing_reaches_the_goal(trolley):
     assert dv.min() > 0.0 and dt.min() > 0.0
     th = hitch_along(path, trolley)
     assert np.abs(th).max() <= pl.theta_max() + 0.02
+    # backing up, the hitch stays within the (tighter) reverse limit: room for the closed loop
+    assert pl.theta_max_reverse() < pl.theta_max()
+    assert np.abs(th[: cusp + 1]).max() <= pl.theta_max_reverse() + 0.02
     planned = _wrap(path.poses[:, 2] - path.trailer_yaw_rad)
     assert np.abs(planned - th).max() < 0.05  # the planner's trailer is the integrated one
     # switched off, the same trolley cannot leave the bay

@@ -35,6 +35,7 @@ class Judge:
     min_clearance_m: float = math.inf
     hitch_max_rad: float = 0.0
     travelled_m: float = 0.0  # rear axle
+    reversed_m: float = 0.0  # rear axle, moving against its heading (reverse driving)
     trailer_travelled_m: float = 0.0
     progressed: bool = False  # this update got the trailer stall_progress_m closer than ever before
     _prev: tuple[np.ndarray, np.ndarray] | None = None
@@ -43,13 +44,17 @@ class Judge:
     def update(self, t_run_s: float, obs, gt) -> bool:
         """Account one observation (+ ground truth or None); True when the run must end."""
         from twin.geometry import trailer_xy
+        from twin.state import IPSI
 
         x = gt.state_true if gt is not None else obs.state
         axle = np.array([x[IX], x[IY]], dtype=float)
         tr = np.asarray(trailer_xy(x, self.params), dtype=float)
         self.goal_error_m = float(np.linalg.norm(tr - self.goal_xy))
         if self._prev is not None:
-            self.travelled_m += float(np.linalg.norm(axle - self._prev[0]))
+            step = axle - self._prev[0]
+            self.travelled_m += float(np.linalg.norm(step))
+            if float(step @ np.array([math.cos(x[IPSI]), math.sin(x[IPSI])])) < 0.0:
+                self.reversed_m += float(np.linalg.norm(step))
             self.trailer_travelled_m += float(np.linalg.norm(tr - self._prev[1]))
         self._prev = (axle, tr)
         self.hitch_max_rad = max(self.hitch_max_rad, abs(float(obs.hitch_angle_rad)))
@@ -78,6 +83,11 @@ class Judge:
             self.reason = "stalled"
             return True
         return False
+
+    def hold_stall(self, t_run_s: float) -> None:
+        """The train is driving a reverse segment of its plan: no stall while it does (backing up may
+        take it away from the goal for a while); the goal distance to beat stays the best so far."""
+        self._best = (self._best[0], float(t_run_s))
 
     def fail(self, reason: str) -> None:
         self.reason = reason

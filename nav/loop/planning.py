@@ -7,6 +7,15 @@ rear axle strays more than ``replan_deviation_m`` from it, after a solver fallba
 standing still away from the goal for ``stop_replan_s``; never more often than
 ``replan_min_interval_s``. Counts planning failures since the trailer last got closer to the goal
 (an unreachable goal).
+
+Reverse segments (a rigid-axle trailer's plan, nav.planner): the path is split at its cusps and one
+segment is tracked at a time, its reference ending (speed 0) at the cusp. When the rear axle is
+within ``cusp_tolerance_m`` of the segment's end and the measured speed is below ``stop_speed_m_s``,
+the next segment (the other direction) becomes the reference. A reverse segment's reference is the
+trailer's axle along the planned trailer yaw at the planner's reverse speed (nav.mpc: it leads when
+backing up); yielding to walkers applies to forward segments only. If the hitch angle passes the
+planner's own limit while reversing (it grows when backing up), the reverse segment is dropped: a
+forward straightening run (the hitch decays along it), then a new plan from there.
 """
 
 from __future__ import annotations
@@ -17,8 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from nav.config import LoopConfig
-from nav.loop.reference import PathTracker, sample_reference, yaw_near
-from twin.state import IPSI, IV, IX, IY, IZETA, STATE_DIM
+from nav.loop.reference import PathTracker, sample_arc, yaw_near
+from twin.state import IPSI, IV, IX, IY, IZETA, STATE_DIM, wrap_angle
 
 
 @dataclass
@@ -33,16 +42,35 @@ class PlanStep:
 
 
 class PathManager:
-    def __init__(self, loop: LoopConfig, goal_pose_f: np.ndarray, dt_s: float, executor=None) -> None:
+    def __init__(
+        self,
+        loop: LoopConfig,
+        goal_pose_f: np.ndarray,
+        dt_s: float,
+        executor=None,
+        reverse_speed_m_s: float | None = None,
+    ) -> None:
         from nav.loop.async_plan import LockstepPlanner
+        from nav.planner.config import PlannerConfig
 
         self.lc = loop
+        # a reverse segment's reference speed: the speed the planner timed it at (PlannerConfig)
+        rv = PlannerConfig().reverse_speed_m_s if reverse_speed_m_s is None else float(reverse_speed_m_s)
+        self.reverse_speed_m_s = min(rv, loop.cruise_speed_m_s)
+        self.segments: list[tuple[int, int, int]] = [(0, 0, 1)]  # (first, last, direction) of self.path
+        self.seg_i = 0
+        self.seg_first = 0  # index of the tracked segment's first pose in self.path
+        self.direction = 1  # of the tracked segment: +1 forward, -1 reverse
+        self.n_cusps = 0  # direction changes driven (segment switches)
+        self.n_reverse_plans = 0  # delivered paths with a reverse segment
+        self.n_reverse_aborts = 0  # reverse segments dropped: hitch past the planner's limit
         self.executor = executor  # nav.loop.async_plan executor; None: lock-step, built on first use
         self._lockstep = LockstepPlanner
         self.goal_f = np.asarray(goal_pose_f, dtype=float)
         self.dt_s = float(dt_s)
         self.tracker: PathTracker | None = None
         self.path = None  # the planner's own path object (for its blocked check)
+        self._overrun_m = 0.0
         self.replan_flag = True
         self.failures = 0  # since the trailer last got closer to the goal
         self.last_failure = ""
@@ -95,6 +123,13 @@ class PathManager:
         dev = math.inf
         if self.tracker is not None:
             self.s0_m, dev = self.tracker.project(pose[:2])
+            if self._at_cusp(float(obs.input_meas[IV])):
+                self._set_segment(self.seg_i + 1)
+                self.n_cusps += 1
+                self._stopped_s = 0.0
+                self.s0_m, dev = self.tracker.project(pose[:2])
+        if self.direction < 0 and self._reverse_hitch_guard(stack, pose, float(state[IZETA])):
+            dev = 0.0
         if self.executor.busy or obs.t_s - self.last_plan_t < lc.replan_min_interval_s:
             return step
         grid = stack.grid()
@@ -102,7 +137,7 @@ class PathManager:
             self.tracker is None
             or self.replan_flag
             or dev > lc.replan_deviation_m
-            or stack.path_blocked(self.path, grid, self.tracker.index)
+            or stack.path_blocked(self.path, grid, self.seg_first + self.tracker.index)
         )
         if need:
             mv = None
@@ -123,10 +158,58 @@ class PathManager:
         path = stack.straighten(stack.grid(), pose, zeta_rad)
         if path is None:
             return
-        self.path = path
-        self.tracker = PathTracker.from_poses(path.poses, overrun_m=0.0)
+        self._track(path, overrun_m=0.0)
         self.replan_flag = True  # plan again as soon as the interval allows, from the straighter state
         self.n_straighten += 1
+
+    def _reverse_hitch_guard(self, stack, pose: np.ndarray, zeta_rad: float) -> bool:
+        """Backing up with the hitch past the planner's own limit (the plan never asked for it; in
+        reverse it only grows): drop the reverse segment, drive the forward straightening run (or
+        brake, without one) and plan again. True when it did."""
+        limit = getattr(stack, "hitch_plan_limit_rad", None)
+        theta = wrap_angle(float(pose[2]) - zeta_rad)
+        if limit is None or abs(theta) <= float(limit):
+            return False
+        self.n_reverse_aborts += 1
+        path = stack.straighten(stack.grid(), pose, zeta_rad)
+        if path is not None:
+            self._track(path, overrun_m=0.0)
+            self.n_straighten += 1
+        else:  # no room ahead either: no reference, the loop brakes until a new plan arrives
+            self.tracker, self.path = None, None
+            self.segments, self.seg_i, self.seg_first, self.direction = [(0, 0, 1)], 0, 0, 1
+        self.replan_flag = True
+        return True
+
+    def _track(self, path, overrun_m: float) -> None:
+        """Make ``path`` (a planner Path, or bare (K, 3) poses) the reference, from its first segment."""
+        self.path = path
+        self._overrun_m = float(overrun_m)
+        seg = getattr(path, "segments", None)
+        n = len(getattr(path, "poses", path))
+        self.segments = seg() if callable(seg) else [(0, n - 1, 1)]
+        self._set_segment(0)
+
+    def _set_segment(self, i: int) -> None:
+        """Track segment ``i`` of the path: its poses (and planned trailer yaws), the goal overrun
+        on the last one only when it is driven forward."""
+        first, last, d = self.segments[i]
+        poses = np.asarray(getattr(self.path, "poses", self.path), dtype=float)
+        zeta = getattr(self.path, "trailer_yaw_rad", None)
+        final = i == len(self.segments) - 1
+        self.tracker = PathTracker.from_poses(
+            poses[first : last + 1],
+            overrun_m=self._overrun_m if final and d > 0 else 0.0,
+            zeta_rad=None if zeta is None else np.asarray(zeta)[first : last + 1],
+        )
+        self.seg_i, self.seg_first, self.direction = i, first, int(d)
+
+    def _at_cusp(self, v_meas_m_s: float) -> bool:
+        """At the end of a segment that another (of the other direction) follows, standing still."""
+        if self.tracker is None or self.seg_i >= len(self.segments) - 1:
+            return False
+        near = self.tracker.length_m - self.s0_m <= self.lc.cusp_tolerance_m
+        return near and abs(v_meas_m_s) < self.lc.stop_speed_m_s
 
     def work(self) -> None:
         """Let a lock-step executor run its pending search (between ticks)."""
@@ -143,13 +226,15 @@ class PathManager:
         self.plan_ms.append(out.plan_ms)
         self.expansions.append(out.expansions)
         if out.path is not None:
-            poses = getattr(out.path, "poses", out.path)
-            self.path = out.path
-            self.tracker = PathTracker.from_poses(poses, overrun_m=lc.goal_overrun_m)
+            self._track(out.path, overrun_m=lc.goal_overrun_m)
             self.replan_flag = False
             self.n_mover_plans += int(getattr(out.path, "n_movers", 0) > 0)
-            if self.n_plans == 0:  # the first plan spans the whole course
-                self.planned_length_m = self.tracker.length_m - lc.goal_overrun_m
+            self.n_reverse_plans += int(bool(getattr(out.path, "reverses", False)))
+            if self.n_plans == 0:  # the first plan spans the whole course (all its segments)
+                poses = np.asarray(getattr(out.path, "poses", out.path), dtype=float).reshape(-1, 3)
+                self.planned_length_m = float(
+                    np.cumsum(np.linalg.norm(np.diff(poses[:, :2], axis=0), axis=1))[-1:].sum()
+                )
             self.n_plans += 1
         else:
             self.failures += 1
@@ -168,13 +253,21 @@ class PathManager:
         ``movers`` (K, 5) ``[x, y, r, vx, vy]``: moving obstacles; when one will cross the path
         where the train is about to be, the reference stops short of it (nav.loop.yielding;
         needs ``params``). x_ter is the horizon's last reference pose with the trailer straight
-        behind (psi = zeta)."""
+        behind (psi = zeta).
+
+        On a reverse segment (``direction`` -1, needs ``params``) the reference is the trailer's axle
+        along the planned trailer yaw, ``(N+1, 3)`` rows ``[x_p, y_p, zeta*]``, at the planner's
+        reverse speed; x_ter is the rear-axle pose there with the planned trailer yaw."""
         lc = self.lc
         if self.tracker is None:
             raise RuntimeError("PathManager.reference: no path to follow yet (check .tracker first)")
+        rev = self.direction < 0
+        if rev and params is None:
+            raise ValueError("PathManager.reference: a reverse segment needs the SystemParams (params)")
+        cruise = self.reverse_speed_m_s if rev else lc.cruise_speed_m_s
         stop = None
         self.yielding = False
-        if movers is not None and len(movers) and params is not None:
+        if movers is not None and len(movers) and params is not None and not rev:
             from nav.loop.yielding import train_extent_m, yield_stop_m
 
             stop = yield_stop_m(self.tracker, self.s0_m, movers, train_extent_m(params), lc.cruise_speed_m_s, lc)
@@ -182,20 +275,28 @@ class PathManager:
                 self.request_replan()  # a walker will cross the path: look for a way behind it
             self.yielding = stop is not None
         self._was_yielding = self.yielding
-        ref, speeds = sample_reference(
+        s, speeds = sample_arc(
             self.tracker,
             self.s0_m,
             n_steps,
             self.dt_s,
-            lc.cruise_speed_m_s,
-            lc.goal_slowdown_m,
-            lc.creep_speed_m_s,
+            cruise,
+            lc.goal_slowdown_m * cruise / lc.cruise_speed_m_s,  # the same braking time at either speed
+            min(lc.creep_speed_m_s, cruise),
             stop_m=stop,
         )
+        ref = self.tracker.pose_at(s)
         ref[:, 2] = yaw_near(ref[:, 2], float(state[IPSI]))
         x_ter = np.zeros(STATE_DIM)
         x_ter[IX], x_ter[IY], x_ter[IPSI] = ref[-1]
         x_ter[IZETA] = ref[-1, 2]
+        if rev:
+            zeta = yaw_near(self.tracker.zeta_at(s), float(state[IZETA]))
+            x_ter[IZETA] = zeta[-1]
+            e_psi = np.stack([np.cos(ref[:, 2]), np.sin(ref[:, 2])], axis=1)
+            e_zeta = np.stack([np.cos(zeta), np.sin(zeta)], axis=1)
+            axle = ref[:, :2] - float(params.l_fh_m) * e_psi - float(params.l_pivot_m) * e_zeta
+            ref = np.column_stack([axle, zeta])
         return ref, speeds, x_ter
 
     def map_for_recording(self, grid, margin_m: float):

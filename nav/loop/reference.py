@@ -25,22 +25,31 @@ class PathTracker:
     poses: np.ndarray  # (K, 3) rear-axle [x, y, yaw]
     s_m: np.ndarray  # (K,) arc length
     index: int = 0  # last projection (segment start index)
+    zeta: np.ndarray | None = None  # (K,) the planned trailer yaw at each pose (None: not planned)
 
     @classmethod
-    def from_poses(cls, poses: np.ndarray, overrun_m: float = 0.0, spacing_m: float = 0.1) -> PathTracker:
+    def from_poses(
+        cls, poses: np.ndarray, overrun_m: float = 0.0, spacing_m: float = 0.1, zeta_rad: np.ndarray | None = None
+    ) -> PathTracker:
         """Track ``poses``; ``overrun_m`` > 0 continues the path straight on along its final yaw,
         so the reference does not force the vehicle to stop exactly on the goal pose (the run ends
-        when the trailer is within the goal tolerance, usually while still on the path)."""
+        when the trailer is within the goal tolerance, usually while still on the path).
+        ``zeta_rad`` (K,): the planner's trailer yaw along the poses (kept straight on the overrun)."""
         p = np.asarray(poses, dtype=float).reshape(-1, 3).copy()
         p[:, 2] = np.unwrap(p[:, 2])
+        z = None if zeta_rad is None else np.unwrap(np.asarray(zeta_rad, dtype=float).reshape(-1).copy())
+        if z is not None and len(z) != len(p):
+            raise ValueError(f"PathTracker: {len(z)} trailer yaws for {len(p)} poses")
         if overrun_m > 0.0:
             n = max(1, int(math.ceil(overrun_m / spacing_m)))
             d = overrun_m * np.arange(1, n + 1) / n
             yaw = p[-1, 2]
             ext = np.stack([p[-1, 0] + d * math.cos(yaw), p[-1, 1] + d * math.sin(yaw), np.full(n, yaw)], axis=1)
             p = np.concatenate([p, ext], axis=0)
+            if z is not None:
+                z = np.concatenate([z, np.full(n, z[-1])])
         ds = np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1)
-        return cls(poses=p, s_m=np.concatenate([[0.0], np.cumsum(ds)]))
+        return cls(poses=p, s_m=np.concatenate([[0.0], np.cumsum(ds)]), zeta=z)
 
     @property
     def length_m(self) -> float:
@@ -76,6 +85,13 @@ class PathTracker:
         yaw = np.interp(s, self.s_m, self.poses[:, 2])
         return np.stack([x, y, yaw], axis=-1)
 
+    def zeta_at(self, s_m: np.ndarray) -> np.ndarray:
+        """The planned trailer yaw at arc lengths ``s_m`` (the pose's yaw where none was planned)."""
+        if self.zeta is None:
+            return self.pose_at(s_m)[..., 2]
+        s = np.clip(np.asarray(s_m, dtype=float), 0.0, self.length_m)
+        return np.interp(s, self.s_m, self.zeta)
+
 
 def reference_speed(remaining_m: float, cruise_m_s: float, slowdown_m: float, creep_m_s: float) -> float:
     """Cruise, ramped linearly to creep speed over the last ``slowdown_m``, 0 at the path's end."""
@@ -107,6 +123,23 @@ def sample_reference(
     not pass (waiting for a crossing walker; it slows over ``slowdown_m`` before it, as onto the
     goal). Returns ``(poses (N+1, 3), speeds (N,))``.
     """
+    s, v = sample_arc(tracker, s0_m, n_steps, dt_s, cruise_m_s, slowdown_m, creep_m_s, v_now_m_s, accel_m_s2, stop_m)
+    return tracker.pose_at(s), v
+
+
+def sample_arc(
+    tracker: PathTracker,
+    s0_m: float,
+    n_steps: int,
+    dt_s: float,
+    cruise_m_s: float,
+    slowdown_m: float,
+    creep_m_s: float,
+    v_now_m_s: float = 0.0,
+    accel_m_s2: float = math.inf,
+    stop_m: float | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The arc lengths ``(N+1,)`` and speeds ``(N,)`` of :func:`sample_reference` (same arguments)."""
     end_m = tracker.length_m if stop_m is None else min(tracker.length_m, max(float(stop_m), s0_m))
     s = np.empty(n_steps + 1)
     v = np.empty(n_steps)
@@ -117,7 +150,7 @@ def sample_reference(
         v[k] = min(v_goal, v_prev + accel_m_s2 * dt_s)
         s[k + 1] = min(s[k] + v[k] * dt_s, end_m)
         v_prev = v[k]
-    return tracker.pose_at(s), v
+    return s, v
 
 
 def yaw_near(yaw_rad: np.ndarray, ref_rad: float) -> np.ndarray:

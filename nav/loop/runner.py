@@ -185,7 +185,8 @@ def _run_scenario(
         params, np.array([scenario.goal.x, scenario.goal.y]), scenario.goal.tolerance_m, scenario.time_limit_s, cfg.loop
     )
     executor = make_planner_executor(stack, cfg.planner, realtime=bool(getattr(io, "realtime", False)))
-    loop = _Loop(stack, rio, recorder, PathManager(cfg.loop, goal_f, stack.dt_s, executor), cfg)
+    paths = PathManager(cfg.loop, goal_f, stack.dt_s, executor, reverse_speed_m_s=cfg.planner.reverse_speed_m_s)
+    loop = _Loop(stack, rio, recorder, paths, cfg)
     wall0 = _now()  # ... is reported as setup_s, apart from the run's wall_s and realtime_factor
     setup_s = wall0 - setup0
     error, raised, interrupted = "", None, None
@@ -351,6 +352,7 @@ class _Loop:
         self.commands: list[np.ndarray] = []  # every command sent (smoothness)
         self.n_yield = 0  # ticks whose reference waited for a crossing walker
         self.n_no_path = 0  # ticks without a path to track (braking; no MPC solve)
+        self.hitch_reverse_max_rad = 0.0  # largest measured |hitch| on a reverse segment
 
     def run(self, judge: Judge, bar) -> None:
         n_f = self.n_f
@@ -369,6 +371,10 @@ class _Loop:
                 judge.fail("no_path")
                 return
             cmd_u, status = self.tick(obs, np.asarray(x_hist), np.asarray(u_hist)[len(u_hist) - n_f :])
+            if self.paths.direction < 0:
+                self.hitch_reverse_max_rad = max(self.hitch_reverse_max_rad, abs(float(obs.hitch_angle_rad)))
+                if abs(float(obs.input_meas[IV])) >= self.cfg.loop.stop_speed_m_s:
+                    judge.hold_stall(self.t_run_s)  # backing up along the plan is no stall, even away from the goal
             t0 = time.perf_counter()
             try:
                 obs = self.rio.send(Command(t_s=obs.t_s, v_m_s=float(cmd_u[IV]), delta_rad=float(cmd_u[IDELTA])))
@@ -403,7 +409,10 @@ class _Loop:
         sol, ref = None, np.zeros((0, 3))
         if paths.tracker is not None:
             ref, speeds, x_ter = paths.reference(state, self.N, movers, getattr(stack, "params", None))
-            sol = stack.solve(x_hist, u_hist, ref, speeds, x_ter, circles)
+            # a reverse segment (ref = the trailer's axle, nav.loop.planning); forward solves keep the
+            # stack's plain signature (stand-in stacks of the tests have no direction)
+            rev = {"direction": -1} if paths.direction < 0 else {}
+            sol = stack.solve(x_hist, u_hist, ref, speeds, x_ter, circles, **rev)
         t_mpc = (time.perf_counter() - t0) * 1e3
 
         if sol is not None and sol.ok:
@@ -512,6 +521,15 @@ def _result(
         "yield_ticks": int(loop.n_yield),
         "ticks_without_path": int(loop.n_no_path),
         "straightening_manoeuvres": int(loop.paths.n_straighten),
+        # reversing (rigid-axle trailers): rear-axle distance driven backwards (twin ground truth when
+        # the robot has it), cusps driven, plans with a reverse segment, reverse segments dropped
+        # because the hitch passed the planner's limit
+        "reverse_m": float(judge.reversed_m),
+        "cusps": int(loop.paths.n_cusps),
+        "reverse_plans": int(loop.paths.n_reverse_plans),
+        "reverse_hitch_aborts": int(loop.paths.n_reverse_aborts),
+        "speed_command_min_m_s": float(min((float(u[IV]) for u in loop.commands), default=0.0)),
+        "max_abs_hitch_reverse_rad": float(loop.hitch_reverse_max_rad),
         "planner": {
             "mode": type(loop.paths.executor).__name__,
             "requests_delivered": len(loop.paths.plan_ms),
@@ -541,7 +559,9 @@ def smoothness(commands: np.ndarray, dt_s: float) -> dict[str, float]:
     """How smooth the commands were: per axis, the RMS and max of the command rate
     ``(u_t - u_{t-1}) / dt`` (speed: m/s^2, steering: rad/s) and the RMS of its change
     ``(u_t - 2 u_{t-1} + u_{t-2}) / dt^2`` (tick-to-tick chatter: m/s^3, rad/s^2), over every
-    command sent, from the standing start (u_{-1} = 0). Lower is smoother."""
+    command sent, from the standing start (u_{-1} = 0). Lower is smoother. Across a cusp the speed
+    command passes through 0 within the MPC's acceleration bound (the loop switches direction only
+    at a standstill), so the figures stay those of one continuous, signed command."""
     u = np.vstack([np.zeros((1, INPUT_DIM)), np.asarray(commands, dtype=float).reshape(-1, INPUT_DIM)])
     out: dict[str, float] = {}
     for name, i, unit_1, unit_2 in (("v", IV, "m_s2", "m_s3"), ("delta", IDELTA, "rad_s", "rad_s2")):

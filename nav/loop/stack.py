@@ -15,7 +15,7 @@ import numpy as np
 
 from nav.config import RunConfig, check_stack_config
 from twin.params import SystemParams
-from twin.state import IOMEGA
+from twin.state import IOMEGA, IV
 
 
 @dataclass
@@ -82,6 +82,10 @@ class NavStack:
             float(lp.comp_steer_lag_s),
         )
         self._u_prev = np.zeros(2)  # the last command, for the residual frame's compensation
+        # the online residual learns from forward driving only: its rolling windows span the latest
+        # n_t ticks (+ the n_f history frames), so it pauses while a reverse tick is among them
+        self._residual_window = int(cfg.residual_cfg.n_t) + self.n_f + 1
+        self._since_reverse = self._residual_window  # ticks since the last reverse command
 
     # -- perception ---------------------------------------------------------------------------
     def perceive(self, scan, state: np.ndarray) -> np.ndarray:
@@ -117,7 +121,7 @@ class NavStack:
         expansions only, so the outcome does not depend on machine load). ``movers`` (K, 5)
         ``[x, y, r, vx, vy]``: tracked walkers, avoided at the time each node is reached at the
         loop's cruise speed (from ``start_speed_m_s``). Reverse segments only when this MPC can
-        command a negative speed (``tracks_reverse``)."""
+        command a negative speed and its trailer may be reversed (``tracks_reverse``)."""
         import math
 
         return self.planner.plan(
@@ -135,9 +139,10 @@ class NavStack:
 
     @property
     def tracks_reverse(self) -> bool:
-        """Whether this stack can drive a reverse segment: its MPC's speed bound allows v < 0
-        (``MPCConfig.v_min_m_s``; 0 by default, so plans stay forward-only in the loop)."""
-        return float(self.cfg.mpc.v_min_m_s) < 0.0
+        """Whether this stack drives reverse segments: the trailer has a rigid axle and the planner
+        may reverse it (``HybridAStar.can_reverse``), and the MPC may command v < 0
+        (``MPCConfig.v_max_reverse_m_s`` > 0; its reverse model is the kinematic rigid-axle trailer)."""
+        return bool(self.planner.can_reverse) and float(self.cfg.mpc.v_max_reverse_m_s) > 0.0
 
     @property
     def hitch_plan_limit_rad(self) -> float:
@@ -158,7 +163,18 @@ class NavStack:
 
     # -- online residual (eq. 5, 8) -----------------------------------------------------------
     def residual_update(self) -> None:
-        self.residual.update()  # a few Adam steps on the latest n_t ticks (none when off), then sigmas
+        """A few Adam steps on the latest n_t ticks (none when off), then sigmas and s_e; paused while
+        a reverse tick lies in that window: the learned model (f + e) is a forward model, and the
+        error of f in reverse (the MLP never saw v < 0) is not one e should learn. The MPC predicts
+        reverse segments with the kinematic trailer, so nothing there needs the residual."""
+        if self._since_reverse < self._residual_window:
+            return
+        self.residual.update()
+
+    @property
+    def residual_paused(self) -> bool:
+        """The residual's update is paused (a reverse tick within its training window)."""
+        return self._since_reverse < self._residual_window
 
     def compensate(self, x_hist: np.ndarray, u_hist: np.ndarray) -> np.ndarray:
         """The history shifted over the known latencies (nav.compensation); unchanged when all are 0."""
@@ -171,6 +187,7 @@ class NavStack:
     def residual_observe(self, state: np.ndarray, u: np.ndarray) -> None:
         state = self.compensate(np.asarray(state, dtype=float)[None], self._u_prev[None])[0]
         self._u_prev = np.asarray(u, dtype=float).copy()
+        self._since_reverse = 0 if float(self._u_prev[IV]) < 0.0 else self._since_reverse + 1
         self.residual.observe(state, u)
 
     @property
@@ -195,12 +212,15 @@ class NavStack:
         ref_speeds: np.ndarray,
         x_ter: np.ndarray,
         obstacles: np.ndarray,
+        direction: int = 1,
     ) -> SolveResult:
         """One solve from the measured history (7b-c: x_hist (n_f+1, 5), u_hist (n_f, 2)), the
         rear-axle reference (N+1 poses; the MPC tracks their positions, l_s), x_ter (l_t) and the
         obstacle circles (7e) with perception's velocity estimates (predicted per stage), with this tick's
         s_e, sigma_w and residual weights as parameters.
-        ``ref_speeds`` is implied by the spacing of the reference and unused by this MPC."""
+        ``ref_speeds`` is implied by the spacing of the reference and unused by this MPC.
+        ``direction`` -1: a reverse segment; ``ref_poses`` then holds the trailer's axle and the
+        planned trailer yaw (nav.loop.planning), and the MPC predicts with the kinematic trailer."""
         t0 = time.perf_counter()
         x_hist = self.compensate(np.asarray(x_hist, dtype=float), np.asarray(u_hist, dtype=float))
         adaptive = self.residual_on and self.residual.cfg.weighting == "adaptive"
@@ -209,7 +229,7 @@ class NavStack:
         sol = self.mpc.solve(
             x_hist,
             u_hist,
-            np.asarray(ref_poses)[:, :2],
+            np.asarray(ref_poses)[:, :3] if direction < 0 else np.asarray(ref_poses)[:, :2],
             x_ter,
             obstacles,
             s_e=float(self.s_e),
@@ -217,6 +237,7 @@ class NavStack:
             w_res=self.residual.weights_flat(),
             lambdas=self.residual.lambdas(self.N) if adaptive else None,
             obstacle_velocities=vel if vel.shape == (len(ob), 2) else None,
+            direction=int(direction),
         )
         ms = (time.perf_counter() - t0) * 1e3
         x_pred = np.asarray(sol.x_pred, dtype=float)

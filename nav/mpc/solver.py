@@ -291,6 +291,10 @@ class MPC:
             U = self._fallback_inputs(u_prev, fix_u0, U_lb, U_ub)
             self._U_warm = None
         else:
+            # the speed's sign is the direction of travel: a QP solution a solver tolerance outside its
+            # speed bound (seen: -1.7e-28 m/s forward) is projected onto it (u_0 fixed by eq. 7c stays)
+            k0 = 0 if fix_u0 is None else 1
+            U[IV, k0:] = np.clip(U[IV, k0:], U_lb[IV, k0:], U_ub[IV, k0:])
             self._U_warm = U.copy()
             if soft:
                 status = "ok (soft constraints active)" if slack_max > 1e-6 else "ok"

@@ -45,7 +45,9 @@ def cluster_circles(points_xy: np.ndarray, max_radius_m: float, margin_m: float)
 
     A cluster longer than ``2 max_radius_m`` along its major axis (a wall, a row of boxes) is cut
     into equal slices along that axis, one circle per slice, so a wall becomes a chain of circles
-    instead of one huge disc over free space."""
+    instead of one huge disc over free space. A slice still wider than ``2 max_radius_m`` across that
+    axis (the two side walls of a dead-end bay, joined by its end wall into one U-shaped cluster) is
+    cut again the same way, so the circles cover the walls, not the bay between them."""
     p = np.asarray(points_xy, dtype=float)
     if len(p) == 1:
         return np.array([[p[0, 0], p[0, 1], margin_m]])
@@ -57,10 +59,16 @@ def cluster_circles(points_xy: np.ndarray, max_radius_m: float, margin_m: float)
         x, y, r = _enclosing_circle(p, axes)
         return np.array([[x, y, r + margin_m]])
     slot = np.minimum(((t - t_min) / (t_max - t_min) * n).astype(np.int64), n - 1)
-    out = []
+    across = p @ axes[:, 1]
+    out: list = []
     for k in range(n):
-        sel = p[slot == k]
-        if len(sel):
-            x, y, r = _enclosing_circle(sel, axes)
-            out.append((x, y, r + margin_m))
+        mine = slot == k
+        sel = p[mine]
+        if not len(sel):
+            continue
+        if float(across[mine].max() - across[mine].min()) > 2.0 * max_radius_m:  # (a strict subset: ends)
+            out.extend(cluster_circles(sel, max_radius_m, margin_m).tolist())
+            continue
+        x, y, r = _enclosing_circle(sel, axes)
+        out.append((x, y, r + margin_m))
     return np.array(out)

@@ -49,6 +49,11 @@ class PlannerConfig:
     #                                    so it is chosen only where forward driving is much longer
     direction_change_cost_m: float = 4.0  # per cusp (stop, change gear, start), in metres of driving
     reverse_speed_m_s: float = 0.3  # the speed a reverse segment is planned (and timed) at
+    # |theta| <= 0.5 hitch_limit_rad on reverse primitives (0.65 rad for the trolley, against 0.8 = 1.04
+    # forward): backing up, the hitch angle is unstable, and the closed loop must have room to steer it
+    # back from a tracking error before the planner's own limit (the loop's abort bound, nav.loop.planning).
+    # At 0.8 the bay's plan (scenarios/plan_reverse_bay.toml) reversed at up to 1.01 rad.
+    reverse_hitch_limit_fraction: float = 0.5
     # --- moving obstacles (tracked walkers), checked against the time each node is reached ---
     # A node's arrival time follows from its path length and the planned speed (cruise speed,
     # reached from the current speed at the robot's acceleration limit; reverse segments at
@@ -139,5 +144,10 @@ class PlannerConfig:
             raise ValueError(f"PlannerConfig.n_steer must be odd (straight included), got {self.n_steer}")
         if self.trailer_curvature_factor > 1.0 or self.hitch_limit_fraction > 1.0:
             raise ValueError("PlannerConfig.trailer_curvature_factor and hitch_limit_fraction must be <= 1")
+        if self.reverse_hitch_limit_fraction > self.hitch_limit_fraction:
+            raise ValueError(
+                "PlannerConfig.reverse_hitch_limit_fraction must be <= hitch_limit_fraction, "
+                f"got {self.reverse_hitch_limit_fraction} > {self.hitch_limit_fraction}"
+            )
         if self.heuristic_weight < 1.0:
             raise ValueError(f"PlannerConfig.heuristic_weight must be >= 1, got {self.heuristic_weight}")

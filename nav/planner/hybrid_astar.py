@@ -56,7 +56,15 @@ def _wrap(a: float) -> float:
 
 
 # failures that another try (without movers, with reverse) cannot change
-_NO_RETRY = ("start and goal lie outside", "start (", "goal (", "goal pose in collision", "time budget")
+# (the 2D heuristic is the same map search for forward and reverse driving)
+_NO_RETRY = (
+    "start and goal lie outside",
+    "start (",
+    "goal (",
+    "goal pose in collision",
+    "time budget",
+    "goal unreachable (2D heuristic",
+)
 
 
 class _MoverCheck:
@@ -206,6 +214,10 @@ class HybridAStar:
     def theta_max(self) -> float:
         return self.cfg.hitch_limit_fraction * self.params.hitch_limit_rad
 
+    def theta_max_reverse(self) -> float:
+        """The hitch limit of reverse primitives (``PlannerConfig.reverse_hitch_limit_fraction``)."""
+        return min(self.cfg.reverse_hitch_limit_fraction * self.params.hitch_limit_rad, self.theta_max())
+
     def lead_in_m(self) -> float:
         c = self.cfg.goal_lead_in_m
         return self.params.l_fh_m + self.params.l_pivot_m if c is None else float(c)
@@ -353,6 +365,7 @@ class HybridAStar:
 
         prim = self._primitives(trailer_aware, reverse)
         theta_max = self.theta_max()
+        theta_rev = self.theta_max_reverse()
         # A start closer than the margin (after a fallback stop near a wall) may still leave: the
         # first levels of the tree only need to stay no closer than the start already is.
         c0 = float(chk.vehicle_clearance(start[0], start[1], start[2]))
@@ -445,9 +458,10 @@ class HybridAStar:
                 ey_ = prim.hy[..., None] + prim.t_off * np.sin(dz)[..., None]
                 ct = chk.primitive_clearance(x, y, yaw, ex_, ey_).min(axis=(1, 2)) - r_trailer
                 clear = np.minimum(clear, ct)
-                # recovery: never beyond the angle the node already has (module docstring)
-                bound = max(theta_max, abs(_wrap(yaw - zeta)))
-                ok &= (np.abs(th) <= bound).all(axis=1) & (clear >= need)
+                # recovery: never beyond the angle the node already has (module docstring); a reverse
+                # primitive never beyond the reverse limit (the hitch grows when backing up)
+                bound = np.where(prim.signs < 0, theta_rev, max(theta_max, abs(_wrap(yaw - zeta))))
+                ok &= (np.abs(th) <= bound[:, None]).all(axis=1) & (clear >= need)
             t_child = None
             if mv is not None and ok.any():
                 # arrival time at each sample; a cusp (direction change) costs a stop and a start
