@@ -9,7 +9,7 @@
   interleaved, the fastest counts. The local pool's parallel entries also carry ``startup_s`` (its
   worker processes' start-up, measured apart, :func:`datagen.generate.pool_startup_s`) and the raw
   output a per-phase breakdown of every local run (``breakdown``: driver and worker CPU seconds, the
-  machine's load average).
+  cores the run got (CPU seconds per wall second), the machine's load average).
 
 What a wall time includes: for the local pool everything a run does (spawning its worker processes
 included, as every local run does: ``startup_s`` says how much of it that is); for Ray a run on an
@@ -73,6 +73,9 @@ def _timed(cfg: DatagenConfig, out: Path, workers: int, backend: str, phases: li
                 "wall_s": wall,
                 "driver_cpu_s": time.process_time() - c0,
                 "worker_cpu_s": max(0.0, children_s),
+                # CPU the run got per second of its wall time (<= workers + driver): below the worker count
+                # on a loaded machine, where other processes take the cores the pool asked for
+                "cores_used": (time.process_time() - c0 + max(0.0, children_s)) / wall,
                 "load_avg_1min": [load0, os.getloadavg()[0]],
             }
         )

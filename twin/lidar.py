@@ -36,13 +36,17 @@ class Lidar:
         self.r_xy_list = [xy_radius(m, g) for g in self.targets]
         self.mask = np.zeros(self.n, dtype=bool)
         self.no_return = np.full(self.n, np.inf)
+        self._d: mujoco.MjData | None = None
+        self._R = np.eye(3)
+        self._pnt = np.zeros(3)
 
     def scan(self, d: mujoco.MjData) -> tuple[np.ndarray, tuple[float, float, float]]:
         """Ranges (inf = no return within [range_min, range_max]) and the LiDAR's world (x, y, yaw)."""
-        R = d.site_xmat[self.site].reshape(3, 3)
-        pnt = d.site_xpos[self.site]
-        px, py = float(pnt[0]), float(pnt[1])
-        yaw = math.atan2(R[1, 0], R[0, 0])
+        if d is not self._d:  # views into this MjData's fixed-size arrays (they update in place), made once
+            self._d, self._R, self._pnt = d, d.site_xmat[self.site].reshape(3, 3), d.site_xpos[self.site]
+        R, pnt = self._R, self._pnt
+        px, py = pnt.item(0), pnt.item(1)
+        yaw = math.atan2(R.item(1, 0), R.item(0, 0))
         r = self.no_return.copy()
         if len(self.targets) == 0:
             return r, (px, py, yaw)
