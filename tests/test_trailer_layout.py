@@ -71,8 +71,11 @@ def test_castor_wheels_hang_under_a_swivel_body(trailer):
     w = ids.trailer_wheels
     for g, sw in zip(w.tyre_geoms, w.swivel_dofs, strict=True):
         b = int(m.geom_bodyid[g])
-        if sw >= 0:  # castor: tyre body -> castor body with the one swivel joint -> trailer
+        if sw >= 0:  # castor: tyre body -> (tyre tread, twin.tyre) -> castor body with the one swivel joint -> trailer
             castor = int(m.body_parentid[b])
+            if m.body(castor).name.endswith("_tread"):
+                assert m.body_jntnum[castor] == 2  # lateral deflection + contact-line angle
+                castor = int(m.body_parentid[castor])
             assert int(m.body_parentid[castor]) == ids.trailer_body
             j = int(m.body_jntadr[castor])
             assert m.joint(j).name.startswith(N.TRAILER + N.SWIVEL_JOINT_PREFIX)

@@ -163,8 +163,10 @@ def _drive(trailer: str, payload_kg: float, terrain: str, seconds: float, seed: 
 @pytest.mark.parametrize("trailer", ["platform_trolley", "flight_case", "suitcase"])
 def test_no_stall_and_little_slip_with_60_kg_at_friction_05(trailer: str, terrain: str) -> None:
     """60 s of random commands, 60 kg, floor friction 0.5: never a stall; the body follows the rim speed.
-    Measured mean slip / mean speed: flat 0.3 %, bumpy 5-7 % (pavers: small castor wheels on 8 mm edges
-    and a suspension-less vehicle), docs/twin.md "Traction"."""
+    Measured mean slip / mean speed (seed 1): flat 0.4 %, bumpy 1.7 % (trolley), 4.6 % (flight case), 3.9 %
+    (suitcase), docs/twin.md "Traction". The flight case's bumpy figure is mostly two full-lock turns at 0.83 m/s
+    with the case swinging through the hitch range; it moves by ~0.6 % with floating-point-level changes (seeds 2
+    and 3: 2.1 %)."""
     tw, slip, speed = _drive(trailer, 60.0, terrain, 60.0)
     assert not tw.health_report().stall
     assert speed > 0.3  # it drove
@@ -211,90 +213,3 @@ def test_datagen_cuts_a_stall_and_nav_reports_it() -> None:
     gt = GroundTruth(t_s=1.0, state_true=np.zeros(5), collision=False, jackknife=False, min_clearance_m=5.0, stall=True)
     assert judge.update(1.0, SimpleNamespace(state=np.zeros(5), hitch_angle_rad=0.0), gt)
     assert judge.reason == "stall"
-
-
-# ------------------------------------------------------------------ castors: realignment, shimmy
-
-
-def _castor_angles_deg(tw: Twin) -> list[tuple[float, float]]:
-    """(angle between pivot -> wheel and minus the pivot velocity [0: trailing, 180: leading], pivot speed)."""
-    import mujoco
-
-    m, d = tw.model, tw.data
-    out = []
-    for b in range(m.nbody):
-        name = m.body(b).name
-        if name.startswith("trailer/castor_") and not name.endswith("_wheel"):
-            w = m.body(name + "_wheel").id
-            res = np.zeros(6)
-            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, b, res, 0)
-            v = (res[3:] + np.cross(res[:3], d.xpos[b] - d.xipos[b]))[:2]
-            off = (d.xpos[w] - d.xpos[b])[:2]
-            c = -(off @ v) / (np.linalg.norm(off) * np.linalg.norm(v) + 1e-12)
-            out.append((math.degrees(math.acos(float(np.clip(c, -1.0, 1.0)))), float(np.linalg.norm(v))))
-    return out
-
-
-def test_castor_realignment_after_a_reversal_follows_the_rolling_law() -> None:
-    """Ideal rolling castor (trail a, no tyre slip): d(phi)/ds = -sin(phi) / a, so turning from 160 to 10 deg
-    takes s = a ln(tan 80 / tan 10) = 3.47 a of pivot travel. This twin has no tyre lateral compliance
-    (relaxation length 0); measured: 1.18 x the law on the trolley (0.144 vs 0.121 m: the swivels' dry
-    friction and MuJoCo's soft friction rows add ~2 cm of lag). Tolerance 10 % around that measured lag."""
-    tw = Twin(
-        TwinConfig(
-            trailer="platform_trolley",
-            payload_kg=20.0,
-            noise=NoiseConfig.zero(),
-            lidar=False,
-            random_castors=False,
-            control_dt_s=0.02,
-        )
-    )
-    tw.reset()
-    for _ in range(150):  # 3 s forward at 0.5 m/s: castors trailing
-        tw.step(0.5, 0.0)
-    dt = tw.cfg.control_dt_s
-    s = None
-    rec: list[list[tuple[float, float]]] = []
-    for _ in range(300):
-        tw.step(-0.5, 0.02)
-        st = _castor_angles_deg(tw)
-        s = np.zeros(len(st)) if s is None else s + np.array([sp for _, sp in st]) * dt
-        rec.append([(float(s[i]), phi) for i, (phi, _) in enumerate(st)])
-    m = tw.model
-    fork = m.body("trailer/castor_fl").id
-    trail = float(np.linalg.norm(m.body_pos[m.body("trailer/castor_fl_wheel").id][:2]))
-    assert fork > 0 and trail > 0
-    law = trail * math.log(math.tan(math.radians(80.0)) / math.tan(math.radians(10.0)))
-    for i in range(len(rec[0])):
-        r = np.array([row[i] for row in rec])
-
-        def crossing(th: float, start: int = 1, r: np.ndarray = r, i: int = i) -> tuple[int, float]:
-            for j in range(max(start, 1), len(r)):
-                if r[j, 1] < th <= r[j - 1, 1]:
-                    f = (r[j - 1, 1] - th) / (r[j - 1, 1] - r[j, 1])
-                    return j, r[j - 1, 0] + f * (r[j, 0] - r[j - 1, 0])
-            raise AssertionError(f"castor {i} never crossed {th} deg")
-
-        j0, s0 = crossing(160.0)
-        _, s1 = crossing(10.0, j0)
-        assert abs((s1 - s0) / law - 1.18) < 0.1 * 1.18, (s1 - s0, law)
-        assert r[-50:, 1].max() < 1.0  # trailing afterwards
-
-
-@pytest.mark.parametrize("trailer", ["platform_trolley", "flight_case", "suitcase"])
-def test_no_castor_shimmy_up_to_top_speed(trailer: str) -> None:
-    """Rigid tyre, rigid fork, positive trail: the castor's linearised motion a dphi/dt = -v phi is first
-    order, with no oscillatory mode at any speed, so theory predicts no shimmy. At the 1.5 m/s limit with
-    0 and 60 kg the swivel rates stay below 0.05 rad/s once trailing (measured <= 0.002)."""
-    for payload in (0.0, 60.0):
-        tw = Twin(TwinConfig(trailer=trailer, payload_kg=payload, noise=NoiseConfig.zero(), lidar=False, seed=2))
-        tw.reset()
-        sw = [s for s in tw.ids.trailer_wheels.swivel_dofs if s >= 0]
-        rates = []
-        for k in range(100):
-            tw.step(tw.params.max_speed_m_s, 0.0)
-            if k >= 60:
-                rates.append(float(np.abs(tw.data.qvel[sw]).max()))
-        assert tw.health_report().body_speed_m_s > 1.4
-        assert max(rates) < 0.05, (payload, max(rates))

@@ -95,7 +95,7 @@ def _castor_misalignment_deg(tw: Twin) -> list[float]:
     out = []
     for b in range(m.nbody):
         name = m.body(b).name
-        if name.startswith("trailer/castor_") and not name.endswith("_wheel"):
+        if name.startswith("trailer/castor_") and not name.endswith(("_wheel", "_tread")):
             w = m.body(name + "_wheel").id
             v = body_velocity(tw, b)[:2]
             off = (d.xpos[w] - d.xpos[b])[:2]

@@ -21,6 +21,9 @@ Until the first refresh (and for ``twin info``) the static loads are used: the n
 rig has settled at rest on a flat floor, computed on a scratch ``MjData`` far away from the arena
 (x = -1000 m: the flat floor or the bumpy scene's safety plane; no obstacles), at a fixed floor friction
 and with all of these frictions zeroed first, so they depend only on the model and payload.
+
+Castor tyres with lateral compliance and a relaxation length are ``twin.tyre``: :class:`WheelLoads` holds them and
+refreshes their straight-tangent coupling at the low-level rate (``refresh_tyres``).
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ import mujoco
 import numpy as np
 
 from twin import names as N
+from twin.tyre import castor_tyres
 
 SETTLE_S = 0.6  # s at rest before the loads are read (the trailer stops bouncing within ~0.3 s)
 FAR_X_M = -1000.0  # settle position: outside the arena, on a plane, no obstacles
@@ -90,9 +94,11 @@ def trailer_wheels(m: mujoco.MjModel, trailer_bodies: tuple[int, ...]) -> Traile
             continue
         swivel = -1
         parent = int(m.body_parentid[b])
-        for j in range(m.body_jntadr[parent], m.body_jntadr[parent] + m.body_jntnum[parent]):
-            if m.joint(j).name.startswith(N.TRAILER + N.SWIVEL_JOINT_PREFIX):
-                swivel = int(m.jnt_dofadr[j])
+        for _ in range(2):  # the fork: the wheel's parent, or its grandparent above a tyre tread (twin.tyre)
+            for j in range(m.body_jntadr[parent], m.body_jntadr[parent] + m.body_jntnum[parent]):
+                if m.joint(j).name.startswith(N.TRAILER + N.SWIVEL_JOINT_PREFIX):
+                    swivel = int(m.jnt_dofadr[j])
+            parent = int(m.body_parentid[parent])
         geoms.append(g)
         spins.append(int(m.jnt_dofadr[spin_j[0]]))
         swivels.append(swivel)
@@ -192,6 +198,8 @@ class WheelLoads:
         self.law = castor_law(m)
         self.static = np.asarray(static_loads_n, float).copy()
         self.loads_n = self.static.copy()
+        self.tyres = castor_tyres(m, wheels.tyre_geoms, wheels.spin_dofs)
+        self._tilt_sigma = self.tyres.tilt_sigma_m(self.static[self.tyres.wheel_index])
         self._index = {g: k for k, g in enumerate(wheels.tyre_geoms)}
         self._fl_dofs = list(wheels.spin_dofs) + [s for s in wheels.swivel_dofs if s >= 0]
         self._castor = [k for k, s in enumerate(wheels.swivel_dofs) if s >= 0]
@@ -200,6 +208,7 @@ class WheelLoads:
 
     def reset(self) -> None:
         self.loads_n = self.static.copy()
+        self.tyres.reset(self.m)
         if self.wheels.tyre_geoms:
             write_wheel_friction(self.m, self.wheels, self.law, self.loads_n)
 
@@ -222,6 +231,10 @@ class WheelLoads:
         swivel = [law.preload_nm + law.arm_m * n[k] for k in self._castor]
         m.dof_frictionloss[self._fl_dofs] = roll + swivel  # write_wheel_friction's numbers
         return self.loads_n
+
+    def refresh_tyres(self, d: mujoco.MjData) -> None:
+        """The castor tyres' straight-tangent coupling for the rolling direction and load now (twin.tyre)."""
+        self.tyres.refresh(self.m, d, self._tilt_sigma)
 
     def mu_factors(self) -> np.ndarray:
         """Load-sensitivity factor of each tyre's friction coefficient for the current loads (CastorLaw.mu_factor)."""

@@ -78,6 +78,8 @@ NUM_SWIVEL_PRELOAD = TRAILER + "swivel_torque_preload_nm"  # load-independent sw
 NUM_ROLLING_EXPONENT = TRAILER + "rolling_resistance_exponent"  # F_rr ~ N^e
 NUM_ROLLING_REF_LOAD = TRAILER + "rolling_reference_load_n"  # N_ref of C_rr and of the friction load law
 NUM_FRICTION_LOAD_SENSITIVITY = TRAILER + "friction_load_sensitivity"  # mu(N) = mu (1 + p (N / N_ref - 1))
+NUM_TYRE_CORNERING_FACTOR = TRAILER + "tyre_cornering_stiffness_factor"  # p_Ky1 of C_Fa(N) (twin.tyre)
+NUM_TYRE_CORNERING_LOAD_FACTOR = TRAILER + "tyre_cornering_stiffness_load_factor"  # p_Ky2 of C_Fa(N)
 
 # payload
 PLATE_BODY = PAYLOAD + "plate"

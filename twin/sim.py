@@ -277,7 +277,10 @@ class Twin:
         low, nsub, sub = self._low, self._n_sub, self._sub_steps
         dynamic, patches = bool(self._paths), bool(self.cfg.friction_patches)
         mon, err, slider = self._collisions, self._errors, self.slider
+        tyres = self._wheel_loads if len(self._wheel_loads.tyres.tilt_eq) else None
         for _ in range(nsub):
+            if tyres is not None:  # castor tyres' straight tangent for the rolling direction now (twin.tyre)
+                tyres.refresh_tyres(d)
             if err is None:
                 low.update(v, delta)
             else:  # twin.latency: the command sent some sub-steps ago, through the servo lag

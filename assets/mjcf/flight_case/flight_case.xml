@@ -17,6 +17,9 @@
     <numeric name="rolling_resistance_exponent" data="1.3333"/>
     <numeric name="rolling_reference_load_n" data="100"/>
     <numeric name="friction_load_sensitivity" data="-0.1"/>
+    <!-- castor tyres (twin/tyre.py): cornering stiffness C_Fa(N) = p_Ky1 N_ref sin(2 atan(N / (p_Ky2 N_ref))) -->
+    <numeric name="tyre_cornering_stiffness_factor" data="12"/>
+    <numeric name="tyre_cornering_stiffness_load_factor" data="1.7"/>
   </custom>
   <default>
     <default class="flight_case">
@@ -32,6 +35,13 @@
       </default>
       <default class="flight_case_wheel_joint">
         <joint type="hinge" axis="0 1 0" damping="0.0005" armature="0.0003" solreffriction="0.004 1" solimpfriction="0.99 0.999 0.001 0.5 2"/>
+      </default>
+      <default class="flight_case_tyre_lateral">
+        <!-- tyre lateral carcass: stiffness C_Fy (N/m), carcass damping (N s/m); armature: see twin/tyre.py -->
+        <joint type="slide" axis="0 1 0" stiffness="80000" damping="100" armature="3"/>
+      </default>
+      <default class="flight_case_tyre_yaw">
+        <joint type="hinge" axis="0 0 1"/>
       </default>
       <default class="flight_case_swivel_joint">
         <joint type="hinge" axis="0 0 1" damping="0.003" armature="0" solreffriction="0.004 1" solimpfriction="0.99 0.999 0.001 0.5 2"/>
@@ -65,43 +75,78 @@
         <inertial pos="-0.0150 0 -0.0200" mass="0.1" diaginertia="0.00008 0.00008 0.00004"/>
         <joint name="swivel_fl" class="flight_case_swivel_joint"/>
         <geom class="flight_case_visual" type="capsule" fromto="0 0 0 -0.03 0 -0.04" size="0.005"/>
-        <body name="castor_fl_wheel" pos="-0.03 0 -0.04">
-          <inertial pos="0 0 0" mass="0.1" diaginertia="0.00004 0.00006 0.00004"/>
-          <joint name="castor_fl_wheel" class="flight_case_wheel_joint"/>
-          <geom name="castor_fl_tyre" class="flight_case_tyre"/>
+        <!-- tyre tread (twin/tyre.py): lateral deflection v_1 (carcass spring) and contact-line angle psi,
+             tied by the equality castor_fl_tyre_tilt; the wheel below keeps its frictional contact -->
+        <body name="castor_fl_tread" pos="-0.03 0 -0.04">
+          <inertial pos="0 0 0" mass="0.001" diaginertia="1e-7 1e-7 1e-7"/>
+          <joint name="castor_fl_tyre_lateral" class="flight_case_tyre_lateral"/>
+          <joint name="castor_fl_tyre_yaw" class="flight_case_tyre_yaw"/>
+          <body name="castor_fl_wheel">
+            <inertial pos="0 0 0" mass="0.1" diaginertia="0.00004 0.00006 0.00004"/>
+            <joint name="castor_fl_wheel" class="flight_case_wheel_joint"/>
+            <geom name="castor_fl_tyre" class="flight_case_tyre"/>
+          </body>
         </body>
       </body>
       <body name="castor_fr" pos="-0.41 -0.19 -0.12">
         <inertial pos="-0.0150 0 -0.0200" mass="0.1" diaginertia="0.00008 0.00008 0.00004"/>
         <joint name="swivel_fr" class="flight_case_swivel_joint"/>
         <geom class="flight_case_visual" type="capsule" fromto="0 0 0 -0.03 0 -0.04" size="0.005"/>
-        <body name="castor_fr_wheel" pos="-0.03 0 -0.04">
-          <inertial pos="0 0 0" mass="0.1" diaginertia="0.00004 0.00006 0.00004"/>
-          <joint name="castor_fr_wheel" class="flight_case_wheel_joint"/>
-          <geom name="castor_fr_tyre" class="flight_case_tyre"/>
+        <!-- tyre tread (twin/tyre.py): lateral deflection v_1 (carcass spring) and contact-line angle psi,
+             tied by the equality castor_fr_tyre_tilt; the wheel below keeps its frictional contact -->
+        <body name="castor_fr_tread" pos="-0.03 0 -0.04">
+          <inertial pos="0 0 0" mass="0.001" diaginertia="1e-7 1e-7 1e-7"/>
+          <joint name="castor_fr_tyre_lateral" class="flight_case_tyre_lateral"/>
+          <joint name="castor_fr_tyre_yaw" class="flight_case_tyre_yaw"/>
+          <body name="castor_fr_wheel">
+            <inertial pos="0 0 0" mass="0.1" diaginertia="0.00004 0.00006 0.00004"/>
+            <joint name="castor_fr_wheel" class="flight_case_wheel_joint"/>
+            <geom name="castor_fr_tyre" class="flight_case_tyre"/>
+          </body>
         </body>
       </body>
       <body name="castor_rl" pos="-0.79 0.19 -0.12">
         <inertial pos="-0.0150 0 -0.0200" mass="0.1" diaginertia="0.00008 0.00008 0.00004"/>
         <joint name="swivel_rl" class="flight_case_swivel_joint"/>
         <geom class="flight_case_visual" type="capsule" fromto="0 0 0 -0.03 0 -0.04" size="0.005"/>
-        <body name="castor_rl_wheel" pos="-0.03 0 -0.04">
-          <inertial pos="0 0 0" mass="0.1" diaginertia="0.00004 0.00006 0.00004"/>
-          <joint name="castor_rl_wheel" class="flight_case_wheel_joint"/>
-          <geom name="castor_rl_tyre" class="flight_case_tyre"/>
+        <!-- tyre tread (twin/tyre.py): lateral deflection v_1 (carcass spring) and contact-line angle psi,
+             tied by the equality castor_rl_tyre_tilt; the wheel below keeps its frictional contact -->
+        <body name="castor_rl_tread" pos="-0.03 0 -0.04">
+          <inertial pos="0 0 0" mass="0.001" diaginertia="1e-7 1e-7 1e-7"/>
+          <joint name="castor_rl_tyre_lateral" class="flight_case_tyre_lateral"/>
+          <joint name="castor_rl_tyre_yaw" class="flight_case_tyre_yaw"/>
+          <body name="castor_rl_wheel">
+            <inertial pos="0 0 0" mass="0.1" diaginertia="0.00004 0.00006 0.00004"/>
+            <joint name="castor_rl_wheel" class="flight_case_wheel_joint"/>
+            <geom name="castor_rl_tyre" class="flight_case_tyre"/>
+          </body>
         </body>
       </body>
       <body name="castor_rr" pos="-0.79 -0.19 -0.12">
         <inertial pos="-0.0150 0 -0.0200" mass="0.1" diaginertia="0.00008 0.00008 0.00004"/>
         <joint name="swivel_rr" class="flight_case_swivel_joint"/>
         <geom class="flight_case_visual" type="capsule" fromto="0 0 0 -0.03 0 -0.04" size="0.005"/>
-        <body name="castor_rr_wheel" pos="-0.03 0 -0.04">
-          <inertial pos="0 0 0" mass="0.1" diaginertia="0.00004 0.00006 0.00004"/>
-          <joint name="castor_rr_wheel" class="flight_case_wheel_joint"/>
-          <geom name="castor_rr_tyre" class="flight_case_tyre"/>
+        <!-- tyre tread (twin/tyre.py): lateral deflection v_1 (carcass spring) and contact-line angle psi,
+             tied by the equality castor_rr_tyre_tilt; the wheel below keeps its frictional contact -->
+        <body name="castor_rr_tread" pos="-0.03 0 -0.04">
+          <inertial pos="0 0 0" mass="0.001" diaginertia="1e-7 1e-7 1e-7"/>
+          <joint name="castor_rr_tyre_lateral" class="flight_case_tyre_lateral"/>
+          <joint name="castor_rr_tyre_yaw" class="flight_case_tyre_yaw"/>
+          <body name="castor_rr_wheel">
+            <inertial pos="0 0 0" mass="0.1" diaginertia="0.00004 0.00006 0.00004"/>
+            <joint name="castor_rr_wheel" class="flight_case_wheel_joint"/>
+            <geom name="castor_rr_tyre" class="flight_case_tyre"/>
+          </body>
         </body>
       </body>
       </body>
     </body>
   </worldbody>
+  <equality>
+    <!-- straight-tangent tyres (twin/tyre.py): psi = c v_1, c written at run time -->
+    <joint name="castor_fl_tyre_tilt" joint1="castor_fl_tyre_yaw" joint2="castor_fl_tyre_lateral" polycoef="0 0 0 0 0"/>
+    <joint name="castor_fr_tyre_tilt" joint1="castor_fr_tyre_yaw" joint2="castor_fr_tyre_lateral" polycoef="0 0 0 0 0"/>
+    <joint name="castor_rl_tyre_tilt" joint1="castor_rl_tyre_yaw" joint2="castor_rl_tyre_lateral" polycoef="0 0 0 0 0"/>
+    <joint name="castor_rr_tyre_tilt" joint1="castor_rr_tyre_yaw" joint2="castor_rr_tyre_lateral" polycoef="0 0 0 0 0"/>
+  </equality>
 </mujoco>

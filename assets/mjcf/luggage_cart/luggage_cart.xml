@@ -18,6 +18,9 @@
     <numeric name="rolling_resistance_exponent" data="1.3333"/>
     <numeric name="rolling_reference_load_n" data="100"/>
     <numeric name="friction_load_sensitivity" data="-0.1"/>
+    <!-- castor tyres (twin/tyre.py): cornering stiffness C_Fa(N) = p_Ky1 N_ref sin(2 atan(N / (p_Ky2 N_ref))) -->
+    <numeric name="tyre_cornering_stiffness_factor" data="22.5"/>
+    <numeric name="tyre_cornering_stiffness_load_factor" data="1.7"/>
   </custom>
   <default>
     <default class="cart">
@@ -33,6 +36,13 @@
       </default>
       <default class="cart_wheel_joint">
         <joint type="hinge" axis="0 1 0" damping="0.0005" armature="0.001" solreffriction="0.004 1" solimpfriction="0.99 0.999 0.001 0.5 2"/>
+      </default>
+      <default class="cart_tyre_lateral">
+        <!-- tyre lateral carcass: stiffness C_Fy (N/m), carcass damping (N s/m); armature: see twin/tyre.py -->
+        <joint type="slide" axis="0 1 0" stiffness="80000" damping="100" armature="3"/>
+      </default>
+      <default class="cart_tyre_yaw">
+        <joint type="hinge" axis="0 0 1"/>
       </default>
       <default class="cart_swivel_joint">
         <joint type="hinge" axis="0 0 1" damping="0.01" armature="0" solreffriction="0.004 1" solimpfriction="0.99 0.999 0.001 0.5 2"/>
@@ -70,20 +80,34 @@
         <inertial pos="-0.02 0 -0.04" mass="0.4" diaginertia="0.0006 0.0006 0.0003"/>
         <joint name="swivel_fl" class="cart_swivel_joint"/>
         <geom class="cart_visual" type="capsule" fromto="0 0 0 -0.045 0 -0.085" size="0.008"/>
-        <body name="castor_fl_wheel" pos="-0.045 0 -0.085">
-          <inertial pos="0 0 0" mass="0.5" diaginertia="0.0008 0.0014 0.0008"/>
-          <joint name="castor_fl_wheel" class="cart_wheel_joint"/>
-          <geom name="castor_fl_tyre" class="cart_tyre"/>
+        <!-- tyre tread (twin/tyre.py): lateral deflection v_1 (carcass spring) and contact-line angle psi,
+             tied by the equality castor_fl_tyre_tilt; the wheel below keeps its frictional contact -->
+        <body name="castor_fl_tread" pos="-0.045 0 -0.085">
+          <inertial pos="0 0 0" mass="0.001" diaginertia="1e-7 1e-7 1e-7"/>
+          <joint name="castor_fl_tyre_lateral" class="cart_tyre_lateral"/>
+          <joint name="castor_fl_tyre_yaw" class="cart_tyre_yaw"/>
+          <body name="castor_fl_wheel">
+            <inertial pos="0 0 0" mass="0.5" diaginertia="0.0008 0.0014 0.0008"/>
+            <joint name="castor_fl_wheel" class="cart_wheel_joint"/>
+            <geom name="castor_fl_tyre" class="cart_tyre"/>
+          </body>
         </body>
       </body>
       <body name="castor_fr" pos="-0.78 -0.27 -0.04">
         <inertial pos="-0.02 0 -0.04" mass="0.4" diaginertia="0.0006 0.0006 0.0003"/>
         <joint name="swivel_fr" class="cart_swivel_joint"/>
         <geom class="cart_visual" type="capsule" fromto="0 0 0 -0.045 0 -0.085" size="0.008"/>
-        <body name="castor_fr_wheel" pos="-0.045 0 -0.085">
-          <inertial pos="0 0 0" mass="0.5" diaginertia="0.0008 0.0014 0.0008"/>
-          <joint name="castor_fr_wheel" class="cart_wheel_joint"/>
-          <geom name="castor_fr_tyre" class="cart_tyre"/>
+        <!-- tyre tread (twin/tyre.py): lateral deflection v_1 (carcass spring) and contact-line angle psi,
+             tied by the equality castor_fr_tyre_tilt; the wheel below keeps its frictional contact -->
+        <body name="castor_fr_tread" pos="-0.045 0 -0.085">
+          <inertial pos="0 0 0" mass="0.001" diaginertia="1e-7 1e-7 1e-7"/>
+          <joint name="castor_fr_tyre_lateral" class="cart_tyre_lateral"/>
+          <joint name="castor_fr_tyre_yaw" class="cart_tyre_yaw"/>
+          <body name="castor_fr_wheel">
+            <inertial pos="0 0 0" mass="0.5" diaginertia="0.0008 0.0014 0.0008"/>
+            <joint name="castor_fr_wheel" class="cart_wheel_joint"/>
+            <geom name="castor_fr_tyre" class="cart_tyre"/>
+          </body>
         </body>
       </body>
       <!-- rear rigid wheels: fixed to the deck, 0.08 m inside the rear corners; site "axle": their
@@ -102,4 +126,9 @@
       </body>
     </body>
   </worldbody>
+  <equality>
+    <!-- straight-tangent tyres (twin/tyre.py): psi = c v_1, c written at run time -->
+    <joint name="castor_fl_tyre_tilt" joint1="castor_fl_tyre_yaw" joint2="castor_fl_tyre_lateral" polycoef="0 0 0 0 0"/>
+    <joint name="castor_fr_tyre_tilt" joint1="castor_fr_tyre_yaw" joint2="castor_fr_tyre_lateral" polycoef="0 0 0 0 0"/>
+  </equality>
 </mujoco>
