@@ -123,10 +123,10 @@ def test_castor_realignment_after_a_reversal_matches_the_tyre_model() -> None:
     deg off trailing. Model prediction (twin.tyre): the castor angle phi (from minus the pivot velocity) obeys
     e dphi/ds = -sin(phi - alpha_t) - e dchi/ds along the pivot's MEASURED path (chi: heading of the pivot
     velocity; the reversing trolley yaws, which alone makes the straight-line law 3.47 e 19 % short), with the tyre
-    slip angle alpha_t = (tau_s / e) / C_eff that carries the side force overcoming the swivel's dry friction
-    tau_s: C_eff = 1 / (1 / C_Fa + 1 / (c_c V)), the straight-tangent tyre in series with the contact creep c_c
-    (5000 N s/m, test above). The relaxation length itself adds < 1 mm here (the fork is light: the tyre's side
-    force is a few N). Measured: 0.993-0.997 x the prediction; 1.19 x the straight-line law."""
+    slip angle alpha_t = (tau_s / e) / C_Fa(N) that carries the side force overcoming the swivel's dry friction
+    tau_s (the contact's own creep, test above, in series with C_Fa would add 0.3 mm). The relaxation length itself
+    adds < 1 mm here (the fork is light: the tyre's side force is a few N). Measured: 0.99 x the prediction; 1.19 x
+    the straight-line law."""
     tw = _twin("platform_trolley", 20.0, random_castors=False, control_dt_s=0.02)
     m, d = tw.model, tw.data
     tw.reset()
@@ -143,10 +143,10 @@ def test_castor_realignment_after_a_reversal_matches_the_tyre_model() -> None:
     dt = tw.cfg.control_dt_s
     law = tw._wheel_loads.law
     tau_s = law.swivel_torque_nm(loads)
-    c_eff = 1.0 / (1.0 / ty.cornering_stiffness_n_rad(loads) + 1.0 / (5000.0 * 0.5))
+    c_fa = ty.cornering_stiffness_n_rad(loads)
     for i in range(2):
         e = float(ty.trail_m[i])
-        alpha_t = float(tau_s[i] / e / c_eff[i])
+        alpha_t = float(tau_s[i] / e / c_fa[i])
         ang = np.abs(np.degrees(arr[:, i, 0]))
         s = np.cumsum(arr[:, i, 1] * dt)
         chi = np.unwrap(arr[:, i, 2])
