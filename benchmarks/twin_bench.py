@@ -102,6 +102,7 @@ def run_twin_bench(
 # Twin.step's parts (attribute path on the twin -> name); nested ones ("of which") are inside the one above them
 STEP_PARTS: tuple[tuple[str, str], ...] = (
     ("_collisions.begin_step", "collision_gate"),
+    ("_wheel_loads.refresh_tyres", "castor_tyres"),
     ("_low.update", "low_level"),
     ("slider.refresh", "slider"),
     ("_collisions.latch", "contact_latch"),
