@@ -167,3 +167,13 @@ def test_forward_plans_keep_one_segment():
     assert pm.direction == 1 and pm.segments == [(0, 60, 1)] and pm.n_reverse_plans == 0
     ref, _, _ = pm.reference(obs(0.0, 0.0).state, N)
     assert ref.shape == (N + 1, 3) and ref[0, 0] == 0.0 and ref[0, 2] == 0.0  # rear-axle poses
+
+
+def test_standing_still_on_a_reverse_segment_straightens_forward(pm):
+    lc = LoopConfig()
+    n = int(round(lc.stop_replan_s / DT))
+    for k in range(n - 2):  # the fixture's first update stood still too
+        pm.update(Stack(), obs(4.5, 0.0, theta=0.4, t=0.1 * k))
+    assert pm.direction == -1 and pm.n_reverse_stuck == 0
+    pm.update(Stack(), obs(4.5, 0.0, theta=0.4, t=0.1 * n))
+    assert pm.n_reverse_stuck == 1 and pm.direction == 1 and pm.n_straighten == 1 and pm.n_reverse_aborts == 0

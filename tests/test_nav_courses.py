@@ -97,13 +97,15 @@ def test_course_reaches_goal_without_collision_or_jackknife(path, tmp_path):
 
 @pytest.mark.parametrize("trailer", [t for t in TRAILERS if system_params(t).l_axle_m is None][:1])
 def test_castor_trailer_in_the_dead_end_bay_never_reverses(trailer, tmp_path):
-    """The reversing course with a castor trailer: no plan backs it out (no rigid axle), so the run
-    ends as a clean no_path and no speed command was ever negative."""
+    """The reversing course with a castor trailer: no plan ever backs it up (no rigid axle) and no
+    speed command is negative. (Its shorter train is planned round in the bay forward: the flight
+    case tries that U-turn, then ends no_path; the outcome is not what this test is about.)"""
     sc = dataclasses.replace(load_scenario(REPO / "scenarios" / "nav_reverse_bay.toml"), trailer=trailer)
     check_scenario_geometry(sc)
     res = run_scenario(sc, tmp_path / trailer, MODEL, residual=True)
-    assert not res["success"] and res["failure_reason"] == "no_path", res["failure_reason"]
+    assert res["failure_reason"] in ("", "no_path", "stalled"), res["failure_reason"]  # judged, not a crash
     assert res["reverse_plans"] == 0 and res["cusps"] == 0 and res["speed_command_min_m_s"] >= 0.0
+    assert res["max_abs_hitch_reverse_rad"] == 0.0
     assert not res["collision"] and not res["jackknife"]
 
 

@@ -64,6 +64,7 @@ class PathManager:
         self.n_cusps = 0  # direction changes driven (segment switches)
         self.n_reverse_plans = 0  # delivered paths with a reverse segment
         self.n_reverse_aborts = 0  # reverse segments dropped: hitch past the planner's limit
+        self.n_reverse_stuck = 0  # ... and because the train stood still on one for stop_replan_s
         self.executor = executor  # nav.loop.async_plan executor; None: lock-step, built on first use
         self._lockstep = LockstepPlanner
         self.goal_f = np.asarray(goal_pose_f, dtype=float)
@@ -107,11 +108,16 @@ class PathManager:
 
             self.executor = self._lockstep(stack, PlannerConfig().expansions_per_tick)
         pose = np.array([state[IX], state[IY], state[IPSI]], dtype=float)
-        # stopped short of the goal for a while: plan again from here
+        # stopped short of the goal for a while: plan again from here; standing on a reverse segment
+        # (the MPC found no way back from the trailer's angle within its horizon): drive the
+        # forward straightening run first, then plan again from the straighter state
         if abs(float(obs.input_meas[IV])) < lc.stop_speed_m_s:
             self._stopped_s += self.dt_s
             if self._stopped_s >= lc.stop_replan_s and self.tracker is not None:
                 self.replan_flag, self._stopped_s = True, 0.0
+                if self.direction < 0:
+                    self.n_reverse_stuck += 1
+                    self._drop_reverse(stack, pose, float(state[IZETA]))
         else:
             self._stopped_s = 0.0
         step = PlanStep()
@@ -171,6 +177,12 @@ class PathManager:
         if limit is None or abs(theta) <= float(limit):
             return False
         self.n_reverse_aborts += 1
+        self._drop_reverse(stack, pose, zeta_rad)
+        return True
+
+    def _drop_reverse(self, stack, pose: np.ndarray, zeta_rad: float) -> None:
+        """Give the reverse segment up: the forward straightening run (or no reference, braking,
+        without one), and a new plan as soon as the interval allows."""
         path = stack.straighten(stack.grid(), pose, zeta_rad)
         if path is not None:
             self._track(path, overrun_m=0.0)
@@ -179,7 +191,6 @@ class PathManager:
             self.tracker, self.path = None, None
             self.segments, self.seg_i, self.seg_first, self.direction = [(0, 0, 1)], 0, 0, 1
         self.replan_flag = True
-        return True
 
     def _track(self, path, overrun_m: float) -> None:
         """Make ``path`` (a planner Path, or bare (K, 3) poses) the reference, from its first segment."""

@@ -523,11 +523,12 @@ def _result(
         "straightening_manoeuvres": int(loop.paths.n_straighten),
         # reversing (rigid-axle trailers): rear-axle distance driven backwards (twin ground truth when
         # the robot has it), cusps driven, plans with a reverse segment, reverse segments dropped
-        # because the hitch passed the planner's limit
+        # because the hitch passed the planner's limit / because the train stood still on one
         "reverse_m": float(judge.reversed_m),
         "cusps": int(loop.paths.n_cusps),
         "reverse_plans": int(loop.paths.n_reverse_plans),
         "reverse_hitch_aborts": int(loop.paths.n_reverse_aborts),
+        "reverse_stuck_aborts": int(loop.paths.n_reverse_stuck),
         "speed_command_min_m_s": float(min((float(u[IV]) for u in loop.commands), default=0.0)),
         "max_abs_hitch_reverse_rad": float(loop.hitch_reverse_max_rad),
         "planner": {
