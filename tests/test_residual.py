@@ -394,7 +394,8 @@ def test_adaptive_is_never_much_worse_than_the_better_of_f_and_f_plus_e(plant_mo
     (noise) adaptive <= 1.05 min(f, f + e) at every k; under a drift the residual pays off, lambda is
     high early, adaptive beats f at k = 1..5 and beats eq. 8 over the horizon. (Under the drift the
     1.05 bound does NOT hold at every k: measured worst ratio 1.05 and 1.33 for seeds 11 and 12 with
-    the default "select" rule, 1.10 and 1.43 with "least_squares"; see the module docstring.)"""
+    the "select" rule, 1.10 and 1.43 with "least_squares", both with memory 20 at every step; see the
+    module docstring.)"""
     cfg = ResidualConfig(horizon=20, track_adaptive=True)
     params = SyntheticParams(bias_omega_rad_s=0.06, gain_omega=0.75) if case == "drift" else SyntheticParams()
     rmse, res = _drift_run(
@@ -423,6 +424,7 @@ def test_adaptive_scores_the_latest_windows_and_lambdas_select_the_weighting(pla
         weighting="adaptive",
         adaptive_min_windows=5,
         adaptive_memory_ticks=1.0,
+        adaptive_memory_per_step=0.0,
         adaptive_windows=3,
         adaptive_stride=2,
         adaptive_eval="current",
@@ -469,3 +471,47 @@ def test_adaptive_scores_the_latest_windows_and_lambdas_select_the_weighting(pla
     assert eq8.lambdas(5).tolist() == [0.0] * 5  # s_e = 0 before any evidence
     with pytest.raises(ValueError, match="weighting"):
         ResidualConfig(weighting="best")
+
+
+def test_adaptive_memory_grows_with_the_prediction_step(plant_model):
+    """adaptive_memory_per_step: step k's sums forget with tau_k = max(memory, per_step * k); the
+    recursion S_k <- (1 - 1 / tau_k) S_k + (this tick's window mean) holds per step."""
+    from training.residual import adaptive_memory
+
+    np.testing.assert_array_equal(adaptive_memory(4, 20.0), [20.0] * 4)
+    np.testing.assert_array_equal(adaptive_memory(6, 2.0, 0.5), [2.0, 2.0, 2.0, 2.0, 2.5, 3.0])
+    cfg = ResidualConfig(
+        horizon=12,
+        weighting="adaptive",
+        adaptive_memory_ticks=1.5,
+        adaptive_memory_per_step=0.5,
+        adaptive_eval="current",
+    )
+    plant = SyntheticPlant(SyntheticParams(bias_omega_rad_s=0.08, gain_omega=0.7), 0.1, 5)
+    u = excitation(70, np.random.default_rng(5))
+    res = OnlineResidual(plant_model, cfg)
+    for k in range(70):
+        res.update()
+        res.observe(plant.x.copy(), u[k])
+        plant.step(u[k])
+    frames = np.asarray(res._frames)
+    n_f, n = plant_model.n_f, cfg.horizon
+    w = frames[-(n_f + 1 + n) :]
+    _, om = rollout_frames_numpy(
+        plant_model,
+        np.stack([w[: n_f + 1]] * 2),
+        np.stack([w[n_f + 1 : -1][:, [FV, FDELTA]]] * 2),
+        res.e_omega_numpy,
+        np.stack([np.zeros(n), np.ones(n)]),
+    )
+    d, big_d = om[0] - w[n_f + 1 :, FOMEGA], om[1] - om[0]
+    old_dD, old_DD = res._ad_dD.copy(), res._ad_DD.copy()
+    res._adaptive_step()
+    beta = 1.0 - 1.0 / np.maximum(1.5, 0.5 * np.arange(1, n + 1))
+    assert beta[0] == beta[2] and beta[-1] > beta[3] > beta[2]  # longer memory far out
+    np.testing.assert_allclose(res._ad_dD, beta * old_dD + d * big_d, rtol=1e-10, atol=1e-15)
+    np.testing.assert_allclose(res._ad_DD, beta * old_DD + big_d**2, rtol=1e-10, atol=1e-15)
+    mse_f, mse_fe, mse_w = res.adaptive_mse()
+    assert mse_f.shape == (n,) and np.all(mse_w <= np.minimum(mse_f, mse_fe) * (1.0 + 1e-9) + 1e-15)
+    with pytest.raises(ValueError, match="adaptive_memory_per_step"):
+        ResidualConfig(adaptive_memory_per_step=-1.0)

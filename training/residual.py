@@ -35,30 +35,39 @@ the newest complete N-step window (history measured, inputs recorded, its N targ
 by now) is rolled out by f and by f + e with the residual the MPC had at the window's start
 (prequential, as sigma_fe: trained before any of its targets), giving per step k the nominal's error
 d_k = omega_f,k - omega_k and the residual's contribution D_k = omega_fe,k - omega_f,k. With the
-sums S_dD(k) of d_k D_k and S_DD(k) of D_k^2, exponentially forgotten (time constant
-``adaptive_memory_ticks`` = 20 ticks)::
+sums S_dD(k) of d_k D_k and S_DD(k) of D_k^2, exponentially forgotten (time constants tau_k
+below)::
 
     lambda_LS(k) = clip(-S_dD(k) / S_DD(k), 0, 1)
 
 is the least-squares weight of the prediction omega_f + lambda D over the remembered windows: it
 minimises their k-step MSE of f + lambda e (to first order in lambda: the rollout feeds lambda e back;
 the interpolation between the f and f + e rollouts is exact at lambda = 0 and 1), so on those
-windows it is never worse than the better of f (lambda = 0) and f + e (lambda = 1) at any k. The
-rule used (``adaptive_rule = "select"``, default) is::
+windows it is never worse than the better of f (lambda = 0) and f + e (lambda = 1) at any k.
+
+Step k's sums are forgotten with time constant tau_k = max(20, 4 k) ticks
+(``adaptive_memory_per_step`` = 4), not with one 20-tick memory at every step: windows that start j
+ticks apart share k - j of their k steps, so a memory of tau ticks holds only about tau / k
+independent k-step errors (one or two at k = 20-30 with 20 ticks, i.e. one manoeuvre), and the
+long-horizon verdict is then a delayed copy of the last manoeuvre, not an estimate for the next one.
+Measured on the generalization course (seed 0, k = 25, 20-tick memory, all ten conditions): the
+windows' verdict (S_DD + 2 S_dD < 0) at tick t correlates +0.6 to +0.9 with the realized advantage of
+f + e over f for the predictions made at t - 40 (the windows it summarises) and -0.24 to +0.10 with those
+it weights (made at t and t + 20). tau_k = 4 k keeps about four independent windows per step from
+k = 5 on, and the 20 ticks, which follow a quickly changing residual, at k <= 5.
+
+The rule used (``adaptive_rule = "least_squares"``, default) is lambda_LS(k). ``"select"`` (the
+default before the per-step memory) is::
 
     lambda_e(k) = 1              where S_DD(k) + 2 S_dD(k) < 0   (f + e beat f on the windows)
                   lambda_LS(k)   elsewhere
 
-Why not lambda_LS everywhere (``adaptive_rule = "least_squares"``, the first version): the LS weight
-is biased low out of sample, by two effects the windows cannot measure. (1) D is the contribution of
-a residual that is at least N ticks old (prequential), and the one the MPC uses now has learned since;
-(2) D carries noise (measurement noise in the history, the residual's own fitting noise) that does not
-correlate with d, which inflates S_DD and attenuates -S_dD / S_DD toward 0 (the errors-in-variables
-bias of a regression slope). Where the windows show f + e itself better than f at step k (equivalent
-to an unclipped LS weight above 1/2), the aim "never much worse than the better of f and f + e" is
-met by f + e itself, so no shrinkage is applied there; where f + e was worse than f the LS weight
-(< 1/2) keeps what part of e helped. On the windows, the rule's MSE is min(f, f + e) where it selects
-f + e and below both elsewhere, so the in-sample bound still holds. For the first
+meant against the LS weight's low bias out of sample: (1) D is the contribution of a residual that is
+at least N ticks old (prequential), and the one the MPC uses now has learned since; (2) D carries
+noise that does not correlate with d, which inflates S_DD and attenuates -S_dD / S_DD toward 0 (the
+errors-in-variables bias of a regression slope). On the windows both rules are never worse than the
+better of f and f + e. Its hard switch between 1 and a weight below 1/2 follows the noise of the
+verdict; with the per-step memory it was no better than LS (measured below). For the first
 ``adaptive_min_windows`` windows lambda_e = 0 (trust the nominal).
 
 Out of sample the bound is not guaranteed, and measured it is not met everywhere: the windows judge
@@ -77,10 +86,28 @@ storage box 1.216 -> 1.170 (seeds 1, 2: 1.180 -> 1.175, 1.203 -> 1.154), luggage
 stayed above 1.05 (f + e was the best model there at every k, and the windows, judging a residual
 30+ ticks old, select it late at k >= 20); with the box's slider physics every condition is <= 1.043
 (``make evaluate``, docs/evaluation.md). Longer memories (50, 100 ticks) helped the old box and hurt
-the luggage cart (LS: 1.153 / 1.138; select: 1.086 / 1.089); 20 ticks is kept. On the analytic
+the luggage cart (LS: 1.153 / 1.138; select: 1.086 / 1.089); 20 ticks was kept then. On the analytic
 plant with the residual frozen (tests/test_residual.py) both rules meet 1.05 on pure noise (select
 1.018, 1.047 for two seeds); under a drift neither does (LS 1.105, 1.428; select 1.051, 1.332),
-where both beat eq. 8 by far.
+where both beat eq. 8 by far (those four figures: memory 20 at every step).
+
+With the castor tyres and the model retrained on them, same course and error sources, worst
+adaptive / min(f, f + e) over k = 1..30, select with memory 20 -> LS with tau_k = max(20, 4 k), twin
+seed 0 / seed 1: trolley 10 kg 1.066 -> 1.029 / 1.004 -> 1.003, trolley 40 kg 1.067 -> 1.034 /
+1.004 -> 1.003, flight case 10 kg 1.048 -> 0.993 / 1.075 -> 0.999, flight case 40 kg 1.026 -> 0.991 /
+1.002 -> 0.998, suitcase 0.995 -> 0.989 / 1.513 -> 1.130, storage box 1.004 -> 1.000 / 1.084 -> 1.003,
+off-centre payload 1.068 -> 1.034 / 1.004 -> 1.003, low-friction turns 1.052 -> 0.993 / 1.082 ->
+1.006, luggage cart 1.066 -> 1.094 / 1.141 -> 1.178 (worse), pushes 1.170 -> 1.123 / 1.073 -> 1.024:
+<= 1.05 in 4 -> 8 of 10 on both seeds, the luggage cart, the pushes (seed 0) and the suitcase (seed 1)
+still above. The others measured on the same drives (<= 1.05 on seed 0 / 1, worst ratio): select,
+memory 20: 4 / 4 (1.170 / 1.513); LS, 20: 5 / 7 (1.176 / 1.218); select 50: 9 / 7 (1.109 / 1.316);
+select 100: 9 / 8 (1.088 / 1.230); select 400: 6 / 9 (1.076 / 1.156); select, max(20, 4 k): 8 / 7
+(1.119 / 1.353); select, max(20, 10 k): 8 / 8 (1.092 / 1.225); LS, max(20, 4 k): 8 / 8 (1.123 /
+1.178; mean ratio 1.028 / 1.035, against 1.023 / 1.041 for select 100 and 1.034 / 1.016 for select
+400: no variant is best on every count; the per-step memory keeps 20 ticks at k <= 5, where the long
+fixed ones hurt the storage box on seed 0, 1.040 / 1.047 at k = 4-6). Setting lambda_e = 1 at
+every step before the last one where the windows favour f + e (its k-step error needs f + e at all
+earlier steps) did not help (seed 0, memory 20: trolley 1.075).
 
 Weight vector ``w`` (what :func:`training.casadi_model.residual_casadi` takes as a parameter):
 for each layer in order, ``W`` (out x in) flattened row-major, then ``b`` (out); see
@@ -154,15 +181,20 @@ class ResidualConfig:
     adaptive_windows: int = 1
     adaptive_stride: int = 1
     adaptive_memory_ticks: float = 20.0
+    # adaptive: the memory of step k's sums grows with k, tau_k = max(adaptive_memory_ticks,
+    # adaptive_memory_per_step * k) ticks (k = 1..N): windows that start j ticks apart share k - j of
+    # their k steps, so a memory of tau ticks holds about tau / k independent k-step errors: 4 of
+    # them from k = 5 on (module docstring, "Adaptive weighting"); 0 = the same memory at every step
+    adaptive_memory_per_step: float = 4.0
     # adaptive: roll every window with the residual the MPC had at the window's start, trained
     # before any of its targets ("prequential", default), or with the current one ("current")
     adaptive_eval: str = "prequential"
     # adaptive: lambda_e stays 0 (trust the nominal) for the first ticks with complete windows (n_e).
     adaptive_min_windows: int = 15
-    # adaptive: "select" (default): f + e (lambda = 1) at the steps where the remembered windows show
-    # it better than f, the least-squares weight elsewhere; "least_squares": the clipped LS weight
-    # everywhere (module docstring, "Adaptive weighting", for why and the measured difference)
-    adaptive_rule: str = "select"
+    # adaptive: "least_squares" (default): the clipped LS weight at every step; "select": f + e
+    # (lambda = 1) at the steps where the remembered windows show it better than f, the LS weight
+    # elsewhere (module docstring, "Adaptive weighting", for the measured difference)
+    adaptive_rule: str = "least_squares"
 
     def __post_init__(self) -> None:
         if self.n_t < 1 or self.n_e < 1 or self.n_c < 1 or self.steps_per_update < 0:
@@ -183,13 +215,14 @@ class ResidualConfig:
             raise ValueError(f"weighting must be one of {', '.join(WEIGHTINGS)}, got {self.weighting!r}")
         if (
             not self.adaptive_memory_ticks >= 1.0
+            or not self.adaptive_memory_per_step >= 0.0
             or self.adaptive_min_windows < 1
             or self.horizon < 1
             or self.adaptive_windows < 1
             or self.adaptive_stride < 1
         ):
             raise ValueError(
-                "adaptive_memory_ticks must be >= 1; adaptive_windows, adaptive_stride, "
+                "adaptive_memory_ticks must be >= 1, adaptive_memory_per_step >= 0; adaptive_windows, adaptive_stride, "
                 "adaptive_min_windows and horizon >= 1"
             )
 
@@ -231,6 +264,11 @@ def adaptive_lambda(s_dD: np.ndarray, s_DD: np.ndarray, rule: str = "least_squar
     elif rule != "least_squares":
         raise ValueError(f"rule must be one of {', '.join(ADAPTIVE_RULES)}, got {rule!r}")
     return lam
+
+
+def adaptive_memory(n: int, memory_ticks: float, per_step: float = 0.0) -> np.ndarray:
+    """Forgetting time constant ``tau_k = max(memory_ticks, per_step * k)`` of step k's sums, k = 1..n ``(n,)``."""
+    return np.maximum(float(memory_ticks), float(per_step) * np.arange(1, int(n) + 1, dtype=np.float64))
 
 
 def residual_layout(n_in: int, hidden: Sequence[int] = RESIDUAL_HIDDEN) -> list[tuple[str, tuple[int, ...], int]]:
@@ -514,6 +552,9 @@ class OnlineResidual:
         self._ad_dd = np.zeros(cfg.horizon)
         self._ad_windows = 0
         self._ad_lam = np.zeros(cfg.horizon)
+        self._ad_beta = 1.0 - 1.0 / adaptive_memory(
+            cfg.horizon, cfg.adaptive_memory_ticks, cfg.adaptive_memory_per_step
+        )
         self.s_e: int = 0
         self.sigma_f: float = float("nan")
         self.sigma_fe: float = float("nan")
@@ -662,7 +703,7 @@ class OnlineResidual:
             d_parts.append(omega[: idx.size] - w[:, n_f + 1 :, FOMEGA])  # the nominal's k-step error
             big_parts.append(omega[idx.size :] - omega[: idx.size])  # the residual's k-step contribution
         d, big_d = np.concatenate(d_parts), np.concatenate(big_parts)
-        beta = 1.0 - 1.0 / cfg.adaptive_memory_ticks
+        beta = self._ad_beta
         self._ad_dD = beta * self._ad_dD + (d * big_d).mean(axis=0)
         self._ad_DD = beta * self._ad_DD + (big_d**2).mean(axis=0)
         self._ad_dd = beta * self._ad_dd + (d**2).mean(axis=0)
@@ -679,8 +720,8 @@ class OnlineResidual:
     def adaptive_mse(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Forgetting-weighted k-step MSE of f, f + e and f + lambda e (first order) on the
         remembered windows, each ``(N,)`` (NaN before any window)."""
-        beta = 1.0 - 1.0 / self.cfg.adaptive_memory_ticks
-        w = (1.0 - beta**self._ad_windows) / (1.0 - beta) if self._ad_windows else float("nan")
+        beta = self._ad_beta
+        w = (1.0 - beta**self._ad_windows) / (1.0 - beta) if self._ad_windows else np.full(beta.shape, np.nan)
         lam = self._ad_lam
         mse_f = self._ad_dd / w
         mse_fe = (self._ad_dd + 2.0 * self._ad_dD + self._ad_DD) / w
