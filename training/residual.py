@@ -107,7 +107,10 @@ select 100: 9 / 8 (1.088 / 1.230); select 400: 6 / 9 (1.076 / 1.156); select, ma
 400: no variant is best on every count; the per-step memory keeps 20 ticks at k <= 5, where the long
 fixed ones hurt the storage box on seed 0, 1.040 / 1.047 at k = 4-6). Setting lambda_e = 1 at
 every step before the last one where the windows favour f + e (its k-step error needs f + e at all
-earlier steps) did not help (seed 0, memory 20: trolley 1.075).
+earlier steps) did not help (seed 0, memory 20: trolley 1.075). Held out (seed 2, not used to
+choose), old -> new in the same order: 1.000 -> 1.000, 1.001 -> 1.001, 1.346 -> 1.176, 1.199 ->
+1.094, 1.619 -> 1.351, 1.134 -> 1.013, 1.001 -> 1.001, 1.365 -> 1.189, 1.150 -> 1.121, 1.145 ->
+1.059: <= 1.05 in 3 -> 4 of 10, none worse (select 400: 8 of 10 there).
 
 Weight vector ``w`` (what :func:`training.casadi_model.residual_casadi` takes as a parameter):
 for each layer in order, ``W`` (out x in) flattened row-major, then ``b`` (out); see
