@@ -106,21 +106,14 @@ def trailer_wheels(m: mujoco.MjModel, trailer_bodies: tuple[int, ...]) -> Traile
     return TrailerWheels(tuple(geoms), tuple(spins), tuple(swivels), tuple(radii))
 
 
-def _numeric(m: mujoco.MjModel, name: str, default: float) -> float:
-    try:
-        return float(m.numeric(name).data[0])
-    except KeyError:
-        return default
-
-
 def castor_law(m: mujoco.MjModel) -> CastorLaw:
     return CastorLaw(
-        arm_m=_numeric(m, N.NUM_SWIVEL_FRICTION_ARM, 0.0),
-        preload_nm=_numeric(m, N.NUM_SWIVEL_PRELOAD, 0.0),
-        c_rr=_numeric(m, N.NUM_ROLLING_RESISTANCE, 0.0),
-        exponent=_numeric(m, N.NUM_ROLLING_EXPONENT, 1.0),
-        ref_load_n=_numeric(m, N.NUM_ROLLING_REF_LOAD, 100.0),
-        mu_sensitivity=_numeric(m, N.NUM_FRICTION_LOAD_SENSITIVITY, 0.0),
+        arm_m=N.numeric(m, N.NUM_SWIVEL_FRICTION_ARM, 0.0),
+        preload_nm=N.numeric(m, N.NUM_SWIVEL_PRELOAD, 0.0),
+        c_rr=N.numeric(m, N.NUM_ROLLING_RESISTANCE, 0.0),
+        exponent=N.numeric(m, N.NUM_ROLLING_EXPONENT, 1.0),
+        ref_load_n=N.numeric(m, N.NUM_ROLLING_REF_LOAD, 100.0),
+        mu_sensitivity=N.numeric(m, N.NUM_FRICTION_LOAD_SENSITIVITY, 0.0),
     )
 
 

@@ -171,15 +171,6 @@ class Ids:
     sliding_feet: SlidingFeet  # feet whose dry friction is twin.slider's (isotropic Coulomb), none for wheels
 
 
-def _numeric(m: mujoco.MjModel, name: str, default: float | None = None) -> float:
-    try:
-        return float(m.numeric(name).data[0])
-    except KeyError:
-        if default is None:
-            raise
-        return default
-
-
 def resolve_ids(m: mujoco.MjModel) -> Ids:
     def jq(name: str) -> int:
         return int(m.joint(name).qposadr[0])
@@ -325,7 +316,7 @@ def static_loads_n(m: mujoco.MjModel, ids: Ids) -> dict[str, float]:
 
 def skid_friction_scale(m: mujoco.MjModel) -> float:
     """Sliding trailers (storage box) carry a material factor on the floor friction; wheels 1."""
-    return _numeric(m, N.NUM_SKID_FRICTION_SCALE, 1.0)
+    return N.numeric(m, N.NUM_SKID_FRICTION_SCALE, 1.0)
 
 
 def ground_contact_friction(m: mujoco.MjModel, ids: Ids, floor_friction: float) -> np.ndarray:

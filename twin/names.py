@@ -7,8 +7,12 @@ An installed package carries them as package data (``twin/mjcf``, see :mod:`ttut
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ttutil.resources import data_dir
+
+if TYPE_CHECKING:
+    import mujoco
 
 ASSETS_DIR: Path = data_dir("twin", "mjcf", "assets/mjcf", "hunter_se/hunter_se.xml")
 
@@ -95,3 +99,13 @@ GROUP_ROBOT_GROUND_CONTACT = 4
 # contype / conaffinity bits
 BIT_GROUND = 1
 BIT_BODY = 2
+
+
+def numeric(m: mujoco.MjModel, name: str, default: float | None = None) -> float:
+    """The model's ``<numeric name=...>`` value; ``default`` where the model has none (None: a KeyError)."""
+    try:
+        return float(m.numeric(name).data[0])
+    except KeyError:
+        if default is None:
+            raise
+        return default

@@ -58,7 +58,6 @@ def params_from_model(m, trailer: str, control_dt_s: float) -> SystemParams:
     import numpy as np
 
     from twin import names as N
-    from twin.compose import _numeric
 
     def bpos(name: str) -> np.ndarray:
         return m.body_pos[m.body(name).id]  # relative to the parent body (the chassis for wheels)
@@ -80,9 +79,9 @@ def params_from_model(m, trailer: str, control_dt_s: float) -> SystemParams:
         wheel_radius_m=float(m.geom(N.TYRE_GEOM).size[0]),
         l_fh_m=float(-m.site(N.HITCH_SITE).pos[0]),
         l_hr_m=float(-m.site(N.TRAILER_CENTRE_SITE).pos[0]),
-        max_steer_rad=_numeric(m, N.NUM_MAX_STEER),
-        max_steer_rate_rad_s=_numeric(m, N.NUM_MAX_STEER_RATE),
-        max_speed_m_s=_numeric(m, N.NUM_MAX_SPEED),
+        max_steer_rad=N.numeric(m, N.NUM_MAX_STEER),
+        max_steer_rate_rad_s=N.numeric(m, N.NUM_MAX_STEER_RATE),
+        max_speed_m_s=N.numeric(m, N.NUM_MAX_SPEED),
         hitch_limit_rad=float(min(-yaw_range[0], yaw_range[1])),
         vehicle_mass_kg=vehicle_mass,
         trailer_mass_kg=trailer_mass,
@@ -96,7 +95,7 @@ def params_from_model(m, trailer: str, control_dt_s: float) -> SystemParams:
         trailer_length_m=float(2 * footprint.size[0]),
         trailer_width_m=float(2 * footprint.size[1]),
         l_axle_m=_axle_m(m),
-        max_accel_m_s2=_numeric(m, N.NUM_MAX_ACCEL),
+        max_accel_m_s2=N.numeric(m, N.NUM_MAX_ACCEL),
     )
 
 

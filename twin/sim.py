@@ -20,7 +20,6 @@ from twin import names as N
 from twin.castors import WheelLoads
 from twin.collision import CollisionMonitor, CollisionReport
 from twin.compose import (
-    _numeric,
     apply_friction,
     apply_payload,
     compile_model,
@@ -128,9 +127,9 @@ class Twin:
             p.rear_track_m,
             p.wheel_radius_m,
             p.max_steer_rate_rad_s,
-            _numeric(m, N.NUM_MAX_ACCEL),
-            _numeric(m, N.NUM_DRIVE_KI),
-            _numeric(m, N.NUM_DRIVE_I_MAX),
+            N.numeric(m, N.NUM_MAX_ACCEL),
+            N.numeric(m, N.NUM_DRIVE_KI),
+            N.numeric(m, N.NUM_DRIVE_I_MAX),
             cfg.control_dt_s / self._n_sub,
         )
         self._errors: RobotErrors | None = None  # twin.latency (cfg.errors), built in reset()

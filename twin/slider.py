@@ -123,10 +123,7 @@ def sliding_feet(m: mujoco.MjModel) -> SlidingFeet:
 
 
 def stiction_speed_m_s(m: mujoco.MjModel) -> float:
-    try:
-        return float(m.numeric(N.NUM_SLIDE_STICTION_SPEED).data[0])
-    except KeyError:
-        return DEFAULT_STICTION_SPEED_M_S
+    return N.numeric(m, N.NUM_SLIDE_STICTION_SPEED, DEFAULT_STICTION_SPEED_M_S)
 
 
 class Slider:

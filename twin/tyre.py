@@ -66,18 +66,11 @@ class TyreLaw:
         return self.p_ky1 * self.ref_load_n * np.sin(2.0 * np.arctan(n / (self.p_ky2 * self.ref_load_n)))
 
 
-def _numeric(m: mujoco.MjModel, name: str, default: float) -> float:
-    try:
-        return float(m.numeric(name).data[0])
-    except KeyError:
-        return default
-
-
 def tyre_law(m: mujoco.MjModel) -> TyreLaw:
     return TyreLaw(
-        p_ky1=_numeric(m, N.NUM_TYRE_CORNERING_FACTOR, 0.0),
-        p_ky2=_numeric(m, N.NUM_TYRE_CORNERING_LOAD_FACTOR, 1.0),
-        ref_load_n=_numeric(m, N.NUM_ROLLING_REF_LOAD, 100.0),
+        p_ky1=N.numeric(m, N.NUM_TYRE_CORNERING_FACTOR, 0.0),
+        p_ky2=N.numeric(m, N.NUM_TYRE_CORNERING_LOAD_FACTOR, 1.0),
+        ref_load_n=N.numeric(m, N.NUM_ROLLING_REF_LOAD, 100.0),
     )
 
 
