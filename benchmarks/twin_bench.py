@@ -40,7 +40,9 @@ from twin.config import CircleObstacle, TwinConfig
 from twin.sim import Twin
 
 
-def _bench_one(trailer: str, sim_s: float, seed: int) -> dict[str, float]:
+def _bench_twin(trailer: str, sim_s: float, seed: int) -> tuple[Twin, np.ndarray]:
+    """The bench's conditions: the twin (10 kg, four obstacles, LiDAR on), reset, and ``sim_s`` seconds of
+    random commands ``(n, 2)`` (v, delta), each held 1 s."""
     obstacles = tuple(CircleObstacle(x=4.0 + 3.0 * i, y=(-1.0) ** i * 2.0, r=0.4) for i in range(4))
     tw = Twin(TwinConfig(trailer=trailer, payload_kg=10.0, obstacles=obstacles, seed=seed, lidar=True))
     tw.reset()
@@ -48,7 +50,12 @@ def _bench_one(trailer: str, sim_s: float, seed: int) -> dict[str, float]:
     n = int(round(sim_s / p.control_dt_s))
     rng = np.random.default_rng(seed)
     cmds = np.c_[rng.uniform(-0.3, 1.0, n), rng.uniform(-p.max_steer_rad, p.max_steer_rad, n)]
-    cmds = np.repeat(cmds[::10], 10, axis=0)[:n]  # hold each command 1 s
+    return tw, np.repeat(cmds[::10], 10, axis=0)[:n]  # hold each command 1 s
+
+
+def _bench_one(trailer: str, sim_s: float, seed: int) -> dict[str, float]:
+    tw, cmds = _bench_twin(trailer, sim_s, seed)
+    p, n = tw.params, len(cmds)
     m = tw.model
     bare = mujoco.MjData(m)
     steps = round(p.control_dt_s / p.timestep_s)
@@ -124,14 +131,7 @@ def twin_step_profile(trailer: str, sim_s: float = 10.0, seed: int = 0) -> dict:
     (a few tens of ns per call, so the wrapping itself costs ~1-2 us per tick); ``python_us`` is the whole
     step less its ``mj_step`` calls, ``rest_us`` what no part covers (the step's own lines, the push, the
     divergence check). Only this twin is instrumented: nothing changes in its physics."""
-    obstacles = tuple(CircleObstacle(x=4.0 + 3.0 * i, y=(-1.0) ** i * 2.0, r=0.4) for i in range(4))
-    tw = Twin(TwinConfig(trailer=trailer, payload_kg=10.0, obstacles=obstacles, seed=seed, lidar=True))
-    tw.reset()
-    p = tw.params
-    n = int(round(sim_s / p.control_dt_s))
-    rng = np.random.default_rng(seed)
-    cmds = np.c_[rng.uniform(-0.3, 1.0, n), rng.uniform(-p.max_steer_rad, p.max_steer_rad, n)]
-    cmds = np.repeat(cmds[::10], 10, axis=0)[:n]
+    tw, cmds = _bench_twin(trailer, sim_s, seed)
     clock = time.perf_counter_ns
     tick: dict[str, int] = {}
 
