@@ -22,6 +22,13 @@
         <Peer address="127.0.0.1"/>
       </Peers>
     </Discovery>
+    <Compatibility>
+      <!-- interop with Fast DDS (ROS 2's default RMW): Cyclone rejects the XTypes type objects
+           Fast DDS sends for every type that holds an array or a sequence, so those endpoints
+           never match; 1.15 (eProsima's vendor id) tells Cyclone to match Fast DDS endpoints by
+           type name alone, as DDS did before XTypes. docs/ros2.md, "Interoperability". -->
+      <IgnoreTypeInformation>1.15</IgnoreTypeInformation>
+    </Compatibility>
     <Internal>
       <!-- a deleted writer waits at most this long for unacknowledged samples (default 1 s);
            the stack already waits for its final zero command to be acknowledged -->
