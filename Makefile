@@ -13,6 +13,7 @@ export CYCLONEDDS_URI ?= file://$(CURDIR)/ros2wire/resources/cyclonedds-loopback
 install: $(STAMP)
 
 $(STAMP): pyproject.toml
+	@echo "install: the project, torch (CPU), MuJoCo, CasADi, Rerun, Cyclone DDS, rclpy on Fast DDS and the test tools into $(VENV) (first time: about 2-4 minutes)"
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e ".[test,ray,ros2]"
@@ -21,11 +22,12 @@ $(STAMP): pyproject.toml
 demo: install
 	$(BIN)/python -m nav run scenarios/demo.toml --out runs/demo
 
+# the suite runs in a network namespace holding only loopback where the machine allows one (root)
 test: install lint
-	$(BIN)/python -m pytest -q --durations=20 tests
+	tests/loopback_netns.sh $(BIN)/python -m pytest -q --durations=20 tests
 
 test-fast: install
-	$(BIN)/python -m pytest -q --durations=20 -m "not slow" tests
+	tests/loopback_netns.sh $(BIN)/python -m pytest -q --durations=20 -m "not slow" tests
 
 lint: install  # all three run; the target fails if any of them fails
 	rc=0; $(BIN)/ruff check . || rc=1; $(BIN)/ruff format --check . || rc=1; $(BIN)/mypy || rc=1; exit $$rc
@@ -41,7 +43,7 @@ evaluate: install
 	$(BIN)/python -m experiments --model models/nominal --out reports
 
 bench: install
-	$(BIN)/python -m benchmarks --out reports/bench.json
+	tests/loopback_netns.sh $(BIN)/python -m benchmarks --out reports/bench.json
 
 clean:
 	rm -rf runs reports build .pytest_cache

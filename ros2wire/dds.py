@@ -13,12 +13,21 @@ configuration (``resources/cyclonedds-loopback.xml``: 127.0.0.1, no multicast, u
 127.0.0.1) unless the user has set ``CYCLONEDDS_URI``; a set one is always respected. Every
 participant made here calls it first. The DDS domain is ``ROS_DOMAIN_ID`` (ROS 2's variable,
 default 0).
+
+Interoperability with ROS 2 nodes on Fast DDS (``rmw_fastrtps_cpp``, ROS 2's default): the shipped
+configuration sets ``<Compatibility><IgnoreTypeInformation>1.15</IgnoreTypeInformation>``, without
+which Cyclone refuses Fast DDS's type information for every type with an array or a sequence and
+those topics never match; :func:`check_interop_config` warns (one line) when a user's own
+configuration lacks it. Each :class:`Node` announces itself on ``ros_discovery_info`` (ROS 2's graph:
+``ros2 node list``, ``get_node_names_and_namespaces``) and warns once per remote endpoint whose QoS
+can never match its own on a topic it uses.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -50,13 +59,42 @@ def loopback_config_uri() -> str:
     return "file://" + loopback_config_path()
 
 
+INTEROP_SETTING = "IgnoreTypeInformation"
+_warned_config: set[str] = set()
+
+
 def ensure_dds_config(environ: dict[str, str] | None = None) -> str:
     """Set ``CYCLONEDDS_URI`` to the loopback configuration when it is unset or empty; return the
-    value in force. A user's own ``CYCLONEDDS_URI`` is left exactly as it is."""
+    value in force. A user's own ``CYCLONEDDS_URI`` is left exactly as it is (and checked once by
+    :func:`check_interop_config`)."""
     env = os.environ if environ is None else environ
     if not env.get(ENV_URI, "").strip():
         env[ENV_URI] = loopback_config_uri()
+    else:
+        warning = check_interop_config(env[ENV_URI])
+        if warning and env[ENV_URI] not in _warned_config:
+            _warned_config.add(env[ENV_URI])
+            print(warning, file=sys.stderr, flush=True)
     return env[ENV_URI]
+
+
+def check_interop_config(uri: str) -> str | None:
+    """One warning line when the Cyclone DDS configuration ``uri`` (``CYCLONEDDS_URI``: files,
+    ``file://`` URIs or inline XML, comma separated) lacks ``IgnoreTypeInformation``, else None."""
+    texts = [uri]
+    for part in uri.split(","):
+        path = part.strip()
+        path = path[len("file://") :] if path.startswith("file://") else path
+        if path and not path.lstrip().startswith("<") and os.path.isfile(path):
+            with contextlib.suppress(OSError):
+                texts.append(open(path, encoding="utf-8", errors="replace").read())  # noqa: SIM115
+    if any(INTEROP_SETTING in t for t in texts):
+        return None
+    return (
+        f"ros2wire: warning: {ENV_URI}={uri} has no <Compatibility><{INTEROP_SETTING}>1.15"
+        f"</{INTEROP_SETTING}>: ROS 2 nodes on Fast DDS (rmw_fastrtps_cpp, ROS 2's default) will not "
+        "hear /odom, /scan, /hitch/imu or /joint_states, nor be heard (docs/ros2.md, Interoperability)"
+    )
 
 
 def domain_id(environ: dict[str, str] | None = None) -> int:
@@ -82,8 +120,14 @@ def dds_type_name(type_name: str) -> str:
     return f"{pkg}::msg::dds_::{name}_"
 
 
+DISCOVERY_TOPIC = "ros_discovery_info"  # ROS 2's graph topic (no "rt/" prefix)
+DISCOVERY_TYPE = "rmw_dds_common/msg/ParticipantEntitiesInfo"
+
+
 def dds_topic_name(topic: str) -> str:
     """ROS 2 topic ``/odom`` -> DDS topic ``rt/odom`` (ROS 2's prefix for topics)."""
+    if topic == DISCOVERY_TOPIC:
+        return topic
     if not topic.startswith("/"):
         raise ValueError(f"ROS 2 topic names here are absolute, got {topic!r}")
     return "rt" + topic
@@ -216,14 +260,32 @@ class QosProfile:
 
     ``reliable`` False (best effort) on a reader matches both reliable and best-effort writers
     (ROS 2's sensor-data profile publishes best effort); ``reliable`` True on a writer matches
-    both kinds of reader. Durability is volatile throughout (ROS 2's default)."""
+    both kinds of reader. Durability is volatile (ROS 2's default) unless ``transient_local``
+    (``/tf_static``, ``ros_discovery_info``): such a writer keeps its last ``depth`` samples for
+    readers that join later, and such a reader matches only transient-local writers."""
 
     reliable: bool = True
     depth: int = 10
+    transient_local: bool = False
+
+    def describe(self) -> str:
+        """ROS 2's words for it, as ``ros2 topic info -v`` prints them."""
+        return (
+            f"{'reliable' if self.reliable else 'best effort'}, "
+            f"{'transient local' if self.transient_local else 'volatile'}, keep last {self.depth}"
+        )
+
+
+def can_match(writer: QosProfile, reader: QosProfile) -> bool:
+    """DDS's requested/offered rule for the two policies ROS 2 profiles differ in."""
+    return (writer.reliable or not reader.reliable) and (writer.transient_local or not reader.transient_local)
 
 
 SENSOR_READER = QosProfile(reliable=False, depth=5)
 COMMAND_WRITER = QosProfile(reliable=True, depth=10)
+STATIC_TF_WRITER = QosProfile(reliable=True, depth=1, transient_local=True)  # tf2's StaticBroadcasterQoS
+STATIC_TF_READER = QosProfile(reliable=True, depth=100, transient_local=True)  # tf2's StaticListenerQoS
+DISCOVERY_QOS = QosProfile(reliable=True, depth=1, transient_local=True)  # rmw_dds_common's graph
 
 
 def _qos(profile: QosProfile):
@@ -238,8 +300,28 @@ def _qos(profile: QosProfile):
     return Qos(
         rel,
         Policy.History.KeepLast(int(profile.depth)),
-        Policy.Durability.Volatile,
+        Policy.Durability.TransientLocal if profile.transient_local else Policy.Durability.Volatile,
         Policy.DataRepresentation(use_cdrv0_representation=True, use_xcdrv2_representation=False),
+    )
+
+
+def _profile_of(qos: Any) -> QosProfile:
+    """The :class:`QosProfile` of a discovered endpoint's Cyclone ``Qos`` (depth as announced)."""
+    from cyclonedds.core import Policy
+
+    def get(policy: Any) -> str:
+        try:
+            return str(qos[policy])
+        except (KeyError, TypeError):
+            return ""
+
+    depth = 1
+    with contextlib.suppress(KeyError, TypeError, AttributeError):
+        depth = int(qos[Policy.History].depth)
+    return QosProfile(
+        reliable="BestEffort" not in get(Policy.Reliability),
+        depth=depth,
+        transient_local="TransientLocal" in get(Policy.Durability) or "Transient" in get(Policy.Durability),
     )
 
 
@@ -338,6 +420,18 @@ class Node:
         self._subs: list[tuple[Subscription, Callable[[Any], None] | None, Any]] = []
         self._waitset = WaitSet(self._dp)
         self._closed = False
+        self.warn: Callable[[str], None] = lambda line: print(line, file=sys.stderr, flush=True)
+        # ROS 2's graph: this participant's node and its endpoints on ros_discovery_info
+        self._gid = self._dp.guid.bytes
+        self._reader_gids: list[bytes] = []
+        self._writer_gids: list[bytes] = []
+        self._discovery = self._writer(DISCOVERY_TOPIC, DISCOVERY_TYPE, DISCOVERY_QOS)
+        # what this node uses, for the QoS check against the endpoints discovered on the same topics
+        self._mine: dict[str, tuple[str, QosProfile]] = {}  # DDS topic -> ("writer"|"reader", profile)
+        self._builtin: list[Any] = []
+        self._qos_warned: set[tuple[str, str]] = set()
+        self._next_qos_check = 0.0
+        self._announce()
 
     def _topic(self, topic: str, type_name: str) -> Any:
         from cyclonedds.topic import Topic
@@ -349,12 +443,58 @@ class Node:
             self._topics[key] = tp
         return tp
 
-    def publisher(self, topic: str, type_name: str, qos: QosProfile = COMMAND_WRITER) -> Publisher:
+    def _writer(self, topic: str, type_name: str, qos: QosProfile) -> Any:
         from cyclonedds.pub import DataWriter
 
         writer = DataWriter(self._dp, self._topic(topic, type_name), qos=_qos(qos))
         self._entities.append(writer)
+        return writer
+
+    def publisher(self, topic: str, type_name: str, qos: QosProfile = COMMAND_WRITER) -> Publisher:
+        writer = self._writer(topic, type_name, qos)
+        self._writer_gids.append(writer.guid.bytes)
+        self._mine[dds_topic_name(topic)] = ("writer", qos)
+        self._announce()
         return Publisher(writer, type_name, topic)
+
+    def _announce(self) -> None:
+        """Publish this node on ``ros_discovery_info`` (transient local: late joiners get it too)."""
+        gid = {"data": list(self._gid)}
+        info = {
+            "node_namespace": "/",
+            "node_name": self.name,
+            "reader_gid_seq": [{"data": list(g)} for g in self._reader_gids],
+            "writer_gid_seq": [{"data": list(g)} for g in self._writer_gids],
+        }
+        self._discovery.write(to_idl(DISCOVERY_TYPE, {"gid": gid, "node_entities_info_seq": [info]}))
+
+    def _check_qos(self) -> None:
+        """Warn once per remote endpoint on one of this node's topics whose QoS can never match."""
+        from cyclonedds.builtin import BuiltinDataReader, BuiltinTopicDcpsPublication, BuiltinTopicDcpsSubscription
+
+        if not self._builtin:
+            self._builtin = [
+                ("writer", BuiltinDataReader(self._dp, BuiltinTopicDcpsPublication)),
+                ("reader", BuiltinDataReader(self._dp, BuiltinTopicDcpsSubscription)),
+            ]
+        own = self._gid[:12]
+        for kind, rd in self._builtin:
+            for ep in rd.take(N=256):
+                topic = str(getattr(ep, "topic_name", "") or "")
+                mine = self._mine.get(topic) if topic else None
+                if mine is None or mine[0] == kind or ep.participant_key.bytes[:12] == own:
+                    continue
+                theirs = _profile_of(ep.qos)
+                w, r = (theirs, mine[1]) if kind == "writer" else (mine[1], theirs)
+                key = (str(topic), str(ep.key))
+                if not can_match(w, r) and key not in self._qos_warned:
+                    self._qos_warned.add(key)
+                    ros_topic = topic[2:] if topic.startswith("rt/") else topic
+                    self.warn(
+                        f"ros2wire: warning: {ros_topic}: QoS can never match: writer {w.describe()}"
+                        f"{' (this node)' if kind == 'reader' else ''}, reader {r.describe()}"
+                        f"{' (this node)' if kind == 'writer' else ''}"
+                    )
 
     def subscription(
         self, topic: str, type_name: str, callback: Callable[[Any], None] | None = None, qos: QosProfile = SENSOR_READER
@@ -368,6 +508,9 @@ class Node:
         self._entities += [reader, cond]
         sub = Subscription(reader, type_name, topic)
         self._subs.append((sub, callback, cond))
+        self._reader_gids.append(reader.guid.bytes)
+        self._mine[dds_topic_name(topic)] = ("reader", qos)
+        self._announce()
         return sub
 
     def spin_once(self, timeout_s: float) -> int:
@@ -377,6 +520,9 @@ class Node:
         if self._closed:
             return 0
         self._waitset.wait(duration(seconds=max(0.0, float(timeout_s))))
+        if time.monotonic() >= self._next_qos_check:
+            self._next_qos_check = time.monotonic() + 0.5
+            self._check_qos()
         n = 0
         for sub, cb, _ in self._subs:
             for sample in sub.take():
@@ -403,7 +549,8 @@ class Node:
         # cyclonedds keeps every entity in a class-level registry, so dropping the Python objects
         # does not delete them: delete children first, then the participant (its remote peers see
         # the writers go at once instead of after the lease expires)
-        for ent in [self._waitset, *reversed(self._entities), *self._topics.values(), self._dp]:
+        builtin = [rd for _, rd in self._builtin]
+        for ent in [self._waitset, *builtin, *reversed(self._entities), *self._topics.values(), self._dp]:
             with contextlib.suppress(Exception):  # already gone with its parent
                 ent.__del__()
         self._entities.clear()

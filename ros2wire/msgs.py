@@ -37,6 +37,7 @@ MSG_DEFINITIONS: dict[str, str] = {
     "geometry_msgs/Pose": "Point position\nQuaternion orientation",
     "geometry_msgs/PoseWithCovariance": "Pose pose\nfloat64[36] covariance",
     "geometry_msgs/Twist": "Vector3 linear\nVector3 angular",
+    "geometry_msgs/TwistStamped": "std_msgs/Header header\nTwist twist",
     "geometry_msgs/TwistWithCovariance": "Twist twist\nfloat64[36] covariance",
     "geometry_msgs/Transform": "Vector3 translation\nQuaternion rotation",
     "geometry_msgs/TransformStamped": ("std_msgs/Header header\nstring child_frame_id\nTransform transform"),
@@ -70,6 +71,13 @@ MSG_DEFINITIONS: dict[str, str] = {
     "ackermann_msgs/AckermannDriveStamped": "std_msgs/Header header\nAckermannDrive drive",
     "tf2_msgs/TFMessage": "geometry_msgs/TransformStamped[] transforms",
     "rosgraph_msgs/Clock": "builtin_interfaces/Time clock",
+    # ROS 2's graph (rmw_dds_common 4.0): what ``ros2 node list`` reads from ``ros_discovery_info``;
+    # the strings are bounded (<= 256) there, which changes nothing on the wire
+    "rmw_dds_common/Gid": "char[16] data",
+    "rmw_dds_common/NodeEntitiesInfo": (
+        "string node_namespace\nstring node_name\nGid[] reader_gid_seq\nGid[] writer_gid_seq"
+    ),
+    "rmw_dds_common/ParticipantEntitiesInfo": "Gid gid\nNodeEntitiesInfo[] node_entities_info_seq",
     "visualization_msgs/UVCoordinate": "float64 u\nfloat64 v",
     "visualization_msgs/MeshFile": "string filename\nuint8[] data",
     "visualization_msgs/Marker": (

@@ -13,6 +13,15 @@ v tan(delta) / L (``twist_angular = "yaw_rate"``, the REP 103/119 meaning of a T
 or the steering angle delta itself (``twist_angular = "steering_angle"``, what some car-like
 drivers read from angular.z: check your driver). From a yaw rate at standstill (|v| < 1 mm/s) the
 steering angle cannot be recovered, so the receiver holds its previous one.
+``geometry_msgs/TwistStamped`` on ``cmd_vel`` (``command = "twist_stamped"``, what Nav2 publishes
+by default since Jazzy) carries the same Twist under a header.
+
+Driver profiles (``profile`` in the ``[ros2]`` table) set the command fields a known driver needs:
+``hunter_se`` is AgileX's ROS 2 driver of the HUNTER SE (``hunter_ros2``, ``hunter_base``): it
+subscribes to ``geometry_msgs/Twist`` on ``/cmd_vel`` and reads ``angular.z`` as a yaw rate, turning
+it into the inner front wheel's angle ``atan(L / (|v / angular.z| - W / 2))`` (the central angle
+``atan(L angular.z / v)`` of the bicycle model here), full lock where the radius is below the
+wheelbase; ``nav2`` is a ``TwistStamped`` yaw-rate driver. Fields set in the table win over the profile.
 """
 
 from __future__ import annotations
@@ -30,7 +39,9 @@ TYPES: dict[str, str] = {  # field of RobotTopics -> ROS 2 message type
     "clock": "rosgraph_msgs/msg/Clock",
     "cmd_ackermann": "ackermann_msgs/msg/AckermannDriveStamped",
     "cmd_vel": "geometry_msgs/msg/Twist",
+    "tf_static": "tf2_msgs/msg/TFMessage",
 }
+TWIST_STAMPED = "geometry_msgs/msg/TwistStamped"
 
 MIN_TWIST_SPEED_M_S = 1e-3  # below it a yaw rate says nothing about the steering angle
 
@@ -41,11 +52,12 @@ class RobotTopics:
     scan: str = "/scan"  # 2D LiDAR in laser_frame
     imu: str = "/hitch/imu"  # hitch IMU on the trailer: orientation = zeta, angular_velocity.z = omega
     joint_states: str = "/joint_states"  # hitch_joint = theta; steering_joint = measured delta (optional)
-    tf: str = "/tf"  # odom->base_link, odom->trailer, base_link->laser
+    tf: str = "/tf"  # odom->base_link, odom->trailer
+    tf_static: str = "/tf_static"  # base_link->laser (transient local)
     clock: str = "/clock"  # simulated time, when the robot is not in real time
     cmd_ackermann: str = "/cmd_ackermann"
     cmd_vel: str = "/cmd_vel"
-    command: str = "ackermann"  # what nav publishes: "ackermann" (cmd_ackermann) or "twist" (cmd_vel)
+    command: str = "ackermann"  # what nav publishes: "ackermann" (cmd_ackermann), "twist" or "twist_stamped" (cmd_vel)
     twist_angular: str = "yaw_rate"  # meaning of Twist angular.z: "yaw_rate" or "steering_angle"
     odom_frame: str = "odom"
     base_frame: str = "base_link"
@@ -55,10 +67,21 @@ class RobotTopics:
     steering_joint: str = "steering"
 
     def type_of(self, key: str) -> str:
+        if key == "cmd_vel" and self.command == "twist_stamped":
+            return TWIST_STAMPED
         return TYPES[key]
 
+    @property
+    def command_key(self) -> str:
+        """The field naming the topic nav publishes its commands on."""
+        return "cmd_ackermann" if self.command == "ackermann" else "cmd_vel"
 
-_CHOICES = {"command": ("ackermann", "twist"), "twist_angular": ("yaw_rate", "steering_angle")}
+
+_CHOICES = {"command": ("ackermann", "twist", "twist_stamped"), "twist_angular": ("yaw_rate", "steering_angle")}
+PROFILES: dict[str, dict[str, str]] = {
+    "hunter_se": {"command": "twist", "twist_angular": "yaw_rate", "cmd_vel": "/cmd_vel"},
+    "nav2": {"command": "twist_stamped", "twist_angular": "yaw_rate", "cmd_vel": "/cmd_vel"},
+}
 
 
 def robot_topics(overrides: dict[str, Any] | None = None, where: str = "[ros2]") -> RobotTopics:
@@ -67,11 +90,17 @@ def robot_topics(overrides: dict[str, Any] | None = None, where: str = "[ros2]")
     t = RobotTopics()
     if not overrides:
         return t
+    overrides = dict(overrides)
+    profile = overrides.pop("profile", None)
+    if profile is not None:
+        if profile not in PROFILES:
+            raise ValueError(f"{where}.profile: must be one of {', '.join(PROFILES)}, got {profile!r}")
+        overrides = {**PROFILES[profile], **overrides}
     names = {f.name for f in fields(RobotTopics)}
     kw: dict[str, str] = {}
     for key, value in overrides.items():
         if key not in names:
-            raise ValueError(f"{where}.{key}: unknown field (allowed: {', '.join(sorted(names))})")
+            raise ValueError(f"{where}.{key}: unknown field (allowed: {', '.join(sorted(names | {'profile'}))})")
         if not isinstance(value, str) or not value:
             raise ValueError(f"{where}.{key}: must be a non-empty string, got {value!r}")
         if key in _CHOICES and value not in _CHOICES[key]:

@@ -24,3 +24,36 @@ def one_torch_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(old)
+
+
+def _netns_possible() -> bool:
+    import shutil
+    import subprocess
+
+    if shutil.which("unshare") is None or shutil.which("ip") is None:
+        return False
+    return subprocess.run(["unshare", "-n", "true"], capture_output=True).returncode == 0
+
+
+def require_loopback_only() -> list[str]:
+    """Before any DDS participant starts: the interfaces this process can reach are loopback only
+    (tests/loopback_netns.sh, which make test runs the suite in). Fails where a namespace could have
+    been made but was not; where none can be made (no root) the loopback-only DDS configurations
+    are all there is, and the test goes on. Returns the interface names."""
+    import os
+    import socket
+
+    names = [name for _, name in socket.if_nameindex()]
+    if names == ["lo"]:
+        return names
+    if os.environ.get("TRAILER_TWIN_NETNS") != "0" and _netns_possible():
+        pytest.fail(
+            f"DDS tests run in a network namespace with only lo (here: {', '.join(names)}): "
+            "tests/loopback_netns.sh python -m pytest ... (make test does this)"
+        )
+    return names
+
+
+@pytest.fixture
+def loopback_only():
+    return require_loopback_only()

@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import require_loopback_only
 
 REPO = Path(__file__).resolve().parents[1]
 SCEN = REPO / "scenarios"
@@ -32,7 +33,8 @@ pytestmark = pytest.mark.slow
 @pytest.fixture
 def dds_env(monkeypatch):
     """Loopback config by default (CYCLONEDDS_URI unset: our code picks the shipped file), a DDS
-    domain of this test's own, this checkout on the path of every subprocess."""
+    domain of this test's own, this checkout on the path of every subprocess; loopback-only namespace."""
+    require_loopback_only()
     monkeypatch.delenv("CYCLONEDDS_URI", raising=False)
     monkeypatch.setenv("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 230)))
     monkeypatch.setenv("PYTHONPATH", str(REPO))

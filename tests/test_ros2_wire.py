@@ -16,6 +16,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
+from conftest import require_loopback_only
 
 from ros2wire import cdr, dds, msgs
 
@@ -75,7 +76,9 @@ def _mcap_ros2_bytes(type_name: str, msg) -> bytes:
 
 @pytest.fixture
 def loopback_env(monkeypatch, tmp_path):
-    """A private DDS domain on the loopback config (parallel test runs do not see each other)."""
+    """A private DDS domain on the loopback config (parallel test runs do not see each other), in a
+    loopback-only network namespace."""
+    require_loopback_only()
     monkeypatch.delenv("CYCLONEDDS_URI", raising=False)
     monkeypatch.setenv("ROS_DOMAIN_ID", str(100 + os.getpid() % 100))
     return tmp_path
@@ -103,17 +106,19 @@ def test_writer_bytes_equal_ros2_serialisation(type_name, loopback_env, monkeypa
     real_write = cyclonedds.pub.ddspy_write
 
     def capture(ref, data):
-        sent.append(bytes(data))
+        sent.append((ref, bytes(data)))
         return real_write(ref, data)
 
     monkeypatch.setattr(cyclonedds.pub, "ddspy_write", capture)
     node = dds.Node("wire_test")
     try:
-        node.publisher("/wire_test", type_name).publish(msg)
+        pub = node.publisher("/wire_test", type_name)
+        pub.publish(msg)
+        ours = [data for ref, data in sent if ref == pub._writer._ref]  # not the node's ros_discovery_info
     finally:
         node.close()
-    assert len(sent) == 1
-    wire = sent[0]
+    assert len(ours) == 1
+    wire = ours[0]
     ros2 = _mcap_ros2_bytes(type_name, msg)
     assert ros2 == cdr.encoder_for(type_name)(msg)  # the recorder's encoder: the same bytes
     assert wire[:4] == b"\x00\x01\x00\x00"  # CDR_LE encapsulation (XCDR1), as ROS 2 writes it

@@ -7,11 +7,13 @@ and publishes what the robot's drivers would (topics and frames from
     /scan          sensor_msgs/LaserScan      frame laser, each LiDAR sweep (10 Hz)
     /hitch/imu     sensor_msgs/Imu            frame trailer: orientation = zeta, angular_velocity.z = omega
     /joint_states  sensor_msgs/JointState     hitch = measured theta, steering = measured delta
-    /tf            tf2_msgs/TFMessage         odom->base_link, odom->trailer, base_link->laser
+    /tf            tf2_msgs/TFMessage         odom->base_link, odom->trailer
+    /tf_static     tf2_msgs/TFMessage         base_link->laser, once (transient local, as tf2's static broadcaster)
     /odom          nav_msgs/Odometry          rear-axle pose in odom (SLAM-grade, measured), twist v, yaw rate
     /clock         rosgraph_msgs/Clock        simulated time, only with --rtf
 
-and obeys ``/cmd_ackermann`` (and ``/cmd_vel`` with ``--cmd-vel``). With no command for
+and obeys ``/cmd_ackermann`` (and ``/cmd_vel`` with ``--cmd-vel``: ``geometry_msgs/Twist``, or
+``TwistStamped`` with ``--cmd-vel twist_stamped``). With no command for
 ``COMMAND_TIMEOUT_S`` (0.5 s robot time) it brakes (speed 0, steering held), as a real driver's
 watchdog does. Until the first command arrives the twin holds at t = 0 and republishes its
 first observation each period (``--no-wait``: the clock runs from the start). ``/odom`` goes
@@ -50,7 +52,8 @@ _LOG_EVERY_S = 0.1
 @dataclass
 class ServeOptions:
     rtf: float | None = None  # None: real time, wall-clock stamps, no /clock
-    cmd_vel: bool = False  # also obey geometry_msgs/Twist on the cmd_vel topic
+    cmd_vel: bool = False  # also obey geometry_msgs/Twist (or TwistStamped) on the cmd_vel topic
+    cmd_vel_stamped: bool = False  # cmd_vel carries TwistStamped (Nav2's default) instead of Twist
     duration_s: float | None = None  # simulated seconds (default: scenario time limit + 30 s)
     report: Path | None = None
     scan_delay_s: float = 0.0  # fault injection: publish each scan this late (stamped when taken)
@@ -90,8 +93,8 @@ class TwinServer:
     """The twin of one scenario behind :class:`ros2wire.dds.Node` (see the module docstring)."""
 
     def __init__(self, scenario, options: ServeOptions) -> None:
-        from ros2wire.dds import COMMAND_WRITER, Node, QosProfile
-        from ros2wire.robot import robot_topics
+        from ros2wire.dds import COMMAND_WRITER, STATIC_TF_WRITER, Node, QosProfile
+        from ros2wire.robot import TWIST_STAMPED, robot_topics
         from twin.sim import Twin
 
         self.sc, self.opt = scenario, options
@@ -110,9 +113,12 @@ class TwinServer:
         }
         if options.rtf is not None:
             self.pub["clock"] = self.node.publisher(T.clock, T.type_of("clock"), qos=sensor)
-        cmd_qos = QosProfile(reliable=True, depth=10)
+        self.pub["tf_static"] = self.node.publisher(T.tf_static, T.type_of("tf_static"), qos=STATIC_TF_WRITER)
+        cmd_qos = QosProfile(reliable=True, depth=10)  # as a robot driver's default-QoS subscription
         self.node.subscription(T.cmd_ackermann, T.type_of("cmd_ackermann"), self._on_ackermann, qos=cmd_qos)
-        if options.cmd_vel or T.command == "twist":
+        if options.cmd_vel_stamped or T.command == "twist_stamped":
+            self.node.subscription(T.cmd_vel, TWIST_STAMPED, lambda m: self._on_twist(m.twist), qos=cmd_qos)
+        elif options.cmd_vel or T.command == "twist":
             self.node.subscription(T.cmd_vel, T.type_of("cmd_vel"), self._on_twist, qos=cmd_qos)
         goal = scenario.goal
         self.judge = _Judge(np.array([goal.x, goal.y], dtype=float), float(goal.tolerance_m))
@@ -128,6 +134,7 @@ class TwinServer:
         self.stopped_by = ""
         self._wall0 = self._wall_run0 = time.monotonic()  # start; start of the clock (first command)
         self._epoch0_ns = time.time_ns()
+        self._publish_static()
 
     # ----------------------------------------------------------------------------- commands
     def _now_s(self) -> float:
@@ -173,6 +180,16 @@ class TwinServer:
         Rs = R.T @ d.site_xmat[ids.lidar_site].reshape(3, 3)
         return float(rel[0]), float(rel[1]), math.atan2(Rs[1, 0], Rs[0, 0])
 
+    def _publish_static(self) -> None:
+        """/tf_static: the fixed transforms (the LiDAR's mount), once; late subscribers get it too."""
+        from ros2wire import msgs
+
+        T = self.topics
+        lx, ly, lyaw = self.laser_mount
+        self.pub["tf_static"].publish(
+            msgs.tf_msg([msgs.transform_stamped(self._stamp_ns(), T.base_frame, T.laser_frame, lx, ly, lyaw)])
+        )
+
     def _publish(self, obs) -> None:
         from ros2wire import msgs
         from twin.geometry import kinematic_yaw_rate, trailer_pose
@@ -197,13 +214,11 @@ class TwinServer:
             }
         )
         tp = trailer_pose(x, self.params)
-        lx, ly, lyaw = self.laser_mount
         self.pub["tf"].publish(
             msgs.tf_msg(
                 [
                     msgs.transform_stamped(t_ns, T.odom_frame, T.base_frame, x[IX], x[IY], x[IPSI]),
                     msgs.transform_stamped(t_ns, T.odom_frame, T.trailer_frame, tp[0], tp[1], tp[2]),
-                    msgs.transform_stamped(t_ns, T.base_frame, T.laser_frame, lx, ly, lyaw),
                 ]
             )
         )
@@ -363,7 +378,14 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help="real-time factor (simulated s per wall s); publishes /clock. Default: real time",
     )
-    p.add_argument("--cmd-vel", action="store_true", help="also obey geometry_msgs/Twist on /cmd_vel")
+    p.add_argument(
+        "--cmd-vel",
+        nargs="?",
+        const="twist",
+        default=None,
+        choices=("twist", "twist_stamped"),
+        help="also obey /cmd_vel: geometry_msgs/Twist (the default with no value) or TwistStamped (Nav2's)",
+    )
     p.add_argument(
         "--duration",
         type=float,
@@ -408,7 +430,8 @@ def main(argv: list[str]) -> int:
             check_output_file(report, overwrite=True)
         opts = ServeOptions(
             rtf=args.rtf,
-            cmd_vel=args.cmd_vel,
+            cmd_vel=args.cmd_vel is not None,
+            cmd_vel_stamped=args.cmd_vel == "twist_stamped",
             duration_s=args.duration,
             report=report,
             scan_delay_s=args.scan_delay,

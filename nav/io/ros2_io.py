@@ -1,8 +1,9 @@
 """The ROS 2 backend of the I/O layer: a robot reached over DDS (Cyclone DDS, ROS 2's naming).
 
 :class:`Ros2IO` is a ROS 2 node as far as the robot can tell (``ros2wire.dds``): it subscribes to
-the robot's ``/odom``, ``/scan``, ``/hitch/imu``, ``/joint_states``, ``/tf`` and ``/clock``, and
-publishes ``/cmd_ackermann`` (or ``/cmd_vel``); names, frames and the Twist convention come from
+the robot's ``/odom``, ``/scan``, ``/hitch/imu``, ``/joint_states``, ``/tf``, ``/tf_static`` and
+``/clock``, and publishes ``/cmd_ackermann`` (or ``/cmd_vel``, Twist or TwistStamped); names,
+frames and the Twist convention come from
 :class:`ros2wire.robot.RobotTopics` (a scenario's ``[ros2]`` table). The robot's odometry is the
 heartbeat: ``send`` publishes the command and returns the observation assembled when the next
 ``/odom`` arrives, so the stack ticks at the robot's rate (10 Hz) on the robot's clock.
@@ -65,7 +66,7 @@ class Ros2IO:
     """:class:`nav.io.types.RobotIO` over DDS (see the module docstring)."""
 
     def __init__(self, params, config: Ros2Config | None = None, log=None) -> None:
-        from ros2wire.dds import COMMAND_WRITER, SENSOR_READER, Node
+        from ros2wire.dds import COMMAND_WRITER, SENSOR_READER, STATIC_TF_READER, Node
 
         self.params = params
         self.cfg = config or Ros2Config()
@@ -87,8 +88,9 @@ class Ros2IO:
         self.node.subscription(T.imu, T.type_of("imu"), self._on_imu, qos=SENSOR_READER)
         self.node.subscription(T.joint_states, T.type_of("joint_states"), self._on_joints, qos=SENSOR_READER)
         self.node.subscription(T.tf, T.type_of("tf"), self._on_tf, qos=SENSOR_READER)
+        self.node.subscription(T.tf_static, T.type_of("tf_static"), self._on_tf, qos=STATIC_TF_READER)
         self.node.subscription(T.clock, T.type_of("clock"), self._on_clock, qos=SENSOR_READER)
-        key = "cmd_vel" if T.command == "twist" else "cmd_ackermann"
+        key = T.command_key
         self._cmd_pub = self.node.publisher(getattr(T, key), T.type_of(key), qos=COMMAND_WRITER)
         self._t0_s: float | None = None
         self._psi: float | None = None
@@ -201,11 +203,13 @@ class Ros2IO:
         from ros2wire import msgs
 
         T = self.topics
-        if T.command == "twist":
-            self._cmd_pub.publish(twist_from_command(v, delta, self.params.wheelbase_m, T.twist_angular))
-        else:
-            t_ns = int(round(self.robot_now_s() * 1e9))
+        t_ns = int(round(self.robot_now_s() * 1e9))
+        if T.command == "ackermann":
             self._cmd_pub.publish(msgs.ackermann_msg(t_ns, msgs.FrameIds(base_link=T.base_frame), v, delta))
+        else:
+            twist = twist_from_command(v, delta, self.params.wheelbase_m, T.twist_angular)
+            stamped = {"header": msgs.header(t_ns, T.base_frame), "twist": twist}
+            self._cmd_pub.publish(stamped if T.command == "twist_stamped" else twist)
         self._last_delta = delta
         self.n_commands += 1
         self.last_sent = cmd
