@@ -214,7 +214,7 @@ class TrailerMcapWriter(AtomicWriterMixin):
         lidar_pose: Sequence[float],
         base_pose: Sequence[float],
     ) -> None:
-        """/scan and base_link->lidar at the scan stamp.
+        """/scan and base_link->lidar at the scan stamp (and once, before the first scan, on /tf_static).
 
         ``lidar_pose`` is the LiDAR's (x, y, yaw) in map at scan time, ``base_pose`` the
         base_link pose published on /tf for the same tick; the transform between them makes
@@ -227,6 +227,8 @@ class TrailerMcapWriter(AtomicWriterMixin):
         c, s = math.cos(byaw), math.sin(byaw)
         dx, dy = lx - bx, ly - by
         rel = (c * dx + s * dy, -s * dx + c * dy, math.atan2(math.sin(lyaw - byaw), math.cos(lyaw - byaw)))
+        if "/tf_static" not in self.counts:  # the mount, for tools that read the static tree
+            self.write("tf_static", t_ns, R.tf_msg([R.transform_stamped(t_ns, fr.base_link, fr.lidar, *rel)]))
         self.write("tf", t_ns, R.tf_msg([R.transform_stamped(t_ns, fr.base_link, fr.lidar, *rel)]))
         self.write(
             "scan",

@@ -238,6 +238,9 @@ TOPICS: dict[str, TopicSpec] = {
     "tf": TopicSpec(
         "/tf", "tf2_msgs/msg/TFMessage", "map->base_link, map->trailer (each tick), base_link->lidar (each scan)"
     ),
+    "tf_static": TopicSpec(
+        "/tf_static", "tf2_msgs/msg/TFMessage", "base_link->lidar, the LiDAR's mount, once (before the first scan)"
+    ),
     "markers": TopicSpec(
         "/nav/markers",
         "visualization_msgs/msg/MarkerArray",

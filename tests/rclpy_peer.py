@@ -116,15 +116,18 @@ def listen(node, a) -> dict:
                 pub.publish(msg)
             else:
                 pub.publish(tw)
-    rates = {}
-    for key, ts in seen.items():
+    rates, wall = {}, {}
+    for key, ts in stamps.items():  # messages per second of the robot's clock: drops show, load does not
         rates[key] = (len(ts) - 1) / (ts[-1] - ts[0]) if len(ts) > 2 and ts[-1] > ts[0] else 0.0
+    for key, ts in seen.items():
+        wall[key] = (len(ts) - 1) / (ts[-1] - ts[0]) if len(ts) > 2 and ts[-1] > ts[0] else 0.0
     odom_st = stamps["odom"]
     increasing = all(b > c for b, c in zip(odom_st[1:], odom_st[:-1], strict=False))
     on_clock_grid = all(round(t, 6) in clocks for t in odom_st if t <= max(clocks, default=-1.0)) if clocks else None
     return {
         "counts": {k: len(v) for k, v in seen.items()},
         "rates_hz": rates,
+        "wall_rates_hz": wall,
         "bad": bad,
         "odom_stamps_increasing": increasing,
         "odom_stamps_on_clock": on_clock_grid,

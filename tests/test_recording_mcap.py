@@ -28,6 +28,7 @@ EXPECTED_TYPES = {
     "/scan": "sensor_msgs/msg/LaserScan",
     "/nav/markers": "visualization_msgs/msg/MarkerArray",
     "/tf": "tf2_msgs/msg/TFMessage",
+    "/tf_static": "tf2_msgs/msg/TFMessage",
     "/trailer_twin/state": "std_msgs/msg/Float64MultiArray",
 }
 
@@ -66,6 +67,7 @@ def test_generic_reader_sees_ros2_profile_topics_types_and_counts(run):
         assert got["/odom"] == got["/hitch/imu"] == got["/joint_states"] == n_obs
         assert got["/scan"] == n_obs and got["/cmd_ackermann"] == N_STEPS and got["/nav/markers"] == N_STEPS
         assert got["/tf"] == 2 * n_obs  # map->base_link + map->trailer per tick, base_link->lidar per scan
+        assert got["/tf_static"] == 1  # the LiDAR's mount, once
         assert got["/map"] == 1  # a fresh grid object each plan, same content: published once
         # stamps: non-decreasing per topic in file order, exactly the run's tick times
         last: dict[str, int] = {}
@@ -121,6 +123,12 @@ def test_ros2_decoder_reads_values_back(run):
     lx = base.translation.x + math.cos(yaw_b) * mount.translation.x - math.sin(yaw_b) * mount.translation.y
     ly = base.translation.y + math.sin(yaw_b) * mount.translation.x + math.cos(yaw_b) * mount.translation.y
     assert np.allclose([lx, ly], o.scan.lidar_pose[:2], atol=1e-9)
+    # /tf_static: base_link->lidar once, at the first scan, equal to that scan's transform on /tf
+    [(t_static, st)] = decoded["/tf_static"]
+    [static] = st.transforms
+    assert (static.header.frame_id, static.child_frame_id) == ("base_link", "lidar")
+    first = tfs[(t_static, "base_link", "lidar")]
+    assert static.transform.translation.x == first.translation.x and static.transform.rotation.w == first.rotation.w
     tr = tfs[(t3, "map", "trailer")]
     assert np.allclose([tr.translation.x, tr.translation.y], trailer_point(o.state, PARAMS), atol=1e-12)
     assert math.isclose(R.yaw_from_quat(tr.rotation), wrap_angle(o.state[IZETA]), abs_tol=1e-12)
@@ -243,6 +251,7 @@ def test_fast_cdr_encoder_is_byte_identical_to_mcap_ros2():
                 R.transform_stamped(t_ns, "base_link", "lidar", 0.3, 0, 0),
             ]
         ),
+        "tf_static": R.tf_msg([R.transform_stamped(t_ns, "base_link", "lidar", 0.3, 0, 0)]),
         "markers": w._plan_markers(t_ns, info.obstacles, info.ref_path, info.horizon),
         "footprints": w._footprint_markers(t_ns, info.horizon[0]),
         "map": R.occupancy_grid_msg(t_ns, fr, (-1.0, 2.0), 0.1, np.eye(7, 5, dtype=bool)),

@@ -47,7 +47,10 @@ def env(monkeypatch):
     """One DDS domain per test; Cyclone on the shipped loopback configuration (CYCLONEDDS_URI unset),
     rclpy on Fast DDS with the shipped loopback-only profile; inside the loopback-only namespace."""
     require_loopback_only()
-    pytest.importorskip("rclpy", reason="make install installs rclpy (the ros2 extra)")
+    try:
+        import rclpy  # noqa: F401  (make install installs it: the ros2 extra)
+    except ImportError as exc:
+        pytest.fail(f"rclpy is not importable ({exc}): make install installs it (pyproject.toml, extra ros2)")
     monkeypatch.delenv("CYCLONEDDS_URI", raising=False)
     monkeypatch.setenv("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 230)))
     monkeypatch.setenv("PYTHONPATH", str(REPO))
@@ -103,7 +106,8 @@ def _scenario(tmp_path: Path, extra: str = "", time_limit_s: float | None = None
     ("odom_qos", "drive"), [("reliable", "twist"), ("best_effort", "twist_stamped")], ids=["Twist", "TwistStamped"]
 )
 def test_rclpy_hears_every_sensor_topic_and_drives_the_twin(tmp_path, env, odom_qos, drive):
-    """5 of 5 sensor topics at >= 90 % of 10 Hz with sane content; Twist / TwistStamped move the twin."""
+    """5 of 5 sensor topics at >= 90 % of 10 Hz (messages per second of the robot's clock, so a dropped
+    message shows and machine load does not) with sane content; Twist / TwistStamped move the twin."""
     report = tmp_path / "report.json"
     cmd_vel = ["--cmd-vel"] if drive == "twist" else ["--cmd-vel", "twist_stamped"]
     server = _serve(env, _scenario(tmp_path), report, "--rtf", "1", "--no-wait", *cmd_vel)
@@ -112,7 +116,7 @@ def test_rclpy_hears_every_sensor_topic_and_drives_the_twin(tmp_path, env, odom_
         got = _result(peer)
     finally:
         rep, _ = _stop(server, report)
-    print(f"rclpy {drive}: counts {got['counts']}, rates {got['rates_hz']}, moved {got['moved_m']:.2f} m")
+    print(f"rclpy {drive}: counts {got['counts']}, rates {got['rates_hz']} (wall {got['wall_rates_hz']})")
     assert not got["bad"], got["bad"]
     for topic in ("odom", "scan", "imu", "joint_states", "clock"):
         assert got["counts"][topic] >= 40, (topic, got["counts"])
