@@ -48,6 +48,25 @@ def grid_fingerprint(grid: Any) -> int:
 # --------------------------------------------------------------------------------------------
 
 
+_QOS_YAML = (  # rosbag2's offered_qos_profiles (ROS 2 enums: keep last 1, reliable 1, transient local 1 / volatile 2)
+    "- history: 1\n  depth: {depth}\n  reliability: 1\n  durability: {durability}\n"
+    "  deadline:\n    sec: 9223372036\n    nsec: 854775807\n"
+    "  lifespan:\n    sec: 9223372036\n    nsec: 854775807\n"
+    "  liveliness: 1\n  liveliness_lease_duration:\n    sec: 9223372036\n    nsec: 854775807\n"
+    "  avoid_ros_namespace_conventions: false\n"
+)
+
+
+def channel_metadata(key: str) -> dict[str, str]:
+    """A channel's metadata as ``ros2 bag record`` writes it (``offered_qos_profiles``, so ``ros2 bag
+    play`` offers /tf_static transient local), plus a one-line ``description`` of the topic."""
+    static = key == "tf_static"
+    return {
+        "offered_qos_profiles": _QOS_YAML.format(depth=1 if static else 10, durability=1 if static else 2),
+        "description": R.TOPICS[key].what,
+    }
+
+
 class TrailerMcapWriter(AtomicWriterMixin):
     """Typed, atomic ROS 2 MCAP writer for one run.
 
@@ -117,7 +136,7 @@ class TrailerMcapWriter(AtomicWriterMixin):
             if sid is None:
                 sid = self._writer.register_schema(spec.type, SchemaEncoding.ROS2, R.schema_text(spec.type).encode())
                 self._schema_ids[spec.type] = sid
-            cid = self._writer.register_channel(spec.topic, MessageEncoding.CDR, sid)
+            cid = self._writer.register_channel(spec.topic, MessageEncoding.CDR, sid, metadata=channel_metadata(key))
             chan = self._channels[spec.topic] = (cid, encoder_for(spec.type))
         seq = self._seq.get(spec.topic, 0)
         self._writer.add_message(chan[0], log_time=int(t_ns), data=chan[1](msg), publish_time=int(t_ns), sequence=seq)

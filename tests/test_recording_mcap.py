@@ -4,8 +4,11 @@ writes."""
 
 from __future__ import annotations
 
+import json
 import math
+import time
 from collections import defaultdict
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,6 +21,8 @@ from nav.recording import McapRecorder, MultiRecorder, NullRecorder
 from ros2wire import msgs as R
 from twin.geometry import trailer_xy as trailer_point
 from twin.state import IOMEGA, IPSI, IX, IY, IZETA, wrap_angle
+
+REPO = Path(__file__).resolve().parents[1]
 
 N_STEPS = 40
 EXPECTED_TYPES = {
@@ -273,3 +278,79 @@ def test_fast_cdr_encoder_is_byte_identical_to_mcap_ros2():
     assert encoder_for("std_msgs/msg/Float64MultiArray")(ns) == encoder_for("std_msgs/msg/Float64MultiArray")(
         {"layout": {"dim": [], "data_offset": 0}, "data": [1.0, 2.0]}
     )
+
+
+def _message_path(msg, path: str):
+    """Evaluate a Foxglove message path's field part (``.twist.twist.linear.x``, ``.position[0]``)."""
+    import re
+
+    value = msg
+    for name, index in re.findall(r"\.(\w+)(?:\[(\d+)\])?", path):
+        value = getattr(value, name)
+        if index:
+            value = value[int(index)]
+    return value
+
+
+def test_foxglove_layout_reads_only_what_a_run_bag_has(run):
+    """docs/foxglove-layout.json: every panel's topic is a channel of the bag and every plotted path
+    resolves to a number on a recorded message of that topic."""
+    path, _, _ = run
+    layout = json.loads((REPO / "docs" / "foxglove-layout.json").read_text())
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        first = {}
+        for _schema, channel, _message, msg in reader.iter_decoded_messages():
+            first.setdefault(channel.topic, msg)
+    panels = layout["configById"]
+    for topic in panels["3D!map"]["topics"]:
+        assert topic in first, topic
+    plotted = [p["value"] for cfg in panels.values() for p in cfg.get("paths", [])]
+    assert len(plotted) >= 6
+    for value in plotted:
+        topic, _, fields = value.partition(".")
+        assert topic in first, value
+        assert isinstance(_message_path(first[topic], "." + fields), float), value
+    assert panels["RawMessages!status"]["topicPath"] in first
+
+
+def test_channels_carry_rosbag2_qos_metadata(run):
+    path, _, _ = run
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    chans = {ch.topic: ch.metadata for ch in summary.channels.values()}
+    assert "durability: 1" in chans["/tf_static"]["offered_qos_profiles"]  # transient local
+    assert "durability: 2" in chans["/odom"]["offered_qos_profiles"]  # volatile
+    assert all(m["description"] for m in chans.values())
+
+
+def test_nav_run_bags_are_on_unix_time_and_replay_from_zero(tmp_path):
+    """open_recorders (nav run's recorders) puts t = 0 on the wall clock of the run's start (kept as
+    t0_ns in the metadata); the replay turns the stamps back into seconds since the start."""
+    from nav.recording import open_recorders
+    from nav.recording.replay import replay_mcap
+    from ros2wire.mcap_read import bag_metadata
+
+    _, events = synthetic_run(N_STEPS)
+    before = time.time_ns()
+    rec = open_recorders(tmp_path, PARAMS, run_info=RUN_INFO)
+    play(events, rec)
+    bag = tmp_path / "run.mcap"
+    t0 = int(bag_metadata(bag)["t0_ns"])
+    assert before <= t0 <= time.time_ns()
+    with open(bag, "rb") as f:
+        start = make_reader(f).get_summary().statistics.message_start_time
+    first_obs = min(float(m.t_s) for k, m in events if k == "observation")
+    assert start == t0 + round(first_obs * 1e9)
+
+    class Times:
+        def __init__(self) -> None:
+            self.t: list[float] = []
+
+        def observation(self, obs) -> None:
+            self.t.append(obs.t_s)
+
+    got = Times()
+    replay_mcap(bag, got)
+    want = [float(m.t_s) for k, m in events if k == "observation"]
+    assert np.allclose(got.t, want, atol=1e-9)

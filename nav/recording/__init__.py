@@ -11,6 +11,7 @@ rec = open_recorders(out_dir, params, rerun=True)   # run.mcap (+ run.rrd); a Mu
 from __future__ import annotations
 
 import os
+import time
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -43,13 +44,16 @@ def open_recorders(
     rerun: bool = False,
     spawn: bool = False,
     run_info: Mapping[str, Any] | None = None,
+    t0_ns: int | None = None,
 ) -> FanoutRecorder:
     """The recorders of one ``nav run``: ``DIR/run.mcap`` and, with ``rerun``, ``DIR/run.rrd``
-    (``spawn`` streams to a viewer instead of saving)."""
+    (``spawn`` streams to a viewer instead of saving). The bag's clock is Unix time: t_s = 0 of the
+    run lands on ``t0_ns`` (default: now, the run's start), kept in the bag's metadata as ``t0_ns``."""
     out = Path(out_dir)
     recs: list = []
     if mcap:
-        recs.append(McapRecorder(out / MCAP_NAME, params, run_info=run_info))
+        t0 = time.time_ns() if t0_ns is None else int(t0_ns)
+        recs.append(McapRecorder(out / MCAP_NAME, params, run_info=run_info, t0_ns=t0))
     if rerun or spawn:
         from nav.recording.rerun_recorder import RerunRecorder
 

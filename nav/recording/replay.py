@@ -62,8 +62,9 @@ def _compose(a: tuple[float, float, float], b: tuple[float, float, float]) -> tu
 class _Assembler:
     """Turns the bag's messages, grouped by stamp, back into Observation / Command / PlanInfo."""
 
-    def __init__(self, frames: R.FrameIds) -> None:
+    def __init__(self, frames: R.FrameIds, t0_ns: int | None = None) -> None:
         self.frames = frames
+        self.t0_ns = t0_ns  # bag time of t_s = 0: the bag's t0_ns, else its first stamp
         self.tf: dict[tuple[str, str], tuple[float, float, float]] = {}
         self.imu: tuple[float, float] | None = None  # (yaw wrapped, yaw rate)
         self.joints: dict[str, float] = {}
@@ -74,7 +75,9 @@ class _Assembler:
     def group(self, t_ns: int, msgs: list[BagMessage]) -> Iterable[tuple[str, Any]]:
         by = {R.short_type(m.type): m.msg for m in msgs if m.type}
         by_topic = {m.topic: m.msg for m in msgs}
-        t_s = t_ns * 1e-9
+        if self.t0_ns is None:
+            self.t0_ns = t_ns
+        t_s = (t_ns - self.t0_ns) * 1e-9
         for m in msgs:
             if R.short_type(m.type) == "tf2_msgs/TFMessage":
                 for tr in m.msg.transforms:
@@ -211,10 +214,10 @@ class _Assembler:
 def replay_mcap(mcap_path: str | Path, recorder, frames: R.FrameIds | None = None, progress=None) -> dict[str, int]:
     """Feed a bag through any :class:`nav.io.types.Recorder`; returns how many of each were sent.
     ``progress(n_messages)`` is called every 1000 messages when given."""
+    meta = bag_metadata(mcap_path)
     if frames is None:
-        meta = bag_metadata(mcap_path)
         frames = R.FrameIds(**json.loads(meta["frames"])) if "frames" in meta else R.FrameIds()
-    asm = _Assembler(frames)
+    asm = _Assembler(frames, int(meta["t0_ns"]) if "t0_ns" in meta else None)
     sent = {"observation": 0, "scan": 0, "command": 0, "plan": 0, "ground_truth": 0}
     group: list[BagMessage] = []
     t_cur: int | None = None
@@ -243,7 +246,7 @@ def replay_mcap(mcap_path: str | Path, recorder, frames: R.FrameIds | None = Non
 
 class _Until:
     """A recorder that forwards only what is stamped up to ``s`` seconds after the first message
-    (``--until``; a ``nav run`` bag starts at 0, so that is the run's time)."""
+    (``--until``; replayed times start at the run's start, so that is the run's time)."""
 
     def __init__(self, recorder, s: float) -> None:
         self.recorder, self.s = recorder, float(s)
