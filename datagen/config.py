@@ -15,6 +15,7 @@ from typing import Any
 
 from twin import TERRAINS, TRAILERS, paper
 from twin.config import FRICTION_MAX, PAYLOAD_MAX_KG
+from twin.names import rated_payload_kg
 
 from .excitation import ExcitationConfig
 
@@ -111,6 +112,13 @@ class DatagenConfig:
                 raise DatagenConfigError(
                     f"payload {p:g} kg is above the twin's plausibility bound {PAYLOAD_MAX_KG:g} kg "
                     "(twin.config.PAYLOAD_MAX_KG)"
+                )
+        for t in self.trailers:
+            rated = rated_payload_kg(t)
+            if max(self.payloads_kg) > rated:
+                raise DatagenConfigError(
+                    f"payload {max(self.payloads_kg):g} kg is above the {t}'s rated payload {rated:g} kg "
+                    "(rated_payload_kg in its MJCF); drop the payload or the trailer"
                 )
         if not isinstance(self.seed, int) or self.seed < 0:
             raise DatagenConfigError(f"seed must be a non-negative integer, got {self.seed!r}")

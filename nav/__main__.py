@@ -1,6 +1,7 @@
 """``python -m nav``: run a scenario closed loop against the twin, or replay a recorded run.
 
-    python -m nav run SCENARIO.toml --out DIR [--model DIR] [--residual on|off] [--rerun] [--robot twin|ros2]
+    python -m nav run SCENARIO.toml --out DIR [--trailer NAME] [--payload KG] [--payload-position X,Y,Z]
+                      [--model DIR] [--residual on|off] [--rerun] [--robot twin|ros2]
     python -m nav replay run.mcap [...]          (nav.recording.replay)
     python -m experiments ...                (the paper's experiments)
 
@@ -16,6 +17,8 @@ import os
 import sys
 from pathlib import Path
 from typing import NoReturn
+
+from twin import TRAILERS
 
 EXIT_OK, EXIT_FAILED_RUN, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -41,6 +44,24 @@ def _parser() -> argparse.ArgumentParser:
         default="on",
         help="online residual learning (eq. 5, 8); off = nominal model only",
     )
+    r.add_argument(
+        "--trailer",
+        choices=TRAILERS,
+        default=None,
+        metavar="NAME",
+        help=f"tow this trailer instead of the scenario's (one of: {', '.join(TRAILERS)})",
+    )
+    r.add_argument(
+        "--payload", type=float, default=None, metavar="KG", help="payload in kg instead of the scenario's payload_kg"
+    )
+    r.add_argument(
+        "--payload-position",
+        type=_triple,
+        default=None,
+        metavar="X,Y,Z",
+        help="plate stack on the deck instead of the scenario's payload_position_m: x, y (m) from the "
+        "trailer's payload mount (x towards the hitch, y left), z (m) of its base above the mount",
+    )
     r.add_argument("--rerun", action="store_true", help="also write a Rerun recording run.rrd")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument(
@@ -59,6 +80,57 @@ def _parser() -> argparse.ArgumentParser:
     )
     sub.add_parser("replay", help="replay a recorded run (nav.recording.replay)", add_help=False)
     return p
+
+
+def _triple(text: str) -> tuple[float, float, float]:
+    try:
+        vals = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        vals = ()
+    if len(vals) != 3 or not all(math.isfinite(v) for v in vals):
+        raise argparse.ArgumentTypeError(f"expected X,Y,Z (three finite numbers, m), got {text!r}")
+    return vals  # type: ignore[return-value]
+
+
+def _with_overrides(sc, args: argparse.Namespace):
+    """The scenario with the command line's --trailer / --payload / --payload-position over the
+    file's values, re-validated (rating, deck, start and goal footprints); the overrides are kept in
+    ``Scenario.overrides`` (config.json records them). ScenarioError (one line) naming the flags."""
+    import dataclasses
+
+    from nav.scenario import ScenarioError, check_scenario_geometry
+
+    ov: dict = {}
+    if args.trailer is not None:
+        ov["trailer"] = args.trailer
+    if args.payload is not None:
+        if not (math.isfinite(args.payload) and args.payload >= 0.0):
+            raise ScenarioError(f"--payload: must be a finite number >= 0 (kg), got {args.payload:g}")
+        ov["payload_kg"] = float(args.payload)
+    if args.payload_position is not None:
+        ov["payload_position_m"] = tuple(args.payload_position)
+    if not ov:
+        return sc
+    flags = " ".join(
+        f"--{flag} {text}"
+        for flag, text in (
+            ("trailer", args.trailer),
+            ("payload", None if args.payload is None else f"{args.payload:g}"),
+            (
+                "payload-position",
+                None if args.payload_position is None else ",".join(f"{v:g}" for v in args.payload_position),
+            ),
+        )
+        if text is not None
+    )
+    new = dataclasses.replace(sc, **ov, overrides=dict(ov))
+    try:
+        new.twin_config()
+        new.check_payload()
+        check_scenario_geometry(new)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{flags}: {exc}") from None
+    return new
 
 
 def _summary(res: dict) -> str:
@@ -118,8 +190,9 @@ def _cmd_run(args: argparse.Namespace, out: Path) -> int:
     from nav.scenario import ScenarioError, load_scenario
     from ttutil.outpath import OutputPathError, check_output_dir
 
+    overriding = any(v is not None for v in (args.trailer, args.payload, args.payload_position))
     try:
-        sc = load_scenario(args.scenario)
+        sc = _with_overrides(load_scenario(args.scenario, check_geometry=not overriding), args)
     except ScenarioError as exc:
         print(f"nav: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -194,6 +194,7 @@ def mutate_scenario(rng: random.Random) -> dict:
 
 def test_fuzz_scenarios_as_data() -> None:
     from nav.scenario import ScenarioError, check_scenario_geometry, parse_scenario
+    from twin.names import rated_payload_kg
 
     rng = random.Random(SEED)
     accepted = refused = 0
@@ -212,7 +213,8 @@ def test_fuzz_scenarios_as_data() -> None:
             refused += 1
         else:
             accepted += 1
-            assert math.isfinite(sc.payload_kg) and 0 <= sc.payload_kg <= 200 and 0 < sc.friction <= 2
+            assert math.isfinite(sc.payload_kg) and 0 <= sc.payload_kg <= rated_payload_kg(sc.trailer)
+            assert 0 < sc.friction <= 2
     assert refused > 200 and accepted > 0  # the generator does produce both kinds
 
 

@@ -152,7 +152,7 @@ def test_unusable_output_folder_is_refused_before_any_work(tmp_path: Path, monke
 def test_absurd_payload_is_refused_with_one_line_and_no_mujoco_log(tmp_path: Path) -> None:
     r = _run(["-m", "twin", "info", "--trailer", "platform_trolley", "--payload", "1e12"], cwd=tmp_path)
     assert r.returncode == 2
-    assert "payload_kg must be <= 200 kg" in _one_line(r.stderr)
+    assert "payload_kg must be <= 300 kg" in _one_line(r.stderr)
     assert list(tmp_path.iterdir()) == []  # no MUJOCO_LOG.TXT
 
 
@@ -170,7 +170,7 @@ def test_scenario_with_an_absurd_payload_is_refused_at_load(tmp_path: Path) -> N
     """A 3 s scenario with a huge payload used to run for minutes (MuJoCo kept resetting the twin)."""
     from nav.scenario import ScenarioError, load_scenario
 
-    for payload, needle in (("1e12", "payload_kg: must be within"), ("500.0", "payload_kg must be <= 200 kg")):
+    for payload, needle in (("1e12", "payload_kg: must be within"), ("500.0", "payload_kg must be <= 300 kg")):
         p = tmp_path / "s.toml"
         p.write_text(
             (ROOT / "scenarios" / "ci_short.toml").read_text().replace("payload_kg = 5.0", f"payload_kg = {payload}")
@@ -201,11 +201,16 @@ def test_twin_stops_instead_of_letting_mujoco_reset_its_clock() -> None:
             t_prev = tw.time_s
 
 
-def test_heaviest_allowed_payload_still_simulates() -> None:
+@pytest.mark.parametrize("trailer", ["platform_trolley", "luggage_cart"])
+def test_heaviest_allowed_payload_still_simulates(trailer: str) -> None:
+    """At its rating (the luggage cart's is the heaviest, the trolley's the heaviest per kg of trailer)."""
     from twin.config import PAYLOAD_MAX_KG, TwinConfig
+    from twin.names import rated_payload_kg
     from twin.sim import Twin
 
-    tw = Twin(TwinConfig(trailer="platform_trolley", payload_kg=PAYLOAD_MAX_KG, lidar=False))
+    rated = rated_payload_kg(trailer)
+    assert rated <= PAYLOAD_MAX_KG
+    tw = Twin(TwinConfig(trailer=trailer, payload_kg=rated, lidar=False))
     for _ in range(30):
         obs = tw.step(0.8, 0.3)
     assert np.all(np.isfinite(obs.state)) and abs(tw.time_s - 3.0) < 1e-6
@@ -249,7 +254,7 @@ def trolley_bag(tmp_path_factory) -> Path:
     "flags, needle",
     [
         (["--friction", "-1"], "--friction must be in (0, 2]"),
-        (["--payload", "-3"], "--payload must be in [0, 200] kg"),
+        (["--payload", "-3"], "--payload must be in [0, 300] kg"),
         (["--trailer", "storage_box"], "says trailer platform_trolley; --trailer storage_box contradicts it"),
         (["--trailer", "nope"], "unknown trailer 'nope'"),
         (["--friction", "0.5"], "says friction 0.8; --friction 0.5 contradicts it"),

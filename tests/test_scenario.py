@@ -228,3 +228,51 @@ def test_twin_sections_are_validated_on_load(tmp_path):
     assert ok.twin_config().noise.pose_xy_m == 0.02
     with pytest.raises(ScenarioError, match=r"bad.toml: .*pose_xyz_m"):
         load_scenario(_write(tmp_path, base + "[noise]\npose_xyz_m = 0.02\n", "bad.toml"), check_geometry=False)
+
+
+# ------------------------------------------------------------------ payload position, rated payload
+
+
+def test_payload_position_reaches_the_twin_and_the_record(tmp_path):
+    text = GOOD.replace("payload_kg = 20.0\n", "payload_kg = 20.0\npayload_position_m = [0.1, -0.05, 0.02]\n")
+    sc = load_scenario(_write(tmp_path, text), check_geometry=False)
+    assert sc.payload_position_m == (0.1, -0.05, 0.02)
+    assert sc.twin_config().payload_position_m == (0.1, -0.05, 0.02)
+    assert sc.to_dict()["payload_position_m"] == (0.1, -0.05, 0.02)
+    assert load_scenario(_write(tmp_path, GOOD, "d.toml"), check_geometry=False).payload_position_m == (0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize(
+    "value, needle",
+    [
+        ("[0.1, 0.2]", "payload_position_m: must be [x, y, z] in metres"),
+        ('"centre"', "payload_position_m: must be [x, y, z] in metres"),
+        ("[0.0, 0.0, true]", "payload_position_m[2]: must be a finite number"),
+        ("[0.0, nan, 0.0]", "payload_position_m[1]: must be a finite number"),
+        ("[2.0, 0.0, 0.0]", "payload_position_m (2, 0) m is off the deck"),
+        ("[0.0, 0.0, 0.9]", "payload_position_m height 0.9 m must be in [0, 0.5]"),
+    ],
+)
+def test_bad_payload_position_is_one_line_naming_the_field(tmp_path, value, needle):
+    text = GOOD.replace("payload_kg = 20.0\n", f"payload_kg = 20.0\npayload_position_m = {value}\n")
+    with pytest.raises(ScenarioError) as ei:
+        load_scenario(_write(tmp_path, text), check_geometry=False)
+    msg = str(ei.value)
+    assert "\n" not in msg and msg.startswith(str(tmp_path / "s.toml")) and needle in msg, msg
+
+
+def test_payload_above_the_trailers_rating_is_refused_naming_both(tmp_path):
+    from twin.names import rated_payload_kg
+
+    rated = rated_payload_kg("suitcase")
+    base = GOOD.replace('trailer = "platform_trolley"', 'trailer = "suitcase"')
+    ok = load_scenario(
+        _write(tmp_path, base.replace("payload_kg = 20.0", f"payload_kg = {rated}")), check_geometry=False
+    )
+    assert ok.payload_kg == rated
+    with pytest.raises(ScenarioError) as ei:
+        load_scenario(
+            _write(tmp_path, base.replace("payload_kg = 20.0", f"payload_kg = {rated + 1}")), check_geometry=False
+        )
+    msg = str(ei.value)
+    assert "\n" not in msg and f"above the suitcase's rated payload {rated:g} kg" in msg, msg

@@ -9,13 +9,15 @@ from dataclasses import dataclass, field
 from twin import TERRAINS, TRAILERS, paper
 from twin.errors import TwinConfigError
 from twin.latency import ErrorSources
+from twin.names import rated_payload_kg
 
 # Physical plausibility bounds (refused at validation, one line naming the value):
-# - payload: the heaviest-rated trailer is the platform trolley (150 kg rating, its README); 200 kg
-#   leaves margin above it. Far beyond, the 43.6 kg HUNTER SE could not tow the load at floor
-#   friction, and the mass ratio to the 0.4 kg steering knuckles makes MuJoCo's solve singular: at
-#   1e12 kg it warns thousands of times, resets the simulation and the twin's clock runs backwards.
-PAYLOAD_MAX_KG = 200.0
+# - payload: each trailer's own rating (<numeric rated_payload_kg> in its MJCF, twin.names.rated_payload_kg)
+#   is enforced; PAYLOAD_MAX_KG bounds every trailer, also where none is named (datasets, bags). Far
+#   beyond it, the 43.6 kg HUNTER SE could not tow the load at floor friction, and the mass ratio to
+#   the 0.4 kg steering knuckles makes MuJoCo's solve singular: at 1e12 kg it warns thousands of
+#   times, resets the simulation and the twin's clock runs backwards.
+PAYLOAD_MAX_KG = 300.0  # above the heaviest rating (the luggage cart, 250 kg)
 # - friction: rubber on dry concrete is ~0.8-1.0; 2.0 is above any real floor (racing slicks ~1.7).
 FRICTION_MAX = 2.0
 # - physics step: 4 ms by default (25 steps per 0.1 s control step; docs/twin.md "Physics step"). Its limits: the
@@ -148,8 +150,14 @@ def validate(cfg: TwinConfig) -> None:
         raise TwinConfigError(f"payload_kg must be >= 0 kg, got {cfg.payload_kg}")
     if cfg.payload_kg > PAYLOAD_MAX_KG:
         raise TwinConfigError(
-            f"payload_kg must be <= {PAYLOAD_MAX_KG:g} kg (the heaviest trailer is rated 150 kg, "
+            f"payload_kg must be <= {PAYLOAD_MAX_KG:g} kg (the twin's plausibility bound, "
             f"twin.config.PAYLOAD_MAX_KG), got {cfg.payload_kg:g}"
+        )
+    rated = rated_payload_kg(cfg.trailer)
+    if cfg.payload_kg > rated:
+        raise TwinConfigError(
+            f"payload_kg {cfg.payload_kg:g} kg is above the {cfg.trailer}'s rated payload {rated:g} kg "
+            f"(rated_payload_kg in its MJCF)"
         )
     if len(cfg.payload_position_m) != 3:
         raise TwinConfigError(f"payload_position_m must be (x_m, y_m, z_m), got {cfg.payload_position_m!r}")

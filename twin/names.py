@@ -6,6 +6,7 @@ An installed package carries them as package data (``twin/mjcf``, see :mod:`ttut
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -84,6 +85,7 @@ NUM_ROLLING_REF_LOAD = TRAILER + "rolling_reference_load_n"  # N_ref of C_rr and
 NUM_FRICTION_LOAD_SENSITIVITY = TRAILER + "friction_load_sensitivity"  # mu(N) = mu (1 + p (N / N_ref - 1))
 NUM_TYRE_CORNERING_FACTOR = TRAILER + "tyre_cornering_stiffness_factor"  # p_Ky1 of C_Fa(N) (twin.tyre)
 NUM_TYRE_CORNERING_LOAD_FACTOR = TRAILER + "tyre_cornering_stiffness_load_factor"  # p_Ky2 of C_Fa(N)
+RATED_PAYLOAD = "rated_payload_kg"  # <numeric> of every trailer MJCF: the heaviest payload it may carry
 
 # payload
 PLATE_BODY = PAYLOAD + "plate"
@@ -99,6 +101,19 @@ GROUP_ROBOT_GROUND_CONTACT = 4
 # contype / conaffinity bits
 BIT_GROUND = 1
 BIT_BODY = 2
+
+
+@functools.cache
+def rated_payload_kg(trailer: str) -> float:
+    """The trailer's rated payload (kg): ``<numeric name="rated_payload_kg">`` of its MJCF, read from
+    the file without compiling it. Raises KeyError when the trailer's MJCF has none."""
+    import xml.etree.ElementTree as ET
+
+    path = trailer_file(trailer)
+    for el in ET.parse(path).getroot().iter("numeric"):
+        if el.get("name") == RATED_PAYLOAD:
+            return float(str(el.get("data", "")).split()[0])
+    raise KeyError(f"{path}: no <numeric name={RATED_PAYLOAD!r}> (every trailer states its rated payload)")
 
 
 def numeric(m: mujoco.MjModel, name: str, default: float | None = None) -> float:

@@ -62,6 +62,8 @@ class Scenario:
     start: Pose2D
     goal: Goal
     payload_kg: float = 0.0
+    # plate stack on the deck (TwinConfig.payload_position_m): x, y from the payload mount, z above it
+    payload_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     friction: float = 0.8
     terrain: str = "flat"
     time_limit_s: float = 120.0
@@ -75,6 +77,8 @@ class Scenario:
     nav: dict[str, Any] = field(default_factory=dict)  # overrides for nav.config (see there)
     ros2: dict[str, str] = field(default_factory=dict)  # ROS 2 topic/frame map (ros2wire.robot.RobotTopics)
     source: str = ""  # the file it was read from ("" when built in code)
+    # fields the command line set over the file's (nav run --trailer/--payload/--payload-position)
+    overrides: dict[str, Any] = field(default_factory=dict)
 
     def twin_config(self, **overrides: Any):
         """The twin's :class:`twin.config.TwinConfig` for this scenario (overrides: extra fields)."""
@@ -83,6 +87,7 @@ class Scenario:
         kw: dict[str, Any] = dict(
             trailer=self.trailer,
             payload_kg=self.payload_kg,
+            payload_position_m=self.payload_position_m,
             friction=self.friction,
             terrain=self.terrain,
             obstacles=self.obstacles,
@@ -106,6 +111,19 @@ class Scenario:
         except ValueError as exc:  # TwinConfigError and friends
             raise ScenarioError(f"{where}: {_one_line(exc)}") from None
 
+    def check_payload(self) -> None:
+        """ScenarioError (one line) unless the plate stack lies on this trailer's deck at a sane height
+        (:func:`twin.compose.check_payload_position`; compiles the model when it is off the mount)."""
+        if tuple(self.payload_position_m) == (0.0, 0.0, 0.0):
+            return
+        from twin.compose import compile_model
+        from twin.errors import TwinConfigError
+
+        try:
+            compile_model(self.twin_config(lidar=False))
+        except TwinConfigError as exc:
+            raise ScenarioError(f"{self.source or self.name}: {_one_line(exc)}") from None
+
     def to_dict(self) -> dict[str, Any]:
         import dataclasses
 
@@ -119,6 +137,7 @@ _TOP_KEYS = {
     "name",
     "trailer",
     "payload_kg",
+    "payload_position_m",
     "friction",
     "terrain",
     "time_limit_s",
@@ -179,6 +198,20 @@ class _Reader:
         if lo is not None and (v <= lo if lo_open else v < lo):
             raise self.fail(name, f"must be {'>' if lo_open else '>='} {lo:g}, got {v:g}")
         return v
+
+    def triple(self, d: dict, key: str) -> tuple[float, float, float]:
+        """``key = [x, y, z]``: three numbers (m); (0, 0, 0) when absent."""
+        if key not in d:
+            return (0.0, 0.0, 0.0)
+        v = d[key]
+        if not isinstance(v, list) or len(v) != 3:
+            raise self.fail(key, f"must be [x, y, z] in metres, got {v!r}")
+        for i, c in enumerate(v):
+            if isinstance(c, bool) or not isinstance(c, (int, float)) or not math.isfinite(c):
+                raise self.fail(f"{key}[{i}]", f"must be a finite number, got {c!r}")
+            if abs(c) > NUMBER_ABS_MAX:
+                raise self.fail(f"{key}[{i}]", f"must be within +-{NUMBER_ABS_MAX:g} m, got {c:g}")
+        return (float(v[0]), float(v[1]), float(v[2]))
 
     def keys(self, d: dict, allowed: set[str], fld: str) -> None:
         extra = sorted(set(d) - allowed)
@@ -327,6 +360,7 @@ def parse_scenario(data: dict[str, Any], where: str = "<scenario>") -> Scenario:
         start=start,
         goal=goal,
         payload_kg=rd.number(data, "payload_kg", "", 0.0, lo=0.0),
+        payload_position_m=rd.triple(data, "payload_position_m"),
         friction=rd.number(data, "friction", "", 0.8, lo=0.0, lo_open=True),
         terrain=terrain,
         time_limit_s=rd.number(data, "time_limit_s", "", 120.0, lo=0.0, lo_open=True),
@@ -379,4 +413,5 @@ def load_scenario(path: str | os.PathLike) -> Scenario:
         raise ScenarioError(f"{where}: unreadable ({exc.strerror})") from None
     sc = parse_scenario(data, where)
     sc.twin_config()  # the twin's own validation ([noise], [push], patches), as a ScenarioError
+    sc.check_payload()
     return sc

@@ -6,6 +6,8 @@
 <mujoco model="flight_case">
   <compiler angle="radian" autolimits="true"/>
   <custom>
+    <!-- rated payload (kg), its source in README.md; twin.config refuses a heavier payload -->
+    <numeric name="rated_payload_kg" data="100"/>
     <!-- wheel friction laws of twin/castors.py (README.md "Castor and tyre laws"), evaluated from each tyre's actual
          contact load N (refreshed every control step):
          swivel torque = swivel_torque_preload_nm + swivel_friction_arm_m * N (seals/preload + mu_b r_b N);

@@ -8,6 +8,8 @@
 <mujoco model="luggage_cart">
   <compiler angle="radian" autolimits="true"/>
   <custom>
+    <!-- rated payload (kg), its source in README.md; twin.config refuses a heavier payload -->
+    <numeric name="rated_payload_kg" data="250"/>
     <!-- wheel friction laws of twin/castors.py (README.md), evaluated from each tyre's actual contact load N:
          swivel torque = swivel_torque_preload_nm + swivel_friction_arm_m * N; rolling force =
          rolling_resistance * N * (N / rolling_reference_load_n)^(rolling_resistance_exponent - 1);

@@ -6,6 +6,8 @@
 <mujoco model="storage_box">
   <compiler angle="radian" autolimits="true"/>
   <custom>
+    <!-- rated payload (kg), its source in README.md; twin.config refuses a heavier payload -->
+    <numeric name="rated_payload_kg" data="60"/>
     <!-- polypropylene on floor slides with ~0.45 x the tyre/floor friction coefficient (README) -->
     <numeric name="skid_friction_scale" data="0.45"/>
     <!-- sliding feet (twin/slider.py): below this speed a foot's friction is a stiff damper (stiction, README) -->
