@@ -9,13 +9,17 @@ import time
 from pathlib import Path
 
 from ttutil.atomic import write_json_atomic
+from ttutil.helpfmt import DefaultsHelpFormatter
 
 from .harness import COMPONENTS, check, collect, format_table
 
 
-def main(argv: list[str] | None = None) -> int:
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    ap = argparse.ArgumentParser(prog="python -m benchmarks", description="trailer-twin performance benchmarks")
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="python -m benchmarks",
+        description="trailer-twin performance benchmarks",
+        formatter_class=DefaultsHelpFormatter,
+    )
     ap.add_argument("--out", required=True, help="bench.json path (reports/bench.json)")
     ap.add_argument(
         "--data", default=None, help="dataset for the training benchmark (default: it generates the paper-scale one)"
@@ -23,7 +27,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--model", default="models/nominal", help="model for the closed-loop tick benchmark")
     ap.add_argument("--only", default=",".join(COMPONENTS), help=f"comma list of {','.join(COMPONENTS)}")
     ap.add_argument("--strict", action="store_true", help="exit 1 when a target is missed or a component failed")
-    a = ap.parse_args(argv)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    a = build_parser().parse_args(argv)
     comps = tuple(c.strip() for c in a.only.split(",") if c.strip())
     bad = [c for c in comps if c not in COMPONENTS]
     if bad:

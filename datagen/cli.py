@@ -18,10 +18,17 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import NoReturn
 
+from ttutil.helpfmt import DefaultsHelpFormatter
+from twin import TERRAINS, TRAILERS
+
 SUBCOMMANDS = ("import-mcap",)
 
 
 class _OneLineParser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs) -> None:  # --help shows every default (ttutil.helpfmt)
+        kwargs.setdefault("formatter_class", DefaultsHelpFormatter)
+        super().__init__(*args, **kwargs)
+
     def error(self, message: str) -> NoReturn:  # argparse prints usage + message; we print one line
         raise _UsageError(message)
 
@@ -54,20 +61,22 @@ def build_parser() -> argparse.ArgumentParser:
         "teleoperator. Subcommand: 'import-mcap BAG --out X.h5' converts a recorded bag.",
     )
     p.add_argument("--out", required=True, help="output .h5 path (written atomically)")
+    p.add_argument("--trajectories", type=int, default=d.trajectories, help="number of trajectories")
+    p.add_argument("--steps", type=int, default=d.steps, help="control ticks per trajectory")
     p.add_argument(
-        "--trajectories", type=int, default=d.trajectories, help=f"number of trajectories ({d.trajectories})"
+        "--trailers",
+        default=",".join(d.trailers),
+        help=f"comma-separated trailer names, from: {', '.join(TRAILERS)} (python -m twin list trailers)",
     )
-    p.add_argument("--steps", type=int, default=d.steps, help=f"control ticks per trajectory ({d.steps})")
-    p.add_argument("--trailers", default=",".join(d.trailers), help="comma-separated trailer names")
     p.add_argument(
         "--payloads", default=",".join(f"{x:g}" for x in d.payloads_kg), help="comma-separated payload levels in kg"
     )
-    p.add_argument("--seed", type=int, default=d.seed)
+    p.add_argument("--seed", type=int, default=d.seed, help="master seed of the randomisation")
     p.add_argument(
         "--workers",
         type=int,
         default=min(2, os.cpu_count() or 1),
-        help="worker processes (local) or trajectories computed at once (ray)",
+        help="worker processes (local) or trajectories computed at once (ray); default min(2, CPUs)",
     )
     p.add_argument(
         "--backend",
@@ -90,9 +99,23 @@ def build_parser() -> argparse.ArgumentParser:
         help="JSON file with a full DatagenConfig (e.g. a dataset's root 'config'); "
         "the flags above override its fields when given",
     )
-    p.add_argument("--friction", default=None, help="floor friction range LO,HI")
-    p.add_argument("--terrains", default=None, help="comma-separated terrains to draw from")
-    p.add_argument("--push-probability", type=float, default=None, help="share of trajectories with pushes")
+    r = d.randomisation
+    p.add_argument(
+        "--friction",
+        default=None,
+        help=f"floor friction range LO,HI (default: {','.join(f'{x:g}' for x in r.friction_range)})",
+    )
+    p.add_argument(
+        "--terrains",
+        default=None,
+        help=f"comma-separated terrains to draw from, from: {', '.join(TERRAINS)} (default: {','.join(r.terrains)})",
+    )
+    p.add_argument(
+        "--push-probability",
+        type=float,
+        default=None,
+        help=f"share of trajectories with pushes (default: {r.push_probability:g})",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 

@@ -40,7 +40,8 @@ import numpy as np
 from ros2wire import msgs as R
 from ros2wire.mcap_read import BagMessage, McapImportError, bag_channels, bag_metadata, iter_bag
 from ttutil.errors import one_line_reason
-from twin import paper
+from ttutil.helpfmt import DefaultsHelpFormatter
+from twin import TRAILERS, paper
 from twin.state import IDELTA, INPUT_DIM, IOMEGA, IPSI, IV, IX, IY, IZETA, STATE_DIM
 
 REQUIRED_KEYS: tuple[str, ...] = ("odom", "imu", "joint_states", "cmd")
@@ -411,6 +412,10 @@ def parse_topics(items: Sequence[str] | None) -> dict[str, str]:
 
 
 class _OneLineParser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs) -> None:  # --help shows every default (ttutil.helpfmt)
+        kwargs.setdefault("formatter_class", DefaultsHelpFormatter)
+        super().__init__(*args, **kwargs)
+
     def error(self, message: str) -> NoReturn:  # one line, not argparse's usage block
         print(f"import-mcap: error: {message}", file=sys.stderr)
         raise SystemExit(2)
@@ -442,7 +447,10 @@ def build_parser() -> argparse.ArgumentParser:
         default="imu",
         help="trailer yaw from the hitch IMU orientation or psi - hitch angle",
     )
-    ap.add_argument("--trailer", help="trailer name when the bag has no trailer_twin params (real robot)")
+    ap.add_argument(
+        "--trailer",
+        help=f"trailer name when the bag has no trailer_twin params (real robot); one of: {', '.join(TRAILERS)}",
+    )
     ap.add_argument("--payload", type=float, help="payload [kg] (overrides the bag's)")
     ap.add_argument("--params-json", help="SystemParams JSON (python -m twin info) for a custom robot")
     ap.add_argument("--friction", type=float, help="floor friction (when the bag does not say)")

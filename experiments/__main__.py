@@ -7,6 +7,8 @@ import os
 import sys
 from typing import NoReturn
 
+from ttutil.helpfmt import DefaultsHelpFormatter
+
 from .config import CONDITION_NAMES, EvalConfig, reduced_config
 from .runner import SECTIONS
 
@@ -29,13 +31,16 @@ def _report_only(out_dir: str) -> int:
 
 
 class _OneLineParser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs) -> None:  # --help shows every default (ttutil.helpfmt)
+        kwargs.setdefault("formatter_class", DefaultsHelpFormatter)
+        super().__init__(*args, **kwargs)
+
     def error(self, message: str) -> NoReturn:  # one line, not argparse's usage block
         print(f"experiments: error: {message}", file=sys.stderr)
         raise SystemExit(2)
 
 
-def main(argv: list[str] | None = None) -> int:
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
+def build_parser() -> argparse.ArgumentParser:
     ap = _OneLineParser(prog="python -m experiments", description="The paper's experiments in the twin -> reports/")
     ap.add_argument("--model", required=True, help="nominal model folder (models/nominal)")
     ap.add_argument("--out", required=True, help="output folder (reports)")
@@ -43,15 +48,24 @@ def main(argv: list[str] | None = None) -> int:
         "--reduced", action="store_true", help="short drives, two conditions, one short leg (the make-test check)"
     )
     ap.add_argument("--only", default=",".join(SECTIONS), help=f"comma list of {','.join(SECTIONS)}")
-    ap.add_argument("--conditions", default=None, help=f"comma list of {','.join(CONDITION_NAMES)}")
+    ap.add_argument(
+        "--conditions",
+        default=None,
+        help=f"comma list of {','.join(CONDITION_NAMES)} (default: all; trailer-twin list conditions)",
+    )
     ap.add_argument("--data", default=None, help="dataset for the ablation models (default data/rollouts.h5)")
     ap.add_argument("--no-rerun", action="store_true", help="skip the Rerun recordings of the transport legs")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=0, help="seed of the twin's noise and disturbances")
     ap.add_argument(
         "--report-only", action="store_true", help="rewrite OUT/REPORT.md from an existing OUT/metrics.json"
     )
     ap.add_argument("--workers", type=int, default=2, help="processes for the independent experiment tasks (default 2)")
-    a = ap.parse_args(argv)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    a = build_parser().parse_args(argv)
 
     if a.report_only:
         return _report_only(a.out)

@@ -18,12 +18,17 @@ import sys
 from pathlib import Path
 from typing import NoReturn
 
+from ttutil.helpfmt import DefaultsHelpFormatter
 from twin import TRAILERS
 
 EXIT_OK, EXIT_FAILED_RUN, EXIT_BAD_INPUT = 0, 1, 2
 
 
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs) -> None:  # --help shows every default (ttutil.helpfmt)
+        kwargs.setdefault("formatter_class", DefaultsHelpFormatter)
+        super().__init__(*args, **kwargs)
+
     def error(self, message: str) -> NoReturn:  # one line, not argparse's usage block
         print(f"nav: {message}", file=sys.stderr)
         raise SystemExit(EXIT_BAD_INPUT)

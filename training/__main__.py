@@ -7,10 +7,15 @@ import sys
 
 from datagen.io import DatasetError
 from training.checkpoint import CheckpointError
+from ttutil.helpfmt import DefaultsHelpFormatter
 from twin import paper
 
 
 class _OneLineParser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs) -> None:  # --help shows every default (ttutil.helpfmt)
+        kwargs.setdefault("formatter_class", DefaultsHelpFormatter)
+        super().__init__(*args, **kwargs)
+
     """argparse that reports bad usage as one line (``training: error: ...``), exit status 2."""
 
     def error(self, message: str) -> None:  # type: ignore[override]

@@ -1,4 +1,5 @@
-"""``python -m twin info --trailer NAME [--payload KG]``, ``python -m twin view --trailer NAME`` and
+"""``python -m twin info --trailer NAME [--payload KG]``, ``python -m twin view --trailer NAME``,
+``python -m twin list trailers|terrains|scenarios`` (:mod:`twin.catalog`) and
 ``python -m twin serve SCENARIO.toml [--report FILE] [--rtf X]`` (:mod:`twin.serve`)."""
 
 from __future__ import annotations
@@ -9,11 +10,16 @@ import os
 import sys
 from typing import NoReturn
 
+from ttutil.helpfmt import DefaultsHelpFormatter
 from twin import TERRAINS, TRAILERS
 from twin.errors import TwinConfigError
 
 
 class _OneLineParser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs) -> None:  # --help shows every default (ttutil.helpfmt)
+        kwargs.setdefault("formatter_class", DefaultsHelpFormatter)
+        super().__init__(*args, **kwargs)
+
     def error(self, message: str) -> NoReturn:  # one line, not argparse's usage block
         print(f"{self.prog}: error: {message}", file=sys.stderr)
         raise SystemExit(2)
@@ -24,7 +30,12 @@ def _parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=_OneLineParser)
     info = sub.add_parser("info", help="print the composed system's parameters as JSON")
     info.add_argument("--trailer", required=True, help=f"one of: {', '.join(TRAILERS)}")
-    info.add_argument("--payload", type=float, default=0.0, help="payload (barbell plates) in kg, >= 0")
+    info.add_argument(
+        "--payload",
+        type=float,
+        default=0.0,
+        help="payload (barbell plates) in kg, 0 .. the trailer's rating (default 0)",
+    )
     info.add_argument(
         "--payload-position",
         type=_triple,
@@ -35,9 +46,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     view = sub.add_parser("view", help="open MuJoCo's interactive viewer (needs a display)")
     view.add_argument("--trailer", required=True, help=f"one of: {', '.join(TRAILERS)}")
-    view.add_argument("--payload", type=float, default=0.0)
-    view.add_argument("--terrain", default="flat", help=f"one of: {', '.join(TERRAINS)}")
+    view.add_argument("--payload", type=float, default=0.0, help="payload in kg (default 0)")
+    view.add_argument("--terrain", default="flat", choices=TERRAINS, help="floor (default flat)")
     sub.add_parser("serve", help="the scenario's twin as a ROS 2 robot over DDS (twin.serve)", add_help=False)
+    lst = sub.add_parser("list", help="the shipped trailers, terrains or scenarios, one line each")
+    lst.add_argument("what", choices=("trailers", "terrains", "scenarios"), help="what to list")
     return p
 
 
@@ -95,6 +108,11 @@ def main(argv: list[str] | None = None) -> int:
 
         return serve_main(argv[1:])
     args = _parser().parse_args(argv)
+    if args.cmd == "list":
+        from twin.catalog import LISTS, format_entries
+
+        print(format_entries(LISTS[args.what]()), end="")
+        return 0
     try:
         if args.cmd == "info":
             print(json.dumps(info(args.trailer, args.payload, args.payload_position), indent=2))

@@ -23,6 +23,7 @@ import numpy as np
 from nav.io.types import Command, GroundTruth, Observation, PlanInfo, Scan
 from ros2wire import msgs as R
 from ros2wire.mcap_read import BagMessage, McapImportError, bag_metadata, iter_bag
+from ttutil.helpfmt import DefaultsHelpFormatter
 from twin.params import SystemParams
 from twin.state import IDELTA, INPUT_DIM, IOMEGA, IPSI, IV, IX, IY, IZETA, STATE_DIM, unwrap_continue
 
@@ -273,6 +274,10 @@ def _stamp(m: BagMessage) -> int:
 
 
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs) -> None:  # --help shows every default (ttutil.helpfmt)
+        kwargs.setdefault("formatter_class", DefaultsHelpFormatter)
+        super().__init__(*args, **kwargs)
+
     def error(self, message: str) -> NoReturn:  # one line, not argparse's usage block
         print(f"replay: error: {message}", file=sys.stderr)
         raise SystemExit(2)
