@@ -68,7 +68,7 @@ def _parser() -> argparse.ArgumentParser:
         "trailer's payload mount (x towards the hitch, y left), z (m) of its base above the mount",
     )
     r.add_argument("--rerun", action="store_true", help="also write a Rerun recording run.rrd")
-    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--quiet", action="store_true", help="no progress bar, no progress lines on stderr")
     r.add_argument(
         "--robot",
         choices=("twin", "ros2"),
@@ -219,7 +219,16 @@ def _cmd_run(args: argparse.Namespace, out: Path) -> int:
         return EXIT_BAD_INPUT
 
     from nav.loop import run_scenario
+    from ttutil import progress
 
+    progress.enable(not args.quiet)  # the MPC's first compile and long planner searches say so
+    if not args.quiet:
+        print(
+            f"nav: {sc.name}: {sc.trailer} ({sc.payload_kg:g} kg), model {model.name}; "
+            "setting up the twin, the model and the MPC",
+            file=sys.stderr,
+            flush=True,
+        )
     if args.robot == "ros2":
         return _run_ros2(sc, out, model, args)
     started = _now()

@@ -28,6 +28,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ttutil.progress import Waiting
+
+# a search longer than this says so on stderr (ttutil.progress, on in nav run): the lock-step twin
+# waits for it with the world paused, so a long one is a silent stop otherwise
+LONG_SEARCH_S = 2.0
+
 
 @dataclass
 class PlanOutcome:
@@ -56,7 +62,10 @@ def _run_search(
     kw: dict = {} if wall_budget_s is None else {"wall_budget_s": wall_budget_s}
     if movers is not None:  # (moving obstacles, start speed): only passed when there are any
         kw["movers"], kw["start_speed_m_s"] = movers
-    path = stack.plan(grid, pose, goal, zeta, **kw)
+    cap = getattr(getattr(getattr(stack, "planner", None), "cfg", None), "max_expansions", None)
+    cap_text = "" if cap is None else f", up to {cap} expansions"
+    with Waiting(f"planning: a long hybrid-A* search{cap_text}", after_s=LONG_SEARCH_S, prefix="nav: ", done="search"):
+        path = stack.plan(grid, pose, goal, zeta, **kw)
     ms = (time.perf_counter() - t0) * 1e3
     poses = getattr(path, "poses", path)
     ok = poses is not None and len(poses) >= 1

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -68,7 +69,14 @@ class NavStack:
         # s_e = 0) but still reports sigma_f, the nominal model's rolling MSE, which the MPC uses as
         # sigma_w to scale Q_u, Q_du and l_o
         self.residual = OnlineResidual(self.model, cfg.residual_cfg)
-        self.mpc = MPC(params, nominal_casadi(self.model), residual_casadi(self.residual), self.residual.n_w, cfg.mpc)
+        self.mpc = MPC(
+            params,
+            nominal_casadi(self.model),
+            residual_casadi(self.residual),
+            self.residual.n_w,
+            cfg.mpc,
+            label=f"{params.trailer} / {Path(model_dir).name}",
+        )
         self.codegen_s = float(self.mpc.codegen_s)  # one-time code generation/compile (not in wall_s)
         self.codegen_compiled = bool(self.mpc.codegen_compiled)
         self.n_f = int(cfg.mpc.n_f)

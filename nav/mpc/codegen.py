@@ -21,6 +21,8 @@ from pathlib import Path
 
 import casadi as ca
 
+from ttutil.progress import Waiting
+
 CODEGEN_VERSION = "1"  # bump when the generation recipe below changes
 
 
@@ -46,9 +48,11 @@ BUILD_COUNT = {"compiled": 0, "loaded_from_disk": 0}
 
 
 def compile_functions(
-    functions: list[ca.Function], flags: tuple[str, ...], name: str = "trailer_mpc"
+    functions: list[ca.Function], flags: tuple[str, ...], name: str = "trailer_mpc", label: str = ""
 ) -> tuple[dict[str, ca.Function], str, Path]:
-    """Return ``({name: external Function}, key, library path)``, compiling only on a cache miss."""
+    """Return ``({name: external Function}, key, library path)``, compiling only on a cache miss.
+    A compile says so on stderr when :mod:`ttutil.progress` is on (``nav run``): "compiling the MPC for
+    ``label`` (once, cached in DIR)" with a spinner on a terminal, start and done lines otherwise."""
     key = problem_key(functions, flags)
     folder = cache_root() / "mpc" / key
     lib = folder / f"{name}.so"
@@ -62,7 +66,8 @@ def compile_functions(
             lib = folder / f"{name}.so"
             folder.mkdir(parents=True, exist_ok=True)
     if not lib.exists():
-        with tempfile.TemporaryDirectory(dir=folder) as tmp:
+        what = f"compiling the MPC{' for ' + label if label else ''} (once, cached in {folder.parent})"
+        with Waiting(what, prefix="nav: ", done="MPC compiled"), tempfile.TemporaryDirectory(dir=folder) as tmp:
             cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
             for f in functions:
                 cg.add(f)

@@ -86,8 +86,15 @@ class MPC:
     """``MPC(params, f_omega, e_omega, n_w, cfg)``; ``solve(...) -> MPCSolution``."""
 
     def __init__(
-        self, params: SystemParams, f_omega: ca.Function, e_omega: ca.Function, n_w: int, cfg: MPCConfig | None = None
+        self,
+        params: SystemParams,
+        f_omega: ca.Function,
+        e_omega: ca.Function,
+        n_w: int,
+        cfg: MPCConfig | None = None,
+        label: str = "",
     ) -> None:
+        """``label``: what a first-time compile names ("platform_trolley / nominal"; default the trailer)."""
         self.params = params
         self.cfg = cfg = cfg or MPCConfig()
         self.model = TrailerModel(params, f_omega, e_omega, n_w, cfg.n_f, cfg.dt_s)
@@ -98,7 +105,9 @@ class MPC:
         # report it apart from its loop (nav.loop.runner: setup_s, mpc_codegen_s)
         t_build = time.perf_counter()
         n_compiled = BUILD_COUNT["compiled"]
-        fns, self.code_key, self.library = compile_functions([self.ocp.lin, self.ocp.evaluate], cfg.compile_flags)
+        fns, self.code_key, self.library = compile_functions(
+            [self.ocp.lin, self.ocp.evaluate], cfg.compile_flags, label=label or str(params.trailer)
+        )
         self.codegen_s = time.perf_counter() - t_build
         self.codegen_compiled = BUILD_COUNT["compiled"] > n_compiled
         self._lin = _Compiled(fns["mpc_lin"])
