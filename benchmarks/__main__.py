@@ -26,7 +26,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--model", default="models/nominal", help="model for the closed-loop tick benchmark")
     ap.add_argument("--only", default=",".join(COMPONENTS), help=f"comma list of {','.join(COMPONENTS)}")
-    ap.add_argument("--strict", action="store_true", help="exit 1 when a target is missed or a component failed")
+    ap.add_argument(
+        "--strict",
+        action="store_true",
+        help="exit 1 when a target is missed or a component failed (left-out ones do not count)",
+    )
     return ap
 
 
@@ -49,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     print(format_table(bench))
     print(f"wrote {out} (raw outputs: {out.with_name(out.stem + '_raw.json')}); {time.perf_counter() - t0:.1f} s")
     rows = check(bench)
-    if a.strict and any(r["ok"] is not True for r in rows):
+    if a.strict and any(r["ok"] is not True and not r.get("skipped") for r in rows):
         return 1
     return 0
 

@@ -31,6 +31,7 @@ from pathlib import Path
 
 from datagen.config import DatagenConfig
 from datagen.generate import generate_dataset, pool_startup_s
+from ttutil.words import counted
 
 # the paper-scale set's 40 trajectories (trailers, payloads, terrains, seed: what `make datagen` writes),
 # 500 steps each instead of 1500: 20000 control ticks, so a worker's start-up (~0.3-0.5 s) and the last
@@ -106,7 +107,8 @@ def run_scaling_bench(
     if 1 not in workers:
         raise ValueError("the scaling bench needs the 1-worker run (efficiency is relative to it)")
     out: dict = {
-        "workload": f"{cfg.trajectories} trajectories x {cfg.steps} steps, seed {cfg.seed}; fastest of {repeats}"
+        "workload": f"{counted(cfg.trajectories, 'trajectory')} x {counted(cfg.steps, 'step')}, seed {cfg.seed}; "
+        f"fastest of {repeats}"
     }
     runs: dict[str, dict[int, list[float]]] = {b: {n: [] for n in workers} for b in backends}
     errors: dict[str, str] = {}

@@ -1,7 +1,8 @@
 """Collect the per-package benchmarks into the ``bench.json`` record (docs/architecture.md).
 
 A component that is missing or fails becomes ``{"error": "<component>: <one line>"}`` in its slot
-(never a crash), so the table shows what could be measured. The raw return values of every
+(never a crash), so the table shows what could be measured; one left out with ``--only`` is
+``{"skipped": "left out with --only"}``, a "skipped" row in the table, not an ERROR. The raw return values of every
 benchmark function go to ``bench_raw.json`` beside ``bench.json``.
 """
 
@@ -20,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from ttutil.machine import machine_description
+from ttutil.words import counted
 
 # (bench.json key path, comparison, target, unit) - the targets of docs/benchmarks.md
 TARGETS: tuple[tuple[str, str, float, str], ...] = (
@@ -311,7 +313,7 @@ def collect(
         ctx = BenchContext(data_path, model_dir, Path(work))
         for sec in SECTIONS:
             if sec.component not in components:
-                bench[sec.key] = {"error": f"{sec.component}: skipped (--only)"}
+                bench[sec.key] = {"skipped": "left out with --only"}
                 continue
             log(f"bench {sec.component} ...")
             fn: Callable[[], Any] = (fns or {}).get(sec.component) or functools.partial(sec.run, ctx)
@@ -325,7 +327,7 @@ def _lookup(bench: dict, path: str) -> list[tuple[str, Any]]:
     for part in path.split("."):
         nxt = []
         for name, node in items:
-            if isinstance(node, dict) and "error" in node:
+            if isinstance(node, dict) and ("error" in node or "skipped" in node):
                 nxt.append((name, node))
             elif part == "*" and isinstance(node, dict):
                 nxt += [(f"{name}{k}.", v) for k, v in node.items()]
@@ -349,6 +351,7 @@ def check(bench: dict) -> list[dict]:
                         "metric": label,
                         "value": None,
                         "error": val.get("error"),
+                        "skipped": val.get("skipped"),
                         "target": f"{op} {target:g} {unit}",
                         "ok": None,
                     }
@@ -368,7 +371,9 @@ def format_table(bench: dict) -> str:
         "-" * (w + 46),
     ]
     for r in rows:
-        if r["value"] is None:
+        if r.get("skipped"):
+            lines.append(f"{r['metric']:<{w}}{'--':>12}  {r['target']:<22}skipped: {str(r['skipped'])[:70]}")
+        elif r["value"] is None:
             lines.append(f"{r['metric']:<{w}}{'--':>12}  {r['target']:<22}ERROR {str(r['error'])[:70]}")
         else:
             lines.append(f"{r['metric']:<{w}}{r['value']:>12.3f}  {r['target']:<22}{'ok' if r['ok'] else 'MISSED'}")
@@ -409,7 +414,7 @@ def format_table(bench: dict) -> str:
                 parts.append(
                     f"{backend} "
                     + ", ".join(
-                        f"{n} worker(s) {r['wall_s']:.1f} s"
+                        f"{counted(int(n), 'worker')} {r['wall_s']:.1f} s"
                         + (f" (of it worker start-up {r['startup_s']:.2f} s)" if "startup_s" in r else "")
                         for n, r in v.items()
                     )

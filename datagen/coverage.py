@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from ttutil.words import counted
 from twin.state import IDELTA, IOMEGA, IPSI, IV, hitch_angle
 
 from .io import Trajectory
@@ -170,7 +171,7 @@ def format_coverage(stats: dict[str, Any]) -> str:
     if not stats.get("steps"):
         return "coverage: no data"
     lines = [
-        f"coverage: {stats['trajectories']} trajectories, {stats['steps']} steps "
+        f"coverage: {counted(stats['trajectories'], 'trajectory')}, {counted(stats['steps'], 'step')} "
         f"({stats['simulated_s']:.0f} s simulated), {stats['cut']} cut",
         "  trailers: "
         + ", ".join(f"{k} x{v}" for k, v in stats["per_trailer"].items())

@@ -24,6 +24,7 @@ from typing import Any
 from tqdm import tqdm
 
 from ttutil.shutdown import Interrupted, graceful_shutdown, spawning_workers
+from ttutil.words import counted
 
 from .config import TRAINING_PAYLOAD_MAX_KG, DatagenConfig
 from .coverage import CoverageAccumulator, format_coverage
@@ -249,7 +250,7 @@ def _write(
         path = w.commit()
     log.info("%s", format_coverage(stats))
     log.info("%s", format_events(events, dropped))
-    log.info("wrote %s (%d trajectories, %d steps)", path, cov.trajectories, stats.get("steps", 0))
+    log.info("wrote %s (%s, %s)", path, counted(cov.trajectories, "trajectory"), counted(stats.get("steps", 0), "step"))
     return path
 
 

@@ -41,6 +41,7 @@ from ros2wire import msgs as R
 from ros2wire.mcap_read import BagMessage, McapImportError, bag_channels, bag_metadata, iter_bag
 from ttutil.errors import one_line_reason
 from ttutil.helpfmt import DefaultsHelpFormatter
+from ttutil.words import counted
 from twin import TRAILERS, paper
 from twin.state import IDELTA, INPUT_DIM, IOMEGA, IPSI, IV, IX, IY, IZETA, STATE_DIM
 
@@ -510,7 +511,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     ds = read_dataset(out)
     steps = sum(len(t) for t in ds.trajectories)
-    print(f"import-mcap: wrote {out} ({len(ds.trajectories)} trajectories, {steps} steps at dt={ds.dt_s} s)")
+    print(
+        f"import-mcap: wrote {out} ({counted(len(ds.trajectories), 'trajectory')}, {counted(steps, 'step')} "
+        f"at dt={ds.dt_s} s)"
+    )
     return 0
 
 

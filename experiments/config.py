@@ -189,6 +189,47 @@ class EvalConfig:
         return dataclasses.asdict(self)
 
 
+def _short(v: Any) -> str:
+    if v is None:
+        return "none"
+    if isinstance(v, bool):
+        return "on" if v else "off"
+    if isinstance(v, float):
+        return f"{v:g}"
+    if isinstance(v, (tuple, list)):
+        return ",".join(_short(x) for x in v) if v else "none"
+    return str(v) if v != "" else "none"
+
+
+# what an empty / None default of the full run means
+_FULL_MEANS = {"legs_time_limit_s": "each scenario's own", "sensitivity_trailers": "every trailer"}
+
+
+def reduced_cuts(cfg: EvalConfig) -> list[str]:
+    """What a reduced run cut, field by field against the full run's defaults (``EvalConfig()``):
+    ``"legs_time_limit_s 25 (full: none)"``; nested records by their changed fields."""
+    full = EvalConfig(seed=cfg.seed)
+    out: list[str] = []
+
+    def diff(a: Any, b: Any, name: str) -> None:
+        if a == b:
+            return
+        if dataclasses.is_dataclass(a) and dataclasses.is_dataclass(b) and type(a) is type(b):
+            for f in dataclasses.fields(a):
+                diff(getattr(a, f.name), getattr(b, f.name), f"{name}.{f.name}")
+            return
+        if name == "conditions":
+            out.append(f"conditions {_short(a)} ({len(a)} of {len(b)})")
+            return
+        full_text = _FULL_MEANS.get(name, _short(b)) if b in (None, (), "") else _short(b)
+        out.append(f"{name} {_short(a)} (full: {full_text})")
+
+    for f in dataclasses.fields(cfg):
+        if f.name not in ("reduced", "rerun"):
+            diff(getattr(cfg, f.name), getattr(full, f.name), f.name)
+    return out
+
+
 def reduced_config(**overrides) -> EvalConfig:
     """The pipeline check run inside ``make test``: short drives, two conditions, one short leg."""
     base: dict[str, Any] = dict(

@@ -279,10 +279,21 @@ def _transport_section(metrics: dict, lines: list[str]) -> None:
         lines += [f"**Not run:** {legs['error']}", ""]
         return
     ok = sum(1 for r in legs if r.get("success") and not r.get("collision") and not r.get("jackknife"))
+    meta = metrics.get("meta") or {}
+    cut = meta.get("legs_time_limit_s") if meta.get("reduced") else None
     lines += [
         f"Paper: {PAPER_TRANSPORT_SUCCESS[0]}/{PAPER_TRANSPORT_SUCCESS[1]} legs delivered without collisions. "
         f"Ours: **{ok}/{len(legs)}** (collision and clearance are the twin's ground truth).",
         "",
+        *(
+            [
+                f"Reduced run: every leg was cut to {cut:g} s, so `time_limit` here is the cut, not the leg's "
+                "outcome; `make evaluate` drives each leg to its own limit.",
+                "",
+            ]
+            if cut is not None
+            else []
+        ),
         "| leg | trailer | payload kg | success | collision | jackknife | min clearance m | time s | goal error m | "
         "path m | MPC median/p99 ms | s_e = 1 fraction |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
@@ -813,6 +824,15 @@ def write_report(metrics: dict, out_dir: Path, n_c: int, header: dict) -> Path:
         f"Model: `{header.get('model')}` · reduced: {header.get('reduced')} · machine: {header.get('machine')} · "
         f"wall time: {_f(header.get('wall_s'), 0)} s · written {header.get('date')}",
         "",
+        *(
+            [
+                "**Reduced run**: a pipeline check (`--reduced`, part of `make test`), not the paper's numbers; "
+                "it cut: " + "; ".join(header.get("reduced_cuts") or ["(not recorded)"]) + ".",
+                "",
+            ]
+            if header.get("reduced")
+            else []
+        ),
         'Reproduces Sec. VI-C and VI-D of "A Universal Vehicle-Trailer Navigation System with Neural',
         'Kinematics and Online Residual Learning" in the MuJoCo twin. All numbers below are in',
         "`metrics.json`; the resolved configuration is in `eval_config.json`.",

@@ -19,9 +19,10 @@ from typing import Any
 
 from ttutil.atomic import write_json_atomic
 from ttutil.outpath import check_output_dir
+from ttutil.words import counted
 
 from . import tasks
-from .config import CONDITIONS, EvalConfig
+from .config import CONDITIONS, EvalConfig, reduced_cuts
 from .io_util import machine_description
 
 SECTIONS: tuple[str, ...] = ("generalization", "tracking", "transport", "ablations", "sensitivity")
@@ -108,6 +109,9 @@ def run_evaluation(
     check_output_dir(out, ("metrics.json", "eval_config.json", "REPORT.md"))  # before any work
     out.mkdir(parents=True, exist_ok=True)
     errors = _Errors(out / "errors.log")
+    cuts = reduced_cuts(cfg) if cfg.reduced else []
+    if cfg.reduced:
+        log(f"REDUCED evaluation (a pipeline check, not the paper's numbers); cut: {'; '.join(cuts)}")
     eval_config = {"model": str(model_dir), "sections": list(sections), "workers": workers} | cfg.to_dict()
     md, od = str(model_dir), str(out)
     by_name = {c.name: c for c in CONDITIONS}
@@ -363,6 +367,8 @@ def run_evaluation(
     metrics["meta"] = {
         "model": str(model_dir),
         "reduced": cfg.reduced,
+        "reduced_cuts": cuts,
+        "legs_time_limit_s": cfg.legs_time_limit_s,
         "machine": machine_description(),
         "workers": pool.workers,
         "wall_s": wall_s,
@@ -377,6 +383,9 @@ def run_evaluation(
     errors.flush()
     log(f"wrote {out / 'metrics.json'}, {out / 'REPORT.md'} and plots in {out}/")
     if errors.items:
-        log(f"{len(errors.items)} task(s) failed; see {out / 'errors.log'}")
-    log(f"make evaluate wall time: {wall_s:.1f} s ({wall_s / 60.0:.1f} min; target <= 10 min)")
+        log(f"{counted(len(errors.items), 'task')} failed; see {out / 'errors.log'}")
+    if cfg.reduced:
+        log(f"reduced evaluation wall time: {wall_s:.1f} s (a pipeline check; make evaluate runs the full one)")
+    else:
+        log(f"make evaluate wall time: {wall_s:.1f} s ({wall_s / 60.0:.1f} min; target <= 10 min)")
     return metrics, (1 if errors.items else 0)

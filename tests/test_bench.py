@@ -140,8 +140,11 @@ def test_cli_writes_json_and_refuses_unknown_component(tmp_path):
     assert p.returncode == 0, p.stderr
     data = json.loads((tmp_path / "b.json").read_text())
     assert list(data) == KEYS
-    assert "skipped" in data["mpc_ms"]["error"]
+    assert data["mpc_ms"] == {"skipped": "left out with --only"} and "error" not in data["tick_ms"]
     assert "residual_update_ms" in p.stdout
+    table = {ln.split()[0]: ln for ln in p.stdout.splitlines() if ln.startswith(("mpc_ms", "residual_update_ms"))}
+    assert table["mpc_ms.median"].rstrip().endswith("skipped: left out with --only")
+    assert "ERROR" not in p.stdout and "ERROR" not in table["residual_update_ms.median"]
 
 
 @pytest.mark.parametrize("bad", ["reports/bench.txt"])
