@@ -334,19 +334,22 @@ class TrailerMcapWriter(AtomicWriterMixin):
 
     # ---- lifetime ---------------------------------------------------------------------------
 
-    def close(self) -> Path:
-        """Finish the MCAP (summary, index) and rename it onto ``path``. Idempotent."""
+    def close(self, path: str | os.PathLike | None = None) -> Path:
+        """Finish the MCAP (summary, index) and rename it onto ``path`` (default: the path it was
+        opened for; another, e.g. ``run.partial.mcap``, for the bag of a run cut short). Idempotent."""
         if self.tmp_path is None:
             return self.path
+        dest = self.path if path is None else Path(path)
         try:
             self._writer.finish()
             self._fh.close()
-            replace_into_place(self.tmp_path, self.path)
+            replace_into_place(self.tmp_path, dest)
         except BaseException:
             self.abort()
             raise
         self.tmp_path = None
-        return self.path
+        self.path = dest
+        return dest
 
     def abort(self) -> None:
         """Drop the temporary file; nothing is left at ``path``. Idempotent."""

@@ -165,8 +165,8 @@ def _summary(res: dict) -> str:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    """``nav run``; SIGINT/SIGTERM stop it cleanly (ttutil.shutdown): robot closed, no bag kept,
-    result.json says "interrupted", exit 130/143 (docs/reliability.md)."""
+    """``nav run``; SIGINT/SIGTERM stop it cleanly (ttutil.shutdown): robot closed, the bag so far
+    kept as run.partial.mcap, result.json says "interrupted", exit 130/143 (docs/reliability.md)."""
     from ttutil.shutdown import Interrupted, graceful_shutdown
 
     out = Path(args.out)
@@ -188,7 +188,9 @@ def _interrupted_record(out: Path) -> str:
     if res.get("failure_reason") != "interrupted":
         return "nothing written"
     prev = f"; the earlier run was moved intact to {res['previous_run']}" if res.get("previous_run") else ""
-    return f"no bag kept, {out / 'result.json'} records it{prev}"
+    partial = (res.get("outputs") or {}).get("partial_mcap")
+    bag = f"the bag so far kept as {partial}" if partial else "no bag kept"
+    return f"{bag}, {out / 'result.json'} records it{prev}"
 
 
 def _cmd_run(args: argparse.Namespace, out: Path) -> int:
@@ -211,11 +213,20 @@ def _cmd_run(args: argparse.Namespace, out: Path) -> int:
         print(f"nav: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
-        from nav.loop.runner import RUN_FILES
+        from nav.loop.runner import RUN_FILES, foreign_run_files
 
         check_output_dir(out, RUN_FILES)
     except OutputPathError as exc:
         print(f"nav: --out: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    foreign = foreign_run_files(out) if out.is_dir() else []
+    if foreign:  # a run replaces or removes its own earlier files only (docs/reliability.md)
+        print(
+            f"nav: --out {out}: {', '.join(foreign)} there {'was' if len(foreign) == 1 else 'were'} not written "
+            "by a nav run (nav replay writes run.rrd beside the bag) and would be replaced or removed; "
+            "move it away or choose another --out",
+            file=sys.stderr,
+        )
         return EXIT_BAD_INPUT
 
     from nav.loop import run_scenario
@@ -247,6 +258,8 @@ def _cmd_run(args: argparse.Namespace, out: Path) -> int:
             file=sys.stderr,
         )
         return EXIT_FAILED_RUN
+    for path in res.get("removed", []):
+        print(f"nav: removed {path} (the earlier run's in {out}; this run wrote none)", file=sys.stderr)
     print(_summary(res))
     print(f"wrote {', '.join(res['outputs'].values())}")
     return EXIT_OK if res["success"] else EXIT_FAILED_RUN

@@ -84,7 +84,9 @@ _NAV_CHILD = textwrap.dedent("""
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_interrupted_nav_run_keeps_no_bag_and_the_earlier_run_intact(tmp_path: Path, sig: signal.Signals) -> None:
+def test_interrupted_nav_run_keeps_a_partial_bag_and_the_earlier_run_intact(
+    tmp_path: Path, sig: signal.Signals
+) -> None:
     out = tmp_path / "run"
     out.mkdir()
     earlier = {"run.mcap": b"an earlier complete bag", "result.json": b'{"success": true}\n', "config.json": b"{}\n"}
@@ -100,13 +102,19 @@ def test_interrupted_nav_run_keeps_no_bag_and_the_earlier_run_intact(tmp_path: P
     )
     assert r.returncode == 128 + int(sig), r.stderr
     assert _one_line(r.stderr) == f"interrupted by {sig.name}"
-    # item 1: no cut-off bag renamed into place; item 2: no temp file, result.json, robot closed
+    # item 1: no cut-off bag renamed into place as run.mcap: the bag so far is run.partial.mcap;
+    # item 2: no temp file, result.json, robot closed
     assert not (out / "run.mcap").exists()
     assert _tmp_files(out) == []
     assert (out / "robot_closed").read_text() == "yes"
     res = json.loads((out / "result.json").read_text())
     assert res["failure_reason"] == "interrupted" and res["success"] is False
     assert res["error"] == f"interrupted by {sig.name}" and "mcap" not in res["outputs"]
+    assert res["outputs"]["partial_mcap"] == str(out / "run.partial.mcap")
+    from ros2wire.mcap_read import iter_bag
+
+    n_cmd = sum(1 for m in iter_bag(out / "run.partial.mcap") if m.topic == "/cmd_ackermann")
+    assert n_cmd >= 4  # the ticks before the signal, readable (a finished MCAP with its summary)
     assert res["ticks"] >= 4
     # the earlier run is kept, byte for byte and together
     assert res["previous_run"] == str(out / "previous")
@@ -115,15 +123,26 @@ def test_interrupted_nav_run_keeps_no_bag_and_the_earlier_run_intact(tmp_path: P
 
 
 def test_completed_run_replaces_the_set_and_leaves_no_stale_view(tmp_path: Path) -> None:
+    """The earlier run's run.rrd and run.partial.mcap (its result.json lists them) go, and the new
+    result.json says so; a run.rrd no run wrote (nav replay's) is never deleted."""
     from test_closed_loop_logic import KinematicIO, StandInStack, _scenario
 
     from nav.loop import run_scenario
 
     (tmp_path / "run.rrd").write_bytes(b"an earlier run's Rerun view")
+    (tmp_path / "run.partial.mcap").write_bytes(b"an earlier run's partial bag")
+    earlier = {"rrd": str(tmp_path / "run.rrd"), "partial_mcap": str(tmp_path / "run.partial.mcap")}
+    (tmp_path / "result.json").write_text(json.dumps({"scenario": "x", "outputs": earlier}))
     io = KinematicIO()
     res = run_scenario(_scenario(), tmp_path, "unused", io=io, stack=StandInStack())
     assert res["success"] and io.closed
     assert sorted(p.name for p in tmp_path.iterdir()) == ["config.json", "result.json", "run.mcap"]
+    assert sorted(res["removed"]) == sorted(earlier.values())
+    assert json.loads((tmp_path / "result.json").read_text())["removed"] == res["removed"]
+
+    (tmp_path / "run.rrd").write_bytes(b"made by nav replay")  # not in the latest result.json
+    res = run_scenario(_scenario(), tmp_path, "unused", io=KinematicIO(), stack=StandInStack())
+    assert (tmp_path / "run.rrd").read_bytes() == b"made by nav replay" and "removed" not in res
 
 
 def test_unusable_output_folder_is_refused_before_any_work(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -68,3 +68,78 @@ def test_datagen_of_one_trajectory_says_one_trajectory(tmp_path):
     text = r.stdout + r.stderr
     assert f"wrote {out} (1 trajectory, 20 steps)" in text and "coverage: 1 trajectory, 20 steps" in text
     assert "1 trajectories" not in text
+
+
+def test_nav_run_refuses_to_replace_a_file_no_run_wrote(tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "run.rrd").write_bytes(b"made by nav replay")
+    r = subprocess.run(
+        [sys.executable, "-m", "nav", "run", "demo", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        timeout=120,
+    )
+    assert r.returncode == 2 and r.stdout == ""
+    err = r.stderr.strip()
+    assert err.count("\n") == 0 and err.startswith(f"nav: --out {out}: run.rrd there was not written by a nav run")
+    assert [p.name for p in out.iterdir()] == ["run.rrd"] and (out / "run.rrd").read_bytes() == b"made by nav replay"
+
+
+def test_foreign_run_files_reads_the_earlier_runs_record(tmp_path):
+    import json
+
+    from nav.loop.runner import foreign_run_files
+
+    assert foreign_run_files(tmp_path) == []
+    (tmp_path / "run.mcap").write_bytes(b"x")
+    (tmp_path / "run.rrd").write_bytes(b"x")
+    assert foreign_run_files(tmp_path) == ["run.mcap", "run.rrd"]  # no record: neither is a run's
+    outputs = {"mcap": str(tmp_path / "run.mcap"), "result": str(tmp_path / "result.json")}
+    (tmp_path / "result.json").write_text(json.dumps({"outputs": outputs}))
+    assert foreign_run_files(tmp_path) == ["run.rrd"]
+    (tmp_path / "result.json").write_text("[]")  # not a run's record
+    assert foreign_run_files(tmp_path) == ["run.mcap", "run.rrd", "result.json"]
+
+
+@pytest.mark.slow
+def test_ctrl_c_keeps_the_bag_so_far_as_run_partial_mcap(tmp_path):
+    """The command line, a real run: SIGINT after the first ticks -> exit 130, run.partial.mcap readable."""
+    import json
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "run"
+    p = subprocess.Popen(
+        [sys.executable, "-m", "nav", "run", "ci_short", "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=REPO,
+    )
+    assert p.stderr is not None
+    t0 = time.time()
+    for line in p.stderr:
+        if line.startswith("nav: ci_short: tick 1"):
+            break
+        assert time.time() - t0 < 300, "no first tick"
+    time.sleep(1.0)
+    p.send_signal(signal.SIGINT)
+    rest = p.stderr.read()
+    assert p.wait(timeout=120) == 130, rest
+    assert rest.strip().splitlines()[-1] == (
+        f"nav: interrupted by SIGINT; the bag so far kept as {out / 'run.partial.mcap'}, "
+        f"{out / 'result.json'} records it"
+    )
+    from ros2wire.mcap_read import iter_bag
+
+    assert not (out / "run.mcap").exists()
+    assert sum(1 for m in iter_bag(out / "run.partial.mcap") if m.topic == "/cmd_ackermann") >= 1
+    res = json.loads((out / "result.json").read_text())
+    assert res["failure_reason"] == "interrupted" and res["outputs"]["partial_mcap"] == str(out / "run.partial.mcap")

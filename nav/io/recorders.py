@@ -8,7 +8,9 @@ exactly once, at the I/O boundary.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterable
+from pathlib import Path
 
 from nav.io.types import Command, GroundTruth, Observation, PlanInfo, Recorder, RobotIO
 
@@ -63,6 +65,24 @@ class FanoutRecorder:
                 errors.append(exc)
         if errors:
             raise errors[0]
+
+    def keep_partial(self, path: str | os.PathLike) -> Path | None:
+        """A run cut short: the recorder that can (``keep_as``, the MCAP bag) finishes what it has
+        under ``path``; the others are aborted. Returns the kept file, or None."""
+        kept: Path | None = None
+        errors: list[BaseException] = []
+        for r in self.recorders:
+            try:
+                keep = getattr(r, "keep_as", None)
+                if keep is not None and kept is None:
+                    kept = Path(keep(path))
+                else:
+                    getattr(r, "abort", r.close)()
+            except Exception as exc:  # keep/abort all of them, then report the first failure
+                errors.append(exc)
+        if errors:
+            raise errors[0]
+        return kept
 
     def abort(self) -> None:
         """Drop every recorder's unfinished output (``abort()``; ``close()`` for one without it)."""

@@ -20,6 +20,7 @@ jackknife, time limit, an unreachable goal (repeated planning failures) or a sta
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import os
 import sys
@@ -70,6 +71,28 @@ RESULT_NAME, CONFIG_NAME = "result.json", "config.json"
 # interrupted or crashes (docs/reliability.md "nav run").
 RUN_FILES: tuple[str, ...] = ("run.mcap", "run.rrd", CONFIG_NAME, RESULT_NAME)
 PREVIOUS_DIR = "previous"
+PARTIAL_MCAP_NAME = "run.partial.mcap"  # the bag of a run stopped by SIGINT/SIGTERM, as far as it got
+
+
+def earlier_run_outputs(out: Path) -> set[str]:
+    """Names of the files the run recorded in ``out/result.json`` wrote (its ``outputs``, plus
+    result.json itself); empty when there is no such record. A member of RUN_FILES that is not in
+    it was written by someone else (``nav replay`` writes a run.rrd beside the bag): never deleted."""
+    try:
+        res = json.loads((out / RESULT_NAME).read_text())
+        outputs = res["outputs"]
+        return {Path(str(v)).name for v in outputs.values()} | {RESULT_NAME}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return set()
+
+
+def foreign_run_files(out: Path) -> list[str]:
+    """The run's file names present in ``out`` that no earlier nav run there wrote (see
+    :func:`earlier_run_outputs`): a new run would replace or remove them."""
+    from ttutil.outpath import file_kind
+
+    ours = earlier_run_outputs(out)
+    return [n for n in RUN_FILES if file_kind(out / n) == "regular file" and n not in ours]
 
 
 def run_scenario(
@@ -213,11 +236,18 @@ def _run_scenario(
             if raised is None and interrupted is None:
                 raised = exc
                 judge.fail("error")
+    removed: list[str] = []
     try:
         if raised is None and interrupted is None:
             recorder.close()  # the judge ended the run: the bag is complete, rename it into place
-            if default_recorder and not rerun:
-                (out / "run.rrd").unlink(missing_ok=True)  # an earlier run's view is not this run's
+            stale = (("run.rrd",) if not rerun else ()) + (PARTIAL_MCAP_NAME,)
+            for name in (n for n in stale if default_recorder and n in earlier_run_outputs(out)):
+                (out / name).unlink(missing_ok=True)  # the earlier run's, not this run's (result.json says so)
+                removed.append(str(out / name))
+        elif interrupted is not None and hasattr(recorder, "keep_partial"):
+            kept = recorder.keep_partial(out / PARTIAL_MCAP_NAME)  # the bag so far, never as run.mcap
+            if kept is not None:
+                files["partial_mcap"] = str(kept)
         else:
             _abort_recorder(recorder)
     except KeyboardInterrupt as exc:  # a signal while the bag was being finished: it was aborted
@@ -244,6 +274,8 @@ def _run_scenario(
         result.update(extras())
     if moved is not None:
         result["previous_run"] = str(moved)
+    if removed:
+        result["removed"] = removed
     _write_run_record(out, cfg, result)
     if interrupted is not None:
         raise interrupted

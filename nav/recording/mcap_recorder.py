@@ -110,3 +110,8 @@ class McapRecorder(AtomicWriterMixin):
 
     def abort(self) -> None:
         self.writer.abort()
+
+    def keep_as(self, path: str | os.PathLike) -> Path:
+        """Finish the bag so far under another name (``run.partial.mcap``: a run cut short), never
+        under the complete run's ``run.mcap``."""
+        return self.writer.close(path)
