@@ -245,7 +245,13 @@ def _cmd_run(args: argparse.Namespace, out: Path) -> int:
     started = _now()
     try:
         res = run_scenario(
-            sc, out, model_dir=model, residual=args.residual == "on", rerun=args.rerun, progress=not args.quiet
+            sc,
+            out,
+            model_dir=model,
+            residual=args.residual == "on",
+            rerun=args.rerun,
+            progress=not args.quiet,
+            summary=True,
         )
     except (ScenarioError, CheckpointError, OutputPathError) as exc:  # a bad [nav.*] override, another robot's model
         print(f"nav: {exc}", file=sys.stderr)

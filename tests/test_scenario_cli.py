@@ -129,6 +129,7 @@ def test_overrides_reach_the_run_and_config_json(tmp_path, monkeypatch, capsys):
     seen = []
 
     def fake_run(sc, out, model_dir, **kw):
+        assert kw["summary"] is True  # nav run draws summary.png
         seen.append(sc)
         out.mkdir(parents=True)
         (out / "config.json").write_text(resolve_config(sc, model_dir).to_json())

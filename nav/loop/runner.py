@@ -69,7 +69,7 @@ def make_recorder(out_dir: Path, rerun: bool, meta: dict[str, Any], params=None)
 RESULT_NAME, CONFIG_NAME = "result.json", "config.json"
 # The files of one run in its folder, and where an earlier complete run goes when a new one is
 # interrupted or crashes (docs/reliability.md "nav run").
-RUN_FILES: tuple[str, ...] = ("run.mcap", "run.rrd", CONFIG_NAME, RESULT_NAME)
+RUN_FILES: tuple[str, ...] = ("run.mcap", "run.rrd", "summary.png", CONFIG_NAME, RESULT_NAME)
 PREVIOUS_DIR = "previous"
 PARTIAL_MCAP_NAME = "run.partial.mcap"  # the bag of a run stopped by SIGINT/SIGTERM, as far as it got
 
@@ -106,6 +106,7 @@ def run_scenario(
     stack=None,
     recorder: Recorder | None = None,
     progress: bool = False,
+    summary: bool = False,
 ) -> dict:
     """Run one scenario closed loop; write ``out_dir/result.json`` (+ config.json, run.mcap).
 
@@ -129,7 +130,7 @@ def run_scenario(
         model_dir = shipped_model_dir()
     out = check_output_dir(out_dir, RUN_FILES)
     with graceful_shutdown():  # SIGTERM takes the same path as Ctrl-C, also for library callers
-        return _run_scenario(scenario, out, model_dir, residual, rerun, io, stack, recorder, progress)
+        return _run_scenario(scenario, out, model_dir, residual, rerun, io, stack, recorder, progress, summary)
 
 
 def _run_scenario(
@@ -142,6 +143,7 @@ def _run_scenario(
     stack,
     recorder: Recorder | None,
     progress: bool,
+    summary: bool = False,
 ) -> dict:
     from twin.geometry import vehicle_pose_from_trailer_pose
 
@@ -240,7 +242,9 @@ def _run_scenario(
     try:
         if raised is None and interrupted is None:
             recorder.close()  # the judge ended the run: the bag is complete, rename it into place
-            stale = (("run.rrd",) if not rerun else ()) + (PARTIAL_MCAP_NAME,)
+            stale = (
+                (("run.rrd",) if not rerun else ()) + (("summary.png",) if not summary else ()) + (PARTIAL_MCAP_NAME,)
+            )
             for name in (n for n in stale if default_recorder and n in earlier_run_outputs(out)):
                 (out / name).unlink(missing_ok=True)  # the earlier run's, not this run's (result.json says so)
                 removed.append(str(out / name))
@@ -276,12 +280,25 @@ def _run_scenario(
         result["previous_run"] = str(moved)
     if removed:
         result["removed"] = removed
+    if summary and "mcap" in files:  # summary.png from the finished bag (nav.recording.summary)
+        _write_summary(out, params, result)
     _write_run_record(out, cfg, result)
     if interrupted is not None:
         raise interrupted
     if raised is not None:
         raise raised  # the failed run is on record; the caller still sees the error
     return result
+
+
+def _write_summary(out: Path, params, result: dict) -> None:
+    """``summary.png`` beside the bag, named in ``outputs``; a failure to draw is a note in the result
+    (``summary_error``), never a failed run."""
+    from nav.recording.summary import SUMMARY_NAME, write_run_summary
+
+    try:
+        result["outputs"]["summary"] = str(write_run_summary(out / "run.mcap", out / SUMMARY_NAME, params, result))
+    except Exception as exc:  # noqa: BLE001 - the run and its bag stand without the picture
+        result["summary_error"] = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
 
 
 def _close_quietly(io) -> None:
