@@ -301,8 +301,10 @@ def _run_ros2(sc, out: Path, model: Path, args: argparse.Namespace) -> int:
 
         intr = as_interrupted(exc)
         where = out / "result.json"
+        rec = _interrupted_record(out)
         print(
-            f"nav: {intr.message()}; zero command published" + (f", {where} records it" if where.is_file() else ""),
+            f"nav: {intr.message()}; zero command published"
+            + (f", {rec}" if rec != "nothing written" else f", {where} records it" if where.is_file() else ""),
             file=sys.stderr,
         )
         return intr.exit_code

@@ -225,3 +225,32 @@ def test_twin_step_profile_times_the_parts_of_a_real_step_and_leaves_mj_step_as_
     assert "of_which_wheel_loads" not in parts  # the box has no trailer tyres
     assert prof["python_us"] > 0.0 and prof["mj_step_us"] > 0.0
     assert prof["rest_us"] < prof["python_us"]
+
+
+def test_left_out_sections_are_skipped_rows_that_strict_does_not_count(tmp_path, monkeypatch):
+    import benchmarks.__main__ as bench_main
+    import benchmarks.harness as harness
+
+    real_collect = harness.collect
+
+    def fake_collect(data, model, comps):
+        return real_collect(data, model, comps, log=lambda s: None, fns=_fake_fns())
+
+    monkeypatch.setattr(bench_main, "collect", fake_collect)
+    out = tmp_path / "b.json"
+    assert bench_main.main(["--out", str(out), "--only", "residual", "--strict"]) == 0  # its target met
+    data = json.loads(out.read_text())
+    assert data["hybrid_astar_ms"] == {"skipped": "left out with --only"}
+    rows = {r["metric"]: r for r in check(data)}
+    assert rows["hybrid_astar_ms.median"]["skipped"] and rows["hybrid_astar_ms.median"]["ok"] is None
+    table = format_table(data)
+    assert "ERROR" not in table and "hybrid_astar_ms.median" in table and "skipped: left out with --only" in table
+
+    # a section that failed still fails --strict
+    def boom():
+        raise RuntimeError("no")
+
+    monkeypatch.setattr(
+        bench_main, "collect", lambda d, m, c: real_collect(d, m, c, log=lambda s: None, fns=_fake_fns(residual=boom))
+    )
+    assert bench_main.main(["--out", str(out), "--only", "residual", "--strict"]) == 1
