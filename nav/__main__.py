@@ -1,6 +1,7 @@
 """``python -m nav``: run a scenario closed loop against the twin, or replay a recorded run.
 
-    python -m nav run SCENARIO.toml --out DIR [--model DIR] [--residual on|off] [--rerun] [--robot twin|ros2]
+    python -m nav run SCENARIO.toml --out DIR [--trailer NAME] [--payload KG] [--payload-position X,Y,Z]
+                      [--model DIR] [--residual on|off] [--rerun] [--robot twin|ros2]
     python -m nav replay run.mcap [...]          (nav.recording.replay)
     python -m experiments ...                (the paper's experiments)
 
@@ -17,10 +18,17 @@ import sys
 from pathlib import Path
 from typing import NoReturn
 
+from ttutil.helpfmt import DefaultsHelpFormatter
+from twin import TRAILERS
+
 EXIT_OK, EXIT_FAILED_RUN, EXIT_BAD_INPUT = 0, 1, 2
 
 
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs) -> None:  # --help shows every default (ttutil.helpfmt)
+        kwargs.setdefault("formatter_class", DefaultsHelpFormatter)
+        super().__init__(*args, **kwargs)
+
     def error(self, message: str) -> NoReturn:  # one line, not argparse's usage block
         print(f"nav: {message}", file=sys.stderr)
         raise SystemExit(EXIT_BAD_INPUT)
@@ -41,8 +49,26 @@ def _parser() -> argparse.ArgumentParser:
         default="on",
         help="online residual learning (eq. 5, 8); off = nominal model only",
     )
+    r.add_argument(
+        "--trailer",
+        choices=TRAILERS,
+        default=None,
+        metavar="NAME",
+        help=f"tow this trailer instead of the scenario's (one of: {', '.join(TRAILERS)})",
+    )
+    r.add_argument(
+        "--payload", type=float, default=None, metavar="KG", help="payload in kg instead of the scenario's payload_kg"
+    )
+    r.add_argument(
+        "--payload-position",
+        type=_triple,
+        default=None,
+        metavar="X,Y,Z",
+        help="plate stack on the deck instead of the scenario's payload_position_m: x, y (m) from the "
+        "trailer's payload mount (x towards the hitch, y left), z (m) of its base above the mount",
+    )
     r.add_argument("--rerun", action="store_true", help="also write a Rerun recording run.rrd")
-    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--quiet", action="store_true", help="no progress bar, no progress lines on stderr")
     r.add_argument(
         "--robot",
         choices=("twin", "ros2"),
@@ -59,6 +85,57 @@ def _parser() -> argparse.ArgumentParser:
     )
     sub.add_parser("replay", help="replay a recorded run (nav.recording.replay)", add_help=False)
     return p
+
+
+def _triple(text: str) -> tuple[float, float, float]:
+    try:
+        vals = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        vals = ()
+    if len(vals) != 3 or not all(math.isfinite(v) for v in vals):
+        raise argparse.ArgumentTypeError(f"expected X,Y,Z (three finite numbers, m), got {text!r}")
+    return vals  # type: ignore[return-value]
+
+
+def _with_overrides(sc, args: argparse.Namespace):
+    """The scenario with the command line's --trailer / --payload / --payload-position over the
+    file's values, re-validated (rating, deck, start and goal footprints); the overrides are kept in
+    ``Scenario.overrides`` (config.json records them). ScenarioError (one line) naming the flags."""
+    import dataclasses
+
+    from nav.scenario import ScenarioError, check_scenario_geometry
+
+    ov: dict = {}
+    if args.trailer is not None:
+        ov["trailer"] = args.trailer
+    if args.payload is not None:
+        if not (math.isfinite(args.payload) and args.payload >= 0.0):
+            raise ScenarioError(f"--payload: must be a finite number >= 0 (kg), got {args.payload:g}")
+        ov["payload_kg"] = float(args.payload)
+    if args.payload_position is not None:
+        ov["payload_position_m"] = tuple(args.payload_position)
+    if not ov:
+        return sc
+    flags = " ".join(
+        f"--{flag} {text}"
+        for flag, text in (
+            ("trailer", args.trailer),
+            ("payload", None if args.payload is None else f"{args.payload:g}"),
+            (
+                "payload-position",
+                None if args.payload_position is None else ",".join(f"{v:g}" for v in args.payload_position),
+            ),
+        )
+        if text is not None
+    )
+    new = dataclasses.replace(sc, **ov, overrides=dict(ov))
+    try:
+        new.twin_config()
+        new.check_payload()
+        check_scenario_geometry(new)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{flags}: {exc}") from None
+    return new
 
 
 def _summary(res: dict) -> str:
@@ -88,8 +165,8 @@ def _summary(res: dict) -> str:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    """``nav run``; SIGINT/SIGTERM stop it cleanly (ttutil.shutdown): robot closed, no bag kept,
-    result.json says "interrupted", exit 130/143 (docs/reliability.md)."""
+    """``nav run``; SIGINT/SIGTERM stop it cleanly (ttutil.shutdown): robot closed, the bag so far
+    kept as run.partial.mcap, result.json says "interrupted", exit 130/143 (docs/reliability.md)."""
     from ttutil.shutdown import Interrupted, graceful_shutdown
 
     out = Path(args.out)
@@ -111,15 +188,18 @@ def _interrupted_record(out: Path) -> str:
     if res.get("failure_reason") != "interrupted":
         return "nothing written"
     prev = f"; the earlier run was moved intact to {res['previous_run']}" if res.get("previous_run") else ""
-    return f"no bag kept, {out / 'result.json'} records it{prev}"
+    partial = (res.get("outputs") or {}).get("partial_mcap")
+    bag = f"the bag so far kept as {partial}" if partial else "no bag kept"
+    return f"{bag}, {out / 'result.json'} records it{prev}"
 
 
 def _cmd_run(args: argparse.Namespace, out: Path) -> int:
     from nav.scenario import ScenarioError, load_scenario
     from ttutil.outpath import OutputPathError, check_output_dir
 
+    overriding = any(v is not None for v in (args.trailer, args.payload, args.payload_position))
     try:
-        sc = load_scenario(args.scenario)
+        sc = _with_overrides(load_scenario(args.scenario, check_geometry=not overriding), args)
     except ScenarioError as exc:
         print(f"nav: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -133,21 +213,45 @@ def _cmd_run(args: argparse.Namespace, out: Path) -> int:
         print(f"nav: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
-        from nav.loop.runner import RUN_FILES
+        from nav.loop.runner import RUN_FILES, foreign_run_files
 
         check_output_dir(out, RUN_FILES)
     except OutputPathError as exc:
         print(f"nav: --out: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    foreign = foreign_run_files(out) if out.is_dir() else []
+    if foreign:  # a run replaces or removes its own earlier files only (docs/reliability.md)
+        print(
+            f"nav: --out {out}: {', '.join(foreign)} there {'was' if len(foreign) == 1 else 'were'} not written "
+            "by a nav run (nav replay writes run.rrd beside the bag) and would be replaced or removed; "
+            "move it away or choose another --out",
+            file=sys.stderr,
+        )
+        return EXIT_BAD_INPUT
 
     from nav.loop import run_scenario
+    from ttutil import progress
 
+    progress.enable(not args.quiet)  # the MPC's first compile and long planner searches say so
+    if not args.quiet:
+        print(
+            f"nav: {sc.name}: {sc.trailer} ({sc.payload_kg:g} kg), model {model.name}; "
+            "setting up the twin, the model and the MPC",
+            file=sys.stderr,
+            flush=True,
+        )
     if args.robot == "ros2":
         return _run_ros2(sc, out, model, args)
     started = _now()
     try:
         res = run_scenario(
-            sc, out, model_dir=model, residual=args.residual == "on", rerun=args.rerun, progress=not args.quiet
+            sc,
+            out,
+            model_dir=model,
+            residual=args.residual == "on",
+            rerun=args.rerun,
+            progress=not args.quiet,
+            summary=True,
         )
     except (ScenarioError, CheckpointError, OutputPathError) as exc:  # a bad [nav.*] override, another robot's model
         print(f"nav: {exc}", file=sys.stderr)
@@ -160,6 +264,8 @@ def _cmd_run(args: argparse.Namespace, out: Path) -> int:
             file=sys.stderr,
         )
         return EXIT_FAILED_RUN
+    for path in res.get("removed", []):
+        print(f"nav: removed {path} (the earlier run's in {out}; this run wrote none)", file=sys.stderr)
     print(_summary(res))
     print(f"wrote {', '.join(res['outputs'].values())}")
     return EXIT_OK if res["success"] else EXIT_FAILED_RUN
@@ -195,8 +301,10 @@ def _run_ros2(sc, out: Path, model: Path, args: argparse.Namespace) -> int:
 
         intr = as_interrupted(exc)
         where = out / "result.json"
+        rec = _interrupted_record(out)
         print(
-            f"nav: {intr.message()}; zero command published" + (f", {where} records it" if where.is_file() else ""),
+            f"nav: {intr.message()}; zero command published"
+            + (f", {rec}" if rec != "nothing written" else f", {where} records it" if where.is_file() else ""),
             file=sys.stderr,
         )
         return intr.exit_code

@@ -84,7 +84,9 @@ _NAV_CHILD = textwrap.dedent("""
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_interrupted_nav_run_keeps_no_bag_and_the_earlier_run_intact(tmp_path: Path, sig: signal.Signals) -> None:
+def test_interrupted_nav_run_keeps_a_partial_bag_and_the_earlier_run_intact(
+    tmp_path: Path, sig: signal.Signals
+) -> None:
     out = tmp_path / "run"
     out.mkdir()
     earlier = {"run.mcap": b"an earlier complete bag", "result.json": b'{"success": true}\n', "config.json": b"{}\n"}
@@ -100,13 +102,19 @@ def test_interrupted_nav_run_keeps_no_bag_and_the_earlier_run_intact(tmp_path: P
     )
     assert r.returncode == 128 + int(sig), r.stderr
     assert _one_line(r.stderr) == f"interrupted by {sig.name}"
-    # item 1: no cut-off bag renamed into place; item 2: no temp file, result.json, robot closed
+    # item 1: no cut-off bag renamed into place as run.mcap: the bag so far is run.partial.mcap;
+    # item 2: no temp file, result.json, robot closed
     assert not (out / "run.mcap").exists()
     assert _tmp_files(out) == []
     assert (out / "robot_closed").read_text() == "yes"
     res = json.loads((out / "result.json").read_text())
     assert res["failure_reason"] == "interrupted" and res["success"] is False
     assert res["error"] == f"interrupted by {sig.name}" and "mcap" not in res["outputs"]
+    assert res["outputs"]["partial_mcap"] == str(out / "run.partial.mcap")
+    from ros2wire.mcap_read import iter_bag
+
+    n_cmd = sum(1 for m in iter_bag(out / "run.partial.mcap") if m.topic == "/cmd_ackermann")
+    assert n_cmd >= 4  # the ticks before the signal, readable (a finished MCAP with its summary)
     assert res["ticks"] >= 4
     # the earlier run is kept, byte for byte and together
     assert res["previous_run"] == str(out / "previous")
@@ -115,15 +123,26 @@ def test_interrupted_nav_run_keeps_no_bag_and_the_earlier_run_intact(tmp_path: P
 
 
 def test_completed_run_replaces_the_set_and_leaves_no_stale_view(tmp_path: Path) -> None:
+    """The earlier run's run.rrd and run.partial.mcap (its result.json lists them) go, and the new
+    result.json says so; a run.rrd no run wrote (nav replay's) is never deleted."""
     from test_closed_loop_logic import KinematicIO, StandInStack, _scenario
 
     from nav.loop import run_scenario
 
     (tmp_path / "run.rrd").write_bytes(b"an earlier run's Rerun view")
+    (tmp_path / "run.partial.mcap").write_bytes(b"an earlier run's partial bag")
+    earlier = {"rrd": str(tmp_path / "run.rrd"), "partial_mcap": str(tmp_path / "run.partial.mcap")}
+    (tmp_path / "result.json").write_text(json.dumps({"scenario": "x", "outputs": earlier}))
     io = KinematicIO()
     res = run_scenario(_scenario(), tmp_path, "unused", io=io, stack=StandInStack())
     assert res["success"] and io.closed
     assert sorted(p.name for p in tmp_path.iterdir()) == ["config.json", "result.json", "run.mcap"]
+    assert sorted(res["removed"]) == sorted(earlier.values())
+    assert json.loads((tmp_path / "result.json").read_text())["removed"] == res["removed"]
+
+    (tmp_path / "run.rrd").write_bytes(b"made by nav replay")  # not in the latest result.json
+    res = run_scenario(_scenario(), tmp_path, "unused", io=KinematicIO(), stack=StandInStack())
+    assert (tmp_path / "run.rrd").read_bytes() == b"made by nav replay" and "removed" not in res
 
 
 def test_unusable_output_folder_is_refused_before_any_work(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -152,7 +171,7 @@ def test_unusable_output_folder_is_refused_before_any_work(tmp_path: Path, monke
 def test_absurd_payload_is_refused_with_one_line_and_no_mujoco_log(tmp_path: Path) -> None:
     r = _run(["-m", "twin", "info", "--trailer", "platform_trolley", "--payload", "1e12"], cwd=tmp_path)
     assert r.returncode == 2
-    assert "payload_kg must be <= 200 kg" in _one_line(r.stderr)
+    assert "payload_kg must be <= 300 kg" in _one_line(r.stderr)
     assert list(tmp_path.iterdir()) == []  # no MUJOCO_LOG.TXT
 
 
@@ -170,7 +189,7 @@ def test_scenario_with_an_absurd_payload_is_refused_at_load(tmp_path: Path) -> N
     """A 3 s scenario with a huge payload used to run for minutes (MuJoCo kept resetting the twin)."""
     from nav.scenario import ScenarioError, load_scenario
 
-    for payload, needle in (("1e12", "payload_kg: must be within"), ("500.0", "payload_kg must be <= 200 kg")):
+    for payload, needle in (("1e12", "payload_kg: must be within"), ("500.0", "payload_kg must be <= 300 kg")):
         p = tmp_path / "s.toml"
         p.write_text(
             (ROOT / "scenarios" / "ci_short.toml").read_text().replace("payload_kg = 5.0", f"payload_kg = {payload}")
@@ -201,11 +220,16 @@ def test_twin_stops_instead_of_letting_mujoco_reset_its_clock() -> None:
             t_prev = tw.time_s
 
 
-def test_heaviest_allowed_payload_still_simulates() -> None:
+@pytest.mark.parametrize("trailer", ["platform_trolley", "luggage_cart"])
+def test_heaviest_allowed_payload_still_simulates(trailer: str) -> None:
+    """At its rating (the luggage cart's is the heaviest, the trolley's the heaviest per kg of trailer)."""
     from twin.config import PAYLOAD_MAX_KG, TwinConfig
+    from twin.names import rated_payload_kg
     from twin.sim import Twin
 
-    tw = Twin(TwinConfig(trailer="platform_trolley", payload_kg=PAYLOAD_MAX_KG, lidar=False))
+    rated = rated_payload_kg(trailer)
+    assert rated <= PAYLOAD_MAX_KG
+    tw = Twin(TwinConfig(trailer=trailer, payload_kg=rated, lidar=False))
     for _ in range(30):
         obs = tw.step(0.8, 0.3)
     assert np.all(np.isfinite(obs.state)) and abs(tw.time_s - 3.0) < 1e-6
@@ -249,7 +273,7 @@ def trolley_bag(tmp_path_factory) -> Path:
     "flags, needle",
     [
         (["--friction", "-1"], "--friction must be in (0, 2]"),
-        (["--payload", "-3"], "--payload must be in [0, 200] kg"),
+        (["--payload", "-3"], "--payload must be in [0, 300] kg"),
         (["--trailer", "storage_box"], "says trailer platform_trolley; --trailer storage_box contradicts it"),
         (["--trailer", "nope"], "unknown trailer 'nope'"),
         (["--friction", "0.5"], "says friction 0.8; --friction 0.5 contradicts it"),

@@ -20,6 +20,7 @@ jackknife, time limit, an unreachable goal (repeated planning failures) or a sta
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import os
 import sys
@@ -68,8 +69,30 @@ def make_recorder(out_dir: Path, rerun: bool, meta: dict[str, Any], params=None)
 RESULT_NAME, CONFIG_NAME = "result.json", "config.json"
 # The files of one run in its folder, and where an earlier complete run goes when a new one is
 # interrupted or crashes (docs/reliability.md "nav run").
-RUN_FILES: tuple[str, ...] = ("run.mcap", "run.rrd", CONFIG_NAME, RESULT_NAME)
+RUN_FILES: tuple[str, ...] = ("run.mcap", "run.rrd", "summary.png", CONFIG_NAME, RESULT_NAME)
 PREVIOUS_DIR = "previous"
+PARTIAL_MCAP_NAME = "run.partial.mcap"  # the bag of a run stopped by SIGINT/SIGTERM, as far as it got
+
+
+def earlier_run_outputs(out: Path) -> set[str]:
+    """Names of the files the run recorded in ``out/result.json`` wrote (its ``outputs``, plus
+    result.json itself); empty when there is no such record. A member of RUN_FILES that is not in
+    it was written by someone else (``nav replay`` writes a run.rrd beside the bag): never deleted."""
+    try:
+        res = json.loads((out / RESULT_NAME).read_text())
+        outputs = res["outputs"]
+        return {Path(str(v)).name for v in outputs.values()} | {RESULT_NAME}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return set()
+
+
+def foreign_run_files(out: Path) -> list[str]:
+    """The run's file names present in ``out`` that no earlier nav run there wrote (see
+    :func:`earlier_run_outputs`): a new run would replace or remove them."""
+    from ttutil.outpath import file_kind
+
+    ours = earlier_run_outputs(out)
+    return [n for n in RUN_FILES if file_kind(out / n) == "regular file" and n not in ours]
 
 
 def run_scenario(
@@ -83,6 +106,7 @@ def run_scenario(
     stack=None,
     recorder: Recorder | None = None,
     progress: bool = False,
+    summary: bool = False,
 ) -> dict:
     """Run one scenario closed loop; write ``out_dir/result.json`` (+ config.json, run.mcap).
 
@@ -106,7 +130,7 @@ def run_scenario(
         model_dir = shipped_model_dir()
     out = check_output_dir(out_dir, RUN_FILES)
     with graceful_shutdown():  # SIGTERM takes the same path as Ctrl-C, also for library callers
-        return _run_scenario(scenario, out, model_dir, residual, rerun, io, stack, recorder, progress)
+        return _run_scenario(scenario, out, model_dir, residual, rerun, io, stack, recorder, progress, summary)
 
 
 def _run_scenario(
@@ -119,6 +143,7 @@ def _run_scenario(
     stack,
     recorder: Recorder | None,
     progress: bool,
+    summary: bool = False,
 ) -> dict:
     from twin.geometry import vehicle_pose_from_trailer_pose
 
@@ -213,11 +238,20 @@ def _run_scenario(
             if raised is None and interrupted is None:
                 raised = exc
                 judge.fail("error")
+    removed: list[str] = []
     try:
         if raised is None and interrupted is None:
             recorder.close()  # the judge ended the run: the bag is complete, rename it into place
-            if default_recorder and not rerun:
-                (out / "run.rrd").unlink(missing_ok=True)  # an earlier run's view is not this run's
+            stale = (
+                (("run.rrd",) if not rerun else ()) + (("summary.png",) if not summary else ()) + (PARTIAL_MCAP_NAME,)
+            )
+            for name in (n for n in stale if default_recorder and n in earlier_run_outputs(out)):
+                (out / name).unlink(missing_ok=True)  # the earlier run's, not this run's (result.json says so)
+                removed.append(str(out / name))
+        elif interrupted is not None and hasattr(recorder, "keep_partial"):
+            kept = recorder.keep_partial(out / PARTIAL_MCAP_NAME)  # the bag so far, never as run.mcap
+            if kept is not None:
+                files["partial_mcap"] = str(kept)
         else:
             _abort_recorder(recorder)
     except KeyboardInterrupt as exc:  # a signal while the bag was being finished: it was aborted
@@ -244,12 +278,27 @@ def _run_scenario(
         result.update(extras())
     if moved is not None:
         result["previous_run"] = str(moved)
+    if removed:
+        result["removed"] = removed
+    if summary and "mcap" in files:  # summary.png from the finished bag (nav.recording.summary)
+        _write_summary(out, params, result)
     _write_run_record(out, cfg, result)
     if interrupted is not None:
         raise interrupted
     if raised is not None:
         raise raised  # the failed run is on record; the caller still sees the error
     return result
+
+
+def _write_summary(out: Path, params, result: dict) -> None:
+    """``summary.png`` beside the bag, named in ``outputs``; a failure to draw is a note in the result
+    (``summary_error``), never a failed run."""
+    from nav.recording.summary import SUMMARY_NAME, write_run_summary
+
+    try:
+        result["outputs"]["summary"] = str(write_run_summary(out / "run.mcap", out / SUMMARY_NAME, params, result))
+    except Exception as exc:  # noqa: BLE001 - the run and its bag stand without the picture
+        result["summary_error"] = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
 
 
 def _close_quietly(io) -> None:
