@@ -49,21 +49,32 @@ class ScanLike(Protocol):
     lidar_pose: tuple[float, float, float]
 
 
+def beam_classes(scan: ScanLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(hit, too_close, no_return)`` masks (B,) of a scan's beams by REP 117: a finite range in
+    [range_min, range_max] is a return; -inf an object closer than range_min; +inf no return within
+    range_max. Everything else (NaN, finite out of range, negative) carries no information."""
+    ranges = np.asarray(scan.ranges, dtype=float)
+    with np.errstate(invalid="ignore"):
+        hit = np.isfinite(ranges) & (ranges >= scan.range_min_m) & (ranges <= scan.range_max_m)
+    return hit, np.isneginf(ranges), np.isposinf(ranges)
+
+
 def scan_to_world(scan: ScanLike) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``(sensor_xy (2,), beam_dirs (B, 2), free_m (B,), hits_xy (H, 2))`` of a scan in world.
 
-    Returns with ``inf`` or beyond ``range_max_m`` are no-returns (free space up to the max range);
-    returns under ``range_min_m`` are dropped entirely (no information)."""
+    REP 117 (:func:`beam_classes`): free space is cleared only along a beam with a return (up to
+    it) or an explicit ``+inf`` (up to ``range_max_m``); ``-inf`` (too close) is an occupied point
+    at ``range_min_m`` and clears nothing; NaN and finite ranges outside [range_min, range_max]
+    carry no information (no free space, no point). ``hits_xy`` holds the returns, then the
+    too-close points, in beam order within each."""
     ranges = np.asarray(scan.ranges, dtype=float)
     x, y, yaw = (float(v) for v in scan.lidar_pose)
     ang = yaw + scan.angle_min_rad + scan.angle_increment_rad * np.arange(len(ranges))
     dirs = np.stack([np.cos(ang), np.sin(ang)], axis=1)
-    finite = np.isfinite(ranges)
-    hit = finite & (ranges >= scan.range_min_m) & (ranges <= scan.range_max_m)
-    no_return = ~finite | (ranges > scan.range_max_m)
+    hit, close, no_return = beam_classes(scan)
     free_m = np.where(hit, ranges, np.where(no_return, scan.range_max_m, 0.0))
     sensor = np.array([x, y])
-    hits = sensor + ranges[hit, None] * dirs[hit]
+    hits = np.vstack([sensor + ranges[hit, None] * dirs[hit], sensor + float(scan.range_min_m) * dirs[close]])
     return sensor, dirs, free_m, hits
 
 
@@ -198,11 +209,10 @@ class Perception:
 
 
 def _own_beams_blocked(free_m: np.ndarray, scan: ScanLike, own: np.ndarray) -> np.ndarray:
-    """Free-space length per beam with beams that hit the own vehicle/trailer cut to zero."""
-    ranges = np.asarray(scan.ranges, dtype=float)
-    finite = np.isfinite(ranges)
-    hit = finite & (ranges >= scan.range_min_m) & (ranges <= scan.range_max_m)
+    """Free-space length per beam with beams that hit the own vehicle/trailer cut to zero
+    (``own``: per point of :func:`scan_to_world`'s hits, returns first, then too-close points)."""
+    hit, close, _ = beam_classes(scan)
     out = free_m.copy()
-    hit_idx = np.flatnonzero(hit)
-    out[hit_idx[own]] = 0.0
+    idx = np.concatenate([np.flatnonzero(hit), np.flatnonzero(close)])
+    out[idx[own]] = 0.0
     return out
