@@ -7,17 +7,22 @@ same trajectory by :func:`datagen.mcap_import.import_bag` (standard topics, resa
 Each ``send`` advances the log by one recorded step, whatever the command says
 (the log is open loop), and the commands the stack sent are kept in ``sent`` beside the commands
 the log recorded (``recorded_input``), so a controller can be compared against a logged run
-offline. The schema holds no LiDAR, so replayed observations carry ``scan=None``. MCAP recordings
+offline. The schema holds no LiDAR, so replayed observations carry ``scan=None``. Each step is
+checked as it is read (:func:`nav.io.validate.check_observation`, the wire's checks for a log): a
+step with non-finite values is refused, never half-used (the last good observation is handed out
+again at the step's time), counted and logged once (``wire`` in result.json). MCAP recordings
 of ``nav run`` are rendered for viewing by ``python -m nav replay run.mcap`` (nav.recording).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
 
 import numpy as np
 
 from nav.io.types import Command, Observation
+from nav.io.validate import WireGate, check_observation
 from twin.state import IOMEGA, IZETA, hitch_angle, wrap_angle
 
 
@@ -62,6 +67,8 @@ class ReplayIO:
         self.dt_s = float(self.dataset.dt_s)
         self.k = 0
         self.sent: list[Command] = []
+        self.gate = WireGate()
+        self._good: Observation | None = None  # the last step that passed the checks
 
     def __len__(self) -> int:
         return len(self.traj.t)
@@ -71,6 +78,19 @@ class ReplayIO:
         return self.k >= len(self) - 1
 
     def _obs(self, k: int) -> Observation:
+        obs = self._read(k)
+        bad = check_observation(obs)
+        if bad is None:
+            self.gate.accept("pose", "log", obs.t_s)
+            self._good = obs
+            return obs
+        self.gate.refuse("pose", "log", bad)
+        if self._good is None:
+            raise ValueError(f"{self.path}: step {k} of '{self.traj.id}' refused ({bad.reason}: {bad.detail})")
+        t = float(self.traj.t[k])
+        return dataclasses.replace(self._good, t_s=t if np.isfinite(t) else self._good.t_s)
+
+    def _read(self, k: int) -> Observation:
         s = np.asarray(self.traj.state[k], dtype=float).copy()
         return Observation(
             t_s=float(self.traj.t[k]),
@@ -103,6 +123,10 @@ class ReplayIO:
 
     def now_s(self) -> float:
         return float(self.traj.t[self.k])
+
+    def result_extras(self) -> dict:
+        """The ``wire`` section of result.json (steps refused by the checks)."""
+        return {"wire": self.gate.summary()}
 
     def ground_truth(self):
         """A log holds no collision report: nothing to judge with."""

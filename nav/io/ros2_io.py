@@ -17,12 +17,22 @@ Observation from topics (the same semantics as the twin's, nav.io.types):
                            lidar_pose = the /odom pose composed with /tf base_link -> laser
     t_s                    the /odom stamp, seconds since the first pose (or first scan if older)
 
+Validation: every message is checked once, on arrival, by :mod:`nav.io.validate` (finite fields,
+unit quaternions, scan geometry and beam bound, joint names against positions with the hitch
+present, stamps against the robot's clock, pose jumps against the robot's reach). A refused
+message is never used: its input keeps the last good message, counts as faulty until the next good
+one (:meth:`faults`), and the refusal is counted per topic and reason (:meth:`wire_summary`, the
+``wire`` section of result.json) and logged once per reason (rate-limited).
+
 Time: message stamps are the robot's clock: the latest ``/clock`` when the robot publishes one
 (simulation), else the system clock (robot and this computer must be time-synchronised, as ROS
-assumes). :meth:`ages_s` gives the age of the newest pose and scan on that clock; the wall-clock
-driver (:mod:`nav.loop.wallclock`) brakes on stale data. When no ``/odom`` arrives for
-``lost_s`` (wall seconds), ``send`` raises :class:`nav.io.types.RobotLost`. ``close`` always
-publishes a zero command first (and waits briefly for it to be acknowledged).
+assumes). :meth:`ages_s` gives the age of the newest accepted pose, scan, hitch IMU and joint
+states on that clock (never negative); the wall-clock driver (:mod:`nav.loop.wallclock`) brakes on
+stale or refused data. ``send`` never blocks for long: it returns at the next accepted ``/odom``
+or, without one, after ``1.5`` periods of robot time (the same observation again, so the driver
+can brake). When no ``/odom`` at all arrives for ``lost_s`` (wall seconds), ``send`` raises
+:class:`nav.io.types.RobotLost`. ``close`` always publishes a zero command first (and waits
+briefly for it to be acknowledged).
 """
 
 from __future__ import annotations
@@ -35,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from nav.io import validate as wire
 from nav.io.types import Command, Observation, RobotLost, Scan
 from ros2wire.robot import RobotTopics, twist_from_command
 
@@ -45,6 +56,8 @@ class Ros2Config:
     lost_s: float = 0.4  # no /odom for this long (wall, 4 periods): the robot is lost
     connect_timeout_s: float = 30.0  # reset(): wait this long for the robot's first messages
     need_scan: bool = True  # reset() also waits for a first scan and the base_link -> laser transform
+    limits: wire.WireLimits = field(default_factory=wire.WireLimits)  # what a message may hold
+    wait_periods: float = 1.5  # send(): without a new /odom, return after this many periods (robot time)
 
 
 def _wrap(a: float) -> float:
@@ -52,13 +65,8 @@ def _wrap(a: float) -> float:
     return math.pi if w == -math.pi else w
 
 
-def _yaw(q: Any) -> float:
-    x, y, z, w = float(q.x), float(q.y), float(q.z), float(q.w)
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-
-
-def _stamp_s(h: Any) -> float:
-    return float(h.stamp.sec) + 1e-9 * float(h.stamp.nanosec)
+_yaw = wire.yaw_of
+_stamp_s = wire.stamp_s
 
 
 class Ros2IO:
@@ -73,6 +81,14 @@ class Ros2IO:
         T = self.cfg.topics
         self.topics = T
         self.node = Node("trailer_twin_nav")
+        self.gate = wire.WireGate(self.cfg.limits, self._log)
+        self._pose: wire.PoseSample | None = None  # the last accepted pose (jump check)
+        vmax = float(getattr(params, "max_speed_m_s", 2.0))
+        steer = float(getattr(params, "max_steer_rad", 0.6))
+        self._vmax = vmax
+        self._yaw_rate_max = vmax * math.tan(min(steer, 1.4)) / float(getattr(params, "wheelbase_m", 0.5))
+        self._hitch_limit = float(getattr(params, "hitch_limit_rad", math.pi / 2))
+        self._period_s = float(getattr(params, "control_dt_s", 0.1))
         self._odom: Any = None
         self._odom_recv = -math.inf
         self._n_odom = 0
@@ -103,30 +119,94 @@ class Ros2IO:
         self._closed = False
 
     # ----------------------------------------------------------------------------- callbacks
+    # Each callback checks its message (nav.io.validate) before any of it is kept.
+    def _dup(self, key: str, topic: str, m: Any) -> bool:
+        if wire.is_duplicate(m.header, self.gate.last_stamp(key)):
+            self.gate.duplicate(topic)
+            return True
+        return False
+
     def _on_odom(self, m: Any) -> None:
-        self._odom, self._odom_recv = m, time.monotonic()
+        self._odom_recv = time.monotonic()  # silence (robot_lost) counts from any /odom, good or not
         self._n_odom += 1
+        T = self.topics
+        if self._dup("pose", T.odom, m):
+            return
+        bad = wire.check_odom(m, self.robot_now_s(), self._pose, self.gate.limits, self._vmax, self._yaw_rate_max)
+        if bad is not None:
+            self.gate.refuse("pose", T.odom, bad)
+            return
+        p = m.pose.pose
+        self._pose = wire.PoseSample(_stamp_s(m.header), float(p.position.x), float(p.position.y), _yaw(p.orientation))
+        self._odom = m
+        self.gate.accept("pose", T.odom, self._pose.t_s)
 
     def _on_scan(self, m: Any) -> None:
+        T = self.topics
+        n = len(m.ranges)
+        if n <= self.gate.limits.max_beams and self._dup("scan", T.scan, m):
+            return
+        bad = wire.check_scan(m, self.robot_now_s(), self.gate.last_stamp("scan"), self.gate.limits)
+        if bad is not None:
+            self.gate.refuse("scan", T.scan, bad)
+            return
         self._scan = m
-        self._scan_stamp_s = max(self._scan_stamp_s, _stamp_s(m.header))
+        self._scan_stamp_s = _stamp_s(m.header)
+        self.gate.accept("scan", T.scan, self._scan_stamp_s)
 
     def _on_imu(self, m: Any) -> None:
+        T = self.topics
+        if self._dup("hitch", T.imu, m):
+            return
+        bad = wire.check_imu(m, self.robot_now_s(), self.gate.last_stamp("hitch"), self.gate.limits)
+        if bad is not None:
+            self.gate.refuse("hitch", T.imu, bad)
+            return
         self._imu = m
+        self.gate.accept("hitch", T.imu, _stamp_s(m.header))
 
     def _on_joints(self, m: Any) -> None:
-        for name, pos in zip(m.name, m.position, strict=False):  # position may be shorter
-            self._joints[str(name)] = float(pos)
+        T = self.topics
+        if self._dup("joint_states", T.joint_states, m):
+            return
+        bad = wire.check_joints(
+            m,
+            self.robot_now_s(),
+            self.gate.last_stamp("joint_states"),
+            self.gate.limits,
+            T.hitch_joint,
+            T.steering_joint,
+            self._hitch_limit,
+        )
+        if bad is not None:
+            self.gate.refuse("joint_states", T.joint_states, bad)
+            return
+        self._joints = {str(n): float(p) for n, p in zip(m.name, m.position, strict=True)}
+        self.gate.accept("joint_states", T.joint_states, _stamp_s(m.header))
 
     def _on_tf(self, m: Any) -> None:
         T = self.topics
         for tr in m.transforms:
             if tr.header.frame_id == T.base_frame and tr.child_frame_id == T.laser_frame:
                 t = tr.transform
+                bad = wire.check_laser_mount(t, self.gate.limits)
+                if bad is not None:
+                    self.gate.refuse("tf", T.tf, bad)
+                    continue
                 self._laser = (float(t.translation.x), float(t.translation.y), _yaw(t.rotation))
+                self.gate.accept("tf", T.tf, -math.inf)
 
     def _on_clock(self, m: Any) -> None:
-        self._clock_s = float(m.clock.sec) + 1e-9 * float(m.clock.nanosec)
+        T = self.topics
+        t = float(m.clock.sec) + 1e-9 * float(m.clock.nanosec)
+        if not math.isfinite(t):
+            self.gate.refuse("clock", T.clock, wire.Refusal("non_finite", "clock is not finite"))
+            return
+        if self._clock_s is not None and t < self._clock_s:
+            self.gate.refuse("clock", T.clock, wire.Refusal("stamp_backwards", f"clock {t - self._clock_s:+.3f} s"))
+            return
+        self._clock_s = t
+        self.gate.accept("clock", T.clock, t)
 
     # ----------------------------------------------------------------------------- time
     def robot_now_s(self) -> float:
@@ -142,10 +222,27 @@ class Ros2IO:
         return self.robot_now_s() - (self._t0_s if self._t0_s is not None else self.robot_now_s())
 
     def ages_s(self) -> dict[str, float]:
-        """Age (robot seconds) of the newest pose and scan at this moment."""
+        """Age (robot seconds, never negative; inf before the first) of the newest accepted pose,
+        scan (when ``need_scan``), hitch IMU and joint states at this moment."""
         now = self.robot_now_s()
-        pose = now - _stamp_s(self._odom.header) if self._odom is not None else math.inf
-        return {"pose": float(pose), "scan": float(now - self._scan_stamp_s)}
+        keys = [k for k in wire.INPUTS if k != "scan" or self.cfg.need_scan]
+        return {k: float(self.gate.age_s(k, now)) for k in keys}
+
+    def faults(self) -> dict[str, wire.Refusal]:
+        """The watched inputs whose newest message was refused, with the refusal."""
+        out = {}
+        for k in wire.INPUTS:
+            r = self.gate.fault(k)
+            if r is not None and (k != "scan" or self.cfg.need_scan):
+                out[k] = r
+        return out
+
+    def poll(self) -> None:
+        """Take in what has arrived (no waiting): the driver checks ages and faults right after."""
+        self.node.spin_once(0.0)
+
+    def wire_summary(self) -> dict[str, Any]:
+        return self.gate.summary()
 
     def silence_s(self) -> float:
         """Wall seconds since the last /odom arrived."""
@@ -188,7 +285,8 @@ class Ros2IO:
         if self.cfg.need_scan:
             miss += [T.scan] if not math.isfinite(self._scan_stamp_s) else []
             miss += [f"{T.tf} ({T.base_frame}->{T.laser_frame})"] if self._laser is None else []
-        return miss
+        refused = {t: ", ".join(sorted(r)) for t, r in self.gate.refused.items()}
+        return [f"{m} (refused: {refused[m.split()[0]]})" if m.split()[0] in refused else m for m in miss]
 
     def observe(self) -> Observation:
         return self._last if self._last is not None else self.reset()
@@ -211,7 +309,8 @@ class Ros2IO:
         self.last_sent = cmd
 
     def send(self, cmd: Command) -> Observation:
-        """Publish ``cmd`` and return the observation of the robot's next /odom."""
+        """Publish ``cmd`` and return the observation of the robot's next accepted /odom (or, when
+        none comes within ``wait_periods`` of robot time, the last one again)."""
         if self._last is None:
             raise RuntimeError("Ros2IO.send before reset()")
         self.publish(cmd)
@@ -219,18 +318,24 @@ class Ros2IO:
         self._last = self._observation()
         return self._last
 
-    def wait_for_odom(self) -> None:
-        """Spin until an /odom newer than the last one arrives; :class:`RobotLost` after ``lost_s``
-        wall seconds without one."""
+    def wait_for_odom(self) -> bool:
+        """Spin until an accepted /odom newer than the last one arrives (True), or until
+        ``wait_periods`` of robot time have passed since it was due, at least one period from now
+        (False: the caller ticks on the last data and the driver brakes on its age);
+        :class:`RobotLost` after ``lost_s`` wall seconds without any /odom."""
+        now = self.robot_now_s()
+        deadline = max(self._last_odom_stamp + self.cfg.wait_periods * self._period_s, now + self._period_s)
         while True:
             if self._odom is not None and _stamp_s(self._odom.header) > self._last_odom_stamp:
                 self.node.spin_once(0.0)  # the period's other topics, published before /odom
                 self._last_odom_stamp = _stamp_s(self._odom.header)
-                return
+                return True
             silent = self.silence_s()
             if silent > self.cfg.lost_s:
                 self.lost_after_s = silent
                 raise RobotLost(f"robot lost: no {self.topics.odom} for {silent:.2f} s (> {self.cfg.lost_s:g} s)")
+            if self.robot_now_s() >= deadline:
+                return False
             self.node.spin_once(min(0.02, max(0.0, self.cfg.lost_s - silent) + 1e-3))
 
     def _observation(self) -> Observation:
@@ -262,14 +367,13 @@ class Ros2IO:
     def _scan_obs(self, m: Any, x: float, y: float, psi: float, t0: float) -> Scan:
         lx, ly, lyaw = self._laser if self._laser is not None else (0.0, 0.0, 0.0)
         c, s = math.cos(psi), math.sin(psi)
-        ranges = np.asarray(m.ranges, dtype=float)
-        rmax = float(m.range_max)
-        ranges = np.where(np.isfinite(ranges) & (ranges <= rmax), ranges, np.inf)  # no return: inf
+        rmin, rmax = float(m.range_min), float(m.range_max)
+        ranges = wire.rep117_ranges(m.ranges, rmin, rmax)  # NaN / -inf / +inf kept (REP 117)
         return Scan(
             t_s=_stamp_s(m.header) - t0,
             angle_min_rad=float(m.angle_min),
             angle_increment_rad=float(m.angle_increment),
-            range_min_m=float(m.range_min),
+            range_min_m=rmin,
             range_max_m=rmax,
             ranges=ranges,
             lidar_pose=(x + c * lx - s * ly, y + s * lx + c * ly, _wrap(psi + lyaw)),

@@ -34,6 +34,15 @@ FAILURES = (
     "stalled",
     "end_of_log",
     "robot_lost",
+    # an input stale or refused at the wire beyond its bound (nav.loop.wallclock, nav.io.validate)
+    "stale_pose",
+    "stale_scan",
+    "stale_hitch",
+    "stale_joint_states",
+    "bad_pose",
+    "bad_scan",
+    "bad_hitch",
+    "bad_joint_states",
     "error",
     "interrupted",
 )

@@ -193,9 +193,9 @@ def _run_scenario(
     try:
         try:
             loop.run(judge, _progress(progress, scenario))
-        except RobotLost as exc:  # a live robot went silent: a run outcome, not a crash
+        except RobotLost as exc:  # a live robot went silent (or sent bad data): a run outcome, not a crash
             error = str(exc).splitlines()[0] if str(exc) else "robot lost"
-            judge.fail("robot_lost")
+            judge.fail(getattr(exc, "failure_reason", "robot_lost"))  # nav.io.validate.InputFault names the input
         except Exception as exc:  # a crash of the stack or the robot ends the run as a failure
             error = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
             judge.fail("error")

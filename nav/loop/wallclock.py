@@ -7,10 +7,16 @@ the stack needs, as a :class:`WallClockIO` wrapped around the live adapter (:cla
   (on the robot's clock: wall time, or ``/clock`` scaled to wall time). A tick whose command goes
   out later is *late*: counted, logged (one line, the first few and then every 50th), and its
   command still sent; nothing is skipped silently.
-- **Stale data.** Before a command goes out, the age of the newest pose and scan is checked on the
-  robot's clock; older than ``pose_stale_s`` / ``scan_stale_s``, the command is replaced by a brake
-  (speed 0, steering held) and the stack says so (a log line when braking starts and when fresh
-  data returns; counts and episodes in ``result.json``). The stack never drives on stale data.
+- **Stale or refused data.** Before a command goes out, the adapter takes in what has arrived
+  (``poll``) and the age of the newest accepted pose, scan, hitch IMU and joint states is checked
+  on the robot's clock against each input's bound (2.5 periods of its nominal 10 Hz rate: one lost
+  message is tolerated, the second brakes), and whether the newest message of each was refused at
+  the wire (:mod:`nav.io.validate`). A stale or refused input replaces the command by a brake
+  (speed 0, steering held) and the stack says which input and why (a log line when braking starts
+  and when good data returns; counts and episodes in ``result.json``). The stack never drives on
+  stale or refused data. An episode longer than ``fail_after_s`` ends the run with
+  ``failure_reason`` ``stale_<input>`` or ``bad_<input>`` (:class:`nav.io.validate.InputFault`;
+  the adapter publishes the zero command on close).
 - **Robot lost.** The adapter raises :class:`nav.io.types.RobotLost` when ``/odom`` stops; the run
   ends as ``failure_reason = "robot_lost"``.
 - **Clean stop.** SIGINT and SIGTERM (:mod:`ttutil.shutdown`) end the run as ``"interrupted"``; on
@@ -29,6 +35,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from nav.io.types import Command, Observation
+from nav.io.validate import INPUTS, InputFault
 
 _LOG_FIRST = 5  # late ticks logged one by one, then every _LOG_EVERY-th
 _LOG_EVERY = 50
@@ -37,8 +44,24 @@ _LOG_EVERY = 50
 @dataclass(frozen=True)
 class WallClockConfig:
     period_s: float = 0.1  # control period (robot seconds), the twin's control_dt_s
-    pose_stale_s: float = 0.3  # newest /odom older than this when a command goes out: brake
-    scan_stale_s: float = 0.35  # newest /scan older than this: brake (the LiDAR runs at 10 Hz)
+    # newest accepted message older than this when a command goes out: brake. 2.5 periods of each
+    # input's nominal rate (10 Hz for all four on the twin and the Hunter): one lost message passes,
+    # the second brakes within 0.3 s of the first that was missing.
+    pose_stale_s: float = 0.25  # /odom
+    scan_stale_s: float = 0.25  # /scan
+    hitch_stale_s: float = 0.25  # /hitch/imu
+    joint_states_stale_s: float = 0.25  # /joint_states
+    fail_after_s: float = 1.0  # braked this long (wall) for one input: the run ends, naming it
+
+    @classmethod
+    def from_rates(cls, period_s: float, rates_hz: dict[str, float], periods: float = 2.5, **kw) -> WallClockConfig:
+        """Stale bounds of ``periods`` nominal periods per input (``rates_hz``: pose, scan, hitch,
+        joint_states)."""
+        bounds = {f"{k}_stale_s": periods / float(hz) for k, hz in rates_hz.items()}
+        return cls(period_s=period_s, **bounds, **kw)
+
+    def stale_s(self, key: str) -> float:
+        return float(getattr(self, f"{key}_stale_s", self.pose_stale_s))
 
 
 class WallClockIO:
@@ -58,6 +81,8 @@ class WallClockIO:
         self.worst_late_ms = 0.0
         self.stale_episodes: list[dict[str, Any]] = []
         self._stale: dict[str, Any] | None = None
+        self._stale_since: dict[str, float] = {}  # input -> wall time it went bad (this episode)
+        self.brake_started_wall: float | None = None  # monotonic time of the first brake
         self._obs_wall = time.monotonic()  # when the current observation was handed to the stack
         self._obs_robot_s = 0.0
         self.end_reason = ""
@@ -94,21 +119,62 @@ class WallClockIO:
                     f"late tick {self.n_ticks}: command {1e3 * used_s:.0f} ms after its observation "
                     f"(budget {1e3 * budget_s:.0f} ms; {self.late_ticks} late so far)"
                 )
-        ages = self.io.ages_s()
-        stale = {k: a for k, a in ages.items() if a > (self.cfg.pose_stale_s if k == "pose" else self.cfg.scan_stale_s)}
-        if stale:
+        bad = self._bad_inputs()
+        if bad:
             self.stale_ticks += 1
+            now = time.monotonic()
             if self._stale is None:
-                what = ", ".join(f"{k} {a:.2f} s old" for k, a in stale.items())
-                self._log(f"stale data at t = {cmd.t_s:.1f} s ({what}): braking")
-                self._stale = {"t_s": round(float(cmd.t_s), 3), "what": sorted(stale), "ticks": 0}
+                what = ", ".join(f"{k} {why}" for k, (_, why) in bad.items())
+                self._log(f"bad input at t = {cmd.t_s:.1f} s ({what}): braking")
+                self._stale = {
+                    "t_s": round(float(cmd.t_s), 3),
+                    "what": sorted(bad),
+                    "why": {k: why for k, (_, why) in bad.items()},
+                    "ticks": 0,
+                }
+                self._stale_since = {}
                 self.stale_episodes.append(self._stale)
             self._stale["ticks"] += 1
+            for k in bad:
+                self._stale_since.setdefault(k, now)
+                if k not in self._stale["what"]:
+                    self._stale["what"] = sorted([*self._stale["what"], k])
+                    self._stale["why"][k] = bad[k][1]
+            self._stale_since = {k: t for k, t in self._stale_since.items() if k in bad}
             cmd = Command(t_s=cmd.t_s, v_m_s=0.0, delta_rad=cmd.delta_rad)  # brake, hold the steering
+            if self.brake_started_wall is None:
+                self.brake_started_wall = now
+            first = min(self._stale_since, key=lambda k: (self._stale_since[k], INPUTS.index(k)))
+            if now - self._stale_since[first] >= self.cfg.fail_after_s:
+                if callable(getattr(self.io, "publish", None)):
+                    self.io.publish(cmd)  # the brake goes out now; close() follows with the zero command
+                kind, why = bad[first]
+                self.end_reason = f"{kind}_{first}"
+                raise InputFault(
+                    self.end_reason,
+                    f"{self.end_reason}: {first} {why} for {now - self._stale_since[first]:.2f} s "
+                    f"(> {self.cfg.fail_after_s:g} s)",
+                )
         elif self._stale is not None:
-            self._log(f"fresh data again at t = {cmd.t_s:.1f} s: resuming")
+            self._log(f"good data again at t = {cmd.t_s:.1f} s: resuming")
             self._stale = None
+            self._stale_since = {}
         return self._handed(self.io.send(cmd))
+
+    def _bad_inputs(self) -> dict[str, tuple[str, str]]:
+        """{input: ("stale" | "bad", why)} for the inputs that must stop the robot now."""
+        poll = getattr(self.io, "poll", None)
+        if callable(poll):
+            poll()  # what arrived while the stack computed: ages as of now
+        faults = getattr(self.io, "faults", None)
+        out: dict[str, tuple[str, str]] = {}
+        if callable(faults):
+            for k, r in faults().items():
+                out[k] = ("bad", f"refused ({r.reason}: {r.detail})")
+        for k, a in self.io.ages_s().items():
+            if k not in out and a > self.cfg.stale_s(k):
+                out[k] = ("stale", f"{a:.2f} s old (> {self.cfg.stale_s(k):g} s)")
+        return {k: out[k] for k in INPUTS if k in out}
 
     def now_s(self) -> float:
         return self.io.now_s()
@@ -133,11 +199,16 @@ class WallClockIO:
                 "stale_episodes": self.stale_episodes[:50],
                 "pose_stale_s": self.cfg.pose_stale_s,
                 "scan_stale_s": self.cfg.scan_stale_s,
+                "hitch_stale_s": self.cfg.hitch_stale_s,
+                "joint_states_stale_s": self.cfg.joint_states_stale_s,
+                "fail_after_s": self.cfg.fail_after_s,
+                "end_reason": self.end_reason,
                 "commands_published": int(getattr(io, "n_commands", 0)),
                 # wall seconds from the robot's last /odom to: robot_lost declared, the final zero command
                 "lost_after_s": _round(getattr(io, "lost_after_s", None)),
                 "zero_command_after_s": _round(getattr(io, "stopped_after_s", None)),
-            }
+            },
+            **({"wire": io.wire_summary()} if callable(getattr(io, "wire_summary", None)) else {}),
         }
 
 
