@@ -91,10 +91,20 @@ def twist_from_command(v_m_s: float, delta_rad: float, wheelbase_m: float, angul
 def command_from_twist(
     linear_x: float, angular_z: float, wheelbase_m: float, angular: str, previous_delta_rad: float
 ) -> tuple[float, float]:
-    """(v, delta) from a Twist under the ``twist_angular`` convention (inverse of the above)."""
-    v = float(linear_x)
+    """(v, delta) from a Twist under the ``twist_angular`` convention (inverse of the above).
+
+    Checked before and after the conversion: a non-finite ``linear.x`` or ``angular.z`` (an
+    ``inf`` yaw rate would turn into ``atan(inf) = pi/2``, full lock) or a non-finite result
+    raises ``ValueError``; the receiver drops such a command."""
+    v, wz = float(linear_x), float(angular_z)
+    if not (math.isfinite(v) and math.isfinite(wz)):
+        raise ValueError(f"non-finite Twist: linear.x={v} angular.z={wz}")
     if angular == "steering_angle":
-        return v, float(angular_z)
-    if abs(v) < MIN_TWIST_SPEED_M_S:
-        return v, float(previous_delta_rad)
-    return v, math.atan(wheelbase_m * float(angular_z) / v)
+        out = (v, wz)
+    elif abs(v) < MIN_TWIST_SPEED_M_S:
+        out = (v, float(previous_delta_rad))
+    else:
+        out = (v, math.atan(wheelbase_m * wz / v))
+    if not (math.isfinite(out[0]) and math.isfinite(out[1])):
+        raise ValueError(f"Twist linear.x={v} angular.z={wz} gives a non-finite command {out}")
+    return out

@@ -44,6 +44,8 @@ from typing import Any
 import numpy as np
 
 COMMAND_TIMEOUT_S = 0.5  # no command for this long (robot time): brake
+COMMAND_STALE_S = 0.5  # an AckermannDriveStamped stamped further from the robot's clock is refused
+_REFUSAL_LOG_S = 5.0  # a refusal reason is logged at most this often
 _LOG_EVERY_S = 0.1
 
 
@@ -119,7 +121,10 @@ class TwinServer:
         self.cmd = (0.0, 0.0)
         self.cmd_t_s: float | None = None  # robot time of the latest command
         self.n_commands = 0
-        self.command_log: list[list[float]] = []  # [t_s, v, delta] of each command received
+        self.command_log: list[list[float]] = []  # [t_s, v, delta] of each command obeyed (clamped)
+        self.commands_refused: dict[str, int] = {}  # reason -> count (non_finite, stale_stamp)
+        self.commands_clamped = 0  # obeyed after clamping to max_speed_m_s / max_steer_rad
+        self._refusal_logged: dict[str, float] = {}
         self.late_steps = self.brake_steps = self.steps = 0
         self.scans_published = self.scans_dropped = 0
         self._scan_queue: deque[tuple[float, dict]] = deque()  # (due monotonic, msg), --scan-delay
@@ -134,24 +139,51 @@ class TwinServer:
         return float(self.twin.time_s)
 
     def _on_ackermann(self, msg: Any) -> None:
-        self._command(float(msg.drive.speed), float(msg.drive.steering_angle))
+        h = msg.header.stamp
+        stamp_s = float(h.sec) + 1e-9 * float(h.nanosec)
+        if stamp_s != 0.0:  # an unstamped command (zero stamp, e.g. `ros2 topic pub`) is not aged
+            age = self._stamp_ns() * 1e-9 - stamp_s
+            if not math.isfinite(age) or abs(age) > COMMAND_STALE_S:
+                self._refuse("stale_stamp", f"command stamped {-age:+.3f} s from the robot's clock")
+                return
+        self._command(msg.drive.speed, msg.drive.steering_angle)
 
     def _on_twist(self, msg: Any) -> None:
         from ros2wire.robot import command_from_twist
 
-        v, delta = command_from_twist(
-            msg.linear.x, msg.angular.z, self.params.wheelbase_m, self.topics.twist_angular, self.cmd[1]
-        )
+        try:
+            v, delta = command_from_twist(
+                msg.linear.x, msg.angular.z, self.params.wheelbase_m, self.topics.twist_angular, self.cmd[1]
+            )
+        except ValueError as exc:  # non-finite linear.x / angular.z
+            self._refuse("non_finite", str(exc))
+            return
         self._command(v, delta)
 
-    def _command(self, v: float, delta: float) -> None:
+    def _refuse(self, reason: str, detail: str) -> None:
+        """A command a driver would drop: counted per reason (report), logged once per reason per
+        ``_REFUSAL_LOG_S``; the watchdog brakes if no good command follows."""
+        self.commands_refused[reason] = n = self.commands_refused.get(reason, 0) + 1
+        now = time.monotonic()
+        if now - self._refusal_logged.get(reason, -math.inf) >= _REFUSAL_LOG_S:
+            self._refusal_logged[reason] = now
+            if not self.opt.quiet:
+                print(f"twin serve: refused a command ({reason}: {detail}; {n} so far)", file=sys.stderr)
+
+    def _command(self, v: Any, delta: Any) -> None:
+        v, delta = float(v), float(delta)
         if not (math.isfinite(v) and math.isfinite(delta)):
-            return  # a robot driver drops a malformed command; the watchdog brakes if none follow
-        self.cmd = (v, delta)
+            self._refuse("non_finite", f"v={v} delta={delta}")
+            return
+        vmax, dmax = float(self.params.max_speed_m_s), float(self.params.max_steer_rad)
+        vc, dc = min(max(v, -vmax), vmax), min(max(delta, -dmax), dmax)  # what the drive can do
+        if (vc, dc) != (v, delta):
+            self.commands_clamped += 1
+        self.cmd = (vc, dc)
         self.cmd_t_s = self._now_s()
         self._pending += 1
         self.n_commands += 1
-        self.command_log.append([round(self.cmd_t_s, 4), round(v, 5), round(delta, 5)])
+        self.command_log.append([round(self.cmd_t_s, 4), round(vc, 5), round(dc, 5)])
 
     def _applied(self) -> tuple[float, float]:
         if self.cmd_t_s is None or self._now_s() - self.cmd_t_s > COMMAND_TIMEOUT_S + 1e-9:
@@ -332,6 +364,9 @@ class TwinServer:
             "goal_error_m": float(np.linalg.norm(tr - j.goal_xy)),
             "state_true": [float(v) for v in self.obs.state_true],
             "commands_received": self.n_commands,
+            "commands_refused": dict(self.commands_refused),
+            "commands_refused_total": int(sum(self.commands_refused.values())),
+            "commands_clamped": self.commands_clamped,
             "brake_steps": self.brake_steps,
             "scans_published": self.scans_published,
             "scans_dropped": self.scans_dropped,
