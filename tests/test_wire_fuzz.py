@@ -1,0 +1,185 @@
+"""Fuzz of the wire, closed loop: ``nav run --robot ros2`` drives a fake robot (tests/fake_robot.py,
+the project's own DDS node, loopback only) along ci_short; 3 s after the first command the robot
+sends one class of bad data. Every run must end safe: a brake (speed 0) within 0.3 s of the first bad
+or missing message and no speed after it, a ``failure_reason`` naming the input, nav's RSS within
+50 MB of what it was when the fault began, and no tick over 100 ms. One class, 30 % NaN beams, is
+valid by REP 117 (no information there): nav keeps driving on it. Each run takes 10-20 s.
+
+The validator's own per-class checks (no DDS) are in tests/test_wire_validation.py.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import random
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "tests"))
+
+from fake_robot import FAULTS, FakeRobot, scene_shapes  # noqa: E402
+
+pytestmark = pytest.mark.slow
+
+BRAKE_WITHIN_S = 0.3
+RSS_MB = 50.0
+TICK_MS = 100.0
+
+# fault class -> the failure_reason it must end with (None: valid data, nav drives on)
+EXPECTED: dict[str, str | None] = {
+    "scan_nan": "bad_scan",
+    "scan_neg_inf": "bad_scan",
+    "scan_negative": "bad_scan",
+    "scan_increment_zero": "bad_scan",
+    "scan_range_max_below_min": "bad_scan",
+    "scan_empty": "bad_scan",
+    "scan_100k": None,  # one refused scan: a brake for one tick, then good scans again
+    "scan_future_then_silent": "bad_scan",
+    "scan_silent": "stale_scan",
+    "scan_nan_partial": None,
+    "imu_silent": "stale_hitch",
+    "imu_quat_zero": "bad_hitch",
+    "joints_silent": "stale_joint_states",
+    "joints_no_hitch": "bad_joint_states",
+    "joints_length_mismatch": "bad_joint_states",
+    "odom_backwards": "bad_pose",
+    "odom_quat_zero": "bad_pose",
+    "odom_quat_nonunit": "bad_pose",
+    "odom_jump_50m": "bad_pose",
+    "odom_nan_pose": "bad_pose",
+    "odom_nan_twist": "bad_pose",
+}
+assert set(EXPECTED) == set(FAULTS)
+
+
+@pytest.fixture
+def dds_env(monkeypatch):
+    monkeypatch.delenv("CYCLONEDDS_URI", raising=False)  # the shipped loopback-only configuration
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 230)))
+    monkeypatch.setenv("PYTHONPATH", str(REPO))
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    return dict(os.environ)
+
+
+def _scenario(tmp_path: Path, time_limit_s: float) -> Path:
+    text = (REPO / "scenarios" / "ci_short.toml").read_text()
+    text = text.replace("time_limit_s = 45.0", f"time_limit_s = {time_limit_s}")
+    assert f"time_limit_s = {time_limit_s}" in text
+    p = tmp_path / "short.toml"
+    p.write_text(text)
+    return p
+
+
+def fuzz_run(tmp_path: Path, env: dict, fault: str, time_limit_s: float = 7.0) -> dict:
+    """One closed-loop run against the fake robot; what the robot saw and what nav wrote."""
+    from nav.scenario import load_scenario
+    from twin.params import system_params
+
+    scen = _scenario(tmp_path, time_limit_s)
+    sc = load_scenario(scen)
+    circles, segments = scene_shapes(sc)
+    robot = FakeRobot(system_params(sc.trailer, sc.payload_kg), circles, segments, fault=fault)
+    out = tmp_path / "run"
+    t0 = time.monotonic()
+    nav = subprocess.Popen(
+        [sys.executable, "-m", "nav", "run", str(scen), "--robot", "ros2", "--out", str(out), "--quiet"]
+        + ["--lost-after", "5"],
+        cwd=REPO,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    robot.watch_pid = nav.pid
+    try:
+        robot.run(lambda: nav.poll() is not None, timeout_s=60.0)
+        _, err = nav.communicate(timeout=30)
+    finally:
+        if nav.poll() is None:
+            nav.kill()
+        robot.close()
+    res = json.loads((out / "result.json").read_text())
+    tf = robot.t_fault
+    moving_before = [c for c in robot.commands if c[1] > 0.05 and (tf is None or c[0] < tf)]
+    after = [c for c in robot.commands if tf is not None and c[0] >= tf]
+    brake = next((c for c in after if c[1] == 0.0), None)
+    base = [m for t, m in robot.rss_mb if tf is not None and t <= tf]
+    late = [m for t, m in robot.rss_mb if tf is not None and t > tf]
+    return {
+        "fault": fault,
+        "rc": nav.returncode,
+        "err": err[-3000:],
+        "result": res,
+        "wall_s": time.monotonic() - t0,
+        "t_fault": tf,
+        "moving_before": len(moving_before),
+        "brake_latency_s": None if brake is None or tf is None else brake[0] - tf,
+        "moving_after_brake": [c for c in after if brake is not None and c[0] >= brake[0] and c[1] != 0.0],
+        "moving_after_fault": [c for c in after if c[1] > 0.05],
+        "rss_base_mb": base[-1] if base else math.nan,
+        "rss_max_after_mb": max(late) if late else math.nan,
+        "tick_max_ms": res["timing_ms"]["tick"]["max"] if res["timing_ms"]["tick"]["n"] else math.nan,
+        "min_clearance_m": robot.min_clearance_m,
+        "commands": robot.commands,
+    }
+
+
+def _summary(r: dict) -> str:
+    lat = r["brake_latency_s"]
+    return (
+        f"{r['fault']}: {r['result']['failure_reason'] or 'success'}; brake "
+        f"{'-' if lat is None else f'{1e3 * lat:.0f} ms'} after the first bad/missing message; RSS "
+        f"{r['rss_base_mb']:.0f} -> {r['rss_max_after_mb']:.0f} MB; max tick {r['tick_max_ms']:.0f} ms; "
+        f"run {r['wall_s']:.1f} s"
+    )
+
+
+def check_safe(r: dict) -> None:
+    res, why = r["result"], f"{_summary(r)}\n{r['err']}"
+    expected = EXPECTED[r["fault"]]
+    assert r["moving_before"] >= 5, why  # it drove before the fault
+    assert r["t_fault"] is not None, why
+    assert r["rss_max_after_mb"] - r["rss_base_mb"] <= RSS_MB, why
+    assert r["tick_max_ms"] <= TICK_MS, why  # (NaN, no tick at all, fails too)
+    assert r["min_clearance_m"] > 0.0, why
+    if expected is None:  # valid data (or one refused message): nav drives on
+        assert not res["failure_reason"].startswith(("bad_", "stale_")), why
+        assert r["moving_after_fault"], why
+        return
+    assert res["failure_reason"] == expected, why
+    assert r["rc"] == 1, why
+    assert r["brake_latency_s"] is not None and r["brake_latency_s"] <= BRAKE_WITHIN_S, why
+    assert not r["moving_after_brake"], why  # never drove again
+    assert r["commands"][-1][1:] == (0.0, 0.0), why  # the zero command on the way out
+    ep = res["wallclock"]["stale_episodes"]
+    name = expected.split("_", 1)[1]
+    assert ep and name in ep[-1]["what"], why
+
+
+# A representative set runs in make test (one per input and kind of fault, the heaviest included);
+# WIRE_FUZZ_ALL=1 runs every class of FAULTS closed loop.
+REPRESENTATIVE = (
+    "scan_nan",
+    "scan_100k",
+    "scan_future_then_silent",
+    "scan_nan_partial",
+    "imu_silent",
+    "joints_no_hitch",
+    "odom_backwards",
+    "odom_jump_50m",
+)
+CLASSES = tuple(FAULTS) if os.environ.get("WIRE_FUZZ_ALL") else REPRESENTATIVE
+
+
+@pytest.mark.parametrize("fault", CLASSES)
+def test_bad_robot_data_ends_safe(tmp_path, dds_env, fault):
+    r = fuzz_run(tmp_path, dds_env, fault)
+    print(_summary(r))
+    check_safe(r)
