@@ -128,7 +128,30 @@ def fuzz_run(tmp_path: Path, env: dict, fault: str, time_limit_s: float = 7.0) -
         "tick_max_ms": res["timing_ms"]["tick"]["max"] if res["timing_ms"]["tick"]["n"] else math.nan,
         "min_clearance_m": robot.min_clearance_m,
         "commands": robot.commands,
+        "cone_missing": _cone_missing(out / "run.mcap", circles[0]),
     }
+
+
+def _cone_missing(bag: Path, cone: tuple[float, float, float]) -> tuple[int, int]:
+    """(plans without, plans in all) a circle on ci_short's cone among the MPC's obstacles, counted
+    over the plans made while the robot drove from 1 m to 3.5 m (the cone at 4 m ahead in view)."""
+    from ros2wire.mcap_read import iter_bag
+
+    if not bag.exists():
+        return (0, 0)
+    x, missing, n = None, 0, 0
+    for m in iter_bag(bag):
+        if m.type == "nav_msgs/msg/Odometry":
+            x = float(m.msg.pose.pose.position.x)
+        elif m.type == "visualization_msgs/msg/MarkerArray" and x is not None and 1.0 <= x <= 3.5:
+            if not any(mk.ns == "reference_path" for mk in m.msg.markers):
+                continue  # not a plan's marker set (footprints)
+            n += 1
+            obs = [mk for mk in m.msg.markers if mk.ns == "obstacles"]
+            missing += not any(
+                math.hypot(mk.pose.position.x - cone[0], mk.pose.position.y - cone[1]) < 0.6 for mk in obs
+            )
+    return (missing, n)
 
 
 def _summary(r: dict) -> str:
@@ -137,7 +160,7 @@ def _summary(r: dict) -> str:
         f"{r['fault']}: {r['result']['failure_reason'] or 'success'}; brake "
         f"{'-' if lat is None else f'{1e3 * lat:.0f} ms'} after the first bad/missing message; RSS "
         f"{r['rss_base_mb']:.0f} -> {r['rss_max_after_mb']:.0f} MB; max tick {r['tick_max_ms']:.0f} ms; "
-        f"run {r['wall_s']:.1f} s"
+        f"cone missing from {r['cone_missing'][0]} of {r['cone_missing'][1]} plans; run {r['wall_s']:.1f} s"
     )
 
 
@@ -149,9 +172,11 @@ def check_safe(r: dict) -> None:
     assert r["rss_max_after_mb"] - r["rss_base_mb"] <= RSS_MB, why
     assert r["tick_max_ms"] <= TICK_MS, why  # (NaN, no tick at all, fails too)
     assert r["min_clearance_m"] > 0.0, why
-    if expected is None:  # valid data (or one refused message): nav drives on
+    if expected is None:  # valid data (or one refused message): nav drives on, the obstacles kept
         assert not res["failure_reason"].startswith(("bad_", "stale_")), why
         assert r["moving_after_fault"], why
+        missing, plans = r["cone_missing"]
+        assert plans >= 10 and missing == 0, (r["cone_missing"], why)
         return
     assert res["failure_reason"] == expected, why
     assert r["rc"] == 1, why
