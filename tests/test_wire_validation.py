@@ -309,11 +309,15 @@ def test_ros2io_refuses_and_never_blocks_on_backwards_odom(io):
     _period(io, t)
     io.reset()
     assert io.faults() == {} and all(a >= 0.0 for a in io.ages_s().values())
-    # odom stamps jump 2 s back: refused, and send returns within ~1.5 periods (no 3 s wait)
+    # odom stamps jump 2 s back: refused, and send returns at once (it waited 3 s for a newer stamp)
     _period(io, t + 10**8, odom=odom(t - 2 * 10**9))
     t0 = time.monotonic()
     io.send(Command(0.0, 0.5, 0.0))
-    assert time.monotonic() - t0 < 0.5
+    assert time.monotonic() - t0 < 0.1
+    # no /odom at all: send returns after 1.5 periods of robot time, before robot_lost (2 s here)
+    t0 = time.monotonic()
+    io.send(Command(0.0, 0.5, 0.0))
+    assert 0.05 < time.monotonic() - t0 < 0.5
     assert io.faults()["pose"].reason == "stamp_backwards"
     assert io.wire_summary()["refused"]["/odom"] == {"stamp_backwards": 1}
     assert any("refused /odom: stamp_backwards" in line for line in io.lines)

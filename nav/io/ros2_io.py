@@ -29,10 +29,10 @@ Time: message stamps are the robot's clock: the latest ``/clock`` when the robot
 assumes). :meth:`ages_s` gives the age of the newest accepted pose, scan, hitch IMU and joint
 states on that clock (never negative); the wall-clock driver (:mod:`nav.loop.wallclock`) brakes on
 stale or refused data. ``send`` never blocks for long: it returns at the next accepted ``/odom``
-or, without one, after ``1.5`` periods of robot time (the same observation again, so the driver
-can brake). When no ``/odom`` at all arrives for ``lost_s`` (wall seconds), ``send`` raises
-:class:`nav.io.types.RobotLost`. ``close`` always publishes a zero command first (and waits
-briefly for it to be acknowledged).
+or, without one, at once when an ``/odom`` was refused or after ``1.5`` periods of robot time
+(the same observation again, so the driver can brake). When no ``/odom`` at all arrives for
+``lost_s`` (wall seconds), ``send`` raises :class:`nav.io.types.RobotLost`. ``close`` always
+publishes a zero command first (and waits briefly for it to be acknowledged).
 """
 
 from __future__ import annotations
@@ -319,17 +319,21 @@ class Ros2IO:
         return self._last
 
     def wait_for_odom(self) -> bool:
-        """Spin until an accepted /odom newer than the last one arrives (True), or until
-        ``wait_periods`` of robot time have passed since it was due, at least one period from now
-        (False: the caller ticks on the last data and the driver brakes on its age);
+        """Spin until an accepted /odom newer than the last one arrives (True), an /odom is refused,
+        or ``wait_periods`` of robot time have passed since it was due, at least one period from now
+        (False: the caller ticks on the last data and the driver brakes on its age or refusal);
         :class:`RobotLost` after ``lost_s`` wall seconds without any /odom."""
         now = self.robot_now_s()
         deadline = max(self._last_odom_stamp + self.cfg.wait_periods * self._period_s, now + self._period_s)
+        pose = self.gate.inputs.get("pose")
+        refused0 = pose.refused_since_accepted if pose is not None else 0
         while True:
             if self._odom is not None and _stamp_s(self._odom.header) > self._last_odom_stamp:
                 self.node.spin_once(0.0)  # the period's other topics, published before /odom
                 self._last_odom_stamp = _stamp_s(self._odom.header)
                 return True
+            if pose is not None and pose.refused_since_accepted > refused0:
+                return False  # the robot's /odom came and was refused: tick now, so the brake goes out
             silent = self.silence_s()
             if silent > self.cfg.lost_s:
                 self.lost_after_s = silent
