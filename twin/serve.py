@@ -13,9 +13,13 @@ and publishes what the robot's drivers would (topics and frames from
 
 and obeys ``/cmd_ackermann`` (and ``/cmd_vel`` with ``--cmd-vel``). With no command for
 ``COMMAND_TIMEOUT_S`` (0.5 s robot time) it brakes (speed 0, steering held), as a real driver's
-watchdog does. Until the first command arrives the twin holds at t = 0 and republishes its
-first observation each period (``--no-wait``: the clock runs from the start). ``/odom`` goes
-last in each period, so a subscriber that waits for it has the period's other messages too.
+watchdog does. A command that is not finite, a Twist whose ``linear.x`` or ``angular.z`` is not,
+or an ``AckermannDriveStamped`` stamped more than ``COMMAND_STALE_S`` from the robot's clock is
+refused (counted per reason in the report, logged once per reason per 5 s); a good one is clamped
+to the robot's top speed and steering limit and logged as obeyed. Until the first command arrives
+the twin holds at t = 0 and republishes its first observation each period (``--no-wait``: the
+clock runs from the start). ``/odom`` goes last in each period, so a subscriber that waits for
+it has the period's other messages too.
 
 Time: without ``--rtf`` the twin runs in real time and stamps carry the wall clock (system time,
 as on a real robot); with ``--rtf X`` it runs X simulated seconds per wall second and publishes

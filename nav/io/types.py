@@ -21,7 +21,7 @@ class Scan:
     angle_increment_rad: float
     range_min_m: float
     range_max_m: float
-    ranges: np.ndarray  # (n,), inf where there was no return
+    ranges: np.ndarray  # (n,) REP 117: +inf no return, -inf closer than range_min, NaN no information
     lidar_pose: tuple[float, float, float]  # (x, y, yaw) of the LiDAR in the map frame at t_s
 
 

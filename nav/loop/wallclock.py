@@ -67,8 +67,10 @@ class WallClockConfig:
 class WallClockIO:
     """A :class:`nav.io.types.RobotIO` that adds deadlines and stale-data braking to a live adapter.
 
-    The adapter must offer ``ages_s()`` (pose/scan ages on the robot's clock), ``uses_clock`` and
-    ``robot_now_s()`` (see :class:`nav.io.ros2_io.Ros2IO`)."""
+    The adapter must offer ``ages_s()`` (ages of the watched inputs on the robot's clock),
+    ``uses_clock`` and ``robot_now_s()``, and may offer ``poll()`` (take in what has arrived),
+    ``faults()`` (inputs whose newest message was refused), ``publish(cmd)`` and ``wire_summary()``
+    (see :class:`nav.io.ros2_io.Ros2IO`)."""
 
     realtime = True  # the world does not wait for the loop: plan in a worker thread (nav.loop.async_plan)
 
@@ -82,7 +84,6 @@ class WallClockIO:
         self.stale_episodes: list[dict[str, Any]] = []
         self._stale: dict[str, Any] | None = None
         self._stale_since: dict[str, float] = {}  # input -> wall time it went bad (this episode)
-        self.brake_started_wall: float | None = None  # monotonic time of the first brake
         self._obs_wall = time.monotonic()  # when the current observation was handed to the stack
         self._obs_robot_s = 0.0
         self.end_reason = ""
@@ -142,8 +143,6 @@ class WallClockIO:
                     self._stale["why"][k] = bad[k][1]
             self._stale_since = {k: t for k, t in self._stale_since.items() if k in bad}
             cmd = Command(t_s=cmd.t_s, v_m_s=0.0, delta_rad=cmd.delta_rad)  # brake, hold the steering
-            if self.brake_started_wall is None:
-                self.brake_started_wall = now
             first = min(self._stale_since, key=lambda k: (self._stale_since[k], INPUTS.index(k)))
             if now - self._stale_since[first] >= self.cfg.fail_after_s:
                 if callable(getattr(self.io, "publish", None)):
