@@ -38,6 +38,7 @@ FAULTS: dict[str, str] = {
     "odom_jump_50m": "odom pose 50 m off, persistently",
     "odom_nan_pose": "odom position x NaN",
     "odom_nan_twist": "odom twist.linear.x NaN",
+    "stamps_future": "every message stamped 1 h ahead",
 }
 
 
@@ -177,9 +178,11 @@ class FakeRobot:
         from ros2wire import msgs
 
         v, d, yaw_rate = self._integrate() if self.t_first_command is not None else (0.0, 0.0, 0.0)
-        t_ns = time.time_ns()
-        fr = msgs.FrameIds(map="odom", base_link="base_link", lidar="laser", trailer="trailer")
         f = self.fault if self._faulty() else None
+        t_ns = time.time_ns() + (3600 * 10**9 if f == "stamps_future" else 0)
+        if f == "stamps_future":
+            self._mark()
+        fr = msgs.FrameIds(map="odom", base_link="base_link", lidar="laser", trailer="trailer")
         # scan
         r = self._ranges()
         inc = 2 * math.pi / self.n_beams

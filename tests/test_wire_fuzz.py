@@ -55,6 +55,7 @@ EXPECTED: dict[str, str | None] = {
     "odom_jump_50m": "bad_pose",
     "odom_nan_pose": "bad_pose",
     "odom_nan_twist": "bad_pose",
+    "stamps_future": "bad_pose",  # every input refused at once: the pose is named first
 }
 assert set(EXPECTED) == set(FAULTS)
 
@@ -208,3 +209,59 @@ def test_bad_robot_data_ends_safe(tmp_path, dds_env, fault):
     r = fuzz_run(tmp_path, dds_env, fault)
     print(_summary(r))
     check_safe(r)
+
+
+def test_twin_serve_counts_refused_commands_over_dds(tmp_path, dds_env):
+    """NaN and 1 h old Ackermann commands and a Twist with angular.z = inf reach ``twin serve`` over
+    DDS: refused and counted in --report, never steering; an absurd good command is clamped and
+    logged clamped."""
+    from ros2wire import msgs
+    from ros2wire.dds import COMMAND_WRITER, Node
+
+    report = tmp_path / "report.json"
+    scen = _scenario(tmp_path, 10.0)
+    server = subprocess.Popen(
+        [sys.executable, "-m", "twin", "serve", str(scen), "--report", str(report), "--cmd-vel", "--duration", "4"],
+        cwd=REPO,
+        env=dds_env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    node = Node("bad_driver")
+    ack = node.publisher("/cmd_ackermann", "ackermann_msgs/msg/AckermannDriveStamped", qos=COMMAND_WRITER)
+    tw = node.publisher("/cmd_vel", "geometry_msgs/msg/Twist", qos=COMMAND_WRITER)
+    try:
+        t_end = time.monotonic() + 60
+        while not (ack.matched() and tw.matched()):
+            assert time.monotonic() < t_end and server.poll() is None, "twin serve never subscribed"
+            node.spin_once(0.05)
+        t_settle = time.monotonic() + 1.0  # both ends matched (a volatile writer drops earlier samples)
+        while time.monotonic() < t_settle:
+            node.spin_once(0.05)
+        fr = msgs.FrameIds()
+        for _ in range(5):
+            ack.publish(msgs.ackermann_msg(time.time_ns(), fr, math.nan, 0.0))
+            ack.publish(msgs.ackermann_msg(time.time_ns() - 3600 * 10**9, fr, 0.5, 0.4))  # 1 h old
+            tw.publish({"linear": {"x": 0.5, "y": 0.0, "z": 0.0}, "angular": {"x": 0.0, "y": 0.0, "z": math.inf}})
+            node.spin_once(0.05)
+        for _ in range(3):
+            ack.publish(msgs.ackermann_msg(time.time_ns(), fr, 100.0, 0.0))  # 100 m/s: clamped
+            node.spin_once(0.05)
+        ack.flush(1.0)
+        tw.flush(1.0)
+        _, err = server.communicate(timeout=60)
+    finally:
+        if server.poll() is None:
+            server.kill()
+        node.close()
+    assert server.returncode == 0, err
+    rep = json.loads(report.read_text())
+    assert rep["commands_refused"] == {"non_finite": 10, "stale_stamp": 5}, (rep["commands_refused"], err)
+    assert rep["commands_refused_total"] == 15 and rep["commands_received"] == 3 and rep["commands_clamped"] == 3
+    from twin.params import system_params
+
+    vmax = system_params("platform_trolley", 5.0).max_speed_m_s
+    assert all(v == round(vmax, 5) and d == 0.0 for _, v, d in rep["command_log"]), rep["command_log"]
+    assert abs(rep["state_true"][2]) < 0.02  # never steered (an inf yaw rate would be full lock)
+    assert "refused a command (non_finite" in err and "refused a command (stale_stamp" in err
