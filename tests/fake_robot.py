@@ -38,6 +38,7 @@ FAULTS: dict[str, str] = {
     "odom_jump_50m": "odom pose 50 m off, persistently",
     "odom_nan_pose": "odom position x NaN",
     "odom_nan_twist": "odom twist.linear.x NaN",
+    "odom_silent": "no odom (the other topics go on)",
     "stamps_future": "every message stamped 1 h ahead",
 }
 
@@ -267,7 +268,8 @@ class FakeRobot:
             od["twist"]["twist"]["linear"]["x"] = math.nan
         if f is not None and f.startswith("odom_"):
             self._mark()
-        self.pub["/odom"].publish(od)
+        if f != "odom_silent":
+            self.pub["/odom"].publish(od)
         if self.watch_pid is not None:
             self.rss_mb.append((time.monotonic(), _rss_mb(self.watch_pid)))
 

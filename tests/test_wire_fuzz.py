@@ -55,6 +55,7 @@ EXPECTED: dict[str, str | None] = {
     "odom_jump_50m": "bad_pose",
     "odom_nan_pose": "bad_pose",
     "odom_nan_twist": "bad_pose",
+    "odom_silent": "stale_pose",  # (--lost-after 5 here; by default robot_lost after 0.4 s)
     "stamps_future": "bad_pose",  # every input refused at once: the pose is named first
 }
 assert set(EXPECTED) == set(FAULTS)
