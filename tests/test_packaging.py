@@ -5,6 +5,7 @@ source checkout. ``ttutil.resources`` picks the checkout's folders here and the 
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import tomllib
@@ -27,10 +28,12 @@ def test_every_package_is_listed() -> None:
         for p in REPO.rglob("__init__.py")
         if p.relative_to(REPO).parts[0] not in skip and not any(s.startswith(".") for s in p.relative_to(REPO).parts)
     }
-    # data-only folders are packages too (setuptools warns about, and will drop, unlisted ones)
+    # the folders of assets/mjcf are data of twin.mjcf (package-data patterns), not packages: a new
+    # trailer folder ships without an edit (test_wheel_carries_a_new_trailer_folder)
     data = set(DATA_PACKAGES) | {"ros2wire.resources"}
-    data |= {f"twin.mjcf.{d.name}" for d in (REPO / "assets" / "mjcf").iterdir() if d.is_dir()}
     listed = set(SETUPTOOLS["packages"])
+    assert not [p for p in listed if p.startswith("twin.mjcf.")], "asset folders are package data, not packages"
+    assert SETUPTOOLS.get("include-package-data") is False  # package-data alone says what ships
     missing = (found | data) - listed
     assert not missing, f"add to [tool.setuptools] packages in pyproject.toml: {sorted(missing)}"
     assert listed - found - data == set(), f"listed but not in the tree: {sorted(listed - found - data)}"
@@ -127,3 +130,49 @@ def test_unpacked_wheel_runs_outside_the_checkout(wheel: Path, tmp_path: Path) -
     for key in ("assets", "model", "scenarios"):
         assert Path(got[key]).is_relative_to(site), (key, got[key])
     assert got["demo"] == "demo" and got["l_hr_m"] > 0 and got["n_f"] == 3
+
+
+@pytest.mark.slow
+def test_wheel_carries_a_new_trailer_folder(tmp_path: Path) -> None:
+    """A trailer folder made by ``twin new-trailer`` in a copy of the source ships in the wheel built from it,
+    with no edit to pyproject.toml (the asset folders are package data by pattern), and the unpacked wheel
+    lists it among its trailers."""
+    src = tmp_path / "src"
+    files = subprocess.run(
+        ["git", "ls-files", "--cached", "--others", "--exclude-standard"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.split()
+    for rel in files:
+        if (REPO / rel).is_file():
+            (src / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(REPO / rel, src / rel)
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "TRAILER_TWIN_TRAILERS")}
+    new = subprocess.run(
+        [sys.executable, "-m", "twin", "new-trailer", "yard_cart", "--like", "platform_trolley"],
+        cwd=src,
+        env={**env, "PYTHONPATH": str(src)},
+        capture_output=True,
+        text=True,
+    )
+    assert new.returncode == 0 and (src / "assets" / "mjcf" / "yard_cart" / "yard_cart.xml").is_file(), new.stderr
+    out = tmp_path / "wheel"
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(out), str(src)],
+        check=True,
+        cwd=tmp_path,
+        env={**env, "PIP_NO_INDEX": "1"},
+    )
+    (whl,) = out.glob("trailer_twin-*.whl")
+    names = set(zipfile.ZipFile(whl).namelist())
+    assert {"twin/mjcf/yard_cart/yard_cart.xml", "twin/mjcf/yard_cart/README.md"} <= names
+    site = tmp_path / "site"
+    zipfile.ZipFile(whl).extractall(site)
+    code = "import twin, twin.names; print(twin.TRAILERS, twin.names.trailer_file('yard_cart'))"
+    proc = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, env={**env, "PYTHONPATH": str(site)}, capture_output=True, text=True
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "'yard_cart'" in proc.stdout and str(site) in proc.stdout

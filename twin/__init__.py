@@ -9,7 +9,10 @@ import os as _os
 # they start, which inherit it) headless. A user's own MUJOCO_GL (to render: glfw, egl) is kept.
 _os.environ.setdefault("MUJOCO_GL", "disable")
 
-TRAILERS: tuple[str, ...] = ("platform_trolley", "flight_case", "suitcase", "storage_box", "luggage_cart")
+# every trailer folder of the assets and of $TRAILER_TWIN_TRAILERS (twin.trailers): no hand-kept list
+from twin.trailers import FILES as _TRAILER_FILES  # noqa: E402
+
+TRAILERS: tuple[str, ...] = tuple(_TRAILER_FILES)
 TERRAINS: tuple[str, ...] = ("flat", "bumpy")
 
 __all__ = ["TRAILERS", "TERRAINS", "Twin", "TwinConfig", "TwinConfigError", "system_params"]

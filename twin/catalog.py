@@ -21,9 +21,9 @@ class Entry:
 
 def _readme_title(trailer: str) -> str:
     """``# NAME — what it is`` (the first line of the trailer's README) -> ``what it is``."""
-    from twin.names import ASSETS_DIR
+    from twin.names import trailer_file
 
-    path = ASSETS_DIR / trailer / "README.md"
+    path = trailer_file(trailer).parent / "README.md"
     try:
         first = path.read_text(encoding="utf-8").splitlines()[0]
     except (OSError, IndexError):

@@ -23,7 +23,10 @@ SCENE_FILES = {"flat": ASSETS_DIR / "scenes" / "flat.xml", "bumpy": ASSETS_DIR /
 
 
 def trailer_file(trailer: str) -> Path:
-    return ASSETS_DIR / trailer / f"{trailer}.xml"
+    """The trailer's MJCF: found by :mod:`twin.trailers` (the shipped assets or ``$TRAILER_TWIN_TRAILERS``)."""
+    from twin.trailers import FILES
+
+    return FILES.get(trailer, ASSETS_DIR / trailer / f"{trailer}.xml")
 
 
 # attachment prefixes
