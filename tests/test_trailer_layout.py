@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from twin import TRAILERS
+from twin import TRAILERS, layout
 from twin import names as N
 from twin.compose import compile_model
 from twin.config import TwinConfig
@@ -20,20 +20,18 @@ def _model(trailer: str):
 
 
 @pytest.mark.parametrize("trailer", TRAILERS)
-def test_footprint_box_is_centred_on_the_centre_site(trailer):
+@pytest.mark.parametrize("rule", list(layout.RULES))
+def test_every_trailer_follows_the_layout_rules(trailer, rule):
+    """twin.layout holds the rules (python -m twin check-trailer reports the same): footprint box centred
+    on the centre site, the rigid axle's site at the fixed wheels' midpoint, castor wheels under a
+    swivel body, no castor shimmy (sigma_max < trail), a symmetric hitch stop that the trailer reaches
+    before touching the vehicle."""
     m, ids = _model(trailer)
-    fp = m.geom(N.TRAILER_FOOTPRINT_GEOM)
-    assert int(fp.type[0]) == 6  # mjGEOM_BOX
-    assert int(m.geom_bodyid[fp.id]) == ids.trailer_body  # in the trailer body's frame, like the site
-    centre = m.site(N.TRAILER_CENTRE_SITE)
-    assert int(m.site_bodyid[centre.id]) == ids.trailer_body
-    np.testing.assert_allclose(fp.pos[:2], centre.pos[:2], atol=1e-9)  # x: l_hr, y: on the centre line
-    assert np.allclose(fp.quat, [1, 0, 0, 0])  # axis-aligned with the tow bar
-    assert centre.pos[0] < 0.0  # behind the hitch
+    assert layout.RULES[rule](m, ids) == []
 
 
 @pytest.mark.parametrize("trailer", TRAILERS)
-def test_rigid_axle_site_sits_between_the_fixed_wheels(trailer):
+def test_the_pivot_is_the_rigid_axle_or_the_footprint_centre(trailer):
     m, ids = _model(trailer)
     w = ids.trailer_wheels
     rigid = [g for g, sw in zip(w.tyre_geoms, w.swivel_dofs, strict=True) if sw < 0]
@@ -41,15 +39,30 @@ def test_rigid_axle_site_sits_between_the_fixed_wheels(trailer):
     if not rigid:  # four castors or skids: no axle, the planner pivots about the footprint centre
         assert p.l_axle_m is None and p.l_pivot_m == p.l_hr_m
         return
-    assert len(rigid) == 2
-    bodies = [int(m.geom_bodyid[g]) for g in rigid]
-    assert all(int(m.body_parentid[b]) == ids.trailer_body for b in bodies)  # fixed to the frame
-    xy = np.array([m.body_pos[b][:2] for b in bodies])
-    axle = m.site(N.TRAILER_AXLE_SITE)
-    np.testing.assert_allclose(axle.pos[:2], [xy[:, 0].mean(), 0.0], atol=1e-9)
-    assert abs(xy[0, 1] + xy[1, 1]) < 1e-9  # symmetric about the centre line
+    xy = np.array([m.body_pos[int(m.geom_bodyid[g])][:2] for g in rigid])
     assert p.l_axle_m == pytest.approx(-xy[:, 0].mean()) and p.l_pivot_m == p.l_axle_m
-    assert p.l_axle_m > p.l_hr_m  # the axle is behind the footprint centre
+
+
+def test_the_rules_see_a_broken_layout():
+    """Each rule reports what a hand edit breaks (one line naming the part)."""
+    m, ids = _model("luggage_cart")
+    fp = m.geom(N.TRAILER_FOOTPRINT_GEOM).id
+    m.geom_pos[fp, 0] += 0.1
+    assert any("not centred on site centre" in p for p in layout.footprint_problems(m, ids))
+    m, ids = _model("luggage_cart")
+    m.site_pos[m.site(N.TRAILER_AXLE_SITE).id, 0] += 0.05
+    assert any("midpoint" in p for p in layout.axle_problems(m, ids))
+    m, ids = _model("luggage_cart")
+    lat = m.joint(N.TRAILER + "castor_fl_tyre_lateral").id
+    m.jnt_stiffness[lat] = 20000.0  # sigma_max = 22.5 * 100 / 20000 = 112 mm > 45 mm trail
+    assert any("shimmy" in p for p in layout.shimmy_problems(m, ids))
+    m, ids = _model("luggage_cart")
+    m.jnt_range[m.joint(N.HITCH_YAW_JOINT).id] = [-1.3, 1.2]
+    assert any("symmetric" in p for p in layout.hitch_stop_problems(m, ids))
+    m, ids = _model("flight_case")
+    m.jnt_range[m.joint(N.HITCH_YAW_JOINT).id] = [-1.55, 1.55]
+    m.geom_pos[m.geom(N.TRAILER_FOOTPRINT_GEOM).id, 0] = -0.3  # the box 0.3 m behind the hitch: folds into the robot
+    assert any("touches the vehicle" in p for p in layout.hitch_stop_problems(m, ids))
 
 
 def test_axle_positions_of_the_rigid_axle_trailers():

@@ -22,7 +22,7 @@ from twin.castors import contact_normal_forces_n, settle_at_rest
 from twin.compose import compile_model, deck_half_extent_m, static_loads_n
 from twin.config import NoiseConfig
 from twin.errors import TwinConfigError
-from twin.statics import lever_rule_loads_n
+from twin.statics import static_load_problems
 
 
 def _settled(trailer: str, payload_kg: float, pos: tuple[float, float, float]):
@@ -40,22 +40,19 @@ def _deck_positions(trailer: str) -> list[tuple[float, float, float]]:
 
 @pytest.mark.parametrize("trailer", TRAILERS)
 def test_static_loads_follow_the_lever_rule_and_the_hitch_carries_the_bar_share(trailer: str) -> None:
-    g = -float(compile_model(TwinConfig(trailer=trailer, lidar=False))[0].opt.gravity[2])
+    """twin.statics.static_load_problems (python -m twin check-trailer runs it too): each support within 2 % of
+    its lever-rule load, supports + hitch carry it all, the hitch carries half the uniform bar's weight."""
     for payload in (0.0, 20.0, 60.0):
         for pos in _deck_positions(trailer):
             m, ids, d = _settled(trailer, payload, pos)
-            sim = contact_normal_forces_n(m, d, ids.trailer_ground_geoms)
-            expected, hitch_expected = lever_rule_loads_n(
-                m, d, ids.trailer_ground_geoms, ids.tow_bar_body, ids.trailer_body
-            )
-            why = f"{trailer} {payload} kg at {pos}: sim {np.round(sim, 1)} N, lever rule {np.round(expected, 1)} N"
-            assert np.all(np.abs(sim - expected) <= 0.02 * expected), why
-            weight = float(m.body_subtreemass[ids.tow_bar_body]) * g
-            hitch = float(d.cfrc_int[ids.tow_bar_body, 5])
-            assert sim.sum() + hitch == pytest.approx(weight, rel=0.005), why  # supports + hitch carry it all
-            assert abs(hitch - hitch_expected) <= 0.05 * hitch_expected, f"{why}; hitch {hitch:.2f} N"
-            # the uniform bar: the hitch carries half its weight, nothing of the trailer's
-            assert hitch == pytest.approx(0.5 * float(m.body_mass[ids.tow_bar_body]) * g, rel=0.05)
+            assert static_load_problems(m, d, ids) == [], f"{trailer} {payload} kg at {pos}"
+
+
+def test_the_static_load_check_sees_a_trailer_hanging_on_the_bar() -> None:
+    m, ids, d = _settled("platform_trolley", 20.0, (0.0, 0.0, 0.0))
+    m.body_mass[ids.tow_bar_body] *= 3.0  # the lever rule now expects more on the hitch than the settled rig has
+    problems = static_load_problems(m, d, ids)
+    assert problems and any("hitch carries" in p for p in problems), problems
 
 
 @pytest.mark.parametrize("trailer", ["platform_trolley", "flight_case"])

@@ -65,3 +65,41 @@ def lever_rule_loads_n(
     w = w_tr + bar_w * frac_clevis
     cog = (w_tr * cog_tr + bar_w * frac_clevis * clevis) / w
     return plane_lever_rule_n(pts, w, cog), hitch_n
+
+
+LOAD_TOLERANCE = 0.02  # each support's settled load within 2 % of its lever-rule load
+HITCH_TOLERANCE = 0.05  # the hitch's load within 5 % of the bar share (and of half the bar's weight: a uniform bar)
+
+
+def static_load_problems(m: mujoco.MjModel, d: mujoco.MjData, ids) -> list[str]:
+    """What is wrong with the settled rig ``d`` (twin.castors.settle_at_rest) against the lever rule: every
+    support's contact load within LOAD_TOLERANCE of its lever-rule load, supports and hitch carrying the whole
+    weight, the hitch carrying the tow bar's share and (a uniform bar pinned at both ends) half its weight,
+    nothing of the trailer's. ``ids``: the model's twin.compose.Ids. Empty: all hold."""
+    from twin.castors import contact_normal_forces_n
+
+    g = float(-m.opt.gravity[2])
+    sim = contact_normal_forces_n(m, d, ids.trailer_ground_geoms)
+    try:
+        expected, hitch_expected = lever_rule_loads_n(
+            m, d, ids.trailer_ground_geoms, ids.tow_bar_body, ids.trailer_body
+        )
+    except ValueError as exc:
+        return [str(exc)]
+    out = []
+    names = [m.geom(gid).name.removeprefix(N.TRAILER) for gid in ids.trailer_ground_geoms]
+    for name, s, e in zip(names, sim, expected, strict=True):
+        if not abs(s - e) <= LOAD_TOLERANCE * e:
+            out.append(f"{name}: {s:.1f} N at rest, the lever rule says {e:.1f} N")
+    weight = float(m.body_subtreemass[ids.tow_bar_body]) * g
+    hitch = float(d.cfrc_int[ids.tow_bar_body, 5])
+    if abs(sim.sum() + hitch - weight) > 0.005 * weight:
+        out.append(f"supports {sim.sum():.1f} N + hitch {hitch:.1f} N do not carry the weight {weight:.1f} N")
+    half_bar = 0.5 * float(m.body_mass[ids.tow_bar_body]) * g
+    off_share = abs(hitch - hitch_expected) > HITCH_TOLERANCE * hitch_expected
+    if off_share or abs(hitch - half_bar) > HITCH_TOLERANCE * half_bar:
+        out.append(
+            f"hitch carries {hitch:.2f} N, the tow bar's share is {hitch_expected:.2f} N (half the bar "
+            f"{half_bar:.2f} N): the trailer's weight must not hang on the bar"
+        )
+    return out
