@@ -1,6 +1,8 @@
 """``python -m twin info --trailer NAME [--payload KG]``, ``python -m twin view --trailer NAME``,
-``python -m twin list trailers|terrains|scenarios`` (:mod:`twin.catalog`) and
-``python -m twin serve SCENARIO.toml [--report FILE] [--rtf X]`` (:mod:`twin.serve`)."""
+``python -m twin list trailers|terrains|scenarios`` (:mod:`twin.catalog`),
+``python -m twin new-trailer NAME --like TEMPLATE`` (:mod:`twin.newtrailer`),
+``python -m twin check-trailer NAME`` (:mod:`twin.trailercheck`), ``python -m twin render NAME --out FILE.png``
+(:mod:`twin.render`) and ``python -m twin serve SCENARIO.toml [--report FILE] [--rtf X]`` (:mod:`twin.serve`)."""
 
 from __future__ import annotations
 
@@ -8,6 +10,7 @@ import argparse
 import json
 import os
 import sys
+from pathlib import Path
 from typing import NoReturn
 
 from ttutil.helpfmt import DefaultsHelpFormatter
@@ -51,7 +54,47 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_parser("serve", help="the scenario's twin as a ROS 2 robot over DDS (twin.serve)", add_help=False)
     lst = sub.add_parser("list", help="the shipped trailers, terrains or scenarios, one line each")
     lst.add_argument("what", choices=("trailers", "terrains", "scenarios"), help="what to list")
+    new = sub.add_parser(
+        "new-trailer", help="a new trailer folder from a template: NAME.xml and a README with every parameter"
+    )
+    new.add_argument("name", metavar="NAME", help="the new trailer's name: lower-case letters, digits, _")
+    new.add_argument("--like", default="luggage_cart", help=f"template trailer, one of: {', '.join(TRAILERS)}")
+    new.add_argument(
+        "--dir",
+        type=Path,
+        default=None,
+        help="write DIR/NAME/ instead of into the twin's assets (then export TRAILER_TWIN_TRAILERS=DIR); "
+        "default: the assets folder (assets/mjcf in a checkout)",
+    )
+    chk = sub.add_parser(
+        "check-trailer", help="static loads, hitch stop, geometry, a short drive and the closed-loop smoke course"
+    )
+    chk.add_argument("name", metavar="NAME", help=f"trailer, one of: {', '.join(TRAILERS)}")
+    chk.add_argument(
+        "--payload",
+        type=float,
+        default=None,
+        metavar="KG",
+        help="payload of the load and drive checks (default: rated)",
+    )
+    chk.add_argument(
+        "--out", type=Path, default=None, help="folder of the closed-loop run (default runs/check-trailer/NAME)"
+    )
+    chk.add_argument("--no-course", action="store_true", help="skip the closed-loop course (the verdict says so)")
+    chk.add_argument("--quiet", action="store_true", help="no progress lines on stderr, only the verdict")
+    ren = sub.add_parser("render", help="a lit PNG of the vehicle towing the trailer, headless (EGL or OSMesa)")
+    ren.add_argument("name", metavar="NAME", help=f"trailer, one of: {', '.join(TRAILERS)}")
+    ren.add_argument("--out", type=Path, required=True, help="the PNG to write")
+    ren.add_argument("--payload", type=float, default=0.0, metavar="KG", help="payload (plates) in kg (default 0)")
+    ren.add_argument("--size", type=_size, default=(1280, 720), metavar="WxH", help="picture size (default 1280x720)")
     return p
+
+
+def _size(text: str) -> tuple[int, int]:
+    w, sep, h = text.lower().partition("x")
+    if not (sep and w.isdigit() and h.isdigit() and 16 <= int(w) <= 4096 and 16 <= int(h) <= 4096):
+        raise argparse.ArgumentTypeError(f"expected WxH in pixels (16 .. 4096 each), got {text!r}")
+    return int(w), int(h)
 
 
 def _triple(text: str) -> tuple[float, float, float]:
@@ -117,10 +160,55 @@ def main(argv: list[str] | None = None) -> int:
         if args.cmd == "info":
             print(json.dumps(info(args.trailer, args.payload, args.payload_position), indent=2))
             return 0
+        if args.cmd == "new-trailer":
+            return new_trailer(args.name, args.like, args.dir)
+        if args.cmd == "check-trailer":
+            return check_trailer(args.name, args.payload, args.out, not args.no_course, args.quiet)
+        if args.cmd == "render":
+            return render(args.name, args.out, args.payload, args.size)
         return view(args.trailer, args.payload, args.terrain)
     except TwinConfigError as e:
         print(f"twin {args.cmd}: {e}", file=sys.stderr)
         return 2
+
+
+def _known(name: str) -> None:
+    if name not in TRAILERS:
+        raise TwinConfigError(f"unknown trailer {name!r} (one of: {', '.join(TRAILERS)})")
+
+
+def new_trailer(name: str, like: str, dest: Path | None) -> int:
+    from twin.newtrailer import found_by_default, hint_env
+    from twin.newtrailer import new_trailer as write
+
+    folder = write(name, like, dest)
+    print(f"twin new-trailer: wrote {folder}/ ({name}.xml from {like}, README.md with the parameters to source)")
+    if not found_by_default(folder):
+        print(f"twin new-trailer: the commands find it after: {hint_env(folder)}")
+    print(f"twin new-trailer: next: edit {folder / (name + '.xml')}, then python -m twin check-trailer {name}")
+    return 0
+
+
+def check_trailer(name: str, payload_kg: float | None, out: Path | None, course: bool, quiet: bool) -> int:
+    from twin.config import TwinConfig
+    from twin.trailercheck import check_trailer as run
+    from twin.trailercheck import verdict
+
+    _known(name)
+    if payload_kg is not None:
+        TwinConfig(trailer=name, payload_kg=payload_kg, lidar=False)  # the rating and bounds, one line
+    ok, line = verdict(name, run(name, payload_kg=payload_kg, out_dir=out, course=course, quiet=quiet))
+    print(line)
+    return 0 if ok else 1
+
+
+def render(name: str, out: Path, payload_kg: float, size: tuple[int, int]) -> int:
+    from twin.render import render_png
+
+    _known(name)
+    path = render_png(name, out, payload_kg=payload_kg, width=size[0], height=size[1])
+    print(f"twin render: wrote {path} ({size[0]}x{size[1]})")
+    return 0
 
 
 if __name__ == "__main__":
