@@ -57,7 +57,7 @@
       <!-- tow bar (0.4 m, 1.0 kg, its own body): pinned at the vehicle's hitch by the yaw joint with the
            mechanical stops and a free pitch joint (the bar lifts and drops with the trailer), and at the
            trailer's clevis by pitch + roll. So the trailer stands on its own wheels/feet and the hitch carries
-           the bar's weight share (0.5 kg: uniform bar), see docs/twin.md "Adding a trailer" -->
+           the bar's weight share (0.5 kg: uniform bar), see docs/adding-a-trailer.md -->
       <joint name="hitch_yaw" type="hinge" axis="0 0 1" range="-1.3 1.3" damping="0.02" armature="0.02"/>
       <joint name="bar_pitch" type="hinge" axis="0 1 0" range="-0.5 0.5" damping="0.01"/>
       <inertial pos="-0.2 0 0" mass="1.0" diaginertia="0.0001 0.01333 0.01333"/>
