@@ -80,6 +80,20 @@ def test_check_trailer_names_the_failed_check(my_cart: Path) -> None:
     assert line.startswith("check-trailer my_cart: FAIL: hitch stop: joint hitch_yaw: range -1.3 1.1 must be symmetric")
 
 
+def test_a_broken_mjcf_is_named(my_cart: Path) -> None:
+    """Not XML: the file and the parser's place, exit 2; XML MuJoCo refuses: FAIL: compile, nothing else run."""
+    xml = my_cart / "my_cart" / "my_cart.xml"
+    good = xml.read_text()
+    xml.write_text(good.replace("<worldbody>", "<worldbody><oops", 1))
+    p = _twin("check-trailer", "my_cart", "--no-course", extra=my_cart)
+    assert p.returncode == 2 and p.stderr.strip().startswith(f"twin check-trailer: {xml}: not well-formed XML")
+    xml.write_text(good.replace('size="0.075" contype="1"', 'size="abc" contype="1"', 1))
+    p = _twin("check-trailer", "my_cart", "--no-course", extra=my_cart)
+    assert p.returncode == 1
+    assert p.stdout.startswith("check-trailer my_cart: FAIL: compile: ValueError: XML Error: bad format in attribute")
+    assert "[1/5]" not in p.stderr
+
+
 def test_check_trailer_fails_a_trailer_the_drive_cannot_tow() -> None:
     """The shipped storage box at its 60 kg rating: the drive stalls dragging it (README: stalls at 60 kg)."""
     p = _twin("check-trailer", "storage_box", "--no-course", "--quiet")

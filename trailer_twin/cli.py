@@ -8,7 +8,7 @@ import sys
 
 # subcommand -> package whose __main__ it runs, and what it does (for --help)
 PARTS: dict[str, tuple[str, str]] = {
-    "twin": ("twin", "the digital twin: info, view, list, serve"),
+    "twin": ("twin", "the digital twin: info, view, list, serve, new-trailer, check-trailer, render"),
     "datagen": ("datagen", "generate datasets, import ROS 2 bags (import-mcap)"),
     "train": ("training", "train the nominal model; 'train eval' scores a model on a dataset"),
     "nav": ("nav", "run a scenario closed loop (run), replay a recorded run (replay)"),

@@ -173,8 +173,11 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _known(name: str) -> None:
+    from twin.trailers import not_a_trailer
+
     if name not in TRAILERS:
-        raise TwinConfigError(f"unknown trailer {name!r} (one of: {', '.join(TRAILERS)})")
+        why = not_a_trailer(name)  # a folder of that name that does not parse as a trailer says why
+        raise TwinConfigError(why or f"unknown trailer {name!r} (one of: {', '.join(TRAILERS)})")
 
 
 def new_trailer(name: str, like: str, dest: Path | None) -> int:

@@ -178,13 +178,19 @@ def check_trailer(
         if not quiet:
             print(f"check-trailer {trailer}: {text}", file=err, flush=True)
 
+    try:
+        _compile(trailer)
+    except Exception as exc:  # an MJCF that does not compile: nothing else can run
+        c = Check("compile", [_one_line(exc)])
+        say(f"compile: FAIL: {c.problems[0]}")
+        return [c, *(Check(name, skipped="the MJCF does not compile") for name in [*CHECKS, f"closed loop {COURSE}"])]
     for k, (name, fn) in enumerate(CHECKS.items(), 1):
         say(f"[{k}/{n}] {name} ...")
         t0 = time.perf_counter()
         try:
             problems = fn(trailer, kg)
-        except Exception as exc:  # a broken MJCF fails the check with its one-line reason
-            problems = [f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"]
+        except Exception as exc:  # a check that cannot run on this MJCF fails with the reason
+            problems = [_one_line(exc)]
         c = Check(name, problems, seconds=time.perf_counter() - t0)
         results.append(c)
         say(f"[{k}/{n}] {name}: {'ok' if c.ok else 'FAIL: ' + '; '.join(problems)} ({c.seconds:.1f} s)")
@@ -203,6 +209,11 @@ def check_trailer(
         results.append(c)
         say(f"[{n}/{n}] {name}: {'ok' if c.ok else 'FAIL: ' + '; '.join(c.problems)} ({c.seconds:.1f} s, in {out})")
     return results
+
+
+def _one_line(exc: BaseException) -> str:
+    text = "; ".join(line.strip() for line in str(exc).splitlines() if line.strip())
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
 def verdict(trailer: str, results: list[Check]) -> tuple[bool, str]:

@@ -37,6 +37,25 @@ def is_trailer_mjcf(path: Path) -> bool:
     return world is not None and any(b.get("name") == TOW_BAR for b in world.findall("body"))
 
 
+def not_a_trailer(name: str) -> str | None:
+    """Why a folder ``NAME/NAME.xml`` in the search folders is not taken for a trailer (one line), or None when
+    there is no such folder (or it is one)."""
+    for root in search_dirs():
+        xml = root / name / f"{name}.xml"
+        if not xml.is_file():
+            continue
+        try:
+            world = ET.parse(xml).getroot().find("worldbody")
+        except ET.ParseError as exc:
+            return f"{xml}: not well-formed XML ({exc})"
+        except OSError as exc:
+            return f"{xml}: {exc.strerror or exc}"
+        if world is None or not any(b.get("name") == TOW_BAR for b in world.findall("body")):
+            return f"{xml}: no top body {TOW_BAR!r} (docs/adding-a-trailer.md), so not a trailer"
+        return None
+    return None
+
+
 def discover(dirs: list[Path] | None = None) -> dict[str, Path]:
     """Trailer name -> its MJCF file, sorted by name."""
     found: dict[str, Path] = {}
