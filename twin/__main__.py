@@ -52,7 +52,7 @@ def _parser() -> argparse.ArgumentParser:
     view.add_argument("--payload", type=float, default=0.0, help="payload in kg (default 0)")
     view.add_argument("--terrain", default="flat", choices=TERRAINS, help="floor (default flat)")
     sub.add_parser("serve", help="the scenario's twin as a ROS 2 robot over DDS (twin.serve)", add_help=False)
-    lst = sub.add_parser("list", help="the shipped trailers, terrains or scenarios, one line each")
+    lst = sub.add_parser("list", help="the trailers, terrains or shipped scenarios, one line each")
     lst.add_argument("what", choices=("trailers", "terrains", "scenarios"), help="what to list")
     new = sub.add_parser(
         "new-trailer", help="a new trailer folder from a template: NAME.xml and a README with every parameter"
