@@ -180,3 +180,12 @@ def test_a_new_trailer_passes_check_trailer_with_the_closed_loop_course(my_cart:
     )
     res = json.loads((out / "result.json").read_text())
     assert res["success"] and res["trailer"] == "my_cart"
+
+
+def test_the_console_script_runs_the_twin_commands(capsys: pytest.CaptureFixture[str]) -> None:
+    from trailer_twin.cli import main
+
+    assert main(["twin", "new-trailer", "Bad-1"]) == 2
+    assert "'Bad-1' is not a trailer name" in capsys.readouterr().err
+    assert main(["twin", "check-trailer", "suitcase", "--no-course", "--quiet"]) == 0
+    assert capsys.readouterr().out.startswith("check-trailer suitcase: PASS (")
