@@ -232,6 +232,14 @@ def _cmd_run(args: argparse.Namespace, out: Path) -> int:
     from nav.loop import run_scenario
     from ttutil import progress
 
+    if args.robot == "ros2":  # a bad ROS_DOMAIN_ID is bad input: one line, before any other
+        from ros2wire.dds import DdsError, domain_id
+
+        try:
+            domain_id()
+        except DdsError as exc:
+            print(f"nav: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
     progress.enable(not args.quiet)  # the MPC's first compile and long planner searches say so
     if not args.quiet:
         print(

@@ -89,7 +89,8 @@ def test_rrd_holds_the_expected_entity_paths(live):
     d, events = live
     reader, rows, timelines = _read(d / "run.rrd")
     assert [r.application_id for r in reader.recordings()] == [RR.APPLICATION_ID]
-    assert len(reader.blueprints()) == 1  # the layout made in code travels with the file
+    # the layout made in code travels with the file: as the run started, and fitted to its data at close
+    assert len(reader.blueprints()) == 2
     paths = {p.lstrip("/") for p in rows}
     missing = set(RR.ENTITY_PATHS) - paths
     assert not missing, missing
@@ -163,11 +164,11 @@ def test_recording_doc_documents_every_entity_path():
 
 
 def _blueprint_columns(path) -> dict[str, list]:
-    """Blueprint store of a .rrd: ``{"<entity>|<column>": values}`` for every component column."""
+    """Blueprint stores of a .rrd (the layout it started with, then the one fitted at close):
+    ``{"<entity>|<column>": values}`` for every component column, the later store's value last."""
     reader = RrdReader(path)
-    (bp,) = reader.blueprints()
     out: dict[str, list] = {}
-    for chunk in reader.stream(store=bp):
+    for chunk in (c for bp in reader.blueprints() for c in reader.stream(store=bp)):
         rb = chunk.to_record_batch()
         for name in rb.schema.names:
             if ":" in name:
@@ -232,7 +233,8 @@ def test_a_recording_without_a_scene_still_has_the_layout(tmp_path):
     play(events, rec)
     cols = _blueprint_columns(tmp_path / "run.rrd")
     bounds = [v[0][0] for k, v in cols.items() if k.endswith("|VisualBounds2D:range")]
-    assert bounds == [{"x_range": list(RR.legend_bounds()[0]), "y_range": list(RR.legend_bounds()[1])}]  # legend only
+    legend = {"x_range": list(RR.legend_bounds()[0]), "y_range": list(RR.legend_bounds()[1])}
+    assert bounds and all(b == legend for b in bounds)  # the legend's only (in each of the two layouts)
     _, rows, _ = _read(tmp_path / "run.rrd")
     assert f"/{RR.TRUE_STATIC}" not in rows and f"/{RR.VEHICLE}" in rows
 
@@ -244,3 +246,51 @@ def test_replay_until_renders_the_first_seconds_only(live, capsys):
     n_obs = sum(1 for k, m in events if k == "observation" and m.t_s <= 1.0 + 1e-9)
     assert rows[f"/{RR.YAW_MEASURED}"] == n_obs < sum(1 for k, _ in events if k == "observation")
     assert f"/{RR.TRUE_STATIC}" in rows  # the scene came from the bag's run info
+
+
+@pytest.mark.parametrize(("lo", "hi"), [(-0.25, 0.35), (0.0, 1.05), (2.0, 12.0), (-0.4, 0.31), (-3.2, -2.9)])
+@pytest.mark.parametrize("legend", [False, True])
+def test_fitted_axis_ranges_cover_the_data_and_label_several_values(lo, hi, legend):
+    """A panel's fitted y range holds the data, has >= 3 multiples of the power of ten the axis labels,
+    and, for a panel with a legend, leaves room above the data for it."""
+    import math
+
+    r0, r1 = RR.fitted_range(lo, hi, legend)
+    assert r0 <= lo and hi <= r1
+    step = 10.0 ** math.floor(math.log10(hi - lo))
+    labels = [k for k in range(math.ceil(r0 / step - 1e-9), math.floor(r1 / step + 1e-9) + 1)]
+    assert len(labels) >= 3, (r0, r1, step)
+    if legend:
+        assert (r1 - hi) >= 0.25 * (hi - lo)
+    assert RR.fitted_range(1.0, 1.0, legend)[0] < 1.0 < RR.fitted_range(1.0, 1.0, legend)[1]
+
+
+def test_close_fits_the_panels_to_the_logged_data(tmp_path):
+    truth, events = synthetic_run(10)
+    rec = RR.RerunRecorder(tmp_path / "run.rrd", PARAMS)
+    play(events, rec)
+    limits = rec.fitted_limits()
+    yaw = [m.state[4] for k, m in events if k == "observation"]
+    lo, hi = limits["yaw_rate"]
+    assert lo <= min(yaw) and max(yaw) <= hi and hi - lo < 2 * RR.axis_ranges(PARAMS)["yaw_rate"][1]
+    speeds = [m.v_m_s for k, m in events if k == "command"]
+    assert limits["speed"][0] <= min(speeds) and max(speeds) <= limits["speed"][1]
+    reader = RrdReader(tmp_path / "run.rrd")
+    assert reader.blueprints()  # the fitted layout is in the file
+
+
+def test_walkers_have_their_own_colour_and_a_velocity_arrow(live):
+    """The true walkers are drawn apart from the static obstacles, each with an arrow for its next
+    second: the walker moves +0.5 m/s in y (walker_xy)."""
+    import pyarrow as pa
+
+    d, _ = live
+    assert RR.LAYER_STYLE["walkers"][1] != RR.LAYER_STYLE["truth"][1]
+    vectors = []
+    for chunk in RrdReader(d / "run.rrd").stream():
+        if chunk.entity_path == f"/{RR.TRUE_MOVING_VELOCITY}" and not chunk.is_static:
+            rb = chunk.to_record_batch()
+            col = [c for c in rb.schema.names if c.endswith("Arrows2D:vectors")]
+            vectors += [v for row in pa.array(rb.column(rb.schema.names.index(col[0]))).to_pylist() for v in row]
+    assert vectors
+    assert np.allclose(np.asarray(vectors), [[0.0, 0.5]], atol=1e-6)

@@ -5,7 +5,8 @@ walkers' paths plus a margin, not forced square; on top for a long course, on th
 with a colour legend under it, and one time-series panel per signal, each on an axis of its own
 scale: trailer yaw rate (measured, one-step prediction) [rad/s], the residual switch s_e (0/1),
 hitch angle [rad] (within the mechanical limit), MPC solve time [ms], speed [m/s] and steering
-[rad] (command and measured). The timeline is ``sim_time`` (duration, seconds since the run start).
+[rad] (command and measured), two abreast; on close the layout is written again with each axis fitted
+to the run's data (:func:`fitted_range`). The timeline is ``sim_time`` (duration, seconds since the run start).
 Entity paths are the constants below (documented in docs/recording.md).
 
 Map layers, each in its own colour and labelled on the map (:data:`LAYER_STYLE`): occupancy, LiDAR
@@ -56,6 +57,8 @@ GOAL = "world/map/goal"  # goal trailer pose: point, tolerance circle, heading a
 START = "world/map/start"  # start pose (static)
 TRUE_STATIC = "world/map/truth/static"  # LineStrips2D true static obstacle outlines (scene, static)
 TRUE_MOVING = "world/map/truth/moving"  # Ellipses2D true moving obstacles (ground truth per tick)
+TRUE_MOVING_VELOCITY = "world/map/truth/moving/velocity"  # Arrows2D: each walker's next second
+GRID = "world/map/grid"  # LineStrips2D 1 m grid over the course (static)
 LEGEND = "legend"  # swatches: one sample line / dot per map layer in its colour, labelled
 YAW_RATE = "plots/yaw_rate"
 YAW_MEASURED = "plots/yaw_rate/measured"
@@ -69,7 +72,7 @@ SOLVE_MS = "plots/mpc/solve_ms"
 
 # Entities logged only when there is something to draw (a scene in the run info, a twin's truth);
 # the legend lives under LEGEND/<layer> (LAYER_STYLE).
-SCENE_PATHS: tuple[str, ...] = (GOAL, START, TRUE_STATIC, TRUE_MOVING)
+SCENE_PATHS: tuple[str, ...] = (GOAL, START, TRUE_STATIC, TRUE_MOVING, TRUE_MOVING_VELOCITY, GRID)
 ENTITY_PATHS: tuple[str, ...] = (
     MAP,
     OCCUPANCY,
@@ -110,10 +113,13 @@ LAYER_STYLE: dict[str, tuple[str, RGB]] = {
     "lidar": ("LiDAR hits", (235, 40, 40)),
     "obstacles": ("perceived circles (MPC)", (130, 60, 200)),
     "truth": ("TRUE obstacles (twin)", (15, 15, 15)),
+    "walkers": ("TRUE walkers + 1 s of motion", (150, 80, 10)),
     "occupancy": ("occupancy map", (195, 195, 195)),
     "goal": ("goal + tolerance", (205, 165, 0)),
+    "grid": ("grid 1 m (darker: 5 m)", (215, 218, 222)),
 }
 _POINT_LAYERS = ("lidar", "occupancy")  # drawn as dots in the legend, the rest as line samples
+LABEL_RGB: RGB = (30, 30, 30)  # map labels: Rerun draws a label on its colour, so a dark one reads
 LINE_UI = 1.6  # line half-width [UI points] of footprints, horizon, path, obstacles
 THIN_UI = 1.0  # traces, tow bar
 FRONT_UI = 3.5  # the front edge of a footprint (heading marker, with the arrow)
@@ -171,9 +177,54 @@ def map_bounds(
     return scene_extent(scene, margin_m)
 
 
-def blueprint(bounds: tuple[float, float, float, float] | None = None, hitch_limit_rad: float | None = None):
+def axis_ranges(params: SystemParams) -> dict[str, tuple[float, float]]:
+    """The time-series panels' y ranges from the robot's limits: the data's bound below, plus 45 %
+    headroom above for a two-series panel's legend (so it never covers a curve)."""
+    top = 1.45
+    steer, v = float(params.max_steer_rad), float(params.max_speed_m_s)
+    yaw = v * math.tan(steer) / float(params.wheelbase_m)  # the vehicle's top yaw rate bounds the trailer's
+    hitch = float(params.hitch_limit_rad)
+    return {
+        "yaw_rate": (-1.05 * yaw, top * yaw),
+        "hitch": (-1.05 * hitch, 1.05 * hitch),
+        "speed": (-0.3 * v, top * v),
+        "steering": (-1.05 * steer, top * steer),
+    }
+
+
+_PANEL_SERIES: dict[str, tuple[str, ...]] = {  # axis_ranges key -> the series drawn on that panel
+    "yaw_rate": (YAW_MEASURED, YAW_PREDICTED),
+    "speed": (V_CMD, V_MEAS),
+    "steering": (DELTA_CMD, DELTA_MEAS),
+    "solve_ms": (SOLVE_MS,),
+}
+
+
+def fitted_range(lo: float, hi: float, legend: bool) -> tuple[float, float]:
+    """A y range over [lo, hi] rounded out to the power of ten below the span (so the axis, which
+    labels such multiples, labels several values); with ``legend``, 30 % more above the data, where
+    the legend sits."""
+    if not float(hi) - float(lo) > 1e-9:  # a constant: one unit either side
+        return float(lo) - 1.0, float(hi) + 1.0 + (1.0 if legend else 0.0)
+    span = float(hi) - float(lo)
+    step = 10.0 ** math.floor(math.log10(span))
+    r0, r1 = math.floor(lo / step + 1e-9) * step, math.ceil(hi / step - 1e-9) * step
+    r0, r1 = (r0 - step if r0 > lo else r0), (r1 + step if r1 < hi else r1)  # rounding of k * step
+    if r1 - r0 < 2 * step - 1e-9:
+        r0, r1 = r0 - step, r1 + step
+    if legend:
+        r1 += math.ceil(0.3 * (r1 - r0) / step - 1e-9) * step
+    return r0, r1
+
+
+def blueprint(
+    bounds: tuple[float, float, float, float] | None = None,
+    hitch_limit_rad: float | None = None,
+    limits: dict[str, tuple[float, float]] | None = None,
+):
     """The default layout (see the module docstring). ``bounds``: the map's frame in world metres
-    (:func:`map_bounds`); ``hitch_limit_rad``: the hitch panel's fixed axis (the mechanical limit)."""
+    (:func:`map_bounds`); ``limits``: fixed y ranges of the time-series panels (:func:`axis_ranges`);
+    ``hitch_limit_rad`` alone fixes the hitch panel's axis at the mechanical limit."""
     import rerun.blueprint as rrb
 
     vb = None
@@ -193,30 +244,32 @@ def blueprint(bounds: tuple[float, float, float, float] | None = None, hitch_lim
     )
 
     def plot(name: str, paths: list[str], y_range=None) -> rrb.TimeSeriesView:
-        axis = rrb.ScalarAxis(range=y_range, zoom_lock=True) if y_range is not None else None
+        # one series: its name is the panel's title, no legend; several: a legend in the top right
+        # corner over the headroom the axis range leaves above the data (axis_range)
+        axis = rrb.ScalarAxis(range=y_range, zoom_lock=False) if y_range is not None else None
+        legend = rrb.PlotLegend(corner="RightTop", visible=len(paths) > 1)
         return rrb.TimeSeriesView(
-            origin="/plots",
-            contents=[f"/{p}" for p in paths],
-            name=name,
-            axis_y=axis,
-            plot_legend=rrb.PlotLegend(corner="LeftTop"),
+            origin="/plots", contents=[f"/{p}" for p in paths], name=name, axis_y=axis, plot_legend=legend
         )
 
-    hitch_range = None if hitch_limit_rad is None else (-1.05 * hitch_limit_rad, 1.05 * hitch_limit_rad)
+    lim = dict(limits or {})
+    if hitch_limit_rad is not None and "hitch" not in lim:
+        lim["hitch"] = (-1.05 * hitch_limit_rad, 1.05 * hitch_limit_rad)
     plots = [
-        plot("trailer yaw rate omega_zeta [rad/s]", [YAW_MEASURED, YAW_PREDICTED]),
+        plot("trailer yaw rate omega_zeta [rad/s]", [YAW_MEASURED, YAW_PREDICTED], lim.get("yaw_rate")),
         plot("residual switch s_e (eq. 8), 0/1", [YAW_SE], (-0.1, 1.1)),
-        plot("hitch angle theta [rad] (axis: mechanical limit)", [HITCH], hitch_range),
-        plot("MPC solve time [ms]", [SOLVE_MS]),
-        plot("speed v [m/s]", [V_CMD, V_MEAS]),
-        plot("steering delta [rad]", [DELTA_CMD, DELTA_MEAS]),
+        plot("hitch angle theta [rad] (axis: mechanical limit)", [HITCH], lim.get("hitch")),
+        plot("MPC solve time [ms]", [SOLVE_MS], lim.get("solve_ms")),
+        plot("speed v [m/s]", [V_CMD, V_MEAS], lim.get("speed")),
+        plot("steering delta [rad]", [DELTA_CMD, DELTA_MEAS], lim.get("steering")),
     ]
     root: rrb.Container
     if is_wide(bounds):  # a long course: map across the top, the six panels in a 3 x 2 grid below
         root = rrb.Vertical(map_view, legend, rrb.Grid(*plots, grid_columns=3), row_shares=[5, 1.5, 4])
     else:
+        # the six panels two abreast: each tall enough for its axis to label several values
         root = rrb.Horizontal(
-            rrb.Vertical(map_view, legend, row_shares=[5, 2]), rrb.Vertical(*plots), column_shares=[3, 2]
+            rrb.Vertical(map_view, legend, row_shares=[5, 2]), rrb.Grid(*plots, grid_columns=2), column_shares=[1, 1]
         )
     # "following": a live viewer follows the robot; an opened file shows the run's end (scrub back)
     return rrb.Blueprint(
@@ -258,7 +311,7 @@ class RerunRecorder(AtomicWriterMixin):
         self.occupancy_period_s = float(occupancy_period_s)  # sim seconds between LiDAR-map re-logs
         self.scene = dict((run_info or {}).get("scene") or {})
         self.bounds = map_bounds(run_info, params)
-        bp = blueprint(self.bounds, float(params.hitch_limit_rad))
+        bp = blueprint(self.bounds, float(params.hitch_limit_rad), axis_ranges(params))
         self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id or str(uuid.uuid4()))
         self.tmp_path: Path | None = None
         if self.path is not None:
@@ -268,6 +321,8 @@ class RerunRecorder(AtomicWriterMixin):
         if spawn:
             self.rec.spawn(default_blueprint=bp)
         self._last_truth_t_s: float | None = None
+        self._last_walkers: np.ndarray | None = None  # (x, y, r) rows at the last truth tick
+        self._extent: dict[str, tuple[float, float]] = {}  # series path -> (min, max) logged
         self._closed = False
         self._trace_vehicle: list[tuple[float, float]] = []
         self._trace_trailer: list[tuple[float, float]] = []
@@ -284,8 +339,21 @@ class RerunRecorder(AtomicWriterMixin):
         self.rec.set_time(TIMELINE, duration=float(t_s))
 
     def _scalar(self, path: str, value: float) -> None:
-        if math.isfinite(float(value)):
-            self.rec.log(path, self.rr.Scalars(float(value)))
+        v = float(value)
+        if math.isfinite(v):
+            self.rec.log(path, self.rr.Scalars(v))
+            lo, hi = self._extent.get(path, (v, v))
+            self._extent[path] = (min(lo, v), max(hi, v))
+
+    def fitted_limits(self) -> dict[str, tuple[float, float]]:
+        """Each time-series panel's y range fitted to what was logged (:func:`fitted_range`); the
+        robot's limits (:func:`axis_ranges`) where nothing was."""
+        lim = axis_ranges(self.params)
+        for key, paths in _PANEL_SERIES.items():
+            seen = [self._extent[p] for p in paths if p in self._extent]
+            if seen:
+                lim[key] = fitted_range(min(a for a, _ in seen), max(b for _, b in seen), legend=len(paths) > 1)
+        return lim
 
     def _log_static(self) -> None:
         rr = self.rr
@@ -330,7 +398,9 @@ class RerunRecorder(AtomicWriterMixin):
         )
         self.rec.log(
             f"{GOAL}/name",
-            rr.Points2D([[g["x"], g["y"] - tol - 0.2]], radii=0.0, colors=[rgb], labels=["goal"], show_labels=True),
+            rr.Points2D(
+                [[g["x"], g["y"] - tol - 0.2]], radii=0.0, colors=[LABEL_RGB], labels=["goal"], show_labels=True
+            ),
             static=True,
         )
         self.rec.log(
@@ -349,13 +419,14 @@ class RerunRecorder(AtomicWriterMixin):
             rr.Points2D(
                 [[s["x"], s["y"]]],
                 radii=ui(3.0),
-                colors=[(110, 110, 110)],
+                colors=[LABEL_RGB],
                 labels=["start"],
                 show_labels=True,
                 draw_order=5.0,
             ),
             static=True,
         )
+        self._log_grid()
         outlines = obstacle_outlines(sc)
         if outlines:
             self.rec.log(
@@ -363,6 +434,24 @@ class RerunRecorder(AtomicWriterMixin):
                 rr.LineStrips2D(outlines, colors=[LAYER_STYLE["truth"][1]], radii=ui(LINE_UI), draw_order=30.0),
                 static=True,
             )
+
+    def _log_grid(self) -> None:
+        """A 1 m grid over the map's frame (every fifth line darker): the scale of the map."""
+        if self.bounds is None:
+            return
+        x0, x1, y0, y1 = self.bounds
+        fine, coarse = [], []
+        for x in range(math.floor(x0), math.ceil(x1) + 1):
+            (coarse if x % 5 == 0 else fine).append([[x, y0], [x, y1]])
+        for y in range(math.floor(y0), math.ceil(y1) + 1):
+            (coarse if y % 5 == 0 else fine).append([[x0, y], [x1, y]])
+        rgb = LAYER_STYLE["grid"][1]
+        dark = tuple(int(0.8 * c) for c in rgb)
+        ui = self.rr.Radius.ui_points
+        self.rec.log(GRID, self.rr.LineStrips2D(fine, colors=[rgb], radii=ui(0.5), draw_order=0.5), static=True)
+        self.rec.log(
+            f"{GRID}/5m", self.rr.LineStrips2D(coarse, colors=[dark], radii=ui(0.8), draw_order=0.6), static=True
+        )
 
     # ---- Recorder protocol ----------------------------------------------------------------------
 
@@ -500,23 +589,32 @@ class RerunRecorder(AtomicWriterMixin):
             self._scalar(YAW_PREDICTED, om[0])
 
     def ground_truth(self, gt: GroundTruth) -> None:
-        """Optional hook: the twin's moving obstacles where they truly are (ground truth, black)."""
+        """Optional hook: the twin's moving obstacles where they truly are (ground truth), in their own
+        colour, each with an arrow for the next second of its motion (from the last two truth ticks)."""
         mv = np.asarray(getattr(gt, "moving_obstacles", np.zeros((0, 3))), dtype=float).reshape(-1, 3)
         if gt.t_s == self._last_truth_t_s or (not mv.size and self._last_truth_t_s is None):
             return  # the loop may ask for the truth more than once per tick; no walkers: nothing to draw
-        self._last_truth_t_s = gt.t_s
+        dt = gt.t_s - self._last_truth_t_s if self._last_truth_t_s is not None else 0.0
+        prev = self._last_walkers
+        self._last_truth_t_s, self._last_walkers = gt.t_s, mv
         self._t(gt.t_s)
-        rgb = LAYER_STYLE["truth"][1]
+        rgb, ui = LAYER_STYLE["walkers"][1], self.rr.Radius.ui_points
         self.rec.log(
             TRUE_MOVING,
             self.rr.Ellipses2D(
                 centers=mv[:, :2],
                 half_sizes=np.repeat(mv[:, 2:3], 2, axis=1),
                 colors=[rgb],
-                line_radii=self.rr.Radius.ui_points(LINE_UI),
+                line_radii=ui(LINE_UI),
                 draw_order=31.0,
             ),
         )
+        if prev is not None and prev.shape == mv.shape and dt > 0:
+            vel = (mv[:, :2] - prev[:, :2]) / dt
+            self.rec.log(
+                TRUE_MOVING_VELOCITY,
+                self.rr.Arrows2D(origins=mv[:, :2], vectors=vel, colors=[rgb], radii=ui(THIN_UI), draw_order=31.0),
+            )
 
     def _log_trace(self) -> None:
         (_, cv), (_, ct) = LAYER_STYLE["trace_vehicle"], LAYER_STYLE["trace_trailer"]
@@ -537,6 +635,8 @@ class RerunRecorder(AtomicWriterMixin):
         self._closed = True
         if self._trace_vehicle:
             self._log_trace()
+        # the axes fitted to the run's data replace the robot's limits the live view started with
+        self.rec.send_blueprint(blueprint(self.bounds, float(self.params.hitch_limit_rad), self.fitted_limits()))
         self.rec.flush()
         self.rec.disconnect()
         if self.tmp_path is not None and self.path is not None:
