@@ -440,7 +440,8 @@ class RerunRecorder(AtomicWriterMixin):
         if self.bounds is None:
             return
         x0, x1, y0, y1 = self.bounds
-        fine, coarse = [], []
+        fine: list[list[list[float]]] = []
+        coarse: list[list[list[float]]] = []
         for x in range(math.floor(x0), math.ceil(x1) + 1):
             (coarse if x % 5 == 0 else fine).append([[x, y0], [x, y1]])
         for y in range(math.floor(y0), math.ceil(y1) + 1):
