@@ -31,7 +31,8 @@ def shipped_mpc(
 ) -> tuple[MPC, np.ndarray]:
     """(MPC on the shipped nominal model + the residual MLP, random residual weights (seeded))."""
     from training.casadi_model import nominal_casadi, residual_casadi
-    from training.checkpoint import load_nominal, shipped_model_dir
+    from training.checkpoint import load_nominal
+    from training.paths import shipped_model_dir
     from training.residual import OnlineResidual
     from twin.params import system_params
 

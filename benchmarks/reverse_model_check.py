@@ -13,8 +13,9 @@ import math
 
 import numpy as np
 
-from training.checkpoint import load_nominal, shipped_model_dir
+from training.checkpoint import load_nominal
 from training.features import FTHETA, frame_features, stack_history
+from training.paths import shipped_model_dir
 from twin.config import TwinConfig
 from twin.params import system_params
 from twin.sim import Twin

@@ -82,7 +82,8 @@ def run_residual_bench(
     timed ticks), so the numbers are those of a residual fed real data. One torch thread (as in
     the nav loop).
     """
-    from training.checkpoint import load_nominal, shipped_model_dir
+    from training.checkpoint import load_nominal
+    from training.paths import shipped_model_dir
 
     model = load_nominal(Path(model_dir) if model_dir is not None else shipped_model_dir())
     tr = residual_trajectory(warmup + ticks, seed)

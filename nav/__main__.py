@@ -204,15 +204,6 @@ def _cmd_run(args: argparse.Namespace, out: Path) -> int:
         print(f"nav: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
-        from training.checkpoint import CheckpointError, load_nominal, shipped_model_dir
-        from ttutil.resources import DataDirError
-
-        model = Path(args.model) if args.model is not None else shipped_model_dir()
-        load_nominal(model)  # fail fast, before the twin is built
-    except (CheckpointError, DataDirError) as exc:
-        print(f"nav: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    try:
         from nav.loop.runner import RUN_FILES, foreign_run_files
 
         check_output_dir(out, RUN_FILES)
@@ -229,9 +220,6 @@ def _cmd_run(args: argparse.Namespace, out: Path) -> int:
         )
         return EXIT_BAD_INPUT
 
-    from nav.loop import run_scenario
-    from ttutil import progress
-
     if args.robot == "ros2":  # a bad ROS_DOMAIN_ID is bad input: one line, before any other
         from ros2wire.dds import DdsError, domain_id
 
@@ -240,14 +228,35 @@ def _cmd_run(args: argparse.Namespace, out: Path) -> int:
         except DdsError as exc:
             print(f"nav: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT
-    progress.enable(not args.quiet)  # the MPC's first compile and long planner searches say so
-    if not args.quiet:
+    from training.paths import shipped_model_dir
+    from ttutil.resources import DataDirError
+
+    try:  # the model's folder, without importing torch (training.checkpoint does)
+        model = Path(args.model) if args.model is not None else shipped_model_dir()
+    except DataDirError as exc:
+        print(f"nav: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if not (model / "model.json").is_file():
+        print(f"nav: --model {model}: not a model folder (no model.json there)", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if not args.quiet:  # loading torch and the model takes a few seconds: say so before
         print(
             f"nav: {sc.name}: {sc.trailer} ({sc.payload_kg:g} kg), model {model.name}; "
-            "setting up the twin, the model and the MPC",
+            "loading the model, setting up the twin and the MPC",
             file=sys.stderr,
             flush=True,
         )
+    try:
+        from training.checkpoint import CheckpointError, load_nominal
+
+        load_nominal(model)  # fail fast, before the twin is built
+    except CheckpointError as exc:
+        print(f"nav: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    from nav.loop import run_scenario
+    from ttutil import progress
+
+    progress.enable(not args.quiet)  # the MPC's first compile and long planner searches say so
     if args.robot == "ros2":
         return _run_ros2(sc, out, model, args)
     started = _now()

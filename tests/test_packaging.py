@@ -47,7 +47,7 @@ def test_torch_is_pinned_once() -> None:
 
 
 def test_checkout_lookups() -> None:
-    from training.checkpoint import shipped_model_dir
+    from training.paths import shipped_model_dir
     from twin.names import ASSETS_DIR
     from twin.scenario import load_scenario, shipped_scenarios_dir
 

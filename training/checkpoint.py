@@ -43,14 +43,6 @@ class CheckpointError(ValueError):
     """A checkpoint folder is missing, corrupt or of another format. The message is one line."""
 
 
-def shipped_model_dir() -> Path:
-    """The nominal model that ships with the project (``models/nominal/`` in a checkout, package data
-    ``training/nominal_model`` in an installed wheel): the default model of ``nav run`` and the benches."""
-    from ttutil.resources import data_dir
-
-    return data_dir("training", "nominal_model", "models/nominal", "model.json")
-
-
 def _sha256_bytes(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 

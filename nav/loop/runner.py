@@ -110,7 +110,7 @@ def run_scenario(
 ) -> dict:
     """Run one scenario closed loop; write ``out_dir/result.json`` (+ config.json, run.mcap).
 
-    ``model_dir``: default the shipped model (:func:`training.checkpoint.shipped_model_dir`).
+    ``model_dir``: default the shipped model (:func:`training.paths.shipped_model_dir`).
     ``io``: any :class:`RobotIO` (default: :class:`nav.io.TwinIO` on ``scenario.twin_config()``);
     it is always closed on the way out (also on error and interruption). ``stack``: a prebuilt
     :class:`nav.loop.stack.NavStack` (tests); ``recorder`` replaces the default MCAP/Rerun
@@ -124,7 +124,7 @@ def run_scenario(
     ``failure_reason`` "interrupted" / "error". Bad input (an unusable ``out_dir``, a checkpoint
     for another robot, a bad ``[nav.*]`` override) raises before anything is written.
     """
-    from training.checkpoint import shipped_model_dir
+    from training.paths import shipped_model_dir
 
     if model_dir is None:
         model_dir = shipped_model_dir()
