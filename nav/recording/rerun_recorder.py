@@ -267,9 +267,9 @@ def blueprint(
     if is_wide(bounds):  # a long course: map across the top, the six panels in a 3 x 2 grid below
         root = rrb.Vertical(map_view, legend, rrb.Grid(*plots, grid_columns=3), row_shares=[5, 1.5, 4])
     else:
-        # the six panels two abreast: each tall enough for its axis to label several values
+        # the six panels three abreast in two rows: each tall enough for its axis to label several values
         root = rrb.Horizontal(
-            rrb.Vertical(map_view, legend, row_shares=[5, 2]), rrb.Grid(*plots, grid_columns=2), column_shares=[1, 1]
+            rrb.Vertical(map_view, legend, row_shares=[5, 2]), rrb.Grid(*plots, grid_columns=3), column_shares=[2, 3]
         )
     # "following": a live viewer follows the robot; an opened file shows the run's end (scrub back)
     return rrb.Blueprint(
