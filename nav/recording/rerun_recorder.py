@@ -5,7 +5,7 @@ walkers' paths plus a margin, not forced square; on top for a long course, on th
 with a colour legend under it, and one time-series panel per signal, each on an axis of its own
 scale: trailer yaw rate (measured, one-step prediction) [rad/s], the residual switch s_e (0/1),
 hitch angle [rad] (within the mechanical limit), MPC solve time [ms], speed [m/s] and steering
-[rad] (command and measured), two abreast; on close the layout is written again with each axis fitted
+[rad] (command and measured), three abreast in two rows; on close the layout is written again with each axis fitted
 to the run's data (:func:`fitted_range`). The timeline is ``sim_time`` (duration, seconds since the run start).
 Entity paths are the constants below (documented in docs/recording.md).
 
