@@ -311,3 +311,29 @@ def test_castor_friction_is_load_proportional_and_follows_set_payload() -> None:
     for _ in range(20):
         a, b = light.step(0.5, 0.3), heavy.step(0.5, 0.3)
     assert np.array_equal(a.state_true, b.state_true)
+
+
+def test_lidar_reports_too_near_as_minus_inf_and_nothing_as_plus_inf() -> None:
+    """REP 117 from the ray cast itself: a post nearer than range_min reads -inf (too close to
+    measure, never free space), beams that hit nothing read +inf, the rest their distance."""
+    import mujoco
+
+    from twin import names as N
+    from twin.lidar import Lidar
+
+    xml = f"""<mujoco><worldbody>
+      <site name="lidar" pos="0 0 0.5"/>
+      <geom type="cylinder" size="0.05 0.5" pos="0.2 0 0.5" group="{N.GROUP_OBSTACLE}"/>
+      <geom type="cylinder" size="0.05 0.5" pos="0 2.05 0.5" group="{N.GROUP_OBSTACLE}"/>
+    </worldbody></mujoco>"""
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    lidar = Lidar(m, 0, 360, range_min_m=0.3, range_max_m=12.0)
+    r, _ = lidar.scan(d)
+    ahead = int(round((0.0 - lidar.angle_min_rad) / lidar.angle_increment_rad))
+    left = int(round((math.pi / 2 - lidar.angle_min_rad) / lidar.angle_increment_rad))
+    behind = 0  # -pi
+    assert r[ahead] == -np.inf  # the post 0.15 m away, inside range_min
+    assert abs(r[left] - 2.0) < 1e-6
+    assert r[behind] == np.inf

@@ -43,7 +43,8 @@ class Lidar:
         self._pnt = np.zeros(3)
 
     def scan(self, d: mujoco.MjData) -> tuple[np.ndarray, tuple[float, float, float]]:
-        """Ranges (inf = no return within [range_min, range_max]) and the LiDAR's world (x, y, yaw)."""
+        """Ranges by REP 117 (+inf: no return within range_max; -inf: an object nearer than range_min)
+        and the LiDAR's world (x, y, yaw)."""
         if d is not self._d:  # views into this MjData's fixed-size arrays (they update in place), made once
             self._d, self._R, self._pnt = d, d.site_xmat[self.site].reshape(3, 3), d.site_xpos[self.site]
         R, pnt = self._R, self._pnt
@@ -91,6 +92,7 @@ class Lidar:
         geomid = self.geomid[:k]
         dst = self.dist[:k]
         mujoco.mj_multiRay(self.m, d, pnt, vec, self.geomgroup, 1, -1, geomid, dst, None, k, self.range_max_m)
-        # a beam without a hit has distance -1 (and geom id -1), below range_min_m (> 0) like a too-near hit
-        r[cand] = np.where(dst < self.range_min_m, np.inf, dst)
+        # REP 117: a beam without a hit (distance -1, geom id -1) is +inf, no return within range_max;
+        # a hit nearer than range_min is -inf, an object too close to measure (never free space)
+        r[cand] = np.where(geomid < 0, np.inf, np.where(dst < self.range_min_m, -np.inf, dst))
         return r, (px, py, yaw)
