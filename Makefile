@@ -13,7 +13,7 @@ export CYCLONEDDS_URI ?= file://$(CURDIR)/ros2wire/resources/cyclonedds-loopback
 install: $(STAMP)
 
 $(STAMP): pyproject.toml
-	@echo "install: the project, torch (CPU), MuJoCo, CasADi, Rerun, Cyclone DDS, rclpy on Fast DDS and the test tools into $(VENV) (first time: about 2-4 minutes)"
+	@echo "install: the project and its dependencies (pyproject.toml: the ML, physics, optimisation, DDS and ROS 2 packages, the test tools) into $(VENV); the first time takes about 2-4 minutes"
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e ".[test,ray,ros2]"

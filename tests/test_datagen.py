@@ -206,7 +206,7 @@ def test_cut_regenerate_and_drop_logic(monkeypatch) -> None:
 
 
 def test_config_refuses_bad_values() -> None:
-    with pytest.raises(DatagenConfigError, match="unknown trailer 'bogus'; valid: platform_trolley"):
+    with pytest.raises(DatagenConfigError, match="unknown trailer 'bogus'; valid: [a-z_, ]*platform_trolley"):
         DatagenConfig(trailers=("bogus",))
     with pytest.raises(DatagenConfigError, match="steps must be a positive integer"):
         DatagenConfig(steps=0)

@@ -295,11 +295,13 @@ def test_nav_run(tmp_path: Path, sig: signal.Signals) -> None:
     p.wait_for(p.line("ci_short: tick 1"), "first tick")
     rc, after = p.interrupt(sig)
     line = _check(rc, after, sig, "nav", progress="nav: ci_short: tick")
-    assert "no bag kept" in line and "previous" in line
+    assert "the bag so far kept as" in line and "previous" in line
     assert marker.read_text() == "closed"
     res = json.loads((out / "result.json").read_text())
     assert res["failure_reason"] == "interrupted" and res["error"].startswith(f"interrupted by {sig.name}")
+    # the bag so far, as run.partial.mcap (never as run.mcap: that is a finished run's)
     assert "mcap" not in res["outputs"] and not (out / "run.mcap").exists()
+    assert res["outputs"]["partial_mcap"].endswith("run.partial.mcap") and (out / "run.partial.mcap").stat().st_size > 0
     assert {n: (out / "previous" / n).read_bytes() for n in earlier} == earlier
     assert _tmp_files(tmp_path) == []
 

@@ -115,8 +115,8 @@ def test_unpacked_wheel_runs_outside_the_checkout(wheel: Path, tmp_path: Path) -
     code = (
         "import json, twin.names, training.checkpoint as c, twin.scenario as s\n"
         "from twin.params import system_params\n"
-        "m = c.load_nominal(c.shipped_model_dir())\n"
-        "print(json.dumps({'assets': str(twin.names.ASSETS_DIR), 'model': str(c.shipped_model_dir()),\n"
+        "from training.paths import shipped_model_dir\nm = c.load_nominal(shipped_model_dir())\n"
+        "print(json.dumps({'assets': str(twin.names.ASSETS_DIR), 'model': str(shipped_model_dir()),\n"
         "  'scenarios': str(s.shipped_scenarios_dir()), 'demo': s.load_scenario('demo').name,\n"
         "  'l_hr_m': system_params('flight_case').l_hr_m, 'n_f': m.n_f}))\n"
     )

@@ -126,7 +126,7 @@ def test_nav_run_first_compile_is_announced_on_stderr(tmp_path):
         timeout=600,
     )
     err = r.stderr.splitlines()
-    assert err[0].startswith("nav: ci_short: platform_trolley (5 kg), model nominal; setting up")
+    assert err[0].startswith("nav: ci_short: platform_trolley (5 kg), model nominal; loading the model, setting up")
     assert (
         err[1]
         == f"nav: compiling the MPC for platform_trolley / nominal (once, cached in {tmp_path / 'cache' / 'mpc'}) ..."

@@ -75,15 +75,20 @@ PARTIAL_MCAP_NAME = "run.partial.mcap"  # the bag of a run stopped by SIGINT/SIG
 
 
 def earlier_run_outputs(out: Path) -> set[str]:
-    """Names of the files the run recorded in ``out/result.json`` wrote (its ``outputs``, plus
-    result.json itself); empty when there is no such record. A member of RUN_FILES that is not in
+    """Names of the files the run recorded in ``out/result.json`` wrote (result.json, config.json and
+    run.mcap, which every finished run writes, and its ``outputs``); empty when there is no such record. A member of RUN_FILES that is not in
     it was written by someone else (``nav replay`` writes a run.rrd beside the bag): never deleted."""
     try:
         res = json.loads((out / RESULT_NAME).read_text())
-        outputs = res["outputs"]
-        return {Path(str(v)).name for v in outputs.values()} | {RESULT_NAME}
-    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+    except (OSError, ValueError):
         return set()
+    if not isinstance(res, dict):
+        return set()
+    names = {RESULT_NAME, CONFIG_NAME, "run.mcap"}  # every finished nav run writes these three
+    outputs = res.get("outputs")
+    if isinstance(outputs, dict):  # and lists what else it wrote (run.rrd, summary.png, ...)
+        names |= {Path(str(v)).name for v in outputs.values()}
+    return names
 
 
 def foreign_run_files(out: Path) -> list[str]:
