@@ -1,0 +1,101 @@
+"""The twin's physics must not care which way the world points (issue 24).
+
+The same open-loop course, started at another world heading and position, must give the same trajectory in
+the start's body frame; the mirrored course (steering negated) the mirrored trajectory. References: the run
+itself in the rotated / mirrored world. A quarter turn and a mirror image map MuJoCo's world-fixed contact axes
+onto themselves, so every cone shape must pass those; headings between them show whether a tyre's grip is
+isotropic (the pyramidal cone caps |F_x| + |F_y| in world axes: the storage box stalls when towed at 22.5 deg).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from twin import TRAILERS, Twin, TwinConfig
+from twin.config import NoiseConfig
+
+SHIFT_M = (100.0, -50.0)
+
+
+def _course(n: int = 60) -> list[tuple[float, float]]:
+    """1 s straight, then a left turn at 0.6 m/s, delta 0.4 rad (the trolley's hitch swings to ~60 deg)."""
+    return [(0.6, 0.0 if i < 10 else 0.4) for i in range(n)]
+
+
+def _body_frame_run(
+    trailer: str,
+    start: tuple[float, float, float],
+    cmds: list[tuple[float, float]],
+    payload_kg: float = 20.0,
+    friction: float = 0.8,
+    mirror: bool = False,
+) -> tuple[np.ndarray, bool]:
+    """Per control step (x, y, psi, zeta) relative to the start pose, in the start's body frame (mirrored back
+    when the course was mirrored), and whether the health report saw a stall."""
+    tw = Twin(
+        TwinConfig(
+            trailer=trailer,
+            payload_kg=payload_kg,
+            friction=friction,
+            start=start,
+            lidar=False,
+            random_castors=False,
+            noise=NoiseConfig.zero(),
+        )
+    )
+    tw.reset()
+    x0, y0, h0 = start
+    c, s = math.cos(h0), math.sin(h0)
+    sign = -1.0 if mirror else 1.0
+    out = []
+    for v, delta in cmds:
+        st = tw.step(v, sign * delta).state_true
+        dx, dy = st[0] - x0, st[1] - y0
+        out.append((c * dx + s * dy, sign * (-s * dx + c * dy), sign * (st[2] - h0), sign * (st[3] - h0)))
+    return np.array(out), tw.health_report().stall
+
+
+def _gap(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """Largest position (m) and heading (rad, vehicle or trailer) difference over the run."""
+    pos = float(np.max(np.hypot(a[:, 0] - b[:, 0], a[:, 1] - b[:, 1])))
+    ang = float(np.max(np.abs(a[:, 2:] - b[:, 2:])))
+    return pos, ang
+
+
+@pytest.mark.parametrize("trailer", TRAILERS)
+def test_quarter_turn_and_shift_of_the_world_give_the_same_run(trailer: str) -> None:
+    """Started at heading 90 deg and shifted by (100, -50) m: the body-frame run agrees within 1 mm / 0.01 deg
+    (measured: identical to the last printed digit for every trailer)."""
+    ref, _ = _body_frame_run(trailer, (0.0, 0.0, 0.0), _course())
+    run, _ = _body_frame_run(trailer, (*SHIFT_M, math.pi / 2), _course())
+    pos, ang = _gap(ref, run)
+    assert pos < 1e-3 and ang < math.radians(0.01), (pos, math.degrees(ang))
+
+
+@pytest.mark.parametrize("trailer", TRAILERS)
+def test_mirrored_course_gives_the_mirrored_run(trailer: str) -> None:
+    """Steering negated (left <-> right): the trajectory mirrored about the start's x axis, within 1 mm / 0.01 deg."""
+    ref, _ = _body_frame_run(trailer, (0.0, 0.0, 0.0), _course())
+    run, _ = _body_frame_run(trailer, (0.0, 0.0, 0.0), _course(), mirror=True)
+    pos, ang = _gap(ref, run)
+    assert pos < 1e-3 and ang < math.radians(0.01), (pos, math.degrees(ang))
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue 24: the pyramidal cone in world axes caps the drive tyres at |Fx| + |Fy| <= mu N; "
+    "towed at 22.5 / 45 deg the 50 kg box stalls (0.53 / 0.11 m against 3.59 m at 0 deg)",
+)
+@pytest.mark.parametrize("heading_deg", [22.5, 45.0])
+def test_storage_box_tows_the_same_distance_at_any_heading(heading_deg: float) -> None:
+    """50 kg storage box, friction 0.8, towed straight at 0.4 m/s for 10 s: distance within 3 % of the run at
+    heading 0, no stall."""
+    cmds = [(0.4, 0.0)] * 100
+    ref, stall0 = _body_frame_run("storage_box", (0.0, 0.0, 0.0), cmds, payload_kg=50.0)
+    run, stall = _body_frame_run("storage_box", (*SHIFT_M, math.radians(heading_deg)), cmds, payload_kg=50.0)
+    d0, d = float(np.hypot(*ref[-1, :2])), float(np.hypot(*run[-1, :2]))
+    assert not stall0 and not stall, (stall0, stall)
+    assert abs(d - d0) < 0.03 * d0, (d0, d)
