@@ -380,7 +380,20 @@ def test_explicit_pairs_are_the_bitmask_contacts_with_the_same_parameters(terrai
     for f in ("dist", "friction", "solref", "solimp", "mu", "dim", "pos", "frame"):
         a = np.array([getattr(dn.contact, f)[i] for _, i in cn])
         b = np.array([getattr(do.contact, f)[i] for _, i in co])
+        if f == "solref":  # the trailer tyres' pairs carry their stiffness (twin.supports), the rest are mixed
+            keep = np.array([not set(g) & set(ids.trailer_wheels.tyre_geoms) for g, _ in cn])
+            a, b = a[keep], b[keep]
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-12, err_msg=f)
+    # ... whose friction rows keep the tyre geom's own (MJCF) solref
+    tyre_pairs = [
+        p
+        for p in range(new.npair)
+        if {int(new.pair_geom1[p]), int(new.pair_geom2[p])} & set(ids.trailer_wheels.tyre_geoms)
+    ]
+    assert tyre_pairs
+    for p in tyre_pairs:
+        tyre = int(new.pair_geom1[p]) if new.pair_geom1[p] in ids.trailer_wheels.tyre_geoms else int(new.pair_geom2[p])
+        np.testing.assert_array_equal(new.pair_solreffriction[p], old.geom_solref[tyre])
 
 
 def test_friction_reaches_the_ground_pairs() -> None:

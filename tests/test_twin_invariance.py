@@ -1,10 +1,11 @@
-"""The twin's physics must not care which way the world points (issue 24).
+"""The twin's physics must not care which way the world points.
 
 The same open-loop course, started at another world heading and position, must give the same trajectory in
 the start's body frame; the mirrored course (steering negated) the mirrored trajectory. References: the run
 itself in the rotated / mirrored world. A quarter turn and a mirror image map MuJoCo's world-fixed contact axes
 onto themselves, so every cone shape must pass those; headings between them show whether a tyre's grip is
-isotropic (the pyramidal cone caps |F_x| + |F_y| in world axes: the storage box stalls when towed at 22.5 deg).
+isotropic (the pyramidal cone capped |F_x| + |F_y| in world axes: the 50 kg storage box stalled when towed at
+22.5 / 45 deg, 0.53 / 0.11 m against 3.59 m at 0 deg; with the elliptic cone 3.647 m at every heading).
 """
 
 from __future__ import annotations
@@ -66,6 +67,17 @@ def _gap(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
 
 
 @pytest.mark.parametrize("trailer", TRAILERS)
+@pytest.mark.parametrize("heading_deg", [22.5, 45.0, 90.0])
+def test_turned_and_shifted_world_gives_the_same_run(trailer: str, heading_deg: float) -> None:
+    """Started at heading 22.5 / 45 / 90 deg and shifted by (100, -50) m: the body-frame run agrees within
+    10 mm / 0.2 deg over 6 s with a turn (the trolley's hitch swings to ~60 deg)."""
+    ref, _ = _body_frame_run(trailer, (0.0, 0.0, 0.0), _course())
+    run, _ = _body_frame_run(trailer, (*SHIFT_M, math.radians(heading_deg)), _course())
+    pos, ang = _gap(ref, run)
+    assert pos < 0.010 and ang < math.radians(0.2), (pos, math.degrees(ang))
+
+
+@pytest.mark.parametrize("trailer", TRAILERS)
 def test_quarter_turn_and_shift_of_the_world_give_the_same_run(trailer: str) -> None:
     """Started at heading 90 deg and shifted by (100, -50) m: the body-frame run agrees within 1 mm / 0.01 deg
     (measured: identical to the last printed digit for every trailer)."""
@@ -84,11 +96,6 @@ def test_mirrored_course_gives_the_mirrored_run(trailer: str) -> None:
     assert pos < 1e-3 and ang < math.radians(0.01), (pos, math.degrees(ang))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 24: the pyramidal cone in world axes caps the drive tyres at |Fx| + |Fy| <= mu N; "
-    "towed at 22.5 / 45 deg the 50 kg box stalls (0.53 / 0.11 m against 3.59 m at 0 deg)",
-)
 @pytest.mark.parametrize("heading_deg", [22.5, 45.0])
 def test_storage_box_tows_the_same_distance_at_any_heading(heading_deg: float) -> None:
     """50 kg storage box, friction 0.8, towed straight at 0.4 m/s for 10 s: distance within 3 % of the run at

@@ -90,7 +90,9 @@ def _slip_angle_step(v_m_s: float) -> dict[str, float]:
     return {
         "sigma_fit": float((v1 @ v1) / (v1 @ y)),
         "sigma": float(ty.relaxation_length_m(loads)[0]),
-        "alpha0": float(alpha[0]),
+        # the largest slip angle of the first three physics steps: in the step of the swivels' jump the contact
+        # holds the wheel (0.5 deg at 0.3 m/s with the elliptic cone), from the next step on the wheel plane's 1.3 deg
+        "alpha0": float(np.max(np.abs(alpha[:3]))),
         "force_end": float(f[-1]),
         "s63": float(r[i63, 0]),
         "creep_end": float(creep[-1]),
@@ -100,10 +102,10 @@ def _slip_angle_step(v_m_s: float) -> dict[str, float]:
 @pytest.mark.slow
 def test_relaxation_length_is_over_distance_at_two_speeds() -> None:
     """After a step in slip angle the carcass force C_Fy v_1 builds up over the DISTANCE sigma = C_Fa(N) / C_Fy, at
-    0.3 and 1.0 m/s alike (a time lag would take 3.3x the distance at the faster speed). Fitted sigma: 1.006 and
-    1.009 x C_Fa / C_Fy at the 4 ms step (1.006 / 1.013 at 2 ms). MuJoCo's soft contact adds its own lateral creep in
-    series (0.52 deg of contact slip at 0.3 m/s, 0.17 deg at 1.0 m/s; 0.58 / 0.2 deg at 2 ms), which the fit takes
-    from the measured contact slip."""
+    0.3 and 1.0 m/s alike (a time lag would take 3.3x the distance at the faster speed). Fitted sigma: 1.001 and
+    1.006 x C_Fa / C_Fy at the 4 ms step with the elliptic cone (1.006 / 1.009 with the pyramidal one). MuJoCo's soft
+    contact adds its own lateral creep in series (0.37 deg of contact slip at 0.3 m/s, 0.12 deg at 1.0 m/s; 0.52 /
+    0.17 deg with the pyramidal cone), which the fit takes from the measured contact slip."""
     res = {v: _slip_angle_step(v) for v in (0.3, 1.0)}
     for v, r in res.items():
         assert r["alpha0"] > math.radians(1.0), (v, r)  # it was a step in slip angle

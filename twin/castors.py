@@ -34,9 +34,10 @@ import mujoco
 import numpy as np
 
 from twin import names as N
+from twin.supports import apply_tyre_stiffness
 from twin.tyre import TiltRefresh, castor_tyres
 
-SETTLE_S = 0.6  # s at rest before the loads are read (the trailer stops bouncing within ~0.3 s)
+SETTLE_S = 1.5  # s at rest before the loads are read (the tyres' vertical modes have decayed)
 FAR_X_M = -1000.0  # settle position: outside the arena, on a plane, no obstacles
 MU_FACTOR_RANGE = (0.7, 1.2)
 
@@ -140,6 +141,7 @@ def settle_at_rest(m: mujoco.MjModel, root_qpos: int, wheel_radius_m: float) -> 
     """A scratch MjData with the rig settled at rest on a flat floor (see module doc)."""
     d = mujoco.MjData(m)
     mujoco.mj_setConst(m, d)  # masses may just have changed (payload): stale invweight0 would change the settle
+    apply_tyre_stiffness(m)  # the tyres' solref follows invweight0 (twin.supports)
     saved_friction = m.pair_friction.copy()
     m.pair_friction[:, :2] = 1.0  # the floor friction barely moves static loads; fixed so they depend on payload only
     d.qpos[root_qpos : root_qpos + 3] = (FAR_X_M, 0.0, wheel_radius_m + 0.0005)

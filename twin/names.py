@@ -84,6 +84,8 @@ NUM_ROLLING_REF_LOAD = TRAILER + "rolling_reference_load_n"  # N_ref of C_rr and
 NUM_FRICTION_LOAD_SENSITIVITY = TRAILER + "friction_load_sensitivity"  # mu(N) = mu (1 + p (N / N_ref - 1))
 NUM_TYRE_CORNERING_FACTOR = TRAILER + "tyre_cornering_stiffness_factor"  # p_Ky1 of C_Fa(N) (twin.tyre)
 NUM_TYRE_CORNERING_LOAD_FACTOR = TRAILER + "tyre_cornering_stiffness_load_factor"  # p_Ky2 of C_Fa(N)
+NUM_TYRE_VERTICAL_STIFFNESS = TRAILER + "tyre_vertical_stiffness_n_m"  # trailer tyres' radial stiffness (twin.supports)
+NUM_TYRE_VERTICAL_DAMPING = TRAILER + "tyre_vertical_damping_n_s_m"  # ... and damping
 
 # payload
 PLATE_BODY = PAYLOAD + "plate"

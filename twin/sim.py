@@ -38,6 +38,7 @@ from twin.params import SystemParams, params_from_model
 from twin.sensors import SensorNoise
 from twin.slider import Slider
 from twin.state import IOMEGA, IPSI, IX, IY, IZETA, STATE_DIM
+from twin.supports import apply_tyre_stiffness
 
 assert (IX, IY, IPSI, IZETA, IOMEGA) == (0, 1, 2, 3, 4)  # Twin._observe builds the state in this order
 
@@ -112,6 +113,7 @@ class Twin:
         self.data = mujoco.MjData(self.model)
         m, ids = self.model, self.ids
         mujoco.mj_setConst(m, self.data)
+        apply_tyre_stiffness(m)
         self.params: SystemParams = params_from_model(m, cfg.trailer, cfg.control_dt_s)
         p = self.params
         self._n_physics = round(cfg.control_dt_s / cfg.physics_dt_s)
@@ -192,6 +194,7 @@ class Twin:
         loads = apply_payload(self.model, self.ids, new_cfg.payload_kg, new_cfg.payload_position_m)
         self.cfg = new_cfg
         mujoco.mj_setConst(self.model, self.data)
+        apply_tyre_stiffness(self.model)
         self.params = params_from_model(self.model, self.cfg.trailer, self.cfg.control_dt_s)
         self._wheel_loads = WheelLoads(self.model, self.ids.trailer_wheels, loads)
 

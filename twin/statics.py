@@ -27,6 +27,64 @@ def plane_lever_rule_n(support_xy: np.ndarray, weight_n: float, cog_xy: np.ndarr
     return A.T @ np.linalg.solve(A @ A.T, b)
 
 
+def stiffness_rule_loads_n(
+    support_xy: np.ndarray, stiffness_n_m: np.ndarray, weight_n: float, cog_xy: np.ndarray
+) -> np.ndarray:
+    """Loads (N) of a rigid body on vertical linear springs (stiffness ``stiffness_n_m`` at ``support_xy``)
+    carrying ``weight_n`` at ``cog_xy``: the springs' compression is a plane w = a + b x + c y, N_i = K_i w_i,
+    fitted to the three equilibrium equations; a spring that would pull lifts off (N = 0) and the rest are
+    solved again (unilateral supports)."""
+    pts = np.asarray(support_xy, float)
+    k = np.asarray(stiffness_n_m, float)
+    b = weight_n * np.array([1.0, cog_xy[0], cog_xy[1]])
+    active = np.ones(len(pts), dtype=bool)
+    while True:
+        A = np.vstack([np.ones(len(pts)), pts[:, 0], pts[:, 1]])  # 3 x n
+        Ka = np.where(active, k, 0.0)
+        plane = np.linalg.lstsq((A * Ka) @ A.T, b, rcond=None)[0]
+        w = A.T @ plane
+        loads = Ka * w
+        if np.all(w[active] >= 0.0) or active.sum() <= 3:
+            return loads
+        active[np.flatnonzero(active)[np.argmin(w[active])]] = False
+
+
+def support_points_xy(m: mujoco.MjModel, d: mujoco.MjData, support_geoms: tuple[int, ...]) -> np.ndarray:
+    """Each support's contact point (mean over its contacts), or its geom centre where it does not touch."""
+    pts = np.array([d.geom_xpos[g, :2] for g in support_geoms], dtype=float)
+    acc = np.zeros_like(pts)
+    count = np.zeros(len(support_geoms))
+    index = {gid: k for k, gid in enumerate(support_geoms)}
+    for i in range(d.ncon):
+        c = d.contact[i]
+        k = index.get(int(c.geom2), index.get(int(c.geom1), -1))
+        if k >= 0:
+            acc[k] += c.pos[:2]
+            count[k] += 1
+    touching = count > 0
+    pts[touching] = acc[touching] / count[touching, None]
+    return pts
+
+
+def trailer_weight_and_cog(
+    m: mujoco.MjModel, d: mujoco.MjData, tow_bar_body: int, trailer_body: int, gravity_m_s2: float | None = None
+) -> tuple[float, np.ndarray, float]:
+    """(weight N the trailer's supports carry, its centre of gravity xy, the hitch's vertical load N): the
+    trailer subtree plus the tow bar's clevis share (a uniform bar pinned at both ends)."""
+    g = float(-m.opt.gravity[2]) if gravity_m_s2 is None else gravity_m_s2
+    hitch = d.xpos[tow_bar_body, :2]
+    clevis = d.xanchor[m.joint(N.HITCH_PITCH_JOINT).id, :2]
+    bar_w = float(m.body_mass[tow_bar_body]) * g
+    bar_cg = d.xipos[tow_bar_body, :2]
+    length = float(np.linalg.norm(clevis - hitch))
+    frac_clevis = float(np.dot(bar_cg - hitch, clevis - hitch)) / length**2
+    w_tr = float(m.body_subtreemass[trailer_body]) * g
+    cog_tr = d.subtree_com[trailer_body, :2]
+    w = w_tr + bar_w * frac_clevis
+    cog = (w_tr * cog_tr + bar_w * frac_clevis * clevis) / w
+    return w, cog, bar_w * (1.0 - frac_clevis)
+
+
 def lever_rule_loads_n(
     m: mujoco.MjModel,
     d: mujoco.MjData,

@@ -21,6 +21,10 @@
     <!-- castor tyres (twin/tyre.py): cornering stiffness C_Fa(N) = p_Ky1 N_ref sin(2 atan(N / (p_Ky2 N_ref))) -->
     <numeric name="tyre_cornering_stiffness_factor" data="22.5"/>
     <numeric name="tyre_cornering_stiffness_load_factor" data="1.7"/>
+    <!-- tyre vertical (radial) stiffness and damping of every wheel, castor or fixed (twin/supports.py; README.md
+         "Tyre vertical stiffness"): 150 mm castor / fixed wheel -->
+    <numeric name="tyre_vertical_stiffness_n_m" data="300000"/>
+    <numeric name="tyre_vertical_damping_n_s_m" data="1000"/>
   </custom>
   <default>
     <default class="cart">
@@ -31,8 +35,10 @@
         <geom contype="2" conaffinity="2" group="3" density="0" rgba="0.5 0.5 0.7 0.4"/>
       </default>
       <default class="cart_tyre">
+        <!-- solref: the friction rows' time constant (2 steps); the normal row's solref is written from the
+             stiffness numerics with this constant impedance (twin/supports.py) -->
         <geom type="sphere" size="0.075" contype="1" conaffinity="0" group="4" condim="3" priority="2"
-              density="0" friction="0.8 0.005 0.0001" rgba="0.1 0.1 0.1 0.5"/>
+              solref="0.008 1" solimp="0.75 0.75 0.001 0.5 2" density="0" friction="0.8 0.005 0.0001" rgba="0.1 0.1 0.1 0.5"/>
       </default>
       <default class="cart_wheel_joint">
         <joint type="hinge" axis="0 1 0" damping="0.0005" armature="0.002" solreffriction="0.008 1" solimpfriction="0.995 0.999 0.001 0.5 2"/>

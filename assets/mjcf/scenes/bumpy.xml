@@ -8,8 +8,9 @@
   <compiler angle="radian" autolimits="true"/>
   <!-- 4 ms step: the composed twin sets it from TwinConfig.physics_dt_s (twin.config.PHYSICS_DT_S, docs/twin.md
        "Physics step") -->
-  <option timestep="0.004" integrator="implicitfast" cone="pyramidal" impratio="10"
-          solver="Newton" iterations="30" ls_iterations="10" tolerance="1e-8">
+  <!-- elliptic cone, ls_iterations 20: as flat.xml (README) -->
+  <option timestep="0.004" integrator="implicitfast" cone="elliptic" impratio="10"
+          solver="Newton" iterations="30" ls_iterations="20" tolerance="1e-8">
     <!-- vehicle + trailer form one constraint island: island discovery only costs time (README) -->
     <flag island="disable"/>
   </option>

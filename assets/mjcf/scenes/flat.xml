@@ -4,13 +4,13 @@
 -->
 <mujoco model="flat">
   <compiler angle="radian" autolimits="true"/>
-  <!-- raised impratio against friction creep of rigid wheels and a parked trailer. The cone is pyramidal:
-       in MuJoCo 4.0.1 the Newton solver with cone="elliptic" and impratio > 1 lets driven sphere
-       wheels slip and bounce (see README) -->
+  <!-- raised impratio against friction creep of rigid wheels and a parked trailer. Elliptic cone: the same grip
+       in every direction whatever the world heading (the pyramidal one capped |Fx| + |Fy| in world axes);
+       its Newton line search needs more than 10 iterations or light wheels spin up (see README) -->
   <!-- 4 ms step: the composed twin sets it from TwinConfig.physics_dt_s (twin.config.PHYSICS_DT_S, docs/twin.md
        "Physics step") -->
-  <option timestep="0.004" integrator="implicitfast" cone="pyramidal" impratio="10"
-          solver="Newton" iterations="30" ls_iterations="10" tolerance="1e-8">
+  <option timestep="0.004" integrator="implicitfast" cone="elliptic" impratio="10"
+          solver="Newton" iterations="30" ls_iterations="20" tolerance="1e-8">
     <!-- vehicle + trailer form one constraint island: island discovery only costs time (README) -->
     <flag island="disable"/>
   </option>
