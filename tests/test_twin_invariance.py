@@ -106,3 +106,16 @@ def test_storage_box_tows_the_same_distance_at_any_heading(heading_deg: float) -
     d0, d = float(np.hypot(*ref[-1, :2])), float(np.hypot(*run[-1, :2]))
     assert not stall0 and not stall, (stall0, stall)
     assert abs(d - d0) < 0.03 * d0, (d0, d)
+
+
+def test_hard_turn_onto_the_hitch_stop_is_the_same_at_45_deg() -> None:
+    """60 kg trolley at friction 0.5, 0.8 m/s at delta 0.6 for 9 s: onto the 74.5 deg stop and dragged round on it at
+    the grip limit. Headings 0 and 45 deg (shifted) end within 10 mm and 0.2 deg. Measured: identical; 214 mm /
+    13 deg apart without the substeps at the hitch stop (twin.sim); pyramidal cone: 33 mm / 0.34 deg at the end,
+    132 mm on the way."""
+    cmds = [(0.8, 0.0 if i < 10 else 0.6) for i in range(100)]
+    ref, _ = _body_frame_run("platform_trolley", (0.0, 0.0, 0.0), cmds, payload_kg=60.0, friction=0.5)
+    run, _ = _body_frame_run("platform_trolley", (*SHIFT_M, math.radians(45.0)), cmds, payload_kg=60.0, friction=0.5)
+    assert math.degrees(float(np.max(np.abs(ref[:, 2] - ref[:, 3])))) > 74.0  # it was on the stop
+    pos, ang = _gap(ref, run)
+    assert pos < 0.010 and ang < math.radians(0.2), (pos, math.degrees(ang))

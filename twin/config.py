@@ -24,6 +24,11 @@ FRICTION_MAX = 2.0
 #   the control step gives the same friction law.
 PHYSICS_DT_S = 0.004
 PHYSICS_DT_MAX_S = 0.004
+# near the limits the physics step is divided by this (twin.sim, docs/twin.md "Physics step: limits"): the hitch
+# within LIMIT_HITCH_MARGIN_RAD of its stop, or the vehicle above LIMIT_SPEED_FACTOR x its commanded speed limit
+LIMIT_SUBSTEPS = 4
+LIMIT_HITCH_MARGIN_RAD = 0.1
+LIMIT_SPEED_FACTOR = 1.1
 
 
 @dataclass(frozen=True)
@@ -107,6 +112,7 @@ class TwinConfig:
     start_hitch_rad: float = 0.0  # ... unless swung out by this hitch angle theta = psi - zeta (rad)
     seed: int = 0
     physics_dt_s: float = PHYSICS_DT_S
+    limit_substeps: int = LIMIT_SUBSTEPS  # physics steps per step near the limits (1: none)
     control_dt_s: float = paper.CONTROL_DT_S
     lidar: bool = True
     noise: NoiseConfig = field(default_factory=NoiseConfig)
@@ -159,6 +165,8 @@ def validate(cfg: TwinConfig) -> None:
     if not 0.0 < cfg.friction <= FRICTION_MAX:
         raise TwinConfigError(f"friction must be in (0, {FRICTION_MAX:g}], got {cfg.friction}")
     _finite("physics_dt_s", cfg.physics_dt_s)
+    if not isinstance(cfg.limit_substeps, int) or not 1 <= cfg.limit_substeps <= 16:
+        raise TwinConfigError(f"limit_substeps must be an integer in [1, 16], got {cfg.limit_substeps!r}")
     _finite("control_dt_s", cfg.control_dt_s)
     if not 0.0 < cfg.physics_dt_s <= PHYSICS_DT_MAX_S:
         raise TwinConfigError(f"physics_dt_s must be in (0, {PHYSICS_DT_MAX_S:g}] s, got {cfg.physics_dt_s}")

@@ -27,7 +27,7 @@ from twin.compose import (
     ground_friction_index,
     set_ground_contact_friction,
 )
-from twin.config import TwinConfig
+from twin.config import LIMIT_HITCH_MARGIN_RAD, LIMIT_SPEED_FACTOR, TwinConfig
 from twin.errors import TwinConfigError, TwinDivergedError
 from twin.health import HealthMonitor, HealthReport
 from twin.latency import RobotErrors, lidar_pose_of
@@ -134,6 +134,15 @@ class Twin:
             N.numeric(m, N.NUM_DRIVE_I_MAX),
             cfg.control_dt_s / self._n_sub,
         )
+        # near the limits (hitch at its stop, the vehicle above its commanded speed limit) each physics step is
+        # divided into cfg.limit_substeps (docs/twin.md "Physics step: limits")
+        self._fine = cfg.limit_substeps
+        self._dt = float(m.opt.timestep)
+        self._dt_fine = self._dt / self._fine
+        self._fine_hitch_rad = p.hitch_limit_rad - LIMIT_HITCH_MARGIN_RAD
+        # the 4 ms step is validated to 10 % above the commanded speed limit (tests/test_twin_tyre.py)
+        self._fine_speed2 = (LIMIT_SPEED_FACTOR * p.max_speed_m_s) ** 2
+        self._root_dof = ids.root_dof
         self._errors: RobotErrors | None = None  # twin.latency (cfg.errors), built in reset()
         self._lidar = (
             Lidar(m, ids.lidar_site, cfg.lidar_beams, cfg.lidar_range_min_m, cfg.lidar_range_max_m)
@@ -299,7 +308,12 @@ class Twin:
                 self._update_patches()
             if slider is not None:
                 slider.refresh(d)
-            mujoco.mj_step(m, d, nstep=sub)
+            if self._fine > 1 and self._near_limit(d):
+                m.opt.timestep = self._dt_fine
+                mujoco.mj_step(m, d, nstep=sub * self._fine)
+                m.opt.timestep = self._dt
+            else:
+                mujoco.mj_step(m, d, nstep=sub)
             if mon.active:  # contacts can matter in this control step (CollisionMonitor.begin_step)
                 mon.latch(d)
             if err is not None:  # positions of this instant (mj_step leaves them a physics step behind)
@@ -312,6 +326,14 @@ class Twin:
         return self._observe()
 
     # ------------------------------------------------------------------ internals
+    def _near_limit(self, d: mujoco.MjData) -> bool:
+        """The hitch within LIMIT_HITCH_MARGIN_RAD of its stop, or the vehicle above LIMIT_SPEED_FACTOR x its speed
+        limit."""
+        if abs(d.qpos[self.ids.hitch_yaw_qpos]) > self._fine_hitch_rad:
+            return True
+        q, r = d.qvel, self._root_dof
+        return q[r] * q[r] + q[r + 1] * q[r + 1] > self._fine_speed2
+
     def _check_diverged(self, when: str | None) -> None:
         """``when``: where in the episode (None: the end of the control step being taken)."""
         wn = self._warning_number
