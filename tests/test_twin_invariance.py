@@ -10,6 +10,7 @@ isotropic (the pyramidal cone capped |F_x| + |F_y| in world axes: the 50 kg stor
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -119,3 +120,53 @@ def test_hard_turn_onto_the_hitch_stop_is_the_same_at_45_deg() -> None:
     assert math.degrees(float(np.max(np.abs(ref[:, 2] - ref[:, 3])))) > 74.0  # it was on the stop
     pos, ang = _gap(ref, run)
     assert pos < 0.010 and ang < math.radians(0.2), (pos, math.degrees(ang))
+
+
+def test_storage_box_at_its_traction_limit_stalls_at_every_heading() -> None:
+    """60 kg box at friction 0.5: its drag exceeds the traction (storage_box README), and the health report says
+    so whichever way the world points."""
+    cmds = [(0.4, 0.0)] * 100
+    stalls = [
+        _body_frame_run("storage_box", (*SHIFT_M, math.radians(h)), cmds, payload_kg=60.0, friction=0.5)[1]
+        for h in (0.0, 22.5, 45.0)
+    ]
+    assert stalls == [True, True, True]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("trailer", TRAILERS)
+def test_straight_tow_over_the_pavers_has_the_same_statistics_at_any_heading(trailer: str) -> None:
+    """Bumpy pavers (axis-aligned, not rotated with the run), 20 kg, 0.8 m/s for 15 s through the arena's centre at
+    headings 0 / 22.5 / 45 / 90 deg: the distance along the heading agrees within 1 %, the run stays within 0.1 m of
+    its line and the drive tyres' mean slip is below 1 cm/s. Measured (trolley, flight case): 11.33-11.36 m, 4-42 mm
+    aside, 0.8-2.1 mm/s."""
+    from datagen.config import DatagenConfig
+    from datagen.rollout import arena
+
+    cfg = TwinConfig(
+        trailer=trailer,
+        payload_kg=20.0,
+        terrain="bumpy",
+        seed=3,
+        lidar=False,
+        random_castors=False,
+        noise=NoiseConfig.zero(),
+    )
+    home, _ = arena(Twin(cfg), DatagenConfig())
+    along, aside, slip = [], [], []
+    for heading_deg in (0.0, 22.5, 45.0, 90.0):
+        h = math.radians(heading_deg)
+        x0, y0 = home[0] - 6.0 * math.cos(h), home[1] - 6.0 * math.sin(h)
+        tw = Twin(dataclasses.replace(cfg, start=(x0, y0, h)))
+        tw.reset()
+        s = []
+        for _ in range(150):
+            tw.step(0.8, 0.0)
+            s.append(tw.health_report().slip_speed_m_s)
+        st = tw.state_true()
+        dx, dy = st[0] - x0, st[1] - y0
+        along.append(math.cos(h) * dx + math.sin(h) * dy)
+        aside.append(abs(-math.sin(h) * dx + math.cos(h) * dy))
+        slip.append(float(np.mean(s)))
+    assert max(along) - min(along) < 0.01 * min(along), along
+    assert max(aside) < 0.1 and max(slip) < 0.01, (aside, slip)
