@@ -27,7 +27,7 @@ from twin.compose import (
     ground_friction_index,
     set_ground_contact_friction,
 )
-from twin.config import TwinConfig
+from twin.config import LIMIT_HITCH_MARGIN_RAD, LIMIT_SPEED_FACTOR, TwinConfig
 from twin.errors import TwinConfigError, TwinDivergedError
 from twin.health import HealthMonitor, HealthReport
 from twin.latency import RobotErrors, lidar_pose_of
@@ -38,6 +38,7 @@ from twin.params import SystemParams, params_from_model
 from twin.sensors import SensorNoise
 from twin.slider import Slider
 from twin.state import IOMEGA, IPSI, IX, IY, IZETA, STATE_DIM
+from twin.supports import apply_tyre_stiffness
 
 assert (IX, IY, IPSI, IZETA, IOMEGA) == (0, 1, 2, 3, 4)  # Twin._observe builds the state in this order
 
@@ -112,6 +113,7 @@ class Twin:
         self.data = mujoco.MjData(self.model)
         m, ids = self.model, self.ids
         mujoco.mj_setConst(m, self.data)
+        apply_tyre_stiffness(m)
         self.params: SystemParams = params_from_model(m, cfg.trailer, cfg.control_dt_s)
         p = self.params
         self._n_physics = round(cfg.control_dt_s / cfg.physics_dt_s)
@@ -132,6 +134,15 @@ class Twin:
             N.numeric(m, N.NUM_DRIVE_I_MAX),
             cfg.control_dt_s / self._n_sub,
         )
+        # near the limits (hitch at its stop, the vehicle above its commanded speed limit) each physics step is
+        # divided into cfg.limit_substeps (docs/twin.md "Physics step: limits")
+        self._fine = cfg.limit_substeps
+        self._dt = float(m.opt.timestep)
+        self._dt_fine = self._dt / self._fine
+        self._fine_hitch_rad = p.hitch_limit_rad - LIMIT_HITCH_MARGIN_RAD
+        # the 4 ms step is validated to 10 % above the commanded speed limit (tests/test_twin_tyre.py)
+        self._fine_speed2 = (LIMIT_SPEED_FACTOR * p.max_speed_m_s) ** 2
+        self._root_dof = ids.root_dof
         self._errors: RobotErrors | None = None  # twin.latency (cfg.errors), built in reset()
         self._lidar = (
             Lidar(m, ids.lidar_site, cfg.lidar_beams, cfg.lidar_range_min_m, cfg.lidar_range_max_m)
@@ -192,6 +203,7 @@ class Twin:
         loads = apply_payload(self.model, self.ids, new_cfg.payload_kg, new_cfg.payload_position_m)
         self.cfg = new_cfg
         mujoco.mj_setConst(self.model, self.data)
+        apply_tyre_stiffness(self.model)
         self.params = params_from_model(self.model, self.cfg.trailer, self.cfg.control_dt_s)
         self._wheel_loads = WheelLoads(self.model, self.ids.trailer_wheels, loads)
 
@@ -296,7 +308,12 @@ class Twin:
                 self._update_patches()
             if slider is not None:
                 slider.refresh(d)
-            mujoco.mj_step(m, d, nstep=sub)
+            if self._fine > 1 and self._near_limit(d):
+                m.opt.timestep = self._dt_fine
+                mujoco.mj_step(m, d, nstep=sub * self._fine)
+                m.opt.timestep = self._dt
+            else:
+                mujoco.mj_step(m, d, nstep=sub)
             if mon.active:  # contacts can matter in this control step (CollisionMonitor.begin_step)
                 mon.latch(d)
             if err is not None:  # positions of this instant (mj_step leaves them a physics step behind)
@@ -309,6 +326,14 @@ class Twin:
         return self._observe()
 
     # ------------------------------------------------------------------ internals
+    def _near_limit(self, d: mujoco.MjData) -> bool:
+        """The hitch within LIMIT_HITCH_MARGIN_RAD of its stop, or the vehicle above LIMIT_SPEED_FACTOR x its speed
+        limit."""
+        if abs(d.qpos[self.ids.hitch_yaw_qpos]) > self._fine_hitch_rad:
+            return True
+        q, r = d.qvel, self._root_dof
+        return q[r] * q[r] + q[r + 1] * q[r + 1] > self._fine_speed2
+
     def _check_diverged(self, when: str | None) -> None:
         """``when``: where in the episode (None: the end of the control step being taken)."""
         wn = self._warning_number

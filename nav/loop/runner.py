@@ -76,8 +76,9 @@ PARTIAL_MCAP_NAME = "run.partial.mcap"  # the bag of a run stopped by SIGINT/SIG
 
 def earlier_run_outputs(out: Path) -> set[str]:
     """Names of the files the run recorded in ``out/result.json`` wrote (result.json, config.json and
-    run.mcap, which every finished run writes, and its ``outputs``); empty when there is no such record. A member of RUN_FILES that is not in
-    it was written by someone else (``nav replay`` writes a run.rrd beside the bag): never deleted."""
+    run.mcap, which every finished run writes, and its ``outputs``); empty when there is no such record.
+    A member of RUN_FILES that is not in it was written by someone else (``nav replay`` writes a
+    run.rrd beside the bag): never deleted."""
     try:
         res = json.loads((out / RESULT_NAME).read_text())
     except (OSError, ValueError):
