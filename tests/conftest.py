@@ -57,3 +57,20 @@ def require_loopback_only() -> list[str]:
 @pytest.fixture
 def loopback_only():
     return require_loopback_only()
+
+
+@pytest.fixture
+def dds_env(monkeypatch):
+    """For a test that speaks DDS: the loopback-only namespace checked; Cyclone on the shipped
+    loopback configuration (CYCLONEDDS_URI unset: our code picks the file), a DDS domain of this
+    test's own, this checkout on the path of every subprocess. Returns the environment."""
+    import os
+    import random
+    from pathlib import Path
+
+    require_loopback_only()
+    monkeypatch.delenv("CYCLONEDDS_URI", raising=False)
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 230)))
+    monkeypatch.setenv("PYTHONPATH", str(Path(__file__).resolve().parents[1]))
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    return dict(os.environ)

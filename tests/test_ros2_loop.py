@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
-import random
 import signal
 import subprocess
 import sys
@@ -21,25 +19,12 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import require_loopback_only
 
 REPO = Path(__file__).resolve().parents[1]
 SCEN = REPO / "scenarios"
 PY = sys.executable
 
 pytestmark = pytest.mark.slow
-
-
-@pytest.fixture
-def dds_env(monkeypatch):
-    """Loopback config by default (CYCLONEDDS_URI unset: our code picks the shipped file), a DDS
-    domain of this test's own, this checkout on the path of every subprocess; loopback-only namespace."""
-    require_loopback_only()
-    monkeypatch.delenv("CYCLONEDDS_URI", raising=False)
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 230)))
-    monkeypatch.setenv("PYTHONPATH", str(REPO))
-    monkeypatch.setenv("OMP_NUM_THREADS", "1")
-    return dict(os.environ)
 
 
 def _short_scenario(tmp_path: Path, time_limit_s: float) -> Path:

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -22,7 +21,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import require_loopback_only
+from test_ros2_loop import _serve
 
 REPO = Path(__file__).resolve().parents[1]
 SCEN = REPO / "scenarios"
@@ -43,18 +42,13 @@ cmd_vel = "/relay/cmd_vel"
 
 
 @pytest.fixture
-def env(monkeypatch):
-    """One DDS domain per test; Cyclone on the shipped loopback configuration (CYCLONEDDS_URI unset),
-    rclpy on Fast DDS with the shipped loopback-only profile; inside the loopback-only namespace."""
-    require_loopback_only()
+def env(dds_env, monkeypatch):
+    """dds_env (conftest: loopback-only namespace, a DDS domain per test, Cyclone on the shipped
+    loopback configuration) plus rclpy on Fast DDS with the shipped loopback-only profile."""
     try:
         import rclpy  # noqa: F401  (make install installs it: the ros2 extra)
     except ImportError as exc:
         pytest.fail(f"rclpy is not importable ({exc}): make install installs it (pyproject.toml, extra ros2)")
-    monkeypatch.delenv("CYCLONEDDS_URI", raising=False)
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 230)))
-    monkeypatch.setenv("PYTHONPATH", str(REPO))
-    monkeypatch.setenv("OMP_NUM_THREADS", "1")
     monkeypatch.setenv("AMENT_PREFIX_PATH", sys.prefix)
     monkeypatch.setenv("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     monkeypatch.setenv("FASTDDS_DEFAULT_PROFILES_FILE", str(REPO / "ros2wire" / "resources" / "fastdds-loopback.xml"))
@@ -74,23 +68,25 @@ def _result(proc: subprocess.Popen, timeout: float = 60.0) -> dict:
     return json.loads(out.strip().splitlines()[-1])
 
 
-def _serve(env: dict, scenario: Path, report: Path, *extra: str) -> subprocess.Popen:
-    return subprocess.Popen(
-        [PY, "-m", "twin", "serve", str(scenario), "--report", str(report), "--quiet", *extra],
-        cwd=REPO,
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-
-
 def _stop(proc: subprocess.Popen, report: Path | None = None) -> tuple[dict, str]:
     if proc.poll() is None:
         proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 0, err[-2000:]
     return (json.loads(report.read_text()) if report is not None else {}), err
+
+
+def _static_mount():
+    """The laser mount on /tf_static, as a robot's robot_state_publisher sends it (the rclpy wheels
+    have no tf2_msgs, so the project's own node stands in); close it after the test."""
+    from ros2wire import msgs
+    from ros2wire.dds import STATIC_TF_WRITER, Node
+
+    node = Node("robot_state_publisher")
+    node.publisher("/tf_static", "tf2_msgs/msg/TFMessage", qos=STATIC_TF_WRITER).publish(
+        msgs.tf_msg([msgs.transform_stamped(time.time_ns(), "base_link", "laser", 0.3, 0.0, 0.0)])
+    )
+    return node
 
 
 def _scenario(tmp_path: Path, extra: str = "", time_limit_s: float | None = None, name: str = "scenario") -> Path:
@@ -194,13 +190,8 @@ def test_nav_run_through_an_rclpy_relay_reaches_the_goal(tmp_path, env):
 
 def test_nav_declares_robot_lost_when_an_rclpy_robot_goes_silent(tmp_path, env):
     """An rclpy robot of fixed messages stops publishing 6 s in: robot_lost within 1 s, zero command out."""
-    from ros2wire import msgs
-    from ros2wire.dds import STATIC_TF_WRITER, Node
 
-    static = Node("robot_state_publisher")  # the laser mount, as robot_state_publisher sends it
-    static.publisher("/tf_static", "tf2_msgs/msg/TFMessage", qos=STATIC_TF_WRITER).publish(
-        msgs.tf_msg([msgs.transform_stamped(time.time_ns(), "base_link", "laser", 0.3, 0.0, 0.0)])
-    )
+    static = _static_mount()
     robot = _peer(env, "robot", "--seconds", "30", "--silent-after", "6", "--name", "fake_robot")
     try:
         scen = _scenario(tmp_path, '\n[ros2]\ncommand = "twist"\n', time_limit_s=40.0)
@@ -237,15 +228,10 @@ def test_qos_matrix_nav_hears_rclpy_publishers_and_commands_reach_rclpy(env, odo
     command writer -> rclpy subscribers reliable and best effort."""
     from nav.io.ros2_io import Ros2Config, Ros2IO
     from nav.io.types import Command
-    from ros2wire import msgs
-    from ros2wire.dds import STATIC_TF_WRITER, Node
     from ros2wire.robot import robot_topics
     from twin.params import system_params
 
-    static = Node("robot_state_publisher")
-    static.publisher("/tf_static", "tf2_msgs/msg/TFMessage", qos=STATIC_TF_WRITER).publish(
-        msgs.tf_msg([msgs.transform_stamped(time.time_ns(), "base_link", "laser", 0.3, 0.0, 0.0)])
-    )
+    static = _static_mount()
     robot = _peer(env, "robot", "--seconds", "12", "--odom-qos", odom_qos, "--scan-qos", scan_qos, "--cmd-qos", cmd_qos)
     io = Ros2IO(
         system_params("platform_trolley", 5.0),

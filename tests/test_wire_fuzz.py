@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import random
 import subprocess
 import sys
 import time
@@ -59,15 +58,6 @@ EXPECTED: dict[str, str | None] = {
     "stamps_future": "bad_pose",  # every input refused at once: the pose is named first
 }
 assert set(EXPECTED) == set(FAULTS)
-
-
-@pytest.fixture
-def dds_env(monkeypatch):
-    monkeypatch.delenv("CYCLONEDDS_URI", raising=False)  # the shipped loopback-only configuration
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 230)))
-    monkeypatch.setenv("PYTHONPATH", str(REPO))
-    monkeypatch.setenv("OMP_NUM_THREADS", "1")
-    return dict(os.environ)
 
 
 def _scenario(tmp_path: Path, time_limit_s: float) -> Path:

@@ -52,7 +52,15 @@ def stiffness_rule_loads_n(
 def support_points_xy(m: mujoco.MjModel, d: mujoco.MjData, support_geoms: tuple[int, ...]) -> np.ndarray:
     """Each support's contact point (mean over its contacts), or its geom centre where it does not touch."""
     pts = np.array([d.geom_xpos[g, :2] for g in support_geoms], dtype=float)
-    acc = np.zeros_like(pts)
+    acc, count = _contact_sums(d, support_geoms)
+    touching = count > 0
+    pts[touching] = acc[touching] / count[touching, None]
+    return pts
+
+
+def _contact_sums(d: mujoco.MjData, support_geoms: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Per support: the sum of its contacts' xy points and how many contacts it has."""
+    acc = np.zeros((len(support_geoms), 2))
     count = np.zeros(len(support_geoms))
     index = {gid: k for k, gid in enumerate(support_geoms)}
     for i in range(d.ncon):
@@ -61,9 +69,7 @@ def support_points_xy(m: mujoco.MjModel, d: mujoco.MjData, support_geoms: tuple[
         if k >= 0:
             acc[k] += c.pos[:2]
             count[k] += 1
-    touching = count > 0
-    pts[touching] = acc[touching] / count[touching, None]
-    return pts
+    return acc, count
 
 
 def trailer_weight_and_cog(
@@ -95,33 +101,12 @@ def lever_rule_loads_n(
 ) -> tuple[np.ndarray, float]:
     """Lever-rule loads of the trailer's supports (at their contact points in ``d``) and the hitch's
     vertical load (N), for the rig at rest in ``d`` (kinematics computed)."""
-    g = float(-m.opt.gravity[2]) if gravity_m_s2 is None else gravity_m_s2
     # contact points of the supports (one per support; mean if several)
-    pts = np.zeros((len(support_geoms), 2))
-    count = np.zeros(len(support_geoms))
-    index = {gid: k for k, gid in enumerate(support_geoms)}
-    for i in range(d.ncon):
-        c = d.contact[i]
-        k = index.get(int(c.geom2), index.get(int(c.geom1), -1))
-        if k >= 0:
-            pts[k] += c.pos[:2]
-            count[k] += 1
+    pts, count = _contact_sums(d, support_geoms)
     if np.any(count == 0):
         raise ValueError("a trailer support is not in contact: no lever rule")
     pts /= count[:, None]
-    # tow bar: uniform bar between the hitch (its body origin) and the clevis (the trailer's pitch joint)
-    hitch = d.xpos[tow_bar_body, :2]
-    clevis = d.xanchor[m.joint(N.HITCH_PITCH_JOINT).id, :2]
-    bar_w = float(m.body_mass[tow_bar_body]) * g
-    bar_cg = d.xipos[tow_bar_body, :2]
-    length = float(np.linalg.norm(clevis - hitch))
-    frac_clevis = float(np.dot(bar_cg - hitch, clevis - hitch)) / length**2
-    hitch_n = bar_w * (1.0 - frac_clevis)
-    # trailer subtree (body, wheels, payload) + the bar's clevis share
-    w_tr = float(m.body_subtreemass[trailer_body]) * g
-    cog_tr = d.subtree_com[trailer_body, :2]
-    w = w_tr + bar_w * frac_clevis
-    cog = (w_tr * cog_tr + bar_w * frac_clevis * clevis) / w
+    w, cog, hitch_n = trailer_weight_and_cog(m, d, tow_bar_body, trailer_body, gravity_m_s2)
     return plane_lever_rule_n(pts, w, cog), hitch_n
 
 
