@@ -85,3 +85,95 @@ def run_astar_bench(
         "path_length_m": float(np.median(lengths)) if lengths else float("nan"),
         "expansions": int(np.median(expansions)) if expansions else 0,
     }
+
+
+# ---- random-box maps (issue 25): map size in cells at 0.1 m, box cover, 30 m start-goal ----------
+MAPS: tuple[tuple[int, float], ...] = ((384, 0.07), (384, 0.17), (587, 0.07), (587, 0.17))
+MAP_RESOLUTION_M = 0.1
+START_GOAL_M = 30.0
+KEEP_CLEAR_M = 3.0  # no box centre this close to the start's or the goal's train (they must be free)
+
+
+def box_map(
+    cells: int, cover: float, seed: int, params: SystemParams, resolution_m: float = MAP_RESOLUTION_M
+) -> tuple[OccupancyGrid, np.ndarray, np.ndarray]:
+    """A walled square of ``cells`` x ``cells`` at ``resolution_m`` covered to ``cover`` (fraction of
+    cells) by random boxes (0.4-2.0 m sides, any yaw); start (rear axle) and trailer goal 30 m apart
+    through the centre in a random direction, both facing along it, their trains kept clear."""
+    rng = np.random.default_rng(seed)
+    side = cells * resolution_m
+    grid = OccupancyGrid.empty((0.0, 0.0), (side, side), resolution_m).with_border()
+    u = rng.uniform(-np.pi, np.pi)
+    e = np.array([np.cos(u), np.sin(u)])
+    centre = np.full(2, 0.5 * side)
+    start = np.array([*(centre - 0.5 * START_GOAL_M * e), u])
+    tgoal = np.array([*(centre + 0.5 * START_GOAL_M * e), u])
+    back = params.l_fh_m + params.l_hr_m  # the rear axle to the trailer centre
+    keep = [start[:2], start[:2] - back * e, tgoal[:2], tgoal[:2] + back * e]
+    occ = grid.occupied
+    boxes: list[tuple[float, ...]] = []
+    while occ.mean() < cover:
+        b = (rng.uniform(0, side), rng.uniform(0, side), rng.uniform(-np.pi, np.pi), *rng.uniform(0.4, 2.0, 2))
+        if min(float(np.hypot(b[0] - k[0], b[1] - k[1])) for k in keep) < KEEP_CLEAR_M:
+            continue
+        boxes.append(b)
+        if len(boxes) % 16 == 0:
+            occ = grid.with_boxes(np.array(boxes)).occupied
+    return grid.with_boxes(np.array(boxes)), start, tgoal
+
+
+def run_map_bench(
+    params: SystemParams | None = None,
+    cfg: PlannerConfig = PlannerConfig(),
+    maps: tuple[tuple[int, float], ...] = MAPS,
+    seeds: int = 20,
+    baseline_seeds: int = 5,
+) -> dict:
+    """Per map: median / p90 plan time (ms) and solved count over ``seeds`` random-box maps with the
+    planner's search core (nav.planner.native, as TRAILER_TWIN_PLANNER says); the pure-Python search
+    on the first ``baseline_seeds`` of each for the cost per expansion before and after (search-loop
+    time / expansions, same problems, same process) and whether the paths are the same."""
+    if params is None:
+        from twin.params import system_params  # type: ignore[attr-defined]
+
+        params = system_params("platform_trolley")
+    fast, slow = HybridAStar(params, cfg), HybridAStar(params, cfg)
+    slow.core = "python"
+    out: dict = {"maps": {}}
+    loop = {"core": [0.0, 0], "python": [0.0, 0]}  # [search-loop seconds, expansions] on the baseline problems
+    same = compared = 0
+    warm = box_map(maps[0][0], maps[0][1], 0, params)
+    fast.plan(warm[0], warm[1], trailer_goal_to_vehicle_goal(warm[2], params))  # build / load the core, tables
+    for cells, cover in maps:
+        times, solved, expansions = [], 0, []
+        for seed in range(seeds):
+            grid, start, tgoal = box_map(cells, cover, seed, params)
+            goal = trailer_goal_to_vehicle_goal(tgoal, params)
+            t = time.perf_counter()
+            path = fast.plan(grid, start, goal)
+            times.append((time.perf_counter() - t) * 1e3)
+            solved += path is not None
+            expansions.append(fast.last_expansions)
+            if seed < baseline_seeds:
+                loop["core"][0] += fast.last_search_s
+                loop["core"][1] += fast.last_expansions
+                ref = slow.plan(grid, start, goal, wall_budget_s=np.inf)
+                loop["python"][0] += slow.last_search_s
+                loop["python"][1] += slow.last_expansions
+                compared += 1
+                same += (ref is None and path is None) or (
+                    ref is not None and path is not None and np.array_equal(ref.poses, path.poses)
+                )
+        out["maps"][f"{cells}_{round(100 * cover)}pct"] = {
+            "median": float(np.median(times)),
+            "p90": float(np.percentile(times, 90)),
+            "solved": solved,
+            "seeds": seeds,
+            "expansions_median": float(np.median(expansions)),
+        }
+    us = {k: 1e6 * s / max(n, 1) for k, (s, n) in loop.items()}
+    out["expansion_us"] = us
+    out["expansion_speedup"] = us["python"] / us["core"] if us["core"] > 0 else float("nan")
+    out["same_path_as_python"] = f"{same}/{compared}"
+    out["core"] = "c" if fast.last_core == "c" else "python"
+    return out

@@ -15,20 +15,15 @@ from __future__ import annotations
 
 import hashlib
 import os
-import subprocess
-import tempfile
 from pathlib import Path
 
 import casadi as ca
 
-from ttutil.progress import Waiting
+from ttutil.cbuild import build_shared_library, cache_root
+
+__all__ = ["cache_root", "compile_functions", "problem_key"]
 
 CODEGEN_VERSION = "1"  # bump when the generation recipe below changes
-
-
-def cache_root() -> Path:
-    root = os.environ.get("TRAILER_TWIN_CACHE")
-    return Path(root) if root else Path.home() / ".cache" / "trailer-twin"
 
 
 def problem_key(functions: list[ca.Function], flags: tuple[str, ...]) -> str:
@@ -54,35 +49,28 @@ def compile_functions(
     A compile says so on stderr when :mod:`ttutil.progress` is on (``nav run``): "compiling the MPC for
     ``label`` (once, cached in DIR)" with a spinner on a terminal, start and done lines otherwise."""
     key = problem_key(functions, flags)
-    folder = cache_root() / "mpc" / key
-    lib = folder / f"{name}.so"
     if key in _LOADED:
-        return _LOADED[key], key, lib
-    if not lib.exists():
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-        except OSError:  # read-only home (some CI sandboxes): build under the temp folder instead
-            folder = Path(tempfile.gettempdir()) / "trailer-twin" / "mpc" / key
-            lib = folder / f"{name}.so"
-            folder.mkdir(parents=True, exist_ok=True)
-    if not lib.exists():
-        what = f"compiling the MPC{' for ' + label if label else ''} (once, cached in {folder.parent})"
-        with Waiting(what, prefix="nav: ", done="MPC compiled"), tempfile.TemporaryDirectory(dir=folder) as tmp:
-            cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
-            for f in functions:
-                cg.add(f)
-            cg.generate(tmp + os.sep)
-            src = Path(tmp) / f"{name}.c"
-            out_tmp = Path(tmp) / f"{name}.so"
-            cmd = [os.environ.get("CC", "gcc"), *flags, str(src), "-o", str(out_tmp), "-lm"]
-            res = subprocess.run(cmd, capture_output=True, text=True)
-            if res.returncode != 0:
-                last = (res.stderr.strip().splitlines() or ["no compiler output"])[-1]
-                raise RuntimeError(f"MPC code compilation failed ({cmd[0]}): {last}")
-            os.replace(out_tmp, lib)
-        BUILD_COUNT["compiled"] += 1
-    else:
-        BUILD_COUNT["loaded_from_disk"] += 1
+        return _LOADED[key], key, cache_root() / "mpc" / key / f"{name}.so"
+
+    def write(tmp: Path) -> list[Path]:
+        cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        for f in functions:
+            cg.add(f)
+        cg.generate(str(tmp) + os.sep)
+        return [tmp / f"{name}.c"]
+
+    where = cache_root() / "mpc"
+    lib, compiled = build_shared_library(
+        "mpc",
+        key,
+        name,
+        write,
+        flags,
+        what="MPC code",
+        waiting=f"compiling the MPC{' for ' + label if label else ''} (once, cached in {where})",
+        done="MPC compiled",
+    )
+    BUILD_COUNT["compiled" if compiled else "loaded_from_disk"] += 1
     loaded = {f.name(): ca.external(f.name(), str(lib)) for f in functions}
     _LOADED[key] = loaded
     return loaded, key, lib

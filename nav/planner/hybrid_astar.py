@@ -39,6 +39,7 @@ from dataclasses import replace
 import numpy as np
 
 from nav.perception.grid import OccupancyGrid
+from nav.planner import native
 from nav.planner.collision import FootprintChecker
 from nav.planner.config import PlannerConfig
 from nav.planner.dubins import dubins_length_scalar, dubins_path_scalar, sample_dubins
@@ -49,6 +50,7 @@ from twin.geometry import trailer_circles, vehicle_circles
 from twin.params import SystemParams
 
 TWO_PI = 2.0 * math.pi
+_PYTHON = object()  # _search_native's answer where the compiled core hands the search back
 
 
 def _wrap(a: float) -> float:
@@ -203,7 +205,12 @@ class HybridAStar:
         self.kappa_max_vehicle = math.tan(params.max_steer_rad) / params.wheelbase_m
         self._prims: dict[tuple[bool, bool], _Primitives] = {}
         self.last_failure = ""  # why the last plan() returned None
+        # the search core: "auto", "c", "python", or None for TRAILER_TWIN_PLANNER (nav.planner.native)
+        self.core: str | None = None
         self.last_expansions = 0
+        self.last_search_s = 0.0  # wall time of the last plan()'s search loops (without map set-up)
+        self.last_core = ""  # the core that ran the last search: "c" or "python"
+        self._t_loop: float | None = None
 
     # ---- limits -------------------------------------------------------------------------------
     def kappa_max(self, trailer_aware: bool = True) -> float:
@@ -285,8 +292,16 @@ class HybridAStar:
         def left_s() -> float:  # the wall-clock safety net covers all the searches of this call
             return max(0.0, t_end - time.perf_counter())
 
+        self.last_search_s = 0.0
+
+        def loop_done() -> None:
+            if self._t_loop is not None:
+                self.last_search_s += time.perf_counter() - self._t_loop
+                self._t_loop = None
+
         for rev in tries:
             path = self._search(grid, start_pose, goal_pose, trailer_aware, start_zeta_rad, left_s(), None, rev)
+            loop_done()
             total += self.last_expansions
             if path is None:
                 failures.append(self.last_failure)
@@ -297,6 +312,7 @@ class HybridAStar:
                 # the same search against the walkers' predictions; taken only when its detour is
                 # short (a longer one would be a loop to kill time: waiting, the yielding, is better)
                 aware = self._search(grid, start_pose, goal_pose, trailer_aware, start_zeta_rad, left_s(), mv, rev)
+                loop_done()
                 total += self.last_expansions
                 if aware is not None and aware.length_m <= path.length_m + self.cfg.mover_max_detour_m:
                     path = replace(aware, n_movers=len(mv.m))
@@ -387,6 +403,31 @@ class HybridAStar:
             return (iyaw * ncy + iy) * ncx + ix
 
         n_keys = cfg.yaw_bins * ncy * ncx
+        self._t_loop = time.perf_counter()
+        self.last_core = "python"
+        if mv is None and native.available(self.core):
+            self.last_core = "c"
+            res = self._search_native(
+                t0,
+                wall_s,
+                chk,
+                h2d,
+                prim,
+                start,
+                zeta0,
+                pre_goal,
+                lead,
+                trailer_aware,
+                start_margin,
+                r_shot,
+                r_heur,
+                cell_m,
+                yaw_res,
+                n_keys,
+            )
+            if res is not _PYTHON:
+                return res  # type: ignore[return-value]
+            self.last_core = "python"
         closed = np.zeros(n_keys, dtype=bool)
         best_g = np.full(n_keys, np.inf)
 
@@ -515,6 +556,169 @@ class HybridAStar:
                 seg.append((cx, cy, cyaw, cz, p))  # references; sliced only for the final path
                 heapq.heappush(heap, (gn + cfg.heuristic_weight * h[j], len(px_) - 1))
         return self._fail("search space exhausted (goal unreachable)", expansions)
+
+    def _search_native(
+        self,
+        t0,
+        wall_s,
+        chk,
+        h2d,
+        prim,
+        start,
+        zeta0,
+        pre_goal,
+        lead,
+        trailer_aware,
+        start_margin,
+        r_shot,
+        r_heur,
+        cell_m,
+        yaw_res,
+        n_keys,
+    ):
+        """The search loop of ``_search`` (without movers) in the compiled core: the same nodes in
+        the same order. The winning node's tail is made again here by ``_straight_to`` / ``_shot``;
+        where the core hands the search back (an index Python would wrap, a full node store, a tail
+        Python would refuse), returns ``_PYTHON`` and the Python loop runs."""
+        cfg = self.cfg
+        n_prim, n_samp = prim.dx.shape
+        max_nodes = 1 + cfg.max_expansions * n_prim
+        ox, oy = chk.grid.origin_xy
+        ncy, ncx = h2d.shape
+        ext = chk.grid.occupied.shape
+        diag = math.hypot(ext[0], ext[1]) * chk.grid.resolution_m
+        scratch = int(math.ceil((diag + 8.0 * math.pi * r_shot) / cfg.path_spacing_m)) + 16
+        px = np.empty(max_nodes)
+        py, pyaw, pz, pg = np.empty(max_nodes), np.empty(max_nodes), np.empty(max_nodes), np.empty(max_nodes)
+        parent = np.empty(max_nodes, dtype=np.int64)
+        pk = np.empty(max_nodes, dtype=np.int64)
+        depth = np.empty(max_nodes, dtype=np.int64)
+        px[0], py[0], pyaw[0], pz[0], pg[0] = start[0], start[1], start[2], zeta0, 0.0
+        parent[0], pk[0], depth[0] = -1, prim.start_row, 0
+        table = prim.theta.table if prim.theta is not None else np.zeros((2, n_prim, n_samp))
+        dtheta = float(prim.theta.dtheta) if prim.theta is not None else 1.0
+        doubles = {
+            "x0": chk._x0,
+            "y0": chk._y0,
+            "inv_res": chk._inv_res,
+            "ox": ox,
+            "oy": oy,
+            "cell_m": cell_m,
+            "gx": pre_goal[0],
+            "gy": pre_goal[1],
+            "gyaw": pre_goal[2],
+            "goal_tol": cfg.goal_tolerance_m,
+            "goal_yaw_tol": cfg.goal_yaw_tolerance_rad,
+            "shot_always": cfg.shot_always_within_m,
+            "dubins_within": cfg.dubins_heuristic_within_m,
+            "step_m": cfg.step_m,
+            "heuristic_weight": cfg.heuristic_weight,
+            "safety_margin": cfg.safety_margin_m,
+            "reverse_margin": cfg.reverse_margin_m,
+            "start_margin": start_margin,
+            "r_vehicle": self.vehicle.radius_m,
+            "r_trailer": self.trailer.radius_m,
+            "clear_w": cfg.clearance_cost * cfg.step_m,
+            "clear_pref": max(cfg.preferred_clearance_m, 1e-6),
+            "yaw_res": yaw_res,
+            "r_shot": r_shot,
+            "r_heur": r_heur,
+            "theta_max": self.theta_max(),
+            "theta_rev": self.theta_max_reverse(),
+            "path_spacing": cfg.path_spacing_m,
+            "l_fh": self.params.l_fh_m,
+            "l_hr": self.params.l_hr_m,
+            "l_pivot": self.params.l_pivot_m,
+            "dtheta": dtheta,
+            "deadline": t0 + wall_s,
+        }
+        ints = {
+            "nx": chk._nx,
+            "ny": chk._ny,
+            "ncx": ncx,
+            "ncy": ncy,
+            "n_keys": n_keys,
+            "yaw_bins": cfg.yaw_bins,
+            "n_prim": n_prim,
+            "n_samp": n_samp,
+            "n_vc": len(self.vehicle.offsets_m),
+            "n_tc": len(prim.t_off),
+            "n_theta": table.shape[0],
+            "max_expansions": cfg.max_expansions,
+            "shot_every": cfg.shot_every,
+            "start_relax_depth": cfg.start_relax_depth,
+            "trailer_aware": int(bool(trailer_aware)),
+            "prim_rev": int(bool(np.any(prim.signs < 0))),
+            "max_nodes": max_nodes,
+            "scratch": scratch,
+        }
+        f64 = np.float64
+        arrays = {
+            "padded": np.ascontiguousarray(chk._padded, dtype=f64),
+            "h2d": np.ascontiguousarray(h2d, dtype=f64),
+            "dx": prim.dx,
+            "dy": prim.dy,
+            "dyaw": prim.dyaw,
+            "vx": prim.vx,
+            "vy": prim.vy,
+            "hx": prim.hx,
+            "hy": prim.hy,
+            "t_off": np.ascontiguousarray(prim.t_off, dtype=f64),
+            "t_off_raw": np.ascontiguousarray(self.trailer.offsets_m, dtype=f64),
+            "v_off": np.ascontiguousarray(self.vehicle.offsets_m, dtype=f64),
+            "signs": prim.signs,
+            "base_cost": prim.base_cost,
+            "change_cost": prim.change_cost,
+            "theta_table": table,
+            "px": px,
+            "py": py,
+            "pyaw": pyaw,
+            "pz": pz,
+            "pg": pg,
+            "parent": parent,
+            "pk": pk,
+            "depth": depth,
+            "closed": np.zeros(n_keys, dtype=np.uint8),
+            "best_g": np.empty(n_keys),  # read only where the core has written it (closed == 1)
+            "heap_f": np.empty(max_nodes),
+            "heap_i": np.empty(max_nodes, dtype=np.int64),
+            "scratch": np.empty(7 * scratch),
+        }
+        for name in ("dx", "dy", "dyaw", "vx", "vy", "hx", "hy", "signs", "base_cost", "change_cost", "theta_table"):
+            arrays[name] = np.ascontiguousarray(arrays[name], dtype=f64)
+        status, expansions, i, _ = native.run(doubles, ints, arrays)
+        if status == native.BUDGET:
+            return self._fail(f"expansion budget ({cfg.max_expansions}) spent", expansions)
+        if status == native.TIME:
+            return self._fail(f"time budget ({wall_s} s) spent", expansions)
+        if status == native.EXHAUSTED:
+            return self._fail("search space exhausted (goal unreachable)", expansions)
+        if status not in (native.FOUND_STRAIGHT, native.FOUND_SHOT):
+            return _PYTHON
+        pose, zeta = (float(px[i]), float(py[i]), float(pyaw[i])), float(pz[i])
+        theta_max = self.theta_max()
+        if status == native.FOUND_STRAIGHT:
+            tail = self._straight_to(chk, pose, zeta, pre_goal, trailer_aware, theta_max)
+        else:
+            tail = self._shot(chk, pose, zeta, pre_goal, r_shot, trailer_aware, theta_max)
+        if tail is None:
+            return _PYTHON
+        # the segments of the chain, made as the Python loop makes them when it expands each parent
+        seg: dict[int, tuple] = {}
+        j = i
+        while j > 0:
+            q = int(parent[j])
+            x, y, yaw, zq = float(px[q]), float(py[q]), float(pyaw[q]), float(pz[q])
+            c, s = math.cos(yaw), math.sin(yaw)
+            cx = x + c * prim.dx - s * prim.dy
+            cy = y + s * prim.dx + c * prim.dy
+            cyaw = yaw + prim.dyaw
+            cz = cyaw - prim.theta.lookup(_wrap(yaw - zq)) if trailer_aware and prim.theta is not None else None
+            seg[j] = (cx, cy, cyaw, cz, int(pk[j]))
+            j = q
+        return self._finish(
+            t0, i, tail, lead, parent, seg, start, zeta0, trailer_aware, chk, expansions, prim, None, 0.0
+        )
 
     def straighten(
         self,

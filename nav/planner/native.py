@@ -1,0 +1,229 @@
+"""The compiled search core of the hybrid A* (nav/planner/search_core.c), built with the system C
+compiler on first use, cached like the MPC's generated code (ttutil.cbuild: ``$TRAILER_TWIN_CACHE``
+or ``~/.cache/trailer-twin``, then ``planner/<key>/``) and called through ctypes.
+
+``TRAILER_TWIN_PLANNER`` chooses the search: ``auto`` (default: the compiled core, the Python
+search where it cannot be built or loaded, after one line on stderr), ``c`` (the compiled core or
+an error) or ``python`` (the pure-Python search, the test oracle: the same paths, slower).
+``HybridAStar.core`` overrides it per planner (the benchmark's in-run baseline).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import sys
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from ttutil.cbuild import BuildError, build_shared_library
+
+ENV = "TRAILER_TWIN_PLANNER"
+CORES = ("auto", "c", "python")
+FLAGS = ("-O2", "-fPIC", "-shared", "-std=c11", "-D_POSIX_C_SOURCE=200809L", "-ffp-contract=off", "-fno-fast-math")
+VERSION = "1"  # bump when the recipe below changes
+
+# the parameter slots of tt_search, by name; the C file gets them as enums D_*, I_*, A_*
+DOUBLES = [
+    "x0",
+    "y0",
+    "inv_res",
+    "ox",
+    "oy",
+    "cell_m",
+    "gx",
+    "gy",
+    "gyaw",
+    "goal_tol",
+    "goal_yaw_tol",
+    "shot_always",
+    "dubins_within",
+    "step_m",
+    "heuristic_weight",
+    "safety_margin",
+    "reverse_margin",
+    "start_margin",
+    "r_vehicle",
+    "r_trailer",
+    "clear_w",
+    "clear_pref",
+    "yaw_res",
+    "r_shot",
+    "r_heur",
+    "theta_max",
+    "theta_rev",
+    "path_spacing",
+    "l_fh",
+    "l_hr",
+    "l_pivot",
+    "dtheta",
+    "deadline",
+]
+INTS = [
+    "nx",
+    "ny",
+    "ncx",
+    "ncy",
+    "n_keys",
+    "yaw_bins",
+    "n_prim",
+    "n_samp",
+    "n_vc",
+    "n_tc",
+    "n_theta",
+    "max_expansions",
+    "shot_every",
+    "start_relax_depth",
+    "trailer_aware",
+    "prim_rev",
+    "max_nodes",
+    "scratch",
+]
+ARRAYS = [
+    "padded",
+    "h2d",
+    "dx",
+    "dy",
+    "dyaw",
+    "vx",
+    "vy",
+    "hx",
+    "hy",
+    "t_off",
+    "t_off_raw",
+    "v_off",
+    "signs",
+    "base_cost",
+    "change_cost",
+    "theta_table",
+    "px",
+    "py",
+    "pyaw",
+    "pz",
+    "pg",
+    "parent",
+    "pk",
+    "depth",
+    "closed",
+    "best_g",
+    "heap_f",
+    "heap_i",
+    "scratch",
+]
+
+# tt_search statuses
+FOUND_STRAIGHT, FOUND_SHOT = 1, 2
+BUDGET, TIME, EXHAUSTED, KEY_RANGE, NODES_FULL = -1, -2, -3, -4, -5
+
+_STATE: dict = {"lib": None, "error": None, "warned": False}
+
+
+def requested() -> str:
+    """The core ``TRAILER_TWIN_PLANNER`` asks for (``auto`` when unset); a bad value is an error."""
+    v = os.environ.get(ENV, "auto").strip().lower() or "auto"
+    if v not in CORES:
+        raise ValueError(f"{ENV} must be one of {', '.join(CORES)}, got {v!r}")
+    return v
+
+
+def source_text() -> str:
+    enums = []
+    for prefix, names in (("D", DOUBLES), ("I", INTS), ("A", ARRAYS)):
+        enums.append("enum { " + ", ".join(f"{prefix}_{n}" for n in names) + f", {prefix}_COUNT }};")
+    body = resources.files("nav.planner").joinpath("search_core.c").read_text()
+    return "\n".join(enums) + "\n" + body
+
+
+def _key(src: str) -> str:
+    h = hashlib.sha256()
+    for part in (VERSION, src, " ".join(FLAGS), os.environ.get("CC", "gcc")):
+        h.update(part.encode())
+    return h.hexdigest()[:20]
+
+
+def load() -> ctypes.CDLL:
+    """The compiled core (built on a cache miss); raises ``BuildError`` / ``OSError`` (one line)."""
+    if _STATE["lib"] is not None:
+        return _STATE["lib"]
+    src = source_text()
+
+    def write(tmp: Path) -> list[Path]:
+        f = tmp / "search_core.c"
+        f.write_text(src)
+        return [f]
+
+    lib_path, _ = build_shared_library(
+        "planner",
+        _key(src),
+        "search_core",
+        write,
+        FLAGS,
+        what="planner search core",
+        waiting="compiling the planner's search core (once)",
+        done="search core compiled",
+    )
+    lib = ctypes.CDLL(str(lib_path))
+    fn = lib.tt_search
+    fn.restype = ctypes.c_int64
+    fn.argtypes = [ctypes.c_void_p] * 4
+    _STATE["lib"] = lib
+    return lib
+
+
+def available(core: str | None = None) -> bool:
+    """Whether the search should run compiled: ``core`` (None: ``TRAILER_TWIN_PLANNER``) is ``c``
+    (a build failure raises) or ``auto`` and the core builds and loads (else one line on stderr,
+    once per process, and the Python search runs)."""
+    want = requested() if core is None else core
+    if want not in CORES:
+        raise ValueError(f"HybridAStar.core must be one of {', '.join(CORES)} or None, got {want!r}")
+    if want == "python":
+        return False
+    if _STATE["error"] is None:
+        try:
+            load()
+            return True
+        except (BuildError, OSError, AttributeError) as exc:
+            _STATE["error"] = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    if want == "c":
+        raise RuntimeError(f"nav.planner: compiled search core unavailable: {_STATE['error']}")
+    if not _STATE["warned"]:
+        _STATE["warned"] = True
+        print(
+            f"nav.planner: compiled search core unavailable ({_STATE['error']}); using the Python search "
+            f"(same paths, slower; {ENV}=python silences this)",
+            file=sys.stderr,
+        )
+    return False
+
+
+def reset() -> None:
+    """Forget the loaded core and any build error (tests)."""
+    _STATE.update(lib=None, error=None, warned=False)
+
+
+def _ptr(a: np.ndarray) -> int:
+    return a.ctypes.data
+
+
+def run(doubles: dict, ints: dict, arrays: dict) -> tuple[int, int, int, int]:
+    """Call tt_search; ``arrays`` are C-contiguous numpy arrays of the right dtypes (float64, int64,
+    uint8). Returns ``(status, expansions, final node, nodes)``."""
+    lib = load()
+    D = np.array([float(doubles.get(n, 0.0)) for n in DOUBLES], dtype=np.float64)
+    ints_ = np.array([int(ints[n]) for n in INTS], dtype=np.int64)
+    keep = []
+    ptrs = (ctypes.c_void_p * len(ARRAYS))()
+    for j, n in enumerate(ARRAYS):
+        a = arrays[n]
+        if not a.flags.c_contiguous:
+            a = np.ascontiguousarray(a)
+        keep.append(a)
+        ptrs[j] = _ptr(a)
+    out = np.zeros(4, dtype=np.int64)
+    lib.tt_search(_ptr(D), _ptr(ints_), ctypes.addressof(ptrs), _ptr(out))
+    del keep
+    return int(out[0]), int(out[1]), int(out[2]), int(out[3])

@@ -1,0 +1,76 @@
+"""Compile C sources into a shared library once and cache it on disk (the MPC's generated code,
+nav.mpc.codegen; the planner's search core, nav.planner.native).
+
+Folder: ``$TRAILER_TWIN_CACHE`` or ``~/.cache/trailer-twin``, then ``KIND/KEY/`` (a read-only home:
+the same under the temporary folder). The library is written under a temporary name and renamed,
+so an interrupted build never leaves a library that looks whole. The caller chooses the key: it
+must cover everything the library depends on (sources and flags).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+from ttutil.progress import Waiting
+
+__all__ = ["BuildError", "build_shared_library", "cache_root"]
+
+
+class BuildError(RuntimeError):
+    """The compiler is missing or failed; the message is one line."""
+
+
+def cache_root() -> Path:
+    root = os.environ.get("TRAILER_TWIN_CACHE")
+    return Path(root) if root else Path.home() / ".cache" / "trailer-twin"
+
+
+def library_path(kind: str, key: str, name: str) -> Path:
+    """Where ``build_shared_library`` keeps that library (it may not exist yet)."""
+    folder = cache_root() / kind / key
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError:  # read-only home (some CI sandboxes): build under the temp folder instead
+        folder = Path(tempfile.gettempdir()) / "trailer-twin" / kind / key
+        folder.mkdir(parents=True, exist_ok=True)
+    return folder / f"{name}.so"
+
+
+def build_shared_library(
+    kind: str,
+    key: str,
+    name: str,
+    write_sources: Callable[[Path], list[Path]],
+    flags: tuple[str, ...],
+    *,
+    what: str,
+    waiting: str,
+    done: str,
+) -> tuple[Path, bool]:
+    """``(library path, compiled now)``. On a cache miss ``write_sources(tmp)`` writes the C files
+    into a temporary folder and returns their paths; they are compiled with ``$CC`` (default gcc),
+    ``flags`` and ``-lm``. ``what`` names the code in the error ("MPC code"); ``waiting`` / ``done``
+    are the progress lines (:class:`ttutil.progress.Waiting`). Raises :class:`BuildError` (one line)."""
+    lib = library_path(kind, key, name)
+    if lib.exists():
+        return lib, False
+    folder = lib.parent
+    with Waiting(waiting, prefix="nav: ", done=done), tempfile.TemporaryDirectory(dir=folder) as tmp:
+        srcs = write_sources(Path(tmp))
+        out_tmp = Path(tmp) / f"{name}.so"
+        cc = os.environ.get("CC", "gcc")
+        cmd = [cc, *flags, *(str(s) for s in srcs), "-o", str(out_tmp), "-lm"]
+        try:
+            res = subprocess.run(cmd, capture_output=True, text=True)
+        except OSError as exc:  # no compiler on PATH
+            raise BuildError(f"{what} compilation failed ({cc}): {exc.strerror or exc}") from None
+        if res.returncode != 0:
+            lines = res.stderr.strip().splitlines() or ["no compiler output"]
+            first_error = next((ln.strip() for ln in lines if "error" in ln), lines[-1].strip())
+            raise BuildError(f"{what} compilation failed ({cc}): {first_error}")
+        os.replace(out_tmp, lib)
+    return lib, True
