@@ -37,6 +37,9 @@ TARGETS: tuple[tuple[str, str, float, str], ...] = (
     ("mpc_ms.median", "<=", 5.0, "ms"),
     ("mpc_ms.p99", "<=", 15.0, "ms"),
     ("hybrid_astar_ms.median", "<=", 100.0, "ms"),
+    ("hybrid_astar_ms.maps.*.p90", "<=", 200.0, "ms"),  # random-box maps, 20 seeds each (planner_bench)
+    ("hybrid_astar_ms.maps.*.solved", ">=", 19.0, "of 20"),
+    ("hybrid_astar_ms.expansion_speedup", ">=", 10.0, "x (Python/core)"),
     ("tick_ms.median", "<=", 25.0, "ms"),
     ("tick_ms.loop_tick_p99", "<=", 25.0, "ms"),  # the whole tick, planning outside it (nav.loop.async_plan)
 )
@@ -109,6 +112,28 @@ def _twin(raw: Any) -> dict:
             e["step_mj_step_us"] = _num(sp["mj_step_us"])
             e["step_parts_us"] = {str(k): _num(x) for k, x in sp.get("parts_us", {}).items()}
         out[str(t)] = e
+    return out
+
+
+def _astar(raw: Any) -> dict:
+    """The slalom courses' median, then (where measured) the random-box maps: per map median, p90,
+    solved of seeds; the cost per expansion of the compiled core and the Python search, their ratio."""
+    out: dict[str, Any] = _stats(raw, ("median",), ("hybrid_astar_ms", "astar_ms"))
+    maps = raw.get("maps") if isinstance(raw, dict) else None
+    if isinstance(maps, dict):
+        out["maps"] = {
+            str(k): {
+                "median": _num(v["median"]),
+                "p90": _num(v["p90"]),
+                "solved": int(v["solved"]),
+                "seeds": int(v["seeds"]),
+            }
+            for k, v in maps.items()
+        }
+        out["expansion_us"] = {str(k): _num(v) for k, v in raw["expansion_us"].items()}
+        out["expansion_speedup"] = _num(raw["expansion_speedup"])
+        out["same_path_as_python"] = str(raw["same_path_as_python"])
+        out["core"] = str(raw["core"])
     return out
 
 
@@ -273,12 +298,7 @@ SECTIONS: tuple[Section, ...] = (
         lambda c: _lazy("benchmarks.mpc_bench", "run_mpc_bench", model_dir=c.model_dir)(),
         lambda r: _stats(r, ("median", "p99", "obstacles"), ("mpc_ms",)),
     ),
-    Section(
-        "astar",
-        "hybrid_astar_ms",
-        lambda c: _lazy("benchmarks.planner_bench", "run_astar_bench")(),
-        lambda r: _stats(r, ("median",), ("hybrid_astar_ms", "astar_ms")),
-    ),
+    Section("astar", "hybrid_astar_ms", lambda c: _lazy("benchmarks.planner_bench", "run_planner_bench")(), _astar),
     Section(
         "tick",
         "tick_ms",
@@ -380,6 +400,17 @@ def format_table(bench: dict) -> str:
     mpc = bench.get("mpc_ms")
     if isinstance(mpc, dict) and "obstacles" in mpc:
         lines.append(f"(MPC timed with {mpc['obstacles']} obstacle circles; paper: ~20 ms with ACADOS on an i7-1165G7)")
+    ha = bench.get("hybrid_astar_ms")
+    if isinstance(ha, dict) and isinstance(ha.get("maps"), dict):
+        us = ha["expansion_us"]
+        lines.append(
+            f"hybrid A* ({ha['core']} core): {us['python']:.1f} us per expansion in Python, {us['core']:.1f} us "
+            f"compiled ({ha['expansion_speedup']:.1f}x), same paths as Python {ha['same_path_as_python']}; "
+            + ", ".join(
+                f"{k} {v['median']:.0f}/{v['p90']:.0f} ms {v['solved']}/{v['seeds']}" for k, v in ha["maps"].items()
+            )
+            + " (median/p90, solved)"
+        )
     tw = bench.get("twin")
     if isinstance(tw, dict) and "error" not in tw:
         for t, v in tw.items():

@@ -50,6 +50,12 @@ def bench_course(seed: int, resolution_m: float = 0.1) -> tuple[OccupancyGrid, n
     return grid, start, goal
 
 
+def run_planner_bench() -> dict:
+    """``make bench``'s planner section: the slalom courses (``run_astar_bench``) and the random-box
+    maps (``run_map_bench``) in one record."""
+    return {**run_astar_bench(), **run_map_bench()}
+
+
 def run_astar_bench(
     params: SystemParams | None = None,
     cfg: PlannerConfig = PlannerConfig(),
@@ -87,7 +93,7 @@ def run_astar_bench(
     }
 
 
-# ---- random-box maps (issue 25): map size in cells at 0.1 m, box cover, 30 m start-goal ----------
+# ---- random-box maps: map size in cells at 0.1 m, box cover, 30 m start-goal ---------------------
 MAPS: tuple[tuple[int, float], ...] = ((384, 0.07), (384, 0.17), (587, 0.07), (587, 0.17))
 MAP_RESOLUTION_M = 0.1
 START_GOAL_M = 30.0

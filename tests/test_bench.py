@@ -45,7 +45,15 @@ def _fake_fns(**override):
         "train": lambda: 150.0,
         "residual": lambda: {"residual_update_ms": {"median": 2.0, "p99": 4.0}},
         "mpc": lambda: {"median": 4.0, "p99": 12.0, "obstacles": 10, "max": 30.0},
-        "astar": lambda: {"median": 40.0, "p99": 90.0},
+        "astar": lambda: {
+            "median": 40.0,
+            "p99": 90.0,
+            "maps": {"384_7pct": {"median": 9.0, "p90": 15.0, "solved": 20, "seeds": 20, "expansions_median": 40}},
+            "expansion_us": {"core": 8.0, "python": 120.0},
+            "expansion_speedup": 15.0,
+            "same_path_as_python": "5/5",
+            "core": "c",
+        },
         "tick": lambda: {"median": 12.0, "p99": 20.0, "loop_tick_p99": 22.0, "scenario": "demo"},
         "dds": lambda: {
             "median": 2.5,
@@ -66,7 +74,15 @@ def test_collect_writes_exactly_the_design_keys_and_drops_extras():
     assert bench["datagen_paper_scale_s"] == 21.0 and bench["train_paper_scale_s"] == 150.0
     assert bench["residual_update_ms"] == {"median": 2.0, "p99": 4.0}
     assert bench["mpc_ms"] == {"median": 4.0, "p99": 12.0, "obstacles": 10}
-    assert bench["hybrid_astar_ms"] == {"median": 40.0}
+    assert bench["hybrid_astar_ms"] == {
+        "median": 40.0,
+        "maps": {"384_7pct": {"median": 9.0, "p90": 15.0, "solved": 20, "seeds": 20}},
+        "expansion_us": {"core": 8.0, "python": 120.0},
+        "expansion_speedup": 15.0,
+        "same_path_as_python": "5/5",
+        "core": "c",
+    }
+    assert "120.0 us per expansion in Python, 8.0 us compiled (15.0x)" in format_table(bench)
     assert bench["dds_roundtrip_ms"] == {
         "median": 2.5,
         "p99": 9.0,
