@@ -9,6 +9,7 @@ must cover everything the library depends on (sources and flags).
 
 from __future__ import annotations
 
+import contextlib
 import os
 import subprocess
 import tempfile
@@ -48,18 +49,20 @@ def build_shared_library(
     flags: tuple[str, ...],
     *,
     what: str,
-    waiting: str,
-    done: str,
+    waiting: str | None = None,
+    done: str = "done",
 ) -> tuple[Path, bool]:
     """``(library path, compiled now)``. On a cache miss ``write_sources(tmp)`` writes the C files
     into a temporary folder and returns their paths; they are compiled with ``$CC`` (default gcc),
     ``flags`` and ``-lm``. ``what`` names the code in the error ("MPC code"); ``waiting`` / ``done``
-    are the progress lines (:class:`ttutil.progress.Waiting`). Raises :class:`BuildError` (one line)."""
+    are the progress lines (:class:`ttutil.progress.Waiting`; None: a build too short to announce).
+    Raises :class:`BuildError` (one line)."""
     lib = library_path(kind, key, name)
     if lib.exists():
         return lib, False
     folder = lib.parent
-    with Waiting(waiting, prefix="nav: ", done=done), tempfile.TemporaryDirectory(dir=folder) as tmp:
+    announce = Waiting(waiting, prefix="nav: ", done=done) if waiting else contextlib.nullcontext()
+    with announce, tempfile.TemporaryDirectory(dir=folder) as tmp:
         srcs = write_sources(Path(tmp))
         out_tmp = Path(tmp) / f"{name}.so"
         cc = os.environ.get("CC", "gcc")

@@ -161,9 +161,7 @@ def load() -> ctypes.CDLL:
         "search_core",
         write,
         FLAGS,
-        what="planner search core",
-        waiting="compiling the planner's search core (once)",
-        done="search core compiled",
+        what="planner search core",  # a build of well under a second: not announced
     )
     lib = ctypes.CDLL(str(lib_path))
     fn = lib.tt_search
