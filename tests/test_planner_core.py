@@ -146,3 +146,21 @@ def test_no_compiler_falls_back_with_one_line(trolley, monkeypatch, capsys, fres
     with pytest.raises(RuntimeError) as exc:
         pl.plan(grid, start, goal)
     assert "\n" not in str(exc.value) and "compiled search core unavailable" in str(exc.value)
+
+
+def test_map_set_up_is_made_once_per_map_and_never_served_stale(trolley):
+    grid, start, tgoal = bench_course(3)
+    goal = trailer_goal_to_vehicle_goal(tgoal, trolley)
+    pl = HybridAStar(trolley)
+    a = pl.plan(grid, start, goal)
+    ((chk, heuristics),) = pl._maps.values()
+    b = pl.plan(grid, start, goal)  # a replan on the same map: the same distance transform and heuristic
+    assert len(pl._maps) == 1 and next(iter(pl._maps.values()))[0] is chk and len(heuristics) == 1
+    _same(a, b)
+    # the same map with a box on the planned path: a new entry, and the plan a fresh planner makes
+    mid = a.poses[len(a.poses) // 2]
+    blocked = grid.with_boxes([[mid[0], mid[1], 0.0, 1.0, 1.0]])
+    c = pl.plan(blocked, start, goal)
+    assert len(pl._maps) == 2
+    _same(c, HybridAStar(trolley).plan(blocked, start, goal))
+    assert c is not None and not np.array_equal(c.poses, a.poses)

@@ -31,9 +31,11 @@ using hybrid A*").
 
 from __future__ import annotations
 
+import hashlib
 import heapq
 import math
 import time
+from collections import OrderedDict
 from dataclasses import replace
 
 import numpy as np
@@ -50,6 +52,7 @@ from twin.geometry import trailer_circles, vehicle_circles
 from twin.params import SystemParams
 
 TWO_PI = 2.0 * math.pi
+_MAPS_KEPT = 4  # cropped maps whose distance transform and heuristics a planner keeps (_map)
 _PYTHON = object()  # _search_native's answer where the compiled core hands the search back
 
 
@@ -204,6 +207,7 @@ class HybridAStar:
         self.trailer = trailer_circles(params, cfg.n_trailer_circles)
         self.kappa_max_vehicle = math.tan(params.max_steer_rad) / params.wheelbase_m
         self._prims: dict[tuple[bool, bool], _Primitives] = {}
+        self._maps: OrderedDict[tuple, tuple[FootprintChecker, dict]] = OrderedDict()  # see _map
         self.last_failure = ""  # why the last plan() returned None
         # the search core: "auto", "c", "python", or None for TRAILER_TWIN_PLANNER (nav.planner.native)
         self.core: str | None = None
@@ -249,6 +253,24 @@ class HybridAStar:
 
     def checker(self, grid: OccupancyGrid) -> FootprintChecker:
         return FootprintChecker(grid, self.params, self.vehicle, self.trailer, self.cfg.safety_margin_m)
+
+    def _map(self, sub: OccupancyGrid) -> tuple[FootprintChecker, dict]:
+        """The search's view of a cropped map, made once per map content: its checker (the distance
+        transform) and its obstacle heuristics by (lattice factor, clearance, goal cell). The searches
+        of one plan (static, walker-aware, reverse) and replans on an unchanged map share them, as
+        Nav2's Smac planner reuses its obstacle heuristic; the values are the same as made afresh.
+        Keyed by the crop's origin, resolution, shape and a hash of its cells; the last few kept."""
+        digest = hashlib.blake2b(np.ascontiguousarray(sub.occupied).tobytes(), digest_size=16).digest()
+        key = (sub.origin_xy, sub.resolution_m, sub.occupied.shape, digest)
+        hit = self._maps.get(key)
+        if hit is None:
+            hit = (self.checker(sub), {})
+            self._maps[key] = hit
+            while len(self._maps) > _MAPS_KEPT:
+                self._maps.popitem(last=False)
+        else:
+            self._maps.move_to_end(key)
+        return hit
 
     # ---- public API -----------------------------------------------------------------------------
     def plan(
@@ -352,7 +374,7 @@ class HybridAStar:
                     f"{name} ({pose[0]:.2f}, {pose[1]:.2f}) outside the grid [{x0:.1f}, {x1:.1f}] x [{y0:.1f}, "
                     f"{y1:.1f}]"
                 )
-        chk = self.checker(sub)
+        chk, heuristics = self._map(sub)
 
         # goal, lead-in and pre-goal (the search target)
         if not self._poses_free(chk, goal[None], np.array([goal[2]]), trailer_aware):
@@ -368,11 +390,15 @@ class HybridAStar:
         # every body circle must pass through the same passages, so the widest one decides; one fine
         # cell of slack: a node's rear axle sits a few cm from its nearest circle centre
         body_r = max(self.vehicle.radius_m, self.trailer.radius_m if trailer_aware else 0.0)
-        free_c = coarse_free(chk.clearance, factor, body_r + cfg.safety_margin_m - sub.resolution_m)
         ox, oy = sub.origin_xy
         gcell = (int((pre_goal[1] - oy) // cell_m), int((pre_goal[0] - ox) // cell_m))
-        free_c[gcell] = True  # the pre-goal pose itself was checked exactly above
-        h2d = holonomic_cost_to_go(free_c, gcell, cell_m)
+        min_clear = body_r + cfg.safety_margin_m - sub.resolution_m
+        hkey = (factor, min_clear, gcell)
+        if hkey not in heuristics:  # the map's obstacle heuristic: once per map, goal cell and body
+            free_c = coarse_free(chk.clearance, factor, min_clear)
+            free_c[gcell] = True  # the pre-goal pose itself was checked exactly above
+            heuristics[hkey] = holonomic_cost_to_go(free_c, gcell, cell_m)
+        h2d = heuristics[hkey]
         ncy, ncx = h2d.shape
         scell = (int((start[1] - oy) // cell_m), int((start[0] - ox) // cell_m))
         near = h2d[max(scell[0] - 1, 0) : scell[0] + 2, max(scell[1] - 1, 0) : scell[1] + 2]
