@@ -62,7 +62,8 @@ def run_astar_bench(
     seeds: tuple[int, ...] = (0, 1, 2, 3, 4),
     repeats: int = 3,
 ) -> dict:
-    """Median (and p90, max) plan time in ms over the courses; one warm-up plan first."""
+    """Median (and p90, max) plan time in ms over the courses; one warm-up plan first. Each timed
+    plan makes its map's set-up afresh (``HybridAStar.forget_maps``)."""
     if params is None:
         from twin.params import system_params  # type: ignore[attr-defined]
 
@@ -75,6 +76,7 @@ def run_astar_bench(
     for grid, start, tgoal in courses:
         goal = trailer_goal_to_vehicle_goal(tgoal, params)
         for _ in range(repeats):
+            planner.forget_maps()  # a first plan on its map, not a replan that reuses its set-up
             t = time.perf_counter()
             path = planner.plan(grid, start, goal)
             times.append((time.perf_counter() - t) * 1e3)

@@ -212,7 +212,8 @@ class HybridAStar:
         # the search core: "auto", "c", "python", or None for TRAILER_TWIN_PLANNER (nav.planner.native)
         self.core: str | None = None
         self.last_expansions = 0
-        self.last_search_s = 0.0  # wall time of the last plan()'s search loops (without map set-up)
+        # wall time of the last plan()'s search loops: without the map's set-up and the path's assembly
+        self.last_search_s = 0.0
         self.last_core = ""  # the core that ran the last search: "c" or "python"
         self._t_loop: float | None = None
 
@@ -250,6 +251,16 @@ class HybridAStar:
                 kappas, self.cfg.step_m, self.cfg.path_spacing_m, self.cfg, self.params, trailer_aware, signs
             )
         return self._prims[key]
+
+    def forget_maps(self) -> None:
+        """Drop the kept map set-ups (``_map``): the next plan makes its own, as on a new map."""
+        self._maps.clear()
+
+    def _loop_done(self) -> None:
+        """The search loop ended: count its time into ``last_search_s`` (once)."""
+        if self._t_loop is not None:
+            self.last_search_s += time.perf_counter() - self._t_loop
+            self._t_loop = None
 
     def checker(self, grid: OccupancyGrid) -> FootprintChecker:
         return FootprintChecker(grid, self.params, self.vehicle, self.trailer, self.cfg.safety_margin_m)
@@ -315,12 +326,7 @@ class HybridAStar:
             return max(0.0, t_end - time.perf_counter())
 
         self.last_search_s = 0.0
-
-        def loop_done() -> None:
-            if self._t_loop is not None:
-                self.last_search_s += time.perf_counter() - self._t_loop
-                self._t_loop = None
-
+        loop_done = self._loop_done
         for rev in tries:
             path = self._search(grid, start_pose, goal_pose, trailer_aware, start_zeta_rad, left_s(), None, rev)
             loop_done()
@@ -454,6 +460,7 @@ class HybridAStar:
             if res is not _PYTHON:
                 return res  # type: ignore[return-value]
             self.last_core = "python"
+            self._t_loop = time.perf_counter()
         closed = np.zeros(n_keys, dtype=bool)
         best_g = np.full(n_keys, np.inf)
 
@@ -713,6 +720,7 @@ class HybridAStar:
         for name in ("dx", "dy", "dyaw", "vx", "vy", "hx", "hy", "signs", "base_cost", "change_cost", "theta_table"):
             arrays[name] = np.ascontiguousarray(arrays[name], dtype=f64)
         status, expansions, i, _ = native.run(doubles, ints, arrays)
+        self._loop_done()
         if status == native.BUDGET:
             return self._fail(f"expansion budget ({cfg.max_expansions}) spent", expansions)
         if status == native.TIME:
@@ -910,6 +918,7 @@ class HybridAStar:
     def _finish(
         self, t0, i, tail, lead, parent_, seg, start, zeta0, trailer_aware, chk, expansions, prim, mv, t_tail_s
     ) -> Path | None:
+        self._loop_done()  # the search found its node; the rest is the path's assembly
         chain = []
         while i > 0:
             chain.append(i)
