@@ -164,3 +164,30 @@ def test_map_set_up_is_made_once_per_map_and_never_served_stale(trolley):
     assert len(pl._maps) == 2
     _same(c, HybridAStar(trolley).plan(blocked, start, goal))
     assert c is not None and not np.array_equal(c.poses, a.poses)
+
+
+def test_core_matches_around_walkers(trolley, core):
+    """The walker-aware search (time-aware checks against each walker's prediction) in both cores."""
+    from nav.perception import OccupancyGrid
+
+    grid = OccupancyGrid.empty((0.0, 0.0), (30.0, 20.0), 0.1).with_border()
+    start, goal = [2.0, 10.0, 0.0], trailer_goal_to_vehicle_goal([26.0, 10.0, 0.0], trolley)
+    cases = [
+        np.array([[7.0, 14.5, 0.25, 0.0, -0.9]]),  # crossing, timed to meet the train
+        np.array([[7.0, 5.5, 0.25, 0.0, 0.9], [15.0, 14.0, 0.3, 0.1, -0.8]]),
+        np.array([[12.0, 10.0, 0.3, -0.6, 0.05]]),  # head-on
+    ]
+    c, py = _pair(trolley)
+    for w in cases:
+        for speed, v0 in ((0.8, 0.0), (0.5, 0.4)):
+            kw = dict(start_zeta_rad=0.0, movers=w, speed_m_s=speed, start_speed_m_s=v0, wall_budget_s=math.inf)
+            a, b = c.plan(grid, start, goal, **kw), py.plan(grid, start, goal, **kw)
+            assert c.last_core == "c" and py.last_core == "python"
+            _same(a, b)
+            assert a is not None and a.n_movers == b.n_movers
+    # in a box map, with reverse allowed and a walker near the goal
+    grid, start, tgoal = box_map(384, 0.17, 1, trolley)
+    goal = trailer_goal_to_vehicle_goal(tgoal, trolley)
+    w = np.array([[goal[0] - 3.0, goal[1] + 1.0, 0.3, 0.2, -0.3]])
+    kw = dict(movers=w, speed_m_s=0.8, wall_budget_s=math.inf)
+    _same(c.plan(grid, start, goal, **kw), py.plan(grid, start, goal, **kw))

@@ -437,9 +437,10 @@ class HybridAStar:
         n_keys = cfg.yaw_bins * ncy * ncx
         self._t_loop = time.perf_counter()
         self.last_core = "python"
-        if mv is None and native.available(self.core):
+        if native.available(self.core):
             self.last_core = "c"
             res = self._search_native(
+                mv,
                 t0,
                 wall_s,
                 chk,
@@ -592,6 +593,7 @@ class HybridAStar:
 
     def _search_native(
         self,
+        mv,
         t0,
         wall_s,
         chk,
@@ -609,7 +611,7 @@ class HybridAStar:
         yaw_res,
         n_keys,
     ):
-        """The search loop of ``_search`` (without movers) in the compiled core: the same nodes in
+        """The search loop of ``_search`` in the compiled core (``mv``: the walkers or None): the same nodes in
         the same order. The winning node's tail is made again here by ``_straight_to`` / ``_shot``;
         where the core hands the search back (an index Python would wrap, a full node store, a tail
         Python would refuse), returns ``_PYTHON`` and the Python loop runs."""
@@ -628,6 +630,8 @@ class HybridAStar:
         depth = np.empty(max_nodes, dtype=np.int64)
         px[0], py[0], pyaw[0], pz[0], pg[0] = start[0], start[1], start[2], zeta0, 0.0
         parent[0], pk[0], depth[0] = -1, prim.start_row, 0
+        pt = np.empty(max_nodes)  # arrival time at each node (moving obstacles)
+        pt[0] = mv.t_start_s if mv is not None else 0.0
         table = prim.theta.table if prim.theta is not None else np.zeros((2, n_prim, n_samp))
         dtheta = float(prim.theta.dtheta) if prim.theta is not None else 1.0
         doubles = {
@@ -665,6 +669,10 @@ class HybridAStar:
             "dtheta": dtheta,
             "deadline": t0 + wall_s,
         }
+        if mv is not None:
+            doubles.update(
+                mv_vf=mv.v_f, mv_vr=mv.v_r, mv_cusp=mv.cusp_s, mv_horizon=mv.horizon_s, mv_r0=mv.r0, mv_rate=mv.rate
+            )
         ints = {
             "nx": chk._nx,
             "ny": chk._ny,
@@ -684,6 +692,7 @@ class HybridAStar:
             "prim_rev": int(bool(np.any(prim.signs < 0))),
             "max_nodes": max_nodes,
             "scratch": scratch,
+            "n_movers": 0 if mv is None else len(mv.m),
         }
         f64 = np.float64
         arrays = {
@@ -716,8 +725,27 @@ class HybridAStar:
             "heap_f": np.empty(max_nodes),
             "heap_i": np.empty(max_nodes, dtype=np.int64),
             "scratch": np.empty(7 * scratch),
+            "pt": pt,
+            "node_sign": prim.node_sign,
+            "s_samp": prim.s,
+            "movers": np.zeros((1, 5)) if mv is None else mv.m,
         }
-        for name in ("dx", "dy", "dyaw", "vx", "vy", "hx", "hy", "signs", "base_cost", "change_cost", "theta_table"):
+        for name in (
+            "node_sign",
+            "s_samp",
+            "movers",
+            "dx",
+            "dy",
+            "dyaw",
+            "vx",
+            "vy",
+            "hx",
+            "hy",
+            "signs",
+            "base_cost",
+            "change_cost",
+            "theta_table",
+        ):
             arrays[name] = np.ascontiguousarray(arrays[name], dtype=f64)
         status, expansions, i, _ = native.run(doubles, ints, arrays)
         self._loop_done()
@@ -731,10 +759,11 @@ class HybridAStar:
             return _PYTHON
         pose, zeta = (float(px[i]), float(py[i]), float(pyaw[i])), float(pz[i])
         theta_max = self.theta_max()
+        t_go = float(pt[i]) + (mv.cusp_s if mv is not None and prim.node_sign[pk[i]] < 0 else 0.0)
         if status == native.FOUND_STRAIGHT:
-            tail = self._straight_to(chk, pose, zeta, pre_goal, trailer_aware, theta_max)
+            tail = self._straight_to(chk, pose, zeta, pre_goal, trailer_aware, theta_max, mv, t_go)
         else:
-            tail = self._shot(chk, pose, zeta, pre_goal, r_shot, trailer_aware, theta_max)
+            tail = self._shot(chk, pose, zeta, pre_goal, r_shot, trailer_aware, theta_max, mv, t_go)
         if tail is None:
             return _PYTHON
         # the segments of the chain, made as the Python loop makes them when it expands each parent
@@ -751,7 +780,7 @@ class HybridAStar:
             seg[j] = (cx, cy, cyaw, cz, int(pk[j]))
             j = q
         return self._finish(
-            t0, i, tail, lead, parent, seg, start, zeta0, trailer_aware, chk, expansions, prim, None, 0.0
+            t0, i, tail, lead, parent, seg, start, zeta0, trailer_aware, chk, expansions, prim, mv, t_go
         )
 
     def straighten(

@@ -61,6 +61,12 @@ DOUBLES = [
     "l_pivot",
     "dtheta",
     "deadline",
+    "mv_vf",
+    "mv_vr",
+    "mv_cusp",
+    "mv_horizon",
+    "mv_r0",
+    "mv_rate",
 ]
 INTS = [
     "nx",
@@ -81,6 +87,7 @@ INTS = [
     "prim_rev",
     "max_nodes",
     "scratch",
+    "n_movers",
 ]
 ARRAYS = [
     "padded",
@@ -112,6 +119,10 @@ ARRAYS = [
     "heap_f",
     "heap_i",
     "scratch",
+    "pt",
+    "node_sign",
+    "s_samp",
+    "movers",
 ]
 
 # tt_search statuses

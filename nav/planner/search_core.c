@@ -7,7 +7,7 @@
    Every step mirrors the Python loop operation for operation, in IEEE double arithmetic in the
    same order (no -ffast-math, no FMA contraction): the same nodes in the same order, so the same
    path. Python's float floor division and modulo and CPython's math.hypot are reproduced exactly
-   (py_floordiv, py_mod, py_hypot). The moving-obstacle search stays in Python. */
+   (py_floordiv, py_mod, py_hypot); NumPy's hypot is the C library's. */
 
 #include <float.h>
 #include <math.h>
@@ -245,8 +245,69 @@ static void theta_along_arc(double theta0, double kappa, const double *s, int64_
 #undef F
 }
 
-/* HybridAStar._check_segment (mv None): poses in c->sx/sy/syaw, kappas c->skap, arcs c->sarc */
-static int check_segment(Ctx *c, int64_t n, double theta0, int trailer_aware, double theta_max) {
+/* _MoverCheck.clearance for one sample: (distance - radii) to every mover at time t, over the
+   circles at (wx[j], wy[j]); +inf beyond the horizon */
+static double mover_clear(const Ctx *c, const double *wx, const double *wy, int64_t n_circ, double t, double radius) {
+    const double *m = AD(movers);
+    int64_t n_mv = IV(n_movers);
+    double out = INFINITY;
+    int far = t > DV(mv_horizon);
+    for (int64_t q = 0; q < n_mv; q++) {
+        const double *o = m + 5 * q;
+        double px = o[0] + o[3] * t, py = o[1] + o[4] * t;
+        double d = INFINITY;
+        for (int64_t j = 0; j < n_circ; j++) {
+            double v = hypot(wx[j] - px, wy[j] - py);
+            if (v < d || isnan(v)) d = v;
+        }
+        d = d - (radius + o[2] + DV(mv_r0) + DV(mv_rate) * t);
+        double e = far ? INFINITY : d;
+        if (e < out || isnan(e)) out = e;
+    }
+    return out;
+}
+
+/* _MoverCheck.segment_clear: the segment in the scratch (zeta = yaw - sth where trailer_aware) at
+   times t0 + arcs / v_f keeps the margin to every mover */
+static int segment_clear(Ctx *c, int64_t n, int trailer_aware, double t0) {
+    double vf = DV(mv_vf), margin = DV(safety_margin);
+    int any_near = 0;
+    for (int64_t k = 0; k < n; k++)
+        if (t0 + c->sarc[k] / vf <= DV(mv_horizon)) any_near = 1;
+    if (!any_near) return 1;
+    const double *voff = AD(v_off), *toff = AD(t_off);
+    int64_t nvc = IV(n_vc), ntc = IV(n_tc);
+    double wx[64], wy[64];
+    double mv_v = INFINITY, mv_t = INFINITY;
+    for (int64_t k = 0; k < n; k++) {
+        double t = t0 + c->sarc[k] / vf;
+        double co = cos(c->syaw[k]), si = sin(c->syaw[k]);
+        for (int64_t j = 0; j < nvc; j++) {
+            wx[j] = c->sx[k] + voff[j] * co;
+            wy[j] = c->sy[k] + voff[j] * si;
+        }
+        double v = mover_clear(c, wx, wy, nvc, t, DV(r_vehicle));
+        if (v < mv_v || isnan(v)) mv_v = v;
+        if (trailer_aware) {
+            double zeta = c->syaw[k] - c->sth[k];
+            double cz = cos(zeta), sz = sin(zeta);
+            double hx = c->sx[k] - DV(l_fh) * co, hy = c->sy[k] - DV(l_fh) * si;
+            for (int64_t j = 0; j < ntc; j++) {
+                wx[j] = hx + toff[j] * cz;
+                wy[j] = hy + toff[j] * sz;
+            }
+            double w = mover_clear(c, wx, wy, ntc, t, DV(r_trailer));
+            if (w < mv_t || isnan(w)) mv_t = w;
+        }
+    }
+    if (!(mv_v >= margin)) return 0;
+    if (trailer_aware && !(mv_t >= margin)) return 0;
+    return 1;
+}
+
+/* HybridAStar._check_segment: poses in c->sx/sy/syaw, kappas c->skap, arcs c->sarc; with movers
+   (I_n_movers > 0) the segment starts at time t0 */
+static int check_segment(Ctx *c, int64_t n, double theta0, int trailer_aware, double theta_max, double t0) {
     const double *voff = AD(v_off);
     int64_t nvc = IV(n_vc), ntc = IV(n_tc);
     double margin = DV(safety_margin), rv = DV(r_vehicle), rt = DV(r_trailer);
@@ -259,7 +320,7 @@ static int check_segment(Ctx *c, int64_t n, double theta0, int trailer_aware, do
         }
         if (!(m - rv >= margin)) return 0;
     }
-    if (!trailer_aware) return 1;
+    if (!trailer_aware) return IV(n_movers) > 0 ? segment_clear(c, n, 0, t0) : 1;
     double l_fh = DV(l_fh), l_pivot = DV(l_pivot), l_hr = DV(l_hr);
     int64_t start = 0;
     double theta = theta0, s_base = 0.0;
@@ -289,11 +350,12 @@ static int check_segment(Ctx *c, int64_t n, double theta0, int trailer_aware, do
         }
         if (!(m - rt >= margin)) return 0;
     }
-    return 1;
+    return IV(n_movers) > 0 ? segment_clear(c, n, 1, t0) : 1;
 }
 
 /* HybridAStar._shot (mv None): does the Dubins shot from (x, y, yaw, zeta) to the pre-goal pass? */
-static int shot_ok(Ctx *c, double x, double y, double yaw, double zeta, int trailer_aware, double theta_max) {
+static int shot_ok(Ctx *c, double x, double y, double yaw, double zeta, int trailer_aware, double theta_max,
+                   double t0) {
     double st[3] = {x, y, yaw}, tpq[3];
     const double *goal = &DV(gx);
     double r = DV(r_shot), ds = DV(path_spacing);
@@ -339,11 +401,12 @@ static int shot_ok(Ctx *c, double x, double y, double yaw, double zeta, int trai
         yaw = lyaw;
     }
     if (n_all == 0) return 1;
-    return check_segment(c, n_all, wrap(st[2] - zeta), trailer_aware, theta_max);
+    return check_segment(c, n_all, wrap(st[2] - zeta), trailer_aware, theta_max, t0);
 }
 
 /* HybridAStar._straight_to (mv None) */
-static int straight_ok(Ctx *c, double x, double y, double yaw, double zeta, int trailer_aware, double theta_max) {
+static int straight_ok(Ctx *c, double x, double y, double yaw, double zeta, int trailer_aware, double theta_max,
+                       double t0) {
     const double *goal = &DV(gx);
     double d = py_hypot(goal[0] - x, goal[1] - y);
     int64_t n = (int64_t)ceil(d / DV(path_spacing));
@@ -358,7 +421,7 @@ static int straight_ok(Ctx *c, double x, double y, double yaw, double zeta, int 
         c->skap[k - 1] = 0.0;
         c->sarc[k - 1] = t * d;
     }
-    return check_segment(c, n, wrap(yaw - zeta), trailer_aware, theta_max);
+    return check_segment(c, n, wrap(yaw - zeta), trailer_aware, theta_max, t0);
 }
 
 /* ---- heap of (f, node) ordered like Python tuples ------------------------------------------------ */
@@ -437,7 +500,9 @@ int64_t tt_search(const double *D, const int64_t *I, void **A, int64_t *out) {
     c->sarc = scratch + 4 * c->cap;
     c->sth = scratch + 5 * c->cap; /* and the relative arcs after it */
 
-    double *px = AD(px), *py = AD(py), *pyaw = AD(pyaw), *pz = AD(pz), *pg = AD(pg);
+    double *px = AD(px), *py = AD(py), *pyaw = AD(pyaw), *pz = AD(pz), *pg = AD(pg), *pt = AD(pt);
+    const double *node_sign = AD(node_sign), *s_samp = AD(s_samp);
+    const int64_t n_movers = IV(n_movers);
     int64_t *parent = (int64_t *)A[A_parent], *pk = (int64_t *)A[A_pk], *depth = (int64_t *)A[A_depth];
     uint8_t *closed = (uint8_t *)A[A_closed]; /* 0 unseen, 1 open (best_g valid), 2 closed */
     double *best_g = AD(best_g), *hf = AD(heap_f);
@@ -459,9 +524,9 @@ int64_t tt_search(const double *D, const int64_t *I, void **A, int64_t *out) {
     const int64_t max_exp = IV(max_expansions), shot_every = IV(shot_every), relax = IV(start_relax_depth);
     const int64_t ps = n_samp; /* per-primitive stride of (n_prim, n_samp) arrays */
 
-    double need[64], clear[64], th[64 * 64];
+    double need[64], clear[64], th[64 * 64], tch[64 * 64];
     int ok[64];
-    if (n_prim > 64 || n_samp > 64) {
+    if (n_prim > 64 || n_samp > 64 || nvc > 64 || ntc > 64) {
         out[0] = ST_NODES_FULL;
         return 0;
     }
@@ -478,7 +543,7 @@ int64_t tt_search(const double *D, const int64_t *I, void **A, int64_t *out) {
             break;
         }
         int64_t i = heap_pop(hf, hi, &heap_n);
-        double x = px[i], y = py[i], yaw = pyaw[i], zeta = pz[i], g = pg[i];
+        double x = px[i], y = py[i], yaw = pyaw[i], zeta = pz[i], g = pg[i], t_node = pt[i];
         if (i) {
             int64_t k = key_of(c, x, y, yaw);
             if (k < 0) {
@@ -490,9 +555,10 @@ int64_t tt_search(const double *D, const int64_t *I, void **A, int64_t *out) {
         }
         expansions++;
 
+        double t_go = t_node + ((n_movers > 0 && node_sign[pk[i]] < 0) ? DV(mv_cusp) : 0.0);
         double d_goal = py_hypot(gx - x, gy - y);
         if (d_goal <= DV(goal_tol) && fabs(wrap(yaw - gyaw)) <= DV(goal_yaw_tol)) {
-            int r = straight_ok(c, x, y, yaw, zeta, trailer_aware, theta_max);
+            int r = straight_ok(c, x, y, yaw, zeta, trailer_aware, theta_max, t_go);
             if (r < 0) {
                 status = ST_NODES_FULL;
                 break;
@@ -507,7 +573,7 @@ int64_t tt_search(const double *D, const int64_t *I, void **A, int64_t *out) {
         int64_t cx_ = clampi((int64_t)py_floordiv(x - ox, cell_m), 0, ncx - 1);
         double cell_h = h2d[cy_ * ncx + cx_];
         if (d_goal <= DV(shot_always) || (expansions % shot_every == 0 && cell_h <= 1.05 * d_goal + 2.0 * cell_m)) {
-            int r = shot_ok(c, x, y, yaw, zeta, trailer_aware, theta_max);
+            int r = shot_ok(c, x, y, yaw, zeta, trailer_aware, theta_max, t_go);
             if (r < 0) {
                 status = ST_NODES_FULL;
                 break;
@@ -572,6 +638,41 @@ int64_t tt_search(const double *D, const int64_t *I, void **A, int64_t *out) {
                 ok[p] = all && (clear[p] >= need[p]);
             }
         }
+        if (n_movers > 0 && any) {
+            /* arrival time at each sample; a cusp (direction change) costs a stop and a start */
+            double wx[64], wy[64];
+            for (int64_t p = 0; p < n_prim; p++) {
+                if (!ok[p]) continue;
+                int cusp = (signs[p] * node_sign[pk[i]]) < 0;
+                double vel = signs[p] > 0 ? DV(mv_vf) : DV(mv_vr);
+                double mcl = INFINITY;
+                for (int64_t k = 0; k < n_samp; k++) {
+                    double t = t_node + s_samp[k] / vel + DV(mv_cusp) * (double)cusp;
+                    tch[p * ps + k] = t;
+                    const double *lx = vxs + (p * n_samp + k) * nvc, *ly = vys + (p * n_samp + k) * nvc;
+                    for (int64_t j = 0; j < nvc; j++) {
+                        wx[j] = x + co * lx[j] - si * ly[j];
+                        wy[j] = y + si * lx[j] + co * ly[j];
+                    }
+                    double v = mover_clear(c, wx, wy, nvc, t, r_vehicle);
+                    if (v < mcl || isnan(v)) mcl = v;
+                    if (trailer_aware) {
+                        double cz = (yaw + dyaw[p * ps + k]) - th[p * ps + k];
+                        double dz = cz - yaw;
+                        double cdz = cos(dz), sdz = sin(dz);
+                        double hx = hxs[p * ps + k], hy = hys[p * ps + k];
+                        for (int64_t j = 0; j < ntc; j++) {
+                            double ex = hx + t_off[j] * cdz, ey = hy + t_off[j] * sdz;
+                            wx[j] = x + co * ex - si * ey;
+                            wy[j] = y + si * ex + co * ey;
+                        }
+                        double w = mover_clear(c, wx, wy, ntc, t, r_trailer);
+                        if (w < mcl || isnan(w)) mcl = w;
+                    }
+                }
+                ok[p] = ok[p] && (mcl >= DV(safety_margin));
+            }
+        }
         int near_goal = d_goal <= DV(dubins_within) + DV(step_m);
         int64_t parent_kappa = pk[i];
         for (int64_t p = 0; p < n_prim; p++) {
@@ -611,6 +712,7 @@ int64_t tt_search(const double *D, const int64_t *I, void **A, int64_t *out) {
             pyaw[nn] = eyaw;
             pz[nn] = trailer_aware ? (eyaw - th[last]) : eyaw;
             pg[nn] = gn;
+            pt[nn] = n_movers > 0 ? tch[last] : 0.0;
             parent[nn] = i;
             pk[nn] = p;
             depth[nn] = depth[i] + 1;
