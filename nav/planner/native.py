@@ -14,6 +14,7 @@ import ctypes
 import hashlib
 import os
 import sys
+import threading
 from importlib import resources
 from pathlib import Path
 
@@ -130,6 +131,7 @@ FOUND_STRAIGHT, FOUND_SHOT = 1, 2
 BUDGET, TIME, EXHAUSTED, KEY_RANGE, NODES_FULL = -1, -2, -3, -4, -5
 
 _STATE: dict = {"lib": None, "error": None, "warned": False}
+_LOCK = threading.Lock()  # a planner thread and the loop may ask for the core at the same time
 
 
 def requested() -> str:
@@ -157,6 +159,11 @@ def _key(src: str) -> str:
 
 def load() -> ctypes.CDLL:
     """The compiled core (built on a cache miss); raises ``BuildError`` / ``OSError`` (one line)."""
+    with _LOCK:
+        return _load_locked()
+
+
+def _load_locked() -> ctypes.CDLL:
     if _STATE["lib"] is not None:
         return _STATE["lib"]
     src = source_text()
