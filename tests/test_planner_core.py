@@ -28,11 +28,9 @@ def trolley():
 
 @pytest.fixture(scope="module")
 def core():
-    """Skip where this machine cannot build the core (no compiler): the suite then runs the Python search."""
-    try:
-        native.load()
-    except Exception as exc:  # noqa: BLE001 - any build or load failure
-        pytest.skip(f"no compiled search core here: {exc}")
+    """The compiled core, built now: a machine without a compiler fails here, as the MPC's tests do
+    (the planner itself falls back to the Python search: test_no_compiler_falls_back_with_one_line)."""
+    native.load()
 
 
 @pytest.fixture
