@@ -231,15 +231,15 @@ def run(doubles: dict, ints: dict, arrays: dict) -> tuple[int, int, int, int]:
     lib = load()
     D = np.array([float(doubles.get(n, 0.0)) for n in DOUBLES], dtype=np.float64)
     ints_ = np.array([int(ints[n]) for n in INTS], dtype=np.int64)
-    keep = []
     ptrs = (ctypes.c_void_p * len(ARRAYS))()
     for j, n in enumerate(ARRAYS):
         a = arrays[n]
-        if not a.flags.c_contiguous:
-            a = np.ascontiguousarray(a)
-        keep.append(a)
+        if not a.flags.c_contiguous or a.dtype not in _DTYPES:  # a copy would lose what the core writes
+            raise TypeError(f"nav.planner.native.run: array {n} must be C-contiguous float64/int64/uint8")
         ptrs[j] = _ptr(a)
     out = np.zeros(4, dtype=np.int64)
     lib.tt_search(_ptr(D), _ptr(ints_), ctypes.addressof(ptrs), _ptr(out))
-    del keep
     return int(out[0]), int(out[1]), int(out[2]), int(out[3])
+
+
+_DTYPES = (np.dtype(np.float64), np.dtype(np.int64), np.dtype(np.uint8))
