@@ -31,14 +31,17 @@ using hybrid A*").
 
 from __future__ import annotations
 
+import hashlib
 import heapq
 import math
 import time
+from collections import OrderedDict
 from dataclasses import replace
 
 import numpy as np
 
 from nav.perception.grid import OccupancyGrid
+from nav.planner import native
 from nav.planner.collision import FootprintChecker
 from nav.planner.config import PlannerConfig
 from nav.planner.dubins import dubins_length_scalar, dubins_path_scalar, sample_dubins
@@ -49,6 +52,8 @@ from twin.geometry import trailer_circles, vehicle_circles
 from twin.params import SystemParams
 
 TWO_PI = 2.0 * math.pi
+_MAPS_KEPT = 4  # cropped maps whose distance transform and heuristics a planner keeps (_map)
+_PYTHON = object()  # _search_native's answer where the compiled core hands the search back
 
 
 def _wrap(a: float) -> float:
@@ -202,8 +207,15 @@ class HybridAStar:
         self.trailer = trailer_circles(params, cfg.n_trailer_circles)
         self.kappa_max_vehicle = math.tan(params.max_steer_rad) / params.wheelbase_m
         self._prims: dict[tuple[bool, bool], _Primitives] = {}
+        self._maps: OrderedDict[tuple, tuple[FootprintChecker, dict]] = OrderedDict()  # see _map
         self.last_failure = ""  # why the last plan() returned None
+        # the search core: "auto", "c", "python", or None for TRAILER_TWIN_PLANNER (nav.planner.native)
+        self.core: str | None = None
         self.last_expansions = 0
+        # wall time of the last plan()'s search loops: without the map's set-up and the path's assembly
+        self.last_search_s = 0.0
+        self.last_core = ""  # the core that ran the last search: "c" or "python"
+        self._t_loop: float | None = None
 
     # ---- limits -------------------------------------------------------------------------------
     def kappa_max(self, trailer_aware: bool = True) -> float:
@@ -240,8 +252,36 @@ class HybridAStar:
             )
         return self._prims[key]
 
+    def forget_maps(self) -> None:
+        """Drop the kept map set-ups (``_map``): the next plan makes its own, as on a new map."""
+        self._maps.clear()
+
+    def _loop_done(self) -> None:
+        """The search loop ended: count its time into ``last_search_s`` (once)."""
+        if self._t_loop is not None:
+            self.last_search_s += time.perf_counter() - self._t_loop
+            self._t_loop = None
+
     def checker(self, grid: OccupancyGrid) -> FootprintChecker:
         return FootprintChecker(grid, self.params, self.vehicle, self.trailer, self.cfg.safety_margin_m)
+
+    def _map(self, sub: OccupancyGrid) -> tuple[FootprintChecker, dict]:
+        """The search's view of a cropped map, made once per map content: its checker (the distance
+        transform) and its obstacle heuristics by (lattice factor, clearance, goal cell). The searches
+        of one plan (static, walker-aware, reverse) and replans on an unchanged map share them, as
+        Nav2's Smac planner reuses its obstacle heuristic; the values are the same as made afresh.
+        Keyed by the crop's origin, resolution, shape and a hash of its cells; the last few kept."""
+        digest = hashlib.blake2b(np.ascontiguousarray(sub.occupied).tobytes(), digest_size=16).digest()
+        key = (sub.origin_xy, sub.resolution_m, sub.occupied.shape, digest)
+        hit = self._maps.get(key)
+        if hit is None:
+            hit = (self.checker(sub), {})
+            self._maps[key] = hit
+            while len(self._maps) > _MAPS_KEPT:
+                self._maps.popitem(last=False)
+        else:
+            self._maps.move_to_end(key)
+        return hit
 
     # ---- public API -----------------------------------------------------------------------------
     def plan(
@@ -285,8 +325,11 @@ class HybridAStar:
         def left_s() -> float:  # the wall-clock safety net covers all the searches of this call
             return max(0.0, t_end - time.perf_counter())
 
+        self.last_search_s = 0.0
+        loop_done = self._loop_done
         for rev in tries:
             path = self._search(grid, start_pose, goal_pose, trailer_aware, start_zeta_rad, left_s(), None, rev)
+            loop_done()
             total += self.last_expansions
             if path is None:
                 failures.append(self.last_failure)
@@ -297,6 +340,7 @@ class HybridAStar:
                 # the same search against the walkers' predictions; taken only when its detour is
                 # short (a longer one would be a loop to kill time: waiting, the yielding, is better)
                 aware = self._search(grid, start_pose, goal_pose, trailer_aware, start_zeta_rad, left_s(), mv, rev)
+                loop_done()
                 total += self.last_expansions
                 if aware is not None and aware.length_m <= path.length_m + self.cfg.mover_max_detour_m:
                     path = replace(aware, n_movers=len(mv.m))
@@ -336,7 +380,7 @@ class HybridAStar:
                     f"{name} ({pose[0]:.2f}, {pose[1]:.2f}) outside the grid [{x0:.1f}, {x1:.1f}] x [{y0:.1f}, "
                     f"{y1:.1f}]"
                 )
-        chk = self.checker(sub)
+        chk, heuristics = self._map(sub)
 
         # goal, lead-in and pre-goal (the search target)
         if not self._poses_free(chk, goal[None], np.array([goal[2]]), trailer_aware):
@@ -352,11 +396,15 @@ class HybridAStar:
         # every body circle must pass through the same passages, so the widest one decides; one fine
         # cell of slack: a node's rear axle sits a few cm from its nearest circle centre
         body_r = max(self.vehicle.radius_m, self.trailer.radius_m if trailer_aware else 0.0)
-        free_c = coarse_free(chk.clearance, factor, body_r + cfg.safety_margin_m - sub.resolution_m)
         ox, oy = sub.origin_xy
         gcell = (int((pre_goal[1] - oy) // cell_m), int((pre_goal[0] - ox) // cell_m))
-        free_c[gcell] = True  # the pre-goal pose itself was checked exactly above
-        h2d = holonomic_cost_to_go(free_c, gcell, cell_m)
+        min_clear = body_r + cfg.safety_margin_m - sub.resolution_m
+        hkey = (factor, min_clear, gcell)
+        if hkey not in heuristics:  # the map's obstacle heuristic: once per map, goal cell and body
+            free_c = coarse_free(chk.clearance, factor, min_clear)
+            free_c[gcell] = True  # the pre-goal pose itself was checked exactly above
+            heuristics[hkey] = holonomic_cost_to_go(free_c, gcell, cell_m)
+        h2d = heuristics[hkey]
         ncy, ncx = h2d.shape
         scell = (int((start[1] - oy) // cell_m), int((start[0] - ox) // cell_m))
         near = h2d[max(scell[0] - 1, 0) : scell[0] + 2, max(scell[1] - 1, 0) : scell[1] + 2]
@@ -387,6 +435,33 @@ class HybridAStar:
             return (iyaw * ncy + iy) * ncx + ix
 
         n_keys = cfg.yaw_bins * ncy * ncx
+        self._t_loop = time.perf_counter()
+        self.last_core = "python"
+        if native.available(self.core):
+            self.last_core = "c"
+            res = self._search_native(
+                mv,
+                t0,
+                wall_s,
+                chk,
+                h2d,
+                prim,
+                start,
+                zeta0,
+                pre_goal,
+                lead,
+                trailer_aware,
+                start_margin,
+                r_shot,
+                r_heur,
+                cell_m,
+                yaw_res,
+                n_keys,
+            )
+            if res is not _PYTHON:
+                return res  # type: ignore[return-value]
+            self.last_core = "python"
+            self._t_loop = time.perf_counter()
         closed = np.zeros(n_keys, dtype=bool)
         best_g = np.full(n_keys, np.inf)
 
@@ -515,6 +590,198 @@ class HybridAStar:
                 seg.append((cx, cy, cyaw, cz, p))  # references; sliced only for the final path
                 heapq.heappush(heap, (gn + cfg.heuristic_weight * h[j], len(px_) - 1))
         return self._fail("search space exhausted (goal unreachable)", expansions)
+
+    def _search_native(
+        self,
+        mv,
+        t0,
+        wall_s,
+        chk,
+        h2d,
+        prim,
+        start,
+        zeta0,
+        pre_goal,
+        lead,
+        trailer_aware,
+        start_margin,
+        r_shot,
+        r_heur,
+        cell_m,
+        yaw_res,
+        n_keys,
+    ):
+        """The search loop of ``_search`` in the compiled core (``mv``: the walkers or None): the same nodes in
+        the same order. The winning node's tail is made again here by ``_straight_to`` / ``_shot``;
+        where the core hands the search back (an index Python would wrap, a full node store, a tail
+        Python would refuse), returns ``_PYTHON`` and the Python loop runs."""
+        cfg = self.cfg
+        n_prim, n_samp = prim.dx.shape
+        max_nodes = 1 + cfg.max_expansions * n_prim
+        ox, oy = chk.grid.origin_xy
+        ncy, ncx = h2d.shape
+        ext = chk.grid.occupied.shape
+        diag = math.hypot(ext[0], ext[1]) * chk.grid.resolution_m
+        scratch = int(math.ceil((diag + 8.0 * math.pi * r_shot) / cfg.path_spacing_m)) + 16
+        px = np.empty(max_nodes)
+        py, pyaw, pz, pg = np.empty(max_nodes), np.empty(max_nodes), np.empty(max_nodes), np.empty(max_nodes)
+        parent = np.empty(max_nodes, dtype=np.int64)
+        pk = np.empty(max_nodes, dtype=np.int64)
+        depth = np.empty(max_nodes, dtype=np.int64)
+        px[0], py[0], pyaw[0], pz[0], pg[0] = start[0], start[1], start[2], zeta0, 0.0
+        parent[0], pk[0], depth[0] = -1, prim.start_row, 0
+        pt = np.empty(max_nodes)  # arrival time at each node (moving obstacles)
+        pt[0] = mv.t_start_s if mv is not None else 0.0
+        table = prim.theta.table if prim.theta is not None else np.zeros((2, n_prim, n_samp))
+        dtheta = float(prim.theta.dtheta) if prim.theta is not None else 1.0
+        doubles = {
+            "x0": chk._x0,
+            "y0": chk._y0,
+            "inv_res": chk._inv_res,
+            "ox": ox,
+            "oy": oy,
+            "cell_m": cell_m,
+            "gx": pre_goal[0],
+            "gy": pre_goal[1],
+            "gyaw": pre_goal[2],
+            "goal_tol": cfg.goal_tolerance_m,
+            "goal_yaw_tol": cfg.goal_yaw_tolerance_rad,
+            "shot_always": cfg.shot_always_within_m,
+            "dubins_within": cfg.dubins_heuristic_within_m,
+            "step_m": cfg.step_m,
+            "heuristic_weight": cfg.heuristic_weight,
+            "safety_margin": cfg.safety_margin_m,
+            "reverse_margin": cfg.reverse_margin_m,
+            "start_margin": start_margin,
+            "r_vehicle": self.vehicle.radius_m,
+            "r_trailer": self.trailer.radius_m,
+            "clear_w": cfg.clearance_cost * cfg.step_m,
+            "clear_pref": max(cfg.preferred_clearance_m, 1e-6),
+            "yaw_res": yaw_res,
+            "r_shot": r_shot,
+            "r_heur": r_heur,
+            "theta_max": self.theta_max(),
+            "theta_rev": self.theta_max_reverse(),
+            "path_spacing": cfg.path_spacing_m,
+            "l_fh": self.params.l_fh_m,
+            "l_hr": self.params.l_hr_m,
+            "l_pivot": self.params.l_pivot_m,
+            "dtheta": dtheta,
+            "deadline": t0 + wall_s,
+        }
+        if mv is not None:
+            doubles.update(
+                mv_vf=mv.v_f, mv_vr=mv.v_r, mv_cusp=mv.cusp_s, mv_horizon=mv.horizon_s, mv_r0=mv.r0, mv_rate=mv.rate
+            )
+        ints = {
+            "nx": chk._nx,
+            "ny": chk._ny,
+            "ncx": ncx,
+            "ncy": ncy,
+            "n_keys": n_keys,
+            "yaw_bins": cfg.yaw_bins,
+            "n_prim": n_prim,
+            "n_samp": n_samp,
+            "n_vc": len(self.vehicle.offsets_m),
+            "n_tc": len(prim.t_off),
+            "n_theta": table.shape[0],
+            "max_expansions": cfg.max_expansions,
+            "shot_every": cfg.shot_every,
+            "start_relax_depth": cfg.start_relax_depth,
+            "trailer_aware": int(bool(trailer_aware)),
+            "prim_rev": int(bool(np.any(prim.signs < 0))),
+            "max_nodes": max_nodes,
+            "scratch": scratch,
+            "n_movers": 0 if mv is None else len(mv.m),
+        }
+        f64 = np.float64
+        arrays = {
+            "padded": np.ascontiguousarray(chk._padded, dtype=f64),
+            "h2d": np.ascontiguousarray(h2d, dtype=f64),
+            "dx": prim.dx,
+            "dy": prim.dy,
+            "dyaw": prim.dyaw,
+            "vx": prim.vx,
+            "vy": prim.vy,
+            "hx": prim.hx,
+            "hy": prim.hy,
+            "t_off": np.ascontiguousarray(prim.t_off, dtype=f64),
+            "t_off_raw": np.ascontiguousarray(self.trailer.offsets_m, dtype=f64),
+            "v_off": np.ascontiguousarray(self.vehicle.offsets_m, dtype=f64),
+            "signs": prim.signs,
+            "base_cost": prim.base_cost,
+            "change_cost": prim.change_cost,
+            "theta_table": table,
+            "px": px,
+            "py": py,
+            "pyaw": pyaw,
+            "pz": pz,
+            "pg": pg,
+            "parent": parent,
+            "pk": pk,
+            "depth": depth,
+            "closed": np.zeros(n_keys, dtype=np.uint8),
+            "best_g": np.empty(n_keys),  # read only where the core has written it (closed == 1)
+            "heap_f": np.empty(max_nodes),
+            "heap_i": np.empty(max_nodes, dtype=np.int64),
+            "scratch": np.empty(7 * scratch),
+            "pt": pt,
+            "node_sign": prim.node_sign,
+            "s_samp": prim.s,
+            "movers": np.zeros((1, 5)) if mv is None else mv.m,
+        }
+        for name in (
+            "node_sign",
+            "s_samp",
+            "movers",
+            "dx",
+            "dy",
+            "dyaw",
+            "vx",
+            "vy",
+            "hx",
+            "hy",
+            "signs",
+            "base_cost",
+            "change_cost",
+            "theta_table",
+        ):
+            arrays[name] = np.ascontiguousarray(arrays[name], dtype=f64)
+        status, expansions, i, _ = native.run(doubles, ints, arrays)
+        self._loop_done()
+        if status == native.BUDGET:
+            return self._fail(f"expansion budget ({cfg.max_expansions}) spent", expansions)
+        if status == native.TIME:
+            return self._fail(f"time budget ({wall_s} s) spent", expansions)
+        if status == native.EXHAUSTED:
+            return self._fail("search space exhausted (goal unreachable)", expansions)
+        if status not in (native.FOUND_STRAIGHT, native.FOUND_SHOT):
+            return _PYTHON
+        pose, zeta = (float(px[i]), float(py[i]), float(pyaw[i])), float(pz[i])
+        theta_max = self.theta_max()
+        t_go = float(pt[i]) + (mv.cusp_s if mv is not None and prim.node_sign[pk[i]] < 0 else 0.0)
+        if status == native.FOUND_STRAIGHT:
+            tail = self._straight_to(chk, pose, zeta, pre_goal, trailer_aware, theta_max, mv, t_go)
+        else:
+            tail = self._shot(chk, pose, zeta, pre_goal, r_shot, trailer_aware, theta_max, mv, t_go)
+        if tail is None:
+            return _PYTHON
+        # the segments of the chain, made as the Python loop makes them when it expands each parent
+        seg: dict[int, tuple] = {}
+        j = i
+        while j > 0:
+            q = int(parent[j])
+            x, y, yaw, zq = float(px[q]), float(py[q]), float(pyaw[q]), float(pz[q])
+            c, s = math.cos(yaw), math.sin(yaw)
+            cx = x + c * prim.dx - s * prim.dy
+            cy = y + s * prim.dx + c * prim.dy
+            cyaw = yaw + prim.dyaw
+            cz = cyaw - prim.theta.lookup(_wrap(yaw - zq)) if trailer_aware and prim.theta is not None else None
+            seg[j] = (cx, cy, cyaw, cz, int(pk[j]))
+            j = q
+        return self._finish(
+            t0, i, tail, lead, parent, seg, start, zeta0, trailer_aware, chk, expansions, prim, mv, t_go
+        )
 
     def straighten(
         self,
@@ -680,6 +947,7 @@ class HybridAStar:
     def _finish(
         self, t0, i, tail, lead, parent_, seg, start, zeta0, trailer_aware, chk, expansions, prim, mv, t_tail_s
     ) -> Path | None:
+        self._loop_done()  # the search found its node; the rest is the path's assembly
         chain = []
         while i > 0:
             chain.append(i)
