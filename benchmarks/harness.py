@@ -337,8 +337,22 @@ def collect(
                 continue
             log(f"bench {sec.component} ...")
             fn: Callable[[], Any] = (fns or {}).get(sec.component) or functools.partial(sec.run, ctx)
-            bench[sec.key] = _run(sec.component, fn, sec.convert, raw, log)
+            with _spinner(f"bench {sec.component}"):
+                bench[sec.key] = _run(sec.component, fn, sec.convert, raw, log)
     return bench, raw
+
+
+def _spinner(what: str):
+    """On a terminal, a spinner with the seconds while a section runs (a section is silent for up to
+    minutes); elsewhere nothing (the log has its start line)."""
+    import contextlib
+    import sys
+
+    from ttutil.progress import Waiting
+
+    if not sys.stderr.isatty():
+        return contextlib.nullcontext()
+    return Waiting(what, after_s=1.0, force=True)
 
 
 def _lookup(bench: dict, path: str) -> list[tuple[str, Any]]:

@@ -12,12 +12,15 @@ depends on the machine and its load.
 from __future__ import annotations
 
 import argparse
+import fcntl
 import os
 import pty
 import select
+import struct
 import subprocess
 import sys
 import tempfile
+import termios
 import time
 from pathlib import Path
 
@@ -32,7 +35,7 @@ def commands(tmp: Path) -> dict[str, list[str]]:
     return {
         "twin info": [PY, "-m", "twin", "info", "--trailer", "platform_trolley"],
         "twin list": [PY, "-m", "twin", "list", "trailers"],
-        "datagen": [PY, "-m", "datagen", "--out", str(tmp / "d.h5"), "--trajectories", "2", "--steps", "100"],
+        "datagen": [PY, "-m", "datagen", "--out", str(tmp / "d.h5"), "--trajectories", "4", "--steps", "200"],
         "training eval": [
             PY,
             "-m",
@@ -49,6 +52,19 @@ def commands(tmp: Path) -> dict[str, list[str]]:
         "nav replay": [PY, "-m", "nav", "replay", str(tmp / "run" / "run.mcap"), "--out", str(tmp / "r.rrd")],
         "twin new-trailer": [PY, "-m", "twin", "new-trailer", "my_cart", "--like", "luggage_cart", "--dir", str(tmp)],
         "twin render": [PY, "-m", "twin", "render", "luggage_cart", "--out", str(tmp / "cart.png")],
+        "twin check-trailer": [PY, "-m", "twin", "check-trailer", "luggage_cart"],
+        "training": [
+            PY,
+            "-m",
+            "training",
+            "--data",
+            str(tmp / "d.h5"),
+            "--out",
+            str(tmp / "model"),
+            "--epochs",
+            "2",
+            "--no-ablations",
+        ],  # fmt: skip
         "benchmarks --only astar": [PY, "-m", "benchmarks", "--only", "astar", "--out", str(tmp / "bench.json")],
     }
 
@@ -56,6 +72,7 @@ def commands(tmp: Path) -> dict[str, list[str]]:
 def silences(argv: list[str], cwd: Path, timeout_s: float = 600.0) -> dict[str, float]:
     """Run ``argv`` on a pty; the longest gaps without output [s] and the exit status."""
     master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 40, 120, 0, 0))  # a terminal's size: 120 x 40
     t0 = time.monotonic()
     proc = subprocess.Popen(argv, cwd=cwd, stdin=subprocess.DEVNULL, stdout=slave, stderr=slave, close_fds=True)
     os.close(slave)
@@ -65,8 +82,8 @@ def silences(argv: list[str], cwd: Path, timeout_s: float = 600.0) -> dict[str, 
         if ready:
             try:
                 data = os.read(master, 65536)
-            except OSError:  # the child closed the terminal
-                data = b""
+            except OSError:  # EIO: every writer has closed the terminal (the command has exited)
+                break
             if data:
                 stamps.append(time.monotonic())
                 continue

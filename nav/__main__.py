@@ -12,6 +12,7 @@ stderr and exit status 2; a run that ends without reaching the goal exits 1.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import sys
@@ -246,17 +247,25 @@ def _cmd_run(args: argparse.Namespace, out: Path) -> int:
             file=sys.stderr,
             flush=True,
         )
-    try:
-        from training.checkpoint import CheckpointError, load_nominal
+    from ttutil import progress
 
-        load_nominal(model)  # fail fast, before the twin is built
+    progress.enable(not args.quiet)  # the model's load, the MPC's first compile, long planner searches say so
+    # on a terminal a spinner covers the seconds torch takes to load (a log has the line above)
+    loading = (
+        progress.Waiting(f"loading the model {model.name} (and torch)", prefix="nav: ", after_s=1.0)
+        if sys.stderr.isatty()
+        else contextlib.nullcontext()
+    )
+    try:
+        with loading:
+            from training.checkpoint import CheckpointError, load_nominal
+
+            load_nominal(model)  # fail fast, before the twin is built
     except CheckpointError as exc:
         print(f"nav: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     from nav.loop import run_scenario
-    from ttutil import progress
 
-    progress.enable(not args.quiet)  # the MPC's first compile and long planner searches say so
     if args.robot == "ros2":
         return _run_ros2(sc, out, model, args)
     started = _now()

@@ -6,7 +6,6 @@ import argparse
 import sys
 
 from datagen.io import DatasetError
-from training.checkpoint import CheckpointError
 from ttutil.helpfmt import DefaultsHelpFormatter
 from twin import paper
 
@@ -69,6 +68,17 @@ def _horizon(text: str) -> int:
     return n
 
 
+def _loading(what: str):
+    """A spinner on a terminal while a slow import runs (nothing in a log: its lines follow soon)."""
+    import contextlib
+
+    from ttutil.progress import Waiting
+
+    if not sys.stderr.isatty():
+        return contextlib.nullcontext()
+    return Waiting(what, prefix="training: ", after_s=1.0, force=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     from ttutil.shutdown import Interrupted, graceful_shutdown
 
@@ -83,6 +93,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _main(argv: list[str]) -> int:
+    with _loading("loading torch"):  # a few seconds of silence otherwise, on a terminal
+        from training.checkpoint import CheckpointError
     try:
         if argv[:1] == ["eval"]:
             a = _eval_parser().parse_args(argv[1:])

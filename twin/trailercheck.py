@@ -188,7 +188,8 @@ def check_trailer(
         say(f"[{k}/{n}] {name} ...")
         t0 = time.perf_counter()
         try:
-            problems = fn(trailer, kg)
+            with _spinner(f"check-trailer {trailer}: [{k}/{n}] {name}", err, quiet):
+                problems = fn(trailer, kg)
         except Exception as exc:  # a check that cannot run on this MJCF fails with the reason
             problems = [_one_line(exc)]
         c = Check(name, problems, seconds=time.perf_counter() - t0)
@@ -209,6 +210,17 @@ def check_trailer(
         results.append(c)
         say(f"[{n}/{n}] {name}: {'ok' if c.ok else 'FAIL: ' + '; '.join(c.problems)} ({c.seconds:.1f} s, in {out})")
     return results
+
+
+def _spinner(what: str, stream: TextIO, quiet: bool):
+    """On a terminal, a spinner with the seconds while a check runs; elsewhere nothing (the check's
+    start and end lines are in the log)."""
+    import contextlib
+
+    from ttutil.progress import Waiting
+
+    tty = not quiet and hasattr(stream, "isatty") and stream.isatty()
+    return Waiting(what, after_s=1.0, force=True, stream=stream) if tty else contextlib.nullcontext()
 
 
 def _one_line(exc: BaseException) -> str:

@@ -247,7 +247,8 @@ def _run_scenario(
     removed: list[str] = []
     try:
         if raised is None and interrupted is None:
-            recorder.close()  # the judge ended the run: the bag is complete, rename it into place
+            with _tty_wait("writing the recordings", progress):
+                recorder.close()  # the judge ended the run: the bag is complete, rename it into place
             stale = (
                 (("run.rrd",) if not rerun else ()) + (("summary.png",) if not summary else ()) + (PARTIAL_MCAP_NAME,)
             )
@@ -287,13 +288,24 @@ def _run_scenario(
     if removed:
         result["removed"] = removed
     if summary and "mcap" in files:  # summary.png from the finished bag (nav.recording.summary)
-        _write_summary(out, params, result)
+        with _tty_wait("drawing summary.png", progress):
+            _write_summary(out, params, result)
     _write_run_record(out, cfg, result)
     if interrupted is not None:
         raise interrupted
     if raised is not None:
         raise raised  # the failed run is on record; the caller still sees the error
     return result
+
+
+def _tty_wait(what: str, progress: bool):
+    """With progress on a terminal, a spinner while the run's files are finished (a second or two);
+    in a log nothing (the summary follows)."""
+    from ttutil.progress import Waiting
+
+    if not (progress and sys.stderr.isatty()):
+        return contextlib.nullcontext()
+    return Waiting(what, prefix="nav: ", after_s=1.0, force=True)
 
 
 def _write_summary(out: Path, params, result: dict) -> None:
