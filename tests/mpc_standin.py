@@ -88,11 +88,11 @@ def bench_params() -> SystemParams:
 
 
 def standin_mpc(
-    params: SystemParams | None = None, cfg: MPCConfig | None = None, seed: int = 0
+    params: SystemParams | None = None, cfg: MPCConfig | None = None, seed: int = 0, glue: str | None = None
 ) -> tuple[MPC, np.ndarray]:
-    """An MPC on the stand-in MLPs and a residual weight vector."""
+    """An MPC on the stand-in MLPs and a residual weight vector (``glue``: MPC's, None = TRAILER_TWIN_MPC)."""
     params = params or bench_params()
     cfg = cfg or MPCConfig()
     f = standin_nominal(cfg.n_f, params.l_fh_m + params.l_hr_m, seed=seed)
     e, n_w = standin_residual(cfg.n_f)
-    return MPC(params, f, e, n_w, cfg), random_residual_weights(n_w, seed=seed + 1)
+    return MPC(params, f, e, n_w, cfg, glue=glue), random_residual_weights(n_w, seed=seed + 1)

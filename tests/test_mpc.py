@@ -9,6 +9,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
+from mpc_oracle import checked_solve
 from mpc_standin import bench_params, random_residual_weights, standin_mpc, standin_nominal, standin_residual
 
 from benchmarks.mpc_bench import KinematicPlant, bench_course, closed_loop
@@ -16,6 +17,13 @@ from nav.mpc import MPC, MPCConfig, MPCSolution, codegen
 from nav.mpc.reference import path_window, terminal_state
 from twin.geometry import circle_centres
 from twin.state import IDELTA, IPSI, IV, IX, IY, IZETA, STATE_DIM
+
+
+@pytest.fixture(autouse=True)
+def _numpy_oracle(monkeypatch):
+    """Every compiled-glue solve of these tests is repeated by the numpy path and compared (mpc_oracle)."""
+    checked_solve(monkeypatch)
+
 
 N = MPCConfig().N
 N_F = MPCConfig().n_f

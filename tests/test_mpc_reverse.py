@@ -11,10 +11,18 @@ import math
 import casadi as ca
 import numpy as np
 import pytest
+from mpc_oracle import checked_solve
 from mpc_standin import standin_mpc
 
 from nav.mpc import MPCConfig
 from twin.state import IDELTA, IOMEGA, IPSI, IV, IX, IY, IZETA, STATE_DIM
+
+
+@pytest.fixture(autouse=True)
+def _numpy_oracle(monkeypatch):
+    """Every compiled-glue solve of these tests is repeated by the numpy path and compared (mpc_oracle)."""
+    checked_solve(monkeypatch)
+
 
 N = MPCConfig().N
 N_F = MPCConfig().n_f

@@ -45,17 +45,6 @@ _DAQP_FLAGS = {
 
 
 @dataclass
-class QPData:
-    H: np.ndarray
-    g: np.ndarray
-    A: np.ndarray
-    lba: np.ndarray
-    uba: np.ndarray
-    lbx: np.ndarray
-    ubx: np.ndarray
-
-
-@dataclass
 class QPResult:
     dU: np.ndarray
     slack: np.ndarray  # (N,) per-node slacks (zeros for the hard QP)
@@ -242,20 +231,34 @@ class Condenser:
         if solver is None:  # daqp package: simple bounds first, then the rows
             bu = np.minimum(np.concatenate([ubx, uba]), _DAQP_INF)
             bl = np.maximum(np.concatenate([lbx, lba]), -_DAQP_INF)
-            sense = np.zeros(bu.size, dtype=np.int32)
-            x, _, flag, _info = _daqp.solve(
-                np.ascontiguousarray(H), np.ascontiguousarray(g), np.ascontiguousarray(A), bu, bl, sense
-            )
-            x = np.asarray(x)
-            ok = flag >= 1 and bool(np.all(np.isfinite(x)))
-            return x, ok, _DAQP_FLAGS.get(int(flag), f"daqp exitflag {flag}")
+            return self._daqp(H, g, A, bu, bl)
+        # the compiled glue writes DAQP's +-1e30 for infinity; CasADi's conic plugins want inf
+        lba, uba, lbx, ubx = (np.where(np.abs(b) >= _DAQP_INF, np.sign(b) * INF, b) for b in (lba, uba, lbx, ubx))
         sol = solver(h=H, g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
         st = solver.stats()
         x = np.asarray(sol["x"]).reshape(-1)
         ok = bool(st.get("success", False)) and bool(np.all(np.isfinite(x)))
         return x, ok, str(st.get("return_status", "unknown"))
 
+    @staticmethod
+    def _daqp(H, g, A, bu, bl) -> tuple[np.ndarray, bool, str]:
+        sense = np.zeros(bu.size, dtype=np.int32)
+        x, _, flag, _info = _daqp.solve(
+            np.ascontiguousarray(H), np.ascontiguousarray(g), np.ascontiguousarray(A), bu, bl, sense
+        )
+        x = np.asarray(x)
+        ok = flag >= 1 and bool(np.all(np.isfinite(x)))
+        return x, ok, _DAQP_FLAGS.get(int(flag), f"daqp exitflag {flag}")
+
     def solve_hard(self, d: dict) -> QPResult:
+        if "qp_hard" in d:  # the compiled glue (nav.mpc.native) built it in DAQP's layout
+            A, bu, bl = d["qp_hard"]
+            if self._hard is None:  # daqp package: the buffers are its arguments as they are
+                x, ok, status = self._daqp(d["H"], d["g"], A, bu, bl)
+            else:
+                nU = self.nU
+                x, ok, status = self._call(self._hard, d["H"], d["g"], A, bl[nU:], bu[nU:], bl[:nU], bu[:nU])
+            return QPResult(dU=x, slack=np.zeros(self.N), ok=ok, status=status, soft=False)
         A = np.vstack([d["rate_rows"], d["hitch_rows"], d["yaw_rows"], d["obs_rows"]])
         lba = np.concatenate([d["rate_lo"], d["hitch_lo"], d["yaw_lo"], d["obs_lo"]])
         uba = np.concatenate([d["rate_hi"], d["hitch_hi"], d["yaw_hi"], np.full(d["obs_lo"].size, INF)])

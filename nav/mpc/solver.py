@@ -31,9 +31,11 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from nav.mpc import native
 from nav.mpc.codegen import BUILD_COUNT, compile_functions
 from nav.mpc.config import MPCConfig
 from nav.mpc.model import BodyCircles, TrailerModel
+from nav.mpc.native import NativeCondenser
 from nav.mpc.ocp import REF_HEADING, REF_ROWS, REF_SPEED, REF_XY, build_ocp, weight_vector
 from nav.mpc.qp import Condenser
 from twin.params import SystemParams
@@ -59,12 +61,13 @@ class MPCSolution:
 
 
 class _Compiled:
-    """A compiled external Function called through preallocated numpy buffers (no DM copies)."""
+    """A compiled external Function called through preallocated numpy buffers (no DM copies).
+    ``ins``: share another function's input buffers (same inputs: written once for both)."""
 
-    def __init__(self, f: ca.Function) -> None:
+    def __init__(self, f: ca.Function, ins: list[np.ndarray] | None = None) -> None:
         self.f = f
         self.buf, self.trigger = f.buffer()
-        self.ins = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
+        self.ins = ins if ins is not None else [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
         self.outs = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
         # casadi's stubs list a separate ``size`` (the SWIG typemap takes it from the buffer) and numpy's
         # stubs give ndarray no ``__buffer__`` before Python 3.12, hence the two targeted ignores
@@ -81,6 +84,29 @@ class _Compiled:
         self.calls += 1
         return self.outs
 
+    def call_with_U(self, U: np.ndarray) -> list[np.ndarray]:
+        """Evaluate with only the U input (slot 1) rewritten; the others are already in place."""
+        self.ins[1][:] = U.reshape(-1, order="F")
+        self.trigger()
+        self.calls += 1
+        return self.outs
+
+
+@dataclass
+class _Problem:
+    """One solve's data after the set-up: lifted state, parameters, bounds, the initial inputs."""
+
+    xi0: np.ndarray
+    u_prev: np.ndarray
+    fix_u0: np.ndarray | None
+    tail: tuple  # (LAM, REF, WTS, OBS, W, XTER, KIN): the compiled functions' inputs after U
+    hitch_max: float
+    yaw_max0: float
+    U_lb: np.ndarray
+    U_ub: np.ndarray
+    U: np.ndarray
+    cold: bool
+
 
 class MPC:
     """``MPC(params, f_omega, e_omega, n_w, cfg)``; ``solve(...) -> MPCSolution``."""
@@ -93,8 +119,10 @@ class MPC:
         n_w: int,
         cfg: MPCConfig | None = None,
         label: str = "",
+        glue: str | None = None,
     ) -> None:
-        """``label``: what a first-time compile names ("platform_trolley / nominal"; default the trailer)."""
+        """``label``: what a first-time compile names ("platform_trolley / nominal"; default the trailer).
+        ``glue``: "auto", "c" or "python" (None: ``TRAILER_TWIN_MPC``; nav.mpc.native)."""
         self.params = params
         self.cfg = cfg = cfg or MPCConfig()
         self.model = TrailerModel(params, f_omega, e_omega, n_w, cfg.n_f, cfg.dt_s)
@@ -108,10 +136,8 @@ class MPC:
         fns, self.code_key, self.library = compile_functions(
             [self.ocp.lin, self.ocp.evaluate], cfg.compile_flags, label=label or str(params.trailer)
         )
-        self.codegen_s = time.perf_counter() - t_build
-        self.codegen_compiled = BUILD_COUNT["compiled"] > n_compiled
         self._lin = _Compiled(fns["mpc_lin"])
-        self._eval = _Compiled(fns["mpc_eval"])
+        self._eval = _Compiled(fns["mpc_eval"], ins=self._lin.ins)  # the same inputs as lin
         nx, nu, N = self.layout.nx, self.layout.nu, cfg.N
         self.condenser = Condenser(
             nx,
@@ -130,7 +156,19 @@ class MPC:
             cfg.slack_l2,
             cfg.levenberg,
         )
-        # bounds (7f-g and U), geometry/limits from SystemParams
+        self._bounds_from(params, cfg)
+        self.n_w = int(n_w)
+        self._U_warm: np.ndarray | None = None  # (nu, N)
+        self._direction = 1  # of the warm start
+        self._native: NativeCondenser | None = None  # the compiled glue in use (None: numpy)
+        self._native_built: NativeCondenser | None = None
+        self._memos: dict[str, tuple] = {}
+        self.glue = "c" if native.available(glue) else "python"
+        self.codegen_s = time.perf_counter() - t_build
+        self.codegen_compiled = BUILD_COUNT["compiled"] > n_compiled
+
+    def _bounds_from(self, params: SystemParams, cfg: MPCConfig) -> None:
+        """Bounds (7f-g and U): geometry and limits from SystemParams, tightened by the config."""
         self.u_lb = np.zeros(INPUT_DIM)
         self.u_ub = np.zeros(INPUT_DIM)
         self.u_lb[IV], self.u_ub[IV] = cfg.v_min_m_s, min(cfg.v_max_m_s, params.max_speed_m_s)
@@ -154,11 +192,25 @@ class MPC:
         self.yaw_max_rad_s = cfg.yaw_rate_max_rad_s
         # reverse segments: |v| <= v_max_reverse (MPCConfig; 0 = this MPC never reverses)
         self.v_rev_max_m_s = min(float(cfg.v_max_reverse_m_s), float(params.max_speed_m_s))
-        self.n_w = int(n_w)
-        self._U_warm: np.ndarray | None = None  # (nu, N)
-        self._direction = 1  # of the warm start
 
     # -- helpers -----------------------------------------------------------------------------------------
+    @property
+    def glue(self) -> str:
+        """Which glue runs around the compiled linearisation: "c" (nav.mpc.native) or "python" (numpy)."""
+        return "c" if self._native is not None else "python"
+
+    @glue.setter
+    def glue(self, value: str) -> None:
+        if value not in ("c", "python"):
+            raise ValueError(f"MPC.glue must be 'c' or 'python', got {value!r}")
+        if value == "python":
+            self._native = None
+            return
+        if self._native_built is None:
+            lin_outs = dict(zip(self._lin.f.name_out(), self._lin.outs, strict=True))
+            self._native_built = NativeCondenser(self.condenser, lin_outs, self._lin.ins[1], self.yaw_max_rad_s)
+        self._native = self._native_built
+
     def reset_warm_start(self) -> None:
         self._U_warm = None
 
@@ -228,8 +280,59 @@ class MPC:
     ) -> MPCSolution:
         t0 = time.perf_counter()
         c0 = time.thread_time()  # CPU time of this thread: separates preemption from work
-        cfg, lay, N = self.cfg, self.layout, self.cfg.N
-        n_f = cfg.n_f
+        pb = self._problem(
+            x_hist, u_hist, ref_xy, x_ter, obstacles, s_e, sigma_w, w_res, lambdas, obstacle_velocities, direction
+        )
+        if hitch_max_rad is not None:  # never tighter than the current |theta| (see _problem)
+            theta0 = abs(float(pb.xi0[IPSI] - pb.xi0[IZETA]))
+            pb.hitch_max = max(min(self.hitch_max_rad, float(hitch_max_rad)), theta0)
+        timing = {"setup_ms": (time.perf_counter() - t0) * 1e3, "lin_ms": 0.0, "condense_ms": 0.0, "qp_ms": 0.0}
+        n_iters = max(self.cfg.sqp_iters, self.cfg.cold_start_sqp_iters) if pb.cold else self.cfg.sqp_iters
+        U, ok, status, soft, slack_max, iters, qp_status = self._sqp(pb, timing, n_iters)
+        if ok and not np.all(np.isfinite(U)):
+            ok, status = False, "non-finite step"
+        if not ok:
+            U = self._fallback_inputs(pb.u_prev, pb.fix_u0, pb.U_lb, pb.U_ub)
+            self._U_warm = None
+        else:
+            # the speed's sign is the direction of travel: a QP solution a solver tolerance outside its
+            # speed bound (seen: -1.7e-28 m/s forward) is projected onto it (u_0 fixed by eq. 7c stays)
+            k0 = 0 if pb.fix_u0 is None else 1
+            U[IV, k0:] = np.clip(U[IV, k0:], pb.U_lb[IV, k0:], pb.U_ub[IV, k0:])
+            self._U_warm = U.copy()
+            if soft:
+                status = "ok (soft constraints active)" if slack_max > 1e-6 else "ok"
+        tr = time.perf_counter()
+        if self._native is not None:  # lin's inputs are the eval's: only U changed
+            X, cost, hs, ht = self._unpack_eval(self._eval.call_with_U(U))
+        else:
+            X, cost, hs, ht = self._unpack_eval(self._eval(pb.xi0, U, *pb.tail))
+        timing["rollout_ms"] = (time.perf_counter() - tr) * 1e3
+        hx = np.concatenate([hs[1:], ht[None]], axis=0)
+        rows_obs = self.ocp.rows_obs
+        u_pred = U.T.copy()
+        return MPCSolution(
+            u0=(u_pred[1] if pb.fix_u0 is not None else u_pred[0]).copy(),
+            x_pred=X[:, :STATE_DIM].copy(),
+            u_pred=u_pred,
+            status=status if ok else "fallback: " + status,
+            solve_ms=(time.perf_counter() - t0) * 1e3,
+            cost=float(cost),
+            ok=ok,
+            iterations=iters,
+            soft=soft,
+            max_slack=slack_max,
+            fallback=not ok,
+            min_obstacle_distance_m=float(np.min(hx[:, rows_obs])) if hx[:, rows_obs].size else float("inf"),
+            max_abs_hitch_rad=float(np.max(np.abs(hx[:, self.ocp.row_hitch]))),
+            info={**timing, "qp_status": qp_status, "glue": self.glue, "cpu_ms": (time.thread_time() - c0) * 1e3},
+        )
+
+    def _problem(
+        self, x_hist, u_hist, ref_xy, x_ter, obstacles, s_e, sigma_w, w_res, lambdas, obstacle_velocities, direction
+    ) -> _Problem:
+        """Check the inputs (one clear ValueError each) and set up one solve's data."""
+        cfg, lay, N, n_f = self.cfg, self.layout, self.cfg.N, self.cfg.n_f
         x_hist = self._check("x_hist", x_hist, (n_f + 1, STATE_DIM))
         u_hist = np.asarray(u_hist, dtype=float)
         if u_hist.shape not in ((n_f, INPUT_DIM), (n_f + 1, INPUT_DIM)):
@@ -260,97 +363,96 @@ class MPC:
             x_ter[i] = xi0[i] + np.mod(x_ter[i] - xi0[i] + np.pi, 2.0 * np.pi) - np.pi
         obs = self._obstacles(obstacles, xi0, obstacle_velocities)
         if lambdas is None:
-            lam = np.asarray(cfg.lambda_e(float(s_e)))[None, :]  # eq. 8 (parameter, no rebuild)
+            lam = self._memo("lam", float(s_e), lambda: np.asarray(cfg.lambda_e(float(s_e)))[None, :])  # eq. 8
         else:  # any per-step weights, e.g. the adaptive weighting (training.residual): same parameter
             lam = np.clip(self._check("lambdas", lambdas, (N,)), 0.0, 1.0)[None, :]
-        wts = weight_vector(cfg, float(sigma_w), cfg.obstacle_cost_reverse_scale if direction < 0 else 1.0)
+        scale = cfg.obstacle_cost_reverse_scale if direction < 0 else 1.0
+        wts = self._memo("wts", (float(sigma_w), scale), lambda: weight_vector(cfg, float(sigma_w), scale))
         ref = self._reference(ref_in, xi0, direction)
         kin = np.full((1, N), 1.0 if direction < 0 else 0.0)  # the omega row's model (module docstring)
-        args_tail = (lam, ref, wts, obs, w, x_ter, kin)
         # bounds relative to a measured state that is already outside them (7f-g stay feasible:
         # the hitch bound is never tighter than the current |theta|, the k = 0 yaw-rate bound
         # never tighter than the yaw rate of the input being applied)
-        theta0 = float(xi0[IPSI] - xi0[IZETA])
-        bound = self.hitch_max_rad if hitch_max_rad is None else min(self.hitch_max_rad, float(hitch_max_rad))
-        hitch_max = max(bound, abs(theta0))
+        hitch_max = max(self.hitch_max_rad, abs(float(xi0[IPSI] - xi0[IZETA])))
         yaw_prev = abs(float(u_prev[IV] * np.tan(u_prev[IDELTA]) / self.params.wheelbase_m))
-        yaw_max0 = max(self.yaw_max_rad_s, yaw_prev)
         U_lb, U_ub = self._stage_bounds(u_prev, ref[REF_SPEED, :N], direction)
+        U, cold = self._initial_inputs(u_prev, ref[REF_SPEED, :N], U_lb, U_ub, fix_u0)
+        return _Problem(
+            xi0=xi0,
+            u_prev=u_prev,
+            fix_u0=fix_u0,
+            tail=(lam, ref, wts, obs, w, x_ter, kin),
+            hitch_max=hitch_max,
+            yaw_max0=max(self.yaw_max_rad_s, yaw_prev),
+            U_lb=U_lb,
+            U_ub=U_ub,
+            U=U,
+            cold=cold,
+        )
 
-        # warm start: previous solution shifted by one sample; cold start: a forward guess
+    def _memo(self, name: str, key, make):
+        """The compiled glue's set-up keeps the last value per parameter (the loop's s_e and sigma_w
+        change rarely); the numpy path recomputes every solve, as it always has (the baseline)."""
+        if self._native is None:
+            return make()
+        hit = self._memos.get(name)
+        if hit is None or hit[0] != key:
+            hit = (key, make())
+            self._memos[name] = hit
+        return hit[1]
+
+    def _initial_inputs(self, u_prev, v_ref, U_lb, U_ub, fix_u0) -> tuple[np.ndarray, bool]:
+        """(U (nu, N), cold): the previous solution shifted by one sample, or a cold-start guess."""
         U_warm = self._U_warm
-        cold = U_warm is None
         if U_warm is not None:
             U = np.concatenate([U_warm[:, 1:], U_warm[:, -1:]], axis=1)
-        elif cfg.mode == "tracking" and u_prev[IV] < cfg.restart_v_m_s:
+        elif self.cfg.mode == "tracking" and u_prev[IV] < self.cfg.restart_v_m_s:
             # tracking: cold start from standstill (first call, after a fallback) from a forward
             # guess. Navigation keeps v = 0: its loop replans after a fallback, and a robot that
             # starts up slowly lets perception confirm the walls before it moves.
-            U = self._forward_guess(u_prev, ref[REF_SPEED, :N])
+            U = self._forward_guess(u_prev, v_ref)
         else:  # cold start while moving: hold the input being applied
-            U = np.tile(np.clip(u_prev, self.u_lb, self.u_ub)[:, None], (1, N))
+            U = np.tile(np.clip(u_prev, self.u_lb, self.u_ub)[:, None], (1, self.cfg.N))
         U = np.clip(U, U_lb, U_ub)
         if fix_u0 is not None:
             U[:, 0] = fix_u0  # eq. 7c (may lie outside the box: it is a measurement)
+        return U, U_warm is None
 
-        timing = {"lin_ms": 0.0, "condense_ms": 0.0, "qp_ms": 0.0}
-        bounds = (u_prev, hitch_max, yaw_max0, fix_u0, U_lb, U_ub)
-        n_iters = max(cfg.sqp_iters, cfg.cold_start_sqp_iters) if cold else cfg.sqp_iters
-        U, ok, status, soft, slack_max, iters, qp_status = self._sqp(xi0, U, args_tail, bounds, timing, n_iters)
-        if ok and not np.all(np.isfinite(U)):
-            ok, status = False, "non-finite step"
-        fallback = not ok
-        if fallback:
-            U = self._fallback_inputs(u_prev, fix_u0, U_lb, U_ub)
-            self._U_warm = None
+    def _linearise(self, pb: _Problem, U: np.ndarray, timing: dict) -> dict:
+        """The compiled linearisation at U, then the condensing (compiled glue or numpy)."""
+        ta = time.perf_counter()
+        if self._native is not None:
+            out = None
+            self._lin.call_with_U(U)  # the other inputs were written once per solve (_sqp)
         else:
-            # the speed's sign is the direction of travel: a QP solution a solver tolerance outside its
-            # speed bound (seen: -1.7e-28 m/s forward) is projected onto it (u_0 fixed by eq. 7c stays)
-            k0 = 0 if fix_u0 is None else 1
-            U[IV, k0:] = np.clip(U[IV, k0:], U_lb[IV, k0:], U_ub[IV, k0:])
-            self._U_warm = U.copy()
-            if soft:
-                status = "ok (soft constraints active)" if slack_max > 1e-6 else "ok"
-        X, cost, hs, ht = self._unpack_eval(self._eval(xi0, U, *args_tail))
-        x_pred = X[:, :STATE_DIM].copy()
-        u_pred = U.T.copy()
-        cmd = u_pred[1] if fix_u0 is not None else u_pred[0]
-        hx = np.concatenate([hs[1:], ht[None]], axis=0)
-        rows_obs = self.ocp.rows_obs
-        min_d = float(np.min(hx[:, rows_obs])) if hx[:, rows_obs].size else float("inf")
-        return MPCSolution(
-            u0=cmd.copy(),
-            x_pred=x_pred,
-            u_pred=u_pred,
-            status="fallback: " + status if fallback else status,
-            solve_ms=(time.perf_counter() - t0) * 1e3,
-            cost=float(cost),
-            ok=ok,
-            iterations=iters,
-            soft=soft,
-            max_slack=slack_max,
-            fallback=fallback,
-            min_obstacle_distance_m=min_d,
-            max_abs_hitch_rad=float(np.max(np.abs(hx[:, self.ocp.row_hitch]))),
-            info={**timing, "qp_status": qp_status, "cpu_ms": (time.thread_time() - c0) * 1e3},
-        )
+            out = self._unpack_lin(self._lin(pb.xi0, U, *pb.tail))
+        tb = time.perf_counter()
+        if out is None:
+            assert self._native is not None
+            d = self._native.condense()
+        else:
+            d = self.condenser.build(
+                out, U, pb.U_lb, pb.U_ub, self.rate, pb.u_prev, pb.hitch_max, self.yaw_max_rad_s, pb.fix_u0, pb.yaw_max0
+            )
+        timing["lin_ms"] += (tb - ta) * 1e3
+        timing["condense_ms"] += (time.perf_counter() - tb) * 1e3
+        return d
 
-    def _sqp(self, xi0, U, args_tail, bounds, timing: dict, n_iter: int):
-        """Gauss-Newton SQP steps from ``U``: -> (U, ok, status, soft, max_slack, iterations, qp_status)."""
+    def _sqp(self, pb: _Problem, timing: dict, n_iter: int):
+        """Gauss-Newton SQP steps from ``pb.U``: -> (U, ok, status, soft, max_slack, iterations, qp_status)."""
         cfg, N, nu = self.cfg, self.cfg.N, self.layout.nu
-        u_prev, hitch_max, yaw_max0, fix_u0, U_lb, U_ub = bounds
         status, ok, soft, slack_max, iters, qp_status = "ok", True, False, 0.0, 0, ""
+        U = pb.U
+        if self._native is not None:  # write the solve's inputs and bounds once
+            ta = time.perf_counter()
+            for dst, a in zip(self._lin.ins, (pb.xi0, U, *pb.tail), strict=True):
+                dst[:] = np.asarray(a, dtype=float).reshape(-1, order="F")
+            self._native.set_bounds(pb.u_prev, self.rate, pb.U_lb, pb.U_ub, pb.hitch_max, pb.yaw_max0, pb.fix_u0)
+            timing["setup_ms"] += (time.perf_counter() - ta) * 1e3
         try:
             for it in range(n_iter):
-                ta = time.perf_counter()
-                out = self._unpack_lin(self._lin(xi0, U, *args_tail))
-                tb = time.perf_counter()
-                d = self.condenser.build(
-                    out, U, U_lb, U_ub, self.rate, u_prev, hitch_max, self.yaw_max_rad_s, fix_u0, yaw_max0=yaw_max0
-                )
+                d = self._linearise(pb, U, timing)
                 tc = time.perf_counter()
-                timing["lin_ms"] += (tb - ta) * 1e3
-                timing["condense_ms"] += (tc - tb) * 1e3
                 res = None
                 if cfg.soft_strategy == "hard_first":
                     res = self.condenser.solve_hard(d)
@@ -389,12 +491,10 @@ class MPC:
             head = np.full(N + 1, np.nan)
             moving = dist > 1e-6
             head[:N][moving] = np.arctan2(seg[moving, 1], seg[moving, 0]) + (np.pi if direction < 0 else 0.0)
-            last = float(xi0[IZETA])
-            for k in range(N + 1):
-                if np.isnan(head[k]):
-                    head[k] = last
-                last = head[k]
-            head = np.unwrap(head)
+            # forward fill: index of the last known value at or before k (0 = zeta_0 in front)
+            known = np.concatenate(([float(xi0[IZETA])], head))
+            idx = np.maximum.accumulate(np.where(np.isnan(known), 0, np.arange(N + 2)))
+            head = np.unwrap(known[idx[1:]])
         # branch nearest the current trailer yaw (zeta is unwrapped)
         z0 = float(xi0[IZETA])
         head = head + (z0 + np.mod(head[0] - z0 + np.pi, 2.0 * np.pi) - np.pi - head[0])
