@@ -11,6 +11,8 @@ M = 10 obstacle circles (all real, beside and on the path), residual on (s_e = 1
 
 from __future__ import annotations
 
+import dataclasses
+import sys
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -27,9 +29,15 @@ RESIDUAL_WEIGHT_STD = 0.05  # random residual weights: a residual that changes t
 
 
 def shipped_mpc(
-    model_dir: str | None = None, params: SystemParams | None = None, cfg: MPCConfig | None = None, seed: int = 1
+    model_dir: str | None = None,
+    params: SystemParams | None = None,
+    cfg: MPCConfig | None = None,
+    seed: int = 1,
+    glue: str | None = None,
+    M: int | None = None,
 ) -> tuple[MPC, np.ndarray]:
-    """(MPC on the shipped nominal model + the residual MLP, random residual weights (seeded))."""
+    """(MPC on the shipped nominal model + the residual MLP, random residual weights (seeded)).
+    ``glue``: the MPC's (None: ``TRAILER_TWIN_MPC``); ``M``: obstacle slots (None: MPCConfig's)."""
     from training.casadi_model import nominal_casadi, residual_casadi
     from training.checkpoint import load_nominal
     from training.paths import shipped_model_dir
@@ -39,11 +47,13 @@ def shipped_mpc(
     model = load_nominal(model_dir or shipped_model_dir())
     params = params or system_params(BENCH_TRAILER)
     cfg = cfg or MPCConfig(n_f=int(model.n_f), dt_s=float(model.dt_s))
+    if M is not None:
+        cfg = dataclasses.replace(cfg, M=int(M))
     res = OnlineResidual(model)
     e_fn = residual_casadi(res)
     n_w = int(e_fn.size1_in(1))
     w = np.random.default_rng(seed).normal(0.0, RESIDUAL_WEIGHT_STD, n_w)
-    return MPC(params, nominal_casadi(model), e_fn, n_w, cfg), w
+    return MPC(params, nominal_casadi(model), e_fn, n_w, cfg, glue=glue), w
 
 
 class KinematicPlant:
@@ -123,10 +133,108 @@ def bench_course(M: int = 10) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return path, goal, obs
 
 
-def run_mpc_bench(steps: int = 200, repeats: int = 1, detail: bool = False, model_dir: str | None = None) -> dict:
-    """Median / p99 wall-clock solve time (ms) over a closed loop; keys as bench.json's ``mpc_ms``
-    (docs/architecture.md).
+PARTS = ("setup_ms", "lin_ms", "condense_ms", "qp_ms", "rollout_ms")  # MPCSolution.info, per solve
+BENCH_OBSTACLES = (10, 20)  # the solve-time target is at 10; 20 shows how the glue scales
 
+
+def paired_loop(
+    mpc: MPC, baseline: MPC, steps: int, w_res: np.ndarray, s_e: float = 1.0, sigma_w: float = 2e-3
+) -> tuple[list[MPCSolution], list[MPCSolution], float]:
+    """The bench course driven by ``mpc``, every sample also solved by ``baseline`` (its own warm
+    start) on the same problem, in alternating order so that both see the same machine load.
+    -> (mpc's solutions, baseline's, largest |u0| difference)."""
+    cfg = mpc.cfg
+    n_f, N = cfg.n_f, cfg.N
+    path, goal, obs = bench_course(cfg.M)
+    plant = KinematicPlant(mpc, 0.5, w_res)
+    xs = [np.zeros(STATE_DIM) for _ in range(n_f + 1)]
+    us = [np.zeros(INPUT_DIM) for _ in range(n_f)]
+    mine: list[MPCSolution] = []
+    base: list[MPCSolution] = []
+    max_du = 0.0
+    v_ref = 0.8
+    for k in range(steps):
+        x_hist, u_hist = np.array(xs[-(n_f + 1) :]), np.array(us[-n_f:])
+        ref = path_window(path, xs[-1][[IX, IY]], N + 1, v_ref * cfg.dt_s)
+        x_ter = terminal_state(ref, goal, reach_m=0.5 * v_ref * cfg.dt_s * N)
+        args = (x_hist, u_hist, ref, x_ter, obs, s_e, sigma_w, w_res)
+        if k % 2 == 0:
+            sol, ref_sol = mpc.solve(*args), baseline.solve(*args)
+        else:
+            ref_sol, sol = baseline.solve(*args), mpc.solve(*args)
+        mine.append(sol)
+        base.append(ref_sol)
+        max_du = max(max_du, float(np.max(np.abs(sol.u0 - ref_sol.u0))))
+        xs.append(plant.step(x_hist, u_hist, sol.u0))
+        us.append(sol.u0.copy())
+        if np.hypot(*(xs[-1][[IX, IY]] - goal[[IX, IY]])) < 0.15:
+            break
+    return mine, base, max_du
+
+
+def _medians(sols: list[MPCSolution]) -> dict:
+    t = np.array([s.solve_ms for s in sols])
+    out = {
+        "median": float(np.median(t)),
+        "p99": float(np.percentile(t, 99)),
+        "cpu_median": float(np.median([s.info["cpu_ms"] for s in sols])),
+        "cpu_p99": float(np.percentile([s.info["cpu_ms"] for s in sols], 99)),
+    }
+    out.update({k: float(np.median([s.info[k] for s in sols])) for k in PARTS})
+    return out
+
+
+def glue_comparison(M: int, steps: int = 200, model_dir: str | None = None) -> dict:
+    """Compiled glue against the numpy-glue baseline on the bench course with M obstacles, one process:
+    medians (wall and thread CPU), the split per part, the in-run ratios and the largest command difference."""
+    mpc, w = shipped_mpc(model_dir, glue="auto", M=M)
+    baseline, _ = shipped_mpc(model_dir, glue="python", M=M)
+    mine, base, max_du = paired_loop(mpc, baseline, steps, w)
+    mine, base = mine[1:], base[1:]  # the first solve includes one-time allocation
+    a, b = _medians(mine), _medians(base)
+    return {
+        "glue": mpc.glue,
+        "obstacles": M,
+        "solves": len(mine),
+        "compiled": a,
+        "numpy": b,
+        "ratio": b["median"] / a["median"],
+        "cpu_ratio": b["cpu_median"] / a["cpu_median"],
+        "max_du0": max_du,
+    }
+
+
+def format_comparison(rows: list[dict]) -> str:
+    """The split table ``make bench`` prints (stderr) for the MPC section."""
+    head = "MPC solve, medians (ms)  " + "  ".join(f"{p[:-3]:>8}" for p in PARTS) + "     wall      cpu"
+    lines = [head]
+    for r in rows:
+        for name in ("compiled", "numpy"):
+            m = r[name]
+            label = f"  M={r['obstacles']:<3d}{name + (' (' + r['glue'] + ')' if name == 'compiled' else ''):<15}"
+            lines.append(
+                label + "  ".join(f"{m[p]:8.3f}" for p in PARTS) + f"  {m['median']:7.3f}  {m['cpu_median']:7.3f}"
+            )
+        lines.append(
+            f"  M={r['obstacles']:<3d}numpy / compiled: {r['ratio']:.2f}x wall, {r['cpu_ratio']:.2f}x cpu "
+            f"({r['solves']} solves, largest |u0| difference {r['max_du0']:.1e})"
+        )
+    return "\n".join(lines)
+
+
+def run_mpc_bench(
+    steps: int = 200,
+    repeats: int = 1,
+    detail: bool = False,
+    model_dir: str | None = None,
+    obstacles: tuple[int, ...] = BENCH_OBSTACLES,
+    quiet: bool = False,
+) -> dict:
+    """Median / p99 wall-clock solve time (ms) over a closed loop; keys as bench.json's ``mpc_ms``
+    (docs/architecture.md), of the MPC with its default glue at 10 obstacles.
+
+    ``glue``: per obstacle count in ``obstacles``, the compiled glue against the numpy-glue baseline
+    solved side by side (:func:`glue_comparison`); the table is printed on stderr unless ``quiet``.
     ``detail=True`` adds ``cpu_median`` / ``cpu_p99`` (thread CPU time per solve: what the solve
     costs without preemption by other processes), ``solves`` and the per-part medians.
     """
@@ -145,15 +253,17 @@ def run_mpc_bench(steps: int = 200, repeats: int = 1, detail: bool = False, mode
         "obstacles": int(cfg.M),
         "solves": len(sols),
         "model": "shipped nominal + residual (random weights)",
+        "glue_used": mpc.glue,
     }
     if detail:
-        c = np.array([s.info["cpu_ms"] for s in sols])
+        m = _medians(sols)
         out.update(
-            cpu_median=float(np.median(c)),
-            cpu_p99=float(np.percentile(c, 99)),
-            solves=len(sols),
-            **{f"{k}_median": float(np.median([s.info[k] for s in sols])) for k in ("lin_ms", "condense_ms", "qp_ms")},
+            cpu_median=m["cpu_median"], cpu_p99=m["cpu_p99"], **{f"{k}_median": m[k] for k in PARTS}, solves=len(sols)
         )
+    rows = [glue_comparison(M, steps, model_dir) for M in obstacles]
+    out["glue"] = {str(r["obstacles"]): r for r in rows}
+    if not quiet and rows:
+        print(format_comparison(rows), file=sys.stderr)
     return out
 
 

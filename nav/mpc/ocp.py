@@ -122,135 +122,164 @@ def _reduced_gn(r, v, idx):
     return 2.0 * ca.mtimes(J.T, J), 2.0 * ca.mtimes(J.T, r), ca.sumsqr(r)
 
 
-def build_ocp(model: TrailerModel, cfg: MPCConfig, circles: BodyCircles) -> OCPFunctions:
-    lay = model.layout
-    nx, nu, N, M = lay.nx, lay.nu, cfg.N, cfg.M
-    xi = ca.SX.sym("xi", nx)
-    u = ca.SX.sym("u", nu)
-    v = ca.vertcat(xi, u)
-    lam = ca.SX.sym("lam")
-    kin = ca.SX.sym("kin")  # 0: learned omega row, 1: kinematic trailer (reverse segments)
-    w = ca.SX.sym("w", model.n_w)
-    ref = ca.SX.sym("ref", REF_ROWS)
-    wts = ca.SX.sym("wts", n_weights())
-    obs = ca.SX.sym("obs", 3, M)
-    x_ter = ca.SX.sym("x_ter", STATE_DIM)
-    W = _unpack(wts)
-    tracking = cfg.mode == "tracking"
+class _Builder:
+    """The symbols of one stage node and the terms of eq. 7 over them (build_ocp's parts)."""
+
+    def __init__(self, model: TrailerModel, cfg: MPCConfig, circles: BodyCircles, tracking: bool) -> None:
+        self.model, self.cfg, self.circles = model, cfg, circles
+        lay = model.layout
+        self.nx, self.nu, self.N, self.M = lay.nx, lay.nu, cfg.N, cfg.M
+        self.xi = ca.SX.sym("xi", self.nx)
+        self.u = ca.SX.sym("u", self.nu)
+        self.v = ca.vertcat(self.xi, self.u)
+        self.lam = ca.SX.sym("lam")
+        self.kin = ca.SX.sym("kin")  # 0: learned omega row, 1: kinematic trailer (reverse segments)
+        self.w = ca.SX.sym("w", model.n_w)
+        self.ref = ca.SX.sym("ref", REF_ROWS)
+        self.wts = ca.SX.sym("wts", n_weights())
+        self.obs = ca.SX.sym("obs", 3, self.M)
+        self.x_ter = ca.SX.sym("x_ter", STATE_DIM)
+        self.W = _unpack(self.wts)
+        self.tracking = tracking
 
     # --- dynamics (eq. 7d) ------------------------------------------------------------------------
-    xi_next = model.step(xi, u, lam, w, kin)
-    step = ca.Function("mpc_step", [xi, u, lam, w, kin], [xi_next])
-    # Jacobian of eq. 7d. Only the omega row goes through the MLPs: take it by one reverse sweep
-    # (ca.gradient) instead of letting a 17-column forward-mode Jacobian evaluate the MLP 19 times.
-    row_omega = model.omega_row()
-    others = [i for i in range(nx) if i != row_omega]
-    J_others = ca.jacobian(xi_next[others], v)
-    g_omega = ca.gradient(xi_next[row_omega], v).T
-    row_of = {i: J_others[r, :] for r, i in enumerate(others)}
-    row_of[row_omega] = g_omega
-    rows = [row_of[i] for i in range(nx)]
-    J_step = ca.densify(ca.vertcat(*rows))
-    step_jac = ca.Function("mpc_step_jac", [xi, u, lam, w, kin], [J_step[:, 0:nx], J_step[:, nx : nx + nu]])
+    def dynamics(self) -> tuple[ca.Function, ca.Function]:
+        model, xi, u, v, nx, nu = self.model, self.xi, self.u, self.v, self.nx, self.nu
+        args = [xi, u, self.lam, self.w, self.kin]
+        xi_next = model.step(*args)
+        step = ca.Function("mpc_step", args, [xi_next])
+        # Jacobian of eq. 7d. Only the omega row goes through the MLPs: take it by one reverse sweep
+        # (ca.gradient) instead of letting a 17-column forward-mode Jacobian evaluate the MLP 19 times.
+        row_omega = model.omega_row()
+        others = [i for i in range(nx) if i != row_omega]
+        J_others = ca.jacobian(xi_next[others], v)
+        g_omega = ca.gradient(xi_next[row_omega], v).T
+        row_of = {i: J_others[r, :] for r, i in enumerate(others)}
+        row_of[row_omega] = g_omega
+        J_step = ca.densify(ca.vertcat(*[row_of[i] for i in range(nx)]))
+        step_jac = ca.Function("mpc_step_jac", args, [J_step[:, 0:nx], J_step[:, nx : nx + nu]])
+        return step, step_jac
 
     # --- geometry terms -----------------------------------------------------------------------------
-    def pair_distances(x):
+    def pair_distances(self, x):
         """d for every (body circle, obstacle) pair, eq. 10; vehicle circles first, obstacle-major."""
         ds, which = [], []
-        for ib, (c, r_body) in enumerate(model.circle_centres(x, circles)):
-            for j in range(M):
+        obs, W = self.obs, self.W
+        for ib, (c, r_body) in enumerate(self.model.circle_centres(x, self.circles)):
+            for j in range(self.M):
                 dx = c - obs[0:2, j]
                 # smooth norm (eps avoids the NaN gradient at zero distance on top of an obstacle)
                 dist = ca.sqrt(ca.sumsqr(dx) + 1e-9)
                 ds.append(dist - r_body - obs[2, j] - W["d_safe_m"])
-                which.append(ib < len(circles.vehicle_offsets_m))
+                which.append(ib < len(self.circles.vehicle_offsets_m))
         return ds, which
 
-    def obstacle_residuals(x):
-        if tracking:
+    def obstacle_residuals(self, x):
+        if self.tracking:
             return []
-        ds, is_vehicle = pair_distances(x)
-        out = []
+        ds, is_vehicle = self.pair_distances(x)
+        W, out = self.W, []
         for d, veh in zip(ds, is_vehicle, strict=True):
             lam_o = W["lambda_f"] if veh else W["lambda_r"]
             gam = W["gamma_f_m"] if veh else W["gamma_r_m"]
             out.append(ca.sqrt(lam_o) * ca.exp(-d / (2.0 * gam)))  # r^2 = lambda s exp(-d / gamma)
         return out
 
-    def position_residual(x, rf):
+    def position_residual(self, x, rf):
         # navigation: the rear axle forward; on reverse stages (KIN = 1) the trailer's axle, which leads
-        pos = model.trailer_point(x) if tracking else (1.0 - kin) * x[0:2] + kin * model.pivot_point(x)
-        return ca.sqrt(W["Q_ref"]) * (pos - rf[REF_XY])
+        m, kin = self.model, self.kin
+        pos = m.trailer_point(x) if self.tracking else (1.0 - kin) * x[0:2] + kin * m.pivot_point(x)
+        return ca.sqrt(self.W["Q_ref"]) * (pos - rf[REF_XY])
 
-    def tracking_regularisers(x, rf, uu=None):
+    def tracking_regularisers(self, x, rf, uu=None):
         """Tracking mode: trailer yaw to the path heading, speed to the reference speed (config)."""
-        if not tracking:
+        if not self.tracking:
             return []
+        W = self.W
         out = [ca.sqrt(W["Q_yaw_ref"]) * (x[IZETA] - rf[REF_HEADING])]
         if uu is not None:
             out.append(ca.sqrt(W["Q_v_ref"]) * (uu[IV] - rf[REF_SPEED]))
             # hitch rate d theta / dt = v tan(delta) / l - omega_zeta: zero in a steady turn, the
             # trailer's swing relative to the vehicle otherwise
-            out.append(ca.sqrt(W["Q_sway"]) * (model.yaw_rate(uu) - x[IOMEGA]))
+            out.append(ca.sqrt(W["Q_sway"]) * (self.model.yaw_rate(uu) - x[IOMEGA]))
         return out
 
-    def reverse_residuals(x, rf):
+    def reverse_residuals(self, x, rf):
         """Navigation mode, reverse stages (KIN = 1): the trailer's yaw to its reference (REF_HEADING
         holds zeta* there), a damping term next to the trailer-axle position error. Backing up,
         the trailer leads and its hitch angle is unstable. Zero on forward stages (KIN = 0)."""
-        if tracking:
+        if self.tracking:
             return []
-        return [ca.sqrt(W["Q_zeta_reverse"] * kin) * (x[IZETA] - rf[REF_HEADING])]
+        return [ca.sqrt(self.W["Q_zeta_reverse"] * self.kin) * (x[IZETA] - rf[REF_HEADING])]
 
-    def state_constraints(x):
-        h = [model.hitch_angle(x)]
-        if not tracking:
-            h += pair_distances(x)[0]
+    def state_constraints(self, x):
+        h = [self.model.hitch_angle(x)]
+        if not self.tracking:
+            h += self.pair_distances(x)[0]
         return h
 
     # --- stage node k = 0..N-1 over v = (xi_k, u_k) -----------------------------------------------
-    u_prev = xi[lay.prev_input()]
-    rate_change = []
-    if lay.n_f >= 2 and not tracking:  # u_{k-2} is the second-newest lifted frame; navigation only
-        #                                 (the Table-I tracking objective stays the paper's)
-        u_prev2 = xi[lay.prev_input(2)]
-        rate_change = [ca.sqrt(W["Q_ddu"]) * (u - 2.0 * u_prev + u_prev2)]
-    r_stage = ca.vertcat(
-        position_residual(xi, ref),
-        *tracking_regularisers(xi, ref, u),
-        *reverse_residuals(xi, ref),
-        ca.sqrt(W["Q_u"]) * u,
-        ca.sqrt(W["Q_du"]) * (u - u_prev),
-        *rate_change,
-        *obstacle_residuals(xi),
-    )
-    idx_cs = _cols(ca.jacobian(r_stage, v).sparsity())
-    H_s, g_s, c_s = _reduced_gn(r_stage, v, idx_cs)
-    sc = state_constraints(xi)
-    h_stage = ca.densify(ca.vertcat(sc[0], model.yaw_rate(u), *sc[1:]))
-    row_hitch, row_yaw = 0, 1
-    rows_obs = slice(2, h_stage.numel())
-    idx_hs = _cols(ca.jacobian(h_stage, v).sparsity())
-    Jh_s = ca.densify(ca.jacobian(h_stage, v)[:, idx_hs.tolist()])
-    stage_val = ca.Function("mpc_stage_val", [xi, u, ref, wts, obs, kin], [ca.sumsqr(r_stage), h_stage])
-    stage = ca.Function(
-        "mpc_stage", [xi, u, ref, wts, obs, kin], [ca.densify(H_s), ca.densify(g_s), c_s, h_stage, Jh_s]
-    )
+    def stage(self):
+        """(stage_val, stage, idx_cs, idx_hs, rows_obs)."""
+        xi, u, v, W, lay = self.xi, self.u, self.v, self.W, self.model.layout
+        u_prev = xi[lay.prev_input()]
+        rate_change = []
+        if lay.n_f >= 2 and not self.tracking:  # u_{k-2} is the second-newest lifted frame; navigation
+            #                                      only (the Table-I tracking objective stays the paper's)
+            u_prev2 = xi[lay.prev_input(2)]
+            rate_change = [ca.sqrt(W["Q_ddu"]) * (u - 2.0 * u_prev + u_prev2)]
+        r_stage = ca.vertcat(
+            self.position_residual(xi, self.ref),
+            *self.tracking_regularisers(xi, self.ref, u),
+            *self.reverse_residuals(xi, self.ref),
+            ca.sqrt(W["Q_u"]) * u,
+            ca.sqrt(W["Q_du"]) * (u - u_prev),
+            *rate_change,
+            *self.obstacle_residuals(xi),
+        )
+        idx_cs = _cols(ca.jacobian(r_stage, v).sparsity())
+        H_s, g_s, c_s = _reduced_gn(r_stage, v, idx_cs)
+        sc = self.state_constraints(xi)
+        h_stage = ca.densify(ca.vertcat(sc[0], self.model.yaw_rate(u), *sc[1:]))
+        rows_obs = slice(2, h_stage.numel())  # after the hitch (0) and yaw-rate (1) rows
+        idx_hs = _cols(ca.jacobian(h_stage, v).sparsity())
+        Jh_s = ca.densify(ca.jacobian(h_stage, v)[:, idx_hs.tolist()])
+        args = [xi, u, self.ref, self.wts, self.obs, self.kin]
+        stage_val = ca.Function("mpc_stage_val", args, [ca.sumsqr(r_stage), h_stage])
+        stage = ca.Function("mpc_stage", args, [ca.densify(H_s), ca.densify(g_s), c_s, h_stage, Jh_s])
+        return stage_val, stage, idx_cs, idx_hs, rows_obs
 
     # --- terminal node k = N over xi_N ------------------------------------------------------------
-    if tracking:
-        r_term = ca.vertcat(position_residual(xi, ref), *tracking_regularisers(xi, ref))
-    else:
-        r_term = ca.sqrt(W["Q_t"]) * (xi[0:STATE_DIM] - x_ter)  # l_t
-    idx_ct = _cols(ca.jacobian(r_term, xi).sparsity())
-    H_t, g_t, c_t = _reduced_gn(r_term, xi, idx_ct)
-    sct = state_constraints(xi)
-    # same row layout as the stage (the yaw-rate row is a zero placeholder: no input at k = N)
-    h_term = ca.densify(ca.vertcat(sct[0], ca.SX(1, 1), *sct[1:]))
-    idx_ht = _cols(ca.jacobian(h_term, xi).sparsity())
-    Jh_t = ca.densify(ca.jacobian(h_term, xi)[:, idx_ht.tolist()])
-    term_val = ca.Function("mpc_term_val", [xi, ref, wts, obs, x_ter], [ca.sumsqr(r_term), h_term])
-    term = ca.Function("mpc_term", [xi, ref, wts, obs, x_ter], [ca.densify(H_t), ca.densify(g_t), c_t, h_term, Jh_t])
+    def terminal(self):
+        """(term_val, term, idx_ct, idx_ht)."""
+        xi = self.xi
+        if self.tracking:
+            r_term = ca.vertcat(self.position_residual(xi, self.ref), *self.tracking_regularisers(xi, self.ref))
+        else:
+            r_term = ca.sqrt(self.W["Q_t"]) * (xi[0:STATE_DIM] - self.x_ter)  # l_t
+        idx_ct = _cols(ca.jacobian(r_term, xi).sparsity())
+        H_t, g_t, c_t = _reduced_gn(r_term, xi, idx_ct)
+        sct = self.state_constraints(xi)
+        # same row layout as the stage (the yaw-rate row is a zero placeholder: no input at k = N)
+        h_term = ca.densify(ca.vertcat(sct[0], ca.SX(1, 1), *sct[1:]))
+        idx_ht = _cols(ca.jacobian(h_term, xi).sparsity())
+        Jh_t = ca.densify(ca.jacobian(h_term, xi)[:, idx_ht.tolist()])
+        args = [xi, self.ref, self.wts, self.obs, self.x_ter]
+        term_val = ca.Function("mpc_term_val", args, [ca.sumsqr(r_term), h_term])
+        term = ca.Function("mpc_term", args, [ca.densify(H_t), ca.densify(g_t), c_t, h_term, Jh_t])
+        return term_val, term, idx_ct, idx_ht
+
+
+_IN = ["xi0", "U", "LAM", "REF", "WTS", "OBS", "W", "XTER", "KIN"]
+
+
+def build_ocp(model: TrailerModel, cfg: MPCConfig, circles: BodyCircles) -> OCPFunctions:
+    tracking = cfg.mode == "tracking"
+    b = _Builder(model, cfg, circles, tracking)
+    nx, nu, N, M = b.nx, b.nu, b.N, b.M
+    step, step_jac = b.dynamics()
+    stage_val, stage, idx_cs, idx_hs, rows_obs = b.stage()
+    term_val, term, idx_ct, idx_ht = b.terminal()
 
     # --- horizon: maps of the stage functions (one compiled call) -----------------------------------
     xi0 = ca.MX.sym("xi0", nx)
@@ -274,22 +303,12 @@ def build_ocp(model: TrailerModel, cfg: MPCConfig, circles: BodyCircles) -> OCPF
     Hs, gs, cs, hs, Jhs = stage.map(N, "serial")(Xk, U, REF[:, 0:N], WTS, OBS_s, KIN)
     Ht, gt, ct, ht, Jht = term(X[:, N], REF[:, N], WTS, OBS_t, XT)
     cost = ca.sum2(cs) + ct
-    lin = ca.Function(
-        "mpc_lin",
-        [xi0, U, LAM, REF, WTS, OBS, Wm, XT, KIN],
-        [X, A, B, Hs, gs, hs, Jhs, Ht, gt, ht, Jht, cost],
-        ["xi0", "U", "LAM", "REF", "WTS", "OBS", "W", "XTER", "KIN"],
-        ["X", "A", "B", "Hs", "gs", "hs", "Jhs", "Ht", "gt", "ht", "Jht", "cost"],
-    )
+    ins = [xi0, U, LAM, REF, WTS, OBS, Wm, XT, KIN]
+    lin_out = ["X", "A", "B", "Hs", "gs", "hs", "Jhs", "Ht", "gt", "ht", "Jht", "cost"]
+    lin = ca.Function("mpc_lin", ins, [X, A, B, Hs, gs, hs, Jhs, Ht, gt, ht, Jht, cost], _IN, lin_out)
     cs_v, hs_v = stage_val.map(N, "serial")(Xk, U, REF[:, 0:N], WTS, OBS_s, KIN)
     ct_v, ht_v = term_val(X[:, N], REF[:, N], WTS, OBS_t, XT)
-    evaluate = ca.Function(
-        "mpc_eval",
-        [xi0, U, LAM, REF, WTS, OBS, Wm, XT, KIN],
-        [X, ca.sum2(cs_v) + ct_v, hs_v, ht_v],
-        ["xi0", "U", "LAM", "REF", "WTS", "OBS", "W", "XTER", "KIN"],
-        ["X", "cost", "hs", "ht"],
-    )
+    evaluate = ca.Function("mpc_eval", ins, [X, ca.sum2(cs_v) + ct_v, hs_v, ht_v], _IN, ["X", "cost", "hs", "ht"])
     return OCPFunctions(
         roll=roll,
         lin=lin,
@@ -299,7 +318,7 @@ def build_ocp(model: TrailerModel, cfg: MPCConfig, circles: BodyCircles) -> OCPF
         idx_cost_term=idx_ct,
         idx_con_term=idx_ht,
         n_pairs=circles.n * M if not tracking else 0,
-        row_hitch=row_hitch,
-        row_yaw=row_yaw,
+        row_hitch=0,
+        row_yaw=1,
         rows_obs=rows_obs,
     )

@@ -403,10 +403,10 @@ class MPC:
 
     def _initial_inputs(self, u_prev, v_ref, U_lb, U_ub, fix_u0) -> tuple[np.ndarray, bool]:
         """(U (nu, N), cold): the previous solution shifted by one sample, or a cold-start guess."""
-        U_warm = self._U_warm
+        cfg, U_warm = self.cfg, self._U_warm
         if U_warm is not None:
             U = np.concatenate([U_warm[:, 1:], U_warm[:, -1:]], axis=1)
-        elif self.cfg.mode == "tracking" and u_prev[IV] < self.cfg.restart_v_m_s:
+        elif cfg.mode == "tracking" and u_prev[IV] < cfg.restart_v_m_s:
             # tracking: cold start from standstill (first call, after a fallback) from a forward
             # guess. Navigation keeps v = 0: its loop replans after a fallback, and a robot that
             # starts up slowly lets perception confirm the walls before it moves.
