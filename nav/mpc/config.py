@@ -48,61 +48,48 @@ class MPCConfig:
     # not stall (0.1 at v = 1 m/s costs 0.1 per stage against ~10 per stage for 0.1 m lag).
     Q_u: tuple[float, float] = (0.1, 0.5)
     # Q_du on [dv, ddelta] per step (navigation mode): 1 / (0.45 m/s)^2 and 1 / (0.18 rad)^2 -> smooth
-    # commands, the castor trailers need it (paper Sec. V-C). The steering entry was 20 (the tracking
-    # value below); 30 measured on scenarios/nav_slalom.toml, seeds 3 / 4 / 5 (RMS steering rate, rad/s):
-    # 0.410 / 0.302 / 0.337 at 20 -> 0.247 / 0.284 / 0.320 at 30 (max 1.00 / 0.81 / 0.98 -> 0.75 / 0.79 /
-    # 0.94, RMS rate change 1.76 / 1.34 / 1.48 -> 0.88 / 1.25 / 1.48 rad/s^2), rear-axle distance to the
-    # reference RMS 0.22 / 0.16 / 0.18 -> 0.17 / 0.19 / 0.21 m; 40 with Q_ddu (25, 150) gave 0.296 / 0.357
-    # / 0.309, Q_ddu (25, 150) with 30 let the hitch reach 0.86-1.0 rad (a sluggish steering).
+    # commands, the castor trailers need it (paper Sec. V-C). The steering entry: the weight that
+    # smoothed the slalom's steering without a sluggish hitch (docs/navigation.md, "MPC weights").
     Q_du: tuple[float, float] = (5.0, 30.0)
     # Q_du in mode="tracking" (the Table-I experiment, whose figures were measured with it): kept at
     # 1 / (0.45 m/s)^2 and 1 / (0.22 rad)^2, the value before the navigation one was raised.
     Q_du_tracking: tuple[float, float] = (5.0, 20.0)
     # Q_ddu on the change of the input rate [v_k - 2 v_{k-1} + v_{k-2}, same for delta] (k = 0 uses
     # the applied history: the lifted frames hold u_{-1}, u_{-2}); navigation mode only (the
-    # tracking experiment keeps the paper's objective). Not in the paper: real-time
-    # iteration with the exponential obstacle cost made the commands chatter tick to tick (slalom:
-    # v between 0.7 and 1.0 m/s, RMS rate change 8.7 m/s^3). 1 / (0.2 m/s)^2 = 25 and
-    # 1 / (0.105 rad)^2 ~ 90 per step. Measured on scenarios/nav_slalom.toml (RMS v rate / delta
-    # rate): (25, 45) 0.44 m/s^2 / 0.46 rad/s, (25, 90) 0.39 / 0.34, (50, 150) 0.35 / 0.31 with the
-    # hitch peaking at 1.04 rad, against 0.61 / 0.44 without the term.
+    # tracking experiment keeps the paper's objective). Not in the paper: real-time iteration with
+    # the exponential obstacle cost made the commands chatter tick to tick. 1 / (0.2 m/s)^2 = 25 and
+    # 1 / (0.105 rad)^2 ~ 90 per step (measurements: docs/navigation.md, "MPC weights").
     Q_ddu: tuple[float, float] = (25.0, 90.0)
     # --- tracking-mode terms (mode="tracking" only; ignored in navigation) -------------------------
     # The paper's tracking objective is ||x_r - x_r*||^2_Qref alone. Steering moves the trailer point
     # the wrong way first (the hitch sits l_fh behind the rear axle: non-minimum phase), and with the
     # reference re-sampled each tick from the trailer's projection the objective has no memory of
     # lost time. So once a swinging castor trailer lies off the path with the rig pointing away
-    # from it, the turn back raises the 3 s horizon's position error and v = 0 is the *true* optimum
-    # of the horizon problem (measured on the under-damped flight case: stalled at 24-68 % of the
-    # figure-8, every QP "ok", no slack, no fallback, cost of standing < any constant forward input).
-    # Q_yaw_ref |zeta_k - heading*_k|^2: the trailer's yaw to the path heading at x_r*_k. It tells
-    # the horizon which way the trailer must point, which the position error alone cannot see in
-    # 3 s. 1 / (2 rad)^2 = 0.25, the lightest weight measured that finishes every lap: under-damped
-    # flight case (twin before the castor-friction change, seeds 0-3) all laps finished, mean
-    # 0.04-0.08 m, where 0 stalled at 24-68 %; 1-4 also finished but a castor trailer's yaw is not
-    # the path tangent (side slip), so heavier weights fight the position term (damped twin,
-    # flight case: 0.024 m at 0.25, 0.034 at 0.5, 0.05 at 1).
+    # from it, v = 0 can be the true optimum of the horizon problem (docs/navigation.md, "Tracking
+    # mode"). Q_yaw_ref |zeta_k - heading*_k|^2: the trailer's yaw to the path heading at x_r*_k
+    # tells the horizon which way the trailer must point, which the position error alone cannot see
+    # in 3 s. 1 / (2 rad)^2 = 0.25, the lightest weight that finished every lap; heavier ones fight
+    # the position term (a castor trailer's yaw is not the path tangent: side slip).
     Q_yaw_ref: float = 0.25
     # Q_v_ref |v_k - v*_k|^2, v*_k = reference speed (spacing of x_r*_k / dt): 1 / (0.32 m/s)^2 = 10.
     # Standing through the horizon at v* = 0.6 m/s costs 30 * 10 * 0.36 ~ 110; a 0.03 m/s mismatch
     # (vehicle vs trailer-point speed on the eight's 3 m radius) costs 0.01 per stage.
     Q_v_ref: float = 10.0
     # Q_sway |v_k tan(delta_k) / l - omega_zeta,k|^2 (the hitch rate: zero in a steady turn, the
-    # trailer's swing relative to the vehicle otherwise). Off: 1-10 did not help the under-damped
-    # flight case (laps stalled with it and Q_yaw_ref = 0) and cost steering authority.
+    # trailer's swing relative to the vehicle otherwise). Off: it did not help the under-damped
+    # flight case and cost steering authority (docs/navigation.md, "MPC weights").
     Q_sway: float = 0.0
     # Q_zeta_reverse |zeta_k - zeta*_k|^2 on reverse stages (navigation mode; zeta*: the planned
     # trailer yaw, REF_HEADING): the trailer leads when backing up and its hitch angle is unstable;
     # with the rear-axle position error alone the vehicle held the line while the trailer
     # jackknifed to the hitch bound. The position term of a reverse stage is the trailer's axle (it
-    # leads). Measured on tests/test_mpc_reverse.py's straight reverse line from theta0 = 0.15 / -0.3 rad
-    # (hitch peak, axle offset after 4.5 m): 2 -> 0.38 / 0.78 rad, 0.02 / 0.03 m; 5 -> 0.34 / 0.72 rad,
-    # 0.06 / 0.09 m; 10 -> slower still (0.10 m); 50 held zeta straight with the axle 0.3 m off the line.
+    # leads). 5 = 1 / (0.45 rad)^2: lighter lets the hitch peak higher, heavier holds zeta straight
+    # with the axle off the line (measured: docs/navigation.md, "Reverse segments").
     Q_zeta_reverse: float = 5.0
     # A speed floor v_k >= fraction * v*_k (reachable from the applied speed at accel_max, so never
     # infeasible; 0 where the reference stops at the end of the lap) makes standstill infeasible
     # rather than only costly. 1/3: the MPC may slow to 0.2 m/s at v* = 0.6 m/s to let a swinging
-    # trailer settle (neutral on the figure-8 errors, measured).
+    # trailer settle.
     tracking_min_speed_fraction: float = 1.0 / 3.0
     # sigma_w scaling law (paper: "diagonal entries scale with sigma_w"): every sigma_w-scaled
     # weight is multiplied by  s(sigma_w) = 1 + sigma_w / sigma_w_ref.  sigma_w is the MSE of omega
@@ -120,10 +107,8 @@ class MPCConfig:
     gamma_r_m: float = 0.25
     # On reverse solves l_o is scaled by this (the hard constraint 7e and d_safe unchanged). The planner
     # keeps reverse paths PlannerConfig.reverse_margin_m = 0.45 m off the map, so a reverse path runs
-    # along a wall at a clearance where l_o's full weight still pulls: in the dead-end bay
-    # (nav_reverse_bay, error sources on, seed 1, 4 ms twin step) the MPC crept back at 0.04-0.1 m/s
-    # against the planned 0.3 m/s for 30 s beside the bay's wall (min predicted clearance 0.16-0.35 m,
-    # no constraint active) and hit the 60 s limit; with l_o x 0.025 it backed out at 0.25-0.3 m/s.
+    # along a wall at a clearance where l_o's full weight still pulls, and the MPC crept back far
+    # below the planned speed (docs/navigation.md, "MPC weights").
     obstacle_cost_reverse_scale: float = 0.1
 
     # --- constraints ------------------------------------------------------------------------------
