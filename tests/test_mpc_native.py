@@ -94,3 +94,23 @@ def test_build_failure_is_one_line_and_auto_falls_back(monkeypatch, tmp_path, ca
         assert "using the numpy path" in err[0]
     finally:
         native.reset()
+
+
+def test_mpc_falls_back_to_the_numpy_path_when_the_glue_does_not_build(monkeypatch, capsys):
+    """A glue that fails to compile: ``MPC(glue="auto")`` solves on the numpy path after one line on
+    stderr, ``MPC(glue="c")`` raises one line."""
+    monkeypatch.setattr(native, "_source", lambda: "#error deliberately broken glue\n")
+    native.reset()
+    try:
+        mpc, w = standin_mpc(cfg=MPCConfig(), glue="auto")
+        assert mpc.glue == "python"
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err == [e for e in err if e.startswith("nav.mpc: compiled glue unavailable (")] and len(err) == 1
+        path, goal, obs = bench_course(mpc.cfg.M)
+        sol = closed_loop(mpc, path, goal, obs, 3, w).solutions[-1]
+        assert sol.ok and sol.info["glue"] == "python"
+        native.reset()
+        with pytest.raises(RuntimeError, match="^nav.mpc: compiled glue unavailable: MPC glue compilation failed"):
+            standin_mpc(cfg=MPCConfig(), glue="c")
+    finally:
+        native.reset()
