@@ -4,7 +4,7 @@ With x_0 fixed by the lifted history (eq. 7b-c), the state deviations are linear
 deviations, dxi_k = S_k dU, S_{k+1} = A_k S_k + B_k E_k (single shooting: the linearisation point is
 the rollout of the current inputs, so the prediction always equals the model rollout). The QP in
 dU (2N = 60 variables) is dense and small; it is solved by DAQP (dual active set; the ``daqp``
-package directly, ~0.5 ms here, or CasADi's ``conic`` plugin named in ``MPCConfig.qp_solver``).
+package directly, or CasADi's ``conic`` plugin named in ``MPCConfig.qp_solver``).
 
 Rows (all linear in dU after condensing):
   rate      u_k - u_{k-1} within +-[accel_max, steer_rate_max] dt     (hard, exact; k = 0 uses u_{-1})
@@ -15,7 +15,9 @@ Input bounds are the QP's box. Soft rows of node k share one slack s_k >= 0 with
 slack_l1 s_k + 0.5 slack_l2 s_k^2 (exact penalty).
 
 All horizon-wide work is batched numpy (no Python loop over stages except the 30-step sensitivity
-recursion, which is one small matmul each).
+recursion, which is one small matmul each). This is the numpy path, the oracle of the compiled glue
+(nav.mpc.native: the same condensing in C), which hands ``solve_hard`` / ``solve_soft`` the same
+dict with the hard QP already in DAQP's layout (``qp_hard``).
 """
 
 from __future__ import annotations
@@ -111,7 +113,7 @@ class Condenser:
     @staticmethod
     def _make_solver(name, n, m, plugin, opts):
         if plugin == "daqp" and _daqp is not None:
-            return None  # the daqp package is called directly (CasADi's conic wrapper costs ~1.4 ms)
+            return None  # the daqp package is called directly (CasADi's conic wrapper: docs/navigation.md)
         quiet = {"qpoases": {"printLevel": "none"}, "osqp": {"osqp": {"verbose": False}}}
         return ca.conic(
             name,
