@@ -4,7 +4,7 @@ With x_0 fixed by the lifted history (eq. 7b-c), the state deviations are linear
 deviations, dxi_k = S_k dU, S_{k+1} = A_k S_k + B_k E_k (single shooting: the linearisation point is
 the rollout of the current inputs, so the prediction always equals the model rollout). The QP in
 dU (2N = 60 variables) is dense and small; it is solved by DAQP (dual active set; the ``daqp``
-package directly, ~0.5 ms here, or CasADi's ``conic`` plugin named in ``MPCConfig.qp_solver``).
+package directly, or CasADi's ``conic`` plugin named in ``MPCConfig.qp_solver``).
 
 Rows (all linear in dU after condensing):
   rate      u_k - u_{k-1} within +-[accel_max, steer_rate_max] dt     (hard, exact; k = 0 uses u_{-1})
@@ -15,7 +15,9 @@ Input bounds are the QP's box. Soft rows of node k share one slack s_k >= 0 with
 slack_l1 s_k + 0.5 slack_l2 s_k^2 (exact penalty).
 
 All horizon-wide work is batched numpy (no Python loop over stages except the 30-step sensitivity
-recursion, which is one small matmul each).
+recursion, which is one small matmul each). This is the numpy path, the oracle of the compiled glue
+(nav.mpc.native: the same condensing in C), which hands ``solve_hard`` / ``solve_soft`` the same
+dict with the hard QP already in DAQP's layout (``qp_hard``).
 """
 
 from __future__ import annotations
@@ -42,17 +44,6 @@ _DAQP_FLAGS = {
     -5: "nonconvex",
     -6: "infeasible initial active set",
 }
-
-
-@dataclass
-class QPData:
-    H: np.ndarray
-    g: np.ndarray
-    A: np.ndarray
-    lba: np.ndarray
-    uba: np.ndarray
-    lbx: np.ndarray
-    ubx: np.ndarray
 
 
 @dataclass
@@ -122,7 +113,7 @@ class Condenser:
     @staticmethod
     def _make_solver(name, n, m, plugin, opts):
         if plugin == "daqp" and _daqp is not None:
-            return None  # the daqp package is called directly (CasADi's conic wrapper costs ~1.4 ms)
+            return None  # the daqp package is called directly (CasADi's conic wrapper: docs/navigation.md)
         quiet = {"qpoases": {"printLevel": "none"}, "osqp": {"osqp": {"verbose": False}}}
         return ca.conic(
             name,
@@ -242,20 +233,34 @@ class Condenser:
         if solver is None:  # daqp package: simple bounds first, then the rows
             bu = np.minimum(np.concatenate([ubx, uba]), _DAQP_INF)
             bl = np.maximum(np.concatenate([lbx, lba]), -_DAQP_INF)
-            sense = np.zeros(bu.size, dtype=np.int32)
-            x, _, flag, _info = _daqp.solve(
-                np.ascontiguousarray(H), np.ascontiguousarray(g), np.ascontiguousarray(A), bu, bl, sense
-            )
-            x = np.asarray(x)
-            ok = flag >= 1 and bool(np.all(np.isfinite(x)))
-            return x, ok, _DAQP_FLAGS.get(int(flag), f"daqp exitflag {flag}")
+            return self._daqp(H, g, A, bu, bl)
+        # the compiled glue writes DAQP's +-1e30 for infinity; CasADi's conic plugins want inf
+        lba, uba, lbx, ubx = (np.where(np.abs(b) >= _DAQP_INF, np.sign(b) * INF, b) for b in (lba, uba, lbx, ubx))
         sol = solver(h=H, g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
         st = solver.stats()
         x = np.asarray(sol["x"]).reshape(-1)
         ok = bool(st.get("success", False)) and bool(np.all(np.isfinite(x)))
         return x, ok, str(st.get("return_status", "unknown"))
 
+    @staticmethod
+    def _daqp(H, g, A, bu, bl) -> tuple[np.ndarray, bool, str]:
+        sense = np.zeros(bu.size, dtype=np.int32)
+        x, _, flag, _info = _daqp.solve(
+            np.ascontiguousarray(H), np.ascontiguousarray(g), np.ascontiguousarray(A), bu, bl, sense
+        )
+        x = np.asarray(x)
+        ok = flag >= 1 and bool(np.all(np.isfinite(x)))
+        return x, ok, _DAQP_FLAGS.get(int(flag), f"daqp exitflag {flag}")
+
     def solve_hard(self, d: dict) -> QPResult:
+        if "qp_hard" in d:  # the compiled glue (nav.mpc.native) built it in DAQP's layout
+            A, bu, bl = d["qp_hard"]
+            if self._hard is None:  # daqp package: the buffers are its arguments as they are
+                x, ok, status = self._daqp(d["H"], d["g"], A, bu, bl)
+            else:
+                nU = self.nU
+                x, ok, status = self._call(self._hard, d["H"], d["g"], A, bl[nU:], bu[nU:], bl[:nU], bu[:nU])
+            return QPResult(dU=x, slack=np.zeros(self.N), ok=ok, status=status, soft=False)
         A = np.vstack([d["rate_rows"], d["hitch_rows"], d["yaw_rows"], d["obs_rows"]])
         lba = np.concatenate([d["rate_lo"], d["hitch_lo"], d["yaw_lo"], d["obs_lo"]])
         uba = np.concatenate([d["rate_hi"], d["hitch_hi"], d["yaw_hi"], np.full(d["obs_lo"].size, INF)])
