@@ -38,7 +38,7 @@ def shipped_mpc(
 
     model = load_nominal(model_dir or shipped_model_dir())
     params = params or system_params(BENCH_TRAILER)
-    cfg = cfg or MPCConfig(n_f=int(model.n_f), dt_s=float(model.dt_s))
+    cfg = cfg or MPCConfig(horizon=MPCConfig().horizon.replace(n_f=int(model.n_f), dt_s=float(model.dt_s)))
     res = OnlineResidual(model)
     e_fn = residual_casadi(res)
     n_w = int(e_fn.size1_in(1))

@@ -43,7 +43,7 @@ def run_train_bench(data_path: str | os.PathLike | None = None) -> dict:
             made = time.perf_counter() - t0
         t0 = time.perf_counter()
         cfg = TrainConfig()
-        ds = load_dataset(data_path, cfg.n_f, cfg.horizon)
+        ds = load_dataset(data_path, cfg.n_f, cfg.N)
         train_nominal(ds, cfg)
         wall = time.perf_counter() - t0
     return {

@@ -41,7 +41,7 @@ def _train_or_load(name: str, overrides: dict, data_path: Path, out: Path, cfg: 
     quick = dict(QUICK)
     if cfg.ablation_epochs is not None:
         quick["max_epochs"] = int(cfg.ablation_epochs)
-    tcfg = TrainConfig(**(quick | overrides | {"seed": cfg.seed}))
+    tcfg = TrainConfig.from_dict(quick | overrides | {"seed": cfg.seed})
     key = {"train_config": tcfg.to_dict(), "data": str(data_path), "data_mtime": data_path.stat().st_mtime}
     mdir = out / "ablation_models" / name
     keyfile = mdir / "ablation_key.json"
@@ -49,7 +49,7 @@ def _train_or_load(name: str, overrides: dict, data_path: Path, out: Path, cfg: 
         log(f"  ablation {name}: reusing cached model {mdir}")
         return load_nominal(mdir), None, tcfg
     t0 = time.perf_counter()
-    ds = load_dataset(data_path, tcfg.n_f, tcfg.horizon)
+    ds = load_dataset(data_path, tcfg.n_f, tcfg.N)
     res = train_nominal(ds, tcfg)
     save_nominal(res.model, mdir, {"training": tcfg.to_dict(), "metrics": res.metrics})
     keyfile.write_text(json.dumps(key))

@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from datagen.config import TRAINING_PAYLOAD_MAX_KG
-from twin import paper
 from twin.latency import ErrorSources
+from twin.paper import PAPER_HORIZON, Horizon
 
 # Paper's numbers, for REPORT.md (Table I in metres; Sec. VI-A MPC time; Sec. VI-D legs).
 PAPER_TRACKING: dict[str, dict[str, dict[str, float]]] = {
@@ -109,7 +109,7 @@ class TurnCourse:
     Speed 0.6 m/s is a walking-pace transport speed, inside the training excitation.
     """
 
-    speed_m_s: float = 0.6
+    speed_m_s: float = 0.6  # drive speed (walking pace, inside the training excitation)
     turn_radius_m: float = 1.6  # > 2x the HUNTER's minimum (~0.75 m): a turn the trailer can follow
     straight_s: float = 4.0  # long enough for the trailer to straighten out behind the vehicle
     lead_in_s: float = 4.0  # straight drive before the first turn (the residual starts from e = 0)
@@ -133,9 +133,12 @@ class FigureEight:
 
 @dataclass(frozen=True)
 class EvalConfig:
-    horizon_n: int = paper.HORIZON_N  # N, paper Sec. VI-A
-    n_c: int = paper.N_C  # cut-off step of eq. 8, paper Sec. VI-B
-    n_c_ablation: tuple[int, ...] = (5, paper.N_C, paper.HORIZON_N)
+    horizon: Horizon = PAPER_HORIZON  # N (Sec. VI-A) and n_c (eq. 8 cut-off, Sec. VI-B): the shared record
+    n_c_ablation: tuple[int, ...] = (
+        5,
+        PAPER_HORIZON.n_c,
+        PAPER_HORIZON.N,
+    )  # eq. 8 cut-offs compared in the n_c ablation
     # Generalization scoring starts at this tick: the first n_t = 200 ticks (20 s: the lead-in and
     # the first two turns) are the online residual's warm-up, driven and learned from but not scored,
     # as in navigation, where the residual has been learning since the robot set off. Before its
@@ -185,8 +188,21 @@ class EvalConfig:
     sensitivity_trailers: tuple[str, ...] = ()
     reduced: bool = False
 
+    @property
+    def horizon_n(self) -> int:
+        """The horizon's N."""
+        return self.horizon.N
+
+    @property
+    def n_c(self) -> int:
+        """The horizon's n_c."""
+        return self.horizon.n_c
+
     def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        """``eval_config.json``: the horizon as its ``horizon_n`` and ``n_c`` keys, first, as always."""
+        d = dataclasses.asdict(self)
+        d.pop("horizon")
+        return {"horizon_n": self.horizon_n, "n_c": self.n_c, **d}
 
 
 def _short(v: Any) -> str:

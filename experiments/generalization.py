@@ -191,7 +191,7 @@ def run_condition(cond: Condition, model, cfg: EvalConfig, residual_factory=None
 
         def residual_factory(m):
             # eq. 8 drives s_e; the adaptive weights are tracked beside it from the same residual
-            return OnlineResidual(m, ResidualConfig(n_c=cfg.n_c, horizon=cfg.horizon_n, track_adaptive=True))
+            return OnlineResidual(m, ResidualConfig(horizon=cfg.horizon, track_adaptive=True))
 
     twin_cfg = condition_twin_config(cond, cfg)
     if cond.turn_friction is not None:  # the patches sit on the course's turns: the course needs the params

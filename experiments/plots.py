@@ -10,6 +10,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from twin.paper import PAPER_HORIZON  # noqa: E402
+
 _MODEL_STYLE = {
     "nominal": dict(color="tab:blue", marker="o", label="nominal f"),
     "unweighted": dict(color="tab:orange", marker="s", label="unweighted f + e"),
@@ -45,7 +47,9 @@ def _rmse_axes(ax, curves: dict[str, list[float]], title: str, n_c: int | None) 
     ax.grid(alpha=0.3)
 
 
-def plot_generalization(curves: dict[str, list[float]], title: str, path: Path, n_c: int | None = 15) -> Path:
+def plot_generalization(
+    curves: dict[str, list[float]], title: str, path: Path, n_c: int | None = PAPER_HORIZON.n_c
+) -> Path:
     """One condition: RMSE of omega_zeta vs prediction step for the three models."""
     fig, ax = plt.subplots(figsize=(4.2, 3.2))
     _rmse_axes(ax, curves, title, n_c)
@@ -54,7 +58,7 @@ def plot_generalization(curves: dict[str, list[float]], title: str, path: Path, 
 
 
 def plot_generalization_grid(
-    per_cond: dict[str, dict[str, list[float]]], titles: dict[str, str], path: Path, n_c: int | None = 15
+    per_cond: dict[str, dict[str, list[float]]], titles: dict[str, str], path: Path, n_c: int | None = PAPER_HORIZON.n_c
 ) -> Path:
     """All conditions in one figure, panels (a)-(f) as in the paper."""
     names = list(per_cond)

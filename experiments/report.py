@@ -527,8 +527,8 @@ def _gen_discussion(gen: dict, n_c: int, details: dict) -> list[str]:
     ]
     if late:
         out.append(
-            f"- The paper places the f + e / f crossover after step {paper.N_C} (justifying n_c = {paper.N_C}); "
-            f"in {', '.join(late)} it comes "
+            f"- The paper places the f + e / f crossover after step {paper.PAPER_HORIZON.n_c} "
+            f"(justifying n_c = {paper.PAPER_HORIZON.n_c}); in {', '.join(late)} it comes "
             f"earlier, so in the twin a shorter cut-off would do as well (see the n_c ablation)."
         )
     return out

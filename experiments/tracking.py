@@ -51,11 +51,11 @@ class TrackingRun:
 
 def build_tracking_mpc(params, model, res, cfg: EvalConfig):
     """The paper's MPC in tracking mode with this model's CasADi twin (f) and the residual (e, w)."""
-    from nav.mpc import MPC, MPCConfig
+    from nav.mpc import MPC, MPCConfig, MPCMode
     from training.casadi_model import nominal_casadi, residual_casadi
 
     e_fn = residual_casadi(res)
-    mcfg = MPCConfig(mode="tracking", N=cfg.horizon_n, n_c=cfg.n_c, n_f=model.n_f, dt_s=model.dt_s)
+    mcfg = MPCConfig(mode=MPCMode.TRACKING, horizon=cfg.horizon.replace(n_f=model.n_f, dt_s=model.dt_s))
     return MPC(params, nominal_casadi(model), e_fn, int(e_fn.size1_in(1)), mcfg)
 
 
@@ -68,7 +68,7 @@ def run_tracking(
     from nav.compensation import compensate_history
     from nav.io.types import Command
     from nav.loop.reference import PathTracker, sample_reference
-    from training.residual import OnlineResidual, ResidualConfig
+    from training.residual import OnlineResidual, ResidualConfig, Weighting
     from twin.config import TwinConfig
     from twin.geometry import trailer_xy, vehicle_pose_from_trailer_pose
     from twin.params import system_params
@@ -93,10 +93,9 @@ def run_tracking(
     # nominal: the learner never trains (e = 0, s_e = 0) but still reports sigma_f, which the MPC
     # uses as sigma_w to scale Q_u / Q_du (exactly what `nav run --residual off` feeds it).
     res_cfg = ResidualConfig(
-        n_c=cfg.n_c,
-        horizon=cfg.horizon_n,
+        horizon=cfg.horizon,
         steps_per_update=(0 if model_kind == "nominal" else ResidualConfig().steps_per_update),
-        weighting="adaptive" if model_kind == "adaptive" else "eq8",
+        weighting=Weighting.ADAPTIVE if model_kind == "adaptive" else Weighting.EQ8,
     )
     res = OnlineResidual(model, res_cfg)
     mpc = (mpc_factory or build_tracking_mpc)(params, model, res, cfg)

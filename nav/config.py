@@ -11,17 +11,18 @@ with a ``[nav.<section>]`` table, e.g.::
 
 The resolved record is written as ``config.json`` next to ``result.json`` so every run can be
 regenerated; it is exactly what the stack runs with (``NavStack`` refuses a config that disagrees
-with its model instead of replacing fields). Resolution derives the paper parameters that two
-components share (values typed once, in ``twin.paper``):
+with its model instead of replacing fields). The parameters the MPC and the online residual share
+are one :class:`twin.paper.Horizon` record that resolution builds and hands to both:
 
-- ``N`` and ``n_c`` (eq. 8) are one value each for the MPC and the online residual: an override in
-  ``[nav.mpc]`` (``N``, ``n_c``) or ``[nav.residual]`` (``horizon``, ``n_c``) reaches both; two
-  overrides that disagree are refused;
+- ``N`` and ``n_c`` (eq. 8): an override in ``[nav.mpc]`` (``N``, ``n_c``) or ``[nav.residual]``
+  (``horizon``, ``n_c``) sets the record's value; two overrides that disagree are refused;
 - ``n_f`` and ``dt_s`` are the model checkpoint's (``model.json`` spec); an explicit
   ``[nav.mpc]`` value that differs is refused, and so is a model whose dt differs from the robot's
   control period;
 - with the residual off, ``residual_cfg.steps_per_update`` is 0 (the learner never trains but still
   reports sigma_f, which scales the MPC weights).
+
+``config.json`` shows the record under the keys a scenario sets (:data:`HORIZON_KEYS`).
 """
 
 from __future__ import annotations
@@ -32,6 +33,9 @@ import os
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+from ttutil.fields import param
+from twin.paper import PAPER_HORIZON, Horizon
+
 if TYPE_CHECKING:
     from nav.mpc import MPCConfig
     from nav.perception import PerceptionConfig
@@ -39,6 +43,15 @@ if TYPE_CHECKING:
     from nav.scenario import Scenario
     from training.residual import ResidualConfig
     from twin.params import SystemParams
+
+# The keys of the shared horizon record each section takes in a scenario's [nav.<section>] table and
+# shows in config.json (key -> Horizon field); n_f and dt_s are the model's (checked, never set).
+HORIZON_KEYS: dict[str, dict[str, str]] = {
+    "mpc": {"N": "N", "dt_s": "dt_s", "n_f": "n_f", "n_c": "n_c"},
+    "residual": {"n_c": "n_c", "horizon": "N"},
+}
+# RunConfig field -> its [nav.<section>] name
+_SECTION_OF_FIELD = {"mpc": "mpc", "residual_cfg": "residual"}
 
 # Sections a scenario's [nav] table may override, and the component each configures.
 NAV_SECTIONS: tuple[str, ...] = ("loop", "mpc", "planner", "perception", "residual")
@@ -48,67 +61,63 @@ NAV_SECTIONS: tuple[str, ...] = ("loop", "mpc", "planner", "perception", "residu
 class LoopConfig:
     """The receding-horizon loop around the components (paper Sec. III, V)."""
 
-    # Reference speed along the hybrid-A* path. The paper's robot tows at walking pace; 0.8 m/s
-    # keeps a 50 m leg near a minute and stays well inside the vehicle's max speed.
-    cruise_speed_m_s: float = 0.8
-    # Ramp the reference speed down linearly over the last metres so the MPC brakes onto the goal
-    # instead of overshooting it; never below creep speed until the path ends.
-    goal_slowdown_m: float = 3.0
-    creep_speed_m_s: float = 0.15
-    # The reference path continues this far straight past the vehicle goal: a reference that ends
-    # exactly on the goal pose makes the terminal cost (l_t) hold a vehicle that arrives slightly
-    # off line and askew still (turning onto the goal yaw within centimetres is infeasible), while
-    # driving on along the goal line lets it converge and the trailer centre pass the goal. The
-    # run ends when the trailer is within the goal tolerance.
-    goal_overrun_m: float = 1.0
-    # Stopped short: standing still (|v| below stop_speed_m_s) for stop_replan_s away from the goal
-    # triggers a replan from where the vehicle is.
-    stop_speed_m_s: float = 0.05
-    stop_replan_s: float = 3.0
-    # A segment of a plan with reverse driving ends at a cusp: the next segment (the other direction)
-    # is taken once the rear axle is this close to the segment's end and |v| < stop_speed_m_s
-    # (nav.loop.planning). 0.3 m: the MPC stops on its reference end within a few cm; the rest is
-    # room for the stop that sensor noise and the drive's speed ramp make less exact.
-    cusp_tolerance_m: float = 0.3
-    # Recordings get the planner's map at each replan, cropped to the path's bounding box plus this.
-    record_map_margin_m: float = 4.0
-    # Replan when the rear axle strays this far from the reference path (the MPC bends around
-    # moving obstacles; beyond ~2 vehicle widths the old path is no longer a good reference).
-    replan_deviation_m: float = 1.0
-    # Check the remaining path against the latest static map this far ahead (m of path).
-    blocked_lookahead_m: float = 10.0
-    # Do not replan more often than this (hybrid A* costs tens of ms; a pedestrian crossing the
-    # path must not trigger a replan every tick).
-    replan_min_interval_s: float = 1.0
-    # Unreachable goal: give up after this many planning failures without the trailer getting
-    # closer to the goal in between (stall_progress_m), reporting failure_reason "no_path"
-    # instead of waiting for the time limit.
-    max_plan_failures: int = 4
-    # Stalled: no progress of the trailer towards the goal by stall_progress_m within stall_s.
-    stall_s: float = 30.0
-    stall_progress_m: float = 0.5
-    # Latency compensation of the MPC's initial state and the residual's frames (nav.compensation):
-    # the robot's mean delays of the measured pose, of the hitch IMU and of the command path
-    # (twin.latency.ErrorSources.robot() has them); 0 = off (the lock-step twin has no delays).
-    comp_pose_latency_s: float = 0.0
-    comp_imu_latency_s: float = 0.0
-    comp_cmd_latency_s: float = 0.0
-    # ... and the steering servo's time constant (twin.latency steer_servo_tau_s), compensated as a
-    # dead time on the steering (nav.compensation); 0 = off
-    comp_steer_lag_s: float = 0.0
-    # Yielding to crossing walkers (nav.loop.yielding): look this far ahead in time along the
-    # walkers' constant-velocity predictions (the MPC horizon is 3 s; a little more lets it brake
-    # from cruise speed with room to spare) ...
-    yield_horizon_s: float = 4.0
-    # ... count the path as reached when a walker comes this close to the train's side (m, on top
-    # of its circle radius and the train's half width), ...
-    yield_margin_m: float = 0.3
-    # ... wait when the train would occupy that stretch within this many seconds of the walker ...
-    yield_time_margin_s: float = 0.7
-    # ... and stop the vehicle's front this far short of it.
-    yield_stop_margin_m: float = 0.4
-    # Walkers whose heading is within acos(0.7) = 45 deg of the path's walk along it: no waiting.
-    yield_crossing_cos: float = 0.7
+    # the paper's robot tows at walking pace; 0.8 m/s keeps a 50 m leg near a minute
+    cruise_speed_m_s: float = param(0.8, "reference speed along the hybrid-A* path", unit="m/s", lo=0.0)
+    goal_slowdown_m: float = param(
+        3.0, "the reference speed ramps down over the last metres (the MPC brakes onto the goal)", unit="m", lo=0.0
+    )
+    creep_speed_m_s: float = param(0.15, "the least reference speed until the path ends", unit="m/s", lo=0.0)
+    # a reference that ends on the goal pose makes l_t hold a vehicle that arrives slightly askew
+    # still; driving on along the goal line lets it converge and the trailer centre pass the goal
+    goal_overrun_m: float = param(
+        1.0, "the reference continues this far straight past the vehicle goal", unit="m", lo=0.0
+    )
+    stop_speed_m_s: float = param(0.05, "|v| below this counts as standing still", unit="m/s", lo=0.0)
+    stop_replan_s: float = param(3.0, "standing still this long away from the goal triggers a replan", unit="s", lo=0.0)
+    # the MPC stops on its reference end within a few cm; the rest is room for noise and the speed ramp
+    cusp_tolerance_m: float = param(
+        0.3, "a reverse plan's next segment is taken this close to the segment's end (and |v| < stop_speed)", unit="m"
+    )
+    record_map_margin_m: float = param(
+        4.0, "recordings crop the planner's map to the path's box plus this", unit="m", lo=0.0
+    )
+    # the MPC bends around moving obstacles; beyond ~2 vehicle widths the old path is a poor reference
+    replan_deviation_m: float = param(1.0, "replan when the rear axle strays this far from the path", unit="m", lo=0.0)
+    blocked_lookahead_m: float = param(
+        10.0, "check the remaining path against the latest static map this far ahead", unit="m", lo=0.0
+    )
+    # hybrid A* costs tens of ms; a pedestrian crossing the path must not trigger a replan every tick
+    replan_min_interval_s: float = param(1.0, "replans at most this often", unit="s", lo=0.0)
+    max_plan_failures: int = param(
+        4, "planning failures without progress (stall_progress_m) before giving up with no_path", lo=1
+    )
+    stall_s: float = param(30.0, "stalled: no progress by stall_progress_m within this time", unit="s", lo=0.0)
+    stall_progress_m: float = param(
+        0.5, "progress of the trailer towards the goal that resets the stall timer", unit="m"
+    )
+    # nav.compensation: the robot's mean delays (twin.latency.ErrorSources.robot() has them); the
+    # lock-step twin has none
+    comp_pose_latency_s: float = param(
+        0.0, "latency compensation: the measured pose's delay (0 = off)", unit="s", lo=0.0
+    )
+    comp_imu_latency_s: float = param(0.0, "latency compensation: the hitch IMU's delay (0 = off)", unit="s", lo=0.0)
+    comp_cmd_latency_s: float = param(0.0, "latency compensation: the command path's delay (0 = off)", unit="s", lo=0.0)
+    comp_steer_lag_s: float = param(
+        0.0, "the steering servo's time constant, compensated as a dead time (0 = off)", unit="s", lo=0.0
+    )
+    # yielding to crossing walkers (nav.loop.yielding); the MPC horizon is 3 s, a little more lets
+    # it brake from cruise speed with room to spare
+    yield_horizon_s: float = param(4.0, "look this far ahead along the walkers' predictions", unit="s", lo=0.0)
+    yield_margin_m: float = param(
+        0.3, "a walker this close to the train's side (beyond radius and half width) reaches the path", unit="m"
+    )
+    yield_time_margin_s: float = param(
+        0.7, "wait when the train would occupy that stretch within this time of the walker", unit="s", lo=0.0
+    )
+    yield_stop_margin_m: float = param(0.4, "stop the vehicle's front this far short of it", unit="m", lo=0.0)
+    yield_crossing_cos: float = param(
+        0.7, "walkers heading within acos(this) of the path walk along it: no waiting", lo=-1.0, hi=1.0
+    )
 
     def __post_init__(self) -> None:
         if not self.cruise_speed_m_s > 0.0:
@@ -140,21 +149,55 @@ class RunConfig:
     params: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        def conv(v: Any) -> Any:
-            if dataclasses.is_dataclass(v) and not isinstance(v, type):
-                return {f.name: conv(getattr(v, f.name)) for f in dataclasses.fields(v)}
-            if isinstance(v, dict):
-                return {str(k): conv(x) for k, x in v.items()}
-            if isinstance(v, (list, tuple)):
-                return [conv(x) for x in v]
-            if hasattr(v, "tolist"):
-                return v.tolist()
-            return v
-
-        return conv(self)
+        out = {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
+        for name, section in _SECTION_OF_FIELD.items():
+            out[name] = section_dict(section, getattr(self, name))
+        return out
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2, sort_keys=False, default=str)
+
+
+def _plain(v: Any) -> Any:
+    """A config value as JSON-ready data (dataclasses as dicts, arrays as lists)."""
+    if dataclasses.is_dataclass(v) and not isinstance(v, type):
+        return {f.name: _plain(getattr(v, f.name)) for f in dataclasses.fields(v)}
+    if isinstance(v, dict):
+        return {str(k): _plain(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_plain(x) for x in v]
+    if hasattr(v, "tolist"):
+        return v.tolist()
+    return v
+
+
+def section_dict(section: str, cfg: Any) -> dict[str, Any]:
+    """``config.json``'s record of one section's config: its fields, the horizon record spliced in
+    first under the section's :data:`HORIZON_KEYS` (``mpc``: ``N, dt_s, n_f, n_c``)."""
+    d = _plain(cfg)
+    hz = getattr(cfg, "horizon", None)
+    if section in HORIZON_KEYS and isinstance(hz, Horizon):
+        d.pop("horizon")
+        d = {key: getattr(hz, fld) for key, fld in HORIZON_KEYS[section].items()} | d
+    return d
+
+
+def _horizon_overrides(section: str, table: dict[str, Any], where: str) -> dict[str, Any]:
+    """Pop the horizon keys out of a section's override table: ``{Horizon field: checked value}``."""
+    from nav.scenario import ScenarioError
+    from ttutil.overrides import OverrideError, check_override
+
+    out: dict[str, Any] = {}
+    for key, fld in HORIZON_KEYS.get(section, {}).items():
+        if key in table:
+            hint = type(getattr(PAPER_HORIZON, fld))
+            try:
+                out[fld] = check_override(
+                    getattr(PAPER_HORIZON, fld), fld, table.pop(key), hint, f"{where}: nav.{section}.{key}"
+                )
+            except OverrideError as exc:
+                raise ScenarioError(str(exc)) from None
+    return out
 
 
 def _override(default: Any, overrides: dict[str, Any], section: str, where: str) -> Any:
@@ -192,7 +235,21 @@ def check_overrides(nav: dict[str, Any], where: str) -> None:
     defaults = section_defaults()
     for sec, table in nav.items():
         if sec in defaults and isinstance(table, dict):
+            table = dict(table)
+            hz = _horizon_overrides(sec, table, where)
+            if hz:
+                table["horizon"] = _horizon(PAPER_HORIZON, hz, sec, where)
             _override(defaults[sec], table, sec, where)
+
+
+def _horizon(base: Horizon, changes: dict[str, Any], section: str, where: str) -> Horizon:
+    """``base`` with ``changes``; a bad combination is a :class:`ScenarioError` line."""
+    from nav.scenario import ScenarioError
+
+    try:
+        return base.replace(**changes)
+    except ValueError as exc:
+        raise ScenarioError(f"{where}: nav.{section}: {exc}") from None
 
 
 def model_binding(model_dir: str | os.PathLike) -> tuple[int, float]:
@@ -204,21 +261,6 @@ def model_binding(model_dir: str | os.PathLike) -> tuple[int, float]:
         return int(spec["n_f"]), float(spec["dt_s"])
     except (KeyError, TypeError, ValueError):
         raise CheckpointError(f"{model_dir}: model.json spec needs n_f and dt_s") from None
-
-
-def _shared(ov_a: dict[str, Any], key_a: str, ov_b: dict[str, Any], key_b: str, where: str) -> dict[str, Any]:
-    """One value for a parameter two sections share: ``{}`` (default), or the override (both
-    sections' keys), refusing two overrides that disagree."""
-    a, b = ov_a.get(key_a), ov_b.get(key_b)
-    if a is not None and b is not None and a != b:
-        from nav.scenario import ScenarioError
-
-        raise ScenarioError(
-            f"{where}: nav.mpc.{key_a} = {a!r} and nav.residual.{key_b} = {b!r} disagree "
-            f"(one value serves the MPC and the residual; set one)"
-        )
-    v = a if a is not None else b
-    return {} if v is None else {"mpc": {key_a: v}, "residual": {key_b: v}}
 
 
 def resolve_config(
@@ -243,25 +285,34 @@ def resolve_config(
     where = scenario.source or scenario.name
     ov = {k: dict(v) for k, v in scenario.nav.items()}
     ov_mpc, ov_res = ov.setdefault("mpc", {}), ov.setdefault("residual", {})
-    for key_mpc, key_res in (("N", "horizon"), ("n_c", "n_c")):
-        for sec, vals in _shared(ov_mpc, key_mpc, ov_res, key_res, where).items():
-            ov[sec].update(vals)
+    hz_mpc, hz_res = _horizon_overrides("mpc", ov_mpc, where), _horizon_overrides("residual", ov_res, where)
+    keys = {sec: {fld: key for key, fld in HORIZON_KEYS[sec].items()} for sec in ("mpc", "residual")}
+    for fld in ("N", "n_c"):  # one value serves the MPC and the residual
+        a, b = hz_mpc.get(fld), hz_res.get(fld)
+        if a is not None and b is not None and a != b:
+            raise ScenarioError(
+                f"{where}: nav.mpc.{keys['mpc'][fld]} = {a!r} and nav.residual.{keys['residual'][fld]} = {b!r} "
+                f"disagree (one value serves the MPC and the residual; set one)"
+            )
     if model_n_f is None or model_dt_s is None:
         n_f, dt_s = model_binding(model_dir)
         model_n_f = n_f if model_n_f is None else model_n_f
         model_dt_s = dt_s if model_dt_s is None else model_dt_s
     for key, want in (("n_f", int(model_n_f)), ("dt_s", float(model_dt_s))):
-        if key in ov_mpc and ov_mpc[key] != want:
+        if key in hz_mpc and hz_mpc[key] != want:
             raise ScenarioError(
-                f"{where}: nav.mpc.{key} = {ov_mpc[key]!r} does not match the model's "
+                f"{where}: nav.mpc.{key} = {hz_mpc[key]!r} does not match the model's "
                 f"{key} = {want!r} ({model_dir}); drop it or use a model trained with it"
             )
-        ov_mpc[key] = want
     if params is not None and abs(float(params.control_dt_s) - float(model_dt_s)) > 1e-9:
         raise ScenarioError(
             f"{where}: the model's dt_s = {model_dt_s!r} ({model_dir}) differs from the robot's "
             f"control period {params.control_dt_s!r} s"
         )
+    horizon = _horizon(
+        PAPER_HORIZON, {**hz_res, **hz_mpc, "n_f": int(model_n_f), "dt_s": float(model_dt_s)}, "mpc", where
+    )
+    ov_mpc["horizon"] = ov_res["horizon"] = horizon
     if not residual:
         ov_res = {**ov_res, "steps_per_update": 0}  # residual off: never trains, still reports sigma_f
     return RunConfig(
@@ -282,16 +333,14 @@ def check_stack_config(cfg: RunConfig, model_n_f: int, control_dt_s: float) -> N
     """Refuse (ValueError, one line) a run config whose shared parameters disagree with each other
     or with the model / robot: what the stack runs is what ``config.json`` records."""
     m, r = cfg.mpc, cfg.residual_cfg
-    bad = [
-        f"{name} {a!r} != {b!r}"
-        for name, a, b in (
-            ("mpc.n_f vs model n_f", m.n_f, int(model_n_f)),
-            ("mpc.dt_s vs robot control_dt_s", m.dt_s, float(control_dt_s)),
-            ("mpc.n_c vs residual n_c", m.n_c, r.n_c),
-            ("mpc.N vs residual horizon", m.N, r.horizon),
-        )
-        if (abs(a - b) > 1e-9 if isinstance(a, float) else a != b)
+    checks = [
+        ("mpc.n_f vs model n_f", m.n_f, int(model_n_f)),
+        ("mpc.dt_s vs robot control_dt_s", m.dt_s, float(control_dt_s)),
     ]
+    checks += [
+        (f"mpc.{f} vs residual {f}", getattr(m.horizon, f), getattr(r.horizon, f)) for f in ("N", "n_c", "n_f", "dt_s")
+    ]
+    bad = [f"{name} {a!r} != {b!r}" for name, a, b in checks if (abs(a - b) > 1e-9 if isinstance(a, float) else a != b)]
     if not cfg.residual and r.steps_per_update != 0:
         bad.append(f"residual off but residual steps_per_update {r.steps_per_update}")
     if bad:

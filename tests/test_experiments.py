@@ -21,6 +21,7 @@ from experiments import metrics as M
 from experiments.config import EvalConfig, FigureEight, TurnCourse, reduced_config
 from experiments.rolling import lambda_profile, predict_variants, variant_lambdas
 from experiments.trajectories import figure_eight, min_turn_radius_m, turn_course_inputs
+from twin.paper import PAPER_HORIZON
 from twin.params import SystemParams
 from twin.state import IDELTA, IOMEGA, IPSI, IV, IZETA, hitch_angle
 
@@ -294,7 +295,7 @@ def test_generalization_residual_sees_only_the_past_in_navigation_order():
         inputs=np.tile([0.5, 0.1], (n, 1)),
         dt_s=0.1,
     )
-    cfg = EvalConfig(horizon_n=10, n_c=5, n_c_ablation=(5,))
+    cfg = EvalConfig(horizon=PAPER_HORIZON.replace(N=10, n_c=5), n_c_ablation=(5,))
     spy = Spy()
     preds, starts, s_e, _ = G.score_drive(_model(), drive, spy, cfg)
     assert starts[0] == 3 and starts[-1] == n - 10

@@ -149,7 +149,7 @@ NAV_FIELDS: dict[str, list[str]] = {
     "mpc": ["d_safe_m", "lambda_f", "v_max_m_s", "soft_strategy", "sqp_iters", "steer_max_rad", "n_f", "N"],
     "planner": ["xy_resolution_m", "yaw_bins", "max_expansions", "time_budget_s", "goal_lead_in_m"],
     "perception": ["resolution_m", "map_size_xy_m", "l_miss", "dbscan_min_samples", "max_obstacles"],
-    "residual": ["n_t", "epsilon", "hidden", "lr", "sigma_eval", "seed"],
+    "residual": ["n_t", "epsilon", "hidden", "lr", "weighting", "seed"],
     "bogus": ["x"],
 }
 

@@ -24,6 +24,7 @@ from training.residual import (
     s_e_rule,
 )
 from training.rollout import rollout_frames_numpy, rollout_frames_torch
+from twin.paper import PAPER_HORIZON
 from twin.state import IOMEGA
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -185,19 +186,14 @@ def plant_model():
 
 
 def test_prequential_sigma_is_not_fooled_by_noise_fitting(plant_model):
-    """On pure measurement noise the in-sample sigma_fe (weights just fitted on those ticks) claims a
-    gain that is not there; the prequential one does not, so s_e stays (mostly) off."""
-    # the raw iterate (average=0): the in-sample judge of the weights that were just fitted
-    cfg_in = ResidualConfig(
-        sigma_eval="in_sample", steps_per_update=6, weight_decay=0.0, lr=1e-2, loss_horizon=1, average=0.0
-    )
-    cfg_pq = dataclasses.replace(cfg_in, sigma_eval="prequential")
-    se_in, r_in, _ = _noise_run(plant_model, cfg_in)
-    se_pq, r_pq, _ = _noise_run(plant_model, cfg_pq)
+    """On pure measurement noise a residual fitted on the very ticks it is judged on would claim a
+    gain that is not there; the prequential sigma_fe does not, so s_e stays (mostly) off."""
+    # the raw iterate (average=0), refitted hard every tick: the worst case for an in-sample judge
+    cfg = ResidualConfig(steps_per_update=6, weight_decay=0.0, lr=1e-2, loss_horizon=1, average=0.0)
+    se_pq, r_pq, _ = _noise_run(plant_model, cfg)
     late = slice(150, None)
-    # in-sample, the typical tick "halves" the error (ratio < epsilon): fitted noise, not skill
-    assert np.nanmedian(r_in[late]) < 0.5 < np.nanmedian(r_pq[late])
-    assert se_pq[late].mean() < se_in[late].mean() - 0.2
+    assert np.nanmedian(r_pq[late]) > 0.5  # the typical tick does not "halve" the error
+    assert se_pq[late].mean() < 0.4
 
 
 def test_prequential_residual_has_not_seen_the_evaluation_window(plant_model):
@@ -266,7 +262,7 @@ def test_rolling_residual_beats_nominal_over_the_horizon_under_drift(plant_model
 
 
 def test_config_rejects_bad_values():
-    for bad in (dict(loss_horizon=0), dict(max_windows=0), dict(weight_decay=-1.0), dict(sigma_eval="future")):
+    for bad in (dict(loss_horizon=0), dict(max_windows=0), dict(weight_decay=-1.0), dict(weighting="future")):
         with pytest.raises(ValueError):
             ResidualConfig(**bad)
 
@@ -327,19 +323,8 @@ def test_adaptive_lambda_is_the_clipped_least_squares_weight():
     best = grid[np.argmin([((d[:, 0] + g * big_d[:, 0]) ** 2).sum() for g in grid])]
     assert lam[0] == pytest.approx(best, abs=1e-3) and 0.0 < lam[0] < 1.0
     assert lam[1] == 0.0 and lam[2] == 0.0 and lam[3] == 1.0
-    # "select": f + e where it beat f on the windows (LS weight > 1/2), the LS weight elsewhere
-    big_d[:, 0] = -1.6 * d[:, 0]  # f + e over-corrects by 60 %: better than f, LS weight 1 / 1.6
-    big_d2 = big_d.copy()
-    big_d2[:, 1] = -3.0 * d[:, 1]  # f + e over-corrects by 200 %: worse than f, LS weight 1 / 3
-    ls = adaptive_lambda((d * big_d2).sum(0), (big_d2**2).sum(0))
-    sel = adaptive_lambda((d * big_d2).sum(0), (big_d2**2).sum(0), rule="select")
-    assert ls[0] == pytest.approx(1 / 1.6) and sel[0] == 1.0
-    assert ls[1] == pytest.approx(1 / 3) and sel[1] == ls[1]
-    assert sel[2] == 0.0 and sel[3] == 1.0
-    with pytest.raises(ValueError, match="rule"):
-        adaptive_lambda(np.zeros(2), np.ones(2), rule="best")
-    with pytest.raises(ValueError, match="adaptive_rule"):
-        ResidualConfig(adaptive_rule="best")
+    with pytest.raises(ValueError, match="weighting"):
+        ResidualConfig(weighting="best")
 
 
 def _drift_run(
@@ -366,7 +351,7 @@ def _drift_run(
         xs[k + 1] = plant.x
     xs[:, IOMEGA] += rng.normal(0.0, noise, n + 1)
     res = OnlineResidual(model, cfg)
-    big_n = cfg.horizon
+    big_n = cfg.N
     err = {m: [] for m in ("f", "fe", "eq8", "adaptive")}
     for k in range(n):
         if k == freeze_at:  # the residual stops learning: a stationary combination from here on
@@ -395,8 +380,8 @@ def test_adaptive_is_never_much_worse_than_the_better_of_f_and_f_plus_e(plant_mo
     high early, adaptive beats f at k = 1..5 and beats eq. 8 over the horizon. (Under the drift the
     1.05 bound does NOT hold at every k: measured worst ratio 1.05 and 1.33 for seeds 11 and 12 with
     the "select" rule, 1.10 and 1.43 with "least_squares", both with memory 20 at every step; see the
-    module docstring.)"""
-    cfg = ResidualConfig(horizon=20, track_adaptive=True)
+    docs/training.md.)"""
+    cfg = ResidualConfig(horizon=PAPER_HORIZON.replace(N=20), track_adaptive=True)
     params = SyntheticParams(bias_omega_rad_s=0.06, gain_omega=0.75) if case == "drift" else SyntheticParams()
     rmse, res = _drift_run(
         plant_model, cfg, params, 480, seed, noise=0.0 if case == "drift" else 0.02, score_from=300, freeze_at=250
@@ -420,7 +405,7 @@ def test_adaptive_scores_the_latest_windows_and_lambdas_select_the_weighting(pla
     inputs, measured targets) rolled by f and f + e; no residual (e = 0) gives lambda = 0; until
     adaptive_min_windows ticks are in, lambda is 0; lambdas() follows cfg.weighting."""
     cfg = ResidualConfig(
-        horizon=12,
+        horizon=PAPER_HORIZON.replace(N=12),
         weighting="adaptive",
         adaptive_min_windows=5,
         adaptive_memory_ticks=1.0,
@@ -446,7 +431,7 @@ def test_adaptive_scores_the_latest_windows_and_lambdas_select_the_weighting(pla
     np.testing.assert_array_equal(frozen.adaptive_lambdas(), 0.0)  # e = 0 contributes nothing
     # recompute the newest tick's sums by hand (memory 1: the sums are exactly this tick's means)
     frames = np.asarray(res._frames)
-    n_f, n = plant_model.n_f, cfg.horizon
+    n_f, n = plant_model.n_f, cfg.N
     d_all, big_all = [], []
     for j in range(3):
         end = frames.shape[0] - 2 * j
@@ -481,7 +466,7 @@ def test_adaptive_memory_grows_with_the_prediction_step(plant_model):
     np.testing.assert_array_equal(adaptive_memory(4, 20.0), [20.0] * 4)
     np.testing.assert_array_equal(adaptive_memory(6, 2.0, 0.5), [2.0, 2.0, 2.0, 2.0, 2.5, 3.0])
     cfg = ResidualConfig(
-        horizon=12,
+        horizon=PAPER_HORIZON.replace(N=12),
         weighting="adaptive",
         adaptive_memory_ticks=1.5,
         adaptive_memory_per_step=0.5,
@@ -495,7 +480,7 @@ def test_adaptive_memory_grows_with_the_prediction_step(plant_model):
         res.observe(plant.x.copy(), u[k])
         plant.step(u[k])
     frames = np.asarray(res._frames)
-    n_f, n = plant_model.n_f, cfg.horizon
+    n_f, n = plant_model.n_f, cfg.N
     w = frames[-(n_f + 1 + n) :]
     _, om = rollout_frames_numpy(
         plant_model,

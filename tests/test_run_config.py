@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from nav.config import RunConfig, check_stack_config, model_binding, resolve_config
+from nav.config import RunConfig, check_stack_config, model_binding, resolve_config, section_dict
 from nav.scenario import ScenarioError, load_scenario
 from training.checkpoint import load_nominal
 from training.residual import OnlineResidual, lambda_schedule
@@ -36,8 +36,8 @@ def test_defaults_come_from_the_paper_module_and_the_model():
     cfg = resolve_config(sc, MODEL, params=_params(sc))
     n_f, dt_s = model_binding(MODEL)
     assert (cfg.mpc.n_f, cfg.mpc.dt_s) == (n_f, dt_s)
-    assert cfg.mpc.N == cfg.residual_cfg.horizon == paper.HORIZON_N
-    assert cfg.mpc.n_c == cfg.residual_cfg.n_c == paper.N_C
+    assert cfg.mpc.horizon is cfg.residual_cfg.horizon
+    assert (cfg.mpc.N, cfg.mpc.n_c) == (paper.PAPER_HORIZON.N, paper.PAPER_HORIZON.n_c)
     r = cfg.residual_cfg
     assert (r.n_t, r.n_e, r.epsilon) == (paper.N_T, paper.N_E, paper.EPSILON)
 
@@ -58,7 +58,7 @@ def test_n_c_override_reaches_the_mpc_and_the_residual(section, key):
 def test_horizon_override_reaches_the_residual():
     sc = _scenario(mpc={"N": 20})
     cfg = resolve_config(sc, MODEL, params=_params(sc))
-    assert cfg.mpc.N == cfg.residual_cfg.horizon == 20
+    assert cfg.mpc.N == cfg.residual_cfg.horizon.N == 20
 
 
 def test_disagreeing_n_c_overrides_are_refused():
@@ -100,7 +100,9 @@ def test_residual_off_is_recorded_as_no_training():
 def test_a_hand_made_config_that_disagrees_is_refused_not_patched():
     sc = _scenario()
     cfg = resolve_config(sc, MODEL, params=_params(sc))
-    bad = dataclasses.replace(cfg, mpc=dataclasses.replace(cfg.mpc, n_f=cfg.mpc.n_f + 1, n_c=5))
+    bad = dataclasses.replace(
+        cfg, mpc=dataclasses.replace(cfg.mpc, horizon=cfg.mpc.horizon.replace(n_f=cfg.mpc.n_f + 1, n_c=5))
+    )
     with pytest.raises(ValueError) as ei:
         check_stack_config(bad, cfg.mpc.n_f, cfg.mpc.dt_s)
     assert "mpc.n_f" in str(ei.value) and "mpc.n_c" in str(ei.value)
@@ -130,8 +132,8 @@ def test_config_json_is_the_config_the_stack_ran(tmp_path, monkeypatch):
     (stack,) = built
     on_disk = json.loads((tmp_path / "config.json").read_text())
     assert isinstance(stack.cfg, RunConfig) and on_disk == json.loads(stack.cfg.to_json())
-    assert on_disk["mpc"] == json.loads(json.dumps(dataclasses.asdict(stack.mpc.cfg)))
-    assert on_disk["residual_cfg"] == json.loads(json.dumps(dataclasses.asdict(stack.residual.cfg)))
+    assert on_disk["mpc"] == json.loads(json.dumps(section_dict("mpc", stack.mpc.cfg)))
+    assert on_disk["residual_cfg"] == json.loads(json.dumps(section_dict("residual", stack.residual.cfg)))
     assert stack.mpc.cfg is stack.cfg.mpc and stack.residual.cfg is stack.cfg.residual_cfg
     assert on_disk["mpc"]["n_c"] == on_disk["residual_cfg"]["n_c"] == 12
     assert on_disk["mpc"]["n_f"] == stack.model.n_f and on_disk["mpc"]["dt_s"] == stack.model.dt_s

@@ -7,7 +7,7 @@ import sys
 
 from datagen.io import DatasetError
 from ttutil.helpfmt import DefaultsHelpFormatter
-from twin import paper
+from twin.paper import PAPER_HORIZON
 
 
 class _OneLineParser(argparse.ArgumentParser):
@@ -35,8 +35,10 @@ def _train_parser() -> argparse.ArgumentParser:
         default="rolling",
         help="rolling (Alg. 1) or single-step teacher-forced",
     )
-    p.add_argument("--n-f", type=int, default=paper.N_F, help=f"history frames n_f (paper: {paper.N_F})")
-    p.add_argument("--horizon", type=int, default=paper.HORIZON_N, help=f"rolling steps N (paper: {paper.HORIZON_N})")
+    p.add_argument(
+        "--n-f", type=int, default=PAPER_HORIZON.n_f, help=f"history frames n_f (paper: {PAPER_HORIZON.n_f})"
+    )
+    p.add_argument("--horizon", type=int, default=PAPER_HORIZON.N, help=f"rolling steps N (paper: {PAPER_HORIZON.N})")
     p.add_argument("--epochs", type=int, default=None, help="max epochs (default from TrainConfig)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (1 is fastest for these tiny layers)")
@@ -112,15 +114,13 @@ def _main(argv: list[str]) -> int:
             )
             return 0
         a = _train_parser().parse_args(argv)
-        import dataclasses
-
         from training.pipeline import run_training
         from training.train import TrainConfig
 
         kw = {"loss": a.loss, "n_f": a.n_f, "horizon": a.horizon, "seed": a.seed, "threads": a.threads}
         if a.epochs is not None:
             kw["max_epochs"] = a.epochs
-        cfg = dataclasses.replace(TrainConfig(), **kw)
+        cfg = TrainConfig.from_dict(kw)
         run_training(a.data, a.out, cfg, ablations=not a.no_ablations, progress=not a.quiet, overwrite=a.overwrite)
         return 0
     except (DatasetError, CheckpointError, OSError, ValueError) as exc:

@@ -30,7 +30,7 @@ import torch
 
 from training.features import FRAME_FEATURES, FRAME_UNITS
 from training.model import NominalModel
-from twin import paper
+from twin.paper import PAPER_HORIZON
 
 FORMAT = "trailer-twin-nominal"
 FORMAT_VERSION = 1
@@ -183,7 +183,7 @@ def load_nominal(path: str | os.PathLike, dtype: torch.dtype = torch.float64) ->
         n_f = int(spec["n_f"])
         hidden = [int(h) for h in spec["hidden"]]
         predict_increment = bool(spec.get("predict_increment", False))
-        horizon = int(spec.get("horizon", paper.HORIZON_N))
+        horizon = int(spec.get("horizon", PAPER_HORIZON.N))
     except (KeyError, TypeError, ValueError, OverflowError):
         raise CheckpointError(f"{where}: 'spec' needs integer n_f and a list 'hidden'") from None
     # plausibility (a corrupt spec must not allocate a network of 1e30 units): the paper's model is

@@ -26,7 +26,7 @@ import torch
 from torch import nn
 
 from training.features import FOMEGA, FRAME_DIM, latest_frame_slice, n_features
-from twin import paper
+from twin.paper import PAPER_HORIZON
 from twin.state import IDELTA, IOMEGA, IPSI, IV, IX, IY, IZETA
 
 NOMINAL_HIDDEN: tuple[int, ...] = (64, 32, 16)  # paper Sec. VI-B
@@ -108,7 +108,7 @@ class NominalModel(nn.Module):
         frame_std: npt.ArrayLike | None = None,
         out_mean: float = 0.0,
         out_std: float = 1.0,
-        horizon: int = paper.HORIZON_N,
+        horizon: int = PAPER_HORIZON.N,
         dtype: torch.dtype = torch.float64,
     ) -> None:
         super().__init__()

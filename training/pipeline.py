@@ -45,7 +45,7 @@ def ablation_configs(cfg: TrainConfig) -> dict[str, TrainConfig]:
     other_nf = 0 if cfg.n_f > 0 else 3
     return {
         f"loss_{other_loss}": dataclasses.replace(cfg, loss=other_loss),
-        f"n_f_{other_nf}": dataclasses.replace(cfg, n_f=other_nf),
+        f"n_f_{other_nf}": dataclasses.replace(cfg, horizon=cfg.horizon.replace(n_f=other_nf)),
     }
 
 
@@ -101,7 +101,7 @@ def run_training(
 
     An existing checkpoint in ``out_dir`` is replaced only with ``overwrite`` (checked first)."""
     out = check_output_dir(out_dir, overwrite)
-    ds = load_dataset(data_path, max(cfg.n_f, 3), cfg.horizon)
+    ds = load_dataset(data_path, max(cfg.n_f, 3), cfg.N)
     sha = file_sha256(data_path)
     runs: dict[str, TrainResult] = {}
     main = train_nominal(ds, cfg, log=log if not progress else None, progress=progress)
@@ -110,7 +110,7 @@ def run_training(
         for name, acfg in ablation_configs(cfg).items():
             runs[name] = train_nominal(ds, acfg, log=log if not progress else None, progress=progress)
     m = main.metrics
-    n = cfg.horizon
+    n = cfg.N
     metrics = {
         "test": m,
         "targets": {

@@ -1,116 +1,25 @@
 """Residual kinematics e (paper eq. 5), its online trainer, and the eq. 8 weighting.
 
-``e_omega(z_k)`` is a small MLP (hidden 32-16, tanh; Sec. VI-B) on the same feature vector as the
-nominal ``f_omega`` (normalised with the nominal model's statistics), trained online on the latest
-``n_t = 200`` ticks to correct the nominal's error ``omega_{k+1} - f_omega(z_k)``.
-
-Online loss (our choice, Alg. 1 applied to the residual): the MSE of omega_zeta *rolled out* by
-f + e over ``loss_horizon = h`` ticks from every measured history in the window, predictions fed
-back (exact backprop through f and e, :func:`rolling_loss_grad`), plus a weight decay toward the
-initial weights (whose output layer is zero, i.e. toward e = 0 = "trust the nominal"). Why not the
-one-step (teacher-forced) loss: on the twin the measured omega carries IMU noise (0.01 rad/s) in
-both the target omega_{k+1} and the input omega_k, so the one-step target of the increment model
-is mostly differenced noise (lag-1 autocorrelation about -0.4 for the trained trailers) and, for
-the wheel-less box and the heavy flight case, stick-slip that z cannot explain; a 1089-weight
-net fitted to 200 such targets every tick chases them and makes f + e *worse* than f at k = 1.
-In an h-step rollout the noise enters once, not per step, and only the error that persists over
-several ticks (the part that accumulates in the MPC's horizon) pays off. ``loss_horizon = 1`` is
-exactly the one-step loss.
+``e_omega(z_k)`` is a small MLP (hidden 32-16, tanh; Sec. VI-B) on the nominal ``f_omega``'s feature
+vector (normalised with the nominal model's statistics), trained online on the latest ``n_t`` ticks
+to correct the nominal's error. Its loss is the MSE of omega_zeta rolled out by f + e over
+``loss_horizon`` ticks (Alg. 1 applied to the residual, exact backprop: :func:`rolling_loss_grad`)
+plus a weight decay toward e = 0: in a rollout the IMU noise enters once, not per step, so only the
+error that persists over several ticks pays off (``loss_horizon = 1`` is the one-step loss).
 
 Weighted combination (eq. 7, eq. 8)::
 
     omega_{k+1} = f_omega(z_k) + lambda_e(k) e_omega(z_k),   lambda_e(k) = s_e max(1 - k / n_c, 0)
     s_e = 1  iff  sigma_fe / sigma_f < epsilon
 
-with sigma_f, sigma_fe, sigma_w the MSE of omega_zeta *rolling*-predicted over the last ``n_e``
-ticks by f, by f + e and by the weighted model, all started from the measured history at
-``t - n_e`` and driven by the recorded inputs. ``sigma_eval = "prequential"`` (default) rolls f + e
-with the residual as it was when that prediction could have been made (the newest weights that
-had seen no target inside the n_e window), so s_e judges out-of-sample predictions: the current
-weights have just been fitted on these very ticks, and judging them there ("in_sample", the old
-behaviour) switched s_e on 60-90 % of the time on the twin while f + e was worse than f.
-
-Adaptive weighting (``ResidualConfig.weighting = "adaptive"``, our rule beside eq. 8): every tick
-the newest complete N-step window (history measured, inputs recorded, its N targets omega measured
-by now) is rolled out by f and by f + e with the residual the MPC had at the window's start
-(prequential, as sigma_fe: trained before any of its targets), giving per step k the nominal's error
-d_k = omega_f,k - omega_k and the residual's contribution D_k = omega_fe,k - omega_f,k. With the
-sums S_dD(k) of d_k D_k and S_DD(k) of D_k^2, exponentially forgotten (time constants tau_k
-below)::
-
-    lambda_LS(k) = clip(-S_dD(k) / S_DD(k), 0, 1)
-
-is the least-squares weight of the prediction omega_f + lambda D over the remembered windows: it
-minimises their k-step MSE of f + lambda e (to first order in lambda: the rollout feeds lambda e back;
-the interpolation between the f and f + e rollouts is exact at lambda = 0 and 1), so on those
-windows it is never worse than the better of f (lambda = 0) and f + e (lambda = 1) at any k.
-
-Step k's sums are forgotten with time constant tau_k = max(20, 4 k) ticks
-(``adaptive_memory_per_step`` = 4), not with one 20-tick memory at every step: windows that start j
-ticks apart share k - j of their k steps, so a memory of tau ticks holds only about tau / k
-independent k-step errors (one or two at k = 20-30 with 20 ticks, i.e. one manoeuvre), and the
-long-horizon verdict is then a delayed copy of the last manoeuvre, not an estimate for the next one.
-Measured on the generalization course (seed 0, k = 25, 20-tick memory, all ten conditions): the
-windows' verdict (S_DD + 2 S_dD < 0) at tick t correlates +0.6 to +0.9 with the realized advantage of
-f + e over f for the predictions made at t - 40 (the windows it summarises) and -0.24 to +0.10 with those
-it weights (made at t and t + 20). tau_k = 4 k keeps about four independent windows per step from
-k = 5 on, and the 20 ticks, which follow a quickly changing residual, at k <= 5.
-
-The rule used (``adaptive_rule = "least_squares"``, default) is lambda_LS(k). ``"select"`` (the
-default before the per-step memory) is::
-
-    lambda_e(k) = 1              where S_DD(k) + 2 S_dD(k) < 0   (f + e beat f on the windows)
-                  lambda_LS(k)   elsewhere
-
-meant against the LS weight's low bias out of sample: (1) D is the contribution of a residual that is
-at least N ticks old (prequential), and the one the MPC uses now has learned since; (2) D carries
-noise that does not correlate with d, which inflates S_DD and attenuates -S_dD / S_DD toward 0 (the
-errors-in-variables bias of a regression slope). On the windows both rules are never worse than the
-better of f and f + e. Its hard switch between 1 and a weight below 1/2 follows the noise of the
-verdict; with the per-step memory it was no better than LS (measured below). For the first
-``adaptive_min_windows`` windows lambda_e = 0 (trust the nominal).
-
-Out of sample the bound is not guaranteed, and measured it is not met everywhere: the windows judge
-the residual as it was N ticks ago (a residual that is still improving is trusted late), the
-remembered manoeuvres differ from the next one, and the first-order interpolation is least exact far
-out. Measured worst adaptive / min(f, f + e) over k = 1..30 on the twin's generalization course
-(before the physics change, LS rule; suitcase, flight case 10 kg, storage box, pushes): prequential as
-above 1.07, 1.00, 1.39, 1.16; ``adaptive_eval = "current"`` (the current residual on the last 8
-windows, ends 4 ticks apart, memory 3 ticks: in-sample, as these windows are in its training window)
-1.46, 1.22, 1.11, 1.14. Prequential is the default: it is the honest (out-of-sample) estimate,
-consistent with sigma_fe, and costs one rollout of 2 x N steps per tick. With the physics of the tow
-bar and the castor laws (the box before its slider), same course and error sources, LS -> select:
-storage box 1.216 -> 1.170 (seeds 1, 2: 1.180 -> 1.175, 1.203 -> 1.154), luggage cart 1.099 ->
-1.023, low-friction turns 1.045 -> 1.043, trolley 10 kg 1.021 -> 1.004, off-centre payload 1.010 ->
-1.007, pushes 1.000 -> 1.005, flight case 40 kg 1.006 -> 0.999, suitcase 0.996 -> 1.000: that box
-stayed above 1.05 (f + e was the best model there at every k, and the windows, judging a residual
-30+ ticks old, select it late at k >= 20); with the box's slider physics every condition is <= 1.043
-(``make evaluate``, docs/evaluation.md). Longer memories (50, 100 ticks) helped the old box and hurt
-the luggage cart (LS: 1.153 / 1.138; select: 1.086 / 1.089); 20 ticks was kept then. On the analytic
-plant with the residual frozen (tests/test_residual.py) both rules meet 1.05 on pure noise (select
-1.018, 1.047 for two seeds); under a drift neither does (LS 1.105, 1.428; select 1.051, 1.332),
-where both beat eq. 8 by far (those four figures: memory 20 at every step).
-
-With the castor tyres and the model retrained on them, same course and error sources, worst
-adaptive / min(f, f + e) over k = 1..30, select with memory 20 -> LS with tau_k = max(20, 4 k), twin
-seed 0 / seed 1: trolley 10 kg 1.066 -> 1.029 / 1.004 -> 1.003, trolley 40 kg 1.067 -> 1.034 /
-1.004 -> 1.003, flight case 10 kg 1.048 -> 0.993 / 1.075 -> 0.999, flight case 40 kg 1.026 -> 0.991 /
-1.002 -> 0.998, suitcase 0.995 -> 0.989 / 1.513 -> 1.130, storage box 1.004 -> 1.000 / 1.084 -> 1.003,
-off-centre payload 1.068 -> 1.034 / 1.004 -> 1.003, low-friction turns 1.052 -> 0.993 / 1.082 ->
-1.006, luggage cart 1.066 -> 1.094 / 1.141 -> 1.178 (worse), pushes 1.170 -> 1.123 / 1.073 -> 1.024:
-<= 1.05 in 4 -> 8 of 10 on both seeds, the luggage cart, the pushes (seed 0) and the suitcase (seed 1)
-still above. The others measured on the same drives (<= 1.05 on seed 0 / 1, worst ratio): select,
-memory 20: 4 / 4 (1.170 / 1.513); LS, 20: 5 / 7 (1.176 / 1.218); select 50: 9 / 7 (1.109 / 1.316);
-select 100: 9 / 8 (1.088 / 1.230); select 400: 6 / 9 (1.076 / 1.156); select, max(20, 4 k): 8 / 7
-(1.119 / 1.353); select, max(20, 10 k): 8 / 8 (1.092 / 1.225); LS, max(20, 4 k): 8 / 8 (1.123 /
-1.178; mean ratio 1.028 / 1.035, against 1.023 / 1.041 for select 100 and 1.034 / 1.016 for select
-400: no variant is best on every count; the per-step memory keeps 20 ticks at k <= 5, where the long
-fixed ones hurt the storage box on seed 0, 1.040 / 1.047 at k = 4-6). Setting lambda_e = 1 at
-every step before the last one where the windows favour f + e (its k-step error needs f + e at all
-earlier steps) did not help (seed 0, memory 20: trolley 1.075). Held out (seed 2, not used to
-choose), old -> new in the same order: 1.000 -> 1.000, 1.001 -> 1.001, 1.346 -> 1.176, 1.199 ->
-1.094, 1.619 -> 1.351, 1.134 -> 1.013, 1.001 -> 1.001, 1.365 -> 1.189, 1.150 -> 1.121, 1.145 ->
-1.059: <= 1.05 in 3 -> 4 of 10, none worse (select 400: 8 of 10 there).
+with sigma_f, sigma_fe, sigma_w the rolling MSE of omega_zeta over the last ``n_e`` ticks of f, f + e
+and the weighted model; f + e is rolled with the residual as it was before it saw any of those
+ticks (prequential: judged out of sample). ``weighting = "adaptive"`` (our rule beside eq. 8) sets
+lambda_e(k) per step to the clipped least-squares weight ``clip(-S_dD(k) / S_DD(k), 0, 1)`` of
+f + lambda e on the latest complete N-step windows, each rolled with the residual of its start,
+their sums forgotten with time constant ``tau_k = max(20, 4 k)`` ticks (:func:`adaptive_lambda`,
+:func:`adaptive_memory`). The derivation and the measurements behind these choices are in
+docs/training.md ("Online residual", "The adaptive weighting: measurements").
 
 Weight vector ``w`` (what :func:`training.casadi_model.residual_casadi` takes as a parameter):
 for each layer in order, ``W`` (out x in) flattened row-major, then ``b`` (out); see
@@ -119,10 +28,13 @@ for each layer in order, ``W`` (out x in) flattened row-major, then ``b`` (out);
 
 from __future__ import annotations
 
+import dataclasses
+import enum
 import time
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import torch
@@ -131,103 +43,125 @@ from torch import nn
 from training.features import FDELTA, FOMEGA, FRAME_DIM, FTHETA, FV, frame_features, stack_history
 from training.model import MLP, NominalModel, NumpyParams, mlp_numpy
 from training.rollout import rollout_frames_numpy
+from ttutil.fields import param
 from twin import paper
+from twin.paper import PAPER_HORIZON, Horizon
 
 RESIDUAL_HIDDEN: tuple[int, ...] = (32, 16)  # paper Sec. VI-B
-SIGMA_EVAL_MODES: tuple[str, ...] = ("prequential", "in_sample")
-WEIGHTINGS: tuple[str, ...] = ("eq8", "adaptive")  # the paper's eq. 8 | per-step lambda from measured error
-ADAPTIVE_RULES: tuple[str, ...] = ("select", "least_squares")  # see adaptive_lambda
+
+
+class Weighting(enum.StrEnum):
+    """How e enters the prediction f + lambda_e(k) e (eq. 7d); config files use the value."""
+
+    EQ8 = "eq8"  # the paper's fixed ramp with the s_e switch
+    ADAPTIVE = "adaptive"  # per-step lambda_e(k) from the residual's measured k-step error
+
+
+class AdaptiveEval(enum.StrEnum):
+    """Which residual the adaptive weighting rolls each window with."""
+
+    PREQUENTIAL = "prequential"  # the one the MPC had at the window's start (out of sample)
+    CURRENT = "current"  # the current one (in sample: the windows are in its training window)
 
 
 @dataclass(frozen=True)
 class ResidualConfig:
-    """Online residual settings; defaults are the paper's (Sec. VI-B) where it gives them."""
+    """Online residual settings; defaults are the paper's (Sec. VI-B) where it gives them, our
+    choices otherwise (tuned on the twin's generalization course and the analytic drift test,
+    within the 5 ms per-tick budget; docs/training.md)."""
 
-    n_t: int = paper.N_T  # training window (ticks)
-    n_e: int = paper.N_E  # evaluation window for sigma_f / sigma_fe / sigma_w (ticks)
-    epsilon: float = paper.EPSILON  # s_e threshold on sigma_fe / sigma_f
-    # lambda_e cutoff step; in a run it is the MPC's n_c too (nav.config.resolve_config ties them)
-    n_c: int = paper.N_C
-    hidden: tuple[int, ...] = RESIDUAL_HIDDEN
-    lr: float = 3e-3  # Adam, kept across ticks (our choice: fast enough to track a drift in ~50 ticks)
-    # Our choices below (the paper gives none), tuned on the twin's generalization course and the
-    # analytic drift test, within the 5 ms per-tick budget (~3 ms median on the 2-core machine):
-    steps_per_update: int = 3  # gradient steps per 10 Hz tick (0: never train; e stays 0)
-    loss_horizon: int = 5  # h: rolling-loss ticks; the first third of n_c, where lambda_e >= 2/3
-    #                        (1 = the one-step teacher-forced loss; 10-15 were no better, 2-3x dearer)
-    max_windows: int = 16  # rollout windows per gradient step (strided over the n_t window, rotating)
-    weight_decay: float = 1e-2  # L2 toward the initial weights (zero output layer: toward e = 0)
-    sigma_eval: str = "prequential"  # "prequential" (out-of-sample, default) | "in_sample" (old)
-    # Polyak averaging: the residual that predicts (e_omega_numpy, weights_flat for the MPC, the
-    # sigmas) is an exponential moving average of the Adam iterates, started at w0 (e = 0), time
-    # constant 1 / (1 - average) = 20 ticks. The raw iterate chases the noise of the latest window;
-    # on the twin's generalization course (scored after the n_t warm-up) the average moved the f + e
-    # crossover with f from k = 4 to k = 16 for the heavy trolley, helped the storage box, and was
-    # within a few percent of the raw iterate elsewhere (slightly worse at k = 5 for the heavy flight
-    # case and the suitcase). 20 ticks keep it following a change of trailer or floor within ~2 s
-    # (0.98 gave similar curves; 0.995 and up lag). 0 = predict with the raw iterate.
-    average: float = 0.95
-    horizon: int = paper.HORIZON_N  # N, length of lambdas() for the MPC (a run: the MPC's N)
-    seed: int = 0
-    # Weighting of e in the combination f + lambda_e(k) e (eq. 7d): "eq8" is the paper's fixed
-    # ramp with the s_e switch; "adaptive" picks lambda_e(k) per prediction step from the residual's
-    # measured k-step error (see :meth:`OnlineResidual.adaptive_lambdas`).
-    # ``lambdas()`` returns the configured one.
-    weighting: str = "eq8"
-    # compute the adaptive weights also under weighting="eq8" (the experiments score both from one
-    # residual); off by default: an eq. 8 stack pays nothing for them
-    track_adaptive: bool = False
-    # adaptive: the latest ``adaptive_windows`` complete N-step windows, their ends
-    # ``adaptive_stride`` ticks apart, are rolled out every tick, and their k-step sums are
-    # forgotten with time constant ``adaptive_memory_ticks`` (module docstring, "Adaptive
-    # weighting", for the measured alternatives: 8 x 4 windows with memory 3 for "current")
-    adaptive_windows: int = 1
-    adaptive_stride: int = 1
-    adaptive_memory_ticks: float = 20.0
-    # adaptive: the memory of step k's sums grows with k, tau_k = max(adaptive_memory_ticks,
-    # adaptive_memory_per_step * k) ticks (k = 1..N): windows that start j ticks apart share k - j of
-    # their k steps, so a memory of tau ticks holds about tau / k independent k-step errors: 4 of
-    # them from k = 5 on (module docstring, "Adaptive weighting"); 0 = the same memory at every step
-    adaptive_memory_per_step: float = 4.0
-    # adaptive: roll every window with the residual the MPC had at the window's start, trained
-    # before any of its targets ("prequential", default), or with the current one ("current")
-    adaptive_eval: str = "prequential"
-    # adaptive: lambda_e stays 0 (trust the nominal) for the first ticks with complete windows (n_e).
-    adaptive_min_windows: int = 15
-    # adaptive: "least_squares" (default): the clipped LS weight at every step; "select": f + e
-    # (lambda = 1) at the steps where the remembered windows show it better than f, the LS weight
-    # elsewhere (module docstring, "Adaptive weighting", for the measured difference)
-    adaptive_rule: str = "least_squares"
+    n_t: int = param(paper.N_T, "training window (paper)", unit="ticks", lo=1)
+    n_e: int = param(paper.N_E, "evaluation window of sigma_f, sigma_fe, sigma_w (paper)", unit="ticks", lo=1)
+    epsilon: float = param(paper.EPSILON, "s_e threshold on sigma_fe / sigma_f (eq. 8, paper)", lo=0.0)
+    # in a run the MPC's record (nav.config.resolve_config hands both the same one)
+    horizon: Horizon = param(PAPER_HORIZON, "N (length of lambdas()) and n_c (eq. 8 cut-off), shared with the MPC")
+    hidden: tuple[int, ...] = param(RESIDUAL_HIDDEN, "hidden layer sizes of e_omega (paper: 32-16, tanh)")
+    # fast enough to track a drift in ~50 ticks
+    lr: float = param(3e-3, "Adam learning rate, state kept across ticks", lo=0.0)
+    steps_per_update: int = param(3, "gradient steps per 10 Hz tick (0: never train; e stays 0)", lo=0)
+    # the first third of n_c, where lambda_e >= 2/3; 10-15 were no better and 2-3x dearer
+    loss_horizon: int = param(5, "h: rolling-loss ticks (1 = the one-step teacher-forced loss)", unit="ticks", lo=1)
+    max_windows: int = param(16, "rollout windows per gradient step (strided over n_t, rotating)", lo=1)
+    weight_decay: float = param(1e-2, "L2 toward the initial weights (zero output layer: toward e = 0)", lo=0.0)
+    # the raw iterate chases the latest window's noise; 20 ticks still follow a change of trailer in ~2 s
+    average: float = param(
+        0.95,
+        "Polyak average of the Adam iterates that predicts (time constant 1 / (1 - average)); 0 = raw",
+        lo=0.0,
+        hi=1.0,
+    )
+    seed: int = param(0, "initial-weight seed of e_omega")
+    weighting: Weighting = param(Weighting.EQ8, "eq8 (the paper's ramp and s_e switch) or adaptive (per-step lambda)")
+    # the experiments score both from one residual; an eq. 8 stack pays nothing for them
+    track_adaptive: bool = param(False, "compute the adaptive weights also under weighting = eq8")
+    adaptive_windows: int = param(1, "adaptive: complete N-step windows rolled out per tick", lo=1)
+    adaptive_stride: int = param(1, "adaptive: ticks between the windows' ends", unit="ticks", lo=1)
+    adaptive_memory_ticks: float = param(
+        20.0, "adaptive: least forgetting time constant of the k-step sums", unit="ticks", lo=1.0
+    )
+    # windows that start j ticks apart share k - j of their k steps: tau_k = 4 k keeps about four
+    # independent k-step errors from k = 5 on
+    adaptive_memory_per_step: float = param(
+        4.0, "adaptive: tau_k = max(adaptive_memory_ticks, this * k); 0 = the same memory at every step", lo=0.0
+    )
+    adaptive_eval: AdaptiveEval = param(
+        AdaptiveEval.PREQUENTIAL,
+        "adaptive: roll each window with the residual of its start (prequential) or the current one",
+    )
+    adaptive_min_windows: int = param(15, "adaptive: lambda_e stays 0 (trust the nominal) for this many windows", lo=1)
 
     def __post_init__(self) -> None:
-        if self.n_t < 1 or self.n_e < 1 or self.n_c < 1 or self.steps_per_update < 0:
-            raise ValueError("n_t, n_e, n_c must be >= 1 and steps_per_update >= 0")
+        for name, kind in (("weighting", Weighting), ("adaptive_eval", AdaptiveEval)):
+            v = getattr(self, name)
+            if not isinstance(v, kind):
+                if v not in set(kind):
+                    raise ValueError(f"{name} must be one of {', '.join(kind)}, got {v!r}")
+                object.__setattr__(self, name, kind(v))
+        if not isinstance(self.horizon, Horizon):
+            raise ValueError(f"horizon must be a twin.paper.Horizon, got {self.horizon!r}")
+        if self.n_t < 1 or self.n_e < 1 or self.steps_per_update < 0:
+            raise ValueError("n_t, n_e must be >= 1 and steps_per_update >= 0")
         if not self.epsilon > 0.0 or not self.lr > 0.0:
             raise ValueError("epsilon and lr must be positive")
         if self.loss_horizon < 1 or self.max_windows < 1 or not self.weight_decay >= 0.0:
             raise ValueError("loss_horizon and max_windows must be >= 1 and weight_decay >= 0")
         if not 0.0 <= self.average < 1.0:
             raise ValueError(f"average must be in [0, 1), got {self.average}")
-        if self.sigma_eval not in SIGMA_EVAL_MODES:
-            raise ValueError(f"sigma_eval must be one of {', '.join(SIGMA_EVAL_MODES)}, got {self.sigma_eval!r}")
-        if self.adaptive_eval not in ("current", "prequential"):
-            raise ValueError(f"adaptive_eval must be 'current' or 'prequential', got {self.adaptive_eval!r}")
-        if self.adaptive_rule not in ADAPTIVE_RULES:
-            raise ValueError(f"adaptive_rule must be one of {', '.join(ADAPTIVE_RULES)}, got {self.adaptive_rule!r}")
-        if self.weighting not in WEIGHTINGS:
-            raise ValueError(f"weighting must be one of {', '.join(WEIGHTINGS)}, got {self.weighting!r}")
         if (
             not self.adaptive_memory_ticks >= 1.0
             or not self.adaptive_memory_per_step >= 0.0
             or self.adaptive_min_windows < 1
-            or self.horizon < 1
             or self.adaptive_windows < 1
             or self.adaptive_stride < 1
         ):
             raise ValueError(
-                "adaptive_memory_ticks must be >= 1, adaptive_memory_per_step >= 0; adaptive_windows, adaptive_stride, "
-                "adaptive_min_windows and horizon >= 1"
+                "adaptive_memory_ticks must be >= 1, adaptive_memory_per_step >= 0; adaptive_windows, adaptive_stride "
+                "and adaptive_min_windows >= 1"
             )
+
+    @property
+    def N(self) -> int:
+        """The horizon's N (``horizon.N``)."""
+        return self.horizon.N
+
+    @property
+    def n_c(self) -> int:
+        """The horizon's n_c (``horizon.n_c``)."""
+        return self.horizon.n_c
+
+
+# The registry of residual weightings: each one's default config (``load("adaptive", lr=1e-3)``).
+WEIGHTINGS: dict[Weighting, Callable[[], ResidualConfig]] = {
+    Weighting.EQ8: ResidualConfig,
+    Weighting.ADAPTIVE: lambda: ResidualConfig(weighting=Weighting.ADAPTIVE),
+}
+
+
+def load(name: str | Weighting, **overrides: Any) -> ResidualConfig:
+    """The default config of weighting ``name`` (the enum or its value) with ``overrides`` replaced."""
+    if name not in set(Weighting):
+        raise ValueError(f"unknown residual weighting {name!r} (one of {', '.join(Weighting)})")
+    return dataclasses.replace(WEIGHTINGS[Weighting(name)](), **overrides)
 
 
 def lambda_e(k: int | float, s_e: int | float, n_c: int | float) -> float:
@@ -250,23 +184,15 @@ def lambda_schedule(s_e: int | float, n_c: int, n: int) -> np.ndarray:
     return np.array([lambda_e(k, s_e, n_c) for k in range(n)], dtype=np.float64)
 
 
-def adaptive_lambda(s_dD: np.ndarray, s_DD: np.ndarray, rule: str = "least_squares") -> np.ndarray:
-    """Per-step lambda from the remembered sums (0 where the residual contributed nothing, S_DD = 0).
-
-    ``"least_squares"``: ``clip(-S_dD / S_DD, 0, 1)``, the least-squares lambda of
-    ``omega_f + lambda (omega_fe - omega_f)`` against the measured omega. ``"select"``: 1 where f + e
-    beats f on the remembered windows (``S_dd + 2 S_dD + S_DD < S_dd``, i.e. the unclipped LS weight
-    exceeds 1/2), the LS weight elsewhere. See the module docstring ("Adaptive weighting")."""
+def adaptive_lambda(s_dD: np.ndarray, s_DD: np.ndarray) -> np.ndarray:
+    """Per-step lambda ``clip(-S_dD / S_DD, 0, 1)`` from the remembered sums: the least-squares lambda of
+    ``omega_f + lambda (omega_fe - omega_f)`` against the measured omega (0 where S_DD = 0, the
+    residual contributed nothing). See the module docstring."""
     s_dD = np.asarray(s_dD, dtype=np.float64)
     s_DD = np.asarray(s_DD, dtype=np.float64)
     with np.errstate(invalid="ignore", divide="ignore"):
         lam = np.where(s_DD > 0.0, -s_dD / np.where(s_DD > 0.0, s_DD, 1.0), 0.0)
-    lam = np.clip(np.nan_to_num(lam, nan=0.0), 0.0, 1.0)
-    if rule == "select":
-        lam = np.where((s_DD > 0.0) & (2.0 * s_dD + s_DD < 0.0), 1.0, lam)
-    elif rule != "least_squares":
-        raise ValueError(f"rule must be one of {', '.join(ADAPTIVE_RULES)}, got {rule!r}")
-    return lam
+    return np.clip(np.nan_to_num(lam, nan=0.0), 0.0, 1.0)
 
 
 def adaptive_memory(n: int, memory_ticks: float, per_step: float = 0.0) -> np.ndarray:
@@ -538,7 +464,7 @@ class OnlineResidual:
         self._net = ResidualNet.for_model(model, cfg)
         self._opt = FlatMLPAdam(self._net.n_in, self._net.hidden, self._net.weights_flat(), cfg.lr)
         self._net_stale = False
-        self._frames: deque[np.ndarray] = deque(maxlen=max(cfg.n_t, cfg.n_e, cfg.horizon) + model.n_f + 1)
+        self._frames: deque[np.ndarray] = deque(maxlen=max(cfg.n_t, cfg.n_e, cfg.N) + model.n_f + 1)
         self._e_fn = self._net.numpy_fn()
         self._w0 = self._opt.w.copy()  # weight-decay anchor: the initial weights (e = 0)
         self._w_avg = self._opt.w.copy()  # the weights that predict (cfg.average): starts at w0 (e = 0)
@@ -546,18 +472,18 @@ class OnlineResidual:
         # (frames seen when trained, residual fn): the prequential sigma_fe needs the residual as it
         # was before it saw the n_e evaluation ticks (at most n_e + 2 updates old)
         keep = cfg.n_e + 3
-        if cfg.adaptive_eval == "prequential" and (cfg.weighting == "adaptive" or cfg.track_adaptive):
-            keep = max(keep, cfg.horizon + cfg.adaptive_stride * cfg.adaptive_windows + 3)
+        if cfg.adaptive_eval is AdaptiveEval.PREQUENTIAL and (
+            cfg.weighting is Weighting.ADAPTIVE or cfg.track_adaptive
+        ):
+            keep = max(keep, cfg.N + cfg.adaptive_stride * cfg.adaptive_windows + 3)
         self._snapshots: deque[tuple[int, object]] = deque([(0, self._e_fn)], maxlen=keep)
         # adaptive weighting: exponentially forgotten k-step sums (module docstring)
-        self._ad_dD = np.zeros(cfg.horizon)
-        self._ad_DD = np.zeros(cfg.horizon)
-        self._ad_dd = np.zeros(cfg.horizon)
+        self._ad_dD = np.zeros(cfg.N)
+        self._ad_DD = np.zeros(cfg.N)
+        self._ad_dd = np.zeros(cfg.N)
         self._ad_windows = 0
-        self._ad_lam = np.zeros(cfg.horizon)
-        self._ad_beta = 1.0 - 1.0 / adaptive_memory(
-            cfg.horizon, cfg.adaptive_memory_ticks, cfg.adaptive_memory_per_step
-        )
+        self._ad_lam = np.zeros(cfg.N)
+        self._ad_beta = 1.0 - 1.0 / adaptive_memory(cfg.N, cfg.adaptive_memory_ticks, cfg.adaptive_memory_per_step)
         self.s_e: int = 0
         self.sigma_f: float = float("nan")
         self.sigma_fe: float = float("nan")
@@ -662,7 +588,7 @@ class OnlineResidual:
                 self._net_stale = True
                 self.n_updates += 1
                 self._snapshots.append((self._n_seen, self._e_fn))
-        if self.cfg.weighting == "adaptive" or self.cfg.track_adaptive:
+        if self.cfg.weighting is Weighting.ADAPTIVE or self.cfg.track_adaptive:
             self._adaptive_step()
         self._evaluate()
         self.last_update_ms = (time.perf_counter() - t0) * 1e3
@@ -678,7 +604,7 @@ class OnlineResidual:
         """Score f and f + e (current weights) on the latest complete N-step windows and fold the
         k-step sums into the adaptive weighting (module docstring, "Adaptive weighting")."""
         cfg = self.cfg
-        n_f, n = self.model.n_f, cfg.horizon
+        n_f, n = self.model.n_f, cfg.N
         frames = np.asarray(self._frames)
         span = n_f + 1 + n
         if frames.shape[0] < span:
@@ -686,7 +612,7 @@ class OnlineResidual:
         n_win = min(cfg.adaptive_windows, (frames.shape[0] - span) // cfg.adaptive_stride + 1)
         ends = frames.shape[0] - cfg.adaptive_stride * np.arange(n_win)
         wins = np.stack([frames[e - span : e] for e in ends])  # (W, n_f + 1 + N, 4)
-        if cfg.adaptive_eval == "current":
+        if cfg.adaptive_eval is AdaptiveEval.CURRENT:
             groups = [(self._e_fn, np.arange(n_win))]
         else:  # each window with the residual of its start: trained on frames up to its last history frame
             groups = []
@@ -712,11 +638,11 @@ class OnlineResidual:
         self._ad_dd = beta * self._ad_dd + (d**2).mean(axis=0)
         self._ad_windows += 1
         if self._ad_windows >= cfg.adaptive_min_windows:
-            self._ad_lam = adaptive_lambda(self._ad_dD, self._ad_DD, cfg.adaptive_rule)
+            self._ad_lam = adaptive_lambda(self._ad_dD, self._ad_DD)
 
     def adaptive_lambdas(self, n: int | None = None) -> np.ndarray:
         """The adaptive ``lambda_e(k)``, k = 0..n-1 (default N; past N the last value is held)."""
-        n = self.cfg.horizon if n is None else int(n)
+        n = self.cfg.N if n is None else int(n)
         lam = self._ad_lam
         return lam[:n].copy() if n <= lam.size else np.concatenate([lam, np.full(n - lam.size, lam[-1])])
 
@@ -737,9 +663,7 @@ class OnlineResidual:
         self._w_avg = a * self._w_avg + (1.0 - a) * self._opt.w
 
     def _evaluation_residual(self):
-        """The residual sigma_fe is computed with (see ``sigma_eval``); None: no honest one yet."""
-        if self.cfg.sigma_eval == "in_sample":
-            return self._e_fn
+        """The residual sigma_fe is computed with (prequential); None: no honest one yet."""
         # the newest residual trained on frames up to the start of the n_e window only (it has seen
         # none of the omegas it is judged on): the rollout it could have predicted there
         return self._residual_at(self._n_seen - self.cfg.n_e)
@@ -761,7 +685,7 @@ class OnlineResidual:
         self.sigma_f, self.sigma_fe = float(mse[0]), float(mse[1])
         # eq. 8 switch: the residual is trusted only when it clearly beats the nominal model
         self.s_e = s_e_rule(self.sigma_f, self.sigma_fe, self.cfg.epsilon)
-        if self.cfg.weighting == "adaptive":
+        if self.cfg.weighting is Weighting.ADAPTIVE:
             # sigma_w: the rolling MSE of the model the MPC predicts with (f + lambda_e e, adaptive)
             self.sigma_w = float(mse[3])
         else:
@@ -773,16 +697,16 @@ class OnlineResidual:
         return self._e_fn(np.atleast_2d(z))
 
     def lambdas(self, n: int | None = None) -> np.ndarray:
-        """``lambda_e(k)`` for ``k = 0..n-1`` (default ``n = cfg.horizon``) of the configured weighting:
+        """``lambda_e(k)`` for ``k = 0..n-1`` (default ``n = cfg.N``) of the configured weighting:
         eq. 8 with the current s_e, or the adaptive per-step weights (``cfg.weighting``)."""
-        if self.cfg.weighting == "adaptive":
+        if self.cfg.weighting is Weighting.ADAPTIVE:
             return self.adaptive_lambdas(n)
-        return lambda_schedule(self.s_e, self.cfg.n_c, self.cfg.horizon if n is None else n)
+        return lambda_schedule(self.s_e, self.cfg.n_c, self.cfg.N if n is None else n)
 
     @property
     def active(self) -> bool:
         """Whether the residual enters the prediction now (eq. 8: s_e = 1; adaptive: any lambda > 0)."""
-        if self.cfg.weighting == "adaptive":
+        if self.cfg.weighting is Weighting.ADAPTIVE:
             return bool(np.any(self._ad_lam > 0.0))
         return bool(self.s_e)
 

@@ -15,7 +15,7 @@ import math
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -26,7 +26,8 @@ from training.evaluate import rolling_rmse
 from training.features import FOMEGA
 from training.model import NOMINAL_HIDDEN, NominalModel
 from training.rollout import rollout_frames_torch, window_inputs
-from twin import paper
+from ttutil.fields import param
+from twin.paper import PAPER_HORIZON, Horizon
 from twin.state import IOMEGA
 
 LOSSES = ("rolling", "single")
@@ -37,36 +38,64 @@ REPORT_STEPS = (1, 10, 20, 30)
 class TrainConfig:
     """Nominal-model training settings; defaults reproduce the paper (Sec. VI-B) where it is specific."""
 
-    n_f: int = paper.N_F  # history frames
-    horizon: int = paper.HORIZON_N  # N rolling steps
-    hidden: tuple[int, ...] = NOMINAL_HIDDEN  # 64-32-16 tanh
-    loss: str = "rolling"  # "rolling" (Alg. 1) or "single" (teacher-forced one-step ablation)
-    predict_increment: bool = True  # MLP output = omega_{k+1} - omega_k (see training.model)
-    batch_size: int = 256
-    lr_start: float = 1e-2
-    lr_end: float = 1e-5
-    max_epochs: int = 30
-    patience: int = 6  # early stopping: epochs without a better validation loss
-    min_epochs: int = 3
-    grad_clip: float = 1.0  # max gradient norm (rolling BPTT through 30 steps can spike)
-    split: tuple[float, float, float] = (0.8, 0.1, 0.1)
-    strata: tuple[str, ...] = ("trailer", "terrain")  # split stratified by these trajectory attrs
-    seed: int = 0
-    window_stride: int = 1  # training windows start every `stride` ticks (val/test: every tick)
-    threads: int = 1  # 1 is fastest for these tiny matmuls on the shared 2-core box (3.3 s vs 32 s per epoch)
-    train_dtype: str = "float32"  # training precision; the saved model is float64
-    time_budget_s: float | None = None  # stop after the epoch that crosses this wall time
+    # N and n_f are used; the model's dt_s is the dataset's and n_c is the residual's
+    horizon: Horizon = param(PAPER_HORIZON, "N rolling steps and n_f history frames (Sec. VI-A/B)")
+    hidden: tuple[int, ...] = param(NOMINAL_HIDDEN, "hidden layer sizes of f_omega (paper: 64-32-16, tanh)")
+    loss: str = param("rolling", "rolling (Alg. 1) or single (teacher-forced one-step ablation)")
+    predict_increment: bool = param(True, "MLP output = omega_{k+1} - omega_k (see training.model)")
+    batch_size: int = param(256, "windows per Adam step (paper)", lo=1)
+    lr_start: float = param(1e-2, "learning rate at the start (decays exponentially)", lo=0.0)
+    lr_end: float = param(1e-5, "learning rate after max_epochs", lo=0.0)
+    max_epochs: int = param(30, "epochs at most", lo=1)
+    patience: int = param(6, "early stopping: epochs without a better validation loss", lo=1)
+    min_epochs: int = param(3, "epochs before early stopping may end the run", lo=1)
+    # rolling BPTT through 30 steps can spike
+    grad_clip: float = param(1.0, "max gradient norm (0 = no clipping)", lo=0.0)
+    split: tuple[float, float, float] = param(
+        (0.8, 0.1, 0.1), "train / validation / test fractions of the trajectories"
+    )
+    strata: tuple[str, ...] = param(("trailer", "terrain"), "trajectory attributes the split is stratified by")
+    seed: int = param(0, "split, initial weights and batch order")
+    window_stride: int = param(1, "training windows start every stride ticks (val/test: every tick)", lo=1)
+    # 1 is fastest for these tiny matmuls on the shared 2-core box (3.3 s vs 32 s per epoch)
+    threads: int = param(1, "torch threads while training", lo=1)
+    train_dtype: Literal["float32", "float64"] = param("float32", "training precision; the saved model is float64")
+    time_budget_s: float | None = param(None, "stop after the epoch that crosses this wall time", unit="s", lo=0.0)
 
     def __post_init__(self) -> None:
         if self.loss not in LOSSES:
             raise ValueError(f"loss must be one of {LOSSES}, got {self.loss!r}")
-        if self.n_f < 0 or self.horizon < 1 or self.batch_size < 1 or self.max_epochs < 1:
-            raise ValueError("n_f >= 0, horizon >= 1, batch_size >= 1, max_epochs >= 1 required")
+        if not isinstance(self.horizon, Horizon):
+            raise ValueError(f"horizon must be a twin.paper.Horizon, got {self.horizon!r}")
+        if self.batch_size < 1 or self.max_epochs < 1:
+            raise ValueError("batch_size >= 1, max_epochs >= 1 required")
         if self.train_dtype not in ("float32", "float64"):
             raise ValueError("train_dtype must be float32 or float64")
 
+    @property
+    def n_f(self) -> int:
+        """The horizon's n_f (history frames)."""
+        return self.horizon.n_f
+
+    @property
+    def N(self) -> int:
+        """The horizon's N (rolling steps)."""
+        return self.horizon.N
+
     def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        """The flat record ``model.json`` keeps (``n_f`` and ``horizon`` = N first, as it always was)."""
+        d = dataclasses.asdict(self)
+        d.pop("horizon")
+        return {"n_f": self.n_f, "horizon": self.N, **d}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
+        """Inverse of :meth:`to_dict`: ``n_f`` and ``horizon`` (N) go into the horizon record."""
+        d = dict(d)
+        hz = PAPER_HORIZON.replace(**{k: int(d.pop(src)) for src, k in (("n_f", "n_f"), ("horizon", "N")) if src in d})
+        tuples = {"hidden", "split", "strata"}
+        kw: dict[str, Any] = {k: tuple(v) if k in tuples else v for k, v in d.items()}
+        return cls(horizon=hz, **kw)
 
 
 @dataclass
@@ -114,7 +143,7 @@ def build_model(cfg: TrainConfig, dt_s: float, wheelbase_m: float, stats, dtype:
         frame_std=fs,
         out_mean=om,
         out_std=os_,
-        horizon=cfg.horizon,
+        horizon=cfg.N,
         dtype=dtype,
     )
 
@@ -142,30 +171,45 @@ def train_nominal(
         torch.set_num_threads(old_threads)
 
 
-def _train(ds: Dataset, cfg: TrainConfig, log, progress: bool, t_start: float) -> TrainResult:
+@dataclass
+class _Windows:
+    """The split and its windows, as the epochs and the test metrics use them."""
+
+    split: Split
+    sets: dict[str, list]
+    wheelbase_m: float
+    stats: tuple
+    train: np.ndarray
+    val: np.ndarray
+    test: np.ndarray
+    inv_var: float
+
+
+def _windows(ds: Dataset, cfg: TrainConfig, log) -> _Windows:
     split = dataset_split(ds, cfg.split, cfg.seed, cfg.strata)
     by_id = {tr.id: tr for tr in ds.trajectories}
     sets = {name: [by_id[i] for i in getattr(split, name)] for name in ("train", "val", "test")}
-    wheelbase_m = dataset_wheelbase(ds)
-    dtype = torch.float32 if cfg.train_dtype == "float32" else torch.float64
     stats = frame_stats(sets["train"], cfg.predict_increment)
-    w_train = make_windows(sets["train"], cfg.n_f, cfg.horizon, cfg.window_stride)
-    w_val = make_windows(sets["val"], cfg.n_f, cfg.horizon, 1)
-    w_test = make_windows(sets["test"], cfg.n_f, cfg.horizon, 1)
+    w_train = make_windows(sets["train"], cfg.n_f, cfg.N, cfg.window_stride)
+    w_val = make_windows(sets["val"], cfg.n_f, cfg.N, 1)
+    w_test = make_windows(sets["test"], cfg.n_f, cfg.N, 1)
     for name, w in (("train", w_train), ("val", w_val), ("test", w_test)):
         if w.shape[0] == 0:
-            raise ValueError(f"the {name} split has no window of {cfg.n_f + 1 + cfg.horizon} steps")
+            raise ValueError(f"the {name} split has no window of {cfg.n_f + 1 + cfg.N} steps")
     omega_var = float(np.var(w_train[:, cfg.n_f + 1 :, FOMEGA]))
-    inv_var = 1.0 / max(omega_var, 1e-12)
     log(
         f"windows: train {w_train.shape[0]}, val {w_val.shape[0]}, test {w_test.shape[0]} "
         f"(trajectories {len(split.train)}/{len(split.val)}/{len(split.test)}); loss={cfg.loss}, n_f={cfg.n_f}"
     )
+    return _Windows(split, sets, dataset_wheelbase(ds), stats, w_train, w_val, w_test, 1.0 / max(omega_var, 1e-12))
 
-    torch.manual_seed(cfg.seed)
-    model = build_model(cfg, ds.dt_s, wheelbase_m, stats, dtype)
-    tw = torch.from_numpy(w_train).to(dtype)
-    tv = torch.from_numpy(w_val).to(dtype)
+
+def _fit(
+    model: NominalModel, win: _Windows, cfg: TrainConfig, dtype: torch.dtype, log, progress: bool, t_start: float
+) -> tuple[tuple[float, int, dict], list[dict]]:
+    """Adam epochs with early stopping; returns ``((best val loss, its epoch, its state), history)``."""
+    tw = torch.from_numpy(win.train).to(dtype)
+    tv = torch.from_numpy(win.val).to(dtype)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr_start)
     n_batches = math.ceil(tw.shape[0] / cfg.batch_size)
     total_iters = cfg.max_epochs * n_batches
@@ -188,7 +232,7 @@ def _train(ds: Dataset, cfg: TrainConfig, log, progress: bool, t_start: float) -
         for b in range(n_batches):
             batch = tw[perm[b * cfg.batch_size : (b + 1) * cfg.batch_size]]
             opt.zero_grad(set_to_none=True)
-            loss = _loss(model, batch, cfg.loss, inv_var)
+            loss = _loss(model, batch, cfg.loss, win.inv_var)
             loss.backward()
             if cfg.grad_clip:
                 torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
@@ -196,7 +240,7 @@ def _train(ds: Dataset, cfg: TrainConfig, log, progress: bool, t_start: float) -
             sched.step()
             run += float(loss.detach())
         model.eval()
-        val = _eval_loss(model, tv, cfg.loss, inv_var)
+        val = _eval_loss(model, tv, cfg.loss, win.inv_var)
         rec = {
             "epoch": epoch,
             "train_loss": run / n_batches,
@@ -218,19 +262,19 @@ def _train(ds: Dataset, cfg: TrainConfig, log, progress: bool, t_start: float) -
         if cfg.time_budget_s is not None and time.perf_counter() - t_start > cfg.time_budget_s:
             log(f"time budget {cfg.time_budget_s}s reached at epoch {epoch}")
             break
-    model.load_state_dict(best[2])
-    final = build_model(cfg, ds.dt_s, wheelbase_m, stats, torch.float64)
-    final.load_state_dict({k: v.to(torch.float64) for k, v in model.state_dict().items()})
-    final.eval()
-    final.requires_grad_(False)
+    return best, history
 
-    rmse = rolling_rmse(final, w_test)
-    omega_std_test = float(np.std(np.concatenate([t.state[:, IOMEGA] for t in sets["test"]])))
+
+def _test_metrics(final: NominalModel, ds: Dataset, win: _Windows, cfg: TrainConfig) -> dict:
+    """Rolling RMSE on the test split, overall and per stratum."""
+    rmse = rolling_rmse(final, win.test)
+    test = win.sets["test"]
+    omega_std_test = float(np.std(np.concatenate([t.state[:, IOMEGA] for t in test])))
     by_condition = {}
     strata = trajectory_strata(ds, cfg.strata)
-    for key in sorted({strata[t.id] for t in sets["test"]}, key=str):
-        trs = [t for t in sets["test"] if strata[t.id] == key]
-        w = make_windows(trs, cfg.n_f, cfg.horizon, 1)
+    for key in sorted({strata[t.id] for t in test}, key=str):
+        trs = [t for t in test if strata[t.id] == key]
+        w = make_windows(trs, cfg.n_f, cfg.N, 1)
         if w.shape[0]:
             std_c = float(np.std(np.concatenate([t.state[:, IOMEGA] for t in trs])))
             r = rolling_rmse(final, w)
@@ -240,13 +284,29 @@ def _train(ds: Dataset, cfg: TrainConfig, log, progress: bool, t_start: float) -
                 "omega_std": std_c,
                 "rmse_at": rmse_summary(r, std_c)["rmse_at"],
             }
-    wall = time.perf_counter() - t_start
-    metrics = {
+    return {
         "split": "test",
-        "windows": int(w_test.shape[0]),
+        "windows": int(win.test.shape[0]),
         "omega_std": omega_std_test,
         **rmse_summary(rmse, omega_std_test),
         "by_condition": by_condition,
+    }
+
+
+def _train(ds: Dataset, cfg: TrainConfig, log, progress: bool, t_start: float) -> TrainResult:
+    win = _windows(ds, cfg, log)
+    dtype = torch.float32 if cfg.train_dtype == "float32" else torch.float64
+    torch.manual_seed(cfg.seed)
+    model = build_model(cfg, ds.dt_s, win.wheelbase_m, win.stats, dtype)
+    best, history = _fit(model, win, cfg, dtype, log, progress, t_start)
+    model.load_state_dict(best[2])
+    final = build_model(cfg, ds.dt_s, win.wheelbase_m, win.stats, torch.float64)
+    final.load_state_dict({k: v.to(torch.float64) for k, v in model.state_dict().items()})
+    final.eval()
+    final.requires_grad_(False)
+    metrics = _test_metrics(final, ds, win, cfg)
+    wall = time.perf_counter() - t_start
+    metrics |= {
         "best_epoch": best[1],
         "epochs_run": len(history),
         "best_val_loss": best[0],
@@ -255,6 +315,6 @@ def _train(ds: Dataset, cfg: TrainConfig, log, progress: bool, t_start: float) -
     log(
         "test rolling RMSE omega: "
         + ", ".join(f"step {k}: {v:.4f}" for k, v in metrics["rmse_at"].items())
-        + f" (std {omega_std_test:.4f}); {wall:.1f}s"
+        + f" (std {metrics['omega_std']:.4f}); {wall:.1f}s"
     )
-    return TrainResult(final, cfg, split, history, metrics, wall)
+    return TrainResult(final, cfg, win.split, history, metrics, wall)

@@ -17,6 +17,7 @@ Rules, from the field's annotation and its default:
 from __future__ import annotations
 
 import dataclasses
+import enum
 import math
 import types
 import typing
@@ -79,6 +80,10 @@ def _type_ok(value: Any, hint: Any) -> tuple[bool, Any, str]:
                 return False, value, f"an array of {text}"
             out.append(conv)
         return True, tuple(out), "an array"
+    if isinstance(hint, type) and issubclass(hint, enum.Enum):  # a config file names a member by its value
+        values = [m.value for m in hint]
+        ok = isinstance(value, hint) or (isinstance(value, str) and value in values)
+        return ok, hint(value) if ok else value, "one of " + ", ".join(repr(v) for v in values)
     if isinstance(hint, type):
         return isinstance(value, hint), value, hint.__name__
     return True, value, str(hint)  # an annotation this checker does not know: the dataclass decides

@@ -47,7 +47,7 @@ class NavStack:
         from nav.planner import HybridAStar
         from training.casadi_model import nominal_casadi, residual_casadi
         from training.checkpoint import load_nominal
-        from training.residual import OnlineResidual
+        from training.residual import OnlineResidual, Weighting
 
         torch.set_num_threads(1)  # the residual's small MLP is fastest single-threaded
         self.params = params
@@ -69,6 +69,7 @@ class NavStack:
         # s_e = 0) but still reports sigma_f, the nominal model's rolling MSE, which the MPC uses as
         # sigma_w to scale Q_u, Q_du and l_o
         self.residual = OnlineResidual(self.model, cfg.residual_cfg)
+        self._adaptive = self.residual_on and cfg.residual_cfg.weighting is Weighting.ADAPTIVE
         self.mpc = MPC(
             params,
             nominal_casadi(self.model),
@@ -79,9 +80,7 @@ class NavStack:
         )
         self.codegen_s = float(self.mpc.codegen_s)  # one-time code generation/compile (not in wall_s)
         self.codegen_compiled = bool(self.mpc.codegen_compiled)
-        self.n_f = int(cfg.mpc.n_f)
-        self.N = int(cfg.mpc.N)
-        self.dt_s = float(cfg.mpc.dt_s)
+        self.horizon = cfg.mpc.horizon  # the run's one record (N, n_c, n_f, dt_s), as resolve_config built it
         lp = cfg.loop  # latency compensation (nav.compensation; all 0 = off)
         self.latency_s = (
             float(lp.comp_pose_latency_s),
@@ -94,6 +93,18 @@ class NavStack:
         # n_t ticks (+ the n_f history frames), so it pauses while a reverse tick is among them
         self._residual_window = int(cfg.residual_cfg.n_t) + self.n_f + 1
         self._since_reverse = self._residual_window  # ticks since the last reverse command
+
+    @property
+    def n_f(self) -> int:
+        return self.horizon.n_f
+
+    @property
+    def N(self) -> int:
+        return self.horizon.N
+
+    @property
+    def dt_s(self) -> float:
+        return self.horizon.dt_s
 
     # -- perception ---------------------------------------------------------------------------
     def perceive(self, scan, state: np.ndarray) -> np.ndarray:
@@ -237,7 +248,7 @@ class NavStack:
         planned trailer yaw (nav.loop.planning), and the MPC predicts with the kinematic trailer."""
         t0 = time.perf_counter()
         x_hist = self.compensate(np.asarray(x_hist, dtype=float), np.asarray(u_hist, dtype=float))
-        adaptive = self.residual_on and self.residual.cfg.weighting == "adaptive"
+        adaptive = self._adaptive
         ob = np.asarray(obstacles, dtype=float)
         vel = self.obstacle_velocities
         sol = self.mpc.solve(

@@ -6,7 +6,7 @@ model), ``ocp`` (stage functions mapped over the horizon), ``codegen`` (compile 
 The solve-time benchmark is ``benchmarks.mpc_bench``.
 """
 
-from nav.mpc.config import MPCConfig
+from nav.mpc.config import MPCConfig, MPCMode
 from nav.mpc.solver import MPC, MPCSolution
 
-__all__ = ["MPC", "MPCConfig", "MPCSolution"]
+__all__ = ["MPC", "MPCConfig", "MPCMode", "MPCSolution"]

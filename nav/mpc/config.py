@@ -1,219 +1,202 @@
 """Solver-independent settings of the paper's MPC (Sec. V, eq. 7-10).
 
-The paper fixes N, dt, n_f and n_c (their values are typed once, in ``twin.paper``) and leaves every
-weight, bound and margin open; each value below is named and its reason is given next to it. In a
-``nav run`` n_f and dt_s are the model checkpoint's and n_c, N are shared with the online residual
-(``nav.config.resolve_config`` derives and checks them; the stack never replaces a field). Geometry (wheelbase, hitch
-offsets, footprints, mechanical limits) is *not* here: it is read from ``twin.params.SystemParams``.
+The paper fixes N, dt, n_f and n_c: they are the shared :class:`twin.paper.Horizon` record
+(``MPCConfig.horizon``; in a ``nav run`` ``nav.config.resolve_config`` builds it with the model
+checkpoint's n_f and dt_s and the residual's N and n_c). Every weight, bound and margin the paper
+leaves open is named below with the reason for its value; the measurements behind the values are in
+[docs/navigation.md](../../docs/navigation.md#mpc-settings-the-measurements-behind-the-defaults).
+Geometry (wheelbase, hitch offsets, footprints, mechanical limits) is *not* here: it is read from
+``twin.params.SystemParams``.
 
-What changes at run time (references, obstacles, residual weights, s_e, sigma_w) is a parameter
-of the generated code and never triggers a rebuild; so are the cost weights and d_safe (an MPCConfig
-that differs only in those reuses the cached library). Structural fields (N, n_f, M, circle
-counts, mode, dt) change the generated code, whose hash keys the on-disk cache (nav.mpc.codegen).
+What changes at run time (references, obstacles, residual weights, s_e, sigma_w, the cost weights,
+d_safe) is a parameter of the generated code and never triggers a rebuild. Structural fields
+(horizon, M, circle counts, mode) change the generated code, whose hash keys the on-disk cache
+(nav.mpc.codegen).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import enum
 import math
-from dataclasses import dataclass, field
-from typing import Literal
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Literal
 
-from twin import paper
+from ttutil.fields import param
+from twin.paper import PAPER_HORIZON, Horizon
+
+
+class MPCMode(enum.StrEnum):
+    """The objective (config files and the command line use the value)."""
+
+    # eq. 7a (l_t + l_s + l_i + l_o) with the obstacle constraints (7e)
+    NAVIGATION = "navigation"
+    # the Table-I experiment: ||x_r - x_r*||^2_{Q_ref} on the trailer point, no obstacle cost or
+    # constraint (Sec. VI-C); l_i stays (small) so the Gauss-Newton Hessian stays positive definite
+    TRACKING = "tracking"
 
 
 @dataclass(frozen=True)
 class MPCConfig:
     # --- horizon and model (paper Sec. VI-A/B) -------------------------------------------------
-    N: int = paper.HORIZON_N  # prediction steps
-    dt_s: float = paper.CONTROL_DT_S  # step = LiDAR / replanning period (10 Hz)
-    n_f: int = paper.N_F  # history frames in the MLP feature (n_f + 1 frames)
-    n_c: int = paper.N_C  # cutoff step of lambda_e(k) (eq. 8)
+    horizon: Horizon = param(PAPER_HORIZON, "N, n_c, n_f, dt_s: the horizon shared with the residual")
 
-    # --- objective mode -------------------------------------------------------------------------
-    # "navigation": eq. 7a (l_t + l_s + l_i + l_o) with obstacle constraints (7e).
-    # "tracking": the Table-I experiment: ||x_r - x_r*||^2_{Q_ref} on the trailer point, no obstacle
-    #   cost or constraint (Sec. VI-C). l_i is kept (small) so the Gauss-Newton Hessian stays
-    #   positive definite in the inputs; hitch and yaw-rate bounds stay.
-    mode: Literal["navigation", "tracking"] = "navigation"
+    # --- objective ------------------------------------------------------------------------------
+    mode: MPCMode = param(MPCMode.NAVIGATION, "objective: navigation (eq. 7a) or tracking (Table I)")
 
     # --- weights (diagonals; units make each term ~1 at a typical error) ------------------------
-    # Q_t on [x_f, y_f, psi, zeta, omega]: 1 / (0.1 m)^2 on position so the horizon end is pulled
-    # to the goal within ~0.1 m, 1 / (0.3 rad)^2 on the yaws (the goal heading matters less than
-    # position far away, and a heavy yaw weight makes RTI steps large), small on omega (x_ter has 0).
-    Q_t: tuple[float, float, float, float, float] = (20.0, 20.0, 5.0, 5.0, 0.1)
-    # Q_ref on the rear-axle (navigation) or trailer point (tracking) error [x, y]: 1 / (0.3 m)^2 ~
-    # 10 per stage; summed over 29 stages it dominates l_t unless the goal is inside the horizon.
-    Q_ref: tuple[float, float] = (10.0, 10.0)
-    # Q_u on [v, delta]: a small pull of the inputs to zero (eq. 7a l_i). Small on v so the robot does
-    # not stall (0.1 at v = 1 m/s costs 0.1 per stage against ~10 per stage for 0.1 m lag).
-    Q_u: tuple[float, float] = (0.1, 0.5)
-    # Q_du on [dv, ddelta] per step (navigation mode): 1 / (0.45 m/s)^2 and 1 / (0.18 rad)^2 -> smooth
-    # commands, the castor trailers need it (paper Sec. V-C). The steering entry was 20 (the tracking
-    # value below); 30 measured on scenarios/nav_slalom.toml, seeds 3 / 4 / 5 (RMS steering rate, rad/s):
-    # 0.410 / 0.302 / 0.337 at 20 -> 0.247 / 0.284 / 0.320 at 30 (max 1.00 / 0.81 / 0.98 -> 0.75 / 0.79 /
-    # 0.94, RMS rate change 1.76 / 1.34 / 1.48 -> 0.88 / 1.25 / 1.48 rad/s^2), rear-axle distance to the
-    # reference RMS 0.22 / 0.16 / 0.18 -> 0.17 / 0.19 / 0.21 m; 40 with Q_ddu (25, 150) gave 0.296 / 0.357
-    # / 0.309, Q_ddu (25, 150) with 30 let the hitch reach 0.86-1.0 rad (a sluggish steering).
-    Q_du: tuple[float, float] = (5.0, 30.0)
-    # Q_du in mode="tracking" (the Table-I experiment, whose figures were measured with it): kept at
-    # 1 / (0.45 m/s)^2 and 1 / (0.22 rad)^2, the value before the navigation one was raised.
-    Q_du_tracking: tuple[float, float] = (5.0, 20.0)
-    # Q_ddu on the change of the input rate [v_k - 2 v_{k-1} + v_{k-2}, same for delta] (k = 0 uses
-    # the applied history: the lifted frames hold u_{-1}, u_{-2}); navigation mode only (the
-    # tracking experiment keeps the paper's objective). Not in the paper: real-time
-    # iteration with the exponential obstacle cost made the commands chatter tick to tick (slalom:
-    # v between 0.7 and 1.0 m/s, RMS rate change 8.7 m/s^3). 1 / (0.2 m/s)^2 = 25 and
-    # 1 / (0.105 rad)^2 ~ 90 per step. Measured on scenarios/nav_slalom.toml (RMS v rate / delta
-    # rate): (25, 45) 0.44 m/s^2 / 0.46 rad/s, (25, 90) 0.39 / 0.34, (50, 150) 0.35 / 0.31 with the
-    # hitch peaking at 1.04 rad, against 0.61 / 0.44 without the term.
-    Q_ddu: tuple[float, float] = (25.0, 90.0)
-    # --- tracking-mode terms (mode="tracking" only; ignored in navigation) -------------------------
-    # The paper's tracking objective is ||x_r - x_r*||^2_Qref alone. Steering moves the trailer point
-    # the wrong way first (the hitch sits l_fh behind the rear axle: non-minimum phase), and with the
-    # reference re-sampled each tick from the trailer's projection the objective has no memory of
-    # lost time. So once a swinging castor trailer lies off the path with the rig pointing away
-    # from it, the turn back raises the 3 s horizon's position error and v = 0 is the *true* optimum
-    # of the horizon problem (measured on the under-damped flight case: stalled at 24-68 % of the
-    # figure-8, every QP "ok", no slack, no fallback, cost of standing < any constant forward input).
-    # Q_yaw_ref |zeta_k - heading*_k|^2: the trailer's yaw to the path heading at x_r*_k. It tells
-    # the horizon which way the trailer must point, which the position error alone cannot see in
-    # 3 s. 1 / (2 rad)^2 = 0.25, the lightest weight measured that finishes every lap: under-damped
-    # flight case (twin before the castor-friction change, seeds 0-3) all laps finished, mean
-    # 0.04-0.08 m, where 0 stalled at 24-68 %; 1-4 also finished but a castor trailer's yaw is not
-    # the path tangent (side slip), so heavier weights fight the position term (damped twin,
-    # flight case: 0.024 m at 0.25, 0.034 at 0.5, 0.05 at 1).
-    Q_yaw_ref: float = 0.25
-    # Q_v_ref |v_k - v*_k|^2, v*_k = reference speed (spacing of x_r*_k / dt): 1 / (0.32 m/s)^2 = 10.
-    # Standing through the horizon at v* = 0.6 m/s costs 30 * 10 * 0.36 ~ 110; a 0.03 m/s mismatch
-    # (vehicle vs trailer-point speed on the eight's 3 m radius) costs 0.01 per stage.
-    Q_v_ref: float = 10.0
-    # Q_sway |v_k tan(delta_k) / l - omega_zeta,k|^2 (the hitch rate: zero in a steady turn, the
-    # trailer's swing relative to the vehicle otherwise). Off: 1-10 did not help the under-damped
-    # flight case (laps stalled with it and Q_yaw_ref = 0) and cost steering authority.
-    Q_sway: float = 0.0
-    # Q_zeta_reverse |zeta_k - zeta*_k|^2 on reverse stages (navigation mode; zeta*: the planned
-    # trailer yaw, REF_HEADING): the trailer leads when backing up and its hitch angle is unstable;
-    # with the rear-axle position error alone the vehicle held the line while the trailer
-    # jackknifed to the hitch bound. The position term of a reverse stage is the trailer's axle (it
-    # leads). Measured on tests/test_mpc_reverse.py's straight reverse line from theta0 = 0.15 / -0.3 rad
-    # (hitch peak, axle offset after 4.5 m): 2 -> 0.38 / 0.78 rad, 0.02 / 0.03 m; 5 -> 0.34 / 0.72 rad,
-    # 0.06 / 0.09 m; 10 -> slower still (0.10 m); 50 held zeta straight with the axle 0.3 m off the line.
-    Q_zeta_reverse: float = 5.0
-    # A speed floor v_k >= fraction * v*_k (reachable from the applied speed at accel_max, so never
-    # infeasible; 0 where the reference stops at the end of the lap) makes standstill infeasible
-    # rather than only costly. 1/3: the MPC may slow to 0.2 m/s at v* = 0.6 m/s to let a swinging
-    # trailer settle (neutral on the figure-8 errors, measured).
-    tracking_min_speed_fraction: float = 1.0 / 3.0
-    # sigma_w scaling law (paper: "diagonal entries scale with sigma_w"): every sigma_w-scaled
-    # weight is multiplied by  s(sigma_w) = 1 + sigma_w / sigma_w_ref.  sigma_w is the MSE of omega
-    # (rad/s)^2 of the weighted model over the last n_e steps; sigma_w_ref = 1e-3 (rad/s)^2 is
-    # an RMSE of ~0.03 rad/s, the error of a well-trained nominal model on seen trailers, so a good
-    # model keeps the base weights and a 10x worse one (RMSE 0.1 rad/s) gets ~11x smoother inputs
-    # and a wider obstacle berth. The floor 1 keeps l_o active for a perfect model (paper's
-    # lambda sigma_w would vanish at sigma_w = 0).
-    sigma_w_ref: float = 1e-3
+    # 1 / (0.1 m)^2 on position pulls the horizon end to the goal within ~0.1 m; 1 / (0.3 rad)^2 on
+    # the yaws (a heavy yaw weight makes RTI steps large); small on omega (x_ter has 0)
+    Q_t: tuple[float, float, float, float, float] = param(
+        (20.0, 20.0, 5.0, 5.0, 0.1), "terminal weights l_t on [x_f, y_f, psi, zeta, omega]", lo=0.0
+    )
+    # 1 / (0.3 m)^2 per stage; summed over the stages it dominates l_t until the goal is inside
+    Q_ref: tuple[float, float] = param(
+        (10.0, 10.0), "reference error weights on the rear axle (navigation) / trailer point (tracking) [x, y]", lo=0.0
+    )
+    # small on v so the robot does not stall (0.1 at 1 m/s against ~10 per stage for 0.1 m lag)
+    Q_u: tuple[float, float] = param((0.1, 0.5), "input weights l_i on [v, delta]", lo=0.0)
+    # 1 / (0.45 m/s)^2 and 1 / (0.18 rad)^2: smooth commands, the castor trailers need them (Sec. V-C)
+    Q_du: tuple[float, float] = param((5.0, 30.0), "input-rate weights on [dv, ddelta] per step (navigation)", lo=0.0)
+    # the Table-I figures were measured with it: the steering entry before the navigation one was raised
+    Q_du_tracking: tuple[float, float] = param((5.0, 20.0), "input-rate weights in tracking mode", lo=0.0)
+    # not in the paper: RTI with the exponential obstacle cost made the commands chatter tick to tick;
+    # 1 / (0.2 m/s)^2 and 1 / (0.105 rad)^2 per step; k = 0 uses the applied history u_{-1}, u_{-2}
+    Q_ddu: tuple[float, float] = param(
+        (25.0, 90.0), "weights on the change of the input rate [v, delta] (navigation)", lo=0.0
+    )
+    # --- tracking-mode terms (mode = tracking only) -------------------------------------------
+    # Steering moves the trailer point the wrong way first (non-minimum phase) and the reference is
+    # re-sampled each tick, so with the position error alone standing still can be the horizon's
+    # optimum once a swinging castor trailer lies off the path. These terms tell the horizon which
+    # way the trailer must point and how fast to go; 1 / (2 rad)^2 = 0.25 is the lightest yaw weight
+    # that finishes every lap (a castor trailer's yaw is not the path tangent: heavier ones fight
+    # the position term).
+    Q_yaw_ref: float = param(0.25, "tracking: weight on the trailer yaw to the path heading", lo=0.0)
+    # 1 / (0.32 m/s)^2: standing through the horizon at 0.6 m/s costs ~110
+    Q_v_ref: float = param(10.0, "tracking: weight on v to the reference speed", lo=0.0)
+    # off: it did not help the under-damped flight case and cost steering authority
+    Q_sway: float = param(0.0, "tracking: weight on the hitch rate v tan(delta) / l - omega_zeta", lo=0.0)
+    # the trailer leads when backing up and its hitch angle is unstable; the reverse stages' position
+    # term is the trailer's axle
+    Q_zeta_reverse: float = param(5.0, "weight on the trailer yaw to the planned one on reverse stages", lo=0.0)
+    # reachable from the applied speed at accel_max, so never infeasible; standstill becomes
+    # infeasible rather than only costly, while a swinging trailer may still slow down to settle
+    tracking_min_speed_fraction: float = param(
+        1.0 / 3.0, "tracking: speed floor v_k >= fraction * v*_k", lo=0.0, hi=1.0
+    )
+    # every sigma_w-scaled weight is multiplied by s = 1 + sigma_w / sigma_w_ref: 1e-3 (rad/s)^2 is
+    # the error of a well-trained nominal model (RMSE ~0.03 rad/s), so it keeps the base weights
+    # and a 10x worse one gets ~11x smoother inputs; the floor 1 keeps l_o for a perfect model
+    sigma_w_ref: float = param(
+        1e-3, "sigma_w scaling law reference (paper: weights scale with sigma_w)", unit="(rad/s)^2", lo=1e-12
+    )
 
     # --- obstacle cost l_o (eq. 7a, Sec. V-C), per circle pair, scaled by s(sigma_w) ---------------
-    lambda_f: float = 2.0  # vehicle circles: cost 2 at contact with the d_safe margin
-    lambda_r: float = 2.0  # trailer circles
-    gamma_f_m: float = 0.25  # decay length: negligible (< 2 %) beyond ~1 m clearance
-    gamma_r_m: float = 0.25
-    # On reverse solves l_o is scaled by this (the hard constraint 7e and d_safe unchanged). The planner
-    # keeps reverse paths PlannerConfig.reverse_margin_m = 0.45 m off the map, so a reverse path runs
-    # along a wall at a clearance where l_o's full weight still pulls: in the dead-end bay
-    # (nav_reverse_bay, error sources on, seed 1, 4 ms twin step) the MPC crept back at 0.04-0.1 m/s
-    # against the planned 0.3 m/s for 30 s beside the bay's wall (min predicted clearance 0.16-0.35 m,
-    # no constraint active) and hit the 60 s limit; with l_o x 0.025 it backed out at 0.25-0.3 m/s.
-    obstacle_cost_reverse_scale: float = 0.1
+    lambda_f: float = param(2.0, "obstacle cost of a vehicle circle at contact with the d_safe margin", lo=0.0)
+    lambda_r: float = param(2.0, "obstacle cost of a trailer circle at contact", lo=0.0)
+    gamma_f_m: float = param(0.25, "decay length of the vehicle's obstacle cost (< 2 % beyond ~1 m)", unit="m", lo=1e-6)
+    gamma_r_m: float = param(0.25, "decay length of the trailer's obstacle cost", unit="m", lo=1e-6)
+    # the planner keeps reverse paths 0.45 m off the map, where l_o's full weight makes the MPC creep
+    obstacle_cost_reverse_scale: float = param(0.1, "l_o multiplier on reverse solves (7e, d_safe unchanged)", lo=0.0)
 
     # --- constraints ------------------------------------------------------------------------------
-    d_safe_m: float = 0.10  # eq. 10 safety distance: pose noise (~cm) + one tick of tracking error
-    # hitch bound |theta| <= hitch_limit_rad * hitch_margin (7f): stay 15 % inside the mechanical
-    # limit read from SystemParams so a model error does not reach the jackknife stop.
-    hitch_margin: float = 0.85
-    # yaw-rate bound |v tan(delta) / l| <= (7g): 1.0 rad/s, a comfortable turn rate of a small
-    # Ackermann robot at ~1 m/s that keeps castor trailers from whipping around.
-    yaw_rate_max_rad_s: float = 1.0
-    v_min_m_s: float = 0.0  # forward segments: v >= 0 (the learned model is valid forward only)
-    # Reverse segments (solve(direction=-1), a rigid-axle trailer's plan): v in [-v_max_reverse, 0],
-    # predicted with the kinematic trailer (nav.mpc.model). 0.4 m/s: the planner times reverse
-    # segments at PlannerConfig.reverse_speed_m_s = 0.3 m/s and the loop's reference runs at it; the
-    # bound leaves the MPC a third more to catch up a lag. Backing up, the hitch angle's unstable mode
-    # grows as exp(|v| t / l_pivot): 1.22 m for the trolley gives a time constant of 3 s at 0.4 m/s,
-    # 30 control periods, well inside what a 10 Hz loop with a 3 s horizon can hold. 0 = never reverse.
-    v_max_reverse_m_s: float = 0.4
-    # v_max: min(this, SystemParams.max_speed_m_s); 1.0 m/s is the paper's low-speed transport.
-    v_max_m_s: float = 1.0
-    # |dv| <= accel_max dt per step (rate bound in U): None = the drive's speed ramp read from the
-    # MJCF (SystemParams.max_accel_m_s2); a number tightens it (the smaller of the two is used).
-    accel_max_m_s2: float | None = None
-    # steering angle / rate bounds: None = the mechanical limits in SystemParams (max_steer_rad,
-    # max_steer_rate_rad_s); a number tightens them (the smaller of the two is used).
-    steer_max_rad: float | None = None
-    steer_rate_max_rad_s: float | None = None
+    d_safe_m: float = param(0.10, "eq. 10 safety distance: pose noise + one tick of tracking error", unit="m", lo=0.0)
+    # stay 15 % inside the mechanical limit so a model error does not reach the jackknife stop
+    hitch_margin: float = param(0.85, "hitch bound (7f) as a fraction of SystemParams' limit", lo=0.0, hi=1.0)
+    # a comfortable turn rate of a small Ackermann robot at ~1 m/s that keeps castor trailers calm
+    yaw_rate_max_rad_s: float = param(1.0, "yaw-rate bound |v tan(delta) / l| (7g)", unit="rad/s", lo=0.0)
+    v_min_m_s: float = param(0.0, "speed floor on forward segments (the learned model is forward only)", unit="m/s")
+    # the planner times reverse segments at 0.3 m/s; a third more catches up a lag. The hitch angle's
+    # unstable mode grows as exp(|v| t / l_pivot): 3 s time constant at 0.4 m/s for the trolley
+    v_max_reverse_m_s: float = param(
+        0.4, "reverse speed bound (kinematic trailer model); 0 = never reverse", unit="m/s", lo=0.0
+    )
+    v_max_m_s: float = param(
+        1.0, "speed bound: min(this, SystemParams.max_speed_m_s), paper's low speed", unit="m/s", lo=0.0
+    )
+    accel_max_m_s2: float | None = param(
+        None, "|dv| <= accel_max dt per step; None = the MJCF's speed ramp (the smaller is used)", unit="m/s^2", lo=0.0
+    )
+    steer_max_rad: float | None = param(None, "steering bound; None = SystemParams.max_steer_rad", unit="rad", lo=0.0)
+    steer_rate_max_rad_s: float | None = param(
+        None, "steering-rate bound; None = SystemParams.max_steer_rate_rad_s", unit="rad/s", lo=0.0
+    )
 
     # --- obstacles --------------------------------------------------------------------------------
-    # The one owner of the obstacle slots: perception hands over its M nearest circles, padded with
-    # dummies dummy_offset_m away (NavStack passes both to nav.perception.Perception).
-    M: int = 10  # obstacle circles per solve (parameter slots, >= 10); padded with far dummies
-    vehicle_circles: int = 3  # twin.geometry covers: 3 x (L/3) slices keep r close to half-width
-    trailer_circles: int = 2
-    # Constraint screening: eq. 9 is one min over all (body circle, obstacle) pairs; per stage the
-    # QP keeps the ``obstacle_rows`` pairs with the smallest current distance as linear rows
-    # (the dropped pairs are farther than every kept one; all pairs stay in l_o). 8 = the
-    # per-stage count measured on the benchmark problem (docs/benchmarks.md).
-    obstacle_rows: int = 8
-    dummy_offset_m: float = 1.0e3  # padding obstacles sit this far from the robot, r = 0
+    # the one owner of the obstacle slots: NavStack hands M and dummy_offset_m to nav.perception
+    M: int = param(10, "obstacle circles per solve (parameter slots), padded with far dummies", lo=1)
+    vehicle_circles: int = param(3, "circles covering the vehicle (3 slices keep r near half-width)", lo=1)
+    trailer_circles: int = param(2, "circles covering the trailer", lo=1)
+    # eq. 9 is one min over all pairs; the dropped pairs are farther than every kept one and all
+    # pairs stay in l_o (8: the per-stage count measured on the benchmark problem, docs/benchmarks.md)
+    obstacle_rows: int = param(8, "nearest (body circle, obstacle) pairs kept as linear rows per stage", lo=1)
+    dummy_offset_m: float = param(1.0e3, "distance of the padding obstacles (r = 0)", unit="m", lo=0.0)
 
     # --- soft constraints (exact penalty) ---------------------------------------------------------
-    # One slack per stage shared by that stage's obstacle, hitch and yaw-rate rows, penalised
-    # linearly (exact L1 penalty over stages) plus a tiny quadratic so the QP stays strictly convex.
-    # 1e4 per metre / radian exceeds any multiplier of the hard problem at these weights, so the
-    # soft solution equals the hard one whenever the hard one is feasible.
-    slack_l1: float = 1.0e4
-    slack_l2: float = 1.0e2
+    # one slack per stage shared by its obstacle, hitch and yaw-rate rows; 1e4 exceeds any multiplier
+    # of the hard problem, so the soft solution equals the hard one whenever that is feasible
+    slack_l1: float = param(1.0e4, "L1 slack penalty per metre / radian", lo=0.0)
+    slack_l2: float = param(1.0e2, "quadratic slack penalty (keeps the QP strictly convex)", lo=0.0)
 
     # --- solver (RTI) -----------------------------------------------------------------------------
-    sqp_iters: int = 1  # real-time iteration: one Gauss-Newton SQP step per sample (as ACADOS RTI)
-    sqp_tol: float = 1e-6  # stop early when the step's inf-norm is below this (only if sqp_iters > 1)
-    # A cold start (first solve, after a fallback or reset_warm_start) has no previous solution to
-    # shift, and one Gauss-Newton step from a guess can land far from the optimum (seen in a 2 m
-    # corridor: the first step swung the horizon towards a wall and RTI followed it). As ACADOS
-    # users do, converge the first solve with a few full SQP steps, then continue with RTI.
-    cold_start_sqp_iters: int = 5
-    levenberg: float = 1e-6  # added to the Hessian diagonal (keeps the dense Cholesky well posed)
-    qp_solver: str = "daqp"  # CasADi conic plugin for the condensed dense QP
-    # "soft_only": always solve the slack QP; "hard_first": try the (smaller) hard QP first and fall
-    # back to the slack QP when it is infeasible (same solution by exactness, faster when feasible).
-    soft_strategy: Literal["hard_first", "soft_only"] = "hard_first"
-    # fallback command when the QP fails: brake to v = 0, hold the last steering angle
-    fallback_v_m_s: float = 0.0
-    # Tracking mode, cold start from standstill (first call, after a fallback brake or a reset, last
-    # v below this): the warm start is a forward guess (v ramped at accel_max to the reference speed, steering held)
-    # instead of v = 0, where v tan(delta) makes the GN steering sensitivity vanish; so a fallback
-    # never becomes a permanent stop.
-    restart_v_m_s: float = 0.05
-    compile_flags: tuple[str, ...] = field(default=("-O2", "-fPIC", "-shared"))
+    sqp_iters: int = param(1, "Gauss-Newton SQP steps per sample (1 = real-time iteration)", lo=1)
+    sqp_tol: float = param(1e-6, "stop early when the step's inf-norm is below this (sqp_iters > 1)", lo=0.0)
+    # a cold start has no solution to shift, and one step from a guess can land far off (seen in a
+    # 2 m corridor); as ACADOS users do, converge it with a few full SQP steps, then RTI
+    cold_start_sqp_iters: int = param(5, "SQP steps of a cold start (first solve, after a fallback)", lo=1)
+    levenberg: float = param(1e-6, "added to the Hessian diagonal (keeps the dense Cholesky well posed)", lo=0.0)
+    qp_solver: str = param("daqp", "CasADi conic plugin for the condensed dense QP")
+    # hard_first: same solution by exactness, faster when the hard QP is feasible
+    soft_strategy: Literal["hard_first", "soft_only"] = param(
+        "hard_first", "hard_first: the hard QP, the slack QP when infeasible; soft_only: always the slack QP"
+    )
+    fallback_v_m_s: float = param(0.0, "fallback command's speed when the QP fails (steering held)", unit="m/s")
+    # from standstill v tan(delta) makes the GN steering sensitivity vanish: a forward guess keeps a
+    # fallback from becoming a permanent stop
+    restart_v_m_s: float = param(
+        0.05, "tracking: below this speed a cold start's warm start is a forward guess", unit="m/s", lo=0.0
+    )
+    compile_flags: tuple[str, ...] = param(("-O2", "-fPIC", "-shared"), "C compiler flags of the generated code")
 
     def __post_init__(self) -> None:
+        if isinstance(self.mode, str) and not isinstance(self.mode, MPCMode):
+            if self.mode not in set(MPCMode):
+                raise ValueError(f"MPCConfig: invalid mode {self.mode!r} (one of {', '.join(MPCMode)})")
+            object.__setattr__(self, "mode", MPCMode(self.mode))
         checks = {
-            "N": self.N >= 2,
-            "dt_s": self.dt_s > 0.0,
-            "n_f": self.n_f >= 0,
-            "n_c": self.n_c >= 1,
+            "horizon": isinstance(self.horizon, Horizon) and self.horizon.N >= 2,
             "M": self.M >= 1,
             "obstacle_rows": self.obstacle_rows >= 1,
             "sqp_iters": self.sqp_iters >= 1,
             "cold_start_sqp_iters": self.cold_start_sqp_iters >= 1,
             "hitch_margin": 0.0 < self.hitch_margin <= 1.0,
             "sigma_w_ref": self.sigma_w_ref > 0.0,
-            "mode": self.mode in ("navigation", "tracking"),
+            "mode": isinstance(self.mode, MPCMode),
             "v_max_reverse_m_s": self.v_max_reverse_m_s >= 0.0,
             "obstacle_cost_reverse_scale": self.obstacle_cost_reverse_scale >= 0.0,
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
             raise ValueError(f"MPCConfig: invalid {', '.join(bad)}")
+
+    # the horizon's fields, read through (the record is the one copy)
+    @property
+    def N(self) -> int:
+        return self.horizon.N
+
+    @property
+    def n_c(self) -> int:
+        return self.horizon.n_c
+
+    @property
+    def n_f(self) -> int:
+        return self.horizon.n_f
+
+    @property
+    def dt_s(self) -> float:
+        return self.horizon.dt_s
 
     def sigma_scale(self, sigma_w: float) -> float:
         """The sigma_w scaling law s(sigma_w) = 1 + sigma_w / sigma_w_ref (see ``sigma_w_ref``)."""
@@ -227,3 +210,17 @@ class MPCConfig:
         from training.residual import lambda_schedule
 
         return [float(v) for v in lambda_schedule(s_e, self.n_c, self.N)]
+
+
+# The registry of MPC modes: each mode's default config (``load("tracking", d_safe_m=0.2)``).
+MODES: dict[MPCMode, Callable[[], MPCConfig]] = {
+    MPCMode.NAVIGATION: MPCConfig,
+    MPCMode.TRACKING: lambda: MPCConfig(mode=MPCMode.TRACKING),
+}
+
+
+def load(name: str | MPCMode, **overrides: Any) -> MPCConfig:
+    """The default config of mode ``name`` (the enum or its value) with ``overrides`` replaced."""
+    if name not in set(MPCMode):
+        raise ValueError(f"unknown MPC mode {name!r} (one of {', '.join(MPCMode)})")
+    return dataclasses.replace(MODES[MPCMode(name)](), **overrides)

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from nav.mpc.config import MPCConfig
+from nav.mpc.config import MPCConfig, MPCMode
 from nav.mpc.model import BodyCircles, TrailerModel
 from twin.state import IOMEGA, IV, IZETA, STATE_DIM
 
@@ -76,7 +76,7 @@ def weight_vector(cfg: MPCConfig, sigma_w: float, obstacle_scale: float = 1.0) -
     out = []
     for name, n in WEIGHT_FIELDS:
         # the input-rate weight is per mode (MPCConfig.Q_du navigation, Q_du_tracking the experiment's)
-        src = "Q_du_tracking" if name == "Q_du" and cfg.mode == "tracking" else name
+        src = "Q_du_tracking" if name == "Q_du" and cfg.mode is MPCMode.TRACKING else name
         val = np.atleast_1d(np.asarray(getattr(cfg, src), dtype=float))
         if val.size != n:
             raise ValueError(f"MPCConfig.{name} must have {n} entries")
@@ -136,7 +136,7 @@ def build_ocp(model: TrailerModel, cfg: MPCConfig, circles: BodyCircles) -> OCPF
     obs = ca.SX.sym("obs", 3, M)
     x_ter = ca.SX.sym("x_ter", STATE_DIM)
     W = _unpack(wts)
-    tracking = cfg.mode == "tracking"
+    tracking = cfg.mode is MPCMode.TRACKING
 
     # --- dynamics (eq. 7d) ------------------------------------------------------------------------
     xi_next = model.step(xi, u, lam, w, kin)

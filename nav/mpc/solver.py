@@ -32,7 +32,7 @@ import casadi as ca
 import numpy as np
 
 from nav.mpc.codegen import BUILD_COUNT, compile_functions
-from nav.mpc.config import MPCConfig
+from nav.mpc.config import MPCConfig, MPCMode
 from nav.mpc.model import BodyCircles, TrailerModel
 from nav.mpc.ocp import REF_HEADING, REF_ROWS, REF_SPEED, REF_XY, build_ocp, weight_vector
 from nav.mpc.qp import Condenser
@@ -124,7 +124,7 @@ class MPC:
             self.ocp.row_hitch,
             self.ocp.row_yaw,
             self.ocp.rows_obs,
-            cfg.obstacle_rows if cfg.mode == "navigation" else 0,
+            cfg.obstacle_rows if cfg.mode is MPCMode.NAVIGATION else 0,
             cfg.qp_solver,
             cfg.slack_l1,
             cfg.slack_l2,
@@ -282,7 +282,7 @@ class MPC:
         cold = U_warm is None
         if U_warm is not None:
             U = np.concatenate([U_warm[:, 1:], U_warm[:, -1:]], axis=1)
-        elif cfg.mode == "tracking" and u_prev[IV] < cfg.restart_v_m_s:
+        elif cfg.mode is MPCMode.TRACKING and u_prev[IV] < cfg.restart_v_m_s:
             # tracking: cold start from standstill (first call, after a fallback) from a forward
             # guess. Navigation keeps v = 0: its loop replans after a fallback, and a robot that
             # starts up slowly lets perception confirm the walls before it moves.
@@ -415,7 +415,7 @@ class MPC:
         frac = self.cfg.tracking_min_speed_fraction
         reach = self.rate[IV] * np.arange(1, N + 1)
         v0 = float(u_prev[IV])
-        if self.cfg.mode == "tracking" and frac > 0.0 and direction > 0:
+        if self.cfg.mode is MPCMode.TRACKING and frac > 0.0 and direction > 0:
             v_min = np.minimum(np.minimum(frac * np.asarray(v_ref, dtype=float), v0 + reach), self.u_ub[IV])
             lb[IV] = np.maximum(lb[IV], v_min)
         lb[IV] = np.minimum(lb[IV], v0 + reach)  # v0 above ub: ramps down at the acceleration bound
