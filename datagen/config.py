@@ -40,7 +40,7 @@ class RandomisationConfig:
     """Per-trajectory randomisation of the twin (each draw is recorded in the trajectory attrs)."""
 
     friction_range: tuple[float, float] = (0.5, 1.0)  # floor sliding friction coefficient
-    terrains: tuple[str, ...] = ("flat", "bumpy")
+    terrains: tuple[str, ...] = ("flat", "bumpy")  # floors drawn from (weights below)
     # bumpy is a robustness condition and costs ~3x the physics time of flat floor per second
     terrain_weights: tuple[float, ...] = (0.9, 0.1)
     push_probability: float = 0.3  # share of trajectories with random pushes on the trailer
@@ -62,15 +62,15 @@ class RandomisationConfig:
 
 @dataclass(frozen=True)
 class DatagenConfig:
-    trajectories: int = 40
+    trajectories: int = 40  # rollouts in the dataset
     steps: int = 1500  # control ticks per trajectory
-    trailers: tuple[str, ...] = TRAINING_TRAILERS
-    payloads_kg: tuple[float, ...] = TRAINING_PAYLOADS_KG
-    seed: int = 0
+    trailers: tuple[str, ...] = TRAINING_TRAILERS  # trailers, cycled over the trajectories
+    payloads_kg: tuple[float, ...] = TRAINING_PAYLOADS_KG  # payloads, cycled over the trajectories
+    seed: int = 0  # seed of every draw (excitation, randomisation, twin)
     control_dt_s: float = paper.CONTROL_DT_S  # paper: 10 Hz
     physics_dt_s: float | None = None  # None: the twin's default
-    excitation: ExcitationConfig = field(default_factory=ExcitationConfig)
-    randomisation: RandomisationConfig = field(default_factory=RandomisationConfig)
+    excitation: ExcitationConfig = field(default_factory=ExcitationConfig)  # teleoperator excitation (ExcitationConfig)
+    randomisation: RandomisationConfig = field(default_factory=RandomisationConfig)  # per-trajectory randomisation
     # jackknife / collision handling: cut the trajectory `cut_margin_s` before the event if at
     # least `min_keep_fraction` of it remains, otherwise regenerate (new excitation seed, same
     # conditions), at most `max_attempts` times in all; then keep the longest cut.

@@ -77,16 +77,16 @@ class FrictionPatch:
 class NoiseConfig:
     """Sensor noise (1-sigma). Defaults: SLAM-grade pose (DLIO), hitch IMU, encoder, LiDAR."""
 
-    pose_xy_m: float = 0.01
-    pose_yaw_rad: float = 0.005
+    pose_xy_m: float = 0.01  # measured position noise
+    pose_yaw_rad: float = 0.005  # measured vehicle yaw noise
     pose_drift_m_per_sqrt_s: float = 0.002  # random-walk drift of the SLAM pose
-    imu_yaw_rad: float = 0.005
+    imu_yaw_rad: float = 0.005  # hitch IMU (trailer yaw) noise
     imu_yaw_bias_rad_per_sqrt_s: float = 0.001  # random-walk yaw bias of the hitch IMU
-    imu_yaw_rate_rad_s: float = 0.01
-    hitch_angle_rad: float = 0.005
-    wheel_speed_m_s: float = 0.01
-    steer_rad: float = 0.005
-    lidar_range_m: float = 0.01
+    imu_yaw_rate_rad_s: float = 0.01  # hitch IMU yaw-rate noise
+    hitch_angle_rad: float = 0.005  # hitch angle encoder noise
+    wheel_speed_m_s: float = 0.01  # wheel speed noise
+    steer_rad: float = 0.005  # steering angle noise
+    lidar_range_m: float = 0.01  # LiDAR range noise
 
     @staticmethod
     def zero() -> NoiseConfig:
@@ -99,27 +99,27 @@ class PushConfig:
 
     rate_hz: float = 0.0  # mean pushes per second; 0 disables
     force_n: float = 30.0  # peak force magnitude
-    duration_s: float = 0.3
+    duration_s: float = 0.3  # length of one push
 
 
 @dataclass(frozen=True)
 class TwinConfig:
-    trailer: str = "platform_trolley"
-    payload_kg: float = 0.0
+    trailer: str = "platform_trolley"  # trailer asset name (assets/mjcf/trailers/)
+    payload_kg: float = 0.0  # plate-stack payload on the deck
     friction: float = 0.8  # tyre/floor friction coefficient
-    terrain: str = "flat"
-    obstacles: tuple = ()
-    dynamic: tuple = ()
+    terrain: str = "flat"  # floor of the scene (assets/mjcf/scenes/)
+    obstacles: tuple = ()  # static obstacles (CircleObstacle, BoxObstacle, ...)
+    dynamic: tuple = ()  # moving obstacles (walkers)
     start: tuple[float, float, float] = (0.0, 0.0, 0.0)  # rear-axle x, y, yaw; trailer straight behind
     start_hitch_rad: float = 0.0  # ... unless swung out by this hitch angle theta = psi - zeta (rad)
-    seed: int = 0
-    physics_dt_s: float = PHYSICS_DT_S
+    seed: int = 0  # noise, castor and push seed
+    physics_dt_s: float = PHYSICS_DT_S  # MuJoCo time step
     limit_substeps: int = LIMIT_SUBSTEPS  # physics steps per step near the limits (1: none)
-    control_dt_s: float = paper.CONTROL_DT_S
-    lidar: bool = True
-    noise: NoiseConfig = field(default_factory=NoiseConfig)
-    push: PushConfig = field(default_factory=PushConfig)
-    friction_patches: tuple = ()
+    control_dt_s: float = paper.CONTROL_DT_S  # command / sensor period (the paper horizon's dt)
+    lidar: bool = True  # simulate the 2-D LiDAR scan
+    noise: NoiseConfig = field(default_factory=NoiseConfig)  # sensor noise (NoiseConfig)
+    push: PushConfig = field(default_factory=PushConfig)  # random pushes on the trailer (PushConfig)
+    friction_patches: tuple = ()  # floor patches with their own friction (FrictionPatch)
     # plate stack on the deck: (x, y) of its centre from the trailer's payload_mount site (x towards the hitch,
     # y left) and z, the height of its base above the mount (0: lying on the deck). twin.compose checks the deck.
     payload_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
