@@ -118,7 +118,8 @@ def _default_text(f: dataclasses.Field) -> str:
     else:
         return "(required)"
     if dataclasses.is_dataclass(v) and not isinstance(v, type):
-        return f"{type(v).__name__}(...)"
+        text = repr(v)  # a short record in full, a long one by its type (its own table)
+        return text if len(text) <= 60 else f"{type(v).__name__}(...)"
     if hasattr(v, "value") and isinstance(getattr(v, "value", None), str | int):  # an enum member
         v = v.value
     return repr(v)
