@@ -410,7 +410,6 @@ class _Loop:
 
     def __init__(self, stack, rio: RecordingIO, recorder: Recorder, paths: PathManager, cfg: RunConfig) -> None:
         self.stack, self.rio, self.recorder, self.paths, self.cfg = stack, rio, recorder, paths, cfg
-        self.n_f, self.N = int(stack.n_f), int(stack.N)
         self.times = TickTimes()
         self.n_ticks = self.n_active = self.n_fallbacks = 0
         self.statuses: dict[str, int] = {}
@@ -422,7 +421,7 @@ class _Loop:
         self.hitch_reverse_max_rad = 0.0  # largest measured |hitch| on a reverse segment
 
     def run(self, judge: Judge, bar) -> None:
-        n_f = self.n_f
+        n_f = int(self.stack.n_f)  # the stack's horizon record
         obs = self.rio.reset()
         t_start = obs.t_s
         # standing start: the history (eq. 7b-c) is the first state, the inputs zero
@@ -475,7 +474,7 @@ class _Loop:
         t0 = time.perf_counter()
         sol, ref = None, np.zeros((0, 3))
         if paths.tracker is not None:
-            ref, speeds, x_ter = paths.reference(state, self.N, movers, getattr(stack, "params", None))
+            ref, speeds, x_ter = paths.reference(state, int(stack.N), movers, getattr(stack, "params", None))
             # a reverse segment (ref = the trailer's axle, nav.loop.planning); forward solves keep the
             # stack's plain signature (stand-in stacks of the tests have no direction)
             rev = {"direction": -1} if paths.direction < 0 else {}
