@@ -166,7 +166,7 @@ class MPCConfig:
                 raise ValueError(f"MPCConfig: invalid mode {self.mode!r} (one of {', '.join(MPCMode)})")
             object.__setattr__(self, "mode", MPCMode(self.mode))
         checks = {
-            "horizon": isinstance(self.horizon, Horizon) and self.horizon.N >= 2,
+            "horizon (a Horizon with N >= 2)": isinstance(self.horizon, Horizon) and self.horizon.N >= 2,
             "M": self.M >= 1,
             "obstacle_rows": self.obstacle_rows >= 1,
             "sqp_iters": self.sqp_iters >= 1,
