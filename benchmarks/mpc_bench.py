@@ -46,7 +46,7 @@ def shipped_mpc(
 
     model = load_nominal(model_dir or shipped_model_dir())
     params = params or system_params(BENCH_TRAILER)
-    cfg = cfg or MPCConfig(n_f=int(model.n_f), dt_s=float(model.dt_s))
+    cfg = cfg or MPCConfig(horizon=MPCConfig().horizon.replace(n_f=int(model.n_f), dt_s=float(model.dt_s)))
     if M is not None:
         cfg = dataclasses.replace(cfg, M=int(M))
     res = OnlineResidual(model)
