@@ -308,11 +308,11 @@ SECTIONS: tuple[Section, ...] = (
             **({"loop_tick_p99": _num(r["loop_tick_p99"])} if isinstance(r, dict) and "loop_tick_p99" in r else {}),
         },
     ),
-    # ROS 2 over DDS (nav.loop.ros2_bench): command -> resulting /odom against twin serve, loopback
+    # ROS 2 over DDS (ros2edge.bench): command -> resulting /odom against twin serve, loopback
     Section(
         "dds",
         "dds_roundtrip_ms",
-        lambda c: _lazy("nav.loop.ros2_bench", "run_dds_bench", "scenarios/ci_short.toml", c.model_dir)(),
+        lambda c: _lazy("ros2edge.bench", "run_dds_bench", "scenarios/ci_short.toml", c.model_dir)(),
         _dds,
     ),
 )

@@ -19,6 +19,7 @@ import sys
 from pathlib import Path
 from typing import NoReturn
 
+from nav.robots import TWIN, RobotBackend, RobotInputError, robot_backend, robot_names
 from ttutil.helpfmt import DefaultsHelpFormatter
 from twin import TRAILERS
 
@@ -72,8 +73,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="no progress bar, no progress lines on stderr")
     r.add_argument(
         "--robot",
-        choices=("twin", "ros2"),
-        default="twin",
+        choices=robot_names(),  # twin built in, the rest plugins (nav.robots)
+        default=TWIN,
         help="twin: lock-step in process (default); ros2: wall-clock time against a ROS 2 robot "
         "over DDS (e.g. python -m twin serve), see docs/ros2.md",
     )
@@ -221,12 +222,12 @@ def _cmd_run(args: argparse.Namespace, out: Path) -> int:
         )
         return EXIT_BAD_INPUT
 
-    if args.robot == "ros2":  # a bad ROS_DOMAIN_ID is bad input: one line, before any other
-        from ros2wire.dds import DdsError, domain_id
-
+    backend = None
+    if args.robot != TWIN:  # not installed, a bad ROS_DOMAIN_ID: bad input, one line, before any other
         try:
-            domain_id()
-        except DdsError as exc:
+            backend = robot_backend(args.robot)
+            backend.check(args)
+        except RobotInputError as exc:
             print(f"nav: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT
     from training.paths import shipped_model_dir
@@ -266,8 +267,8 @@ def _cmd_run(args: argparse.Namespace, out: Path) -> int:
         return EXIT_BAD_INPUT
     from nav.loop import run_scenario
 
-    if args.robot == "ros2":
-        return _run_ros2(sc, out, model, args)
+    if backend is not None:
+        return _run_robot(backend, sc, out, model, args)
     started = _now()
     try:
         res = run_scenario(
@@ -297,31 +298,16 @@ def _cmd_run(args: argparse.Namespace, out: Path) -> int:
     return EXIT_OK if res["success"] else EXIT_FAILED_RUN
 
 
-def _run_ros2(sc, out: Path, model: Path, args: argparse.Namespace) -> int:
-    """``--robot ros2``: nav.loop.wallclock against the robot on DDS; SIGINT/SIGTERM stop it cleanly
-    (zero command published, result.json says "interrupted", exit 128 + signal)."""
-    from nav.io.ros2_io import Ros2Config
-    from nav.loop.wallclock import run_ros2
-    from ros2wire.dds import DdsError
+def _run_robot(backend: RobotBackend, sc, out: Path, model: Path, args: argparse.Namespace) -> int:
+    """``--robot ros2`` (a plugin, nav.robots): e.g. ros2edge.wallclock against the robot on DDS;
+    SIGINT/SIGTERM stop it cleanly (zero command published, result.json says "interrupted", exit 128 + signal)."""
     from ttutil.shutdown import graceful_shutdown
 
-    lost = args.lost_after
-    if lost is not None and not (math.isfinite(lost) and 0.05 <= lost <= 60.0):
-        print(f"nav: --lost-after: must be in 0.05..60 s, got {lost:g}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    ros2_config = Ros2Config(lost_s=lost) if lost is not None else None
-    _FAST_EXIT.append(True)
+    if backend.fast_exit:
+        _FAST_EXIT.append(True)
     try:
         with graceful_shutdown():
-            res = run_ros2(
-                sc,
-                out,
-                model_dir=model,
-                residual=args.residual == "on",
-                rerun=args.rerun,
-                progress=not args.quiet,
-                ros2_config=ros2_config,
-            )
+            res = backend.run(sc, out, model, args)
     except KeyboardInterrupt as exc:
         from ttutil.shutdown import as_interrupted
 
@@ -334,7 +320,7 @@ def _run_ros2(sc, out: Path, model: Path, args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return intr.exit_code
-    except DdsError as exc:  # ROS_DOMAIN_ID, DDS refused
+    except RobotInputError as exc:  # ROS_DOMAIN_ID, DDS refused
         print(f"nav: {str(exc).splitlines()[0]}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except Exception as exc:

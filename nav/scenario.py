@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from ros2wire.robot import robot_topics
 from twin.config import CircleObstacle
 from twin.scenario import Goal, Pose2D, Scenario, ScenarioError, _Reader
 from twin.scenario import load_scenario as _load_world
@@ -35,6 +36,7 @@ def parse_scenario(data: dict[str, Any], where: str = "<scenario>") -> Scenario:
     """Validate a decoded TOML document and build the :class:`Scenario` (twin parser + [nav] names)."""
     sc = _parse_world(data, where)
     _check_nav_overrides(_Reader(where), sc.nav)
+    _check_ros2_table(where, sc.ros2)
     from nav.config import check_overrides
 
     check_overrides(sc.nav, where)  # type and range of every [nav.*] value, at load time
@@ -49,10 +51,19 @@ def _check_nav_overrides(rd: _Reader, nav: dict) -> None:
         rd.table(value, f"nav.{sec}")
 
 
+def _check_ros2_table(where: str, ros2: dict) -> None:
+    """The ``[ros2]`` topic map, whichever robot runs the scenario (the twin keeps it opaque)."""
+    try:
+        robot_topics(ros2, f"{where}: ros2")
+    except ValueError as exc:
+        raise ScenarioError(str(exc)) from None
+
+
 def load_scenario(path: str | os.PathLike, check_geometry: bool = True) -> Scenario:
     """Read, parse and validate a scenario file. Raises :class:`ScenarioError` (one line)."""
     sc = _load_world(path)
     _check_nav_overrides(_Reader(sc.source), sc.nav)
+    _check_ros2_table(sc.source, sc.ros2)
     from nav.config import check_overrides
 
     check_overrides(sc.nav, sc.source)  # type and range of every [nav.*] value, at load time

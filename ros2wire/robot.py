@@ -1,7 +1,7 @@
 """The robot's ROS 2 interface: topic names, message types, frames and joints in one record.
 
 Both ends read it: ``python -m twin serve`` publishes and obeys these topics, ``nav run --robot
-ros2`` (:class:`nav.io.ros2_io.Ros2IO`) subscribes and commands. The defaults are docs/ros2.md's;
+ros2`` (:class:`ros2edge.ros2_io.Ros2IO`) subscribes and commands. The defaults are docs/ros2.md's;
 a scenario's ``[ros2]`` table overrides any field (e.g. a driver's ``/hunter/odom``), see
 :func:`robot_topics`.
 
@@ -75,6 +75,11 @@ class RobotTopics:
     def command_key(self) -> str:
         """The field naming the topic nav publishes its commands on."""
         return "cmd_ackermann" if self.command == "ackermann" else "cmd_vel"
+
+    @property
+    def command_topic(self) -> str:
+        """The topic nav publishes its commands on."""
+        return self.cmd_ackermann if self.command == "ackermann" else self.cmd_vel
 
 
 _CHOICES = {"command": ("ackermann", "twist", "twist_stamped"), "twist_angular": ("yaw_rate", "steering_angle")}

@@ -1,6 +1,11 @@
 """The import arrows between the packages point one way (docs/architecture.md):
 
-    experiments, benchmarks -> nav -> training -> datagen -> twin -> ros2wire -> ttutil -> (nothing)
+    benchmarks -> experiments, ros2edge -> nav -> training -> datagen -> twin -> ros2wire -> ttutil -> (nothing)
+
+``ros2edge`` (everything that speaks ROS 2 at run time: twin serve, Ros2IO, the wall-clock loop)
+sits above nav and twin, which reach it only through entry points (ttutil.plugins); the twin does
+not import the wire at all (``ros2wire`` below it is the codecs and the DDS node, for datagen's
+bags, nav's recorder and the edge).
 
 Every module of every package is parsed with ``ast`` (no import, so nothing is executed) and each
 ``import X`` / ``from X import ...`` naming a project package must name one on a lower layer or the
@@ -25,8 +30,9 @@ LAYER: dict[str, int] = {
     "training": 4,
     "nav": 5,
     "experiments": 6,
-    "benchmarks": 6,
-    "trailer_twin": 7,  # the console-script dispatcher above everything
+    "ros2edge": 6,  # the ROS 2 edge: twin serve, Ros2IO, the wall-clock loop (beside experiments)
+    "benchmarks": 7,  # over every package's bench module, the edge's DDS one included
+    "trailer_twin": 8,  # the console-script dispatcher above everything
 }
 
 
@@ -67,6 +73,15 @@ def test_no_upward_or_sideways_import(pkg_dir: Path) -> None:
                 where = f"{path.relative_to(REPO)}:{line}"
                 bad.append(f"{where} imports {root} (layer {LAYER[root]} >= {pkg}'s {LAYER[pkg]})")
     assert not bad, "\n".join(bad)
+
+
+def test_twin_imports_neither_the_wire_nor_the_edge_and_nav_not_the_edge() -> None:
+    """The ROS 2 edge sits above twin and nav: twin imports neither ros2wire nor ros2edge, nav not
+    ros2edge (it reaches it by entry point, nav.robots)."""
+    for pkg, banned in (("twin", {"ros2wire", "ros2edge"}), ("nav", {"ros2edge"})):
+        roots = {root for path in (REPO / pkg).rglob("*.py") for _, root in _imported_roots(path, pkg)}
+        assert not roots & banned, f"{pkg} imports {sorted(roots & banned)}"
+    assert LAYER["ros2edge"] > LAYER["nav"] > LAYER["twin"] and LAYER["benchmarks"] > LAYER["ros2edge"]
 
 
 def test_the_check_sees_an_upward_import(tmp_path: Path) -> None:

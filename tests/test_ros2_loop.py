@@ -226,9 +226,9 @@ def test_rtf_publishes_clock_and_cmd_vel_twist_is_obeyed(tmp_path, dds_env, monk
     on /clock (observations 0.1 s of robot time apart) and its Twists reach the twin as (v, delta)."""
     import math
 
-    from nav.io.ros2_io import Ros2Config, Ros2IO
     from nav.io.types import Command
     from nav.scenario import load_scenario
+    from ros2edge.ros2_io import Ros2Config, Ros2IO
     from ros2wire.robot import robot_topics
     from twin.params import system_params
 

@@ -124,7 +124,7 @@ def test_rclpy_hears_every_sensor_topic_and_drives_the_twin(tmp_path, env, odom_
 
 def test_rclpy_graph_lists_the_nodes_and_tf_static(tmp_path, env):
     """ros_discovery_info: rclpy's graph names twin serve's and nav's nodes; /tf_static is offered."""
-    from nav.io.ros2_io import Ros2Config, Ros2IO
+    from ros2edge.ros2_io import Ros2Config, Ros2IO
     from twin.params import system_params
 
     report = tmp_path / "report.json"
@@ -226,8 +226,8 @@ def test_nav_declares_robot_lost_when_an_rclpy_robot_goes_silent(tmp_path, env):
 def test_qos_matrix_nav_hears_rclpy_publishers_and_commands_reach_rclpy(env, odom_qos, scan_qos, cmd_qos):
     """/scan SensorDataQoS (or reliable), /odom reliable or best effort -> nav's readers; nav's reliable
     command writer -> rclpy subscribers reliable and best effort."""
-    from nav.io.ros2_io import Ros2Config, Ros2IO
     from nav.io.types import Command
+    from ros2edge.ros2_io import Ros2Config, Ros2IO
     from ros2wire.robot import robot_topics
     from twin.params import system_params
 

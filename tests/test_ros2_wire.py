@@ -321,7 +321,7 @@ def test_nav_does_not_start_before_its_commands_have_a_subscriber(loopback_env):
 
     from stand_ins import stand_in_params
 
-    from nav.io.ros2_io import RobotLost, Ros2Config, Ros2IO
+    from ros2edge.ros2_io import RobotLost, Ros2Config, Ros2IO
 
     stop = threading.Event()
     th = _fake_robot_without_command_subscriber(stop)

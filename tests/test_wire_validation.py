@@ -285,7 +285,7 @@ class _Node:
 @pytest.fixture
 def io(monkeypatch):
     import ros2wire.dds
-    from nav.io.ros2_io import Ros2Config, Ros2IO
+    from ros2edge.ros2_io import Ros2Config, Ros2IO
     from twin.params import system_params
 
     monkeypatch.setattr(ros2wire.dds, "Node", _Node)
@@ -344,13 +344,26 @@ def test_ros2io_never_half_uses_a_message(io):
 
 # ------------------------------------------------------------------------------------- driver
 class _StubIO:
+    """ros2edge.wallclock.LiveIO's surface, with ages and refusals set by the test."""
+
     params = None
     uses_clock = False
+    lost_after_s = stopped_after_s = None
 
     def __init__(self) -> None:
         self.ages = {"pose": 0.0, "scan": 0.0, "hitch": 0.0, "joint_states": 0.0}
         self.bad: dict[str, wire.Refusal] = {}
         self.sent: list[Command] = []
+        self.n_commands = 0
+
+    def poll(self) -> None:
+        pass
+
+    def wire_summary(self):
+        return {}
+
+    def now_s(self) -> float:
+        return 0.0
 
     def robot_now_s(self) -> float:
         return time.time()
@@ -372,7 +385,7 @@ class _StubIO:
 
 
 def test_wallclock_brakes_on_stale_or_refused_and_ends_naming_the_input():
-    from nav.loop.wallclock import WallClockConfig, WallClockIO
+    from ros2edge.wallclock import WallClockConfig, WallClockIO
 
     stub = _StubIO()
     lines: list[str] = []
@@ -415,8 +428,8 @@ def test_replay_refuses_non_finite_steps(tmp_path):
 
 # ------------------------------------------------------------------------------------- twin serve
 def _server():
+    from ros2edge.serve import ServeOptions, TwinServer
     from twin.params import system_params
-    from twin.serve import ServeOptions, TwinServer
 
     s = TwinServer.__new__(TwinServer)
     s.opt = ServeOptions(quiet=True)

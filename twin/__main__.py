@@ -2,7 +2,8 @@
 ``python -m twin list trailers|terrains|scenarios`` (:mod:`twin.catalog`),
 ``python -m twin new-trailer NAME --like TEMPLATE`` (:mod:`twin.newtrailer`),
 ``python -m twin check-trailer NAME`` (:mod:`twin.trailercheck`), ``python -m twin render NAME --out FILE.png``
-(:mod:`twin.render`) and ``python -m twin serve SCENARIO.toml [--report FILE] [--rtf X]`` (:mod:`twin.serve`)."""
+(:mod:`twin.render`) and ``python -m twin serve SCENARIO.toml [--report FILE] [--rtf X]`` (:mod:`ros2edge.serve`,
+found by its entry point ``twin.serve`` in ``trailer_twin.commands``: the twin does not import the ROS 2 edge)."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from pathlib import Path
 from typing import NoReturn
 
 from ttutil.helpfmt import DefaultsHelpFormatter
+from ttutil.plugins import COMMANDS, PluginUnavailable, load
 from twin import TERRAINS, TRAILERS
 from twin.errors import TwinConfigError
 
@@ -51,7 +53,7 @@ def _parser() -> argparse.ArgumentParser:
     view.add_argument("--trailer", required=True, help=f"one of: {', '.join(TRAILERS)}")
     view.add_argument("--payload", type=float, default=0.0, help="payload in kg (default 0)")
     view.add_argument("--terrain", default="flat", choices=TERRAINS, help="floor (default flat)")
-    sub.add_parser("serve", help="the scenario's twin as a ROS 2 robot over DDS (twin.serve)", add_help=False)
+    sub.add_parser("serve", help="the scenario's twin as a ROS 2 robot over DDS (ros2edge.serve)", add_help=False)
     lst = sub.add_parser("list", help="the trailers, terrains or shipped scenarios, one line each")
     lst.add_argument("what", choices=("trailers", "terrains", "scenarios"), help="what to list")
     new = sub.add_parser(
@@ -147,9 +149,7 @@ def view(trailer: str, payload_kg: float, terrain: str) -> int:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "serve":
-        from twin.serve import main as serve_main
-
-        return serve_main(argv[1:])
+        return serve(argv[1:])
     args = _parser().parse_args(argv)
     if args.cmd == "list":
         from twin.catalog import LISTS, format_entries
@@ -170,6 +170,16 @@ def main(argv: list[str] | None = None) -> int:
     except TwinConfigError as e:
         print(f"twin {args.cmd}: {e}", file=sys.stderr)
         return 2
+
+
+def serve(argv: list[str]) -> int:
+    """``twin serve``: the entry point ``twin.serve`` (``ros2edge.serve:main``), one line if it is missing."""
+    try:
+        serve_main = load(COMMANDS, "twin.serve", "twin serve (the ROS 2 edge, package ros2edge)")
+    except PluginUnavailable as exc:
+        print(f"twin serve: {exc}", file=sys.stderr)
+        return 2
+    return int(serve_main(argv))
 
 
 def _known(name: str) -> None:

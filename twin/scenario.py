@@ -12,7 +12,8 @@ such as ``tolerence_m`` must not silently fall back to a default).
 Beyond the base schema (docs/architecture.md) a scenario may set ``seed`` (twin noise/disturbance seed),
 ``description``, ``[noise]``, ``[push]``, ``[[friction_patches]]`` (passed to the twin's config
 records as keyword arguments), a ``[ros2]`` table (the robot's ROS 2 topic, frame and joint names,
-:class:`ros2wire.robot.RobotTopics`) and a ``[nav]`` table of overrides for the navigation stack
+``ros2wire.robot.RobotTopics``: opaque here, the twin does not import the wire; ``nav.scenario`` and
+``twin serve`` check it) and a ``[nav]`` table of overrides for the navigation stack
 (see :mod:`nav.config`; each entry must be a table, the rest is checked by ``nav.scenario``).
 """
 
@@ -346,13 +347,7 @@ def parse_scenario(data: dict[str, Any], where: str = "<scenario>") -> Scenario:
     nav = opt_table("nav") or {}  # the navigation stack's overrides: opaque here (nav.scenario checks them)
     for sec, value in nav.items():
         rd.table(value, f"nav.{sec}")
-    ros2 = opt_table("ros2") or {}
-    try:
-        from ros2wire.robot import robot_topics
-
-        robot_topics(ros2, f"{where}: ros2")
-    except ValueError as exc:
-        raise ScenarioError(str(exc)) from None
+    ros2 = opt_table("ros2") or {}  # the robot's topic map: opaque here (nav.scenario, twin serve check it)
 
     return Scenario(
         name=name,

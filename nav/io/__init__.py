@@ -1,24 +1,27 @@
-"""The I/O layer: the only way the navigation stack reaches a robot (twin, log replay, ROS 2)."""
+"""The I/O layer: the only way the navigation stack reaches a robot (twin, log replay; ROS 2 through
+the ROS 2 edge's ``ros2edge.ros2_io.Ros2IO``, a :class:`RobotIO` that nav does not import, see
+:mod:`nav.robots`)."""
 
 from nav.io.clock import Clock, SimClock, WallClock
 from nav.io.recorders import FanoutRecorder, NullRecorder, RecordingIO
 from nav.io.types import Command, GroundTruth, Observation, PlanInfo, Recorder, RobotIO, RobotLost, Scan
 
 
-def __getattr__(name: str):
-    # Lazy: importing nav.io must not import the simulator (a ROS 2 deployment has no twin.sim).
+def __getattr__(name: str) -> type:
+    # Lazy: importing nav.io must not import the simulator (twin.sim, for TwinIO) nor the dataset
+    # reader (h5py, for ReplayIO); each backend is loaded when it is first asked for.
     if name == "TwinIO":
         from nav.io.twin_io import TwinIO
 
         return TwinIO
-    if name in ("Ros2IO", "Ros2Config"):
-        from nav.io import ros2_io
+    if name == "ReplayIO":
+        from nav.io.replay import ReplayIO
 
-        return getattr(ros2_io, name)
-    if name in ("ReplayIO", "ReplayFinished"):
-        from nav.io import replay
+        return ReplayIO
+    if name == "ReplayFinished":
+        from nav.io.replay import ReplayFinished
 
-        return getattr(replay, name)
+        return ReplayFinished
     raise AttributeError(f"module 'nav.io' has no attribute {name!r}")
 
 
@@ -36,8 +39,6 @@ __all__ = [
     "ReplayIO",
     "RobotIO",
     "RobotLost",
-    "Ros2Config",
-    "Ros2IO",
     "Scan",
     "SimClock",
     "TwinIO",

@@ -1,4 +1,6 @@
-"""``python -m twin serve SCENARIO.toml``: the scenario's twin as a ROS 2 robot over DDS.
+"""``python -m twin serve SCENARIO.toml`` (also ``python -m ros2edge serve``): the scenario's twin as a
+ROS 2 robot over DDS. The twin finds this module through its entry point (``twin.serve`` in the group
+``trailer_twin.commands``, pyproject.toml); the simulator never imports the wire.
 
 Each control period (``control_dt_s``, 0.1 s) the server steps the twin with the latest command
 and publishes what the robot's drivers would (topics and frames from
@@ -40,6 +42,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 from collections import deque
@@ -48,6 +51,17 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from ros2wire import dds, msgs
+from ros2wire.robot import TWIST_STAMPED, command_from_twist, robot_topics
+from ttutil.atomic import write_json_atomic
+from ttutil.outpath import check_output_file
+from ttutil.shutdown import Interrupted, graceful_shutdown
+from twin.collision import CollisionReport
+from twin.geometry import kinematic_yaw_rate, trailer_pose, trailer_xy
+from twin.scenario import Scenario, ScenarioError, load_scenario
+from twin.sim import LaserScan, Observation, Twin
+from twin.state import IPSI, IV, IX, IY
 
 COMMAND_TIMEOUT_S = 0.5  # no command for this long (robot time): brake
 COMMAND_STALE_S = 0.5  # an AckermannDriveStamped stamped further from the robot's clock is refused
@@ -80,7 +94,7 @@ class _Judge:
     goal_reached: bool = False
     first_contact_t_s: float | None = None
 
-    def update(self, t_s: float, rep, trailer_xy: np.ndarray) -> None:
+    def update(self, t_s: float, rep: CollisionReport, trailer_xy: np.ndarray) -> None:
         self.min_clearance_m = min(self.min_clearance_m, float(rep.min_clearance_m))
         hit = bool(rep.collision) or bool(rep.self_collision)
         self.collision |= bool(rep.collision)
@@ -98,11 +112,7 @@ class _Judge:
 class TwinServer:
     """The twin of one scenario behind :class:`ros2wire.dds.Node` (see the module docstring)."""
 
-    def __init__(self, scenario, options: ServeOptions) -> None:
-        from ros2wire.dds import COMMAND_WRITER, STATIC_TF_WRITER, Node, QosProfile
-        from ros2wire.robot import TWIST_STAMPED, robot_topics
-        from twin.sim import Twin
-
+    def __init__(self, scenario: Scenario, options: ServeOptions) -> None:
         self.sc, self.opt = scenario, options
         self.topics = robot_topics(scenario.ros2, f"{scenario.source or scenario.name}: ros2")
         self.twin = Twin(scenario.twin_config())
@@ -111,16 +121,14 @@ class TwinServer:
         self.obs = self.twin.reset()
         self.laser_mount = self._laser_mount()
         T = self.topics
-        self.node = Node("twin_serve")
-        sensor = COMMAND_WRITER  # reliable writers match best-effort and reliable readers
-        self.pub = {
-            k: self.node.publisher(getattr(T, k), T.type_of(k), qos=sensor)
-            for k in ("odom", "scan", "imu", "joint_states", "tf")
-        }
+        self.node = dds.Node("twin_serve")
+        sensor = dds.COMMAND_WRITER  # reliable writers match best-effort and reliable readers
+        published = {"odom": T.odom, "scan": T.scan, "imu": T.imu, "joint_states": T.joint_states, "tf": T.tf}
+        self.pub = {k: self.node.publisher(topic, T.type_of(k), qos=sensor) for k, topic in published.items()}
         if options.rtf is not None:
             self.pub["clock"] = self.node.publisher(T.clock, T.type_of("clock"), qos=sensor)
-        self.pub["tf_static"] = self.node.publisher(T.tf_static, T.type_of("tf_static"), qos=STATIC_TF_WRITER)
-        cmd_qos = QosProfile(reliable=True, depth=10)  # as a robot driver's default-QoS subscription
+        self.pub["tf_static"] = self.node.publisher(T.tf_static, T.type_of("tf_static"), qos=dds.STATIC_TF_WRITER)
+        cmd_qos = dds.QosProfile(reliable=True, depth=10)  # as a robot driver's default-QoS subscription
         self.node.subscription(T.cmd_ackermann, T.type_of("cmd_ackermann"), self._on_ackermann, qos=cmd_qos)
         if options.cmd_vel_stamped or T.command == "twist_stamped":
             self.node.subscription(T.cmd_vel, TWIST_STAMPED, lambda m: self._on_twist(m.twist), qos=cmd_qos)
@@ -160,8 +168,6 @@ class TwinServer:
         self._command(msg.drive.speed, msg.drive.steering_angle)
 
     def _on_twist(self, msg: Any) -> None:
-        from ros2wire.robot import command_from_twist
-
         try:
             v, delta = command_from_twist(
                 msg.linear.x, msg.angular.z, self.params.wheelbase_m, self.topics.twist_angular, self.cmd[1]
@@ -218,19 +224,13 @@ class TwinServer:
 
     def _publish_static(self) -> None:
         """/tf_static: the fixed transforms (the LiDAR's mount), once; late subscribers get it too."""
-        from ros2wire import msgs
-
         T = self.topics
         lx, ly, lyaw = self.laser_mount
         self.pub["tf_static"].publish(
             msgs.tf_msg([msgs.transform_stamped(self._stamp_ns(), T.base_frame, T.laser_frame, lx, ly, lyaw)])
         )
 
-    def _publish(self, obs) -> None:
-        from ros2wire import msgs
-        from twin.geometry import kinematic_yaw_rate, trailer_pose
-        from twin.state import IPSI, IV, IX, IY
-
+    def _publish(self, obs: Observation) -> None:
         T, t_ns = self.topics, self._stamp_ns()
         frames = msgs.FrameIds(map=T.odom_frame, base_link=T.base_frame, lidar=T.laser_frame, trailer=T.trailer_frame)
         x = obs.state
@@ -264,9 +264,7 @@ class TwinServer:
             )
         )
 
-    def _scan(self, scan, t_ns: int, frames) -> None:
-        from ros2wire import msgs
-
+    def _scan(self, scan: LaserScan, t_ns: int, frames: msgs.FrameIds) -> None:
         drop = self.opt.drop_scans_after_s
         if drop is not None and self._now_s() >= drop:
             self.scans_dropped += 1
@@ -323,8 +321,6 @@ class TwinServer:
         self.stopped_by = "duration"
 
     def _step(self, v: float, delta: float) -> None:
-        from twin.geometry import trailer_xy
-
         t0 = time.perf_counter()
         self.obs = self.twin.step(v, delta)
         self.step_ms.append(1e3 * (time.perf_counter() - t0))
@@ -360,8 +356,6 @@ class TwinServer:
             self.node.spin_once(wait)
 
     def report(self) -> dict[str, Any]:
-        from twin.geometry import trailer_xy
-
         j = self.judge
         wall = time.monotonic() - self._wall_run0
         tr = np.asarray(trailer_xy(self.obs.state_true, self.params), dtype=float)
@@ -448,78 +442,77 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: list[str]) -> int:
-    from ttutil.atomic import write_json_atomic
-    from ttutil.shutdown import Interrupted, graceful_shutdown
-    from twin.scenario import ScenarioError, load_scenario
+def _options(args: argparse.Namespace) -> tuple[Scenario, ServeOptions]:
+    """The scenario and the options from the command line; ScenarioError / ValueError / OSError (one line)."""
+    sc = load_scenario(args.scenario)
+    robot_topics(sc.ros2, f"{sc.source}: ros2")  # the [ros2] table (the twin's loader keeps it opaque)
+    if args.rtf is not None and not (math.isfinite(args.rtf) and 0.05 <= args.rtf <= 20.0):
+        raise ScenarioError(f"--rtf: must be in 0.05..20, got {args.rtf:g}")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise ScenarioError(f"--duration: must be > 0, got {args.duration:g}")
+    if args.scan_delay < 0 or not math.isfinite(args.scan_delay):
+        raise ScenarioError(f"--scan-delay: must be >= 0, got {args.scan_delay:g}")
+    report = Path(args.report) if args.report else None
+    if report is not None:
+        check_output_file(report, overwrite=True)
+    return sc, ServeOptions(
+        rtf=args.rtf,
+        cmd_vel=args.cmd_vel is not None,
+        cmd_vel_stamped=args.cmd_vel == "twist_stamped",
+        duration_s=args.duration,
+        report=report,
+        scan_delay_s=args.scan_delay,
+        drop_scans_after_s=args.drop_scans_after,
+        quiet=args.quiet,
+        wait_for_command=not args.no_wait,
+        lockstep=args.lockstep,
+    )
 
+
+def main(argv: list[str]) -> int:
     args = _parser().parse_args(argv)
     try:
-        sc = load_scenario(args.scenario)
-        if args.rtf is not None and not (math.isfinite(args.rtf) and 0.05 <= args.rtf <= 20.0):
-            raise ScenarioError(f"--rtf: must be in 0.05..20, got {args.rtf:g}")
-        if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-            raise ScenarioError(f"--duration: must be > 0, got {args.duration:g}")
-        if args.scan_delay < 0 or not math.isfinite(args.scan_delay):
-            raise ScenarioError(f"--scan-delay: must be >= 0, got {args.scan_delay:g}")
-        report = Path(args.report) if args.report else None
-        if report is not None:
-            from ttutil.outpath import check_output_file
-
-            check_output_file(report, overwrite=True)
-        opts = ServeOptions(
-            rtf=args.rtf,
-            cmd_vel=args.cmd_vel is not None,
-            cmd_vel_stamped=args.cmd_vel == "twist_stamped",
-            duration_s=args.duration,
-            report=report,
-            scan_delay_s=args.scan_delay,
-            drop_scans_after_s=args.drop_scans_after,
-            quiet=args.quiet,
-            wait_for_command=not args.no_wait,
-            lockstep=args.lockstep,
-        )
+        sc, opts = _options(args)
     except (ScenarioError, ValueError, OSError) as exc:
         print(f"twin serve: {str(exc).splitlines()[0]}", file=sys.stderr)
         return 2
-    rc = 0
-    with graceful_shutdown() as stop:
-        server = None
+    with graceful_shutdown():
+        return _serve(sc, opts)
+
+
+def _serve(sc: Scenario, opts: ServeOptions) -> int:
+    """Build the server, serve until the duration or a signal, write the report; the exit status."""
+    server = None
+    try:
         try:
-            try:
-                server = TwinServer(sc, opts)
-            except ValueError as exc:  # [ros2] table, twin config
-                print(f"twin serve: {str(exc).splitlines()[0]}", file=sys.stderr)
-                return 2
+            server = TwinServer(sc, opts)
+        except ValueError as exc:  # [ros2] table, twin config
+            print(f"twin serve: {str(exc).splitlines()[0]}", file=sys.stderr)
+            return 2
+        if not opts.quiet:
+            print(
+                f"twin serve: {sc.name} on DDS domain {server.node.domain} "
+                f"({'real time' if opts.rtf is None else f'rtf {opts.rtf:g}, /clock'}; "
+                f"{dds.ENV_URI}={os.environ.get(dds.ENV_URI)})",
+                file=sys.stderr,
+                flush=True,
+            )
+        server.run()
+    except Interrupted as exc:
+        if server is not None:
+            server.stopped_by = exc.signal_name
+        # a stop request is this command's normal end
+    finally:
+        if server is not None:
+            rep = server.report()
+            server.close()
+            if opts.report is not None:
+                write_json_atomic(opts.report, rep)
             if not opts.quiet:
-                import os
-
-                from ros2wire.dds import ENV_URI
-
                 print(
-                    f"twin serve: {sc.name} on DDS domain {server.node.domain} "
-                    f"({'real time' if opts.rtf is None else f'rtf {opts.rtf:g}, /clock'}; "
-                    f"{ENV_URI}={os.environ.get(ENV_URI)})",
+                    f"twin serve: stopped ({rep['stopped_by']}) at t = {rep['time_s']:.1f} s, "
+                    f"collision {rep['collision']}, jackknife {rep['jackknife']}, late steps "
+                    f"{rep['late_steps']}" + (f"; wrote {opts.report}" if opts.report else ""),
                     file=sys.stderr,
-                    flush=True,
                 )
-            server.run()
-        except Interrupted as exc:
-            if server is not None:
-                server.stopped_by = exc.signal_name
-            rc = 0  # a stop request is this command's normal end
-        finally:
-            if server is not None:
-                rep = server.report()
-                server.close()
-                if report is not None:
-                    write_json_atomic(report, rep)
-                if not opts.quiet:
-                    print(
-                        f"twin serve: stopped ({rep['stopped_by']}) at t = {rep['time_s']:.1f} s, "
-                        f"collision {rep['collision']}, jackknife {rep['jackknife']}, late steps "
-                        f"{rep['late_steps']}" + (f"; wrote {report}" if report else ""),
-                        file=sys.stderr,
-                    )
-        del stop
-    return rc
+    return 0

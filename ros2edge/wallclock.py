@@ -1,7 +1,7 @@
 """Wall-clock operation of the 10 Hz loop against a live robot (``nav run --robot ros2``).
 
 The tick itself is :mod:`nav.loop.runner`'s; this module adds what a robot that does not wait for
-the stack needs, as a :class:`WallClockIO` wrapped around the live adapter (:class:`nav.io.Ros2IO`):
+the stack needs, as a :class:`WallClockIO` wrapped around the live adapter (:class:`ros2edge.ros2_io.Ros2IO`):
 
 - **Deadlines.** The robot's ``/odom`` starts a tick; its command is due one control period later
   (on the robot's clock: wall time, or ``/clock`` scaled to wall time). A tick whose command goes
@@ -31,11 +31,17 @@ from __future__ import annotations
 import os
 import sys
 import time
-from dataclasses import dataclass
-from typing import Any
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import Any, Protocol
 
 from nav.io.types import Command, Observation
-from nav.io.validate import INPUTS, InputFault
+from nav.io.validate import INPUTS, InputFault, Refusal
+from nav.loop.runner import run_scenario
+from ros2edge.ros2_io import Ros2Config, Ros2IO
+from ros2wire.robot import robot_topics
+from twin.params import SystemParams, system_params
+from twin.scenario import Scenario
 
 _LOG_FIRST = 5  # late ticks logged one by one, then every _LOG_EVERY-th
 _LOG_EVERY = 50
@@ -61,24 +67,53 @@ class WallClockConfig:
         return cls(period_s=period_s, **bounds, **kw)
 
     def stale_s(self, key: str) -> float:
-        return float(getattr(self, f"{key}_stale_s", self.pose_stale_s))
+        bounds = {
+            "pose": self.pose_stale_s,
+            "scan": self.scan_stale_s,
+            "hitch": self.hitch_stale_s,
+            "joint_states": self.joint_states_stale_s,
+        }
+        return float(bounds.get(key, self.pose_stale_s))
+
+
+class LiveIO(Protocol):
+    """What :class:`WallClockIO` needs of the live adapter (:class:`ros2edge.ros2_io.Ros2IO`)."""
+
+    @property
+    def params(self) -> SystemParams | None: ...
+    @property
+    def uses_clock(self) -> bool: ...  # stamps come from the robot's /clock (else the system clock)
+    @property
+    def n_commands(self) -> int: ...
+    @property
+    def lost_after_s(self) -> float | None: ...  # wall s from the last /odom to robot_lost, if declared
+    @property
+    def stopped_after_s(self) -> float | None: ...  # wall s from the last /odom to the final zero command
+
+    def reset(self) -> Observation: ...
+    def observe(self) -> Observation: ...
+    def send(self, cmd: Command) -> Observation: ...
+    def publish(self, cmd: Command) -> None: ...
+    def poll(self) -> None: ...  # take in what has arrived (no waiting)
+    def ages_s(self) -> dict[str, float]: ...  # the watched inputs' ages on the robot's clock
+    def faults(self) -> dict[str, Refusal]: ...  # inputs whose newest message was refused
+    def robot_now_s(self) -> float: ...
+    def now_s(self) -> float: ...
+    def wire_summary(self) -> dict[str, Any]: ...
+    def close(self) -> None: ...
 
 
 class WallClockIO:
-    """A :class:`nav.io.types.RobotIO` that adds deadlines and stale-data braking to a live adapter.
-
-    The adapter must offer ``ages_s()`` (ages of the watched inputs on the robot's clock),
-    ``uses_clock`` and ``robot_now_s()``, and may offer ``poll()`` (take in what has arrived),
-    ``faults()`` (inputs whose newest message was refused), ``publish(cmd)`` and ``wire_summary()``
-    (see :class:`nav.io.ros2_io.Ros2IO`)."""
+    """A :class:`nav.io.types.RobotIO` that adds deadlines and stale-data braking to a live adapter
+    (:class:`LiveIO`)."""
 
     realtime = True  # the world does not wait for the loop: plan in a worker thread (nav.loop.async_plan)
 
-    def __init__(self, io, config: WallClockConfig | None = None, log=None) -> None:
+    def __init__(self, io: LiveIO, config: WallClockConfig | None = None, log: Callable[[str], None] | None = None):
         self.io = io
         self.cfg = config or WallClockConfig()
         self._log = log if log is not None else (lambda line: print(f"nav: {line}", file=sys.stderr))
-        self.params = getattr(io, "params", None)
+        self.params = io.params
         self.n_ticks = self.late_ticks = self.stale_ticks = 0
         self.worst_late_ms = 0.0
         self.stale_episodes: list[dict[str, Any]] = []
@@ -90,7 +125,7 @@ class WallClockIO:
 
     # the tick's budget in wall seconds: one period of robot time
     def _budget_wall_s(self) -> float:
-        if not getattr(self.io, "uses_clock", False):
+        if not self.io.uses_clock:
             return self.cfg.period_s
         dt_robot = self.io.robot_now_s() - self._obs_robot_s
         dt_wall = time.monotonic() - self._obs_wall
@@ -145,8 +180,7 @@ class WallClockIO:
             cmd = Command(t_s=cmd.t_s, v_m_s=0.0, delta_rad=cmd.delta_rad)  # brake, hold the steering
             first = min(self._stale_since, key=lambda k: (self._stale_since[k], INPUTS.index(k)))
             if now - self._stale_since[first] >= self.cfg.fail_after_s:
-                if callable(getattr(self.io, "publish", None)):
-                    self.io.publish(cmd)  # the brake goes out now; close() follows with the zero command
+                self.io.publish(cmd)  # the brake goes out now; close() follows with the zero command
                 kind, why = bad[first]
                 self.end_reason = f"{kind}_{first}"
                 raise InputFault(
@@ -162,14 +196,10 @@ class WallClockIO:
 
     def _bad_inputs(self) -> dict[str, tuple[str, str]]:
         """{input: ("stale" | "bad", why)} for the inputs that must stop the robot now."""
-        poll = getattr(self.io, "poll", None)
-        if callable(poll):
-            poll()  # what arrived while the stack computed: ages as of now
-        faults = getattr(self.io, "faults", None)
+        self.io.poll()  # what arrived while the stack computed: ages as of now
         out: dict[str, tuple[str, str]] = {}
-        if callable(faults):
-            for k, r in faults().items():
-                out[k] = ("bad", f"refused ({r.reason}: {r.detail})")
+        for k, r in self.io.faults().items():
+            out[k] = ("bad", f"refused ({r.reason}: {r.detail})")
         for k, a in self.io.ages_s().items():
             if k not in out and a > self.cfg.stale_s(k):
                 out[k] = ("stale", f"{a:.2f} s old (> {self.cfg.stale_s(k):g} s)")
@@ -190,7 +220,7 @@ class WallClockIO:
         return {
             "wallclock": {
                 "period_s": self.cfg.period_s,
-                "clock": "/clock" if getattr(io, "uses_clock", False) else "wall",
+                "clock": "/clock" if io.uses_clock else "wall",
                 "ticks": self.n_ticks,
                 "late_ticks": self.late_ticks,
                 "worst_late_ms": round(self.worst_late_ms, 3),
@@ -202,12 +232,12 @@ class WallClockIO:
                 "joint_states_stale_s": self.cfg.joint_states_stale_s,
                 "fail_after_s": self.cfg.fail_after_s,
                 "end_reason": self.end_reason,
-                "commands_published": int(getattr(io, "n_commands", 0)),
+                "commands_published": int(io.n_commands),
                 # wall seconds from the robot's last /odom to: robot_lost declared, the final zero command
-                "lost_after_s": _round(getattr(io, "lost_after_s", None)),
-                "zero_command_after_s": _round(getattr(io, "stopped_after_s", None)),
+                "lost_after_s": _round(io.lost_after_s),
+                "zero_command_after_s": _round(io.stopped_after_s),
             },
-            **({"wire": io.wire_summary()} if callable(getattr(io, "wire_summary", None)) else {}),
+            "wire": io.wire_summary(),
         }
 
 
@@ -216,14 +246,14 @@ def _round(v: float | None) -> float | None:
 
 
 def run_ros2(
-    scenario,
+    scenario: Scenario,
     out_dir: str | os.PathLike,
     model_dir: str | os.PathLike | None = None,
     residual: bool = True,
     rerun: bool = False,
     progress: bool = False,
     config: WallClockConfig | None = None,
-    ros2_config=None,
+    ros2_config: Ros2Config | None = None,
 ) -> dict:
     """Run ``scenario`` closed loop against the ROS 2 robot on the DDS domain (``ROS_DOMAIN_ID``).
 
@@ -231,13 +261,6 @@ def run_ros2(
     (:func:`twin.params.system_params`); the topic map is the scenario's ``[ros2]`` table. Raises
     :class:`ttutil.shutdown.Interrupted` after writing ``result.json`` when a signal stopped it.
     """
-    from dataclasses import replace
-
-    from nav.io.ros2_io import Ros2Config, Ros2IO
-    from nav.loop.runner import run_scenario
-    from ros2wire.robot import robot_topics
-    from twin.params import system_params
-
     params = system_params(scenario.trailer, scenario.payload_kg)
     topics = robot_topics(scenario.ros2, f"{scenario.source or scenario.name}: ros2")
     rcfg = ros2_config if ros2_config is not None else Ros2Config()

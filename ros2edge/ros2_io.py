@@ -28,7 +28,7 @@ one (:meth:`faults`), and the refusal is counted per topic and reason (:meth:`wi
 Time: message stamps are the robot's clock: the latest ``/clock`` when the robot publishes one
 (simulation), else the system clock (robot and this computer must be time-synchronised, as ROS
 assumes). :meth:`ages_s` gives the age of the newest accepted pose, scan, hitch IMU and joint
-states on that clock (never negative); the wall-clock driver (:mod:`nav.loop.wallclock`) brakes on
+states on that clock (never negative); the wall-clock driver (:mod:`ros2edge.wallclock`) brakes on
 stale or refused data. ``send`` never blocks for long: it returns at the next accepted ``/odom``
 or, without one, at once when an ``/odom`` was refused or after ``1.5`` periods of robot time
 (the same observation again, so the driver can brake). When no ``/odom`` at all arrives for
@@ -41,6 +41,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -48,7 +49,9 @@ import numpy as np
 
 from nav.io import validate as wire
 from nav.io.types import Command, Observation, RobotLost, Scan
+from ros2wire import dds, msgs
 from ros2wire.robot import RobotTopics, twist_from_command
+from twin.params import SystemParams
 
 
 @dataclass(frozen=True)
@@ -73,23 +76,22 @@ _stamp_s = wire.stamp_s
 class Ros2IO:
     """:class:`nav.io.types.RobotIO` over DDS (see the module docstring)."""
 
-    def __init__(self, params, config: Ros2Config | None = None, log=None) -> None:
-        from ros2wire.dds import COMMAND_WRITER, SENSOR_READER, STATIC_TF_READER, Node
-
+    def __init__(
+        self, params: SystemParams, config: Ros2Config | None = None, log: Callable[[str], None] | None = None
+    ) -> None:
         self.params = params
         self.cfg = config or Ros2Config()
         self._log = log if log is not None else (lambda line: print(f"nav: {line}", file=sys.stderr))
         T = self.cfg.topics
         self.topics = T
-        self.node = Node("trailer_twin_nav")
+        self.node = dds.Node("trailer_twin_nav")
         self.gate = wire.WireGate(self.cfg.limits, self._log)
         self._pose: wire.PoseSample | None = None  # the last accepted pose (jump check)
-        vmax = float(getattr(params, "max_speed_m_s", 2.0))
-        steer = float(getattr(params, "max_steer_rad", 0.6))
+        vmax = float(params.max_speed_m_s)
         self._vmax = vmax
-        self._yaw_rate_max = vmax * math.tan(min(steer, 1.4)) / float(getattr(params, "wheelbase_m", 0.5))
-        self._hitch_limit = float(getattr(params, "hitch_limit_rad", math.pi / 2))
-        self._period_s = float(getattr(params, "control_dt_s", 0.1))
+        self._yaw_rate_max = vmax * math.tan(min(float(params.max_steer_rad), 1.4)) / float(params.wheelbase_m)
+        self._hitch_limit = float(params.hitch_limit_rad)
+        self._period_s = float(params.control_dt_s)
         self._odom: Any = None
         self._odom_recv = -math.inf
         self._n_odom = 0
@@ -99,15 +101,15 @@ class Ros2IO:
         self._scan_stamp_s = -math.inf  # stamp of the newest scan received (robot clock)
         self._laser: tuple[float, float, float] | None = None
         self._clock_s: float | None = None
-        self.node.subscription(T.odom, T.type_of("odom"), self._on_odom, qos=SENSOR_READER)
-        self.node.subscription(T.scan, T.type_of("scan"), self._on_scan, qos=SENSOR_READER)
-        self.node.subscription(T.imu, T.type_of("imu"), self._on_imu, qos=SENSOR_READER)
-        self.node.subscription(T.joint_states, T.type_of("joint_states"), self._on_joints, qos=SENSOR_READER)
-        self.node.subscription(T.tf, T.type_of("tf"), self._on_tf, qos=SENSOR_READER)
-        self.node.subscription(T.tf_static, T.type_of("tf_static"), self._on_tf, qos=STATIC_TF_READER)
-        self.node.subscription(T.clock, T.type_of("clock"), self._on_clock, qos=SENSOR_READER)
+        self.node.subscription(T.odom, T.type_of("odom"), self._on_odom, qos=dds.SENSOR_READER)
+        self.node.subscription(T.scan, T.type_of("scan"), self._on_scan, qos=dds.SENSOR_READER)
+        self.node.subscription(T.imu, T.type_of("imu"), self._on_imu, qos=dds.SENSOR_READER)
+        self.node.subscription(T.joint_states, T.type_of("joint_states"), self._on_joints, qos=dds.SENSOR_READER)
+        self.node.subscription(T.tf, T.type_of("tf"), self._on_tf, qos=dds.SENSOR_READER)
+        self.node.subscription(T.tf_static, T.type_of("tf_static"), self._on_tf, qos=dds.STATIC_TF_READER)
+        self.node.subscription(T.clock, T.type_of("clock"), self._on_clock, qos=dds.SENSOR_READER)
         key = T.command_key
-        self._cmd_pub = self.node.publisher(getattr(T, key), T.type_of(key), qos=COMMAND_WRITER)
+        self._cmd_pub = self.node.publisher(T.command_topic, T.type_of(key), qos=dds.COMMAND_WRITER)
         self._t0_s: float | None = None
         self._psi: float | None = None
         self._zeta: float | None = None
@@ -298,8 +300,6 @@ class Ros2IO:
         v, delta = float(cmd.v_m_s), float(cmd.delta_rad)
         if not (math.isfinite(v) and math.isfinite(delta)):
             raise ValueError(f"non-finite command v={v} delta={delta}")
-        from ros2wire import msgs
-
         T = self.topics
         t_ns = int(round(self.robot_now_s() * 1e9))
         if T.command == "ackermann":

@@ -1,4 +1,5 @@
-"""``make bench``'s DDS section: round-trip latency and the closed loop's tick timing over DDS.
+"""``make bench``'s DDS section (``python -m ros2edge bench [N]``): round-trip latency and the closed
+loop's tick timing over DDS.
 
 Both against ``python -m twin serve`` in a subprocess, on loopback DDS (the shipped loopback-only
 configuration unless ``CYCLONEDDS_URI`` is set) and a private DDS domain:
@@ -14,6 +15,7 @@ configuration unless ``CYCLONEDDS_URI`` is set) and a private DDS domain:
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -27,6 +29,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from nav.scenario import load_scenario
+from ros2edge.wallclock import run_ros2
+from ros2wire import dds, msgs
 
 SCENARIO = "scenarios/ci_short.toml"
 
@@ -58,18 +64,15 @@ def _stop(proc: subprocess.Popen, report: Path) -> dict[str, Any]:
 
 
 def measure_roundtrip(scenario: str, n: int, env: dict[str, str], tmp: Path, timeout_s: float = 60.0) -> dict[str, Any]:
-    from ros2wire import msgs
-    from ros2wire.dds import COMMAND_WRITER, SENSOR_READER, Node
-
     report = tmp / "lockstep.json"
     server = _serve(scenario, report, env, "--lockstep", "--duration", "100000")
-    node = Node("dds_bench", domain=int(env["ROS_DOMAIN_ID"]))
+    node = dds.Node("dds_bench", domain=int(env["ROS_DOMAIN_ID"]))
     got: list[float] = []
     try:
         node.subscription(
-            "/odom", "nav_msgs/msg/Odometry", lambda m: got.append(time.perf_counter()), qos=SENSOR_READER
+            "/odom", "nav_msgs/msg/Odometry", lambda m: got.append(time.perf_counter()), qos=dds.SENSOR_READER
         )
-        pub = node.publisher("/cmd_ackermann", "ackermann_msgs/msg/AckermannDriveStamped", qos=COMMAND_WRITER)
+        pub = node.publisher("/cmd_ackermann", "ackermann_msgs/msg/AckermannDriveStamped", qos=dds.COMMAND_WRITER)
         frames = msgs.FrameIds()
         t_end = time.monotonic() + timeout_s
         while not got:  # the server is up and matched: it answers a command with a step
@@ -104,11 +107,6 @@ def measure_roundtrip(scenario: str, n: int, env: dict[str, str], tmp: Path, tim
 def measure_closed_loop(
     scenario: str, model_dir: str, time_limit_s: float, env: dict[str, str], tmp: Path
 ) -> dict[str, Any]:
-    import dataclasses
-
-    from nav.loop.wallclock import run_ros2
-    from nav.scenario import load_scenario
-
     sc = load_scenario(scenario)
     sc = dataclasses.replace(sc, time_limit_s=min(sc.time_limit_s, time_limit_s))
     report = tmp / "closed_loop_report.json"
@@ -149,13 +147,11 @@ def run_dds_bench(
     loop_time_limit_s: float = 20.0,
 ) -> dict[str, Any]:
     """``{"median", "p99", ... round trip ms, "closed_loop": {...}}`` (module docstring)."""
-    from ros2wire.dds import ensure_dds_config
-
     env = dict(os.environ)
-    ensure_dds_config(env)
+    dds.ensure_dds_config(env)
     env["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 230))
     env.setdefault("OMP_NUM_THREADS", "1")
-    repo = str(Path(__file__).resolve().parents[2])
+    repo = str(Path(__file__).resolve().parents[1])
     env["PYTHONPATH"] = repo + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     with tempfile.TemporaryDirectory(prefix="bench_dds_") as d:
         tmp = Path(d)
@@ -168,7 +164,3 @@ def run_dds_bench(
     if not all(math.isfinite(out[k]) for k in ("median", "p99")):
         raise ValueError("non-finite round trip")
     return out
-
-
-if __name__ == "__main__":
-    print(json.dumps(run_dds_bench(n_roundtrips=int(sys.argv[1]) if len(sys.argv) > 1 else 300), indent=2))
