@@ -17,7 +17,14 @@ from typing import NoReturn
 from ttutil.helpfmt import DefaultsHelpFormatter
 from ttutil.plugins import COMMANDS, PluginUnavailable, load
 from twin import TERRAINS, TRAILERS
+from twin import names as N
+from twin.catalog import LISTS, format_entries
 from twin.errors import TwinConfigError
+from twin.params import params_from_model
+from twin.trailers import not_a_trailer
+
+# The modules that import MuJoCo (about 1 s) or build on it are imported inside the commands that
+# need them, so `list`, `--help` and the one-line errors stay quick.
 
 
 class _OneLineParser(argparse.ArgumentParser):
@@ -112,10 +119,8 @@ def _triple(text: str) -> tuple[float, float, float]:
 def info(trailer: str, payload_kg: float, payload_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> dict:
     """SystemParams as a dict, plus the payload position and ``static_loads_n`` (each trailer wheel/foot
     and "hitch", N, at rest on a flat floor)."""
-    from twin import names as N
-    from twin.compose import compile_model, static_loads_n
+    from twin.compose import compile_model, static_loads_n  # lazy: MuJoCo
     from twin.config import TwinConfig
-    from twin.params import params_from_model
 
     cfg = TwinConfig(trailer=trailer, payload_kg=float(payload_kg), payload_position_m=payload_position_m, lidar=False)
     m, ids = compile_model(cfg)
@@ -127,7 +132,7 @@ def info(trailer: str, payload_kg: float, payload_position_m: tuple[float, float
 
 
 def view(trailer: str, payload_kg: float, terrain: str) -> int:
-    from twin.config import TwinConfig
+    from twin.config import TwinConfig  # lazy: MuJoCo
 
     cfg = TwinConfig(trailer=trailer, payload_kg=payload_kg, terrain=terrain, lidar=False)  # validates first
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) and sys.platform.startswith("linux"):
@@ -137,7 +142,7 @@ def view(trailer: str, payload_kg: float, terrain: str) -> int:
             file=sys.stderr,
         )
         return 2
-    import mujoco.viewer
+    import mujoco.viewer  # lazy: MuJoCo and its viewer (GLFW)
 
     from twin.sim import Twin
 
@@ -152,8 +157,6 @@ def main(argv: list[str] | None = None) -> int:
         return serve(argv[1:])
     args = _parser().parse_args(argv)
     if args.cmd == "list":
-        from twin.catalog import LISTS, format_entries
-
         print(format_entries(LISTS[args.what]()), end="")
         return 0
     try:
@@ -175,7 +178,7 @@ def main(argv: list[str] | None = None) -> int:
 def serve(argv: list[str]) -> int:
     """``twin serve``: the entry point ``twin.serve`` (``ros2edge.serve:main``), one line if it is missing."""
     try:
-        serve_main = load(COMMANDS, "twin.serve", "twin serve (the ROS 2 edge, package ros2edge)")
+        serve_main = load(COMMANDS, "twin.serve", "the ROS 2 edge (package ros2edge)")
     except PluginUnavailable as exc:
         print(f"twin serve: {exc}", file=sys.stderr)
         return 2
@@ -183,15 +186,13 @@ def serve(argv: list[str]) -> int:
 
 
 def _known(name: str) -> None:
-    from twin.trailers import not_a_trailer
-
     if name not in TRAILERS:
         why = not_a_trailer(name)  # a folder of that name that does not parse as a trailer says why
         raise TwinConfigError(why or f"unknown trailer {name!r} (one of: {', '.join(TRAILERS)})")
 
 
 def new_trailer(name: str, like: str, dest: Path | None) -> int:
-    from twin.newtrailer import found_by_default, hint_env
+    from twin.newtrailer import found_by_default, hint_env  # lazy: MuJoCo (it compiles the new trailer)
     from twin.newtrailer import new_trailer as write
 
     folder = write(name, like, dest)
@@ -203,7 +204,7 @@ def new_trailer(name: str, like: str, dest: Path | None) -> int:
 
 
 def check_trailer(name: str, payload_kg: float | None, out: Path | None, course: bool, quiet: bool) -> int:
-    from twin.config import TwinConfig
+    from twin.config import TwinConfig  # lazy: MuJoCo
     from twin.trailercheck import check_trailer as run
     from twin.trailercheck import verdict
 
@@ -216,7 +217,7 @@ def check_trailer(name: str, payload_kg: float | None, out: Path | None, course:
 
 
 def render(name: str, out: Path, payload_kg: float, size: tuple[int, int]) -> int:
-    from twin.render import render_png
+    from twin.render import render_png  # lazy: MuJoCo and its renderer
 
     _known(name)
     path = render_png(name, out, payload_kg=payload_kg, width=size[0], height=size[1])
