@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 from typing import NoReturn
 
-from nav.robots import TWIN, RobotBackend, RobotInputError, robot_backend, robot_names
+from nav.robots import TWIN, RobotBackend, RobotInputError, robot_backend
 from ttutil.helpfmt import DefaultsHelpFormatter
 from twin import TRAILERS
 
@@ -73,7 +73,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="no progress bar, no progress lines on stderr")
     r.add_argument(
         "--robot",
-        choices=robot_names(),  # twin built in, the rest plugins (nav.robots)
+        metavar="{twin,ros2}",  # twin built in, the rest plugins (nav.robots), checked when asked for
         default=TWIN,
         help="twin: lock-step in process (default); ros2: wall-clock time against a ROS 2 robot "
         "over DDS (e.g. python -m twin serve), see docs/ros2.md",

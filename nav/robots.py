@@ -13,10 +13,12 @@ import argparse
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ttutil.plugins import ROBOTS, PluginUnavailable, entry_points, load
-from twin.scenario import Scenario
+
+if TYPE_CHECKING:  # twin.scenario imports MuJoCo (about 1 s): not at `nav run --help` time
+    from twin.scenario import Scenario
 
 TWIN = "twin"  # built in
 PLUGINS = {"ros2": "a ROS 2 robot over DDS (the ROS 2 edge, package ros2edge)"}  # documented plugins
@@ -43,12 +45,15 @@ class RobotBackend:
 
 
 def robot_names() -> tuple[str, ...]:
-    """``--robot``'s choices: the built-in twin, the documented plugins and any installed one."""
+    """The built-in twin, the documented plugins and any installed one (reads the entry points)."""
     return (TWIN, *sorted(set(PLUGINS) | set(entry_points(ROBOTS))))
 
 
 def robot_backend(name: str) -> RobotBackend:
-    """The backend of ``--robot name``; :class:`RobotInputError` (one line) when it is not installed."""
+    """The backend of ``--robot name``; :class:`RobotInputError` (one line) when it is unknown or
+    not installed."""
+    if name not in PLUGINS and name not in entry_points(ROBOTS):
+        raise RobotInputError(f"--robot {name}: unknown robot (one of: {', '.join(robot_names())})")
     what = f"--robot {name}: {PLUGINS.get(name, 'that robot backend')}"
     try:
         backend = load(ROBOTS, name, what)

@@ -32,7 +32,7 @@ def test_robot_registry() -> None:
     assert robot_names()[0] == TWIN and "ros2" in robot_names()
     backend = robot_backend("ros2")
     assert isinstance(backend, RobotBackend) and backend.name == "ros2"
-    with pytest.raises(RobotInputError, match=r"--robot nope: .*not installed"):
+    with pytest.raises(RobotInputError, match=r"--robot nope: unknown robot \(one of: twin, ros2\)"):
         robot_backend("nope")
 
 

@@ -10,10 +10,12 @@ checkout's own ``pyproject.toml`` is read as well and wins on a name both declar
 
 from __future__ import annotations
 
-import importlib.metadata
 import tomllib
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from importlib.metadata import EntryPoint
 
 PROJECT = "trailer-twin"
 COMMANDS = "trailer_twin.commands"  # a package's extra subcommands, named "PACKAGE.COMMAND" (twin.serve)
@@ -44,8 +46,10 @@ def _declared_in_checkout(group: str) -> dict[str, str]:
     return {str(k): str(v) for k, v in table.items()} if isinstance(table, dict) else {}
 
 
-def entry_points(group: str) -> dict[str, importlib.metadata.EntryPoint]:
+def entry_points(group: str) -> dict[str, EntryPoint]:
     """Every entry point of ``group``: the installed distributions', then the checkout's over them."""
+    import importlib.metadata  # lazy: about 0.1 s to import, paid only when a plugin is looked up
+
     found = {ep.name: ep for ep in importlib.metadata.entry_points(group=group)}
     for name, value in _declared_in_checkout(group).items():
         found[name] = importlib.metadata.EntryPoint(name=name, value=value, group=group)

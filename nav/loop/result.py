@@ -34,7 +34,7 @@ FAILURES = (
     "stalled",
     "end_of_log",
     "robot_lost",
-    # an input stale or refused at the wire beyond its bound (nav.loop.wallclock, nav.io.validate)
+    # an input stale or refused at the wire beyond its bound (ros2edge.wallclock, nav.io.validate)
     "stale_pose",
     "stale_scan",
     "stale_hitch",

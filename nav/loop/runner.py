@@ -280,7 +280,7 @@ def _run_scenario(
         "mpc_compiled": bool(getattr(stack, "codegen_compiled", False)),
     }
     result = _result(scenario, judge, loop, residual, model_dir, error, wall_s, files, setup)
-    extras = getattr(io, "result_extras", None)  # e.g. nav.loop.wallclock's deadline/stale counts
+    extras = getattr(io, "result_extras", None)  # e.g. ros2edge.wallclock's deadline/stale counts
     if callable(extras):
         result.update(extras())
     if moved is not None:
