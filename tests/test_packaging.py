@@ -101,7 +101,11 @@ def test_wheel_carries_assets_model_scenarios_and_script(wheel: Path) -> None:
                 assert want in names, want
     assert "ros2wire/resources/cyclonedds-loopback.xml" in names
     entry = next(n for n in names if n.endswith("entry_points.txt"))
-    assert "trailer-twin = trailer_twin.cli:main" in zipfile.ZipFile(wheel).read(entry).decode()
+    eps = zipfile.ZipFile(wheel).read(entry).decode()
+    assert "trailer-twin = trailer_twin.cli:main" in eps
+    # the ROS 2 edge, which twin and nav find by entry point (ttutil.plugins)
+    assert "twin.serve = ros2edge.serve:main" in eps and "ros2 = ros2edge.navrun:BACKEND" in eps
+    assert "ros2edge/serve.py" in names
 
 
 @pytest.mark.slow
