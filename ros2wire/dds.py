@@ -480,7 +480,7 @@ class Node:
         own = self._gid[:12]
         for kind, rd in self._builtin:
             for ep in rd.take(N=256):
-                topic = str(getattr(ep, "topic_name", "") or "")
+                topic = str(ep.topic_name or "")
                 mine = self._mine.get(topic) if topic else None
                 if mine is None or mine[0] == kind or ep.participant_key.bytes[:12] == own:
                     continue
