@@ -2,7 +2,8 @@
 ``python -m twin list trailers|terrains|scenarios`` (:mod:`twin.catalog`),
 ``python -m twin new-trailer NAME --like TEMPLATE`` (:mod:`twin.newtrailer`),
 ``python -m twin check-trailer NAME`` (:mod:`twin.trailercheck`), ``python -m twin render NAME --out FILE.png``
-(:mod:`twin.render`) and ``python -m twin serve SCENARIO.toml [--report FILE] [--rtf X]`` (:mod:`twin.serve`)."""
+(:mod:`twin.render`) and ``python -m twin serve SCENARIO.toml [--report FILE] [--rtf X]`` (:mod:`ros2edge.serve`,
+found by its entry point ``twin.serve`` in ``trailer_twin.commands``: the twin does not import the ROS 2 edge)."""
 
 from __future__ import annotations
 
@@ -14,8 +15,16 @@ from pathlib import Path
 from typing import NoReturn
 
 from ttutil.helpfmt import DefaultsHelpFormatter
+from ttutil.plugins import COMMANDS, PluginUnavailable, load
 from twin import TERRAINS, TRAILERS
+from twin import names as N
+from twin.catalog import LISTS, format_entries
 from twin.errors import TwinConfigError
+from twin.params import params_from_model
+from twin.trailers import not_a_trailer
+
+# The modules that import MuJoCo (about 1 s) or build on it are imported inside the commands that
+# need them, so `list`, `--help` and the one-line errors stay quick.
 
 
 class _OneLineParser(argparse.ArgumentParser):
@@ -51,7 +60,7 @@ def _parser() -> argparse.ArgumentParser:
     view.add_argument("--trailer", required=True, help=f"one of: {', '.join(TRAILERS)}")
     view.add_argument("--payload", type=float, default=0.0, help="payload in kg (default 0)")
     view.add_argument("--terrain", default="flat", choices=TERRAINS, help="floor (default flat)")
-    sub.add_parser("serve", help="the scenario's twin as a ROS 2 robot over DDS (twin.serve)", add_help=False)
+    sub.add_parser("serve", help="the scenario's twin as a ROS 2 robot over DDS (ros2edge.serve)", add_help=False)
     lst = sub.add_parser("list", help="the trailers, terrains or shipped scenarios, one line each")
     lst.add_argument("what", choices=("trailers", "terrains", "scenarios"), help="what to list")
     new = sub.add_parser(
@@ -110,10 +119,8 @@ def _triple(text: str) -> tuple[float, float, float]:
 def info(trailer: str, payload_kg: float, payload_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> dict:
     """SystemParams as a dict, plus the payload position and ``static_loads_n`` (each trailer wheel/foot
     and "hitch", N, at rest on a flat floor)."""
-    from twin import names as N
-    from twin.compose import compile_model, static_loads_n
+    from twin.compose import compile_model, static_loads_n  # lazy: MuJoCo
     from twin.config import TwinConfig
-    from twin.params import params_from_model
 
     cfg = TwinConfig(trailer=trailer, payload_kg=float(payload_kg), payload_position_m=payload_position_m, lidar=False)
     m, ids = compile_model(cfg)
@@ -125,7 +132,7 @@ def info(trailer: str, payload_kg: float, payload_position_m: tuple[float, float
 
 
 def view(trailer: str, payload_kg: float, terrain: str) -> int:
-    from twin.config import TwinConfig
+    from twin.config import TwinConfig  # lazy: MuJoCo
 
     cfg = TwinConfig(trailer=trailer, payload_kg=payload_kg, terrain=terrain, lidar=False)  # validates first
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) and sys.platform.startswith("linux"):
@@ -135,7 +142,7 @@ def view(trailer: str, payload_kg: float, terrain: str) -> int:
             file=sys.stderr,
         )
         return 2
-    import mujoco.viewer
+    import mujoco.viewer  # lazy: MuJoCo and its viewer (GLFW)
 
     from twin.sim import Twin
 
@@ -147,13 +154,9 @@ def view(trailer: str, payload_kg: float, terrain: str) -> int:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "serve":
-        from twin.serve import main as serve_main
-
-        return serve_main(argv[1:])
+        return serve(argv[1:])
     args = _parser().parse_args(argv)
     if args.cmd == "list":
-        from twin.catalog import LISTS, format_entries
-
         print(format_entries(LISTS[args.what]()), end="")
         return 0
     try:
@@ -172,16 +175,24 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
-def _known(name: str) -> None:
-    from twin.trailers import not_a_trailer
+def serve(argv: list[str]) -> int:
+    """``twin serve``: the entry point ``twin.serve`` (``ros2edge.serve:main``), one line if it is missing."""
+    try:
+        serve_main = load(COMMANDS, "twin.serve", "the ROS 2 edge (package ros2edge)")
+    except PluginUnavailable as exc:
+        print(f"twin serve: {exc}", file=sys.stderr)
+        return 2
+    return int(serve_main(argv))
 
+
+def _known(name: str) -> None:
     if name not in TRAILERS:
         why = not_a_trailer(name)  # a folder of that name that does not parse as a trailer says why
         raise TwinConfigError(why or f"unknown trailer {name!r} (one of: {', '.join(TRAILERS)})")
 
 
 def new_trailer(name: str, like: str, dest: Path | None) -> int:
-    from twin.newtrailer import found_by_default, hint_env
+    from twin.newtrailer import found_by_default, hint_env  # lazy: MuJoCo (it compiles the new trailer)
     from twin.newtrailer import new_trailer as write
 
     folder = write(name, like, dest)
@@ -193,7 +204,7 @@ def new_trailer(name: str, like: str, dest: Path | None) -> int:
 
 
 def check_trailer(name: str, payload_kg: float | None, out: Path | None, course: bool, quiet: bool) -> int:
-    from twin.config import TwinConfig
+    from twin.config import TwinConfig  # lazy: MuJoCo
     from twin.trailercheck import check_trailer as run
     from twin.trailercheck import verdict
 
@@ -206,7 +217,7 @@ def check_trailer(name: str, payload_kg: float | None, out: Path | None, course:
 
 
 def render(name: str, out: Path, payload_kg: float, size: tuple[int, int]) -> int:
-    from twin.render import render_png
+    from twin.render import render_png  # lazy: MuJoCo and its renderer
 
     _known(name)
     path = render_png(name, out, payload_kg=payload_kg, width=size[0], height=size[1])
