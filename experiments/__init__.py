@@ -10,7 +10,7 @@ __all__ = ["CONDITIONS", "EvalConfig", "reduced_config", "run_evaluation"]
 
 
 def __getattr__(name: str):
-    if name == "run_evaluation":
+    if name == "run_evaluation":  # lazy: the runner loads torch, MuJoCo and CasADi (seconds)
         from .runner import run_evaluation
 
         return run_evaluation

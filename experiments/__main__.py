@@ -3,22 +3,21 @@
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
+from pathlib import Path
 from typing import NoReturn
 
 from ttutil.helpfmt import DefaultsHelpFormatter
+from ttutil.outpath import OutputPathError
+from ttutil.shutdown import Interrupted, graceful_shutdown
 
-from .config import CONDITION_NAMES, EvalConfig, reduced_config
-from .runner import SECTIONS
+from .config import CONDITION_NAMES, SECTIONS, EvalConfig, reduced_config
+from .report import write_report
 
 
 def _report_only(out_dir: str) -> int:
-    import json
-    from pathlib import Path
-
-    from .report import write_report
-
     path = Path(out_dir) / "metrics.json"
     try:
         metrics = json.loads(path.read_text())
@@ -94,9 +93,9 @@ def main(argv: list[str] | None = None) -> int:
         overrides["rerun"] = False
     cfg = reduced_config(**overrides) if a.reduced else EvalConfig(**overrides)
 
+    # lazy: the runner and the checkpoint reader load torch, MuJoCo and CasADi (seconds); --help,
+    # --report-only and a bad argument answer without them
     from training.checkpoint import CheckpointError
-    from ttutil.outpath import OutputPathError
-    from ttutil.shutdown import Interrupted, graceful_shutdown
 
     from .runner import run_evaluation
 

@@ -20,7 +20,17 @@ import json
 import time
 from pathlib import Path
 
-from .config import CONDITIONS, EvalConfig
+from nav.scenario import load_scenario
+from training.checkpoint import load_nominal, read_checkpoint_info, save_nominal
+from training.data import dataset_split, load_dataset, make_windows
+from training.evaluate import rolling_rmse
+from training.train import TrainConfig, train_nominal
+from twin.latency import ErrorSources
+
+from .config import EvalConfig
+from .generalization import run_condition
+from .registry import CONDITIONS
+from .transport import leg_paths
 
 # (variant name, TrainConfig overrides). Quick budget: stride-4 windows, <= 12 epochs, <= 40 s each
 # (the paper-scale run uses every window and up to 30 epochs; the ablation compares like with like).
@@ -34,10 +44,6 @@ GEN_CONDITION = "flight_case_heavy"  # the hardest beyond-training condition of 
 
 
 def _train_or_load(name: str, overrides: dict, data_path: Path, out: Path, cfg: EvalConfig, log):
-    from training.checkpoint import load_nominal, save_nominal
-    from training.data import load_dataset
-    from training.train import TrainConfig, train_nominal
-
     quick = dict(QUICK)
     if cfg.ablation_epochs is not None:
         quick["max_epochs"] = int(cfg.ablation_epochs)
@@ -58,9 +64,6 @@ def _train_or_load(name: str, overrides: dict, data_path: Path, out: Path, cfg: 
 
 
 def _test_rmse(model, data_path: Path, seed: int) -> dict:
-    from training.data import dataset_split, load_dataset, make_windows
-    from training.evaluate import rolling_rmse
-
     ds = load_dataset(data_path, model.n_f, model.horizon)
     split = dataset_split(ds, (0.8, 0.1, 0.1), seed)  # the very split training used (stratified)
     test = [t for t in ds.trajectories if t.id in set(split.test)]
@@ -69,17 +72,13 @@ def _test_rmse(model, data_path: Path, seed: int) -> dict:
 
 
 def _gen_curves(model, cfg: EvalConfig) -> dict:
-    from .generalization import run_condition
-
-    cond = {c.name: c for c in CONDITIONS}[GEN_CONDITION]
+    cond = CONDITIONS[GEN_CONDITION]
     run = run_condition(cond, model, dataclasses.replace(cfg, n_c_ablation=(cfg.n_c,)))
     return {"nominal": run.rmse["nominal"], "weighted": run.rmse["weighted"]}
 
 
 def from_checkpoint(model_dir: Path) -> dict | None:
     """``{"loss": ..., "history": ...}`` from the training run's own ablations, or None if absent."""
-    from training.checkpoint import read_checkpoint_info
-
     m = read_checkpoint_info(model_dir).get("metrics") or {}
     test, abl = m.get("test"), m.get("ablations") or {}
     if not test or "rmse_omega" not in test:
@@ -145,10 +144,6 @@ def assemble(variants: dict[str, dict], shipped: dict) -> dict:
 
 def residual_leg(cfg: EvalConfig) -> Path:
     """The leg used for the residual-off ablation: the flight case's (bumpy), else the first."""
-    from nav.scenario import load_scenario
-
-    from .transport import leg_paths
-
     legs = leg_paths(dataclasses.replace(cfg, reduced=False))
     if not legs:
         raise FileNotFoundError(f"no transport scenarios match {cfg.legs_glob}")
@@ -160,8 +155,6 @@ def error_source_variants(cfg: EvalConfig) -> list[tuple[str, EvalConfig]]:
     ErrorSources.GROUPS (that group off, the rest on), ``all_off`` (the ideal twin) and
     ``no_compensation`` (all on, the stack's latency compensation off), ``no_servo_compensation`` (the delays
     compensated, the servo lag not). "all_on" is the tracking run."""
-    from twin.latency import ErrorSources
-
     out = [(f"no_{g}", dataclasses.replace(cfg, errors=cfg.errors.without(g))) for g in ErrorSources.GROUPS]
     out.append(("all_off", dataclasses.replace(cfg, errors=ErrorSources())))
     if cfg.latency_compensation:

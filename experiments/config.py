@@ -16,6 +16,9 @@ from datagen.config import TRAINING_PAYLOAD_MAX_KG
 from twin import paper
 from twin.latency import ErrorSources
 
+# The sections of ``python -m experiments --only`` (and of REPORT.md), in the order they run.
+SECTIONS: tuple[str, ...] = ("generalization", "tracking", "transport", "ablations", "sensitivity")
+
 # Paper's numbers, for REPORT.md (Table I in metres; Sec. VI-A MPC time; Sec. VI-D legs).
 PAPER_TRACKING: dict[str, dict[str, dict[str, float]]] = {
     "platform_trolley": {

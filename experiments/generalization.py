@@ -22,19 +22,25 @@ n_c comes from the same unroll (ablation).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from nav.io import Command
+from nav.io import Command, TwinIO
 from training.features import frame_features
-from twin.params import SystemParams
+from training.residual import OnlineResidual, ResidualConfig
+from twin import TRAILERS
+from twin.config import PushConfig, TwinConfig
+from twin.params import SystemParams, system_params
 from twin.state import IDELTA, IOMEGA, IV
 
 from .config import Condition, EvalConfig
-from .metrics import future_windows, rmse_per_step
+from .metrics import block_bootstrap_rmse, future_windows, rmse_per_step
+from .records import Curves, GeneralizationDetails
 from .rolling import predict_variants, variant_lambdas
-from .trajectories import turn_course_inputs
+from .trajectories import turn_course_inputs, turn_patches
+
+_CURVES = ("nominal", "unweighted", "weighted", "adaptive")  # the curves of metrics.json
 
 
 @dataclass
@@ -43,11 +49,15 @@ class ConditionRun:
 
     name: str
     rmse: dict[str, list[float]]  # variant name -> (N,) RMSE of omega_zeta per prediction step
-    t_s: np.ndarray
-    omega_meas: np.ndarray
-    s_e: np.ndarray  # residual switch per tick
-    update_ms: np.ndarray  # wall time of OnlineResidual.update per tick
-    extras: dict = field(default_factory=dict)
+    details: GeneralizationDetails
+
+    def curves(self) -> Curves:
+        """The curves of metrics.json: nominal, unweighted, weighted (eq. 8), adaptive."""
+        return Curves(*(self.rmse[n] for n in _CURVES))
+
+    def n_c_curves(self, n_c_ablation: tuple[int, ...]) -> dict[str, list[float]]:
+        """The n_c ablation's curves: eq. 8 with each cut-off, and f + e unweighted."""
+        return {str(n): self.rmse[f"weighted_nc{n}"] for n in n_c_ablation} | {"unweighted": self.rmse["unweighted"]}
 
 
 def residual_fn(res):
@@ -66,12 +76,6 @@ class Drive:
     truth: np.ndarray
     inputs: np.ndarray
     dt_s: float
-
-
-def _twin_io(twin_cfg):
-    from nav.io import TwinIO
-
-    return TwinIO(twin_cfg)
 
 
 def drive_course(io, inputs: np.ndarray) -> Drive:
@@ -113,10 +117,6 @@ class ConditionUnavailable(RuntimeError):
 def condition_twin_config(cond: Condition, cfg: EvalConfig, params=None, inputs=None):
     """The :class:`twin.config.TwinConfig` of one condition (payload placement, turn patches, pushes,
     the robot's error sources); ConditionUnavailable when the twin lacks what it needs."""
-
-    from twin import TRAILERS
-    from twin.config import PushConfig, TwinConfig
-
     if cond.trailer not in TRAILERS:
         raise ConditionUnavailable(f"trailer {cond.trailer!r} is not in this twin (valid: {', '.join(TRAILERS)})")
     # TwinConfig.payload_position_m = (along, across, height of the stack's base above the mount)
@@ -133,8 +133,6 @@ def condition_twin_config(cond: Condition, cfg: EvalConfig, params=None, inputs=
     if cond.push_rate_hz > 0.0:
         kw["push"] = PushConfig(rate_hz=cond.push_rate_hz, force_n=cond.push_force_n)
     if cond.turn_friction is not None and params is not None and inputs is not None:
-        from .trajectories import turn_patches
-
         kw["friction_patches"] = turn_patches(
             inputs, params, params.control_dt_s, TwinConfig().start, cond.turn_friction
         )
@@ -177,6 +175,38 @@ def score_drive(
     return preds, np.asarray(starts, dtype=int), s_e, update_ms
 
 
+def _default_residual(cfg: EvalConfig):
+    def make(model) -> OnlineResidual:
+        # eq. 8 drives s_e; the adaptive weights are tracked beside it from the same residual
+        return OnlineResidual(model, ResidualConfig(n_c=cfg.n_c, horizon=cfg.horizon_n, track_adaptive=True))
+
+    return make
+
+
+def _course_twin_config(cond: Condition, cfg: EvalConfig) -> TwinConfig:
+    """The condition's twin config; friction patches sit on the course's turns, so a condition with
+    them needs the course (and so the params) first."""
+    if cond.turn_friction is None:
+        return condition_twin_config(cond, cfg)
+    condition_twin_config(cond, cfg)  # ConditionUnavailable before the params are read
+    p0 = system_params(cond.trailer, cond.payload_kg)
+    return condition_twin_config(cond, cfg, p0, turn_course_inputs(p0, cfg.course, p0.control_dt_s))
+
+
+def _drive(io, model, cfg: EvalConfig) -> Drive:
+    """The turn course through ``io`` (closed afterwards), checked against the model's dt."""
+    try:
+        params: SystemParams = io.params
+        dt_s = params.control_dt_s
+        if abs(dt_s - model.dt_s) > 1e-9:
+            raise ValueError(f"twin control_dt_s={dt_s} differs from the model's dt_s={model.dt_s}")
+        return drive_course(io, turn_course_inputs(params, cfg.course, dt_s))
+    finally:
+        close = getattr(io, "close", None)
+        if close is not None:
+            close()
+
+
 def run_condition(cond: Condition, model, cfg: EvalConfig, residual_factory=None, io_factory=None) -> ConditionRun:
     """Drive the turn course with one trailer/payload and score the rolling predictions.
 
@@ -184,81 +214,48 @@ def run_condition(cond: Condition, model, cfg: EvalConfig, residual_factory=None
     ``params`` and, for the ground-truth cross-check, ``ground_truth()``) default to the real ones
     (:class:`nav.io.TwinIO`); tests pass their own.
     """
-    if io_factory is None:
-        io_factory = _twin_io
-    if residual_factory is None:
-        from training.residual import OnlineResidual, ResidualConfig
+    io = (io_factory or TwinIO)(_course_twin_config(cond, cfg))
+    drive = _drive(io, model, cfg)
+    residual = (residual_factory or _default_residual(cfg))(model)
+    preds, starts, s_e, update_ms = score_drive(model, drive, residual, cfg)
+    return _score(cond.name, drive, preds, starts, s_e, update_ms, cfg)
 
-        def residual_factory(m):
-            # eq. 8 drives s_e; the adaptive weights are tracked beside it from the same residual
-            return OnlineResidual(m, ResidualConfig(n_c=cfg.n_c, horizon=cfg.horizon_n, track_adaptive=True))
 
-    twin_cfg = condition_twin_config(cond, cfg)
-    if cond.turn_friction is not None:  # the patches sit on the course's turns: the course needs the params
-        from twin.params import system_params
-
-        p0 = system_params(cond.trailer, cond.payload_kg)
-        twin_cfg = condition_twin_config(cond, cfg, p0, turn_course_inputs(p0, cfg.course, p0.control_dt_s))
-    io = io_factory(twin_cfg)
-    try:
-        params: SystemParams = io.params
-        dt_s = params.control_dt_s
-        if abs(dt_s - model.dt_s) > 1e-9:
-            raise ValueError(f"twin control_dt_s={dt_s} differs from the model's dt_s={model.dt_s}")
-        inputs = turn_course_inputs(params, cfg.course, dt_s)
-        drive = drive_course(io, inputs)
-    finally:
-        close = getattr(io, "close", None)
-        if close is not None:
-            close()
+def _score(name, drive: Drive, preds, starts, s_e, update_ms, cfg: EvalConfig) -> ConditionRun:
+    """RMSE per step from tick ``score_from_tick`` on, the full-course and other-truth cross-checks,
+    and the bootstrap noise of the curve differences."""
+    states, truth, inputs = drive.states, drive.truth, drive.inputs
     n_steps, horizon_n = inputs.shape[0], cfg.horizon_n
-    preds, st, s_e, update_ms = score_drive(model, drive, residual_factory(model), cfg)
-    names = list(preds)
-    states, truth = drive.states, drive.truth
-
-    ref = states if cfg.truth == "measured" else truth
-    scored = st[st >= cfg.score_from_tick]  # after the residual's warm-up (EvalConfig.score_from_tick)
+    ref, other = (states, truth) if cfg.truth == "measured" else (truth, states)
+    scored = starts[starts >= cfg.score_from_tick]  # after the residual's warm-up (EvalConfig.score_from_tick)
     if scored.size == 0:
         raise ValueError(
             f"the course has {n_steps} ticks; nothing is left to score after score_from_tick={cfg.score_from_tick}"
         )
-    target_all = future_windows(ref[:, IOMEGA], st, horizon_n)
-    full = {
-        n: rmse_per_step(preds[n][st], target_all)[[0, -1]].tolist()
-        for n in ("nominal", "unweighted", "weighted", "adaptive")
-    }
-    st = scored
-    target = future_windows(ref[:, IOMEGA], st, horizon_n)
-    rmse = {n: rmse_per_step(preds[n][st], target).tolist() for n in names}
-    err2 = {n: (preds[n][st] - target) ** 2 for n in ("nominal", "unweighted", "weighted", "adaptive")}
-    noise = curve_noise(err2, cfg.noise_block_ticks, cfg.noise_reps, cfg.seed)
+    target_all = future_windows(ref[:, IOMEGA], starts, horizon_n)
+    full = {n: rmse_per_step(preds[n][starts], target_all)[[0, -1]].tolist() for n in _CURVES}
+    target = future_windows(ref[:, IOMEGA], scored, horizon_n)
+    rmse = {n: rmse_per_step(preds[n][scored], target).tolist() for n in preds}
+    err2 = {n: (preds[n][scored] - target) ** 2 for n in _CURVES}
     # the other convention as a cross-check (measured <-> ground truth): k = 1 and k = N only
-    other = truth if cfg.truth == "measured" else states
-    target_o = future_windows(other[:, IOMEGA], st, horizon_n)
-    cross = {n: rmse_per_step(preds[n][st], target_o)[[0, -1]].tolist() for n in ("nominal", "unweighted", "weighted")}
-    t_s = np.arange(n_steps + 1) * dt_s
-    return ConditionRun(
-        name=cond.name,
-        rmse=rmse,
-        t_s=t_s,
-        omega_meas=states[:, IOMEGA],
-        s_e=s_e,
-        update_ms=update_ms,
-        extras={
-            "ticks": int(n_steps),
-            "windows": int(st.size),
-            "score_from_tick": int(cfg.score_from_tick),
-            "rmse_full_course_k1_kN": full,
-            "duration_s": float(n_steps * dt_s),
-            "s_e_fraction": float(s_e.mean()) if s_e.size else 0.0,
-            "omega_std": float(np.std(ref[:, IOMEGA])),
-            "max_abs_hitch_rad": float(np.max(np.abs(frame_features(states[:-1], inputs)[:, 0]))),
-            "residual_update_ms_median": float(np.median(update_ms)) if update_ms.size else float("nan"),
-            "noise": noise,
-            "errors_on": bool(cfg.errors.enabled),
-            "rmse_vs_" + ("true" if cfg.truth == "measured" else "measured") + "_k1_kN": cross,
-        },
+    target_o = future_windows(other[:, IOMEGA], scored, horizon_n)
+    cross = {n: rmse_per_step(preds[n][scored], target_o)[[0, -1]].tolist() for n in _CURVES[:3]}
+    details = GeneralizationDetails(
+        ticks=int(n_steps),
+        windows=int(scored.size),
+        score_from_tick=int(cfg.score_from_tick),
+        rmse_full_course_k1_kN=full,
+        duration_s=float(n_steps * drive.dt_s),
+        s_e_fraction=float(s_e.mean()) if s_e.size else 0.0,
+        omega_std=float(np.std(ref[:, IOMEGA])),
+        max_abs_hitch_rad=float(np.max(np.abs(frame_features(states[:-1], inputs)[:, 0]))),
+        residual_update_ms_median=float(np.median(update_ms)) if update_ms.size else float("nan"),
+        noise=curve_noise(err2, cfg.noise_block_ticks, cfg.noise_reps, cfg.seed),
+        errors_on=bool(cfg.errors.enabled),
+        cross_check_key="rmse_vs_" + ("true" if cfg.truth == "measured" else "measured") + "_k1_kN",
+        cross_check=cross,
     )
+    return ConditionRun(name=name, rmse=rmse, details=details)
 
 
 def curve_noise(err2: dict[str, np.ndarray], block_ticks: int, reps: int, seed: int) -> dict:
@@ -271,8 +268,6 @@ def curve_noise(err2: dict[str, np.ndarray], block_ticks: int, reps: int, seed: 
     ``weighted_minus_nominal``, ``unweighted_minus_nominal``, and ``adaptive_minus_best`` (best =
     the lower of nominal and unweighted at each k, chosen on the observed curves).
     """
-    from .metrics import block_bootstrap_rmse
-
     boot = block_bootstrap_rmse(err2, block_ticks, reps, seed)  # {v: (reps, N)}
     obs = {v: np.sqrt(np.nanmean(e, axis=0)) for v, e in err2.items()}
     best_is_f = obs["nominal"] <= obs["unweighted"]
@@ -288,13 +283,3 @@ def curve_noise(err2: dict[str, np.ndarray], block_ticks: int, reps: int, seed: 
         out[name] = {"diff": (a - b).tolist(), "sd": np.std(ba - bb, axis=0, ddof=1).tolist()}
     out["block_ticks"], out["reps"] = int(block_ticks), int(reps)
     return out
-
-
-def summarize(run: ConditionRun, n_c: int) -> dict:
-    """The curves of metrics.json for one condition: nominal, unweighted, weighted (eq. 8), adaptive."""
-    return {
-        "nominal": run.rmse["nominal"],
-        "unweighted": run.rmse["unweighted"],
-        "weighted": run.rmse["weighted"],
-        "adaptive": run.rmse["adaptive"],
-    }

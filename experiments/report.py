@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from twin import paper
+from twin.sensitivity import markdown_table
 
 from .config import CONDITIONS, PAPER_MPC_MS, PAPER_TRACKING, PAPER_TRANSPORT_SUCCESS
 from .metrics import dominates, first_crossing
@@ -803,8 +804,6 @@ def _sensitivity_section(metrics: dict, lines: list[str]) -> None:
     if "error" in sens:
         lines += [f"**Not run:** {sens['error']}", ""]
         return
-    from twin.sensitivity import markdown_table
-
     h, lt = float(sens["heavy_kg"]), float(sens["light_kg"])
     lines += [
         f"One fixed open-loop turning course per trailer, {h:g} kg vs {lt:g} kg (flat floor, friction 0.8, no noise):",

@@ -1,102 +1,157 @@
 """The experiments as independent tasks, so ``make evaluate`` can spread them over processes.
 
-Every task is a top-level function of picklable arguments (paths, names, the frozen EvalConfig);
-it loads what it needs itself (the nominal model once per process) and returns picklable results.
-:func:`call` wraps a task so that a failure comes back as data (one line + traceback) instead of
-killing the pool.
+Every task is registered in :data:`TASKS` by name with its function and its default keyword
+arguments. ``TASKS.load(name, **kwargs)`` binds one call (a picklable :class:`TaskCall`: the
+name and the arguments; the worker finds the function in its own copy of the registry), and
+:func:`call` runs it, a failure coming back as data (:class:`TaskResult` with
+:class:`TaskStatus`) instead of killing the pool. Each task loads what it needs itself (the
+nominal model once per process) and returns picklable results.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import enum
 import functools
 import os
+import signal
+import sys
+import time
 import traceback
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from .config import CONDITIONS, EvalConfig
+import torch
+
+from training.checkpoint import load_nominal
+from ttutil.shutdown import exit_with_parent
+from twin import TRAILERS
+from twin.sensitivity import payload_sensitivity
+
+from . import ablations, generalization, tracking, transport
+from .config import EvalConfig
+from .registry import CONDITIONS, Registry
+
+
+class TaskStatus(enum.Enum):
+    OK = "ok"
+    FAILED = "failed"  # raised: the runner reports it, the others still run
+    UNAVAILABLE = "unavailable"  # a condition this twin cannot build: reported, not a failure
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskResult:
+    status: TaskStatus
+    value: Any = None
+    error: str = ""  # "<Type>: <first line>" (FAILED) or the reason (UNAVAILABLE)
+    traceback: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return self.status is TaskStatus.OK
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskSpec:
+    name: str
+    fn: Callable[..., Any]
+    defaults: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskCall:
+    """One bound task: picklable (a name and arguments), run by :func:`call`."""
+
+    name: str
+    kwargs: Mapping[str, Any]
+
+    def label(self) -> str:
+        strings = [v for v in self.kwargs.values() if isinstance(v, str)][:2]
+        return " ".join(s[:60] for s in strings)
+
+
+class TaskRegistry(Registry[TaskSpec]):
+    def load(self, name: str, /, **overrides: Any) -> TaskCall:  # type: ignore[override]
+        spec = self[name]
+        return TaskCall(name, dict(spec.defaults) | overrides)
+
+
+TASKS = TaskRegistry("task")
+
+
+def task(name: str, **defaults: Any) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    def wrap(fn: Callable[..., Any]) -> Callable[..., Any]:
+        TASKS.register(name, TaskSpec(name, fn, defaults))
+        return fn
+
+    return wrap
 
 
 def init_worker() -> None:
     """Pool initializer: one thread per process (the processes are the parallelism). The parent
     owns interruption (it terminates us); a worker stops when its parent dies, even by SIGKILL."""
-    import signal
-
-    from ttutil.shutdown import exit_with_parent
-
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     exit_with_parent()
     os.environ["OMP_NUM_THREADS"] = "1"
-    try:
-        import torch
-
-        torch.set_num_threads(1)
-    except Exception:  # noqa: BLE001 - torch is always there, but a worker must not die here
-        pass
+    torch.set_num_threads(1)
 
 
 @functools.lru_cache(maxsize=4)
 def _model(model_dir: str):
-    from training.checkpoint import load_nominal
-
     return load_nominal(model_dir)
 
 
-def call(fn_name: str, *args) -> tuple[str, Any, str]:
-    """Run task ``fn_name`` -> ``("ok", value, "")`` or ``("error", "<Type>: <line>", traceback)``."""
-    import sys
-    import time
+def _one_line(exc: BaseException) -> str:
+    msg = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+    return f"{type(exc).__name__}{': ' + msg if msg else ''}"
 
+
+def call(job: TaskCall) -> TaskResult:
+    """Run one bound task; its cpu and wall time go to stderr."""
     t0, c0 = time.perf_counter(), time.process_time()
-    what = " ".join(str(a)[:60] for a in args[:2] if isinstance(a, str))
     try:
-        return "ok", globals()[fn_name](*args), ""
+        return TaskResult(TaskStatus.OK, TASKS[job.name].fn(**job.kwargs))
+    except generalization.ConditionUnavailable as exc:
+        return TaskResult(TaskStatus.UNAVAILABLE, error=_one_line(exc).split(": ", 1)[-1])
     except Exception as exc:  # noqa: BLE001 - reported by the runner
-        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
-        return "error", f"{type(exc).__name__}{': ' + msg if msg else ''}", traceback.format_exc()
+        return TaskResult(TaskStatus.FAILED, error=_one_line(exc), traceback=traceback.format_exc())
     finally:
         print(
-            f"  [task] {fn_name} {what}: cpu {time.process_time() - c0:.1f} s, wall {time.perf_counter() - t0:.1f} s",
+            f"  [task] {job.name} {job.label()}: cpu {time.process_time() - c0:.1f} s, "
+            f"wall {time.perf_counter() - t0:.1f} s",
             file=sys.stderr,
             flush=True,
         )
 
 
-def generalization(cond_name: str, model_dir: str, cfg: EvalConfig):
-    from .generalization import run_condition
-
-    cond = {c.name: c for c in CONDITIONS}[cond_name]
-    return run_condition(cond, _model(model_dir), cfg)
+@task("generalization")
+def _generalization(cond_name: str, model_dir: str, cfg: EvalConfig):
+    return generalization.run_condition(CONDITIONS[cond_name], _model(model_dir), cfg)
 
 
-def tracking(trailer: str, kind: str, model_dir: str, cfg: EvalConfig):
-    from .tracking import run_tracking
-
-    return run_tracking(trailer, kind, _model(model_dir), cfg)
-
-
-def transport(leg_path: str, model_dir: str, out: str, cfg: EvalConfig, residual: bool = True, tag: str = "") -> dict:
-    from .transport import run_leg
-
-    return run_leg(Path(leg_path), Path(model_dir), Path(out), cfg, residual=residual, tag=tag)
+@task("tracking")
+def _tracking(trailer: str, kind: str, model_dir: str, cfg: EvalConfig):
+    return tracking.run_tracking(trailer, kind, _model(model_dir), cfg)
 
 
-def ablation_variant(name: str, overrides: dict, model_dir: str, cfg: EvalConfig, out: str) -> dict:
-    from .ablations import variant_entry
-
-    return variant_entry(name, overrides, Path(out), cfg, log=lambda s: None)
-
-
-def ablation_shipped(model_dir: str, cfg: EvalConfig) -> dict:
-    from .ablations import shipped_entry
-
-    return shipped_entry(_model(model_dir), Path(model_dir), cfg)
+@task("transport", residual=True, tag="")
+def _transport(leg_path: str, model_dir: str, out: str, cfg: EvalConfig, residual: bool, tag: str) -> dict:
+    return transport.run_leg(Path(leg_path), Path(model_dir), Path(out), cfg, residual=residual, tag=tag)
 
 
-def sensitivity(cfg: EvalConfig) -> dict:
+@task("ablation_variant")
+def _ablation_variant(name: str, overrides: dict, out: str, cfg: EvalConfig) -> dict:
+    return ablations.variant_entry(name, overrides, Path(out), cfg, log=lambda s: None)
+
+
+@task("ablation_shipped")
+def _ablation_shipped(model_dir: str, cfg: EvalConfig) -> dict:
+    return ablations.shipped_entry(_model(model_dir), Path(model_dir), cfg)
+
+
+@task("sensitivity")
+def _sensitivity(cfg: EvalConfig) -> dict:
     """Payload sensitivity of the twin (twin.sensitivity) on its fixed turning course."""
-    from twin import TRAILERS
-    from twin.sensitivity import payload_sensitivity
-
     trailers = cfg.sensitivity_trailers or TRAILERS
     return payload_sensitivity(cfg.sensitivity_heavy_kg, cfg.sensitivity_light_kg, tuple(trailers))

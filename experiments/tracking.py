@@ -22,16 +22,29 @@ from __future__ import annotations
 import time
 from collections import deque
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
+from nav.compensation import compensate_history
+from nav.io.twin_io import TwinIO
+from nav.io.types import Command
+from nav.loop.reference import PathTracker, sample_reference
+from nav.mpc import MPC, MPCConfig
+from training.casadi_model import nominal_casadi, residual_casadi
+from training.residual import OnlineResidual, ResidualConfig
+from twin.config import TwinConfig
+from twin.geometry import trailer_xy, vehicle_pose_from_trailer_pose
+from twin.params import system_params
 from twin.state import IDELTA, INPUT_DIM, IV
 
 from .config import EvalConfig
 from .metrics import tracking_errors
+from .records import TrackingDetails, TrackingErrors
+from .registry import ModelKind
 from .trajectories import figure_eight, min_turn_radius_m
 
-MODELS: tuple[str, ...] = ("nominal", "weighted", "adaptive")
+MODELS: tuple[str, ...] = tuple(k.value for k in ModelKind)
 _FINISH_M = 0.3  # the lap is done when the trailer's projection is this close to the path's end
 _SLOWDOWN_M = 1.5  # reference speed ramps down over the last metres (stop at the end of the lap)
 _CREEP_M_S = 0.1
@@ -42,42 +55,24 @@ _STALL_PROGRESS_M = 0.5
 @dataclass
 class TrackingRun:
     trailer: str
-    model: str
-    errors: dict  # {"mean_m","std_m","max_m"}: distance of the true trailer point to the figure-8
+    model: ModelKind
+    errors: TrackingErrors  # distance of the true trailer point to the figure-8
     trailer_xy: np.ndarray  # (T, 2) true trailer point
     ref_xy: np.ndarray  # (K, 2)
-    extras: dict = field(default_factory=dict)
+    details: TrackingDetails
 
 
 def build_tracking_mpc(params, model, res, cfg: EvalConfig):
     """The paper's MPC in tracking mode with this model's CasADi twin (f) and the residual (e, w)."""
-    from nav.mpc import MPC, MPCConfig
-    from training.casadi_model import nominal_casadi, residual_casadi
-
     e_fn = residual_casadi(res)
     mcfg = MPCConfig(mode="tracking", N=cfg.horizon_n, n_c=cfg.n_c, n_f=model.n_f, dt_s=model.dt_s)
     return MPC(params, nominal_casadi(model), e_fn, int(e_fn.size1_in(1)), mcfg)
 
 
-def run_tracking(
-    trailer: str, model_kind: str, model, cfg: EvalConfig, io_factory=None, mpc_factory=None
-) -> TrackingRun:
-    """One closed-loop figure-8 run; returns the Table-I statistics and the tracked path."""
-    if model_kind not in MODELS:
-        raise ValueError(f"model_kind must be one of {MODELS}, got {model_kind!r}")
-    from nav.compensation import compensate_history
-    from nav.io.types import Command
-    from nav.loop.reference import PathTracker, sample_reference
-    from training.residual import OnlineResidual, ResidualConfig
-    from twin.config import TwinConfig
-    from twin.geometry import trailer_xy, vehicle_pose_from_trailer_pose
-    from twin.params import system_params
-
-    params = system_params(trailer, cfg.tracking_payload_kg)
-    dt_s = params.control_dt_s
-    ref = figure_eight(cfg.eight, dt_s)
+def _twin_config(trailer: str, ref: np.ndarray, params, cfg: EvalConfig) -> TwinConfig:
+    """The twin with the vehicle placed so that its trailer point starts on the reference."""
     start = vehicle_pose_from_trailer_pose(np.asarray(ref[0]), params)
-    twin_cfg = TwinConfig(
+    return TwinConfig(
         trailer=trailer,
         payload_kg=cfg.tracking_payload_kg,
         friction=cfg.friction,
@@ -86,133 +81,177 @@ def run_tracking(
         seed=cfg.seed,
         errors=cfg.errors,
     )
-    if io_factory is None:
-        from nav.io.twin_io import TwinIO as io_factory  # noqa: N813
-    io = io_factory(twin_cfg)
-    params = getattr(io, "params", params)
+
+
+def _residual(model, kind: ModelKind, cfg: EvalConfig) -> OnlineResidual:
     # nominal: the learner never trains (e = 0, s_e = 0) but still reports sigma_f, which the MPC
     # uses as sigma_w to scale Q_u / Q_du (exactly what `nav run --residual off` feeds it).
     res_cfg = ResidualConfig(
         n_c=cfg.n_c,
         horizon=cfg.horizon_n,
-        steps_per_update=(0 if model_kind == "nominal" else ResidualConfig().steps_per_update),
-        weighting="adaptive" if model_kind == "adaptive" else "eq8",
+        steps_per_update=(ResidualConfig().steps_per_update if kind.learns else 0),
+        weighting=kind.weighting,
     )
-    res = OnlineResidual(model, res_cfg)
-    mpc = (mpc_factory or build_tracking_mpc)(params, model, res, cfg)
-    n_f, n = model.n_f, cfg.horizon_n
+    return OnlineResidual(model, res_cfg)
+
+
+def _latencies(cfg: EvalConfig) -> tuple[float, float, float, float]:
+    """(pose, IMU, command latency, servo lag) that nav.compensation shifts the frames over."""
+    if not cfg.latency_compensation:
+        return (0.0, 0.0, 0.0, 0.0)
     src = cfg.errors
-    lat = (
-        (
-            src.pose_latency_s,
-            src.imu_latency_s,
-            src.command_latency_s,
-            src.steer_servo_tau_s if cfg.servo_compensation else 0.0,
-        )
-        if cfg.latency_compensation
-        else (0.0, 0.0, 0.0, 0.0)
-    )
+    servo = src.steer_servo_tau_s if cfg.servo_compensation else 0.0
+    return (src.pose_latency_s, src.imu_latency_s, src.command_latency_s, servo)
 
-    def comp(xh: np.ndarray, uh: np.ndarray) -> np.ndarray:  # nav.compensation (a copy when all are 0)
-        return compensate_history(xh, uh, dt_s, float(params.wheelbase_m), *lat)
 
-    tracker = PathTracker.from_poses(ref)
-    speed = cfg.eight.speed_m_s
-    max_ticks = int(2.0 * ref.shape[0]) + 50
-    obs = io.reset()
-    x_hist: deque[np.ndarray] = deque([obs.state.copy()] * (n_f + 1), maxlen=n_f + 1)
-    u_hist: deque[np.ndarray] = deque([np.zeros(INPUT_DIM)] * max(n_f, 1), maxlen=max(n_f, 1))
-    xy, solve_ms, s_e_log, cmds, progress, hitch = [], [], [], [], [], []
-    fails = 0
-    jackknifed = finished = stalled = False
-    u = np.zeros(INPUT_DIM)
-    try:
+@dataclass
+class _Lap:
+    """The closed loop of one lap and what it logs."""
+
+    io: Any  # nav.io.types.RobotIO with ground_truth()
+    mpc: Any  # nav.mpc.MPC or a test's stand-in
+    res: OnlineResidual
+    kind: ModelKind
+    params: Any  # twin.params.SystemParams
+    tracker: PathTracker
+    cfg: EvalConfig
+    n_f: int
+    lat: tuple[float, float, float, float]
+    xy: list = field(default_factory=list)
+    solve_ms: list = field(default_factory=list)
+    s_e_log: list = field(default_factory=list)
+    cmds: list = field(default_factory=list)
+    progress: list = field(default_factory=list)
+    hitch: list = field(default_factory=list)
+    fails: int = 0
+    jackknifed: bool = False
+    finished: bool = False
+    stalled: bool = False
+
+    def run(self, max_ticks: int) -> None:
+        n_f = self.n_f
+        obs = self.io.reset()
+        x_hist: deque[np.ndarray] = deque([obs.state.copy()] * (n_f + 1), maxlen=n_f + 1)
+        u_hist: deque[np.ndarray] = deque([np.zeros(INPUT_DIM)] * max(n_f, 1), maxlen=max(n_f, 1))
+        u = np.zeros(INPUT_DIM)
         for _ in range(max_ticks):
-            gt = io.ground_truth()
-            xy.append(np.asarray(trailer_xy(gt.state_true, params), dtype=float))
-            if gt.jackknife:
-                jackknifed = True
+            if self._done(obs):
                 break
-            # reference from the projection of the *measured* trailer point (the stack never sees truth)
-            s0, _ = tracker.project(np.asarray(trailer_xy(obs.state, params), dtype=float))
-            progress.append(s0)
-            hitch.append(abs(float(obs.hitch_angle_rad)))
-            if s0 >= tracker.length_m - _FINISH_M:
-                finished = True
-                break
-            back = int(round(_STALL_S / dt_s))
-            if len(progress) > back and s0 - progress[-1 - back] < _STALL_PROGRESS_M:
-                stalled = True
-                break
-            # [x_r*, y_r*, path heading]: the heading feeds MPCConfig.Q_yaw_ref (tracking mode)
-            ref_win, _ = sample_reference(
-                tracker, s0, n, dt_s, speed, _SLOWDOWN_M, _CREEP_M_S, v_now_m_s=float(obs.input_meas[IV])
-            )
-            res.update()
-            s_e = int(res.s_e) if model_kind == "weighted" else (int(res.active) if model_kind == "adaptive" else 0)
-            sigma_w = float(res.sigma_w) if np.isfinite(res.sigma_w) else 0.0
-            t0 = time.perf_counter()
-            # u_hist = u_{t-n_f}..u_{t-1}: u_0 is free and is applied over the next tick (lock-step twin)
-            uh = np.asarray(u_hist)[-n_f:] if n_f else np.zeros((0, INPUT_DIM))
-            xh = comp(np.asarray(x_hist), uh)
-            sol = mpc.solve(
-                xh,
-                uh,
-                ref_win[:, :3],
-                np.zeros(5),
-                None,
-                s_e=s_e,
-                sigma_w=sigma_w,
-                w_res=res.weights_flat(),
-                lambdas=res.lambdas(n) if model_kind == "adaptive" else None,
-            )
-            solve_ms.append((time.perf_counter() - t0) * 1e3)
-            ok = bool(getattr(sol, "ok", False))
-            if ok:
-                u = np.asarray(sol.u0, dtype=float).copy()
-            else:
-                fails += 1
-                u = np.array([0.0, u[IDELTA]])
-            s_e_log.append(s_e)
-            cmds.append(u.copy())
-            res.observe(xh[-1], u)  # the compensated frame: where u starts to act
-            obs = io.send(Command(t_s=obs.t_s, v_m_s=float(u[IV]), delta_rad=float(u[IDELTA])))
+            xh, u = self._control(obs, x_hist, u_hist, u)
+            self.res.observe(xh[-1], u)  # the compensated frame: where u starts to act
+            obs = self.io.send(Command(t_s=obs.t_s, v_m_s=float(u[IV]), delta_rad=float(u[IDELTA])))
             x_hist.append(obs.state.copy())
             u_hist.append(u.copy())
+
+    def _done(self, obs) -> bool:
+        """Log this tick's true trailer point and progress; True when the lap ends here."""
+        gt = self.io.ground_truth()
+        self.xy.append(np.asarray(trailer_xy(gt.state_true, self.params), dtype=float))
+        if gt.jackknife:
+            self.jackknifed = True
+            return True
+        # progress from the projection of the *measured* trailer point (the stack never sees truth)
+        s0, _ = self.tracker.project(np.asarray(trailer_xy(obs.state, self.params), dtype=float))
+        self.progress.append(s0)
+        self.hitch.append(abs(float(obs.hitch_angle_rad)))
+        if s0 >= self.tracker.length_m - _FINISH_M:
+            self.finished = True
+            return True
+        back = int(round(_STALL_S / self.params.control_dt_s))
+        if len(self.progress) > back and s0 - self.progress[-1 - back] < _STALL_PROGRESS_M:
+            self.stalled = True
+            return True
+        return False
+
+    def _control(self, obs, x_hist: deque, u_hist: deque, u_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One MPC solve on the reference sampled from the trailer's projection; the command."""
+        n, dt_s = self.cfg.horizon_n, self.params.control_dt_s
+        # [x_r*, y_r*, path heading]: the heading feeds MPCConfig.Q_yaw_ref (tracking mode)
+        ref_win, _ = sample_reference(
+            self.tracker,
+            self.progress[-1],
+            n,
+            dt_s,
+            self.cfg.eight.speed_m_s,
+            _SLOWDOWN_M,
+            _CREEP_M_S,
+            v_now_m_s=float(obs.input_meas[IV]),
+        )
+        self.res.update()
+        s_e = self.kind.s_e(self.res)
+        sigma_w = float(self.res.sigma_w) if np.isfinite(self.res.sigma_w) else 0.0
+        t0 = time.perf_counter()
+        # u_hist = u_{t-n_f}..u_{t-1}: u_0 is free and is applied over the next tick (lock-step twin)
+        n_f = self.n_f
+        uh = np.asarray(u_hist)[-n_f:] if n_f else np.zeros((0, INPUT_DIM))
+        xh = compensate_history(np.asarray(x_hist), uh, dt_s, float(self.params.wheelbase_m), *self.lat)
+        sol = self.mpc.solve(
+            xh,
+            uh,
+            ref_win[:, :3],
+            np.zeros(5),
+            None,
+            s_e=s_e,
+            sigma_w=sigma_w,
+            w_res=self.res.weights_flat(),
+            lambdas=self.kind.lambdas(self.res, n),
+        )
+        self.solve_ms.append((time.perf_counter() - t0) * 1e3)
+        if bool(getattr(sol, "ok", False)):
+            u = np.asarray(sol.u0, dtype=float).copy()
+        else:
+            self.fails += 1
+            u = np.array([0.0, u_prev[IDELTA]])
+        self.s_e_log.append(s_e)
+        self.cmds.append(u.copy())
+        return xh, u
+
+    def details(self, ref: np.ndarray, path: np.ndarray) -> TrackingDetails:
+        dt_s = self.params.control_dt_s
+        cmds = np.asarray(self.cmds)
+        return TrackingDetails(
+            ticks=int(path.shape[0]),
+            completed=bool(self.finished),
+            progress_fraction=float(max(self.progress, default=0.0) / self.tracker.length_m),
+            lap_time_s=float(path.shape[0] * dt_s),
+            lap_time_nominal_s=float(ref.shape[0] * dt_s),
+            solver_failures=int(self.fails),
+            max_abs_hitch_rad=float(max(self.hitch, default=0.0)),
+            steer_rate_rms_rad_s=float(np.sqrt(np.mean(np.diff(cmds[:, IDELTA]) ** 2)) / dt_s)
+            if len(self.cmds) > 2
+            else 0.0,
+            jackknife=bool(self.jackknifed),
+            stalled=bool(self.stalled),
+            mpc_ms_median=float(np.median(self.solve_ms)) if self.solve_ms else float("nan"),
+            mpc_ms_p99=float(np.percentile(self.solve_ms, 99)) if self.solve_ms else float("nan"),
+            s_e_fraction=float(np.mean(self.s_e_log)) if self.s_e_log else 0.0,
+            ref_min_radius_m=min_turn_radius_m(ref),
+            ref_length_m=float(np.sum(np.hypot(*np.diff(ref[:, :2], axis=0).T))),
+            speed_m_s=self.cfg.eight.speed_m_s,
+            payload_kg=self.cfg.tracking_payload_kg,
+            errors_on=bool(self.cfg.errors.enabled),
+            latency_compensation=bool(self.cfg.latency_compensation and any(v > 0 for v in self.lat)),
+        )
+
+
+def run_tracking(
+    trailer: str, model_kind: str, model, cfg: EvalConfig, io_factory=None, mpc_factory=None
+) -> TrackingRun:
+    """One closed-loop figure-8 run; returns the Table-I statistics and the tracked path."""
+    kind = ModelKind.parse(model_kind)
+    params = system_params(trailer, cfg.tracking_payload_kg)
+    ref = figure_eight(cfg.eight, params.control_dt_s)
+    io = (io_factory or TwinIO)(_twin_config(trailer, ref, params, cfg))
+    params = getattr(io, "params", params)
+    res = _residual(model, kind, cfg)
+    mpc = (mpc_factory or build_tracking_mpc)(params, model, res, cfg)
+    lap = _Lap(io, mpc, res, kind, params, PathTracker.from_poses(ref), cfg, model.n_f, _latencies(cfg))
+    try:
+        lap.run(max_ticks=int(2.0 * ref.shape[0]) + 50)
     finally:
         close = getattr(io, "close", None)
         if close:
             close()
-    path = np.asarray(xy)
-    errs = tracking_errors(path, ref[:, :2])
-    lap_nominal_s = float(ref.shape[0] * dt_s)
-    return TrackingRun(
-        trailer=trailer,
-        model=model_kind,
-        errors=errs,
-        trailer_xy=path,
-        ref_xy=ref[:, :2],
-        extras={
-            "ticks": int(path.shape[0]),
-            "completed": bool(finished),
-            "progress_fraction": float(max(progress, default=0.0) / tracker.length_m),
-            "lap_time_s": float(path.shape[0] * dt_s),
-            "lap_time_nominal_s": lap_nominal_s,
-            "solver_failures": int(fails),
-            "max_abs_hitch_rad": float(max(hitch, default=0.0)),
-            "steer_rate_rms_rad_s": float(np.sqrt(np.mean(np.diff(np.asarray(cmds)[:, IDELTA]) ** 2)) / dt_s)
-            if len(cmds) > 2
-            else 0.0,
-            "jackknife": bool(jackknifed),
-            "stalled": bool(stalled),
-            "mpc_ms_median": float(np.median(solve_ms)) if solve_ms else float("nan"),
-            "mpc_ms_p99": float(np.percentile(solve_ms, 99)) if solve_ms else float("nan"),
-            "s_e_fraction": float(np.mean(s_e_log)) if s_e_log else 0.0,
-            "ref_min_radius_m": min_turn_radius_m(ref),
-            "ref_length_m": float(np.sum(np.hypot(*np.diff(ref[:, :2], axis=0).T))),
-            "speed_m_s": cfg.eight.speed_m_s,
-            "payload_kg": cfg.tracking_payload_kg,
-            "errors_on": bool(cfg.errors.enabled),
-            "latency_compensation": bool(cfg.latency_compensation and any(v > 0 for v in lat)),
-        },
-    )
+    path = np.asarray(lap.xy)
+    errors = TrackingErrors(**tracking_errors(path, ref[:, :2]))
+    return TrackingRun(trailer, kind, errors, path, ref[:, :2], lap.details(ref, path))

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from twin.config import FrictionPatch
 from twin.params import SystemParams
 from twin.state import IDELTA, INPUT_DIM, IV
 
@@ -130,8 +131,6 @@ def turn_patches(
     of ticks with ``|delta| > 0.02 rad`` is a turn, its patch the bounding box of that stretch grown
     by ``margin_m`` (the trailer follows inside the turn, 1-1.5 m behind the rear axle).
     """
-    from twin.config import FrictionPatch
-
     x, y, psi = (float(v) for v in start)
     pts = []
     for v, delta in np.asarray(inputs, dtype=float)[:, [IV, IDELTA]]:

@@ -14,11 +14,16 @@ from pathlib import Path
 
 import numpy as np
 
+from nav.io.recorders import FanoutRecorder
+from nav.io.twin_io import TwinIO
+from nav.loop.runner import make_recorder, run_scenario
+from nav.scenario import load_scenario
 from ttutil.atomic import write_json_atomic
 from twin import paper
 from twin.state import IDELTA, IOMEGA, IV
 
 from .config import EvalConfig
+from .plots import plot_controls, plot_omega_prediction
 
 
 class SeriesRecorder:
@@ -87,19 +92,11 @@ def regression_paths(cfg: EvalConfig) -> list[Path]:
 
 def run_leg(path: Path, model_dir: Path, out: Path, cfg: EvalConfig, residual: bool = True, tag: str = "") -> dict:
     """Run one leg into ``out/transport/<leg><tag>/``; plots into ``out``; returns result.json's dict."""
-    from nav.io.recorders import FanoutRecorder
-    from nav.loop.runner import make_recorder, run_scenario
-    from nav.scenario import load_scenario
-
-    from .plots import plot_controls, plot_omega_prediction
-
     sc = load_scenario(path)
     if cfg.legs_time_limit_s is not None and cfg.legs_time_limit_s < sc.time_limit_s:
         sc = dataclasses.replace(sc, time_limit_s=float(cfg.legs_time_limit_s))
     io = None
     if cfg.errors.enabled:  # the robot's error sources (twin.latency), compensated by the stack
-        from nav.io.twin_io import TwinIO
-
         io = TwinIO(sc.twin_config(errors=cfg.errors))
         if cfg.latency_compensation:
             e = cfg.errors

@@ -242,15 +242,15 @@ def test_generalization_scores_three_models_and_residual_learns(monkeypatch):
     run = G.run_condition(CONDITIONS[0], model, cfg, io_factory=lambda c: ios.append(_KinematicIO(p)) or ios[-1])
     assert ios[0].closed
     # the warm-up ticks are driven and learned from, not scored; the full-course numbers are kept
-    assert run.extras["windows"] == run.extras["ticks"] - cfg.horizon_n + 1 - 60
-    assert set(run.extras["rmse_full_course_k1_kN"]) == {"nominal", "unweighted", "weighted", "adaptive"}
+    assert run.details.windows == run.details.ticks - cfg.horizon_n + 1 - 60
+    assert set(run.details.rmse_full_course_k1_kN) == {"nominal", "unweighted", "weighted", "adaptive"}
     with pytest.raises(ValueError, match="score_from_tick"):
         G.run_condition(
             CONDITIONS[0], model, dataclasses.replace(cfg, score_from_tick=10_000), io_factory=lambda c: _KinematicIO(p)
         )
     for k in ("nominal", "unweighted", "weighted", "adaptive", "weighted_nc5", "weighted_nc30"):
         assert len(run.rmse[k]) == 30 and np.all(np.isfinite(run.rmse[k]))
-    assert run.extras["s_e_fraction"] > 0.1  # the switch did turn the residual on
+    assert run.details.s_e_fraction > 0.1  # the switch did turn the residual on
     # the residual learned the error (0.84 here: the averaged residual lags the iterate by ~20 ticks)
     assert run.rmse["unweighted"][0] < 0.9 * run.rmse["nominal"][0]
     assert run.rmse["weighted"][0] < run.rmse["nominal"][0]
@@ -259,11 +259,12 @@ def test_generalization_scores_three_models_and_residual_learns(monkeypatch):
     best = np.minimum(run.rmse["nominal"], run.rmse["unweighted"])
     assert np.all(np.asarray(run.rmse["adaptive"]) <= 1.1 * best)
     # the bootstrap noise of the curve differences is there, finite and positive
-    nz = run.extras["noise"]
+    nz = run.details.noise
     for pair in ("weighted_minus_nominal", "unweighted_minus_nominal", "adaptive_minus_best"):
         assert len(nz[pair]["diff"]) == 30 and np.all(np.asarray(nz[pair]["sd"]) > 0)
-    s = G.summarize(run, 15)
+    s = run.curves().to_json()
     assert set(s) == {"nominal", "unweighted", "weighted", "adaptive"}
+    assert set(run.details.to_json()) >= {"ticks", "noise", "rmse_vs_true_k1_kN"}
 
 
 def test_generalization_residual_sees_only_the_past_in_navigation_order():
@@ -548,7 +549,7 @@ def test_tracking_loop_finishes_the_lap_or_reports_a_stall(move, monkeypatch):
 
     cfg = reduced_config(eight=FigureEight(laps=0.15, speed_m_s=0.6))
     p = synthetic_params(trailer="platform_trolley")
-    monkeypatch.setattr("twin.params.system_params", lambda trailer, payload_kg=0.0: p)
+    monkeypatch.setattr("experiments.tracking.system_params", lambda trailer, payload_kg=0.0: p)
     ref = figure_eight(cfg.eight, p.control_dt_s)
     mpc = _ConstMPC(0.6)
     run = T.run_tracking(
@@ -565,14 +566,14 @@ def test_tracking_loop_finishes_the_lap_or_reports_a_stall(move, monkeypatch):
     heading = np.arctan2(seg[:, 1], seg[:, 0])
     assert np.max(np.abs(np.angle(np.exp(1j * (mpc.refs[0][:-1, 2] - heading))))) < 0.1
     if move:  # perfect follower: finishes in about the nominal lap time, ~zero error
-        assert run.extras["completed"] and not run.extras["stalled"]
-        assert run.errors["max_m"] < 0.02
-        assert abs(run.extras["lap_time_s"] - run.extras["lap_time_nominal_s"]) < 3.0
+        assert run.details.completed and not run.details.stalled
+        assert run.errors.max_m < 0.02
+        assert abs(run.details.lap_time_s - run.details.lap_time_nominal_s) < 3.0
         # the reference starts at the trailer's projection and runs ahead at 0.6 m/s * 0.1 s
         assert np.hypot(*np.diff(mpc.refs[50][:, :2], axis=0).T) == pytest.approx(0.06, abs=0.005)
     else:  # a trailer that never moves is a stall, not a perfect score
-        assert not run.extras["completed"] and run.extras["stalled"]
-        assert run.extras["lap_time_s"] == pytest.approx(15.0, abs=0.5)
+        assert not run.details.completed and run.details.stalled
+        assert run.details.lap_time_s == pytest.approx(15.0, abs=0.5)
 
 
 def test_report_says_which_model_is_implicated_when_a_lap_is_not_finished(tmp_path):
