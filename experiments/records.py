@@ -49,7 +49,13 @@ class Curves(Record):
     nominal: list[float]
     unweighted: list[float]
     weighted: list[float]  # eq. 8 with the residual's s_e
-    adaptive: list[float]
+    adaptive: list[float] | None = None  # None: a metrics.json from before the adaptive weighting
+
+    def to_json(self) -> dict:
+        out = super().to_json()
+        if self.adaptive is None:
+            del out["adaptive"]
+        return out
 
 
 @dataclass(frozen=True)

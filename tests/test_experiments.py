@@ -361,7 +361,7 @@ def test_report_puts_paper_numbers_beside_ours_and_flags_differences(tmp_path):
     assert "weighted <= nominal at every horizon in every condition" in text
     c = generalization_checks(m["generalization"], 15)["storage_box"]
     assert (
-        c["weighted_le_nominal"] and c["unweighted_beats_nominal_step1"] and c["crossover_step"] == 5
+        c.weighted_le_nominal and c.unweighted_beats_nominal_step1 and c.crossover_step == 5
     )  # 0.01 + 0.004 k = 0.02 + 0.002 k at k = 5
     text_bad = write_report(_synthetic_metrics(weighted_worse=True), tmp_path, 15, {}).read_text()
     assert "weighted is worse than nominal at steps 20 " in text_bad
@@ -651,10 +651,10 @@ def test_must_show_uses_the_bootstrap_noise():
         }
     }
     r = must_show_generalization(gen, details)["c"]
-    assert r["weighted_le_nominal_noise"] and r["adaptive_le_105"] and r["fe_beats_f_k1_5"]
-    assert r["adaptive_ratio_max"] == pytest.approx(0.81 / 0.8)
+    assert r.weighted_le_nominal_noise and r.adaptive_le_105 and r.fe_beats_f_k1_5
+    assert r.adaptive_ratio_max == pytest.approx(0.81 / 0.8)
     details["c"]["noise"]["weighted_minus_nominal"]["diff"] = [0.005] * n  # 2.5 sd worse
-    assert not must_show_generalization(gen, details)["c"]["weighted_le_nominal_noise"]
+    assert not must_show_generalization(gen, details)["c"].weighted_le_nominal_noise
 
 
 def test_conditions_twin_configs_and_unavailable_ones():
