@@ -126,8 +126,8 @@ class FigureEight:
     ``x = a sin(s), y = b sin(s) cos(s)``, re-parameterised to constant speed."""
 
     # 24 m x 8 m, 62 m per lap; tightest radius of curvature 3.0 m (near the lobe ends), 4x the
-    # vehicle's minimum turning radius. (A 16 m x 6 m eight, radius 1.9 m, drove the flight case to
-    # the hitch bound at the lobe ends with every model: a test of the hitch limit, not of tracking.)
+    # vehicle's minimum turning radius, so that the lap tests tracking, not the hitch limit
+    # (docs/experiments.md "Why the figure-8 is 24 m x 8 m").
     a_m: float = 12.0  # half width
     b_m: float = 8.0  # lobe height scale (lobe half-height b / 2)
     speed_m_s: float = 0.6  # walking-pace transport speed: one lap in ~105 s
@@ -141,9 +141,8 @@ class EvalConfig:
     n_c_ablation: tuple[int, ...] = (5, paper.N_C, paper.HORIZON_N)
     # Generalization scoring starts at this tick: the first n_t = 200 ticks (20 s: the lead-in and
     # the first two turns) are the online residual's warm-up, driven and learned from but not scored,
-    # as in navigation, where the residual has been learning since the robot set off. Before its
-    # training window has filled once, f + e is worse than f at every horizon on the twin (it has
-    # seen less than one turn of each direction). The full-course RMSE (from tick n_f) is kept in
+    # as in navigation, where the residual has been learning since the robot set off (why:
+    # docs/experiments.md "Why scoring starts at tick 200"). The full-course RMSE (from tick n_f) is kept in
     # metrics.json's meta.details.<condition>.rmse_full_course_k1_kN. 0 scores every tick.
     score_from_tick: int = 200
     conditions: tuple[str, ...] = CONDITION_NAMES

@@ -130,16 +130,3 @@ def plot_controls(t_s: np.ndarray, v_m_s: np.ndarray, delta_rad: np.ndarray, tit
     a2.set_xlabel("t [s]")
     a2.grid(alpha=0.3)
     return _save(fig, path)
-
-
-def plot_ablation_bars(values: dict[str, float], ylabel: str, title: str, path: Path) -> Path:
-    """Bar chart of one scalar per ablation variant."""
-    fig, ax = plt.subplots(figsize=(5.0, 3.0))
-    names = list(values)
-    ax.bar(range(len(names)), [values[n] for n in names], color="tab:gray")
-    ax.set_xticks(range(len(names)))
-    ax.set_xticklabels(names, rotation=20, fontsize=7)
-    ax.set_ylabel(ylabel)
-    ax.set_title(title, fontsize=9)
-    ax.grid(axis="y", alpha=0.3)
-    return _save(fig, path)

@@ -44,7 +44,6 @@ from .records import TrackingDetails, TrackingErrors
 from .registry import ModelKind
 from .trajectories import figure_eight, min_turn_radius_m
 
-MODELS: tuple[str, ...] = tuple(k.value for k in ModelKind)
 _FINISH_M = 0.3  # the lap is done when the trailer's projection is this close to the path's end
 _SLOWDOWN_M = 1.5  # reference speed ramps down over the last metres (stop at the end of the lap)
 _CREEP_M_S = 0.1
