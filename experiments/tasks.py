@@ -67,14 +67,14 @@ class TaskCall:
     kwargs: Mapping[str, Any]
 
     def label(self) -> str:
-        strings = [v for v in self.kwargs.values() if isinstance(v, str)][:2]
-        return " ".join(s[:60] for s in strings)
+        """The call's first two arguments where they are strings (a leg, a trailer and model, ...)."""
+        return " ".join(v[:60] for v in list(self.kwargs.values())[:2] if isinstance(v, str))
 
 
 class TaskRegistry(Registry[TaskSpec]):
     def load(self, name: str, /, **overrides: Any) -> TaskCall:  # type: ignore[override]
-        spec = self[name]
-        return TaskCall(name, dict(spec.defaults) | overrides)
+        spec = self[name]  # the call's own arguments first, in the order given, then the defaults left
+        return TaskCall(name, overrides | {k: v for k, v in spec.defaults.items() if k not in overrides})
 
 
 TASKS = TaskRegistry("task")

@@ -52,7 +52,9 @@ def test_conditions_registry_loads_by_name_with_overrides():
 
 def test_a_task_is_bound_by_name_runs_and_reports_its_status():
     job = TASKS.load("_test_echo", x=3)
-    assert job == TaskCall("_test_echo", {"scale": 2, "x": 3}) and pickle.loads(pickle.dumps(job)) == job
+    assert job == TaskCall("_test_echo", {"x": 3, "scale": 2}) and pickle.loads(pickle.dumps(job)) == job
+    assert TaskCall("t", {"leg": "scenarios/a.toml", "model": "m", "out": "o"}).label() == "scenarios/a.toml m"
+    assert TaskCall("t", {"name": "v", "overrides": {}}).label() == "v"
     ok = call(job)
     assert ok.status is TaskStatus.OK and ok.ok and ok.value == 6
     assert call(TASKS.load("_test_echo", x=3, scale=5)).value == 15
