@@ -6,12 +6,25 @@ import argparse
 import os
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from ttutil.atomic import write_json_atomic
+from ttutil.cli import add_options, option, options_from
 from ttutil.helpfmt import DefaultsHelpFormatter
 
 from .harness import COMPONENTS, check, collect, format_table
+
+
+@dataclass(frozen=True)
+class BenchOptions:
+    """``python -m benchmarks``: one field per flag (``ttutil.cli`` makes the parser)."""
+
+    out: str = option(help="bench.json path (reports/bench.json)")
+    data: str | None = option(None, "dataset for the training benchmark (default: it generates the paper-scale one)")
+    model: str = option("models/nominal", "model for the closed-loop tick benchmark")
+    only: str = option(",".join(COMPONENTS), f"comma list of {','.join(COMPONENTS)}")
+    strict: bool = option(False, "exit 1 when a target is missed or a component failed (left-out ones do not count)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -20,23 +33,12 @@ def build_parser() -> argparse.ArgumentParser:
         description="trailer-twin performance benchmarks",
         formatter_class=DefaultsHelpFormatter,
     )
-    ap.add_argument("--out", required=True, help="bench.json path (reports/bench.json)")
-    ap.add_argument(
-        "--data", default=None, help="dataset for the training benchmark (default: it generates the paper-scale one)"
-    )
-    ap.add_argument("--model", default="models/nominal", help="model for the closed-loop tick benchmark")
-    ap.add_argument("--only", default=",".join(COMPONENTS), help=f"comma list of {','.join(COMPONENTS)}")
-    ap.add_argument(
-        "--strict",
-        action="store_true",
-        help="exit 1 when a target is missed or a component failed (left-out ones do not count)",
-    )
-    return ap
+    return add_options(ap, BenchOptions)
 
 
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    a = build_parser().parse_args(argv)
+    a = options_from(BenchOptions, build_parser().parse_args(argv))
     comps = tuple(c.strip() for c in a.only.split(",") if c.strip())
     bad = [c for c in comps if c not in COMPONENTS]
     if bad:

@@ -15,11 +15,20 @@ import logging
 import os
 import sys
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import NoReturn
+from typing import Literal, NoReturn
 
+from ttutil.cli import add_options, option, options_from
 from ttutil.helpfmt import DefaultsHelpFormatter
+from ttutil.shutdown import Interrupted, graceful_shutdown
 from twin import TERRAINS, TRAILERS
+
+from .config import DatagenConfig, DatagenConfigError, RandomisationConfig
+from .generate import generate_dataset
+from .io import check_writable
+from .ray_backend import RayBackendError
+from .rollout import check_twin_configs
 
 SUBCOMMANDS = ("import-mcap",)
 
@@ -51,78 +60,67 @@ def _csv(text: str) -> list[str]:
     return [s.strip() for s in text.split(",") if s.strip()]
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from .config import DatagenConfig
+_D = DatagenConfig()
+_R = _D.randomisation
 
-    d = DatagenConfig()
+
+@dataclass(frozen=True)
+class DatagenOptions:
+    """``python -m datagen``: one field per flag (``ttutil.cli`` makes the parser). The dataset's
+    own settings become a :class:`DatagenConfig` (:func:`_build_config`); the rest say how to run."""
+
+    out: str = option(help="output .h5 path (written atomically)")
+    trajectories: int = option(_D.trajectories, "number of trajectories")
+    steps: int = option(_D.steps, "control ticks per trajectory")
+    trailers: str = option(
+        ",".join(_D.trailers),
+        f"comma-separated trailer names, from: {', '.join(TRAILERS)} (python -m twin list trailers)",
+    )
+    payloads: str = option(",".join(f"{x:g}" for x in _D.payloads_kg), "comma-separated payload levels in kg")
+    seed: int = option(_D.seed, "master seed of the randomisation")
+    workers: int = option(
+        min(2, os.cpu_count() or 1),
+        "worker processes (local) or trajectories computed at once (ray); default min(2, CPUs)",
+    )
+    backend: Literal["local", "ray"] = option(
+        "local",
+        "local: a process pool on this machine (default); ray: one Ray task per trajectory, "
+        "same bits (needs the 'ray' extra)",
+    )
+    ray_address: str | None = option(
+        None,
+        "with --backend ray: a running Ray cluster to use (e.g. HEAD_IP:6379, or 'auto'); "
+        "without it a private local instance on 127.0.0.1 runs this job",
+    )
+    overwrite: bool = option(False, "replace an existing output file")
+    config: Path | None = option(
+        None,
+        "JSON file with a full DatagenConfig (e.g. a dataset's root 'config'); "
+        "the flags above override its fields when given",
+    )
+    friction: str | None = option(
+        None, f"floor friction range LO,HI (default: {','.join(f'{x:g}' for x in _R.friction_range)})"
+    )
+    terrains: str | None = option(
+        None,
+        f"comma-separated terrains to draw from, from: {', '.join(TERRAINS)} (default: {','.join(_R.terrains)})",
+    )
+    push_probability: float | None = option(
+        None, f"share of trajectories with pushes (default: {_R.push_probability:g})"
+    )
+    no_progress: bool = option(False, "no progress bar")
+
+
+def build_parser() -> argparse.ArgumentParser:
     p = _OneLineParser(
         prog="python -m datagen",
         description="Generate a vehicle-trailer dataset (HDF5 schema v1) from the twin with a simulated "
         "teleoperator. Subcommand: 'import-mcap BAG --out X.h5' converts a recorded bag.",
     )
-    p.add_argument("--out", required=True, help="output .h5 path (written atomically)")
-    p.add_argument("--trajectories", type=int, default=d.trajectories, help="number of trajectories")
-    p.add_argument("--steps", type=int, default=d.steps, help="control ticks per trajectory")
-    p.add_argument(
-        "--trailers",
-        default=",".join(d.trailers),
-        help=f"comma-separated trailer names, from: {', '.join(TRAILERS)} (python -m twin list trailers)",
-    )
-    p.add_argument(
-        "--payloads", default=",".join(f"{x:g}" for x in d.payloads_kg), help="comma-separated payload levels in kg"
-    )
-    p.add_argument("--seed", type=int, default=d.seed, help="master seed of the randomisation")
-    p.add_argument(
-        "--workers",
-        type=int,
-        default=min(2, os.cpu_count() or 1),
-        help="worker processes (local) or trajectories computed at once (ray); default min(2, CPUs)",
-    )
-    p.add_argument(
-        "--backend",
-        choices=("local", "ray"),
-        default="local",
-        help="local: a process pool on this machine (default); ray: one Ray task per trajectory, "
-        "same bits (needs the 'ray' extra)",
-    )
-    p.add_argument(
-        "--ray-address",
-        default=None,
-        help="with --backend ray: a running Ray cluster to use (e.g. HEAD_IP:6379, or 'auto'); "
-        "without it a private local instance on 127.0.0.1 runs this job",
-    )
-    p.add_argument("--overwrite", action="store_true", help="replace an existing output file")
-    p.add_argument(
-        "--config",
-        type=Path,
-        default=None,
-        help="JSON file with a full DatagenConfig (e.g. a dataset's root 'config'); "
-        "the flags above override its fields when given",
-    )
-    r = d.randomisation
-    p.add_argument(
-        "--friction",
-        default=None,
-        help=f"floor friction range LO,HI (default: {','.join(f'{x:g}' for x in r.friction_range)})",
-    )
-    p.add_argument(
-        "--terrains",
-        default=None,
-        help=f"comma-separated terrains to draw from, from: {', '.join(TERRAINS)} (default: {','.join(r.terrains)})",
-    )
-    p.add_argument(
-        "--push-probability",
-        type=float,
-        default=None,
-        help=f"share of trajectories with pushes (default: {r.push_probability:g})",
-    )
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    return p
+    return add_options(p, DatagenOptions)
 
 
-def _build_config(args: argparse.Namespace, given: set[str]):
-    from .config import DatagenConfig, RandomisationConfig
-
+def _build_config(args: DatagenOptions, given: set[str]) -> DatagenConfig:
     base = DatagenConfig()
     if args.config is not None:
         try:
@@ -173,8 +171,6 @@ def _given_flags(argv: Sequence[str]) -> set[str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from ttutil.shutdown import Interrupted, graceful_shutdown
-
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         with graceful_shutdown():  # from the start: a signal during the config checks is one line too
@@ -186,22 +182,15 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _main(argv: list[str]) -> int:
     if argv and argv[0] in SUBCOMMANDS:
-        from . import mcap_import  # owned by the MCAP importer; imported only when asked for
+        from . import mcap_import  # lazy: the bag reader, only when asked for
 
         return int(mcap_import.main(argv[1:]) or 0)
     if argv and not argv[0].startswith("-") and argv[0] not in SUBCOMMANDS:
         return _fail(f"unknown subcommand '{argv[0]}'; valid: {', '.join(SUBCOMMANDS)} (or options only)")
     try:
-        args = build_parser().parse_args(argv)
+        args = options_from(DatagenOptions, build_parser().parse_args(argv))
     except _UsageError as exc:
         return _fail(str(exc))
-
-    from .config import DatagenConfigError
-    from .generate import Interrupted, generate_dataset
-    from .io import check_writable
-    from .ray_backend import RayBackendError
-    from .rollout import check_twin_configs
-
     try:
         cfg = _build_config(args, _given_flags(argv))
         check_twin_configs(cfg)  # TwinConfigError (a ValueError) names a value the twin refuses

@@ -5,21 +5,34 @@
     python -m nav replay run.mcap [...]          (nav.recording.replay)
     python -m experiments ...                (the paper's experiments)
 
-Thin: parse, load, call :func:`nav.loop.run_scenario`, print a summary. Bad input is one line on
-stderr and exit status 2; a run that ends without reaching the goal exits 1.
+Thin: parse into :class:`RunOptions` (the flags are its fields, ``ttutil.cli``), load, call
+:func:`nav.loop.run_scenario`, print a summary. Bad input is one line on stderr and exit status 2;
+a run that ends without reaching the goal exits 1.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
+import json
 import math
 import os
 import sys
+import time
+from dataclasses import dataclass
 from pathlib import Path
-from typing import NoReturn
+from typing import Literal, NoReturn
 
+from nav.loop.runner import RUN_FILES, foreign_run_files
+from nav.scenario import Scenario, ScenarioError, check_scenario_geometry, load_scenario
+from training.paths import shipped_model_dir
+from ttutil import progress
+from ttutil.cli import add_options, option, options_from
 from ttutil.helpfmt import DefaultsHelpFormatter
+from ttutil.outpath import OutputPathError, check_output_dir
+from ttutil.resources import DataDirError
+from ttutil.shutdown import Interrupted, as_interrupted, graceful_shutdown
 from twin import TRAILERS
 
 EXIT_OK, EXIT_FAILED_RUN, EXIT_BAD_INPUT = 0, 1, 2
@@ -35,57 +48,8 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_BAD_INPUT)
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="python -m nav", description="Vehicle-trailer navigation stack (paper Sec. III-V).")
-    sub = p.add_subparsers(dest="cmd", metavar="{run,replay}", parser_class=_Parser)
-    r = sub.add_parser("run", help="run one scenario closed loop in the twin")
-    r.add_argument("scenario", help="scenario TOML, or the bare name of a shipped one (demo, leg1_suitcase, ...)")
-    r.add_argument("--out", required=True, help="output folder (result.json, config.json, run.mcap)")
-    r.add_argument(
-        "--model", default=None, help="nominal model checkpoint folder (default: the shipped models/nominal)"
-    )
-    r.add_argument(
-        "--residual",
-        choices=("on", "off"),
-        default="on",
-        help="online residual learning (eq. 5, 8); off = nominal model only",
-    )
-    r.add_argument(
-        "--trailer",
-        choices=TRAILERS,
-        default=None,
-        metavar="NAME",
-        help=f"tow this trailer instead of the scenario's (one of: {', '.join(TRAILERS)})",
-    )
-    r.add_argument(
-        "--payload", type=float, default=None, metavar="KG", help="payload in kg instead of the scenario's payload_kg"
-    )
-    r.add_argument(
-        "--payload-position",
-        type=_triple,
-        default=None,
-        metavar="X,Y,Z",
-        help="plate stack on the deck instead of the scenario's payload_position_m: x, y (m) from the "
-        "trailer's payload mount (x towards the hitch, y left), z (m) of its base above the mount",
-    )
-    r.add_argument("--rerun", action="store_true", help="also write a Rerun recording run.rrd")
-    r.add_argument("--quiet", action="store_true", help="no progress bar, no progress lines on stderr")
-    r.add_argument(
-        "--robot",
-        choices=("twin", "ros2"),
-        default="twin",
-        help="twin: lock-step in process (default); ros2: wall-clock time against a ROS 2 robot "
-        "over DDS (e.g. python -m twin serve), see docs/ros2.md",
-    )
-    r.add_argument(
-        "--lost-after",
-        type=float,
-        default=None,
-        metavar="S",
-        help="--robot ros2: no /odom for S wall seconds ends the run as robot_lost (default 0.4)",
-    )
-    sub.add_parser("replay", help="replay a recorded run (nav.recording.replay)", add_help=False)
-    return p
+class _BadInput(Exception):
+    """One line for stderr; ``nav run`` exits with EXIT_BAD_INPUT."""
 
 
 def _triple(text: str) -> tuple[float, float, float]:
@@ -98,14 +62,61 @@ def _triple(text: str) -> tuple[float, float, float]:
     return vals  # type: ignore[return-value]
 
 
-def _with_overrides(sc, args: argparse.Namespace):
+@dataclass(frozen=True)
+class RunOptions:
+    """``nav run``: one field per flag (``ttutil.cli`` makes the parser)."""
+
+    scenario: str = option(
+        help="scenario TOML, or the bare name of a shipped one (demo, leg1_suitcase, ...)", positional=True
+    )
+    out: str = option(help="output folder (result.json, config.json, run.mcap)")
+    model: str | None = option(None, "nominal model checkpoint folder (default: the shipped models/nominal)")
+    residual: Literal["on", "off"] = option("on", "online residual learning (eq. 5, 8); off = nominal model only")
+    trailer: str | None = option(
+        None,
+        f"tow this trailer instead of the scenario's (one of: {', '.join(TRAILERS)})",
+        choices=tuple(TRAILERS),
+        metavar="NAME",
+    )
+    payload: float | None = option(None, "payload in kg instead of the scenario's payload_kg", metavar="KG")
+    payload_position: tuple[float, float, float] | None = option(
+        None,
+        "plate stack on the deck instead of the scenario's payload_position_m: x, y (m) from the "
+        "trailer's payload mount (x towards the hitch, y left), z (m) of its base above the mount",
+        parse=_triple,
+        metavar="X,Y,Z",
+    )
+    rerun: bool = option(False, "also write a Rerun recording run.rrd")
+    quiet: bool = option(False, "no progress bar, no progress lines on stderr")
+    robot: Literal["twin", "ros2"] = option(
+        "twin",
+        "twin: lock-step in process (default); ros2: wall-clock time against a ROS 2 robot "
+        "over DDS (e.g. python -m twin serve), see docs/ros2.md",
+    )
+    lost_after: float | None = option(
+        None,
+        "--robot ros2: no /odom for S wall seconds ends the run as robot_lost (default 0.4)",
+        metavar="S",
+    )
+
+    @property
+    def overriding(self) -> bool:
+        """The command line replaces one of the scenario's trailer, payload or payload position."""
+        return any(v is not None for v in (self.trailer, self.payload, self.payload_position))
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="python -m nav", description="Vehicle-trailer navigation stack (paper Sec. III-V).")
+    sub = p.add_subparsers(dest="cmd", metavar="{run,replay}", parser_class=_Parser)
+    add_options(sub.add_parser("run", help="run one scenario closed loop in the twin"), RunOptions)
+    sub.add_parser("replay", help="replay a recorded run (nav.recording.replay)", add_help=False)
+    return p
+
+
+def _with_overrides(sc: Scenario, args: RunOptions) -> Scenario:
     """The scenario with the command line's --trailer / --payload / --payload-position over the
     file's values, re-validated (rating, deck, start and goal footprints); the overrides are kept in
     ``Scenario.overrides`` (config.json records them). ScenarioError (one line) naming the flags."""
-    import dataclasses
-
-    from nav.scenario import ScenarioError, check_scenario_geometry
-
     ov: dict = {}
     if args.trailer is not None:
         ov["trailer"] = args.trailer
@@ -165,11 +176,9 @@ def _summary(res: dict) -> str:
     return "\n".join(lines)
 
 
-def cmd_run(args: argparse.Namespace) -> int:
+def cmd_run(args: RunOptions) -> int:
     """``nav run``; SIGINT/SIGTERM stop it cleanly (ttutil.shutdown): robot closed, the bag so far
     kept as run.partial.mcap, result.json says "interrupted", exit 130/143 (docs/reliability.md)."""
-    from ttutil.shutdown import Interrupted, graceful_shutdown
-
     out = Path(args.out)
     try:
         with graceful_shutdown():
@@ -180,8 +189,6 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def _interrupted_record(out: Path) -> str:
-    import json
-
     try:
         res = json.loads((out / "result.json").read_text())
     except (OSError, ValueError):
@@ -194,81 +201,95 @@ def _interrupted_record(out: Path) -> str:
     return f"{bag}, {out / 'result.json'} records it{prev}"
 
 
-def _cmd_run(args: argparse.Namespace, out: Path) -> int:
-    from nav.scenario import ScenarioError, load_scenario
-    from ttutil.outpath import OutputPathError, check_output_dir
-
-    overriding = any(v is not None for v in (args.trailer, args.payload, args.payload_position))
+def _cmd_run(args: RunOptions, out: Path) -> int:
+    """Check every input (scenario, --out, the robot's domain, the model) before anything runs."""
     try:
-        sc = _with_overrides(load_scenario(args.scenario, check_geometry=not overriding), args)
-    except ScenarioError as exc:
+        sc = _scenario(args)
+        _check_out(out)
+        if args.robot == "ros2":  # a bad ROS_DOMAIN_ID is bad input: one line, before any other
+            _check_dds_domain()
+        model = _model_dir(args)
+        if not args.quiet:  # loading torch and the model takes a few seconds: say so before
+            print(
+                f"nav: {sc.name}: {sc.trailer} ({sc.payload_kg:g} kg), model {model.name}; "
+                "loading the model, setting up the twin and the MPC",
+                file=sys.stderr,
+                flush=True,
+            )
+        progress.enable(not args.quiet)  # the model's load, the MPC's first compile, long planner searches say so
+        _load_model(model)
+    except _BadInput as exc:
         print(f"nav: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    try:
-        from nav.loop.runner import RUN_FILES, foreign_run_files
+    if args.robot == "ros2":
+        return _run_ros2(sc, out, model, args)
+    return _run_twin(sc, out, model, args)
 
+
+def _scenario(args: RunOptions) -> Scenario:
+    try:
+        return _with_overrides(load_scenario(args.scenario, check_geometry=not args.overriding), args)
+    except ScenarioError as exc:
+        raise _BadInput(str(exc)) from None
+
+
+def _check_out(out: Path) -> None:
+    try:
         check_output_dir(out, RUN_FILES)
     except OutputPathError as exc:
-        print(f"nav: --out: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        raise _BadInput(f"--out: {exc}") from None
     foreign = foreign_run_files(out) if out.is_dir() else []
     if foreign:  # a run replaces or removes its own earlier files only (docs/reliability.md)
-        print(
-            f"nav: --out {out}: {', '.join(foreign)} there {'was' if len(foreign) == 1 else 'were'} not written "
+        raise _BadInput(
+            f"--out {out}: {', '.join(foreign)} there {'was' if len(foreign) == 1 else 'were'} not written "
             "by a nav run (nav replay writes run.rrd beside the bag) and would be replaced or removed; "
-            "move it away or choose another --out",
-            file=sys.stderr,
+            "move it away or choose another --out"
         )
-        return EXIT_BAD_INPUT
 
-    if args.robot == "ros2":  # a bad ROS_DOMAIN_ID is bad input: one line, before any other
-        from ros2wire.dds import DdsError, domain_id
 
-        try:
-            domain_id()
-        except DdsError as exc:
-            print(f"nav: {exc}", file=sys.stderr)
-            return EXIT_BAD_INPUT
-    from training.paths import shipped_model_dir
-    from ttutil.resources import DataDirError
+def _check_dds_domain() -> None:
+    from ros2wire.dds import DdsError, domain_id  # lazy: the DDS binding is needed by --robot ros2 only
 
-    try:  # the model's folder, without importing torch (training.checkpoint does)
+    try:
+        domain_id()
+    except DdsError as exc:
+        raise _BadInput(str(exc)) from None
+
+
+def _model_dir(args: RunOptions) -> Path:
+    """The model's folder, checked without importing torch (training.checkpoint does)."""
+    try:
         model = Path(args.model) if args.model is not None else shipped_model_dir()
     except DataDirError as exc:
-        print(f"nav: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        raise _BadInput(str(exc)) from None
     if not (model / "model.json").is_file():
-        print(f"nav: --model {model}: not a model folder (no model.json there)", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    if not args.quiet:  # loading torch and the model takes a few seconds: say so before
-        print(
-            f"nav: {sc.name}: {sc.trailer} ({sc.payload_kg:g} kg), model {model.name}; "
-            "loading the model, setting up the twin and the MPC",
-            file=sys.stderr,
-            flush=True,
-        )
-    from ttutil import progress
+        raise _BadInput(f"--model {model}: not a model folder (no model.json there)")
+    return model
 
-    progress.enable(not args.quiet)  # the model's load, the MPC's first compile, long planner searches say so
-    # on a terminal a spinner covers the seconds torch takes to load (a log has the line above)
+
+def _load_model(model: Path) -> None:
+    """Load the checkpoint once to fail fast, before the twin is built; on a terminal a spinner
+    covers the seconds torch takes to load (a log has the line printed before)."""
     loading = (
         progress.Waiting(f"loading the model {model.name} (and torch)", prefix="nav: ", after_s=1.0)
         if sys.stderr.isatty()
         else contextlib.nullcontext()
     )
-    try:
-        with loading:
-            from training.checkpoint import CheckpointError, load_nominal
+    with loading:
+        from training.checkpoint import CheckpointError, load_nominal  # lazy: torch, seconds to import
 
-            load_nominal(model)  # fail fast, before the twin is built
-    except CheckpointError as exc:
-        print(f"nav: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    from nav.loop import run_scenario
+        try:
+            load_nominal(model)
+        except CheckpointError as exc:
+            raise _BadInput(str(exc)) from None
 
-    if args.robot == "ros2":
-        return _run_ros2(sc, out, model, args)
-    started = _now()
+
+def _run_twin(sc: Scenario, out: Path, model: Path, args: RunOptions) -> int:
+    """``--robot twin``: the loop in lock-step with the twin in this process."""
+    from nav.loop import run_scenario  # lazy: the stack (torch, CasADi) after the inputs are checked
+    from training.checkpoint import CheckpointError  # lazy: torch (already loaded by _load_model)
+
+    started = time.time()
     try:
         res = run_scenario(
             sc,
@@ -297,13 +318,13 @@ def _cmd_run(args: argparse.Namespace, out: Path) -> int:
     return EXIT_OK if res["success"] else EXIT_FAILED_RUN
 
 
-def _run_ros2(sc, out: Path, model: Path, args: argparse.Namespace) -> int:
+def _run_ros2(sc: Scenario, out: Path, model: Path, args: RunOptions) -> int:
     """``--robot ros2``: nav.loop.wallclock against the robot on DDS; SIGINT/SIGTERM stop it cleanly
     (zero command published, result.json says "interrupted", exit 128 + signal)."""
+    # lazy: the DDS binding and the wall-clock loop are needed by --robot ros2 only
     from nav.io.ros2_io import Ros2Config
     from nav.loop.wallclock import run_ros2
     from ros2wire.dds import DdsError
-    from ttutil.shutdown import graceful_shutdown
 
     lost = args.lost_after
     if lost is not None and not (math.isfinite(lost) and 0.05 <= lost <= 60.0):
@@ -323,8 +344,6 @@ def _run_ros2(sc, out: Path, model: Path, args: argparse.Namespace) -> int:
                 ros2_config=ros2_config,
             )
     except KeyboardInterrupt as exc:
-        from ttutil.shutdown import as_interrupted
-
         intr = as_interrupted(exc)
         where = out / "result.json"
         rec = _interrupted_record(out)
@@ -354,12 +373,6 @@ def _run_ros2(sc, out: Path, model: Path, args: argparse.Namespace) -> int:
     return EXIT_OK if res["success"] else EXIT_FAILED_RUN
 
 
-def _now() -> float:
-    import time
-
-    return time.time()
-
-
 def _written_since(path: Path, t0: float) -> bool:
     try:
         return path.stat().st_mtime >= t0 - 1.0
@@ -369,7 +382,7 @@ def _written_since(path: Path, t0: float) -> bool:
 
 def cmd_replay(argv: list[str]) -> int:
     try:
-        from nav.recording.replay import main as replay_main
+        from nav.recording.replay import main as replay_main  # lazy, optional: Rerun may not be installed
     except ImportError as exc:
         print(f"nav: replay is not available ({exc})", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -387,7 +400,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     args = _parser().parse_args(argv)
     if args.cmd == "run":
-        return cmd_run(args)
+        return cmd_run(options_from(RunOptions, args))
     _parser().print_help()
     return EXIT_BAD_INPUT
 

@@ -3,10 +3,19 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
 import sys
+from dataclasses import dataclass
+from typing import Any, Literal
 
 from datagen.io import DatasetError
+from ttutil.atomic import write_json_atomic
+from ttutil.cli import add_options, option, options_from
 from ttutil.helpfmt import DefaultsHelpFormatter
+from ttutil.outpath import check_output_file
+from ttutil.progress import Waiting
+from ttutil.shutdown import Interrupted, graceful_shutdown
 from twin import paper
 
 
@@ -22,40 +31,21 @@ class _OneLineParser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def _train_parser() -> argparse.ArgumentParser:
-    p = _OneLineParser(
-        prog="python -m training",
-        description="Train the nominal trailer model (paper Alg. 1). Evaluate a model: python -m training eval --help",
-    )
-    p.add_argument("--data", required=True, help="schema-v1 HDF5 dataset (python -m datagen)")
-    p.add_argument("--out", required=True, help="checkpoint folder to write (e.g. models/nominal)")
-    p.add_argument(
-        "--loss",
-        choices=("rolling", "single"),
-        default="rolling",
-        help="rolling (Alg. 1) or single-step teacher-forced",
-    )
-    p.add_argument("--n-f", type=int, default=paper.N_F, help=f"history frames n_f (paper: {paper.N_F})")
-    p.add_argument("--horizon", type=int, default=paper.HORIZON_N, help=f"rolling steps N (paper: {paper.HORIZON_N})")
-    p.add_argument("--epochs", type=int, default=None, help="max epochs (default from TrainConfig)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=1, help="torch CPU threads (1 is fastest for these tiny layers)")
-    p.add_argument("--no-ablations", action="store_true", help="skip the loss / history ablation runs")
-    p.add_argument("--quiet", action="store_true", help="no progress bars, one log line per epoch")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing checkpoint in --out")
-    return p
+@dataclass(frozen=True)
+class TrainOptions:
+    """``python -m training``: one field per flag (``ttutil.cli`` makes the parser)."""
 
-
-def _eval_parser() -> argparse.ArgumentParser:
-    p = _OneLineParser(
-        prog="python -m training eval",
-        description="Rolling RMSE of omega_zeta per step 1..N over every window of a dataset",
-    )
-    p.add_argument("--model", required=True, help="checkpoint folder")
-    p.add_argument("--data", required=True, help="schema-v1 HDF5 dataset")
-    p.add_argument("--out", required=True, help="JSON file to write")
-    p.add_argument("--horizon", type=_horizon, default=None, help="N in [1, 1000] (default: the model's)")
-    return p
+    data: str = option(help="schema-v1 HDF5 dataset (python -m datagen)")
+    out: str = option(help="checkpoint folder to write (e.g. models/nominal)")
+    loss: Literal["rolling", "single"] = option("rolling", "rolling (Alg. 1) or single-step teacher-forced")
+    n_f: int = option(paper.N_F, f"history frames n_f (paper: {paper.N_F})")
+    horizon: int = option(paper.HORIZON_N, f"rolling steps N (paper: {paper.HORIZON_N})")
+    epochs: int | None = option(None, "max epochs (default from TrainConfig)")
+    seed: int = option(0, "seed of the weights' initialisation and the batches")
+    threads: int = option(1, "torch CPU threads (1 is fastest for these tiny layers)")
+    no_ablations: bool = option(False, "skip the loss / history ablation runs")
+    quiet: bool = option(False, "no progress bars, one log line per epoch")
+    overwrite: bool = option(False, "replace an existing checkpoint in --out")
 
 
 def _horizon(text: str) -> int:
@@ -68,20 +58,40 @@ def _horizon(text: str) -> int:
     return n
 
 
+@dataclass(frozen=True)
+class EvalOptions:
+    """``python -m training eval``: one field per flag."""
+
+    model: str = option(help="checkpoint folder")
+    data: str = option(help="schema-v1 HDF5 dataset")
+    out: str = option(help="JSON file to write")
+    horizon: int | None = option(None, "N in [1, 1000] (default: the model's)", parse=_horizon)
+
+
+def _train_parser() -> argparse.ArgumentParser:
+    p = _OneLineParser(
+        prog="python -m training",
+        description="Train the nominal trailer model (paper Alg. 1). Evaluate a model: python -m training eval --help",
+    )
+    return add_options(p, TrainOptions)
+
+
+def _eval_parser() -> argparse.ArgumentParser:
+    p = _OneLineParser(
+        prog="python -m training eval",
+        description="Rolling RMSE of omega_zeta per step 1..N over every window of a dataset",
+    )
+    return add_options(p, EvalOptions)
+
+
 def _loading(what: str):
     """A spinner on a terminal while a slow import runs (nothing in a log: its lines follow soon)."""
-    import contextlib
-
-    from ttutil.progress import Waiting
-
     if not sys.stderr.isatty():
         return contextlib.nullcontext()
     return Waiting(what, prefix="training: ", after_s=1.0, force=True)
 
 
 def main(argv: list[str] | None = None) -> int:
-    from ttutil.shutdown import Interrupted, graceful_shutdown
-
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
         with graceful_shutdown():
@@ -94,39 +104,42 @@ def main(argv: list[str] | None = None) -> int:
 
 def _main(argv: list[str]) -> int:
     with _loading("loading torch"):  # a few seconds of silence otherwise, on a terminal
-        from training.checkpoint import CheckpointError
+        from training.checkpoint import CheckpointError  # lazy: torch, not needed for --help
     try:
         if argv[:1] == ["eval"]:
-            a = _eval_parser().parse_args(argv[1:])
-            from training.evaluate import evaluate_checkpoint
-            from ttutil.atomic import write_json_atomic
-            from ttutil.outpath import check_output_file
-
-            check_output_file(a.out, overwrite=True)  # a folder, device or unwritable folder: before work
-            doc = evaluate_checkpoint(a.model, a.data, a.horizon)
-            write_json_atomic(a.out, doc)
-            r = doc["rmse_omega"]
-            print(
-                f"{doc['windows']} windows; rolling RMSE omega step 1 {r[0]:.4f}, step {len(r)} {r[-1]:.4f} "
-                f"rad/s (std {doc['omega_std']:.4f}); wrote {a.out}"
-            )
-            return 0
-        a = _train_parser().parse_args(argv)
-        import dataclasses
-
-        from training.pipeline import run_training
-        from training.train import TrainConfig
-
-        kw = {"loss": a.loss, "n_f": a.n_f, "horizon": a.horizon, "seed": a.seed, "threads": a.threads}
-        if a.epochs is not None:
-            kw["max_epochs"] = a.epochs
-        cfg = dataclasses.replace(TrainConfig(), **kw)
-        run_training(a.data, a.out, cfg, ablations=not a.no_ablations, progress=not a.quiet, overwrite=a.overwrite)
-        return 0
+            return _evaluate(options_from(EvalOptions, _eval_parser().parse_args(argv[1:])))
+        return _train(options_from(TrainOptions, _train_parser().parse_args(argv)))
     except (DatasetError, CheckpointError, OSError, ValueError) as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(f"training: error: {msg}", file=sys.stderr)
         return 2
+
+
+def _evaluate(a: EvalOptions) -> int:
+    from training.evaluate import evaluate_checkpoint  # lazy: torch
+
+    check_output_file(a.out, overwrite=True)  # a folder, device or unwritable folder: before work
+    doc = evaluate_checkpoint(a.model, a.data, a.horizon)
+    write_json_atomic(a.out, doc)
+    r = doc["rmse_omega"]
+    print(
+        f"{doc['windows']} windows; rolling RMSE omega step 1 {r[0]:.4f}, step {len(r)} {r[-1]:.4f} "
+        f"rad/s (std {doc['omega_std']:.4f}); wrote {a.out}"
+    )
+    return 0
+
+
+def _train(a: TrainOptions) -> int:
+    # lazy: torch
+    from training.pipeline import run_training
+    from training.train import TrainConfig
+
+    kw: dict[str, Any] = {"loss": a.loss, "n_f": a.n_f, "horizon": a.horizon, "seed": a.seed, "threads": a.threads}
+    if a.epochs is not None:
+        kw["max_epochs"] = a.epochs
+    cfg = dataclasses.replace(TrainConfig(), **kw)
+    run_training(a.data, a.out, cfg, ablations=not a.no_ablations, progress=not a.quiet, overwrite=a.overwrite)
+    return 0
 
 
 if __name__ == "__main__":

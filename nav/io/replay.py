@@ -18,11 +18,15 @@ from __future__ import annotations
 
 import dataclasses
 import os
+from dataclasses import dataclass
 
 import numpy as np
 
+from datagen.io import Dataset, read_dataset
+from datagen.mcap_import import DEFAULT_DT_S, DEFAULT_MAX_GAP_S, import_bag, parse_topics
 from nav.io.types import Command, Observation
 from nav.io.validate import WireGate, check_observation
+from ros2wire import msgs as R
 from twin.state import IOMEGA, IZETA, hitch_angle, wrap_angle
 
 
@@ -30,16 +34,31 @@ class ReplayFinished(EOFError):
     """Raised by ``send`` when the log has no further step."""
 
 
-def _load(path: str | os.PathLike):
+@dataclass(frozen=True)
+class BagImportOptions:
+    """What :func:`datagen.mcap_import.import_bag` reads of its options, at the importer's defaults
+    (the values of ``import-mcap``'s flags left out): the standard topics and joint names, resampled
+    to the control period; trailer, payload, friction, terrain and seed from the bag itself."""
+
+    dt: float = DEFAULT_DT_S
+    max_gap: float = DEFAULT_MAX_GAP_S
+    zeta_from: str = "imu"
+    hitch_joint: str = R.HITCH_JOINT
+    steer_joint: str = R.STEER_JOINT
+    trailer: str | None = None
+    payload: float | None = None
+    params_json: str | None = None
+    friction: float | None = None
+    terrain: str | None = None
+    seed: int | None = None
+
+
+def _load(path: str | os.PathLike) -> Dataset:
     """Dataset from an .h5 file or a one-trajectory Dataset from an .mcap bag (one-line errors)."""
-    from datagen.io import Dataset, read_dataset
-
     if str(path).lower().endswith(".mcap"):
-        from datagen.mcap_import import build_parser, import_bag, parse_topics
-
-        args = build_parser().parse_args([str(path), "--out", os.devnull])
-        traj = import_bag(os.fspath(path), args, parse_topics(None))  # McapImportError (one line) on a bad bag
-        return Dataset(dt_s=float(args.dt), config={"source": str(path)}, trajectories=[traj])
+        opts = BagImportOptions()
+        traj = import_bag(os.fspath(path), opts, parse_topics(None))  # type: ignore[arg-type]  # McapImportError
+        return Dataset(dt_s=float(opts.dt), config={"source": str(path)}, trajectories=[traj])
     return read_dataset(path)  # DatasetError (one line) on a bad file
 
 
