@@ -19,6 +19,7 @@ from nav.loop import run_scenario
 from nav.loop.reference import PathTracker, reference_speed, sample_reference, yaw_near
 from nav.loop.result import RESULT_KEYS
 from nav.loop.stack import SolveResult
+from nav.planner import Path
 from nav.scenario import parse_scenario
 from twin.state import IOMEGA, IPSI, IX, IY, IZETA, hitch_angle
 
@@ -93,9 +94,15 @@ class KinematicIO:
 
 
 class StandInStack:
-    """Straight-line planner, pure-pursuit "MPC"; optionally failing solves or no path."""
+    """Straight-line planner, pure-pursuit "MPC"; optionally failing solves or no path.
+    A :class:`nav.loop.stack.Stack` (the members the loop uses), without perception."""
 
     n_f, N, dt_s = 3, 30, 0.1
+    params = PARAMS
+    codegen_s, codegen_compiled = 0.0, False
+    n_obstacles = 0
+    obstacle_velocities = np.zeros((0, 2))
+    plan_expansion_cap = None
 
     def __init__(self, plan_ok=True, fail_ticks=(), speed=0.8):
         self.plan_ok, self.fail_ticks, self.speed = plan_ok, set(fail_ticks), speed
@@ -103,8 +110,9 @@ class StandInStack:
         self.plans = 0
         self.s_e = 0
         self.sigma_w = 0.0
-        self.n_obstacles = 0
         self.hist_shapes = []
+        self.plan_failure = ""
+        self.last_plan_expansions = 0
 
     def perceive(self, scan, state):
         return np.zeros((0, 3))
@@ -112,16 +120,19 @@ class StandInStack:
     def grid(self):
         return None
 
-    def plan(self, grid, start, goal, zeta):
+    def plan(self, grid, start, goal, zeta, wall_budget_s=None, movers=None, start_speed_m_s=0.0):
         self.plans += 1
         if not self.plan_ok:
+            self.plan_failure = "no path (stand-in)"
             return None
         n = max(int(np.hypot(goal[0] - start[0], goal[1] - start[1]) / 0.1), 2)
         s = np.linspace(0.0, 1.0, n)
         yaw = math.atan2(goal[1] - start[1], goal[0] - start[0])
-        return np.stack(
+        poses = np.stack(
             [start[0] + s * (goal[0] - start[0]), start[1] + s * (goal[1] - start[1]), np.full(n, yaw)], axis=1
         )
+        length = float(np.hypot(goal[0] - start[0], goal[1] - start[1]))
+        return Path(poses, length, length / (n - 1), None, np.zeros(n), 0, 0.0, False)
 
     def path_blocked(self, poses, grid, from_index):
         return False
@@ -132,7 +143,7 @@ class StandInStack:
     def residual_observe(self, state, u):
         pass
 
-    def solve(self, x_hist, u_hist, ref, speeds, x_ter, obstacles):
+    def solve(self, x_hist, u_hist, ref, speeds, x_ter, obstacles, direction=1):
         self.hist_shapes.append((x_hist.shape, u_hist.shape, ref.shape, x_ter.shape))
         self.tick += 1
         if self.tick in self.fail_ticks:
@@ -253,7 +264,7 @@ def test_collision_ends_the_run(tmp_path):
 
 def test_stack_error_is_recorded_then_raised(tmp_path):
     class Broken(StandInStack):
-        def solve(self, *a):
+        def solve(self, *a, **kw):
             raise FloatingPointError("nan in the QP")
 
     with pytest.raises(FloatingPointError):
@@ -329,7 +340,6 @@ def test_one_time_setup_and_mpc_codegen_stay_out_of_wall_time_and_realtime_facto
     and realtime_factor cover the loop only; the build is reported as setup_s / mpc_codegen_s."""
     from pathlib import Path
 
-    import nav.loop.stack as stack_mod
     from nav.loop import runner
 
     clock = {"t": 1000.0}
@@ -345,7 +355,7 @@ def test_one_time_setup_and_mpc_codegen_stay_out_of_wall_time_and_realtime_facto
             self.codegen_s, self.codegen_compiled = 100.0, True
 
     monkeypatch.setattr(runner, "_now", now)
-    monkeypatch.setattr(stack_mod, "NavStack", CompilingStack)
+    monkeypatch.setattr(runner, "NavStack", CompilingStack)  # the stack the runner builds
     model = Path(__file__).resolve().parents[1] / "models" / "nominal"
     import dataclasses
 

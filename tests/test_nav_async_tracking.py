@@ -32,18 +32,22 @@ class _Path:
 
 
 class _Stack:
-    """Counts searches; the n-th search reports ``expansions[n]`` node expansions."""
+    """Counts searches; the n-th search reports ``expansions[n]`` node expansions (the planning
+    members of :class:`nav.loop.stack.Stack`)."""
 
     def __init__(self, expansions, release: threading.Event | None = None) -> None:
         self.expansions, self.release, self.calls = list(expansions), release, []
+        self.last_plan_expansions = 0
 
     plan_failure = "none"
+    plan_expansion_cap = None
 
     def plan(self, grid, pose, goal, zeta, wall_budget_s=None):
         self.calls.append(wall_budget_s)
         if self.release is not None:  # a long search: it ends when the test says so
             assert self.release.wait(timeout=60.0), "the test never released the search"
         n = self.expansions[len(self.calls) - 1]
+        self.last_plan_expansions = max(n, 0)
         return _Path(n) if n >= 0 else None
 
 

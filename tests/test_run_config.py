@@ -111,7 +111,7 @@ def test_a_hand_made_config_that_disagrees_is_refused_not_patched():
 def test_config_json_is_the_config_the_stack_ran(tmp_path, monkeypatch):
     """A real run (twin + NavStack, 1.5 s): the stack's components hold exactly config.json's values."""
     import nav.loop.stack as stack_mod
-    from nav.loop import run_scenario
+    from nav.loop import run_scenario, runner
 
     built = []
 
@@ -120,7 +120,7 @@ def test_config_json_is_the_config_the_stack_ran(tmp_path, monkeypatch):
             super().__init__(*a, **k)
             built.append(self)
 
-    monkeypatch.setattr(stack_mod, "NavStack", Spy)
+    monkeypatch.setattr(runner, "NavStack", Spy)  # the stack the runner builds
     sc = dataclasses.replace(
         load_scenario(REPO / "scenarios" / "ci_short.toml"),
         time_limit_s=1.5,

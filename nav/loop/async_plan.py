@@ -25,10 +25,15 @@ import math
 import threading
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ttutil.progress import Waiting
+
+if TYPE_CHECKING:  # types only: the planner package imports its search at import time
+    from nav.loop.stack import Stack
+    from nav.planner import Path, PlannerConfig
 
 # a search longer than this says so on stderr (ttutil.progress, on in nav run): the lock-step twin
 # waits for it with the world paused, so a long one is a silent stop otherwise
@@ -40,7 +45,7 @@ class PlanOutcome:
     """A finished search, handed to the loop at its delivery tick."""
 
     request_tick: int
-    path: object | None  # the planner's Path (or a (K, 3) array of poses), None on failure
+    path: Path | None  # the planner's path, None on failure
     failure: str  # why there is no path ("" on success)
     expansions: int
     plan_ms: float  # wall time of the search itself (for the timing report only)
@@ -48,35 +53,27 @@ class PlanOutcome:
     deliver_tick: int = 0
 
 
-def _expansions(stack, path) -> int:
-    n = getattr(path, "expansions", None)
-    if n is None:
-        n = getattr(getattr(stack, "planner", None), "last_expansions", 0)
-    return int(n or 0)
-
-
 def _run_search(
-    stack, grid, pose, goal, zeta, wall_budget_s: float | None, movers=None
-) -> tuple[object | None, str, int, float]:
+    stack: Stack, grid, pose, goal, zeta, wall_budget_s: float | None, movers=None
+) -> tuple[Path | None, str, int, float]:
     t0 = time.perf_counter()
     kw: dict = {} if wall_budget_s is None else {"wall_budget_s": wall_budget_s}
     if movers is not None:  # (moving obstacles, start speed): only passed when there are any
         kw["movers"], kw["start_speed_m_s"] = movers
-    cap = getattr(getattr(getattr(stack, "planner", None), "cfg", None), "max_expansions", None)
+    cap = stack.plan_expansion_cap
     cap_text = "" if cap is None else f", up to {cap} expansions"
     with Waiting(f"planning: a long hybrid-A* search{cap_text}", after_s=LONG_SEARCH_S, prefix="nav: ", done="search"):
         path = stack.plan(grid, pose, goal, zeta, **kw)
     ms = (time.perf_counter() - t0) * 1e3
-    poses = getattr(path, "poses", path)
-    ok = poses is not None and len(poses) >= 1
-    failure = "" if ok else str(getattr(stack, "plan_failure", "") or "no path")
-    return (path if ok else None), failure, _expansions(stack, path), ms
+    ok = path is not None and len(path.poses) >= 1
+    failure = "" if ok else (stack.plan_failure or "no path")
+    return (path if ok else None), failure, int(stack.last_plan_expansions), ms
 
 
 class LockstepPlanner:
     """Deterministic asynchronous planning for a lock-step robot (see the module docstring)."""
 
-    def __init__(self, stack, expansions_per_tick: int) -> None:
+    def __init__(self, stack: Stack, expansions_per_tick: int) -> None:
         if expansions_per_tick < 1:
             raise ValueError(f"expansions_per_tick must be >= 1, got {expansions_per_tick}")
         self.stack = stack
@@ -121,7 +118,7 @@ class LockstepPlanner:
 class ThreadPlanner:
     """Planning in a worker thread for a robot on a wall clock (see the module docstring)."""
 
-    def __init__(self, stack, wall_budget_s: float) -> None:
+    def __init__(self, stack: Stack, wall_budget_s: float) -> None:
         self.stack = stack
         self.wall_budget_s = float(wall_budget_s)
         self._thread: threading.Thread | None = None
@@ -182,9 +179,9 @@ def _snapshot(tick: int, grid, pose: np.ndarray, goal: np.ndarray, zeta_rad: flo
     return int(tick), grid, pose_c, goal_c, float(zeta_rad), movers
 
 
-def make_planner_executor(stack, planner_cfg, realtime: bool):
+def make_planner_executor(stack: Stack, planner_cfg: PlannerConfig, realtime: bool) -> LockstepPlanner | ThreadPlanner:
     """The executor for this robot: threads on a wall clock, lock-step otherwise."""
-    mode = getattr(planner_cfg, "async_mode", "auto")
+    mode = planner_cfg.async_mode
     if mode == "thread" or (mode == "auto" and realtime):
         return ThreadPlanner(stack, float(planner_cfg.time_budget_s))
     return LockstepPlanner(stack, int(planner_cfg.expansions_per_tick))

@@ -23,9 +23,12 @@ import contextlib
 import json
 import math
 import os
+import shutil
 import sys
+import tempfile
 import time
 from collections import deque
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -33,15 +36,22 @@ import numpy as np
 
 from nav.config import RunConfig, resolve_config
 from nav.io.recorders import RecordingIO
+from nav.io.twin_io import TwinIO
 from nav.io.types import Command, Observation, PlanInfo, Recorder, RobotIO, RobotLost
 from nav.loop.async_plan import make_planner_executor
 from nav.loop.judge import Judge
 from nav.loop.planning import PathManager
 from nav.loop.result import TickTimes, order_result, stats_ms
+from nav.loop.stack import NavStack, Stack
+from nav.recording import MCAP_NAME, RRD_NAME, open_recorders
 from nav.recording.scene import scene_info
+from training.paths import shipped_model_dir
 from ttutil.atomic import write_json_atomic
-from ttutil.outpath import check_output_dir
-from ttutil.shutdown import as_interrupted, graceful_shutdown
+from ttutil.outpath import check_output_dir, file_kind
+from ttutil.progress import Waiting
+from ttutil.shutdown import Interrupted, as_interrupted, graceful_shutdown
+from twin.geometry import vehicle_pose_from_trailer_pose
+from twin.params import SystemParams, system_params
 from twin.state import IDELTA, INPUT_DIM, IV, STATE_DIM
 
 # The clock of the run's wall time (a module attribute so tests can drive it).
@@ -52,12 +62,8 @@ def make_recorder(out_dir: Path, rerun: bool, meta: dict[str, Any], params=None)
     """The run's recorders (nav.recording): MCAP always (out_dir/run.mcap), Rerun with ``rerun``
     (out_dir/run.rrd). ``meta`` (scenario, trailer, payload_kg, ...) goes into the bag's run info.
     Returns ``(recorder, {"mcap": path[, "rrd": path]})``."""
-    from nav.recording import MCAP_NAME, RRD_NAME, open_recorders
-
     out = Path(out_dir)
     if params is None:
-        from twin.params import system_params
-
         params = system_params(meta["trailer"], float(meta.get("payload_kg", 0.0)))
     rec = open_recorders(out, params, mcap=True, rerun=rerun, run_info=meta)
     files = {"mcap": str(out / MCAP_NAME)}
@@ -95,8 +101,6 @@ def earlier_run_outputs(out: Path) -> set[str]:
 def foreign_run_files(out: Path) -> list[str]:
     """The run's file names present in ``out`` that no earlier nav run there wrote (see
     :func:`earlier_run_outputs`): a new run would replace or remove them."""
-    from ttutil.outpath import file_kind
-
     ours = earlier_run_outputs(out)
     return [n for n in RUN_FILES if file_kind(out / n) == "regular file" and n not in ours]
 
@@ -109,7 +113,7 @@ def run_scenario(
     rerun: bool = False,
     io: RobotIO | None = None,
     *,
-    stack=None,
+    stack: Stack | None = None,
     recorder: Recorder | None = None,
     progress: bool = False,
     summary: bool = False,
@@ -119,8 +123,8 @@ def run_scenario(
     ``model_dir``: default the shipped model (:func:`training.paths.shipped_model_dir`).
     ``io``: any :class:`RobotIO` (default: :class:`nav.io.TwinIO` on ``scenario.twin_config()``);
     it is always closed on the way out (also on error and interruption). ``stack``: a prebuilt
-    :class:`nav.loop.stack.NavStack` (tests); ``recorder`` replaces the default MCAP/Rerun
-    recorders. Returns the result dict (docs/architecture.md keys first).
+    :class:`nav.loop.stack.Stack` (default a :class:`NavStack` on the model); ``recorder``
+    replaces the default MCAP/Rerun recorders. Returns the result dict (docs/architecture.md keys first).
 
     Outputs (docs/reliability.md): a run that the judge ended (success or a judged failure) renames
     its bag into place, then writes config.json and result.json (last). A run stopped by SIGINT /
@@ -130,13 +134,44 @@ def run_scenario(
     ``failure_reason`` "interrupted" / "error". Bad input (an unusable ``out_dir``, a checkpoint
     for another robot, a bad ``[nav.*]`` override) raises before anything is written.
     """
-    from training.paths import shipped_model_dir
-
     if model_dir is None:
         model_dir = shipped_model_dir()
     out = check_output_dir(out_dir, RUN_FILES)
     with graceful_shutdown():  # SIGTERM takes the same path as Ctrl-C, also for library callers
         return _run_scenario(scenario, out, model_dir, residual, rerun, io, stack, recorder, progress, summary)
+
+
+@dataclass
+class _Setup:
+    """What one run is built from: the robot, its parameters, the resolved config, the stack, the
+    recorder (``own_recorder``: the default MCAP/Rerun one, whose earlier files this run may remove)."""
+
+    io: RobotIO
+    params: SystemParams
+    cfg: RunConfig
+    stack: Stack
+    recorder: Recorder
+    own_recorder: bool
+
+
+@dataclass
+class _Ending:
+    """How the loop ended beyond the judge's verdict: an error line, the exception to re-raise
+    after the run is on record (a crash), or the interruption (SIGINT/SIGTERM)."""
+
+    error: str = ""
+    raised: BaseException | None = None
+    interrupted: Interrupted | None = None
+
+    @property
+    def clean(self) -> bool:
+        """The judge ended the run: its bag is complete."""
+        return self.raised is None and self.interrupted is None
+
+    def interrupt(self, exc: KeyboardInterrupt, judge: Judge) -> None:
+        self.interrupted = as_interrupted(exc)
+        self.error = self.interrupted.message()
+        judge.fail("interrupted")
 
 
 def _run_scenario(
@@ -146,141 +181,39 @@ def _run_scenario(
     residual: bool,
     rerun: bool,
     io: RobotIO | None,
-    stack,
+    stack: Stack | None,
     recorder: Recorder | None,
     progress: bool,
     summary: bool = False,
 ) -> dict:
-    from twin.geometry import vehicle_pose_from_trailer_pose
-
+    """Set up, drive the loop until the judge ends it, finish the recordings, write the record."""
     setup0 = _now()  # one-time setup (robot, model, MPC code generation/compile, recorders) ...
     files: dict[str, str] = {"result": str(out / RESULT_NAME), "config": str(out / CONFIG_NAME)}
-    cfg: RunConfig | None = None
-    try:
-        if io is None:
-            from nav.io.twin_io import TwinIO
-
-            io = TwinIO(scenario.twin_config())
-        params = getattr(io, "params", None)
-        if params is None:
-            from twin.params import system_params
-
-            params = system_params(scenario.trailer, scenario.payload_kg)
-        # n_f and dt_s are the model's: read from the checkpoint, or from a prebuilt stack (tests)
-        n_f_dt = (None, None) if stack is None else (int(stack.n_f), float(stack.dt_s))
-        cfg = resolve_config(
-            scenario, Path(model_dir), residual, rerun, params, model_n_f=n_f_dt[0], model_dt_s=n_f_dt[1]
-        )
-        if stack is None:
-            from nav.loop.stack import NavStack
-            from training.compat import check_checkpoint_robot
-
-            check_checkpoint_robot(model_dir, params)  # a model made for another vehicle: refused
-            stack = NavStack(params, cfg, str(model_dir), residual_on=residual)
-        out.mkdir(parents=True, exist_ok=True)
-        meta = {
-            "scenario": scenario.name,
-            "trailer": scenario.trailer,
-            "payload_kg": scenario.payload_kg,
-            "friction": scenario.friction,
-            "terrain": scenario.terrain,
-            "seed": scenario.seed,
-            "residual": bool(residual),
-            "model_dir": str(model_dir),
-            # start, goal and the TRUE static obstacles, for the recordings' ground-truth layer
-            "scene": scene_info(scenario),
-        }
-        default_recorder = recorder is None
-        if recorder is None:
-            recorder, rec_files = make_recorder(out, rerun, meta, params)
-            files.update(rec_files)
-    except KeyboardInterrupt as exc:  # stopped while building the twin / stack: on record, no bag
-        _close_quietly(io)
-        if cfg is not None or out.is_dir():
-            moved = _move_earlier_run_aside(out)
-            result = _setup_result(
-                scenario, residual, model_dir, as_interrupted(exc).message(), _now() - setup0, files, moved
-            )
-            _write_run_record(out, cfg, result)
-        raise
-    except BaseException:
-        _close_quietly(io)
-        raise
-
-    rio = RecordingIO(io, recorder)
-    goal_f = np.asarray(
-        vehicle_pose_from_trailer_pose(np.array([scenario.goal.x, scenario.goal.y, scenario.goal.yaw]), params),
-        dtype=float,
-    )
+    run = _set_up(scenario, out, model_dir, residual, rerun, io, stack, recorder, files, setup0)
     judge = Judge(
-        params, np.array([scenario.goal.x, scenario.goal.y]), scenario.goal.tolerance_m, scenario.time_limit_s, cfg.loop
+        run.params,
+        np.array([scenario.goal.x, scenario.goal.y]),
+        scenario.goal.tolerance_m,
+        scenario.time_limit_s,
+        run.cfg.loop,
     )
-    executor = make_planner_executor(stack, cfg.planner, realtime=bool(getattr(io, "realtime", False)))
-    paths = PathManager(cfg.loop, goal_f, stack.dt_s, executor, reverse_speed_m_s=cfg.planner.reverse_speed_m_s)
-    loop = _Loop(stack, rio, recorder, paths, cfg)
+    loop = _Loop(run.stack, RecordingIO(run.io, run.recorder), run.recorder, _paths(scenario, run), run.cfg)
     wall0 = _now()  # ... is reported as setup_s, apart from the run's wall_s and realtime_factor
-    setup_s = wall0 - setup0
-    error, raised, interrupted = "", None, None
-    try:
-        try:
-            loop.run(judge, _progress(progress, scenario))
-        except RobotLost as exc:  # a live robot went silent (or sent bad data): a run outcome, not a crash
-            error = str(exc).splitlines()[0] if str(exc) else "robot lost"
-            judge.fail(getattr(exc, "failure_reason", "robot_lost"))  # nav.io.validate.InputFault names the input
-        except Exception as exc:  # a crash of the stack or the robot ends the run as a failure
-            error = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
-            judge.fail("error")
-            raised = exc
-    except KeyboardInterrupt as exc:  # Interrupted (SIGINT/SIGTERM): on record, then raised; no bag kept
-        interrupted = as_interrupted(exc)
-        error = interrupted.message()
-        judge.fail("interrupted")
-    finally:
-        try:
-            rio.close()  # first: a live robot gets its zero command before the recording is finished
-            loop.paths.close()  # a planner thread still searching is waited for (bounded)
-        except Exception as exc:  # noqa: BLE001 - keep the first error; report this one too
-            error = error or f"robot close failed: {type(exc).__name__}: {exc}"
-            if raised is None and interrupted is None:
-                raised = exc
-                judge.fail("error")
-    removed: list[str] = []
-    try:
-        if raised is None and interrupted is None:
-            with _tty_wait("writing the recordings", progress):
-                recorder.close()  # the judge ended the run: the bag is complete, rename it into place
-            stale = (
-                (("run.rrd",) if not rerun else ()) + (("summary.png",) if not summary else ()) + (PARTIAL_MCAP_NAME,)
-            )
-            for name in (n for n in stale if default_recorder and n in earlier_run_outputs(out)):
-                (out / name).unlink(missing_ok=True)  # the earlier run's, not this run's (result.json says so)
-                removed.append(str(out / name))
-        elif interrupted is not None and hasattr(recorder, "keep_partial"):
-            kept = recorder.keep_partial(out / PARTIAL_MCAP_NAME)  # the bag so far, never as run.mcap
-            if kept is not None:
-                files["partial_mcap"] = str(kept)
-        else:
-            _abort_recorder(recorder)
-    except KeyboardInterrupt as exc:  # a signal while the bag was being finished: it was aborted
-        _abort_recorder(recorder)
-        interrupted = as_interrupted(exc)
-        error = interrupted.message()
-        judge.fail("interrupted")
-
+    ending = _drive(loop, judge, _progress(progress, scenario))
+    removed = _finish_recordings(run, ending, judge, out, rerun, summary, progress, files)
     moved = None
-    if raised is not None or interrupted is not None:
+    if not ending.clean:  # no bag kept: an earlier complete run is moved aside, never mixed in
         moved = _move_earlier_run_aside(out)
         for k in ("mcap", "rrd"):
             files.pop(k, None)
     wall_s = _now() - wall0
-    # the MPC's one-time code generation + compile (or cached-library load) is part of setup_s
-    setup = {
-        "setup_s": float(setup_s),
-        "mpc_codegen_s": float(getattr(stack, "codegen_s", 0.0)),
-        "mpc_compiled": bool(getattr(stack, "codegen_compiled", False)),
+    setup = {  # the MPC's one-time code generation + compile (or cached-library load) is part of setup_s
+        "setup_s": float(wall0 - setup0),
+        "mpc_codegen_s": float(run.stack.codegen_s),
+        "mpc_compiled": bool(run.stack.codegen_compiled),
     }
-    result = _result(scenario, judge, loop, residual, model_dir, error, wall_s, files, setup)
-    extras = getattr(io, "result_extras", None)  # e.g. nav.loop.wallclock's deadline/stale counts
+    result = _result(scenario, judge, loop, residual, model_dir, ending.error, wall_s, files, setup)
+    extras = getattr(run.io, "result_extras", None)  # optional RobotIO member: wallclock's, a replay's wire
     if callable(extras):
         result.update(extras())
     if moved is not None:
@@ -289,20 +222,161 @@ def _run_scenario(
         result["removed"] = removed
     if summary and "mcap" in files:  # summary.png from the finished bag (nav.recording.summary)
         with _tty_wait("drawing summary.png", progress):
-            _write_summary(out, params, result)
-    _write_run_record(out, cfg, result)
-    if interrupted is not None:
-        raise interrupted
-    if raised is not None:
-        raise raised  # the failed run is on record; the caller still sees the error
+            _write_summary(out, run.params, result)
+    _write_run_record(out, run.cfg, result)
+    if ending.interrupted is not None:
+        raise ending.interrupted
+    if ending.raised is not None:
+        raise ending.raised  # the failed run is on record; the caller still sees the error
     return result
+
+
+def _set_up(
+    scenario,
+    out: Path,
+    model_dir,
+    residual: bool,
+    rerun: bool,
+    io: RobotIO | None,
+    stack: Stack | None,
+    recorder: Recorder | None,
+    files: dict[str, str],
+    setup0: float,
+) -> _Setup:
+    """The robot (default the twin), the config resolved against the model, the stack and the
+    recorders. Interrupted here, the run is on record (no bag) and the robot closed; any other
+    error closes the robot and propagates (bad input: nothing written)."""
+    cfg: RunConfig | None = None
+    try:
+        if io is None:
+            io = TwinIO(scenario.twin_config())
+        params = getattr(io, "params", None)  # optional RobotIO member: the twin's and a replay's own
+        if params is None:
+            params = system_params(scenario.trailer, scenario.payload_kg)
+        # n_f and dt_s are the model's: read from the checkpoint, or from a prebuilt stack (tests)
+        n_f, dt_s = (None, None) if stack is None else (int(stack.n_f), float(stack.dt_s))
+        cfg = resolve_config(scenario, Path(model_dir), residual, rerun, params, model_n_f=n_f, model_dt_s=dt_s)
+        if stack is None:
+            from training.compat import check_checkpoint_robot  # lazy: torch (training.checkpoint)
+
+            check_checkpoint_robot(model_dir, params)  # a model made for another vehicle: refused
+            stack = NavStack(params, cfg, str(model_dir), residual_on=residual)  # imports torch, CasADi
+        out.mkdir(parents=True, exist_ok=True)
+        own_recorder = recorder is None
+        if recorder is None:
+            recorder, rec_files = make_recorder(out, rerun, _run_info(scenario, residual, model_dir), params)
+            files.update(rec_files)
+        return _Setup(io, params, cfg, stack, recorder, own_recorder)
+    except KeyboardInterrupt as exc:  # stopped while building the twin / stack: on record, no bag
+        _close_quietly(io)
+        if cfg is not None or out.is_dir():
+            moved = _move_earlier_run_aside(out)
+            message = as_interrupted(exc).message()
+            result = _setup_result(scenario, residual, model_dir, message, _now() - setup0, files, moved)
+            _write_run_record(out, cfg, result)
+        raise
+    except BaseException:
+        _close_quietly(io)
+        raise
+
+
+def _run_info(scenario, residual: bool, model_dir) -> dict[str, Any]:
+    """The bag's run info (scenario, trailer, payload, ...)."""
+    return {
+        "scenario": scenario.name,
+        "trailer": scenario.trailer,
+        "payload_kg": scenario.payload_kg,
+        "friction": scenario.friction,
+        "terrain": scenario.terrain,
+        "seed": scenario.seed,
+        "residual": bool(residual),
+        "model_dir": str(model_dir),
+        # start, goal and the TRUE static obstacles, for the recordings' ground-truth layer
+        "scene": scene_info(scenario),
+    }
+
+
+def _paths(scenario, run: _Setup) -> PathManager:
+    """The path manager towards the vehicle's goal pose (the trailer's goal moved forward), with the
+    planner beside the loop: in a thread on a wall clock, in lock step otherwise."""
+    goal_f = np.asarray(
+        vehicle_pose_from_trailer_pose(np.array([scenario.goal.x, scenario.goal.y, scenario.goal.yaw]), run.params),
+        dtype=float,
+    )
+    realtime = bool(getattr(run.io, "realtime", False))  # optional RobotIO member: a wall-clock robot's
+    executor = make_planner_executor(run.stack, run.cfg.planner, realtime=realtime)
+    return PathManager(
+        run.cfg.loop, goal_f, run.stack.dt_s, executor, reverse_speed_m_s=run.cfg.planner.reverse_speed_m_s
+    )
+
+
+def _drive(loop: _Loop, judge: Judge, bar) -> _Ending:
+    """Run the loop until the judge ends it; a lost robot, a crash or a signal is a judged failure.
+    The robot is closed on the way out (its zero command first), then the planner thread."""
+    ending = _Ending()
+    try:
+        try:
+            loop.run(judge, bar)
+        except RobotLost as exc:  # a live robot went silent (or sent bad data): a run outcome, not a crash
+            ending.error = str(exc).splitlines()[0] if str(exc) else "robot lost"
+            judge.fail(getattr(exc, "failure_reason", "robot_lost"))  # nav.io.validate.InputFault names the input
+        except Exception as exc:  # a crash of the stack or the robot ends the run as a failure
+            ending.error = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
+            judge.fail("error")
+            ending.raised = exc
+    except KeyboardInterrupt as exc:  # Interrupted (SIGINT/SIGTERM): on record, then raised; no bag kept
+        ending.interrupt(exc, judge)
+    finally:
+        try:
+            loop.rio.close()  # first: a live robot gets its zero command before the recording is finished
+            loop.paths.close()  # a planner thread still searching is waited for (bounded)
+        except Exception as exc:  # noqa: BLE001 - keep the first error; report this one too
+            ending.error = ending.error or f"robot close failed: {type(exc).__name__}: {exc}"
+            if ending.clean:
+                ending.raised = exc
+                judge.fail("error")
+    return ending
+
+
+def _finish_recordings(
+    run: _Setup,
+    ending: _Ending,
+    judge: Judge,
+    out: Path,
+    rerun: bool,
+    summary: bool,
+    progress: bool,
+    files: dict[str, str],
+) -> list[str]:
+    """A judged run renames its bag into place and removes the earlier run's files it did not
+    write again; an interrupted one keeps its bag so far as run.partial.mcap; a crashed one none.
+    Returns the removed files."""
+    recorder, removed = run.recorder, []
+    try:
+        if ending.clean:
+            with _tty_wait("writing the recordings", progress):
+                recorder.close()  # the judge ended the run: the bag is complete, rename it into place
+            stale = (
+                (("run.rrd",) if not rerun else ()) + (("summary.png",) if not summary else ()) + (PARTIAL_MCAP_NAME,)
+            )
+            for name in (n for n in stale if run.own_recorder and n in earlier_run_outputs(out)):
+                (out / name).unlink(missing_ok=True)  # the earlier run's, not this run's (result.json says so)
+                removed.append(str(out / name))
+        elif ending.interrupted is not None and hasattr(recorder, "keep_partial"):  # optional Recorder member
+            kept = recorder.keep_partial(out / PARTIAL_MCAP_NAME)  # the bag so far, never as run.mcap
+            if kept is not None:
+                files["partial_mcap"] = str(kept)
+        else:
+            _abort_recorder(recorder)
+    except KeyboardInterrupt as exc:  # a signal while the bag was being finished: it was aborted
+        _abort_recorder(recorder)
+        ending.interrupt(exc, judge)
+    return removed
 
 
 def _tty_wait(what: str, progress: bool):
     """With progress on a terminal, a spinner while the run's files are finished (a second or two);
     in a log nothing (the summary follows)."""
-    from ttutil.progress import Waiting
-
     if not (progress and sys.stderr.isatty()):
         return contextlib.nullcontext()
     return Waiting(what, prefix="nav: ", after_s=1.0, force=True)
@@ -311,7 +385,7 @@ def _tty_wait(what: str, progress: bool):
 def _write_summary(out: Path, params, result: dict) -> None:
     """``summary.png`` beside the bag, named in ``outputs``; a failure to draw is a note in the result
     (``summary_error``), never a failed run."""
-    from nav.recording.summary import SUMMARY_NAME, write_run_summary
+    from nav.recording.summary import SUMMARY_NAME, write_run_summary  # lazy: matplotlib
 
     try:
         result["outputs"]["summary"] = str(write_run_summary(out / "run.mcap", out / SUMMARY_NAME, params, result))
@@ -341,11 +415,6 @@ def _move_earlier_run_aside(out: Path) -> Path | None:
     """If ``out`` holds an earlier complete run (a run.mcap), move its files intact into
     ``out/previous/`` (replacing an older one there) so they are never mixed with this run's
     record. Returns the folder, or None when there was nothing to keep."""
-    import shutil
-    import tempfile
-
-    from ttutil.outpath import file_kind
-
     if file_kind(out / "run.mcap") != "regular file" or file_kind(out / PREVIOUS_DIR) not in (None, "folder"):
         return None
     tmp = Path(tempfile.mkdtemp(dir=out, prefix=f".{PREVIOUS_DIR}.", suffix=".tmp"))
@@ -408,7 +477,7 @@ def _setup_result(
 class _Loop:
     """The tick: observe -> perception -> residual -> (re)plan -> MPC -> command."""
 
-    def __init__(self, stack, rio: RecordingIO, recorder: Recorder, paths: PathManager, cfg: RunConfig) -> None:
+    def __init__(self, stack: Stack, rio: RecordingIO, recorder: Recorder, paths: PathManager, cfg: RunConfig) -> None:
         self.stack, self.rio, self.recorder, self.paths, self.cfg = stack, rio, recorder, paths, cfg
         self.n_f, self.N = int(stack.n_f), int(stack.N)
         self.times = TickTimes()
@@ -475,11 +544,9 @@ class _Loop:
         t0 = time.perf_counter()
         sol, ref = None, np.zeros((0, 3))
         if paths.tracker is not None:
-            ref, speeds, x_ter = paths.reference(state, self.N, movers, getattr(stack, "params", None))
-            # a reverse segment (ref = the trailer's axle, nav.loop.planning); forward solves keep the
-            # stack's plain signature (stand-in stacks of the tests have no direction)
-            rev = {"direction": -1} if paths.direction < 0 else {}
-            sol = stack.solve(x_hist, u_hist, ref, speeds, x_ter, circles, **rev)
+            ref, speeds, x_ter = paths.reference(state, self.N, movers, stack.params)
+            # direction -1: a reverse segment (ref = the trailer's axle, nav.loop.planning)
+            sol = stack.solve(x_hist, u_hist, ref, speeds, x_ter, circles, -1 if paths.direction < 0 else 1)
         t_mpc = (time.perf_counter() - t0) * 1e3
 
         if sol is not None and sol.ok:
@@ -510,7 +577,7 @@ class _Loop:
         times.stack.append(t_per + t_res + t_mpc)
         times.tick.append(tick_ms)
 
-        n_valid = int(getattr(stack, "n_obstacles", len(circles)))
+        n_valid = int(stack.n_obstacles)
         self.recorder.plan(
             PlanInfo(
                 t_s=obs.t_s,
@@ -613,9 +680,9 @@ def _result(
     return order_result(result)
 
 
-def _movers(stack, circles: np.ndarray) -> np.ndarray:
+def _movers(stack: Stack, circles: np.ndarray) -> np.ndarray:
     """(K, 5) [x, y, r, vx, vy] of the circles perception gave a velocity (moving obstacles)."""
-    vel = np.asarray(getattr(stack, "obstacle_velocities", np.zeros((0, 2))), dtype=float)
+    vel = np.asarray(stack.obstacle_velocities, dtype=float)
     c = np.asarray(circles, dtype=float)
     if vel.shape != (len(c), 2) or len(c) == 0:
         return np.zeros((0, 5))
@@ -646,7 +713,7 @@ def _progress(enabled: bool, scenario):
     if not enabled:
         return None
     if sys.stderr.isatty():
-        from tqdm import tqdm
+        from tqdm import tqdm  # lazy: a terminal's bar only
 
         return tqdm(total=int(round(scenario.time_limit_s * 10)), unit="tick", leave=False, file=sys.stderr)
     return _LineProgress(scenario.name)

@@ -2,18 +2,21 @@
 Fig. 1 (perception -> learning-based model -> planning -> control) and tests can swap any part.
 
 ``NavStack`` owns: perception (scan -> grid -> DBSCAN -> circles), the hybrid-A* planner, the
-online residual (training.residual) and the MPC (eq. 7). The loop never touches their internals.
+online residual (training.residual) and the MPC (eq. 7). The loop never touches their internals:
+it uses what :class:`Stack` lists, which ``NavStack`` and a test's stand-in both provide.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
+from nav.compensation import compensate_history
 from nav.config import RunConfig, check_stack_config
 from twin.params import SystemParams
 from twin.state import IOMEGA, IV
@@ -32,6 +35,71 @@ class SolveResult:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
+class Stack(Protocol):
+    """What the closed loop (nav.loop.runner) and the planner executors (nav.loop.async_plan) use
+    of a navigation stack: :class:`NavStack`, or a test's stand-in with the same members."""
+
+    params: SystemParams
+    n_f: int  # measured history frames of the MPC's model (eq. 7b-c)
+    N: int  # MPC horizon
+    dt_s: float  # control period
+    codegen_s: float  # the MPC's one-time code generation / compile, reported in setup_s
+    codegen_compiled: bool
+
+    @property
+    def s_e(self) -> int: ...
+
+    @property
+    def sigma_w(self) -> float: ...
+
+    @property
+    def n_obstacles(self) -> int: ...
+
+    @property
+    def obstacle_velocities(self) -> np.ndarray: ...
+
+    @property
+    def plan_failure(self) -> str: ...
+
+    @property
+    def plan_expansion_cap(self) -> int | None: ...
+
+    @property
+    def last_plan_expansions(self) -> int: ...
+
+    def perceive(self, scan, state: np.ndarray) -> np.ndarray: ...
+
+    def grid(self): ...
+
+    def plan(
+        self,
+        grid,
+        start_pose: np.ndarray,
+        goal_pose: np.ndarray,
+        zeta_rad: float,
+        wall_budget_s: float | None = None,
+        movers: np.ndarray | None = None,
+        start_speed_m_s: float = 0.0,
+    ): ...
+
+    def path_blocked(self, path, grid, from_index: int) -> bool: ...
+
+    def residual_update(self) -> None: ...
+
+    def residual_observe(self, state: np.ndarray, u: np.ndarray) -> None: ...
+
+    def solve(
+        self,
+        x_hist: np.ndarray,
+        u_hist: np.ndarray,
+        ref_poses: np.ndarray,
+        ref_speeds: np.ndarray,
+        x_ter: np.ndarray,
+        obstacles: np.ndarray,
+        direction: int = 1,
+    ) -> SolveResult: ...
+
+
 class NavStack:
     """Perception, planner, residual and MPC built from a :class:`nav.config.RunConfig`."""
 
@@ -40,6 +108,7 @@ class NavStack:
         whose n_f, dt_s, n_c or N disagree with the model, the robot or each other is refused
         (:func:`nav.config.check_stack_config`), never patched. ``residual_on`` must equal
         ``cfg.residual``."""
+        # lazy: torch and CasADi take seconds to import; nav run checks its inputs before
         import torch
 
         from nav.mpc import MPC
@@ -103,11 +172,11 @@ class NavStack:
     @property
     def obstacle_velocities(self) -> np.ndarray:
         """(M, 2) velocity estimates (m/s) of the circles ``perceive`` returned (zero: static)."""
-        return np.asarray(getattr(self.perception, "velocities", np.zeros((0, 2))), dtype=float)
+        return np.asarray(self.perception.velocities, dtype=float)
 
     @property
     def n_obstacles(self) -> int:
-        return int(getattr(self.perception, "n_valid", 0))
+        return int(self.perception.n_valid)
 
     def grid(self):
         return self.perception.grid()
@@ -130,8 +199,6 @@ class NavStack:
         ``[x, y, r, vx, vy]``: tracked walkers, avoided at the time each node is reached at the
         loop's cruise speed (from ``start_speed_m_s``). Reverse segments only when this MPC can
         command a negative speed and its trailer may be reversed (``tracks_reverse``)."""
-        import math
-
         return self.planner.plan(
             grid,
             tuple(float(v) for v in start_pose),
@@ -169,7 +236,18 @@ class NavStack:
 
     @property
     def plan_failure(self) -> str:
-        return str(getattr(self.planner, "last_failure", ""))
+        """Why the last ``plan`` found no path ("" after a success)."""
+        return str(self.planner.last_failure)
+
+    @property
+    def plan_expansion_cap(self) -> int | None:
+        """The node budget of one search (``PlannerConfig.max_expansions``)."""
+        return int(self.planner.cfg.max_expansions)
+
+    @property
+    def last_plan_expansions(self) -> int:
+        """Node expansions of the last ``plan`` (also when it found no path)."""
+        return int(self.planner.last_expansions)
 
     def path_blocked(self, path, grid, from_index: int) -> bool:
         """Any remaining pose of the path now in collision with the latest static map."""
@@ -194,8 +272,6 @@ class NavStack:
         """The history shifted over the known latencies (nav.compensation); unchanged when all are 0."""
         if not any(v > 0.0 for v in self.latency_s):
             return x_hist
-        from nav.compensation import compensate_history
-
         return compensate_history(x_hist, u_hist, self.dt_s, float(self.params.wheelbase_m), *self.latency_s)
 
     def residual_observe(self, state: np.ndarray, u: np.ndarray) -> None:
