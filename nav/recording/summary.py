@@ -16,8 +16,16 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle, Polygon
 
 from nav.io.types import Command, GroundTruth, Observation, PlanInfo
+from nav.recording.replay import replay_mcap, run_info_from_bag
+from nav.recording.scene import obstacle_outlines
+from ros2wire.mcap_read import bag_metadata
+from ttutil.atomic import temp_path_beside
+from ttutil.outpath import replace_into_place
 from twin import geometry as G
 from twin.params import SystemParams
 from twin.state import IDELTA, IV, IX, IY, IZETA
@@ -57,7 +65,7 @@ class SummaryCollector:
 
     def ground_truth(self, gt: GroundTruth) -> None:
         self.truth.append(np.asarray(gt.state_true, dtype=float))
-        mv = np.asarray(getattr(gt, "moving_obstacles", np.zeros((0, 3))), dtype=float).reshape(-1, 3)
+        mv = np.asarray(gt.moving_obstacles, dtype=float).reshape(-1, 3)
         self.walkers.append(mv)
 
     def close(self) -> None:
@@ -95,9 +103,6 @@ def draw_summary(
     col: SummaryCollector, params: SystemParams, run_info: dict[str, Any], result: dict[str, Any], path: Path
 ) -> Path:
     """Draw the collected run into ``path`` (PNG, written to a temp file and renamed)."""
-    from ttutil.atomic import temp_path_beside
-    from ttutil.outpath import replace_into_place
-
     fig = summary_figure(col, params, run_info, result)
     path = Path(path)
     tmp = temp_path_beside(path)
@@ -112,28 +117,39 @@ def draw_summary(
 
 
 def summary_figure(col: SummaryCollector, params: SystemParams, run_info: dict[str, Any], result: dict[str, Any]):
-    """The figure (matplotlib ``Figure`` on an Agg canvas: no display, no pyplot state)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-    from matplotlib.patches import Circle, Polygon
-
-    from nav.recording.scene import obstacle_outlines
-
+    """The figure (matplotlib ``Figure`` on an Agg canvas: no display, no pyplot state): the map
+    above (world, plans, driven paths and snapshots), hitch, speed and steering over time below."""
     if not col.t:
         raise ValueError("no robot state recorded: nothing to draw")
-    scene = dict(run_info.get("scene") or {})
     fig = Figure(figsize=(12.0, 9.5), dpi=100, layout="constrained")
     FigureCanvasAgg(fig)
     grid = fig.add_gridspec(2, 3, height_ratios=(2.2, 1.0))
     ax = fig.add_subplot(grid[0, :])
+    ax.set_title(_title(col, params, run_info, result))
+    _draw_world(ax, dict(run_info.get("scene") or {}))
+    _draw_plans(ax, col, params)
+    _draw_driven(ax, col, params)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(True, lw=0.4, alpha=0.6)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, framealpha=0.9)
+    _draw_over_time([fig.add_subplot(grid[1, i]) for i in range(3)], col, params)
+    return fig
+
+
+def _title(col: SummaryCollector, params: SystemParams, run_info: dict[str, Any], result: dict[str, Any]) -> str:
     ok = "SUCCESS" if result.get("success") else f"FAILED ({result.get('failure_reason') or 'unknown'})"
-    ax.set_title(
+    return (
         f"{result.get('scenario', run_info.get('scenario', ''))}: {ok} - {params.trailer} "
         f"({float(result.get('payload_kg', run_info.get('payload_kg', 0.0))):g} kg), "
         f"time {float(result.get('time_s', col.t[-1])):.1f} s, "
         f"goal error {float(result.get('goal_error_m', math.nan)):.2f} m"
     )
-    # the world: static obstacles, walkers' paths and where they were, start, goal
+
+
+def _draw_world(ax, scene: dict[str, Any]) -> None:
+    """The true static obstacles, the walkers' routes, start and goal (with its tolerance)."""
     for k, outline in enumerate(obstacle_outlines(scene)):
         ax.add_patch(Polygon(outline, closed=True, fc="0.55", ec="0.25", lw=0.8, label="obstacle" if k == 0 else None))
     for k, d in enumerate(scene.get("dynamic", ())):
@@ -145,7 +161,10 @@ def summary_figure(col: SummaryCollector, params: SystemParams, run_info: dict[s
         g = scene["goal"]
         ax.add_patch(Circle((g["x"], g["y"]), g.get("tolerance_m", 0.5), fc="none", ec="tab:green", lw=1.5, ls="--"))
         ax.plot(g["x"], g["y"], marker="*", ms=14, color="tab:green", ls="none", label="goal (trailer)")
-    # plans: every new plan of the rear axle, and the trailer towed along it
+
+
+def _draw_plans(ax, col: SummaryCollector, params: SystemParams) -> None:
+    """Every new plan of the rear axle (the last one bold), and the trailer towed along it."""
     for k, (t_plan, ref) in enumerate(col.plans):
         last = k == len(col.plans) - 1
         ax.plot(
@@ -168,13 +187,16 @@ def summary_figure(col: SummaryCollector, params: SystemParams, run_info: dict[s
                 alpha=0.9 if last else 0.3,
                 label="planned, trailer (towed along the plan)" if last else None,
             )
-    # driven: the truth where the bag has it, else the measured state
+
+
+def _draw_driven(ax, col: SummaryCollector, params: SystemParams) -> None:
+    """The driven paths (the truth where the bag has it, else the measured state), the walkers'
+    true tracks, and snapshots: footprints and each walker where it was at the same moment."""
     driven = np.asarray(col.truth if col.truth else col.state)
     src = "true" if col.truth else "measured"
     ax.plot(driven[:, IX], driven[:, IY], color="tab:blue", lw=2.0, label=f"driven, vehicle rear axle ({src})")
     tr_xy = G.trailer_xy(driven, params)
     ax.plot(tr_xy[:, 0], tr_xy[:, 1], color="tab:orange", lw=2.0, label=f"driven, trailer centre ({src})")
-    # snapshots: footprints, and each walker where it truly was at the same moment (labelled alike)
     n_walkers = max((len(w) for w in col.walkers), default=0)
     for j in range(n_walkers):
         tr = np.array([w[j] for w in col.walkers if len(w) > j])
@@ -192,16 +214,14 @@ def summary_figure(col: SummaryCollector, params: SystemParams, run_info: dict[s
         for x, y, r in col.walkers[i] if i < len(col.walkers) else ():
             ax.add_patch(Circle((x, y), r, fc="tab:purple", ec="tab:purple", alpha=0.3))
             ax.annotate(when, (x, y), fontsize=7, color="tab:purple", xytext=(0, 9), textcoords="offset points")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.grid(True, lw=0.4, alpha=0.6)
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, framealpha=0.9)
-    # over time
+
+
+def _draw_over_time(axes: list, col: SummaryCollector, params: SystemParams) -> None:
+    """Hitch angle (with the mechanical limit), speed and steering: measured and commanded."""
     t = np.asarray(col.t)
     meas = np.asarray(col.meas)
     cmd = np.asarray(col.cmd) if col.cmd else np.zeros((0, 3))
-    a1, a2, a3 = (fig.add_subplot(grid[1, i]) for i in range(3))
+    a1, a2, a3 = axes
     a1.plot(t, np.degrees(col.hitch), color="tab:red", lw=1.2, label="measured")
     lim = math.degrees(params.hitch_limit_rad)
     for sgn in (1, -1):
@@ -218,16 +238,12 @@ def summary_figure(col: SummaryCollector, params: SystemParams, run_info: dict[s
         a.set_xlabel("time [s]")
         a.grid(True, lw=0.4, alpha=0.6)
         a.legend(fontsize=7, loc="best")
-    return fig
 
 
 def write_run_summary(
     bag: str | os.PathLike, path: str | os.PathLike, params: SystemParams, result: dict[str, Any]
 ) -> Path:
     """Read ``bag`` (a ``nav run`` MCAP) and draw it into ``path``. Raises on an unreadable bag."""
-    from nav.recording.replay import replay_mcap, run_info_from_bag
-    from ros2wire.mcap_read import bag_metadata
-
     col = SummaryCollector()
     replay_mcap(Path(bag), col)
     return draw_summary(col, params, run_info_from_bag(bag_metadata(Path(bag))), result, Path(path))
