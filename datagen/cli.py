@@ -25,10 +25,6 @@ from ttutil.shutdown import Interrupted, graceful_shutdown
 from twin import TERRAINS, TRAILERS
 
 from .config import DatagenConfig, DatagenConfigError, RandomisationConfig
-from .generate import generate_dataset
-from .io import check_writable
-from .ray_backend import RayBackendError
-from .rollout import check_twin_configs
 
 SUBCOMMANDS = ("import-mcap",)
 
@@ -191,6 +187,12 @@ def _main(argv: list[str]) -> int:
         args = options_from(DatagenOptions, build_parser().parse_args(argv))
     except _UsageError as exc:
         return _fail(str(exc))
+    # lazy: h5py and the rollouts' simulator, not needed for --help or a usage error
+    from .generate import generate_dataset
+    from .io import check_writable
+    from .ray_backend import RayBackendError
+    from .rollout import check_twin_configs
+
     try:
         cfg = _build_config(args, _given_flags(argv))
         check_twin_configs(cfg)  # TwinConfigError (a ValueError) names a value the twin refuses

@@ -22,10 +22,8 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal, NoReturn
+from typing import TYPE_CHECKING, Literal, NoReturn
 
-from nav.loop.runner import RUN_FILES, foreign_run_files
-from nav.scenario import Scenario, ScenarioError, check_scenario_geometry, load_scenario
 from training.paths import shipped_model_dir
 from ttutil import progress
 from ttutil.cli import add_options, option, options_from
@@ -35,7 +33,12 @@ from ttutil.resources import DataDirError
 from ttutil.shutdown import Interrupted, as_interrupted, graceful_shutdown
 from twin import TRAILERS
 
+if TYPE_CHECKING:
+    from nav.scenario import Scenario
+
 EXIT_OK, EXIT_FAILED_RUN, EXIT_BAD_INPUT = 0, 1, 2
+# Imported where used: the scenario reader and the loop bring in the simulator (MuJoCo) and the
+# recorders, a second or more that --help and a usage error must not wait for.
 
 
 class _Parser(argparse.ArgumentParser):
@@ -117,6 +120,8 @@ def _with_overrides(sc: Scenario, args: RunOptions) -> Scenario:
     """The scenario with the command line's --trailer / --payload / --payload-position over the
     file's values, re-validated (rating, deck, start and goal footprints); the overrides are kept in
     ``Scenario.overrides`` (config.json records them). ScenarioError (one line) naming the flags."""
+    from nav.scenario import ScenarioError, check_scenario_geometry  # lazy: the simulator (module note)
+
     ov: dict = {}
     if args.trailer is not None:
         ov["trailer"] = args.trailer
@@ -227,6 +232,8 @@ def _cmd_run(args: RunOptions, out: Path) -> int:
 
 
 def _scenario(args: RunOptions) -> Scenario:
+    from nav.scenario import ScenarioError, load_scenario  # lazy: the simulator (module note)
+
     try:
         return _with_overrides(load_scenario(args.scenario, check_geometry=not args.overriding), args)
     except ScenarioError as exc:
@@ -234,6 +241,8 @@ def _scenario(args: RunOptions) -> Scenario:
 
 
 def _check_out(out: Path) -> None:
+    from nav.loop.runner import RUN_FILES, foreign_run_files  # lazy: the loop's modules (module note)
+
     try:
         check_output_dir(out, RUN_FILES)
     except OutputPathError as exc:
@@ -286,7 +295,8 @@ def _load_model(model: Path) -> None:
 
 def _run_twin(sc: Scenario, out: Path, model: Path, args: RunOptions) -> int:
     """``--robot twin``: the loop in lock-step with the twin in this process."""
-    from nav.loop import run_scenario  # lazy: the stack (torch, CasADi) after the inputs are checked
+    from nav.loop import run_scenario  # lazy: the loop (module note)
+    from nav.scenario import ScenarioError  # lazy: the simulator (module note)
     from training.checkpoint import CheckpointError  # lazy: torch (already loaded by _load_model)
 
     started = time.time()

@@ -92,7 +92,9 @@ def flag_name(f: dataclasses.Field) -> str:
 
 def add_options(parser: argparse.ArgumentParser, cls: type) -> argparse.ArgumentParser:
     """Add one argument per field of the options dataclass ``cls`` to ``parser``; returns it."""
-    hints = typing.get_type_hints(cls)
+    # the names an options record's annotations use, also where its module is not importable by
+    # name (a command run with runpy, whose __main__ is not the module the class was made in)
+    hints = typing.get_type_hints(cls, localns={"Literal": Literal, "Path": Path, "Any": Any})
     for f in dataclasses.fields(cls):
         spec, cli = spec_of(f) or Spec(""), _cli_of(f)
         tp = _unwrap_optional(hints[f.name])
