@@ -93,8 +93,3 @@ def ackermann_casadi(model: NominalModel) -> ca.Function:
     nxt[IZETA] = x[IZETA] + x[IOMEGA] * dt
     nxt[IOMEGA] = om
     return ca.Function("f_state", [x, u, om], [ca.vertcat(*nxt)], ["x", "u", "omega_next"], ["x_next"])
-
-
-def residual_param_count(model: NominalModel, cfg: ResidualConfig | None = None) -> int:
-    """n_w for the residual of ``model`` (``cfg.hidden``, default 32-16)."""
-    return residual_n_w(model.n_in, (cfg or ResidualConfig()).hidden)

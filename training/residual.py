@@ -128,7 +128,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from training.features import FDELTA, FOMEGA, FRAME_DIM, FTHETA, FV, frame_features, stack_history
+from training.features import FDELTA, FOMEGA, FRAME_DIM, FTHETA, FV, frame_features
 from training.model import MLP, NominalModel, NumpyParams, mlp_numpy
 from training.rollout import rollout_frames_numpy
 from twin import paper
@@ -596,16 +596,6 @@ class OnlineResidual:
         """Append one tick: measured state ``(5,)`` at t_k and the input ``(2,)`` applied from t_k."""
         self._frames.append(frame_features(np.asarray(state, dtype=np.float64), np.asarray(inp, dtype=np.float64)))
         self._n_seen += 1
-
-    def training_pairs(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(z_k (P, n_in), omega_{k+1} - f_omega(z_k) (P,))`` for the latest ``P <= n_t`` ticks."""
-        n_f = self.model.n_f
-        frames = np.asarray(self._frames)
-        if frames.shape[0] < n_f + 2:
-            return np.zeros((0, self.model.n_in)), np.zeros(0)
-        z = stack_history(frames[:-1], n_f)[-self.cfg.n_t :]
-        omega_next = frames[n_f + 1 :, FOMEGA][-self.cfg.n_t :]
-        return z, omega_next - self.model.f_omega_numpy(z, self._nominal)
 
     def training_windows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Rollout windows of the latest ``n_t`` ticks for the rolling loss.
