@@ -13,7 +13,7 @@ import json
 import math
 import sys
 from collections.abc import Iterable, Sequence
-from dataclasses import MISSING, fields
+from dataclasses import MISSING, dataclass, fields
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any, NoReturn
@@ -23,16 +23,17 @@ import numpy as np
 from nav.io.types import Command, GroundTruth, Observation, PlanInfo, Scan
 from ros2wire import msgs as R
 from ros2wire.mcap_read import BagMessage, McapImportError, bag_metadata, iter_bag
+from ttutil.cli import add_options, option, options_from
 from ttutil.helpfmt import DefaultsHelpFormatter
-from twin.params import SystemParams
+from ttutil.outpath import check_output_file
+from ttutil.shutdown import Interrupted, graceful_shutdown
+from twin.params import SystemParams, system_params
 from twin.state import IDELTA, INPUT_DIM, IOMEGA, IPSI, IV, IX, IY, IZETA, STATE_DIM, unwrap_continue
 
 
 def params_from_bag(meta: dict[str, str], trailer: str | None = None, payload_kg: float | None = None) -> SystemParams:
     """SystemParams stored in the bag, or built for ``trailer`` (a real robot bag)."""
     if trailer is not None:
-        from twin.params import system_params
-
         return system_params(trailer, payload_kg=payload_kg or 0.0)
     if "params" not in meta:
         raise McapImportError("bag has no trailer_twin params; pass --trailer NAME [--payload KG]")
@@ -286,23 +287,27 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    from ttutil.shutdown import Interrupted, graceful_shutdown
+@dataclass(frozen=True)
+class ReplayOptions:
+    """``python -m nav replay``: one field per flag (``ttutil.cli`` makes the parser)."""
 
-    ap = _Parser(prog="python -m nav replay", description="Render a recorded run (ROS 2 MCAP) into Rerun.")
-    ap.add_argument("mcap", help="run.mcap (from nav run, a dataset rollout or a robot)")
-    ap.add_argument("--out", help="write this .rrd (default: beside the bag, same name)")
-    ap.add_argument("--spawn", action="store_true", help="stream to a spawned Rerun viewer instead")
-    ap.add_argument("--trailer", help="trailer name when the bag carries no trailer_twin params")
-    ap.add_argument("--payload", type=float, help="payload [kg] with --trailer")
-    ap.add_argument("--quiet", action="store_true", help="no progress lines")
-    ap.add_argument(
-        "--until",
-        type=float,
-        metavar="S",
-        help="render only the first S seconds (the viewer then opens on that moment)",
+    mcap: str = option(help="run.mcap (from nav run, a dataset rollout or a robot)", positional=True)
+    out: str | None = option(None, "write this .rrd (default: beside the bag, same name)")
+    spawn: bool = option(False, "stream to a spawned Rerun viewer instead")
+    trailer: str | None = option(None, "trailer name when the bag carries no trailer_twin params")
+    payload: float | None = option(None, "payload [kg] with --trailer")
+    quiet: bool = option(False, "no progress lines")
+    until: float | None = option(
+        None, "render only the first S seconds (the viewer then opens on that moment)", metavar="S"
     )
-    args = ap.parse_args(list(argv) if argv is not None else None)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = add_options(
+        _Parser(prog="python -m nav replay", description="Render a recorded run (ROS 2 MCAP) into Rerun."),
+        ReplayOptions,
+    )
+    args = options_from(ReplayOptions, ap.parse_args(list(argv) if argv is not None else None))
     mcap = Path(args.mcap)
     out = None if args.spawn else Path(args.out) if args.out else mcap.with_suffix(".rrd")
     try:
@@ -322,9 +327,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
-def _replay(mcap: Path, out: Path | None, args: argparse.Namespace) -> dict[str, int]:
-    from nav.recording.rerun_recorder import RerunRecorder
-    from ttutil.outpath import check_output_file
+def _replay(mcap: Path, out: Path | None, args: ReplayOptions) -> dict[str, int]:
+    from nav.recording.rerun_recorder import RerunRecorder  # lazy, optional: Rerun may not be installed
 
     if not mcap.is_file():
         raise McapImportError(f"{mcap}: no such file")
