@@ -38,7 +38,9 @@ if TYPE_CHECKING:
 
 EXIT_OK, EXIT_FAILED_RUN, EXIT_BAD_INPUT = 0, 1, 2
 # Imported where used: the scenario reader and the loop bring in the simulator (MuJoCo) and the
-# recorders, a second or more that --help and a usage error must not wait for.
+# recorders, a second or more that --help and a usage error must not wait for. They also load
+# numpy's BLAS, which must come after main() sets OMP_NUM_THREADS=1: loaded before it, the demo's
+# result moves in the 11th digit (multi-threaded reductions).
 
 
 class _Parser(argparse.ArgumentParser):
