@@ -20,6 +20,10 @@ from typing import Any
 
 import numpy as np
 
+from twin import names
+from twin.compose import compile_model, deck_half_extent_m
+from twin.config import FrictionPatch, NoiseConfig, PushConfig, TwinConfig
+from twin.sim import Twin
 from twin.state import IDELTA, INPUT_DIM, IOMEGA, IV, STATE_DIM, hitch_angle
 
 try:
@@ -129,9 +133,6 @@ def trajectory_spec(cfg: DatagenConfig, index: int) -> TrajectorySpec:
 @functools.cache
 def _deck_half_extent_m(trailer: str) -> tuple[float, float]:
     """The trailer's deck half length / half width (read from its compiled MJCF, once per process)."""
-    from twin.compose import compile_model, deck_half_extent_m
-    from twin.config import TwinConfig
-
     m, _ = compile_model(TwinConfig(trailer=trailer, lidar=False))
     return deck_half_extent_m(m)
 
@@ -165,8 +166,6 @@ def _scaled(dc: Any, scale: float) -> Any:
 
 def twin_config(cfg: DatagenConfig, spec: TrajectorySpec, twin_seed: int):
     """The TwinConfig of one attempt: the spec's conditions, no LiDAR (datagen needs none)."""
-    from twin.config import FrictionPatch, NoiseConfig, PushConfig, TwinConfig
-
     noise = _scaled(NoiseConfig(), spec.noise_scale)
     push = PushConfig(
         rate_hz=spec.push_rate_hz, force_n=spec.push_force_n, duration_s=cfg.randomisation.push_duration_s
@@ -223,8 +222,6 @@ class _Attempt:
 
 
 def _rollout(cfg: DatagenConfig, spec: TrajectorySpec, attempt: int) -> _Attempt:
-    from twin.sim import Twin
-
     twin_seed, exc_ss = attempt_seeds(cfg, spec.index, attempt)
     tcfg = twin_config(cfg, spec, twin_seed)
     tw = Twin(tcfg)
@@ -280,8 +277,6 @@ def arena(tw, cfg: DatagenConfig) -> tuple[tuple[float, float], float]:
     model = getattr(tw, "model", None)
     if model is None:
         return flat
-    from twin import names
-
     gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, names.GROUND_GEOM)
     if gid < 0 or model.geom_type[gid] != mujoco.mjtGeom.mjGEOM_HFIELD:
         return flat

@@ -31,9 +31,7 @@ def worker_init(cfg: DatagenConfig, ready: Any = None) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     exit_with_parent()
-    if ready is not None:
-        from twin.sim import Twin  # noqa: F401 - what the first trajectory imports, counted as start-up
-
+    if ready is not None:  # the simulator came with .rollout: its import is part of the start-up
         ready.put((os.getpid(), time.perf_counter()))
 
 

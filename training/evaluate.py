@@ -8,6 +8,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from datagen.io import DatasetError
+from training.checkpoint import load_nominal
+from training.compat import check_model_spec
+from training.data import dataset_wheelbase, load_dataset, make_windows
 from training.model import NominalModel
 from training.rollout import rollout_frames_torch, window_inputs
 from twin.state import IOMEGA
@@ -36,10 +40,6 @@ def rolling_rmse(model: NominalModel, windows: np.ndarray, chunk: int = 8192) ->
 
 def evaluate_checkpoint(model_dir: str | os.PathLike, data_path: str | os.PathLike, horizon: int | None = None) -> dict:
     """``training eval``: the model's rolling RMSE over every window of every trajectory."""
-    from training.checkpoint import load_nominal
-    from training.compat import check_model_spec
-    from training.data import dataset_wheelbase, load_dataset, make_windows
-
     if horizon is not None and (isinstance(horizon, bool) or not isinstance(horizon, int) or not 1 <= horizon <= 1000):
         raise ValueError(f"horizon must be an integer in [1, 1000] steps, got {horizon!r}")
     model = load_nominal(model_dir)
@@ -61,8 +61,6 @@ def evaluate_checkpoint(model_dir: str | os.PathLike, data_path: str | os.PathLi
             total += rolling_sq_errors(model, w)
             count += w.shape[0]
     if count == 0:
-        from datagen.io import DatasetError
-
         raise DatasetError(f"{data_path}: no trajectory is long enough for a window of n_f + 1 + {n} steps")
     rmse = np.sqrt(total / count)
     if not np.all(np.isfinite(rmse)):

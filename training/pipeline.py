@@ -11,6 +11,7 @@ from pathlib import Path
 from training.checkpoint import MODEL_JSON, CheckpointError, save_nominal
 from training.data import file_sha256, load_dataset
 from training.train import TrainConfig, TrainResult, train_nominal
+from ttutil.outpath import OutputPathError, check_folder_writable, file_kind
 
 TARGET_STEP1_OVER_STD = 0.1  # target: RMSE <= 0.1 std(omega) at step 1
 TARGET_STEPN_OVER_STD = 0.5  # and <= 0.5 std at step N = 30
@@ -20,8 +21,6 @@ def check_output_dir(out_dir: str | os.PathLike, overwrite: bool = False) -> Pat
     """Fail before any work if ``out_dir`` could not take a checkpoint: not a folder, not writable,
     a non-empty folder that is not a checkpoint, or an existing checkpoint without ``overwrite``
     (``--out models/nominal`` must not silently replace the shipped model)."""
-    from ttutil.outpath import OutputPathError, check_folder_writable, file_kind
-
     out = Path(out_dir)
     kind = file_kind(out)
     if kind is not None:

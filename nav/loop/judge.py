@@ -13,7 +13,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from nav.config import LoopConfig
-from twin.state import IX, IY
+from twin.geometry import trailer_xy
+from twin.state import IPSI, IX, IY
 
 if TYPE_CHECKING:
     from twin.params import SystemParams
@@ -43,9 +44,6 @@ class Judge:
 
     def update(self, t_run_s: float, obs, gt) -> bool:
         """Account one observation (+ ground truth or None); True when the run must end."""
-        from twin.geometry import trailer_xy
-        from twin.state import IPSI
-
         x = gt.state_true if gt is not None else obs.state
         axle = np.array([x[IX], x[IY]], dtype=float)
         tr = np.asarray(trailer_xy(x, self.params), dtype=float)

@@ -93,7 +93,7 @@ class Perception:
         ``cfg``: None = ``PerceptionConfig()``."""
         cfg = PerceptionConfig() if cfg is None else cfg
         if n_slots is None or pad_offset_m is None:
-            from nav.mpc.config import MPCConfig
+            from nav.mpc.config import MPCConfig  # lazy: the nav.mpc package imports CasADi
 
             n_slots = MPCConfig.M if n_slots is None else n_slots
             pad_offset_m = MPCConfig.dummy_offset_m if pad_offset_m is None else pad_offset_m
