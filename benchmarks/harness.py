@@ -8,9 +8,12 @@ benchmark function go to ``bench_raw.json`` beside ``bench.json``.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
+import importlib
 import math
+import sys
 import tempfile
 import time
 import traceback
@@ -21,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from ttutil.machine import machine_description
+from ttutil.progress import Waiting
 from ttutil.words import counted
 
 # (bench.json key path, comparison, target, unit) - the targets of docs/benchmarks.md
@@ -152,6 +156,8 @@ def measure_tick(
     scenario_path: str = TICK_SCENARIO, model_dir: str = "models/nominal", time_limit_s: float = TICK_TIME_LIMIT_S
 ) -> dict:
     """Perception + residual update + MPC per 10 Hz tick over a closed-loop run (``timing_ms.stack``)."""
+    # lazy, like every section's module (_lazy): the loop imports the simulator, the recorders and
+    # the stack, which a run with --only and another component must not wait for
     from nav.loop import run_scenario
     from nav.scenario import load_scenario
 
@@ -254,7 +260,7 @@ class BenchContext:
 
 
 def _datagen_section(ctx: BenchContext) -> Any:
-    from benchmarks.datagen_bench import run_datagen_bench
+    from benchmarks.datagen_bench import run_datagen_bench  # lazy, like every section's module (_lazy)
 
     out = ctx.datagen_out()
     wall = run_datagen_bench(out=out)
@@ -264,8 +270,6 @@ def _datagen_section(ctx: BenchContext) -> Any:
 
 def _lazy(mod: str, name: str, *args: Any, **kwargs: Any) -> Callable[[], Any]:
     def call() -> Any:
-        import importlib
-
         return getattr(importlib.import_module(mod), name)(*args, **kwargs)
 
     return call
@@ -345,11 +349,6 @@ def collect(
 def _spinner(what: str):
     """On a terminal, a spinner with the seconds while a section runs (a section is silent for up to
     minutes); elsewhere nothing (the log has its start line)."""
-    import contextlib
-    import sys
-
-    from ttutil.progress import Waiting
-
     if not sys.stderr.isatty():
         return contextlib.nullcontext()
     return Waiting(what, after_s=1.0, force=True)
