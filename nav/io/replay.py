@@ -57,7 +57,8 @@ def _load(path: str | os.PathLike) -> Dataset:
     """Dataset from an .h5 file or a one-trajectory Dataset from an .mcap bag (one-line errors)."""
     if str(path).lower().endswith(".mcap"):
         opts = BagImportOptions()
-        traj = import_bag(os.fspath(path), opts, parse_topics(None))  # type: ignore[arg-type]  # McapImportError
+        # import_bag reads these fields of its options record (McapImportError, one line, on a bad bag)
+        traj = import_bag(os.fspath(path), opts, parse_topics(None))  # type: ignore[arg-type]
         return Dataset(dt_s=float(opts.dt), config={"source": str(path)}, trajectories=[traj])
     return read_dataset(path)  # DatasetError (one line) on a bad file
 
