@@ -40,7 +40,9 @@ class Observation:
 
 class RobotLost(RuntimeError):
     """A live robot stopped answering (no pose within the adapter's bound); the run ends with
-    ``failure_reason`` "robot_lost"."""
+    ``failure_reason`` "robot_lost" (a subclass names its own, :class:`nav.io.validate.InputFault`)."""
+
+    failure_reason: str = "robot_lost"
 
 
 @dataclass(frozen=True)

@@ -319,7 +319,7 @@ def _drive(loop: _Loop, judge: Judge, bar) -> _Ending:
             loop.run(judge, bar)
         except RobotLost as exc:  # a live robot went silent (or sent bad data): a run outcome, not a crash
             ending.error = str(exc).splitlines()[0] if str(exc) else "robot lost"
-            judge.fail(getattr(exc, "failure_reason", "robot_lost"))  # nav.io.validate.InputFault names the input
+            judge.fail(exc.failure_reason)  # robot_lost, or the input nav.io.validate.InputFault names
         except Exception as exc:  # a crash of the stack or the robot ends the run as a failure
             ending.error = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
             judge.fail("error")
