@@ -87,12 +87,11 @@ def test_first_compile_says_what_and_where_then_a_cached_load_is_silent(enabled,
 
 
 def test_a_long_planner_search_says_so(enabled, monkeypatch, capsys):
-    from types import SimpleNamespace
 
     import nav.loop.async_plan as ap
 
-    class SlowStack:
-        planner = SimpleNamespace(cfg=SimpleNamespace(max_expansions=30000), last_expansions=7)
+    class SlowStack:  # the planning members of nav.loop.stack.Stack
+        plan_expansion_cap, last_plan_expansions, plan_failure = 30000, 7, "budget"
 
         def plan(self, *a, **k):
             time.sleep(self.sleep_s)
