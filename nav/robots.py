@@ -9,7 +9,6 @@ it, docs/architecture.md); it finds it here, by name, with a one-line error when
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,10 +34,10 @@ class RobotBackend:
     name: str
     # the backend's own checks of the command line and environment, before the model loads;
     # raises RobotInputError
-    check: Callable[[argparse.Namespace], None]
+    check: Callable[[Any], None]
     # (scenario, out_dir, model_dir, args) -> the run's result dict (result.json); RobotInputError
     # for bad input found on the way (e.g. DDS refused), KeyboardInterrupt on a stop signal
-    run: Callable[[Scenario, Path, Path, argparse.Namespace], dict[str, Any]]
+    run: Callable[[Scenario, Path, Path, Any], dict[str, Any]]
     # leave the interpreter without its teardown once the run is on record (a live robot's run
     # ends promptly; torch alone takes seconds to tear down)
     fast_exit: bool = True

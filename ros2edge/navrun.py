@@ -7,7 +7,6 @@ The backend :data:`BACKEND` is found by ``nav`` through its entry point (``ros2`
 
 from __future__ import annotations
 
-import argparse
 import math
 from pathlib import Path
 from typing import Any
@@ -19,7 +18,7 @@ from ros2wire.dds import DdsError, domain_id
 from twin.scenario import Scenario
 
 
-def check(args: argparse.Namespace) -> None:
+def check(args: Any) -> None:
     """A bad ``ROS_DOMAIN_ID`` or ``--lost-after`` is bad input: one line, before the model loads."""
     try:
         domain_id()
@@ -30,7 +29,7 @@ def check(args: argparse.Namespace) -> None:
         raise RobotInputError(f"--lost-after: must be in 0.05..60 s, got {lost:g}")
 
 
-def run(sc: Scenario, out: Path, model: Path, args: argparse.Namespace) -> dict[str, Any]:
+def run(sc: Scenario, out: Path, model: Path, args: Any) -> dict[str, Any]:
     """One run against the robot on the DDS domain; DDS refused or misconfigured: RobotInputError."""
     ros2_config = Ros2Config(lost_s=args.lost_after) if args.lost_after is not None else None
     try:

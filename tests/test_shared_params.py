@@ -124,12 +124,18 @@ def test_a_shared_parameter_is_declared_once(name):
     assert not second, f"{name} is declared at {s.owner}; also at {', '.join(second)}: read it from the owner instead"
 
 
+def _cli_record(where: str) -> bool:
+    """A command line's options record (``ttutil.cli``: ``FooOptions``) has one field per flag,
+    ``--n-f`` among them; its default is read from the owner, which the test above checks."""
+    return where.rsplit(":", 1)[-1].split(".")[0].endswith("Options")
+
+
 def test_no_config_holds_its_own_copy_of_the_horizon():
     fields = {n for s in SHARED.values() if s.horizon_field for n in s.names} | {"horizon_n"}
     copies = [
         where
         for where, n, _, is_field in _all_declarations()
-        if is_field and n in fields and not where.startswith("twin/paper.py:Horizon.")
+        if is_field and n in fields and not where.startswith("twin/paper.py:Horizon.") and not _cli_record(where)
     ]
     assert not copies, f"hold a twin.paper.Horizon (horizon: Horizon) instead of: {', '.join(copies)}"
 
