@@ -32,11 +32,12 @@ import os
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+from twin.scenario import Scenario, ScenarioError
+
 if TYPE_CHECKING:
     from nav.mpc import MPCConfig
     from nav.perception import PerceptionConfig
     from nav.planner import PlannerConfig
-    from nav.scenario import Scenario
     from training.residual import ResidualConfig
     from twin.params import SystemParams
 
@@ -160,7 +161,6 @@ class RunConfig:
 def _override(default: Any, overrides: dict[str, Any], section: str, where: str) -> Any:
     """dataclasses.replace with every value checked by type and range first
     (:func:`ttutil.overrides.apply_overrides`); a :class:`ScenarioError` line names the bad field."""
-    from nav.scenario import ScenarioError
     from ttutil.overrides import OverrideError, apply_overrides
 
     try:
@@ -211,8 +211,6 @@ def _shared(ov_a: dict[str, Any], key_a: str, ov_b: dict[str, Any], key_b: str, 
     sections' keys), refusing two overrides that disagree."""
     a, b = ov_a.get(key_a), ov_b.get(key_b)
     if a is not None and b is not None and a != b:
-        from nav.scenario import ScenarioError
-
         raise ScenarioError(
             f"{where}: nav.mpc.{key_a} = {a!r} and nav.residual.{key_b} = {b!r} disagree "
             f"(one value serves the MPC and the residual; set one)"
@@ -237,7 +235,6 @@ def resolve_config(
     from nav.mpc import MPCConfig
     from nav.perception import PerceptionConfig
     from nav.planner import PlannerConfig
-    from nav.scenario import ScenarioError
     from training.residual import ResidualConfig
 
     where = scenario.source or scenario.name

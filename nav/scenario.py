@@ -1,7 +1,7 @@
 """Scenario files for the navigation stack: :mod:`twin.scenario`'s parser plus the stack's checks.
 
-The TOML parser itself (:func:`twin.scenario.parse_scenario`, one place, also used by
-``python -m twin serve``) builds the frozen :class:`Scenario`; here :func:`parse_scenario` and
+The scenario schema and its reader (:mod:`twin.scenario`, one place, also used by
+``python -m twin serve``) build the frozen :class:`Scenario`; here :func:`parse_scenario` and
 :func:`load_scenario` add what only the navigation stack knows: the ``[nav]`` override sections
 (:mod:`nav.config`) and, on load, that the start and goal footprints clear the static obstacles.
 Every problem is one :class:`ScenarioError` line naming the file and the field.
@@ -14,8 +14,9 @@ from typing import Any
 
 import numpy as np
 
+from nav.config import NAV_SECTIONS, check_overrides
 from twin.config import CircleObstacle
-from twin.scenario import Goal, Pose2D, Scenario, ScenarioError, _Reader
+from twin.scenario import Goal, Pose2D, Scenario, ScenarioError
 from twin.scenario import load_scenario as _load_world
 from twin.scenario import parse_scenario as _parse_world
 
@@ -24,6 +25,7 @@ __all__ = [
     "Pose2D",
     "Scenario",
     "ScenarioError",
+    "check_nav",
     "check_scenario_geometry",
     "footprint_hits",
     "load_scenario",
@@ -32,30 +34,25 @@ __all__ = [
 
 
 def parse_scenario(data: dict[str, Any], where: str = "<scenario>") -> Scenario:
-    """Validate a decoded TOML document and build the :class:`Scenario` (twin parser + [nav] names)."""
+    """Validate a decoded TOML document and build the :class:`Scenario` (twin parser + [nav] checks)."""
     sc = _parse_world(data, where)
-    _check_nav_overrides(_Reader(where), sc.nav)
-    from nav.config import check_overrides
-
-    check_overrides(sc.nav, where)  # type and range of every [nav.*] value, at load time
+    check_nav(sc.nav, where)
     return sc
 
 
-def _check_nav_overrides(rd: _Reader, nav: dict) -> None:
-    from nav.config import NAV_SECTIONS
-
-    rd.keys(nav, set(NAV_SECTIONS), "nav")
-    for sec, value in nav.items():
-        rd.table(value, f"nav.{sec}")
+def check_nav(nav: dict[str, Any], where: str) -> None:
+    """The [nav] table: known sections only (one table each, the twin's reader checked that), each
+    value by type and range (:func:`nav.config.check_overrides`). ScenarioError, one line."""
+    unknown = sorted(set(nav) - set(NAV_SECTIONS))
+    if unknown:
+        raise ScenarioError(f"{where}: nav.{unknown[0]}: unknown field (allowed: {', '.join(sorted(NAV_SECTIONS))})")
+    check_overrides(nav, where)
 
 
 def load_scenario(path: str | os.PathLike, check_geometry: bool = True) -> Scenario:
     """Read, parse and validate a scenario file. Raises :class:`ScenarioError` (one line)."""
     sc = _load_world(path)
-    _check_nav_overrides(_Reader(sc.source), sc.nav)
-    from nav.config import check_overrides
-
-    check_overrides(sc.nav, sc.source)  # type and range of every [nav.*] value, at load time
+    check_nav(sc.nav, sc.source)
     if check_geometry:
         check_scenario_geometry(sc)
     return sc

@@ -171,7 +171,7 @@ def test_unusable_output_folder_is_refused_before_any_work(tmp_path: Path, monke
 def test_absurd_payload_is_refused_with_one_line_and_no_mujoco_log(tmp_path: Path) -> None:
     r = _run(["-m", "twin", "info", "--trailer", "platform_trolley", "--payload", "1e12"], cwd=tmp_path)
     assert r.returncode == 2
-    assert "payload_kg must be <= 300 kg" in _one_line(r.stderr)
+    assert "payload_kg = 1000000000000.0 is outside [0, 300] kg" in _one_line(r.stderr)
     assert list(tmp_path.iterdir()) == []  # no MUJOCO_LOG.TXT
 
 
@@ -189,7 +189,8 @@ def test_scenario_with_an_absurd_payload_is_refused_at_load(tmp_path: Path) -> N
     """A 3 s scenario with a huge payload used to run for minutes (MuJoCo kept resetting the twin)."""
     from nav.scenario import ScenarioError, load_scenario
 
-    for payload, needle in (("1e12", "payload_kg: must be within"), ("500.0", "payload_kg must be <= 300 kg")):
+    for payload in ("1e12", "500.0"):
+        needle = rf"payload_kg = {float(payload)!r} is outside \[0, 300\] kg"
         p = tmp_path / "s.toml"
         p.write_text(
             (ROOT / "scenarios" / "ci_short.toml").read_text().replace("payload_kg = 5.0", f"payload_kg = {payload}")

@@ -245,10 +245,11 @@ def test_payload_position_reaches_the_twin_and_the_record(tmp_path):
 @pytest.mark.parametrize(
     "value, needle",
     [
-        ("[0.1, 0.2]", "payload_position_m: must be [x, y, z] in metres"),
-        ('"centre"', "payload_position_m: must be [x, y, z] in metres"),
-        ("[0.0, 0.0, true]", "payload_position_m[2]: must be a finite number"),
-        ("[0.0, nan, 0.0]", "payload_position_m[1]: must be a finite number"),
+        ("[0.1, 0.2]", "payload_position_m: must be an array of 3, got [0.1, 0.2]"),
+        ('"centre"', "payload_position_m: must be an array, got 'centre'"),
+        ("[0.0, 0.0, true]", "payload_position_m[2]: must be a number, got True"),
+        ("[0.0, nan, 0.0]", "payload_position_m[1]: must be finite, got nan"),
+        ("[0.0, 1e6, 0.0]", "payload_position_m[1] = 1000000.0 is outside [-100000, 100000] m"),
         ("[2.0, 0.0, 0.0]", "payload_position_m (2, 0) m is off the deck"),
         ("[0.0, 0.0, 0.9]", "payload_position_m height 0.9 m must be in [0, 0.5]"),
     ],

@@ -225,7 +225,7 @@ def test_payload_mass_is_in_the_dynamics() -> None:
     "kw, words",
     [
         ({"trailer": "wheelbarrow"}, ["wheelbarrow", *TRAILERS]),
-        ({"payload_kg": -1.0}, ["payload_kg", ">= 0"]),
+        ({"payload_kg": -1.0}, ["payload_kg = -1.0 is outside [0, 300] kg"]),
         ({"terrain": "sand"}, ["sand", *TERRAINS]),
         ({"physics_dt_s": 0.005}, ["physics_dt_s"]),
     ],

@@ -5,7 +5,9 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from typing import Any, Literal
 
+from ttutil.fields import Spec, param, specs
 from twin import TERRAINS, TRAILERS, paper
 from twin.errors import TwinConfigError
 from twin.latency import ErrorSources
@@ -33,44 +35,84 @@ LIMIT_HITCH_MARGIN_RAD = 0.1
 LIMIT_SPEED_FACTOR = 1.1
 
 
+# Every scenario coordinate, size, speed and time lies within +-NUMBER_ABS_MAX (100 km, 28 h): beyond,
+# it is a typo, and squares of 1e300 overflow the geometry checks.
+NUMBER_ABS_MAX = 1.0e5
+_BIG = {"lo": -NUMBER_ABS_MAX, "hi": NUMBER_ABS_MAX}
+_SIZE = {"lo": 0.0, "hi": NUMBER_ABS_MAX}
+
+
+def _positive(**values: float) -> None:
+    """TwinConfigError ``"name: must be > 0 m, got v"`` for the first value that is not > 0."""
+    for name, v in values.items():
+        if not v > 0:
+            raise TwinConfigError(f"{name}: must be > 0 m, got {v:g}")
+
+
+def _file_default(default: float, help: str, unit: str) -> Any:
+    """A positional (required) field that a scenario file may leave out (``ttutil.schema``)."""
+    return field(metadata={"spec": Spec(help, unit, **_BIG), "file_default": default})
+
+
 @dataclass(frozen=True)
 class CircleObstacle:
-    x: float
-    y: float
-    r: float
-    height_m: float = 1.0
+    x: float = param(help="centre x", unit="m", **_BIG)
+    y: float = param(help="centre y", unit="m", **_BIG)
+    r: float = param(help="radius (> 0)", unit="m", **_SIZE)
+    height_m: float = field(default=1.0, metadata={"toml": False})
+    type: Literal["circle"] = "circle"  # the scenario file's tag ([[obstacles]] type = "circle", the default)
+
+    def __post_init__(self) -> None:
+        _positive(r=self.r)
 
 
 @dataclass(frozen=True)
 class BoxObstacle:
-    x: float
-    y: float
-    yaw: float
-    length: float
-    width: float
-    height_m: float = 1.0
+    x: float = param(help="centre x", unit="m", **_BIG)
+    y: float = param(help="centre y", unit="m", **_BIG)
+    yaw: float = _file_default(0.0, "heading of the length axis", "rad")
+    length: float = param(help="extent along yaw (> 0)", unit="m", **_SIZE)
+    width: float = param(help="extent across yaw (> 0)", unit="m", **_SIZE)
+    height_m: float = field(default=1.0, metadata={"toml": False})
+    type: Literal["box"] = "box"  # the scenario file's tag ([[obstacles]] type = "box")
+
+    def __post_init__(self) -> None:
+        _positive(length=self.length, width=self.width)
 
 
 @dataclass(frozen=True)
 class DynamicObstacle:
     """A cylinder (e.g. a pedestrian) moving at constant speed along waypoints (mocap body)."""
 
-    r: float
-    speed: float
-    waypoints: tuple[tuple[float, float], ...]
-    loop: bool = True
-    height_m: float = 1.7
+    r: float = param(help="radius (> 0)", unit="m", **_SIZE)
+    speed: float = param(help="walking speed", unit="m/s", **_SIZE)
+    waypoints: tuple[tuple[float, float], ...] = param(help="[[x, y], ...] walked in order", unit="m", **_BIG)
+    loop: bool = param(True, "walk back to the first waypoint and repeat")
+    height_m: float = field(default=1.7, metadata={"toml": False})
+
+    def __post_init__(self) -> None:
+        _positive(r=self.r)
+        if not self.speed >= 0:
+            raise TwinConfigError(f"speed: must be >= 0 m/s, got {self.speed:g}")
+        if len(self.waypoints) < 1:
+            raise TwinConfigError("waypoints: a dynamic obstacle needs at least one waypoint")
 
 
 @dataclass(frozen=True)
 class FrictionPatch:
     """Axis-aligned floor region [x_min, x_max] x [y_min, y_max] with its own friction coefficient."""
 
-    x_min: float
-    x_max: float
-    y_min: float
-    y_max: float
-    friction: float
+    x_min: float = param(help="region x from", unit="m", **_BIG)
+    x_max: float = param(help="region x to", unit="m", **_BIG)
+    y_min: float = param(help="region y from", unit="m", **_BIG)
+    y_max: float = param(help="region y to", unit="m", **_BIG)
+    friction: float = param(help="friction coefficient in the region", lo=0.0, hi=FRICTION_MAX)
+
+    def __post_init__(self) -> None:
+        if not (self.x_max > self.x_min and self.y_max > self.y_min and 0 < self.friction <= FRICTION_MAX):
+            raise TwinConfigError(
+                f"friction patch needs x_max > x_min, y_max > y_min, friction in (0, {FRICTION_MAX:g}]: {self!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -105,8 +147,8 @@ class PushConfig:
 @dataclass(frozen=True)
 class TwinConfig:
     trailer: str = "platform_trolley"
-    payload_kg: float = 0.0
-    friction: float = 0.8  # tyre/floor friction coefficient
+    payload_kg: float = param(0.0, "plate stack on the deck", unit="kg", lo=0.0, hi=PAYLOAD_MAX_KG)
+    friction: float = param(0.8, "tyre/floor friction coefficient (> 0)", lo=0.0, hi=FRICTION_MAX)
     terrain: str = "flat"
     obstacles: tuple = ()
     dynamic: tuple = ()
@@ -145,26 +187,32 @@ def _finite(name: str, v: float) -> None:
         raise TwinConfigError(f"{name} must be a finite number, got {v!r}")
 
 
+def check_payload_kg(value: float, name: str = "payload_kg", trailer: str | None = None) -> float:
+    """The one range check of a payload (a config, a dataset's attribute, a bag, a flag): finite, within
+    [0, PAYLOAD_MAX_KG] (the twin's plausibility bound) and, for a named trailer, at most its rating.
+    Returns it as a float; TwinConfigError (one line, naming ``name``) otherwise."""
+    _finite(name, value)
+    try:
+        specs(TwinConfig)["payload_kg"].check(name, float(value))
+    except ValueError as exc:
+        raise TwinConfigError(f"{exc} (the twin's plausibility bound, twin.config.PAYLOAD_MAX_KG)") from None
+    if trailer is not None:
+        rated = rated_payload_kg(trailer)
+        if value > rated:
+            raise TwinConfigError(
+                f"{name} {value:g} kg is above the {trailer}'s rated payload {rated:g} kg "
+                "(rated_payload_kg in its MJCF)"
+            )
+    return float(value)
+
+
 def validate(cfg: TwinConfig) -> None:
     """Raise TwinConfigError (one line, listing what is valid) on bad input."""
     if cfg.trailer not in TRAILERS:
         raise TwinConfigError(f"unknown trailer {cfg.trailer!r}; valid: {', '.join(TRAILERS)}")
     if cfg.terrain not in TERRAINS:
         raise TwinConfigError(f"unknown terrain {cfg.terrain!r}; valid: {', '.join(TERRAINS)}")
-    _finite("payload_kg", cfg.payload_kg)
-    if cfg.payload_kg < 0:
-        raise TwinConfigError(f"payload_kg must be >= 0 kg, got {cfg.payload_kg}")
-    if cfg.payload_kg > PAYLOAD_MAX_KG:
-        raise TwinConfigError(
-            f"payload_kg must be <= {PAYLOAD_MAX_KG:g} kg (the twin's plausibility bound, "
-            f"twin.config.PAYLOAD_MAX_KG), got {cfg.payload_kg:g}"
-        )
-    rated = rated_payload_kg(cfg.trailer)
-    if cfg.payload_kg > rated:
-        raise TwinConfigError(
-            f"payload_kg {cfg.payload_kg:g} kg is above the {cfg.trailer}'s rated payload {rated:g} kg "
-            f"(rated_payload_kg in its MJCF)"
-        )
+    check_payload_kg(cfg.payload_kg, trailer=cfg.trailer)
     if len(cfg.payload_position_m) != 3:
         raise TwinConfigError(f"payload_position_m must be (x_m, y_m, z_m), got {cfg.payload_position_m!r}")
     for v in cfg.payload_position_m:
@@ -190,21 +238,15 @@ def validate(cfg: TwinConfig) -> None:
     _finite("start_hitch_rad", cfg.start_hitch_rad)
     if abs(cfg.start_hitch_rad) >= 1.5:  # every trailer's hitch stop is below this (its MJCF)
         raise TwinConfigError(f"start_hitch_rad must be within +-1.5 rad, got {cfg.start_hitch_rad}")
-    for o in cfg.obstacles:
+    for o in cfg.obstacles:  # each record checks its own sizes (__post_init__)
         if not isinstance(o, (CircleObstacle, BoxObstacle)):
             raise TwinConfigError(f"obstacles must be CircleObstacle or BoxObstacle, got {type(o).__name__}")
-        if isinstance(o, CircleObstacle) and not o.r > 0:
-            raise TwinConfigError(f"circle obstacle radius must be > 0 m, got {o.r}")
-        if isinstance(o, BoxObstacle) and not (o.length > 0 and o.width > 0):
-            raise TwinConfigError(f"box obstacle length and width must be > 0 m, got {o.length} x {o.width}")
     for o in cfg.dynamic:
         if not isinstance(o, DynamicObstacle):
             raise TwinConfigError(f"dynamic must hold DynamicObstacle, got {type(o).__name__}")
-        if not o.r > 0 or o.speed < 0 or len(o.waypoints) < 1:
-            raise TwinConfigError("dynamic obstacle needs r > 0 m, speed >= 0 m/s and at least one waypoint")
     for p in cfg.friction_patches:
-        if not isinstance(p, FrictionPatch) or not (p.x_max > p.x_min and p.y_max > p.y_min and 0 < p.friction <= 2):
-            raise TwinConfigError(f"friction patch needs x_max > x_min, y_max > y_min, friction in (0, 2]: {p!r}")
+        if not isinstance(p, FrictionPatch):
+            raise TwinConfigError(f"friction_patches must hold FrictionPatch, got {type(p).__name__}")
     if cfg.lidar_beams < 360:
         raise TwinConfigError(f"lidar_beams must be >= 360, got {cfg.lidar_beams}")
     if not 0 < cfg.lidar_range_min_m < cfg.lidar_range_max_m:
