@@ -9,12 +9,12 @@ out of the default training set for the "beyond training" evaluation (``EVAL_HEA
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
 from twin import TERRAINS, TRAILERS, paper
-from twin.config import FRICTION_MAX, PAYLOAD_MAX_KG
+from twin.config import FRICTION_MAX, check_payload_kg
+from twin.errors import TwinConfigError
 from twin.names import rated_payload_kg
 
 from .excitation import ExcitationConfig
@@ -106,13 +106,12 @@ class DatagenConfig:
         if not self.payloads_kg:
             raise DatagenConfigError("payloads_kg is empty; give at least one payload in kg")
         for p in self.payloads_kg:
-            if isinstance(p, bool) or not isinstance(p, (int, float)) or not math.isfinite(p) or p < 0.0:
-                raise DatagenConfigError(f"payload {p!r} kg is invalid; payloads must be finite and >= 0")
-            if p > PAYLOAD_MAX_KG:
-                raise DatagenConfigError(
-                    f"payload {p:g} kg is above the twin's plausibility bound {PAYLOAD_MAX_KG:g} kg "
-                    "(twin.config.PAYLOAD_MAX_KG)"
-                )
+            if isinstance(p, bool) or not isinstance(p, (int, float)):
+                raise DatagenConfigError(f"payload {p!r} kg is invalid; payloads are numbers in kg")
+            try:
+                check_payload_kg(p, "payload")  # the twin's one range check
+            except TwinConfigError as exc:
+                raise DatagenConfigError(str(exc)) from None
         for t in self.trailers:
             rated = rated_payload_kg(t)
             if max(self.payloads_kg) > rated:

@@ -24,6 +24,7 @@ Extra root and trajectory attributes may be ``str``, ``int``, ``float``, ``bool`
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import math
 import os
@@ -37,7 +38,8 @@ import numpy as np
 
 from ttutil.atomic import temp_path_beside
 from ttutil.outpath import OutputPathError, check_output_file, replace_into_place
-from twin.config import FRICTION_MAX, PAYLOAD_MAX_KG
+from twin.config import FRICTION_MAX, check_payload_kg
+from twin.errors import TwinConfigError
 from twin.state import INPUT_NAMES, INPUT_UNITS, STATE_NAMES, STATE_UNITS
 
 SCHEMA_VERSION = 1
@@ -53,29 +55,63 @@ FIELDS: dict[str, tuple[tuple[int, ...], tuple[str, ...], tuple[str, ...]]] = {
     "input_meas": ((len(INPUT_NAMES),), INPUT_NAMES, INPUT_UNITS),
 }
 
-# required trajectory attributes -> python type they must convert to
-REQUIRED_TRAJ_ATTRS: dict[str, type] = {
-    "trailer": str,
-    "payload_kg": float,
-    "friction": float,
-    "terrain": str,
-    "seed": int,
-    "wheelbase_m": float,
-    "l_fh_m": float,
-    "l_hr_m": float,
-}
 # Plausibility bounds the reader and the writer enforce (a file is refused with one line, never
 # read into an RMSE of inf): every array value within +-FIELD_ABS_MAX (1000 km, 1e6 rad = 160 000
 # unwrapped turns, 1e6 s = 11 days; a square of 1e300 overflows to inf); payload and friction
-# within the twin's bounds; the geometry lengths positive and below GEOMETRY_MAX_M.
+# within the twin's bounds (twin.config); the geometry lengths positive and below GEOMETRY_MAX_M.
 FIELD_ABS_MAX = 1.0e6
 GEOMETRY_MAX_M = 10.0
-_ATTR_RANGES: dict[str, tuple[float, float, bool]] = {  # key -> (lo, hi, lo exclusive)
-    "payload_kg": (0.0, PAYLOAD_MAX_KG, False),
-    "friction": (0.0, FRICTION_MAX, True),
-    "wheelbase_m": (0.0, GEOMETRY_MAX_M, True),
-    "l_fh_m": (0.0, GEOMETRY_MAX_M, False),
-    "l_hr_m": (0.0, GEOMETRY_MAX_M, True),
+
+
+@dataclass(frozen=True)
+class TrajectoryMeta:
+    """What one trajectory was run with: the attributes every schema-v1 trajectory carries (its HDF5
+    group's attrs, in this order), typed. Other attributes (randomisation, provenance) stay in
+    :attr:`Trajectory.attrs` as they are."""
+
+    trailer: str
+    payload_kg: float
+    friction: float
+    terrain: str
+    seed: int
+    wheelbase_m: float
+    l_fh_m: float
+    l_hr_m: float
+
+    @classmethod
+    def from_attrs(cls, attrs: Mapping[str, Any], where: str = "trajectory") -> TrajectoryMeta:
+        """The record from a trajectory's attributes: every field present, of its type and within
+        its range (payload and friction: the twin's own checks). DatasetError (one line) otherwise."""
+        vals: dict[str, Any] = {}
+        for f in dataclasses.fields(cls):
+            if f.name not in attrs:
+                raise _fail(where, f"missing attribute '{f.name}'")
+            vals[f.name] = _typed_attr(where, f.name, attrs[f.name], f.type)
+        try:
+            check_payload_kg(vals["payload_kg"])
+        except TwinConfigError as exc:
+            raise _fail(where, f"attribute {exc}") from None
+        for key, lo, lo_open, hi in _ATTR_RANGES:
+            v = vals[key]
+            if not ((v > lo if lo_open else v >= lo) and v <= hi):
+                raise _fail(where, f"attribute '{key}' = {v:g} is outside {'(' if lo_open else '['}{lo:g}, {hi:g}]")
+        return cls(**vals)
+
+    def to_attrs(self) -> dict[str, Any]:
+        """The attributes, by name (the order of the fields)."""
+        return dataclasses.asdict(self)
+
+
+# the attributes whose range the dataset checks itself: (key, lo, lo exclusive, hi)
+_ATTR_RANGES: tuple[tuple[str, float, bool, float], ...] = (
+    ("friction", 0.0, True, FRICTION_MAX),
+    ("wheelbase_m", 0.0, True, GEOMETRY_MAX_M),
+    ("l_fh_m", 0.0, False, GEOMETRY_MAX_M),
+    ("l_hr_m", 0.0, True, GEOMETRY_MAX_M),
+)
+# required trajectory attributes -> the Python type they convert to (TrajectoryMeta's fields)
+REQUIRED_TRAJ_ATTRS: dict[str, type] = {"trailer": str, "terrain": str, "seed": int} | {
+    k: float for k in ("payload_kg", "friction", "wheelbase_m", "l_fh_m", "l_hr_m")
 }
 _JSON_ATTRS_KEY = "json_attrs"
 _ROOT_RESERVED = ("schema_version", "dt_s", "generator", "config", "n_trajectories", _JSON_ATTRS_KEY)
@@ -103,6 +139,11 @@ class Trajectory:
     @property
     def n_steps(self) -> int:
         return len(self)
+
+    @property
+    def meta(self) -> TrajectoryMeta:
+        """The typed record of the required attributes (DatasetError when they do not follow schema v1)."""
+        return TrajectoryMeta.from_attrs(self.attrs, f"trajectory '{self.id}'")
 
 
 @dataclass
@@ -171,32 +212,26 @@ def _check_array(where: str, name: str, arr: Any, n_rows: int | None) -> np.ndar
     return a
 
 
+def _typed_attr(where: str, key: str, val: Any, typ: Any) -> Any:
+    """``val`` as ``typ`` (``"str"``, ``"int"`` or ``"float"``: a TrajectoryMeta annotation), or DatasetError."""
+    if typ in (str, "str"):
+        if not isinstance(val, str):
+            raise _fail(where, f"attribute '{key}' must be a string, got {type(val).__name__}")
+        return val
+    if typ in (int, "int"):
+        if isinstance(val, bool) or not isinstance(val, (int, np.integer)):
+            raise _fail(where, f"attribute '{key}' must be an integer, got {type(val).__name__}")
+        return int(val)
+    if isinstance(val, bool) or not isinstance(val, (int, float, np.integer, np.floating)):
+        raise _fail(where, f"attribute '{key}' must be a number, got {type(val).__name__}")
+    if not math.isfinite(float(val)):
+        raise _fail(where, f"attribute '{key}' is not finite")
+    return float(val)
+
+
 def _check_traj_attrs(where: str, attrs: Mapping[str, Any]) -> dict[str, Any]:
-    out = dict(attrs)
-    for key, typ in REQUIRED_TRAJ_ATTRS.items():
-        if key not in out:
-            raise _fail(where, f"missing attribute '{key}'")
-        val = out[key]
-        if typ is str:
-            if not isinstance(val, str):
-                raise _fail(where, f"attribute '{key}' must be a string, got {type(val).__name__}")
-        elif typ is int:
-            if isinstance(val, bool) or not isinstance(val, (int, np.integer)):
-                raise _fail(where, f"attribute '{key}' must be an integer, got {type(val).__name__}")
-            out[key] = int(val)
-        else:
-            if isinstance(val, bool) or not isinstance(val, (int, float, np.integer, np.floating)):
-                raise _fail(where, f"attribute '{key}' must be a number, got {type(val).__name__}")
-            if not math.isfinite(float(val)):
-                raise _fail(where, f"attribute '{key}' is not finite")
-            out[key] = float(val)
-            if key in _ATTR_RANGES:
-                lo, hi, lo_open = _ATTR_RANGES[key]
-                if not ((out[key] > lo if lo_open else out[key] >= lo) and out[key] <= hi):
-                    raise _fail(
-                        where, f"attribute '{key}' = {out[key]:g} is outside {'(' if lo_open else '['}{lo:g}, {hi:g}]"
-                    )
-    return out
+    """The attributes with the required ones checked and converted (:class:`TrajectoryMeta`)."""
+    return {**attrs, **TrajectoryMeta.from_attrs(attrs, where).to_attrs()}
 
 
 def validate_trajectory(traj: Trajectory, where: str = "trajectory") -> None:
@@ -518,6 +553,7 @@ __all__ = [
     "DatasetError",
     "DatasetWriter",
     "Trajectory",
+    "TrajectoryMeta",
     "check_writable",
     "read_dataset",
     "validate_dataset",

@@ -33,11 +33,14 @@ import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
 import numpy as np
 
 from ros2wire import msgs as R
+
+if TYPE_CHECKING:
+    from datagen.io import TrajectoryMeta
 from ros2wire.mcap_read import BagMessage, McapImportError, bag_channels, bag_metadata, iter_bag
 from ttutil.errors import one_line_reason
 from ttutil.helpfmt import DefaultsHelpFormatter
@@ -254,12 +257,16 @@ _GEOMETRY_KEYS = ("wheelbase_m", "l_fh_m", "l_hr_m")
 def check_flag_values(args: argparse.Namespace) -> None:
     """Refuse flag values that are not physical, before any bag is read (one line each)."""
     from twin import TRAILERS
-    from twin.config import FRICTION_MAX, PAYLOAD_MAX_KG
+    from twin.config import FRICTION_MAX, check_payload_kg
+    from twin.errors import TwinConfigError
 
     if args.trailer is not None and args.trailer not in TRAILERS:
         raise McapImportError(f"--trailer: unknown trailer {args.trailer!r}; valid: {', '.join(TRAILERS)}")
-    if args.payload is not None and not (math.isfinite(args.payload) and 0.0 <= args.payload <= PAYLOAD_MAX_KG):
-        raise McapImportError(f"--payload must be in [0, {PAYLOAD_MAX_KG:g}] kg, got {args.payload:g}")
+    if args.payload is not None:
+        try:
+            check_payload_kg(args.payload, "--payload")
+        except TwinConfigError as exc:
+            raise McapImportError(str(exc)) from None
     if args.friction is not None and not (math.isfinite(args.friction) and 0.0 < args.friction <= FRICTION_MAX):
         raise McapImportError(f"--friction must be in (0, {FRICTION_MAX:g}], got {args.friction:g}")
     if args.seed is not None and args.seed < 0:
@@ -323,7 +330,41 @@ def _params_from(meta: dict[str, str], args: argparse.Namespace, path) -> dict[s
     return params
 
 
-def trajectory_attrs(meta: dict[str, str], args: argparse.Namespace, path) -> dict[str, Any]:
+def _bag_payload(meta: dict[str, str], params: dict[str, Any], info: dict[str, Any], args, path) -> float:
+    """The payload: the bag's (its params record, else its run info); ``--payload`` only where the bag
+    says none, or the same."""
+    bag_payload = params.get("payload_kg", info.get("payload_kg"))
+    if args.payload is not None:
+        bag_own = json.loads(meta["params"]).get("payload_kg") if "params" in meta else None
+        if bag_own is None:
+            bag_own = info.get("payload_kg")
+        if bag_own is not None and float(bag_own) != float(args.payload):
+            raise _contradiction(path, "payload_kg", f"{float(bag_own):g}", "--payload", f"{args.payload:g}")
+        return float(args.payload)
+    return float(bag_payload) if bag_payload is not None else 0.0
+
+
+def _bag_or_flag(info: dict[str, Any], args, path, key: str, typ: type) -> Any:
+    """``friction`` / ``terrain`` / ``seed``: the bag's run info, else the flag; both: they must agree."""
+    flag_val = getattr(args, key)
+    val = info.get(key)
+    if val is not None and flag_val is not None and typ(val) != typ(flag_val):
+        raise _contradiction(path, key, val, f"--{key}", flag_val)
+    if val is None:
+        val = flag_val
+    if val is None:
+        raise McapImportError(f"{path}: bag metadata does not say its {key}; pass --{key}")
+    try:
+        return typ(val)
+    except (TypeError, ValueError):
+        raise McapImportError(f"{path}: bag metadata {key} {val!r} is not a {typ.__name__}") from None
+
+
+def trajectory_meta(meta: dict[str, str], args: argparse.Namespace, path) -> tuple[TrajectoryMeta, dict[str, Any]]:
+    """What the bag was run with (:class:`datagen.io.TrajectoryMeta`, checked like a dataset's) and the
+    provenance attributes (``source_*``)."""
+    from datagen.io import DatasetError, TrajectoryMeta  # lazy, like every datagen.io use here: h5py
+
     check_flag_values(args)
     params = _params_from(meta, args, path)
     try:
@@ -332,42 +373,33 @@ def trajectory_attrs(meta: dict[str, str], args: argparse.Namespace, path) -> di
         raise McapImportError(f"{path}: bag metadata 'run_info' is not JSON ({one_line_reason(exc)})") from None
     if not isinstance(info, dict):
         raise McapImportError(f"{path}: bag metadata 'run_info' is not a JSON object")
-    bag_payload = params.get("payload_kg", info.get("payload_kg"))
     try:
-        attrs: dict[str, Any] = {
-            "trailer": str(params["trailer"]),
-            "payload_kg": float(bag_payload) if bag_payload is not None else 0.0,
-            "wheelbase_m": float(params["wheelbase_m"]),
-            "l_fh_m": float(params["l_fh_m"]),
-            "l_hr_m": float(params["l_hr_m"]),
-        }
+        geometry = {k: float(params[k]) for k in _GEOMETRY_KEYS}
+        payload_kg = _bag_payload(meta, params, info, args, path)
     except (TypeError, ValueError) as exc:
         raise McapImportError(f"{path}: bad trailer_twin params ({one_line_reason(exc)})") from None
-    if args.payload is not None:
-        bag_own = json.loads(meta["params"]).get("payload_kg") if "params" in meta else None
-        if bag_own is None:
-            bag_own = info.get("payload_kg")
-        if bag_own is not None and float(bag_own) != float(args.payload):
-            raise _contradiction(path, "payload_kg", f"{float(bag_own):g}", "--payload", f"{args.payload:g}")
-        attrs["payload_kg"] = float(args.payload)
-    for key, typ in (("friction", float), ("terrain", str), ("seed", int)):
-        flag_val = getattr(args, key)
-        val = info.get(key)
-        if val is not None and flag_val is not None and typ(val) != typ(flag_val):
-            raise _contradiction(path, key, val, f"--{key}", flag_val)
-        if val is None:
-            val = flag_val
-        if val is None:
-            raise McapImportError(f"{path}: bag metadata does not say its {key}; pass --{key}")
-        try:
-            attrs[key] = typ(val)
-        except (TypeError, ValueError):
-            raise McapImportError(f"{path}: bag metadata {key} {val!r} is not a {typ.__name__}") from None
-    for key in ("scenario", "trajectory_id"):
-        if key in info:
-            attrs[f"source_{key}"] = str(info[key])
-    attrs["source_bag"] = str(Path(path).name)
-    return attrs
+    values = {
+        "trailer": str(params["trailer"]),
+        "payload_kg": payload_kg,
+        **geometry,
+        **{
+            key: _bag_or_flag(info, args, path, key, typ)
+            for key, typ in (("friction", float), ("terrain", str), ("seed", int))
+        },
+    }
+    try:
+        record = TrajectoryMeta.from_attrs(values, str(path))
+    except DatasetError as exc:
+        raise McapImportError(str(exc)) from None
+    extra = {f"source_{key}": str(info[key]) for key in ("scenario", "trajectory_id") if key in info}
+    extra["source_bag"] = str(Path(path).name)
+    return record, extra
+
+
+def trajectory_attrs(meta: dict[str, str], args: argparse.Namespace, path) -> dict[str, Any]:
+    """A bag's trajectory attributes: :func:`trajectory_meta`'s record, then its provenance."""
+    record, extra = trajectory_meta(meta, args, path)
+    return {**record.to_attrs(), **extra}
 
 
 def import_bag(path: str | Path, args: argparse.Namespace, topics: dict[str, str]):

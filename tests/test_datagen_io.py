@@ -174,3 +174,15 @@ def test_reader_rejects_non_hdf5(tmp_path: Path) -> None:
         read_dataset(p)
     with pytest.raises(DatasetError, match="no such file"):
         read_dataset(tmp_path / "missing.h5")
+
+
+def test_trajectory_meta_is_the_typed_record_of_the_required_attributes(tmp_path: Path) -> None:
+    from datagen.io import TrajectoryMeta
+
+    p = write_dataset(tmp_path / "m.h5", _ds(2))
+    meta = read_dataset(p).trajectories[1].meta
+    assert meta == TrajectoryMeta("platform_trolley", 10.0, 0.8, "flat", 1, 0.549, 0.3, 0.6)
+    assert isinstance(meta.seed, int) and list(meta.to_attrs())[:2] == ["trailer", "payload_kg"]
+    # the payload's range is the twin's one check (twin.config.check_payload_kg)
+    with pytest.raises(DatasetError, match=r"^trajectory 'x': attribute payload_kg = 500.0 is outside \[0, 300\] kg"):
+        TrajectoryMeta.from_attrs(_traj("x", payload_kg=500.0).attrs, "trajectory 'x'")

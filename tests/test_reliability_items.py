@@ -181,7 +181,7 @@ def test_datagen_refuses_a_payload_it_cannot_simulate(tmp_path: Path) -> None:
         ["-m", "datagen", "--out", out, "--payloads", "1e9", "--trajectories", "1", "--steps", "50", "--no-progress"],
         cwd=tmp_path,
     )
-    assert r.returncode == 2 and "above the twin's plausibility bound" in _one_line(r.stderr)
+    assert r.returncode == 2 and "is outside [0, 300] kg (the twin's plausibility bound" in _one_line(r.stderr)
     assert list(tmp_path.iterdir()) == []
 
 
@@ -274,7 +274,7 @@ def trolley_bag(tmp_path_factory) -> Path:
     "flags, needle",
     [
         (["--friction", "-1"], "--friction must be in (0, 2]"),
-        (["--payload", "-3"], "--payload must be in [0, 300] kg"),
+        (["--payload", "-3"], "--payload = -3.0 is outside [0, 300] kg"),
         (["--trailer", "storage_box"], "says trailer platform_trolley; --trailer storage_box contradicts it"),
         (["--trailer", "nope"], "unknown trailer 'nope'"),
         (["--friction", "0.5"], "says friction 0.8; --friction 0.5 contradicts it"),
