@@ -55,16 +55,17 @@ def terrains() -> list[Entry]:
 
 def scenarios() -> list[Entry]:
     """Every shipped scenario (``scenarios/*.toml``), parsed and validated as ``nav run`` would."""
-    from twin.scenario import ScenarioError, load_scenario, shipped_scenarios_dir
+    from twin.registry import SCENARIOS  # lazy: `list trailers` needs no scenario reader
+    from twin.scenario import ScenarioError
 
     out = []
-    for path in sorted(shipped_scenarios_dir().glob("*.toml")):
+    for name in SCENARIOS:
         try:
-            sc = load_scenario(path)
+            sc = SCENARIOS.config(name)
         except ScenarioError as exc:
-            out.append(Entry(path.stem, f"(unreadable: {exc})"))
+            out.append(Entry(name, f"(unreadable: {exc})"))
             continue
-        out.append(Entry(path.stem, sc.description or "(no description)", f"{sc.trailer}, {sc.payload_kg:g} kg"))
+        out.append(Entry(name, sc.description or "(no description)", f"{sc.trailer}, {sc.payload_kg:g} kg"))
     return out
 
 
