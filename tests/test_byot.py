@@ -135,13 +135,13 @@ def test_an_existing_folder_is_refused(my_cart: Path) -> None:
 
 def test_new_trailer_writes_into_the_assets_by_default(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """Without --dir the folder goes into the twin's assets (here a temporary copy of them)."""
-    from twin import names as N
+    from twin import names as tn
     from twin import trailers
     from twin.newtrailer import new_trailer
 
     copy = tmp_path / "mjcf"
     shutil.copytree(ASSETS, copy)
-    monkeypatch.setattr(N, "ASSETS_DIR", copy)
+    monkeypatch.setattr(tn, "ASSETS_DIR", copy)
     folder = new_trailer("yard_cart", "platform_trolley")
     assert folder == copy / "yard_cart" and (folder / "yard_cart.xml").is_file()
     assert "yard_cart" in trailers.discover([copy]) and not (ASSETS / "yard_cart").exists()

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from twin import TRAILERS
-from twin import names as N
+from twin import names as tn
 from twin.config import PAYLOAD_MAX_KG, TwinConfig
 from twin.errors import TwinConfigError
 
@@ -15,15 +15,15 @@ from twin.errors import TwinConfigError
 def test_every_trailer_states_a_rating_and_the_compiled_model_carries_it(trailer):
     from twin.compose import compile_model
 
-    rated = N.rated_payload_kg(trailer)
+    rated = tn.rated_payload_kg(trailer)
     assert 0.0 < rated <= PAYLOAD_MAX_KG
     m, _ = compile_model(TwinConfig(trailer=trailer, lidar=False))
-    assert N.numeric(m, N.TRAILER + N.RATED_PAYLOAD) == rated  # the file read and the model agree
+    assert tn.numeric(m, tn.TRAILER + tn.RATED_PAYLOAD) == rated  # the file read and the model agree
 
 
 @pytest.mark.parametrize("trailer", TRAILERS)
 def test_the_rating_is_the_twins_limit(trailer):
-    rated = N.rated_payload_kg(trailer)
+    rated = tn.rated_payload_kg(trailer)
     assert TwinConfig(trailer=trailer, payload_kg=rated, lidar=False).payload_kg == rated
     with pytest.raises(TwinConfigError) as ei:
         TwinConfig(trailer=trailer, payload_kg=rated + 0.5, lidar=False)
@@ -37,15 +37,15 @@ def test_a_trailer_file_without_a_rating_is_an_error(tmp_path, monkeypatch):
     xml = tmp_path / "bare" / "bare.xml"
     xml.parent.mkdir()
     xml.write_text('<mujoco model="bare"><custom><numeric name="other" data="1"/></custom></mujoco>')
-    monkeypatch.setattr(N, "ASSETS_DIR", tmp_path)
+    monkeypatch.setattr(tn, "ASSETS_DIR", tmp_path)
     with pytest.raises(KeyError, match="rated_payload_kg"):
-        N.rated_payload_kg.__wrapped__("bare")
+        tn.rated_payload_kg.__wrapped__("bare")
 
 
 def test_datagen_refuses_a_payload_above_a_listed_trailers_rating():
     from datagen.config import DatagenConfig, DatagenConfigError
 
-    rated = N.rated_payload_kg("storage_box")
+    rated = tn.rated_payload_kg("storage_box")
     DatagenConfig(trailers=("platform_trolley",), payloads_kg=(rated + 10.0,))  # the trolley carries it
     with pytest.raises(DatagenConfigError, match=f"above the storage_box's rated payload {rated:g} kg"):
         DatagenConfig(trailers=("platform_trolley", "storage_box"), payloads_kg=(5.0, rated + 10.0))
@@ -57,4 +57,4 @@ def test_twin_info_reports_the_rating(capsys):
     assert main(["info", "--trailer", "luggage_cart"]) == 0
     import json
 
-    assert json.loads(capsys.readouterr().out)["rated_payload_kg"] == N.rated_payload_kg("luggage_cart")
+    assert json.loads(capsys.readouterr().out)["rated_payload_kg"] == tn.rated_payload_kg("luggage_cart")

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from twin import TRAILERS, layout
-from twin import names as N
+from twin import names as tn
 from twin.compose import compile_model
 from twin.config import TwinConfig
 from twin.params import params_from_model
@@ -46,22 +46,22 @@ def test_the_pivot_is_the_rigid_axle_or_the_footprint_centre(trailer):
 def test_the_rules_see_a_broken_layout():
     """Each rule reports what a hand edit breaks (one line naming the part)."""
     m, ids = _model("luggage_cart")
-    fp = m.geom(N.TRAILER_FOOTPRINT_GEOM).id
+    fp = m.geom(tn.TRAILER_FOOTPRINT_GEOM).id
     m.geom_pos[fp, 0] += 0.1
     assert any("not centred on site centre" in p for p in layout.footprint_problems(m, ids))
     m, ids = _model("luggage_cart")
-    m.site_pos[m.site(N.TRAILER_AXLE_SITE).id, 0] += 0.05
+    m.site_pos[m.site(tn.TRAILER_AXLE_SITE).id, 0] += 0.05
     assert any("midpoint" in p for p in layout.axle_problems(m, ids))
     m, ids = _model("luggage_cart")
-    lat = m.joint(N.TRAILER + "castor_fl_tyre_lateral").id
+    lat = m.joint(tn.TRAILER + "castor_fl_tyre_lateral").id
     m.jnt_stiffness[lat] = 20000.0  # sigma_max = 22.5 * 100 / 20000 = 112 mm > 45 mm trail
     assert any("shimmy" in p for p in layout.shimmy_problems(m, ids))
     m, ids = _model("luggage_cart")
-    m.jnt_range[m.joint(N.HITCH_YAW_JOINT).id] = [-1.3, 1.2]
+    m.jnt_range[m.joint(tn.HITCH_YAW_JOINT).id] = [-1.3, 1.2]
     assert any("symmetric" in p for p in layout.hitch_stop_problems(m, ids))
     m, ids = _model("flight_case")
-    m.jnt_range[m.joint(N.HITCH_YAW_JOINT).id] = [-1.55, 1.55]
-    m.geom_pos[m.geom(N.TRAILER_FOOTPRINT_GEOM).id, 0] = -0.3  # the box 0.3 m behind the hitch: folds into the robot
+    m.jnt_range[m.joint(tn.HITCH_YAW_JOINT).id] = [-1.55, 1.55]
+    m.geom_pos[m.geom(tn.TRAILER_FOOTPRINT_GEOM).id, 0] = -0.3  # the box 0.3 m behind the hitch: folds into the robot
     assert any("touches the vehicle" in p for p in layout.hitch_stop_problems(m, ids))
 
 
@@ -91,7 +91,7 @@ def test_castor_wheels_hang_under_a_swivel_body(trailer):
                 castor = int(m.body_parentid[castor])
             assert int(m.body_parentid[castor]) == ids.trailer_body
             j = int(m.body_jntadr[castor])
-            assert m.joint(j).name.startswith(N.TRAILER + N.SWIVEL_JOINT_PREFIX)
+            assert m.joint(j).name.startswith(tn.TRAILER + tn.SWIVEL_JOINT_PREFIX)
             assert np.allclose(m.jnt_axis[j], [0, 0, 1])
 
 

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from twin import TRAILERS, Twin, TwinConfig
-from twin import names as N
+from twin import names as tn
 from twin.castors import contact_normal_forces_n, settle_at_rest
 from twin.compose import compile_model, deck_half_extent_m, static_loads_n
 from twin.config import NoiseConfig
@@ -27,7 +27,7 @@ from twin.statics import static_load_problems
 
 def _settled(trailer: str, payload_kg: float, pos: tuple[float, float, float]):
     m, ids = compile_model(TwinConfig(trailer=trailer, payload_kg=payload_kg, payload_position_m=pos, lidar=False))
-    d = settle_at_rest(m, ids.root_qpos, float(m.geom(N.TYRE_GEOM).size[0]))
+    d = settle_at_rest(m, ids.root_qpos, float(m.geom(tn.TYRE_GEOM).size[0]))
     return m, ids, d
 
 
@@ -148,7 +148,7 @@ def _drive(trailer: str, payload_kg: float, terrain: str, seconds: float, seed: 
     half = np.array([np.inf, np.inf])
     if terrain == "bumpy":
         tw = Twin(dataclasses.replace(cfg, start=(home[0], home[1], 0.0)))
-        half = tw.model.hfield_size[tw.model.geom(N.GROUND_GEOM).dataid[0], :2]
+        half = tw.model.hfield_size[tw.model.geom(tn.GROUND_GEOM).dataid[0], :2]
     obs = tw.reset()
     op = Teleoperator(tw.params, np.random.default_rng(seed), ExcitationConfig(), tw.cfg.control_dt_s, home, 10.0)
     slip, speed, margin = [], [], float(np.min(half))

@@ -318,13 +318,13 @@ def test_lidar_reports_too_near_as_minus_inf_and_nothing_as_plus_inf() -> None:
     measure, never free space), beams that hit nothing read +inf, the rest their distance."""
     import mujoco
 
-    from twin import names as N
+    from twin import names as tn
     from twin.lidar import Lidar
 
     xml = f"""<mujoco><worldbody>
       <site name="lidar" pos="0 0 0.5"/>
-      <geom type="cylinder" size="0.05 0.5" pos="0.2 0 0.5" group="{N.GROUP_OBSTACLE}"/>
-      <geom type="cylinder" size="0.05 0.5" pos="0 2.05 0.5" group="{N.GROUP_OBSTACLE}"/>
+      <geom type="cylinder" size="0.05 0.5" pos="0.2 0 0.5" group="{tn.GROUP_OBSTACLE}"/>
+      <geom type="cylinder" size="0.05 0.5" pos="0 2.05 0.5" group="{tn.GROUP_OBSTACLE}"/>
     </worldbody></mujoco>"""
     m = mujoco.MjModel.from_xml_string(xml)
     d = mujoco.MjData(m)

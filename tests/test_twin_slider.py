@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from twin import Twin, TwinConfig
-from twin import names as N
+from twin import names as tn
 from twin.castors import contact_normal_forces_n, settle_at_rest
 from twin.compose import compile_model
 from twin.config import NoiseConfig
@@ -194,13 +194,13 @@ def test_box_with_60_kg_at_friction_05_exceeds_the_traction_limit() -> None:
     Measured: drag 0.225 x 615.6 = 138.5 N against F* = 0.5 x 213.6 / (1 - 0.5 x 0.2 / 0.549) = 130.6 N; while the
     twin tries, the mean tow force is 129.5 N (storage_box README)."""
     m, ids = compile_model(TwinConfig(trailer="storage_box", payload_kg=60.0, friction=0.5, lidar=False))
-    d = settle_at_rest(m, ids.root_qpos, float(m.geom(N.TYRE_GEOM).size[0]))
-    rear = contact_normal_forces_n(m, d, tuple(int(m.geom(g).id) for g in N.REAR_TYRE_GEOMS)).sum()
+    d = settle_at_rest(m, ids.root_qpos, float(m.geom(tn.TYRE_GEOM).size[0]))
+    rear = contact_normal_forces_n(m, d, tuple(int(m.geom(g).id) for g in tn.REAR_TYRE_GEOMS)).sum()
     feet = contact_normal_forces_n(m, d, ids.trailer_ground_geoms).sum()
     mu_tyre, mu_skid = 0.5, float(m.geom_friction[ids.trailer_ground_geoms[0], 0])
     tw = Twin(TwinConfig(trailer="storage_box", payload_kg=60.0, friction=0.5, lidar=False))
     p = tw.params
-    h = float(tw.data.site_xpos[m.site(N.HITCH_SITE).id, 2])
+    h = float(tw.data.site_xpos[m.site(tn.HITCH_SITE).id, 2])
     traction = mu_tyre * rear / (1.0 - mu_tyre * h / p.wheelbase_m)
     drag = mu_skid * feet
     assert traction > mu_tyre * rear  # the pull loads the rear axle

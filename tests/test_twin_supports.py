@@ -11,7 +11,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from twin import names as N
+from twin import names as tn
 from twin.castors import contact_normal_forces_n, settle_at_rest
 from twin.compose import compile_model, deck_half_extent_m
 from twin.config import TwinConfig
@@ -23,7 +23,7 @@ WHEELED = ("platform_trolley", "flight_case", "suitcase", "luggage_cart")
 
 def _settled(trailer: str, payload_kg: float, pos: tuple[float, float, float]):
     m, ids = compile_model(TwinConfig(trailer=trailer, payload_kg=payload_kg, payload_position_m=pos, lidar=False))
-    d = settle_at_rest(m, ids.root_qpos, float(m.geom(N.TYRE_GEOM).size[0]))
+    d = settle_at_rest(m, ids.root_qpos, float(m.geom(tn.TYRE_GEOM).size[0]))
     return m, ids, d
 
 

@@ -110,7 +110,7 @@ def _triple(text: str) -> tuple[float, float, float]:
 def info(trailer: str, payload_kg: float, payload_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> dict:
     """SystemParams as a dict, plus the payload position and ``static_loads_n`` (each trailer wheel/foot
     and "hitch", N, at rest on a flat floor)."""
-    from twin import names as N
+    from twin import names as tn
     from twin.compose import compile_model, static_loads_n
     from twin.config import TwinConfig
     from twin.params import params_from_model
@@ -119,7 +119,7 @@ def info(trailer: str, payload_kg: float, payload_position_m: tuple[float, float
     m, ids = compile_model(cfg)
     out = params_from_model(m, trailer, cfg.control_dt_s).to_dict()
     out["payload_position_m"] = list(cfg.payload_position_m)
-    out["rated_payload_kg"] = N.numeric(m, N.TRAILER + N.RATED_PAYLOAD)
+    out["rated_payload_kg"] = tn.numeric(m, tn.TRAILER + tn.RATED_PAYLOAD)
     out["static_loads_n"] = static_loads_n(m, ids)
     return out
 

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from twin import names as N
+from twin import names as tn
 from twin.supports import apply_tyre_stiffness
 from twin.tyre import TiltRefresh, castor_tyres
 
@@ -81,9 +81,9 @@ def trailer_wheels(m: mujoco.MjModel, trailer_bodies: tuple[int, ...]) -> Traile
     for g in range(m.ngeom):
         b = int(m.geom_bodyid[g])
         if (
-            m.geom_group[g] != N.GROUP_ROBOT_GROUND_CONTACT
+            m.geom_group[g] != tn.GROUP_ROBOT_GROUND_CONTACT
             or b not in tset
-            or m.geom(g).name.startswith(N.TRAILER + N.SKID_GEOM_PREFIX)
+            or m.geom(g).name.startswith(tn.TRAILER + tn.SKID_GEOM_PREFIX)
         ):
             continue
         spin_j = [
@@ -97,7 +97,7 @@ def trailer_wheels(m: mujoco.MjModel, trailer_bodies: tuple[int, ...]) -> Traile
         parent = int(m.body_parentid[b])
         for _ in range(2):  # the fork: the wheel's parent, or its grandparent above a tyre tread (twin.tyre)
             for j in range(m.body_jntadr[parent], m.body_jntadr[parent] + m.body_jntnum[parent]):
-                if m.joint(j).name.startswith(N.TRAILER + N.SWIVEL_JOINT_PREFIX):
+                if m.joint(j).name.startswith(tn.TRAILER + tn.SWIVEL_JOINT_PREFIX):
                     swivel = int(m.jnt_dofadr[j])
             parent = int(m.body_parentid[parent])
         geoms.append(g)
@@ -109,12 +109,12 @@ def trailer_wheels(m: mujoco.MjModel, trailer_bodies: tuple[int, ...]) -> Traile
 
 def castor_law(m: mujoco.MjModel) -> CastorLaw:
     return CastorLaw(
-        arm_m=N.numeric(m, N.NUM_SWIVEL_FRICTION_ARM, 0.0),
-        preload_nm=N.numeric(m, N.NUM_SWIVEL_PRELOAD, 0.0),
-        c_rr=N.numeric(m, N.NUM_ROLLING_RESISTANCE, 0.0),
-        exponent=N.numeric(m, N.NUM_ROLLING_EXPONENT, 1.0),
-        ref_load_n=N.numeric(m, N.NUM_ROLLING_REF_LOAD, 100.0),
-        mu_sensitivity=N.numeric(m, N.NUM_FRICTION_LOAD_SENSITIVITY, 0.0),
+        arm_m=tn.numeric(m, tn.NUM_SWIVEL_FRICTION_ARM, 0.0),
+        preload_nm=tn.numeric(m, tn.NUM_SWIVEL_PRELOAD, 0.0),
+        c_rr=tn.numeric(m, tn.NUM_ROLLING_RESISTANCE, 0.0),
+        exponent=tn.numeric(m, tn.NUM_ROLLING_EXPONENT, 1.0),
+        ref_load_n=tn.numeric(m, tn.NUM_ROLLING_REF_LOAD, 100.0),
+        mu_sensitivity=tn.numeric(m, tn.NUM_FRICTION_LOAD_SENSITIVITY, 0.0),
     )
 
 

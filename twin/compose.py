@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from twin import names as N
+from twin import names as tn
 from twin.castors import TrailerWheels, apply_castor_friction, contact_normal_forces_n, settle_at_rest, trailer_wheels
 from twin.config import BoxObstacle, CircleObstacle, TwinConfig
 from twin.errors import TwinConfigError
@@ -27,12 +27,12 @@ def _load(path) -> mujoco.MjSpec:
 
 def build_spec(cfg: TwinConfig) -> mujoco.MjSpec:
     """The structural model for a config (no parametric values applied yet)."""
-    scene = _load(N.SCENE_FILES[cfg.terrain])
+    scene = _load(tn.SCENE_FILES[cfg.terrain])
     scene.modelname = f"twin_{cfg.trailer}_{cfg.terrain}"
     scene.option.timestep = cfg.physics_dt_s
-    scene.attach(_load(N.VEHICLE_FILE), prefix=N.VEHICLE, frame=scene.worldbody.add_frame())
-    scene.attach(_load(N.trailer_file(cfg.trailer)), prefix=N.TRAILER, site=scene.site(N.HITCH_SITE))
-    scene.attach(_load(N.PAYLOAD_FILE), prefix=N.PAYLOAD, site=scene.site(N.PAYLOAD_MOUNT_SITE))
+    scene.attach(_load(tn.VEHICLE_FILE), prefix=tn.VEHICLE, frame=scene.worldbody.add_frame())
+    scene.attach(_load(tn.trailer_file(cfg.trailer)), prefix=tn.TRAILER, site=scene.site(tn.HITCH_SITE))
+    scene.attach(_load(tn.PAYLOAD_FILE), prefix=tn.PAYLOAD, site=scene.site(tn.PAYLOAD_MOUNT_SITE))
     _add_static_obstacles(scene, cfg.obstacles)
     _add_dynamic_obstacles(scene, cfg.dynamic)
     _explicit_contact_pairs(scene)
@@ -78,10 +78,10 @@ def _explicit_contact_pairs(spec: mujoco.MjSpec) -> None:
     two thirds of ``mj_collision`` on these models (README.md, "Performance" under the twin).
     Pair friction is a pair parameter: ``apply_friction`` writes ``pair_friction`` at run time.
     """
-    ground = [g for g in spec.geoms if g.group == N.GROUP_GROUND and (g.contype or g.conaffinity)]
-    tyres = [g for g in spec.geoms if g.group == N.GROUP_ROBOT_GROUND_CONTACT]
-    bodies = [g for g in spec.geoms if g.group == N.GROUP_ROBOT_COLLISION]
-    obstacles = [g for g in spec.geoms if g.group == N.GROUP_OBSTACLE]
+    ground = [g for g in spec.geoms if g.group == tn.GROUP_GROUND and (g.contype or g.conaffinity)]
+    tyres = [g for g in spec.geoms if g.group == tn.GROUP_ROBOT_GROUND_CONTACT]
+    bodies = [g for g in spec.geoms if g.group == tn.GROUP_ROBOT_COLLISION]
+    obstacles = [g for g in spec.geoms if g.group == tn.GROUP_OBSTACLE]
     for t in tyres:
         for g in ground:
             _mixed_pair(spec, t, g)
@@ -94,9 +94,9 @@ def _explicit_contact_pairs(spec: mujoco.MjSpec) -> None:
 
 
 def _obstacle_geom_defaults(g: mujoco.MjsGeom) -> None:
-    g.group = N.GROUP_OBSTACLE
-    g.contype = N.BIT_BODY
-    g.conaffinity = N.BIT_BODY
+    g.group = tn.GROUP_OBSTACLE
+    g.contype = tn.BIT_BODY
+    g.conaffinity = tn.BIT_BODY
     g.condim = 3
     g.rgba = [0.8, 0.2, 0.2, 1.0]
 
@@ -105,14 +105,14 @@ def _add_static_obstacles(spec: mujoco.MjSpec, obstacles) -> None:
     for i, o in enumerate(obstacles):
         if isinstance(o, CircleObstacle):
             g = spec.worldbody.add_geom(
-                name=f"{N.OBSTACLE}{i}",
+                name=f"{tn.OBSTACLE}{i}",
                 type=mujoco.mjtGeom.mjGEOM_CYLINDER,
                 size=[o.r, o.height_m / 2, 0],
                 pos=[o.x, o.y, o.height_m / 2],
             )
         elif isinstance(o, BoxObstacle):
             g = spec.worldbody.add_geom(
-                name=f"{N.OBSTACLE}{i}",
+                name=f"{tn.OBSTACLE}{i}",
                 type=mujoco.mjtGeom.mjGEOM_BOX,
                 size=[o.length / 2, o.width / 2, o.height_m / 2],
                 pos=[o.x, o.y, o.height_m / 2],
@@ -126,8 +126,8 @@ def _add_static_obstacles(spec: mujoco.MjSpec, obstacles) -> None:
 def _add_dynamic_obstacles(spec: mujoco.MjSpec, dynamic) -> None:
     for i, o in enumerate(dynamic):
         x0, y0 = o.waypoints[0]
-        b = spec.worldbody.add_body(name=f"{N.DYNAMIC}{i}", mocap=True, pos=[x0, y0, o.height_m / 2])
-        g = b.add_geom(name=f"{N.DYNAMIC}{i}", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[o.r, o.height_m / 2, 0])
+        b = spec.worldbody.add_body(name=f"{tn.DYNAMIC}{i}", mocap=True, pos=[x0, y0, o.height_m / 2])
+        g = b.add_geom(name=f"{tn.DYNAMIC}{i}", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[o.r, o.height_m / 2, 0])
         _obstacle_geom_defaults(g)
         g.rgba = [0.9, 0.5, 0.1, 1.0]
 
@@ -181,44 +181,44 @@ def resolve_ids(m: mujoco.MjModel) -> Ids:
     def act(name: str) -> int:
         return int(m.actuator(name).id)
 
-    base = m.body(N.BASE_BODY).id
-    trailer = m.body(N.TRAILER_BODY).id
+    base = m.body(tn.BASE_BODY).id
+    trailer = m.body(tn.TRAILER_BODY).id
     vehicle_bodies, trailer_bodies = [], []
     for b in range(m.nbody):
         name = m.body(b).name
-        if name.startswith(N.VEHICLE):
+        if name.startswith(tn.VEHICLE):
             vehicle_bodies.append(b)
-        elif name.startswith(N.TRAILER) or name.startswith(N.PAYLOAD):
+        elif name.startswith(tn.TRAILER) or name.startswith(tn.PAYLOAD):
             trailer_bodies.append(b)
     vset, tset = set(vehicle_bodies), set(trailer_bodies)
     groups = m.geom_group
-    ground = tuple(i for i in range(m.ngeom) if groups[i] == N.GROUP_GROUND and m.geom_bodyid[i] == 0)
-    contact = tuple(i for i in range(m.ngeom) if groups[i] == N.GROUP_ROBOT_GROUND_CONTACT)
-    vcol = tuple(i for i in range(m.ngeom) if groups[i] == N.GROUP_ROBOT_COLLISION and m.geom_bodyid[i] in vset)
-    tcol = tuple(i for i in range(m.ngeom) if groups[i] == N.GROUP_ROBOT_COLLISION and m.geom_bodyid[i] in tset)
-    obst = tuple(i for i in range(m.ngeom) if groups[i] == N.GROUP_OBSTACLE)
-    mocap = tuple(int(m.body_mocapid[m.body(f"{N.DYNAMIC}{i}").id]) for i in range(m.nmocap))
+    ground = tuple(i for i in range(m.ngeom) if groups[i] == tn.GROUP_GROUND and m.geom_bodyid[i] == 0)
+    contact = tuple(i for i in range(m.ngeom) if groups[i] == tn.GROUP_ROBOT_GROUND_CONTACT)
+    vcol = tuple(i for i in range(m.ngeom) if groups[i] == tn.GROUP_ROBOT_COLLISION and m.geom_bodyid[i] in vset)
+    tcol = tuple(i for i in range(m.ngeom) if groups[i] == tn.GROUP_ROBOT_COLLISION and m.geom_bodyid[i] in tset)
+    obst = tuple(i for i in range(m.ngeom) if groups[i] == tn.GROUP_OBSTACLE)
+    mocap = tuple(int(m.body_mocapid[m.body(f"{tn.DYNAMIC}{i}").id]) for i in range(m.nmocap))
     wheels = trailer_wheels(m, tuple(trailer_bodies))
     return Ids(
         base_body=base,
         trailer_body=trailer,
-        tow_bar_body=m.body(N.TOW_BAR_BODY).id,
-        root_qpos=jq(N.ROOT_JOINT),
-        root_dof=jd(N.ROOT_JOINT),
-        hitch_yaw_qpos=jq(N.HITCH_YAW_JOINT),
-        hitch_yaw_dof=jd(N.HITCH_YAW_JOINT),
-        hitch_qpos=(jq(N.HITCH_YAW_JOINT), jq(N.HITCH_PITCH_JOINT), jq(N.HITCH_ROLL_JOINT)),
-        steer_qpos=(jq(N.STEER_JOINTS[0]), jq(N.STEER_JOINTS[1])),
-        steer_dof=(jd(N.STEER_JOINTS[0]), jd(N.STEER_JOINTS[1])),
-        rear_wheel_dof=(jd(N.REAR_WHEEL_JOINTS[0]), jd(N.REAR_WHEEL_JOINTS[1])),
-        steer_act=(act(N.STEER_ACTUATORS[0]), act(N.STEER_ACTUATORS[1])),
-        drive_p_act=(act(N.DRIVE_P_ACTUATORS[0]), act(N.DRIVE_P_ACTUATORS[1])),
-        drive_i_act=(act(N.DRIVE_I_ACTUATORS[0]), act(N.DRIVE_I_ACTUATORS[1])),
-        lidar_site=m.site(N.LIDAR_SITE).id,
-        imu_site=m.site(N.IMU_SITE).id,
-        plate_body=m.body(N.PLATE_BODY).id,
-        plate_geom=m.geom(N.PLATE_GEOM).id,
-        payload_mount_site=m.site(N.PAYLOAD_MOUNT_SITE).id,
+        tow_bar_body=m.body(tn.TOW_BAR_BODY).id,
+        root_qpos=jq(tn.ROOT_JOINT),
+        root_dof=jd(tn.ROOT_JOINT),
+        hitch_yaw_qpos=jq(tn.HITCH_YAW_JOINT),
+        hitch_yaw_dof=jd(tn.HITCH_YAW_JOINT),
+        hitch_qpos=(jq(tn.HITCH_YAW_JOINT), jq(tn.HITCH_PITCH_JOINT), jq(tn.HITCH_ROLL_JOINT)),
+        steer_qpos=(jq(tn.STEER_JOINTS[0]), jq(tn.STEER_JOINTS[1])),
+        steer_dof=(jd(tn.STEER_JOINTS[0]), jd(tn.STEER_JOINTS[1])),
+        rear_wheel_dof=(jd(tn.REAR_WHEEL_JOINTS[0]), jd(tn.REAR_WHEEL_JOINTS[1])),
+        steer_act=(act(tn.STEER_ACTUATORS[0]), act(tn.STEER_ACTUATORS[1])),
+        drive_p_act=(act(tn.DRIVE_P_ACTUATORS[0]), act(tn.DRIVE_P_ACTUATORS[1])),
+        drive_i_act=(act(tn.DRIVE_I_ACTUATORS[0]), act(tn.DRIVE_I_ACTUATORS[1])),
+        lidar_site=m.site(tn.LIDAR_SITE).id,
+        imu_site=m.site(tn.IMU_SITE).id,
+        plate_body=m.body(tn.PLATE_BODY).id,
+        plate_geom=m.geom(tn.PLATE_GEOM).id,
+        payload_mount_site=m.site(tn.PAYLOAD_MOUNT_SITE).id,
         ground_geoms=ground,
         ground_contact_geoms=contact,
         ground_contact_pairs=tuple(
@@ -233,7 +233,7 @@ def resolve_ids(m: mujoco.MjModel) -> Ids:
         swivel_qpos=tuple(
             int(m.jnt_qposadr[j])
             for j in range(m.njnt)
-            if m.joint(j).name.startswith(N.TRAILER + N.SWIVEL_JOINT_PREFIX)
+            if m.joint(j).name.startswith(tn.TRAILER + tn.SWIVEL_JOINT_PREFIX)
         ),
         trailer_wheels=wheels,
         trailer_ground_geoms=tuple(g for g in contact if m.geom_bodyid[g] in tset),
@@ -253,7 +253,7 @@ PAYLOAD_MAX_HEIGHT_M = 0.5  # highest plate-stack base above the mount (a shelf 
 
 def deck_half_extent_m(m: mujoco.MjModel) -> tuple[float, float]:
     """Half length and half width of the trailer's footprint (where a payload can be placed)."""
-    size = m.geom(N.TRAILER_FOOTPRINT_GEOM).size
+    size = m.geom(tn.TRAILER_FOOTPRINT_GEOM).size
     return float(size[0]), float(size[1])
 
 
@@ -296,7 +296,7 @@ def apply_payload(
     m.geom_pos[ids.plate_geom] = (0.0, 0.0, h / 2)
     m.geom_rgba[ids.plate_geom, 3] = 1.0 if payload_kg > 0 else 0.0
     # castor swivel / rolling dry friction start from each wheel's static load (twin.castors)
-    return apply_castor_friction(m, ids.trailer_wheels, ids.root_qpos, float(m.geom(N.TYRE_GEOM).size[0]))
+    return apply_castor_friction(m, ids.trailer_wheels, ids.root_qpos, float(m.geom(tn.TYRE_GEOM).size[0]))
 
 
 def static_loads_n(m: mujoco.MjModel, ids: Ids) -> dict[str, float]:
@@ -316,7 +316,7 @@ def static_loads_n(m: mujoco.MjModel, ids: Ids) -> dict[str, float]:
 
 def skid_friction_scale(m: mujoco.MjModel) -> float:
     """Sliding trailers (storage box) carry a material factor on the floor friction; wheels 1."""
-    return N.numeric(m, N.NUM_SKID_FRICTION_SCALE, 1.0)
+    return tn.numeric(m, tn.NUM_SKID_FRICTION_SCALE, 1.0)
 
 
 def ground_contact_friction(m: mujoco.MjModel, ids: Ids, floor_friction: float) -> np.ndarray:
@@ -324,7 +324,7 @@ def ground_contact_friction(m: mujoco.MjModel, ids: Ids, floor_friction: float) 
     out = np.full(len(ids.ground_contact_geoms), floor_friction)
     scale = skid_friction_scale(m)
     for k, g in enumerate(ids.ground_contact_geoms):
-        if m.geom(g).name.startswith(N.TRAILER + N.SKID_GEOM_PREFIX):  # skids, not tyres
+        if m.geom(g).name.startswith(tn.TRAILER + tn.SKID_GEOM_PREFIX):  # skids, not tyres
             out[k] *= scale
     return out
 

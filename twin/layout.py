@@ -11,7 +11,7 @@ import math
 import mujoco
 import numpy as np
 
-from twin import names as N
+from twin import names as tn
 from twin.compose import Ids
 
 MJ_GEOM_BOX = 6
@@ -24,8 +24,8 @@ def footprint_problems(m: mujoco.MjModel, ids: Ids) -> list[str]:
     """One axis-aligned box ``footprint`` in the ``trailer`` body, centred (x, y) on the ``centre`` site,
     behind the hitch (l_hr > 0)."""
     out = []
-    fp = m.geom(N.TRAILER_FOOTPRINT_GEOM)
-    centre = m.site(N.TRAILER_CENTRE_SITE)
+    fp = m.geom(tn.TRAILER_FOOTPRINT_GEOM)
+    centre = m.site(tn.TRAILER_CENTRE_SITE)
     if int(fp.type[0]) != MJ_GEOM_BOX:
         out.append("geom footprint: must be a box")
     if int(m.geom_bodyid[fp.id]) != ids.trailer_body:
@@ -47,7 +47,7 @@ def axle_problems(m: mujoco.MjModel, ids: Ids) -> list[str]:
     w = ids.trailer_wheels
     rigid = [g for g, sw in zip(w.tyre_geoms, w.swivel_dofs, strict=True) if sw < 0]
     try:
-        axle = m.site(N.TRAILER_AXLE_SITE)
+        axle = m.site(tn.TRAILER_AXLE_SITE)
     except KeyError:
         axle = None
     if not rigid:
@@ -67,7 +67,7 @@ def axle_problems(m: mujoco.MjModel, ids: Ids) -> list[str]:
         return [*out, f"site axle: missing; put it at the rigid wheels' midpoint x = {xy[:, 0].mean():g}, y = 0"]
     if not np.allclose(axle.pos[:2], [xy[:, 0].mean(), 0.0], atol=1e-9):
         out.append(f"site axle at x, y = {_xy(axle.pos)} m is not the rigid wheels' midpoint ({xy[:, 0].mean():g}, 0)")
-    centre = m.site(N.TRAILER_CENTRE_SITE)
+    centre = m.site(tn.TRAILER_CENTRE_SITE)
     if not -axle.pos[0] > -centre.pos[0]:
         out.append("site axle: must be behind the footprint centre (site centre)")
     return out
@@ -91,7 +91,7 @@ def castor_problems(m: mujoco.MjModel, ids: Ids) -> list[str]:
         if int(m.body_parentid[castor]) != ids.trailer_body:
             out.append(f"castor body {name}: must hang directly under the body trailer")
         j = int(m.body_jntadr[castor])
-        if j < 0 or not m.joint(j).name.startswith(N.TRAILER + N.SWIVEL_JOINT_PREFIX):
+        if j < 0 or not m.joint(j).name.startswith(tn.TRAILER + tn.SWIVEL_JOINT_PREFIX):
             out.append(f"castor body {name}: its joint must be a hinge named swivel_*")
         elif not np.allclose(m.jnt_axis[j], [0, 0, 1]):
             out.append(f"joint {m.joint(j).name}: the swivel axis must be z")
@@ -121,7 +121,7 @@ def shimmy_problems(m: mujoco.MjModel, ids: Ids) -> list[str]:
 def hitch_stop_problems(m: mujoco.MjModel, ids: Ids) -> list[str]:
     """``hitch_yaw``: axis z, a symmetric range (the stop) within HITCH_LIMIT_RANGE_RAD; at either stop the
     trailer's collision geoms clear the vehicle's (so the stop, not a body contact, ends a fold)."""
-    j = m.joint(N.HITCH_YAW_JOINT)
+    j = m.joint(tn.HITCH_YAW_JOINT)
     lo, hi = (float(v) for v in m.jnt_range[j.id])
     out = []
     if not np.allclose(m.jnt_axis[j.id], [0, 0, 1]):

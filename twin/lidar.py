@@ -11,7 +11,7 @@ import math
 import mujoco
 import numpy as np
 
-from twin import names as N
+from twin import names as tn
 
 
 class Lidar:
@@ -26,11 +26,11 @@ class Lidar:
         a = self.angle_min_rad + self.angle_increment_rad * np.arange(self.n)
         self.local_dirs = np.stack([np.cos(a), np.sin(a), np.zeros_like(a)], axis=1)  # (n, 3)
         self.geomgroup = np.zeros(6, dtype=np.uint8)
-        self.geomgroup[N.GROUP_OBSTACLE] = 1
+        self.geomgroup[tn.GROUP_OBSTACLE] = 1
         self.geomid = np.zeros(self.n, dtype=np.int32)
         self.dist = np.zeros(self.n, dtype=np.float64)
         self.vec = np.zeros(3 * self.n, dtype=np.float64)
-        self.targets = np.array([g for g in range(m.ngeom) if m.geom_group[g] == N.GROUP_OBSTACLE], dtype=int)
+        self.targets = np.array([g for g in range(m.ngeom) if m.geom_group[g] == tn.GROUP_OBSTACLE], dtype=int)
         from twin.collision import xy_radius
 
         self.r_xy_list = [xy_radius(m, g) for g in self.targets]

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from twin import TRAILERS
-from twin import names as N
+from twin import names as tn
 from twin.errors import TwinConfigError
 from twin.trailers import ENV, NAME_RE
 
@@ -34,7 +34,7 @@ def check_new_name(name: str, like: str, dest: Path) -> Path:
     if like not in TRAILERS:
         raise TwinConfigError(f"unknown template --like {like!r} (one of: {', '.join(TRAILERS)})")
     if name in TRAILERS:
-        raise TwinConfigError(f"trailer {name!r} exists: {N.trailer_file(name).parent}")
+        raise TwinConfigError(f"trailer {name!r} exists: {tn.trailer_file(name).parent}")
     if not dest.is_dir():
         raise TwinConfigError(f"--dir {dest}: not a folder")
     if (dest / name).exists():
@@ -83,20 +83,20 @@ def readme(name: str, like: str) -> str:
     row("footprint length x width", f"{_fmt(p.trailer_length_m)} x {_fmt(p.trailer_width_m)} m", "geom `footprint`")
     row("hitch stop (`hitch_limit_rad`)", f"+-{_fmt(p.hitch_limit_rad)} rad", "joint `hitch_yaw` range")
     for j in ("bar_pitch", "hitch_pitch", "hitch_roll"):
-        lo, hi = m.jnt_range[m.joint(N.TRAILER + j).id]
+        lo, hi = m.jnt_range[m.joint(tn.TRAILER + j).id]
         row(f"joint `{j}` range", f"{_fmt(lo)} .. {_fmt(hi)} rad", f"joint `{j}`")
     row("empty mass (all bodies)", f"{_fmt(p.trailer_mass_kg)} kg", "the bodies below")
     for b in ids.trailer_bodies:
         mass = float(m.body_mass[b])
         if mass >= 0.01:  # tread bodies (1 g) hold joints only
-            bname = m.body(b).name.removeprefix(N.TRAILER)
+            bname = m.body(b).name.removeprefix(tn.TRAILER)
             row(f"body `{bname}` mass", f"{_fmt(mass)} kg", f"body `{bname}` inertial")
     w = ids.trailer_wheels
     ty = castor_tyres(m, w.tyre_geoms, w.spin_dofs)
     trail = {int(ty.wheel_index[k]): float(ty.trail_m[k]) for k in range(len(ty.wheel_index))}
     stiff = {int(ty.wheel_index[k]): float(ty.lateral_stiffness_n_m[k]) for k in range(len(ty.wheel_index))}
     for k, (g, sw) in enumerate(zip(w.tyre_geoms, w.swivel_dofs, strict=True)):
-        gname = m.geom(g).name.removeprefix(N.TRAILER)
+        gname = m.geom(g).name.removeprefix(tn.TRAILER)
         kind = "castor" if sw >= 0 else "rigid wheel"
         row(f"{kind} `{gname}` radius", f"{_fmt(w.radii_m[k])} m", f"geom `{gname}` size")
         xyz = m.body_pos[int(m.geom_bodyid[g])] if sw < 0 else m.body_pos[int(m.jnt_bodyid[m.dof_jntid[sw]])]
@@ -110,15 +110,15 @@ def readme(name: str, like: str) -> str:
             row(f"castor `{gname}` trail e", f"{_fmt(trail[k])} m", "tread body pos")
             row(f"castor `{gname}` lateral stiffness C_Fy", f"{_fmt(stiff[k])} N/m", "tyre_lateral joint stiffness")
     for gid in ids.trailer_ground_geoms:
-        gname = m.geom(gid).name.removeprefix(N.TRAILER)
+        gname = m.geom(gid).name.removeprefix(tn.TRAILER)
         if gid not in w.tyre_geoms:
             row(f"foot / skid `{gname}`", f"size {' '.join(_fmt(v) for v in m.geom_size[gid])} m", f"geom `{gname}`")
-    for el in ET.parse(N.trailer_file(like)).getroot().iter("numeric"):
+    for el in ET.parse(tn.trailer_file(like)).getroot().iter("numeric"):
         row(f"`{el.get('name')}`", str(el.get("data")), "`<numeric>`")
     loads = static_loads_n(m, ids)
     load_text = ", ".join(f"{k} {v:.1f}" for k, v in loads.items())
     table = "\n".join(f"| {a} | {b} | {c} | {SOURCE_SLOT} |" for a, b, c in rows)
-    centre = np.round(m.site(N.TRAILER_CENTRE_SITE).pos, 3)
+    centre = np.round(m.site(tn.TRAILER_CENTRE_SITE).pos, 3)
     return f"""# {name} — TODO: what it is, in a few words
 
 `{name}.xml`, SI units, made by `python -m twin new-trailer {name} --like {like}` from the {like} MJCF.
@@ -141,9 +141,9 @@ Static loads at rest, empty (N, settled in the twin; `python -m twin info --trai
 def new_trailer(name: str, like: str = DEFAULT_TEMPLATE, dest: Path | None = None) -> Path:
     """Write ``dest/NAME/`` (NAME.xml, README.md) whole; return the folder. TwinConfigError (one line) on bad
     input, with nothing written."""
-    dest = N.ASSETS_DIR if dest is None else Path(dest)
+    dest = tn.ASSETS_DIR if dest is None else Path(dest)
     final = check_new_name(name, like, dest)
-    text = adapted_mjcf(N.trailer_file(like).read_text(encoding="utf-8"), name, like)
+    text = adapted_mjcf(tn.trailer_file(like).read_text(encoding="utf-8"), name, like)
     try:
         ET.fromstring(text)
     except ET.ParseError as exc:

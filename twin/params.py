@@ -57,31 +57,31 @@ def params_from_model(m, trailer: str, control_dt_s: float) -> SystemParams:
     """Read every geometric/physical number from a compiled twin model (the single source of truth)."""
     import numpy as np
 
-    from twin import names as N
+    from twin import names as tn
 
     def bpos(name: str) -> np.ndarray:
         return m.body_pos[m.body(name).id]  # relative to the parent body (the chassis for wheels)
 
-    fl, fr = bpos(N.FRONT_STEER_BODIES[0]), bpos(N.FRONT_STEER_BODIES[1])
-    rl, rr = bpos(N.REAR_WHEEL_BODIES[0]), bpos(N.REAR_WHEEL_BODIES[1])
-    chassis = m.geom(N.CHASSIS_GEOM)
-    footprint = m.geom(N.TRAILER_FOOTPRINT_GEOM)
-    yaw_range = m.jnt_range[m.joint(N.HITCH_YAW_JOINT).id]
+    fl, fr = bpos(tn.FRONT_STEER_BODIES[0]), bpos(tn.FRONT_STEER_BODIES[1])
+    rl, rr = bpos(tn.REAR_WHEEL_BODIES[0]), bpos(tn.REAR_WHEEL_BODIES[1])
+    chassis = m.geom(tn.CHASSIS_GEOM)
+    footprint = m.geom(tn.TRAILER_FOOTPRINT_GEOM)
+    yaw_range = m.jnt_range[m.joint(tn.HITCH_YAW_JOINT).id]
     # masses rounded to 1 ug so sums are exact to print (20 kg of plates adds exactly 20 kg)
-    vehicle_mass = round(sum(float(m.body_mass[b]) for b in range(m.nbody) if m.body(b).name.startswith(N.VEHICLE)), 9)
-    payload = round(float(m.body_mass[m.body(N.PLATE_BODY).id]), 9)
-    trailer_mass = round(sum(float(m.body_mass[b]) for b in range(m.nbody) if m.body(b).name.startswith(N.TRAILER)), 9)
+    vehicle_mass = round(sum(float(m.body_mass[b]) for b in range(m.nbody) if m.body(b).name.startswith(tn.VEHICLE)), 9)
+    payload = round(float(m.body_mass[m.body(tn.PLATE_BODY).id]), 9)
+    trailer_mass = round(sum(float(m.body_mass[b]) for b in range(m.nbody) if m.body(b).name.startswith(tn.TRAILER)), 9)
     return SystemParams(
         trailer=trailer,
         wheelbase_m=float(0.5 * (fl[0] + fr[0]) - 0.5 * (rl[0] + rr[0])),
         front_track_m=float(abs(fl[1] - fr[1])),
         rear_track_m=float(abs(rl[1] - rr[1])),
-        wheel_radius_m=float(m.geom(N.TYRE_GEOM).size[0]),
-        l_fh_m=float(-m.site(N.HITCH_SITE).pos[0]),
-        l_hr_m=float(-m.site(N.TRAILER_CENTRE_SITE).pos[0]),
-        max_steer_rad=N.numeric(m, N.NUM_MAX_STEER),
-        max_steer_rate_rad_s=N.numeric(m, N.NUM_MAX_STEER_RATE),
-        max_speed_m_s=N.numeric(m, N.NUM_MAX_SPEED),
+        wheel_radius_m=float(m.geom(tn.TYRE_GEOM).size[0]),
+        l_fh_m=float(-m.site(tn.HITCH_SITE).pos[0]),
+        l_hr_m=float(-m.site(tn.TRAILER_CENTRE_SITE).pos[0]),
+        max_steer_rad=tn.numeric(m, tn.NUM_MAX_STEER),
+        max_steer_rate_rad_s=tn.numeric(m, tn.NUM_MAX_STEER_RATE),
+        max_speed_m_s=tn.numeric(m, tn.NUM_MAX_SPEED),
         hitch_limit_rad=float(min(-yaw_range[0], yaw_range[1])),
         vehicle_mass_kg=vehicle_mass,
         trailer_mass_kg=trailer_mass,
@@ -95,16 +95,16 @@ def params_from_model(m, trailer: str, control_dt_s: float) -> SystemParams:
         trailer_length_m=float(2 * footprint.size[0]),
         trailer_width_m=float(2 * footprint.size[1]),
         l_axle_m=_axle_m(m),
-        max_accel_m_s2=N.numeric(m, N.NUM_MAX_ACCEL),
+        max_accel_m_s2=tn.numeric(m, tn.NUM_MAX_ACCEL),
     )
 
 
 def _axle_m(m) -> float | None:
     """hitch -> rigid axle from the trailer's ``axle`` site (None when the trailer has none)."""
-    from twin import names as N
+    from twin import names as tn
 
     try:
-        site = m.site(N.TRAILER_AXLE_SITE)
+        site = m.site(tn.TRAILER_AXLE_SITE)
     except KeyError:
         return None
     return float(-site.pos[0])

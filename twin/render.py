@@ -58,7 +58,7 @@ def render_png(
     from matplotlib.image import imsave
 
     from ttutil.atomic import temp_path_beside
-    from twin import names as N
+    from twin import names as tn
     from twin.castors import settle_at_rest
     from twin.compose import compile_model
     from twin.config import TwinConfig
@@ -69,7 +69,7 @@ def render_png(
     if not out.parent.is_dir():
         raise TwinConfigError(f"--out {out}: folder {out.parent} does not exist")
     m, ids = compile_model(TwinConfig(trailer=trailer, payload_kg=payload_kg, lidar=False))
-    d = settle_at_rest(m, ids.root_qpos, float(m.geom(N.TYRE_GEOM).size[0]))
+    d = settle_at_rest(m, ids.root_qpos, float(m.geom(tn.TYRE_GEOM).size[0]))
     d.qpos[ids.root_qpos : ids.root_qpos + 2] = 0.0  # settled far off; back to the origin, where the floor is drawn
     d.qpos[ids.hitch_yaw_qpos] = HITCH_SHOWN_RAD
     mujoco.mj_forward(m, d)
@@ -82,7 +82,7 @@ def render_png(
         scene = mujoco.MjvScene(m, maxgeom=2000)
         opt = mujoco.MjvOption()
         opt.geomgroup[:] = 0
-        for g in (N.GROUP_GROUND, N.GROUP_OBSTACLE, N.GROUP_ROBOT_VISUAL, N.GROUP_ROBOT_GROUND_CONTACT):
+        for g in (tn.GROUP_GROUND, tn.GROUP_OBSTACLE, tn.GROUP_ROBOT_VISUAL, tn.GROUP_ROBOT_GROUND_CONTACT):
             opt.geomgroup[g] = 1
         opt.sitegroup[:] = 0
         cam = _camera(m, d, ids)
@@ -111,13 +111,13 @@ def _camera(m, d, ids):
     both (the span between the vehicle's front and the trailer's rear)."""
     import mujoco
 
-    from twin import names as N
+    from twin import names as tn
 
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
     front = d.geom_xpos[ids.vehicle_collision_geoms[0]]
-    rear = d.geom_xpos[m.geom(N.TRAILER_FOOTPRINT_GEOM).id]
-    span = float(np.linalg.norm(front[:2] - rear[:2])) + float(m.geom(N.TRAILER_FOOTPRINT_GEOM).size[0]) + 0.5
+    rear = d.geom_xpos[m.geom(tn.TRAILER_FOOTPRINT_GEOM).id]
+    span = float(np.linalg.norm(front[:2] - rear[:2])) + float(m.geom(tn.TRAILER_FOOTPRINT_GEOM).size[0]) + 0.5
     cam.lookat[:] = 0.5 * (front + rear)
     cam.lookat[2] = 0.15
     cam.distance = max(2.5, 1.1 * span + 1.0)

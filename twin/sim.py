@@ -16,7 +16,7 @@ from typing import cast
 import mujoco
 import numpy as np
 
-from twin import names as N
+from twin import names as tn
 from twin.castors import WheelLoads
 from twin.collision import CollisionMonitor, CollisionReport
 from twin.compose import (
@@ -129,9 +129,9 @@ class Twin:
             p.rear_track_m,
             p.wheel_radius_m,
             p.max_steer_rate_rad_s,
-            N.numeric(m, N.NUM_MAX_ACCEL),
-            N.numeric(m, N.NUM_DRIVE_KI),
-            N.numeric(m, N.NUM_DRIVE_I_MAX),
+            tn.numeric(m, tn.NUM_MAX_ACCEL),
+            tn.numeric(m, tn.NUM_DRIVE_KI),
+            tn.numeric(m, tn.NUM_DRIVE_I_MAX),
             cfg.control_dt_s / self._n_sub,
         )
         # near the limits (hitch at its stop, the vehicle above its commanded speed limit) each physics step is
@@ -157,7 +157,7 @@ class Twin:
         self._material_scale = ground_contact_friction(m, ids, 1.0)  # material factor per contact geom
         self._patch_scale: list[float] = self._material_scale.tolist()
         self._health = HealthMonitor(cfg.control_dt_s)
-        self._drive_tyres = [m.geom(n).id for n in N.REAR_TYRE_GEOMS]
+        self._drive_tyres = [m.geom(n).id for n in tn.REAR_TYRE_GEOMS]
         # drive-tyre slot (0 left, 1 right) of each geom id, -1 for every other geom: finds the drive
         # tyres' contacts in one array lookup instead of a Python pass over every contact
         self._drive_slot = np.full(m.ngeom, -1, dtype=np.int64)
@@ -211,7 +211,7 @@ class Twin:
         from twin.castors import apply_castor_friction
 
         return apply_castor_friction(
-            self.model, self.ids.trailer_wheels, self.ids.root_qpos, float(self.model.geom(N.TYRE_GEOM).size[0])
+            self.model, self.ids.trailer_wheels, self.ids.root_qpos, float(self.model.geom(tn.TYRE_GEOM).size[0])
         )
 
     def static_loads_n(self) -> dict[str, float]:

@@ -59,7 +59,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from twin import names as N
+from twin import names as tn
 from twin.errors import TwinConfigError
 
 __all__ = ["SlidingFeet", "Slider", "sliding_feet"]
@@ -81,7 +81,7 @@ class SlidingFeet:
 def sliding_feet(m: mujoco.MjModel) -> SlidingFeet:
     """Every foot declared sliding: actuator ``slide_<foot>_x`` (and ``_y``) on site ``slide_<foot>``, geom
     ``skid_<foot>``. TwinConfigError (one line) on an inconsistent declaration."""
-    prefix = N.TRAILER + N.SLIDE_PREFIX
+    prefix = tn.TRAILER + tn.SLIDE_PREFIX
     names, geoms, sites, ax, ay = [], [], [], [], []
     for a in range(m.nu):
         name = m.actuator(a).name
@@ -90,7 +90,7 @@ def sliding_feet(m: mujoco.MjModel) -> SlidingFeet:
         foot = name[len(prefix) : -2]
         try:
             a_y = int(m.actuator(f"{prefix}{foot}_y").id)
-            g = int(m.geom(f"{N.TRAILER}{N.SKID_GEOM_PREFIX}_{foot}").id)
+            g = int(m.geom(f"{tn.TRAILER}{tn.SKID_GEOM_PREFIX}_{foot}").id)
         except KeyError as e:
             raise TwinConfigError(
                 f"sliding foot {foot!r}: needs actuators {prefix}{foot}_x/_y and a geom skid_{foot}"
@@ -123,7 +123,7 @@ def sliding_feet(m: mujoco.MjModel) -> SlidingFeet:
 
 
 def stiction_speed_m_s(m: mujoco.MjModel) -> float:
-    return N.numeric(m, N.NUM_SLIDE_STICTION_SPEED, DEFAULT_STICTION_SPEED_M_S)
+    return tn.numeric(m, tn.NUM_SLIDE_STICTION_SPEED, DEFAULT_STICTION_SPEED_M_S)
 
 
 class Slider:
@@ -134,7 +134,7 @@ class Slider:
         self.feet = feet
         self.v_s = stiction_speed_m_s(m)
         if not self.v_s > 0.0:
-            raise TwinConfigError(f"{N.NUM_SLIDE_STICTION_SPEED} must be > 0, got {self.v_s}")
+            raise TwinConfigError(f"{tn.NUM_SLIDE_STICTION_SPEED} must be > 0, got {self.v_s}")
         n = len(feet.geoms)
         self._geoms = np.array(feet.geoms, dtype=int)
         self._slot_of_geom = np.zeros(m.ngeom, dtype=int)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from twin import names as N
+from twin import names as tn
 
 
 def plane_lever_rule_n(support_xy: np.ndarray, weight_n: float, cog_xy: np.ndarray) -> np.ndarray:
@@ -79,7 +79,7 @@ def trailer_weight_and_cog(
     trailer subtree plus the tow bar's clevis share (a uniform bar pinned at both ends)."""
     g = float(-m.opt.gravity[2]) if gravity_m_s2 is None else gravity_m_s2
     hitch = d.xpos[tow_bar_body, :2]
-    clevis = d.xanchor[m.joint(N.HITCH_PITCH_JOINT).id, :2]
+    clevis = d.xanchor[m.joint(tn.HITCH_PITCH_JOINT).id, :2]
     bar_w = float(m.body_mass[tow_bar_body]) * g
     bar_cg = d.xipos[tow_bar_body, :2]
     length = float(np.linalg.norm(clevis - hitch))
@@ -130,7 +130,7 @@ def static_load_problems(m: mujoco.MjModel, d: mujoco.MjData, ids) -> list[str]:
     except ValueError as exc:
         return [str(exc)]
     out = []
-    names = [m.geom(gid).name.removeprefix(N.TRAILER) for gid in ids.trailer_ground_geoms]
+    names = [m.geom(gid).name.removeprefix(tn.TRAILER) for gid in ids.trailer_ground_geoms]
     for name, s, e in zip(names, sim, expected, strict=True):
         if not abs(s - e) <= LOAD_TOLERANCE * e:
             out.append(f"{name}: {s:.1f} N at rest, the lever rule says {e:.1f} N")

@@ -21,7 +21,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from twin import names as N
+from twin import names as tn
 
 
 def tyre_pairs(m: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
@@ -31,9 +31,9 @@ def tyre_pairs(m: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
         for g in (int(m.pair_geom1[p]), int(m.pair_geom2[p])):
             name = m.geom(g).name
             if (
-                m.geom_group[g] == N.GROUP_ROBOT_GROUND_CONTACT
-                and name.startswith(N.TRAILER)
-                and not name.startswith(N.TRAILER + N.SKID_GEOM_PREFIX)
+                m.geom_group[g] == tn.GROUP_ROBOT_GROUND_CONTACT
+                and name.startswith(tn.TRAILER)
+                and not name.startswith(tn.TRAILER + tn.SKID_GEOM_PREFIX)
             ):
                 pairs.append(p)
                 geoms.append(g)
@@ -43,7 +43,7 @@ def tyre_pairs(m: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
 def tyre_vertical_stiffness(m: mujoco.MjModel) -> tuple[float, float] | None:
     """(K N/m, B N s/m) of the trailer's tyres, None where the trailer has no such tyres."""
     try:
-        return N.numeric(m, N.NUM_TYRE_VERTICAL_STIFFNESS), N.numeric(m, N.NUM_TYRE_VERTICAL_DAMPING)
+        return tn.numeric(m, tn.NUM_TYRE_VERTICAL_STIFFNESS), tn.numeric(m, tn.NUM_TYRE_VERTICAL_DAMPING)
     except KeyError:
         return None
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from twin import names as N
+from twin import names as tn
 
 PAVER_LENGTH_M = 0.40  # along x; running bond (every other row shifted by half a paver)
 PAVER_WIDTH_M = 0.20
@@ -23,10 +23,10 @@ MANHOLE_CENTRES_M = ((4.0, 0.0), (12.0, -1.0), (20.0, 1.5))
 
 def terrain_height_grid(m: mujoco.MjModel, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """World x (ncol,), y (nrow,) and surface height z (nrow, ncol) in metres."""
-    h = m.hfield(N.HFIELD)
+    h = m.hfield(tn.HFIELD)
     nrow, ncol = int(h.nrow[0]), int(h.ncol[0])
     rx, ry = h.size[0], h.size[1]
-    g = m.geom(N.GROUND_GEOM)
+    g = m.geom(tn.GROUND_GEOM)
     cx, cy = g.pos[0], g.pos[1]
     x = cx + np.linspace(-rx, rx, ncol)
     y = cy + np.linspace(-ry, ry, nrow)
@@ -62,9 +62,9 @@ def _box_filter(z: np.ndarray, k: int) -> np.ndarray:
 
 
 def write_bumpy_terrain(m: mujoco.MjModel, seed: int) -> None:
-    h = m.hfield(N.HFIELD)
+    h = m.hfield(tn.HFIELD)
     _, _, z = terrain_height_grid(m, seed)
-    z0 = m.geom(N.GROUND_GEOM).pos[2]
+    z0 = m.geom(tn.GROUND_GEOM).pos[2]
     top = h.size[2]
     data = np.clip((z - z0) / top, 0.0, 1.0)  # row 0 is y = -size_y (MuJoCo convention)
     adr = int(m.hfield_adr[h.id])

@@ -71,14 +71,14 @@ def hitch_stop(trailer: str, payload_kg: float) -> list[str]:
 
 
 def static_loads(trailer: str, payload_kg: float) -> list[str]:
-    from twin import names as N
+    from twin import names as tn
     from twin.castors import settle_at_rest
     from twin.statics import static_load_problems
 
     out = []
     for kg in sorted({0.0, payload_kg}):
         m, ids = _compile(trailer, kg)
-        d = settle_at_rest(m, ids.root_qpos, float(m.geom(N.TYRE_GEOM).size[0]))
+        d = settle_at_rest(m, ids.root_qpos, float(m.geom(tn.TYRE_GEOM).size[0]))
         out += [f"{kg:g} kg: {p}" for p in static_load_problems(m, d, ids)]
     return out
 

@@ -46,7 +46,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from twin import names as N
+from twin import names as tn
 
 V_SIGN_M_S = 0.02  # rolling speed over which the straight tangent's leading edge swaps (tanh scale)
 SIGMA_MIN_M = 0.005  # shortest string: a tyre that just lost its load keeps a bounded tilt gain 1 / sigma
@@ -68,9 +68,9 @@ class TyreLaw:
 
 def tyre_law(m: mujoco.MjModel) -> TyreLaw:
     return TyreLaw(
-        p_ky1=N.numeric(m, N.NUM_TYRE_CORNERING_FACTOR, 0.0),
-        p_ky2=N.numeric(m, N.NUM_TYRE_CORNERING_LOAD_FACTOR, 1.0),
-        ref_load_n=N.numeric(m, N.NUM_ROLLING_REF_LOAD, 100.0),
+        p_ky1=tn.numeric(m, tn.NUM_TYRE_CORNERING_FACTOR, 0.0),
+        p_ky2=tn.numeric(m, tn.NUM_TYRE_CORNERING_LOAD_FACTOR, 1.0),
+        ref_load_n=tn.numeric(m, tn.NUM_ROLLING_REF_LOAD, 100.0),
     )
 
 
