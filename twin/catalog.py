@@ -10,6 +10,7 @@ import re
 from dataclasses import dataclass
 
 from twin import TERRAINS, TRAILERS
+from twin.names import ASSETS_DIR, rated_payload_kg, trailer_file
 
 
 @dataclass(frozen=True)
@@ -21,8 +22,6 @@ class Entry:
 
 def _readme_title(trailer: str) -> str:
     """``# NAME — what it is`` (the first line of the trailer's README) -> ``what it is``."""
-    from twin.names import trailer_file
-
     path = trailer_file(trailer).parent / "README.md"
     try:
         first = path.read_text(encoding="utf-8").splitlines()[0]
@@ -33,15 +32,11 @@ def _readme_title(trailer: str) -> str:
 
 
 def trailers() -> list[Entry]:
-    from twin.names import rated_payload_kg
-
     return [Entry(t, _readme_title(t), f"rated {rated_payload_kg(t):g} kg") for t in TRAILERS]
 
 
 def terrains() -> list[Entry]:
     """From the scenes README's ``- `NAME.xml`: first sentence. ...`` bullets."""
-    from twin.names import ASSETS_DIR
-
     try:
         text = (ASSETS_DIR / "scenes" / "README.md").read_text(encoding="utf-8")
     except OSError:
@@ -55,7 +50,8 @@ def terrains() -> list[Entry]:
 
 def scenarios() -> list[Entry]:
     """Every shipped scenario (``scenarios/*.toml``), parsed and validated as ``nav run`` would."""
-    from twin.registry import SCENARIOS  # lazy: `list trailers` needs no scenario reader
+    # lazy: the scenario reader imports the twin's config (and MuJoCo); `list trailers` needs neither
+    from twin.registry import SCENARIOS
     from twin.scenario import ScenarioError
 
     out = []

@@ -19,6 +19,7 @@ from twin.castors import TrailerWheels, apply_castor_friction, contact_normal_fo
 from twin.config import BoxObstacle, CircleObstacle, TwinConfig
 from twin.errors import TwinConfigError
 from twin.slider import SlidingFeet, sliding_feet
+from twin.terrain import write_bumpy_terrain
 
 
 def _load(path) -> mujoco.MjSpec:
@@ -302,13 +303,10 @@ def apply_payload(
 def static_loads_n(m: mujoco.MjModel, ids: Ids) -> dict[str, float]:
     """Vertical support forces (N) with the rig at rest on a flat floor: each trailer wheel or foot (its
     geom name without the prefix) and ``"hitch"`` (the vertical force the vehicle's hitch gives the tow bar)."""
-    from twin import names
-
-    d = settle_at_rest(m, ids.root_qpos, float(m.geom(names.TYRE_GEOM).size[0]))
+    d = settle_at_rest(m, ids.root_qpos, float(m.geom(tn.TYRE_GEOM).size[0]))
     loads = contact_normal_forces_n(m, d, ids.trailer_ground_geoms)
     out = {
-        m.geom(g).name.removeprefix(names.TRAILER): float(f)
-        for g, f in zip(ids.trailer_ground_geoms, loads, strict=False)
+        m.geom(g).name.removeprefix(tn.TRAILER): float(f) for g, f in zip(ids.trailer_ground_geoms, loads, strict=False)
     }
     out["hitch"] = float(d.cfrc_int[ids.tow_bar_body, 5])  # world z force from the parent (the vehicle) on the bar
     return out
@@ -367,7 +365,5 @@ def compile_model(cfg: TwinConfig) -> tuple[mujoco.MjModel, Ids]:
     apply_payload(m, ids, cfg.payload_kg, cfg.payload_position_m)
     apply_friction(m, ids, cfg.friction)
     if cfg.terrain == "bumpy":
-        from twin.terrain import write_bumpy_terrain
-
         write_bumpy_terrain(m, cfg.seed)
     return m, ids

@@ -23,7 +23,7 @@ from typing import NamedTuple
 import numpy as np
 
 from twin.params import SystemParams
-from twin.state import IPSI, IX, IY, IZETA
+from twin.state import IOMEGA, IPSI, IX, IY, IZETA, STATE_DIM
 
 # Default circle counts: enough that each circle's radius stays close to the half-width
 # (a 2:1 rectangle covered by 2 circles has r = 0.71 * width instead of 1.12 * width with one).
@@ -102,8 +102,6 @@ def trailer_pose_from_vehicle_pose(vehicle_pose_xyyaw, params: SystemParams) -> 
 
 def state_from_vehicle_pose(vehicle_pose_xyyaw, zeta_rad: float | None = None) -> np.ndarray:
     """A full state ``(5,)`` from a rear-axle pose (trailer straight behind unless ``zeta_rad``)."""
-    from twin.state import IOMEGA, STATE_DIM
-
     p = np.asarray(vehicle_pose_xyyaw, dtype=float)
     s = np.zeros(p.shape[:-1] + (STATE_DIM,))
     s[..., IX], s[..., IY], s[..., IPSI] = p[..., 0], p[..., 1], p[..., 2]

@@ -13,6 +13,7 @@ import numpy as np
 
 from twin import names as tn
 from twin.compose import Ids
+from twin.tyre import castor_tyres
 
 MJ_GEOM_BOX = 6
 # the planner plans within 0.8 of the stop; the hitch stop must leave it room to turn (a quarter turn at most,
@@ -101,8 +102,6 @@ def castor_problems(m: mujoco.MjModel, ids: Ids) -> list[str]:
 def shimmy_problems(m: mujoco.MjModel, ids: Ids) -> list[str]:
     """Compliant castor tyres: the largest relaxation length sigma_max = p_Ky1 N_ref / C_Fy (at any load) is
     shorter than the castor's trail e (twin.tyre: no shimmy at any speed iff e > sigma)."""
-    from twin.tyre import castor_tyres
-
     w = ids.trailer_wheels
     ty = castor_tyres(m, w.tyre_geoms, w.spin_dofs)
     out = []

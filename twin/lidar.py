@@ -12,6 +12,7 @@ import mujoco
 import numpy as np
 
 from twin import names as tn
+from twin.collision import xy_radius
 
 
 class Lidar:
@@ -31,7 +32,6 @@ class Lidar:
         self.dist = np.zeros(self.n, dtype=np.float64)
         self.vec = np.zeros(3 * self.n, dtype=np.float64)
         self.targets = np.array([g for g in range(m.ngeom) if m.geom_group[g] == tn.GROUP_OBSTACLE], dtype=int)
-        from twin.collision import xy_radius
 
         self.r_xy_list = [xy_radius(m, g) for g in self.targets]
         self._targets_list: list[int] = self.targets.tolist()

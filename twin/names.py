@@ -24,7 +24,7 @@ SCENE_FILES = {"flat": ASSETS_DIR / "scenes" / "flat.xml", "bumpy": ASSETS_DIR /
 
 def trailer_file(trailer: str) -> Path:
     """The trailer's MJCF: found by :mod:`twin.trailers` (the shipped assets or ``$TRAILER_TWIN_TRAILERS``)."""
-    from twin.trailers import FILES
+    from twin.trailers import FILES  # lazy: twin.trailers imports this module (ASSETS_DIR)
 
     return FILES.get(trailer, ASSETS_DIR / trailer / f"{trailer}.xml")
 

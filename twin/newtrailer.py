@@ -18,8 +18,12 @@ import numpy as np
 
 from twin import TRAILERS
 from twin import names as tn
+from twin.compose import compile_model, static_loads_n
+from twin.config import TwinConfig
 from twin.errors import TwinConfigError
-from twin.trailers import ENV, NAME_RE
+from twin.params import params_from_model
+from twin.trailers import ENV, NAME_RE, search_dirs
+from twin.tyre import castor_tyres
 
 SOURCE_SLOT = "TODO: source"
 DEFAULT_TEMPLATE = "luggage_cart"
@@ -65,11 +69,6 @@ def _fmt(v: float) -> str:
 
 def readme(name: str, like: str) -> str:
     """The README template: every parameter of the compiled template with its value and a source slot."""
-    from twin.compose import compile_model, static_loads_n
-    from twin.config import TwinConfig
-    from twin.params import params_from_model
-    from twin.tyre import castor_tyres
-
     m, ids = compile_model(TwinConfig(trailer=like, lidar=False))
     p = params_from_model(m, like, 0.1)
     rows: list[tuple[str, str, str]] = []  # parameter, value, where it is set
@@ -168,8 +167,6 @@ def new_trailer(name: str, like: str = DEFAULT_TEMPLATE, dest: Path | None = Non
 
 def found_by_default(folder: Path) -> bool:
     """The new folder is where every command looks (the assets or ``$TRAILER_TWIN_TRAILERS``)."""
-    from twin.trailers import search_dirs
-
     return any(folder.parent.resolve() == d.resolve() for d in search_dirs() if d.is_dir())
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+from twin import names as tn
 from twin import paper
 
 
@@ -57,8 +58,6 @@ def params_from_model(m, trailer: str, control_dt_s: float) -> SystemParams:
     """Read every geometric/physical number from a compiled twin model (the single source of truth)."""
     import numpy as np
 
-    from twin import names as tn
-
     def bpos(name: str) -> np.ndarray:
         return m.body_pos[m.body(name).id]  # relative to the parent body (the chassis for wheels)
 
@@ -101,8 +100,6 @@ def params_from_model(m, trailer: str, control_dt_s: float) -> SystemParams:
 
 def _axle_m(m) -> float | None:
     """hitch -> rigid axle from the trailer's ``axle`` site (None when the trailer has none)."""
-    from twin import names as tn
-
     try:
         site = m.site(tn.TRAILER_AXLE_SITE)
     except KeyError:
@@ -122,6 +119,7 @@ def system_params(
     ``physics_dt_s`` None: the twin's default step (``twin.config.PHYSICS_DT_S``). Raises
     twin.errors.TwinConfigError (one line listing valid values) on an unknown trailer or a negative payload.
     """
+    # lazy: SystemParams stays import-light (twin.geometry, the planner); compiling imports MuJoCo
     from twin.compose import compile_model
     from twin.config import PHYSICS_DT_S, TwinConfig
 

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ttutil.atomic import temp_path_beside
+from twin import names as tn
 from twin.errors import TwinConfigError
 
 BACKENDS = ("egl", "osmesa")
@@ -57,8 +59,7 @@ def render_png(
     import mujoco
     from matplotlib.image import imsave
 
-    from ttutil.atomic import temp_path_beside
-    from twin import names as tn
+    # lazy: MuJoCo (and the model) only when a picture is drawn; `twin render --help` needs neither
     from twin.castors import settle_at_rest
     from twin.compose import compile_model
     from twin.config import TwinConfig
@@ -110,8 +111,6 @@ def _camera(m, d, ids):
     """A free camera behind and above the rig, aimed at the middle of vehicle and trailer, far enough back for
     both (the span between the vehicle's front and the trailer's rear)."""
     import mujoco
-
-    from twin import names as tn
 
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE

@@ -27,8 +27,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ros2wire.robot import robot_topics
 from ttutil import schema
 from ttutil.fields import param, spec_of
+from ttutil.resources import data_dir
 from twin import TERRAINS, TRAILERS
 from twin.config import (
     NUMBER_ABS_MAX,
@@ -40,6 +42,7 @@ from twin.config import (
     PushConfig,
     TwinConfig,
 )
+from twin.errors import TwinConfigError
 
 __all__ = [
     "NUMBER_ABS_MAX",
@@ -172,7 +175,6 @@ class Scenario:
         if tuple(self.payload_position_m) == (0.0, 0.0, 0.0):
             return
         from twin.compose import compile_model  # lazy: compiling imports MuJoCo
-        from twin.errors import TwinConfigError
 
         try:
             compile_model(self.twin_config(lidar=False))
@@ -193,8 +195,6 @@ def parse_scenario(data: dict[str, Any], where: str = "<scenario>") -> Scenario:
     if "name" not in data:
         data = {"name": Path(where).stem if where.endswith(".toml") else "scenario", **data}
     sc = schema.read(Scenario, data, where, error=ScenarioError)
-    from ros2wire.robot import robot_topics  # lazy: ros2wire's message tables are only needed here
-
     try:
         robot_topics(sc.ros2, f"{where}: ros2")
     except ValueError as exc:
@@ -205,8 +205,6 @@ def parse_scenario(data: dict[str, Any], where: str = "<scenario>") -> Scenario:
 def shipped_scenarios_dir() -> Path:
     """The scenarios that ship with the project (``scenarios/`` in a checkout, package data
     ``twin/scenarios`` in an installed wheel)."""
-    from ttutil.resources import data_dir
-
     return data_dir("twin", "scenarios", "scenarios", "demo.toml")
 
 

@@ -18,8 +18,10 @@ import sys
 
 import numpy as np
 
-from ttutil.atomic import write_json_atomic
+from ttutil.atomic import temp_path_beside, write_json_atomic
 from twin import TRAILERS
+from twin.config import NoiseConfig, TwinConfig
+from twin.sim import Twin
 
 COURSE_S = 35.0
 
@@ -48,9 +50,6 @@ def course_command(t_s: float) -> tuple[float, float]:
 
 def run_course(trailer: str, payload_kg: float) -> tuple[np.ndarray, np.ndarray]:
     """Hitch angle (rad) and trailer yaw rate (rad/s) at every control step of the course."""
-    from twin.config import NoiseConfig, TwinConfig
-    from twin.sim import Twin
-
     tw = Twin(
         TwinConfig(
             trailer=trailer,
@@ -117,8 +116,6 @@ def markdown_table(
 def write_text_atomic(path: str, text: str) -> None:
     """``text`` to ``path`` through a temporary file beside it (nothing half-written)."""
     import os
-
-    from ttutil.atomic import temp_path_beside
 
     tmp = temp_path_beside(path)
     tmp.write_text(text)

@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from twin import names as tn
-from twin.castors import WheelLoads
+from twin.castors import WheelLoads, apply_castor_friction
 from twin.collision import CollisionMonitor, CollisionReport
 from twin.compose import (
     apply_friction,
@@ -26,8 +26,9 @@ from twin.compose import (
     ground_contact_friction,
     ground_friction_index,
     set_ground_contact_friction,
+    static_loads_n,
 )
-from twin.config import LIMIT_HITCH_MARGIN_RAD, LIMIT_SPEED_FACTOR, TwinConfig
+from twin.config import LIMIT_HITCH_MARGIN_RAD, LIMIT_SPEED_FACTOR, TwinConfig, validate
 from twin.errors import TwinConfigError, TwinDivergedError
 from twin.health import HealthMonitor, HealthReport
 from twin.latency import RobotErrors, lidar_pose_of
@@ -190,8 +191,6 @@ class Twin:
     def set_payload(self, payload_kg: float, position_m: tuple[float, float, float] | None = None) -> None:
         """Change the payload (mass, and position on the deck: see TwinConfig.payload_position_m) without
         recompiling (call reset() afterwards for a clean start)."""
-        from twin.config import validate
-
         # validate() below refuses a position that is not 3 numbers
         pos = (
             self.cfg.payload_position_m
@@ -208,16 +207,12 @@ class Twin:
         self._wheel_loads = WheelLoads(self.model, self.ids.trailer_wheels, loads)
 
     def _settled_wheel_loads(self) -> np.ndarray:
-        from twin.castors import apply_castor_friction
-
         return apply_castor_friction(
             self.model, self.ids.trailer_wheels, self.ids.root_qpos, float(self.model.geom(tn.TYRE_GEOM).size[0])
         )
 
     def static_loads_n(self) -> dict[str, float]:
         """Support forces (N) at rest on a flat floor: each trailer wheel/foot and "hitch" (twin.compose)."""
-        from twin.compose import static_loads_n
-
         return static_loads_n(self.model, self.ids)
 
     def set_friction(self, friction: float) -> None:

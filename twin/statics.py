@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 
 from twin import names as tn
+from twin.castors import contact_normal_forces_n
 
 
 def plane_lever_rule_n(support_xy: np.ndarray, weight_n: float, cog_xy: np.ndarray) -> np.ndarray:
@@ -119,8 +120,6 @@ def static_load_problems(m: mujoco.MjModel, d: mujoco.MjData, ids) -> list[str]:
     support's contact load within LOAD_TOLERANCE of its lever-rule load, supports and hitch carrying the whole
     weight, the hitch carrying the tow bar's share and (a uniform bar pinned at both ends) half its weight,
     nothing of the trailer's. ``ids``: the model's twin.compose.Ids. Empty: all hold."""
-    from twin.castors import contact_normal_forces_n
-
     g = float(-m.opt.gravity[2])
     sim = contact_normal_forces_n(m, d, ids.trailer_ground_geoms)
     try:

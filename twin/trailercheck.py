@@ -29,6 +29,17 @@ from typing import TextIO
 
 import numpy as np
 
+from ttutil.progress import Waiting
+from twin import layout
+from twin import names as tn
+from twin.castors import settle_at_rest
+from twin.compose import compile_model
+from twin.config import NoiseConfig, TwinConfig
+from twin.names import rated_payload_kg
+from twin.sim import Twin
+from twin.state import IPSI, IZETA
+from twin.statics import static_load_problems
+
 COURSE = "ci_short"
 # (seconds, speed m/s, central steering rad): straight, left, right, straight, reverse, stop
 DRIVE_SCRIPT = ((3.0, 0.6, 0.0), (5.0, 0.6, 0.25), (5.0, 0.6, -0.25), (2.0, 0.6, 0.0), (3.0, -0.3, 0.0), (2.0, 0, 0))
@@ -50,31 +61,20 @@ class Check:
 
 
 def _compile(trailer: str, payload_kg: float = 0.0):
-    from twin.compose import compile_model
-    from twin.config import TwinConfig
-
     return compile_model(TwinConfig(trailer=trailer, payload_kg=payload_kg, lidar=False))
 
 
 def geometry(trailer: str, payload_kg: float) -> list[str]:
-    from twin import layout
-
     m, ids = _compile(trailer)
     return [f"{rule}: {p}" for rule in ("footprint", "axle", "castors", "shimmy") for p in layout.RULES[rule](m, ids)]
 
 
 def hitch_stop(trailer: str, payload_kg: float) -> list[str]:
-    from twin import layout
-
     m, ids = _compile(trailer)
     return layout.hitch_stop_problems(m, ids)
 
 
 def static_loads(trailer: str, payload_kg: float) -> list[str]:
-    from twin import names as tn
-    from twin.castors import settle_at_rest
-    from twin.statics import static_load_problems
-
     out = []
     for kg in sorted({0.0, payload_kg}):
         m, ids = _compile(trailer, kg)
@@ -91,10 +91,6 @@ def short_drive(trailer: str, payload_kg: float) -> list[str]:
 
 
 def _drive(trailer: str, payload_kg: float) -> list[str]:
-    from twin import Twin, TwinConfig
-    from twin.config import NoiseConfig
-    from twin.state import IPSI, IZETA
-
     tw = Twin(TwinConfig(trailer=trailer, payload_kg=payload_kg, noise=NoiseConfig.zero(), lidar=False))
     tw.reset()
     speed, slip, cmd = [], [], []
@@ -167,8 +163,6 @@ def check_trailer(
 ) -> list[Check]:
     """Every check's result, in order. ``payload_kg`` None: the trailer's rated payload. ``out_dir``: where the
     closed-loop run writes (default ``runs/check-trailer/NAME``). Progress lines on ``stream`` (stderr)."""
-    from twin.names import rated_payload_kg
-
     err = sys.stderr if stream is None else stream
     kg = rated_payload_kg(trailer) if payload_kg is None else float(payload_kg)
     n = len(CHECKS) + 1
@@ -216,8 +210,6 @@ def _spinner(what: str, stream: TextIO, quiet: bool):
     """On a terminal, a spinner with the seconds while a check runs; elsewhere nothing (the check's
     start and end lines are in the log)."""
     import contextlib
-
-    from ttutil.progress import Waiting
 
     tty = not quiet and hasattr(stream, "isatty") and stream.isatty()
     return Waiting(what, after_s=1.0, force=True, stream=stream) if tty else contextlib.nullcontext()

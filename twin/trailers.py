@@ -14,6 +14,8 @@ import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+from twin.names import ASSETS_DIR
+
 ENV = "TRAILER_TWIN_TRAILERS"
 TOW_BAR = "tow_bar"  # the top body every trailer MJCF attaches by (twin.compose)
 NAME_RE = re.compile(r"[a-z][a-z0-9_]*")  # a trailer name: a lower-case Python identifier
@@ -21,8 +23,6 @@ NAME_RE = re.compile(r"[a-z][a-z0-9_]*")  # a trailer name: a lower-case Python 
 
 def search_dirs() -> list[Path]:
     """The shipped assets folder, then each folder of ``$TRAILER_TWIN_TRAILERS``."""
-    from twin.names import ASSETS_DIR
-
     extra = [Path(p).expanduser() for p in os.environ.get(ENV, "").split(os.pathsep) if p.strip()]
     return [ASSETS_DIR, *extra]
 
