@@ -6,7 +6,7 @@ reports the RMS difference between the heavy and the light run of the hitch angl
 trailer yaw rate omega_zeta (rad/s). The course: 3 s straight at 0.6 m/s, then 27 s of slaloms and
 turns (steering 0.45 sin(2 pi t / 9 s) + 0.2 sin(2 pi t / 3.1 s), speed 0.6 + 0.3 sin(2 pi t / 7 s) m/s),
 then 5 s of a hard left at 0.8 m/s. ``make evaluate`` writes the table (:func:`markdown_table`, with the
-``BEFORE`` column) to ``reports/payload_sensitivity.md``.
+"before" column of ``docs/payload-sensitivity-before.md``) to ``reports/payload_sensitivity.md``.
 """
 
 from __future__ import annotations
@@ -14,7 +14,9 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -25,15 +27,26 @@ from twin.sim import Twin
 
 COURSE_S = 35.0
 
-# The same measurement (this module, 60 vs 10 kg) on the twin's physics before the tow bar, the
-# suspension and the load-dependent castor laws (docs/twin.md "Payload sensitivity"): the "before"
-# column of the table. A record of that physics, not recomputable from this tree.
-BEFORE: dict[str, dict[str, float]] = {
-    "platform_trolley": {"rms_hitch_deg": 0.11, "rms_yaw_rate_rad_s": 0.032},
-    "flight_case": {"rms_hitch_deg": 0.56, "rms_yaw_rate_rad_s": 0.004},
-    "suitcase": {"rms_hitch_deg": 3.49, "rms_yaw_rate_rad_s": 0.029},
-    "storage_box": {"rms_hitch_deg": 20.0, "rms_yaw_rate_rad_s": 0.44},
-}
+BEFORE_DOC = Path(__file__).resolve().parents[1] / "docs" / "payload-sensitivity-before.md"
+
+
+def read_before(path: Path = BEFORE_DOC) -> dict[str, dict[str, float]]:
+    """The "before" column: the same measurement (60 vs 10 kg) recorded on earlier physics, from the
+    table of ``docs/payload-sensitivity-before.md``; ``{}`` where that file is absent (an installed wheel)."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError:
+        return {}
+    rows = [
+        [c.strip() for c in line.strip().strip("|").split("|")] for line in text.splitlines() if line.startswith("|")
+    ]
+    if len(rows) < 2:
+        return {}
+    head = rows[0]
+    return {r[0]: {k: float(v) for k, v in zip(head[1:], r[1:], strict=True)} for r in rows[2:]}
+
+
+BEFORE: dict[str, dict[str, float]] = read_before()
 
 
 def course_command(t_s: float) -> tuple[float, float]:
@@ -115,8 +128,6 @@ def markdown_table(
 
 def write_text_atomic(path: str, text: str) -> None:
     """``text`` to ``path`` through a temporary file beside it (nothing half-written)."""
-    import os
-
     tmp = temp_path_beside(path)
     tmp.write_text(text)
     os.replace(tmp, path)
