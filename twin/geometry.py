@@ -64,12 +64,6 @@ def trailer_xy(state, params: SystemParams) -> np.ndarray:
     return hitch_xy(s, params) - params.l_hr_m * heading(s[..., IZETA])
 
 
-def vehicle_pose(state) -> np.ndarray:
-    """Rear-axle pose ``[x_f, y_f, psi]``, shape ``(..., 3)``."""
-    s = np.asarray(state, dtype=float)
-    return np.stack([s[..., IX], s[..., IY], s[..., IPSI]], axis=-1)
-
-
 def trailer_pose(state, params: SystemParams) -> np.ndarray:
     """Trailer pose ``[x_r, y_r, zeta]``, shape ``(..., 3)``."""
     s = np.asarray(state, dtype=float)

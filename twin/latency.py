@@ -111,11 +111,6 @@ class ErrorSources:
     def enabled(self) -> bool:
         return any(getattr(self, f.name) > 0.0 for f in dataclasses.fields(self) if f.name != "lidar_chunks")
 
-    @property
-    def measurement_latency_s(self) -> float:
-        """Mean delay of the state the stack measures (pose and hitch IMU: the larger)."""
-        return max(self.pose_latency_s, self.imu_latency_s)
-
     def validate(self, control_dt_s: float) -> None:
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)

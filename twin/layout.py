@@ -162,10 +162,5 @@ RULES = {
 }
 
 
-def layout_problems(m: mujoco.MjModel, ids: Ids) -> list[str]:
-    """Every rule's problems, each prefixed with the rule's name."""
-    return [f"{rule}: {p}" for rule, fn in RULES.items() for p in fn(m, ids)]
-
-
 def _xy(pos: np.ndarray) -> str:
     return f"({pos[0]:g}, {pos[1]:g})"

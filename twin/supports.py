@@ -67,10 +67,3 @@ def apply_tyre_stiffness(m: mujoco.MjModel) -> None:
     scale = (1.0 - d) * a
     m.pair_solref[pairs, 0] = -scale * kb[0]
     m.pair_solref[pairs, 1] = -scale * kb[1]
-
-
-def contact_stiffness_n_m(m: mujoco.MjModel, d: mujoco.MjData, contact: int) -> float:
-    """The normal stiffness (N/m) a contact has at rest, from its constraint row (``k d / R``)."""
-    a = int(d.contact[contact].efc_address)
-    kbip = d.efc_KBIP[a]
-    return float(kbip[0] * kbip[2] / d.efc_R[a])
