@@ -75,8 +75,8 @@ def _explicit_contact_pairs(spec: mujoco.MjSpec) -> None:
     ground geoms (group 0), and the robot's collision geoms (group 3) with every obstacle, static or
     moving (group 1). Vehicle vs trailer stays contact-free as before (the trailer is the vehicle's
     child body, so MuJoCo's parent filter already excluded it; jackknife is the hitch stop, see
-    twin/collision.py). With every bitmask zero MuJoCo skips its broadphase/midphase, which was
-    two thirds of ``mj_collision`` on these models (README.md, "Performance" under the twin).
+    twin/collision.py). With every bitmask zero MuJoCo skips its broadphase/midphase, most of
+    ``mj_collision``'s cost on these models (README.md, "Performance" under the twin).
     Pair friction is a pair parameter: ``apply_friction`` writes ``pair_friction`` at run time.
     """
     ground = [g for g in spec.geoms if g.group == tn.GROUP_GROUND and (g.contype or g.conaffinity)]

@@ -2,10 +2,9 @@
 
 Why not MuJoCo's contact friction: with the pyramidal cone the friction limit is a square in the contact
 frame, and for a plane contact that frame is fixed in the world, so a box dragged at 45 deg to the floor's
-axes sees a different drag than one dragged along them (measured 0.90 / 1.12 / 0.83 x mu N at 0 / 22.5 /
-45 deg); and sliding contacts chatter (all four feet loaded in only 12-30 % of the steps, under every cone,
-impratio, solref and foot shape tried). The elliptic cone is isotropic, but it is a global option and it
-makes the HUNTER's driven sphere wheels slip (``assets/mjcf/scenes/README.md``).
+axes sees a different drag than one dragged along them; and sliding contacts chatter (the measurements:
+docs/twin.md, "Storage box"). The elliptic cone is isotropic, but it is a global option and it makes the
+HUNTER's driven sphere wheels slip (``assets/mjcf/scenes/README.md``).
 
 Mechanism (here): a sliding foot's contact is frictionless (``condim="1"``: the normal force only, which
 does not chatter), and its dry friction is produced by two MuJoCo actuators with a **site transmission**
