@@ -109,10 +109,12 @@ class FrictionPatch:
     friction: float = param(help="friction coefficient in the region", lo=0.0, hi=FRICTION_MAX)
 
     def __post_init__(self) -> None:
-        if not (self.x_max > self.x_min and self.y_max > self.y_min and 0 < self.friction <= FRICTION_MAX):
-            raise TwinConfigError(
-                f"friction patch needs x_max > x_min, y_max > y_min, friction in (0, {FRICTION_MAX:g}]: {self!r}"
-            )
+        if not self.x_max > self.x_min:
+            raise TwinConfigError(f"x_max: must be > x_min = {self.x_min:g}, got {self.x_max:g}")
+        if not self.y_max > self.y_min:
+            raise TwinConfigError(f"y_max: must be > y_min = {self.y_min:g}, got {self.y_max:g}")
+        if not 0 < self.friction <= FRICTION_MAX:
+            raise TwinConfigError(f"friction: must be in (0, {FRICTION_MAX:g}], got {self.friction:g}")
 
 
 @dataclass(frozen=True)
