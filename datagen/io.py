@@ -63,10 +63,24 @@ FIELD_ABS_MAX = 1.0e6
 GEOMETRY_MAX_M = 10.0
 
 
+# required trajectory attributes -> the Python type they convert to (TrajectoryMeta's first fields)
+REQUIRED_TRAJ_ATTRS: dict[str, type] = {
+    "trailer": str,
+    "payload_kg": float,
+    "friction": float,
+    "terrain": str,
+    "seed": int,
+    "wheelbase_m": float,
+    "l_fh_m": float,
+    "l_hr_m": float,
+}
+
+
 @dataclass(frozen=True)
 class TrajectoryMeta:
     """What one trajectory was run with: the attributes every schema-v1 trajectory carries (its HDF5
-    group's attrs, in this order), typed. Other attributes (randomisation, provenance) stay in
+    group's attrs, in this order), typed, and the plate stack's position where the file records it
+    (datagen does, a bag does not). Other attributes (randomisation, provenance) stay in
     :attr:`Trajectory.attrs` as they are."""
 
     trailer: str
@@ -77,16 +91,18 @@ class TrajectoryMeta:
     wheelbase_m: float
     l_fh_m: float
     l_hr_m: float
+    # TwinConfig.payload_position_m: x, y from the trailer's payload mount, z above it (m); None: not recorded
+    payload_position_m: tuple[float, float, float] | None = None
 
     @classmethod
     def from_attrs(cls, attrs: Mapping[str, Any], where: str = "trajectory") -> TrajectoryMeta:
-        """The record from a trajectory's attributes: every field present, of its type and within
-        its range (payload and friction: the twin's own checks). DatasetError (one line) otherwise."""
+        """The record from a trajectory's attributes: every required field present, of its type and
+        within its range (payload and friction: the twin's own checks). DatasetError (one line) otherwise."""
         vals: dict[str, Any] = {}
-        for f in dataclasses.fields(cls):
-            if f.name not in attrs:
-                raise _fail(where, f"missing attribute '{f.name}'")
-            vals[f.name] = _typed_attr(where, f.name, attrs[f.name], f.type)
+        for key, typ in REQUIRED_TRAJ_ATTRS.items():
+            if key not in attrs:
+                raise _fail(where, f"missing attribute '{key}'")
+            vals[key] = _typed_attr(where, key, attrs[key], typ)
         try:
             check_payload_kg(vals["payload_kg"])
         except TwinConfigError as exc:
@@ -95,11 +111,20 @@ class TrajectoryMeta:
             v = vals[key]
             if not ((v > lo if lo_open else v >= lo) and v <= hi):
                 raise _fail(where, f"attribute '{key}' = {v:g} is outside {'(' if lo_open else '['}{lo:g}, {hi:g}]")
+        pos = attrs.get("payload_position_m")
+        if pos is not None:
+            if not isinstance(pos, (list, tuple, np.ndarray)) or len(pos) != 3:
+                raise _fail(where, f"attribute 'payload_position_m' must be [x, y, z] (m), got {pos!r}")
+            vals["payload_position_m"] = tuple(_typed_attr(where, "payload_position_m", v, float) for v in pos)
         return cls(**vals)
 
     def to_attrs(self) -> dict[str, Any]:
-        """The attributes, by name (the order of the fields)."""
-        return dataclasses.asdict(self)
+        """The attributes, by name (the order of the fields; the position as a list, absent when None)."""
+        out = dataclasses.asdict(self)
+        pos = out.pop("payload_position_m")
+        if pos is not None:
+            out["payload_position_m"] = list(pos)
+        return out
 
 
 # the attributes whose range the dataset checks itself: (key, lo, lo exclusive, hi)
@@ -109,10 +134,6 @@ _ATTR_RANGES: tuple[tuple[str, float, bool, float], ...] = (
     ("l_fh_m", 0.0, False, GEOMETRY_MAX_M),
     ("l_hr_m", 0.0, True, GEOMETRY_MAX_M),
 )
-# required trajectory attributes -> the Python type they convert to (TrajectoryMeta's fields)
-REQUIRED_TRAJ_ATTRS: dict[str, type] = {"trailer": str, "terrain": str, "seed": int} | {
-    k: float for k in ("payload_kg", "friction", "wheelbase_m", "l_fh_m", "l_hr_m")
-}
 _JSON_ATTRS_KEY = "json_attrs"
 _ROOT_RESERVED = ("schema_version", "dt_s", "generator", "config", "n_trajectories", _JSON_ATTRS_KEY)
 
@@ -212,13 +233,13 @@ def _check_array(where: str, name: str, arr: Any, n_rows: int | None) -> np.ndar
     return a
 
 
-def _typed_attr(where: str, key: str, val: Any, typ: Any) -> Any:
-    """``val`` as ``typ`` (``"str"``, ``"int"`` or ``"float"``: a TrajectoryMeta annotation), or DatasetError."""
-    if typ in (str, "str"):
+def _typed_attr(where: str, key: str, val: Any, typ: type) -> Any:
+    """``val`` as ``typ`` (str, int or float), or DatasetError (one line)."""
+    if typ is str:
         if not isinstance(val, str):
             raise _fail(where, f"attribute '{key}' must be a string, got {type(val).__name__}")
         return val
-    if typ in (int, "int"):
+    if typ is int:
         if isinstance(val, bool) or not isinstance(val, (int, np.integer)):
             raise _fail(where, f"attribute '{key}' must be an integer, got {type(val).__name__}")
         return int(val)
@@ -231,7 +252,8 @@ def _typed_attr(where: str, key: str, val: Any, typ: Any) -> Any:
 
 def _check_traj_attrs(where: str, attrs: Mapping[str, Any]) -> dict[str, Any]:
     """The attributes with the required ones checked and converted (:class:`TrajectoryMeta`)."""
-    return {**attrs, **TrajectoryMeta.from_attrs(attrs, where).to_attrs()}
+    meta = TrajectoryMeta.from_attrs(attrs, where).to_attrs()
+    return {**attrs, **{k: meta[k] for k in REQUIRED_TRAJ_ATTRS}}
 
 
 def validate_trajectory(traj: Trajectory, where: str = "trajectory") -> None:

@@ -183,6 +183,9 @@ def test_trajectory_meta_is_the_typed_record_of_the_required_attributes(tmp_path
     meta = read_dataset(p).trajectories[1].meta
     assert meta == TrajectoryMeta("platform_trolley", 10.0, 0.8, "flat", 1, 0.549, 0.3, 0.6)
     assert isinstance(meta.seed, int) and list(meta.to_attrs())[:2] == ["trailer", "payload_kg"]
+    assert "payload_position_m" not in meta.to_attrs()  # not recorded (a bag's trajectory)
+    placed = _traj("p", payload_position_m=[0.1, 0.0, 0.02]).meta
+    assert placed.payload_position_m == (0.1, 0.0, 0.02) and placed.to_attrs()["payload_position_m"] == [0.1, 0.0, 0.02]
     # the payload's range is the twin's one check (twin.config.check_payload_kg)
     with pytest.raises(DatasetError, match=r"^trajectory 'x': attribute payload_kg = 500.0 is outside \[0, 300\] kg"):
         TrajectoryMeta.from_attrs(_traj("x", payload_kg=500.0).attrs, "trajectory 'x'")
