@@ -26,6 +26,7 @@ stream has a gap longer than ``--max-gap`` seconds.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import re
@@ -33,11 +34,14 @@ import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any, Literal, NoReturn
 
 import numpy as np
 
 from ros2wire import msgs as R
+
+if TYPE_CHECKING:
+    from datagen.io import TrajectoryMeta
 from ros2wire.mcap_read import BagMessage, McapImportError, bag_channels, bag_metadata, iter_bag
 from ttutil.errors import one_line_reason
 from ttutil.helpfmt import DefaultsHelpFormatter
@@ -251,23 +255,51 @@ def resample(path, streams: dict[str, Stream], dt_s: float, max_gap_s: float, ze
 _GEOMETRY_KEYS = ("wheelbase_m", "l_fh_m", "l_hr_m")
 
 
-def check_flag_values(args: argparse.Namespace) -> None:
+@dataclass(frozen=True)
+class BagOptions:
+    """How one bag is read (``import-mcap``'s flags, at their defaults): the JointState names, the
+    resampling, and what to record where the bag does not say (trailer, payload, friction, terrain,
+    seed; ``params_json``: a custom robot's ``SystemParams``)."""
+
+    dt: float = DEFAULT_DT_S
+    max_gap: float = DEFAULT_MAX_GAP_S
+    zeta_from: Literal["imu", "hitch"] = "imu"
+    hitch_joint: str = R.HITCH_JOINT
+    steer_joint: str = R.STEER_JOINT
+    trailer: str | None = None
+    payload: float | None = None
+    params_json: str | None = None
+    friction: float | None = None
+    terrain: str | None = None
+    seed: int | None = None
+
+    @classmethod
+    def from_namespace(cls, ns: argparse.Namespace) -> BagOptions:
+        """The record of a parsed ``import-mcap`` command line."""
+        return cls(**{f.name: getattr(ns, f.name) for f in dataclasses.fields(cls)})
+
+
+def check_flag_values(opts: BagOptions) -> None:
     """Refuse flag values that are not physical, before any bag is read (one line each)."""
     from twin import TRAILERS
-    from twin.config import FRICTION_MAX, PAYLOAD_MAX_KG
+    from twin.config import FRICTION_MAX, check_payload_kg
+    from twin.errors import TwinConfigError
 
-    if args.trailer is not None and args.trailer not in TRAILERS:
-        raise McapImportError(f"--trailer: unknown trailer {args.trailer!r}; valid: {', '.join(TRAILERS)}")
-    if args.payload is not None and not (math.isfinite(args.payload) and 0.0 <= args.payload <= PAYLOAD_MAX_KG):
-        raise McapImportError(f"--payload must be in [0, {PAYLOAD_MAX_KG:g}] kg, got {args.payload:g}")
-    if args.friction is not None and not (math.isfinite(args.friction) and 0.0 < args.friction <= FRICTION_MAX):
-        raise McapImportError(f"--friction must be in (0, {FRICTION_MAX:g}], got {args.friction:g}")
-    if args.seed is not None and args.seed < 0:
-        raise McapImportError(f"--seed must be >= 0, got {args.seed}")
-    if not (math.isfinite(args.dt) and 0.0 < args.dt <= 10.0):
-        raise McapImportError(f"--dt must be in (0, 10] s, got {args.dt:g}")
-    if not (math.isfinite(args.max_gap) and args.max_gap > 0.0):
-        raise McapImportError(f"--max-gap must be a positive number of seconds, got {args.max_gap:g}")
+    if opts.trailer is not None and opts.trailer not in TRAILERS:
+        raise McapImportError(f"--trailer: unknown trailer {opts.trailer!r}; valid: {', '.join(TRAILERS)}")
+    if opts.payload is not None:
+        try:
+            check_payload_kg(opts.payload, "--payload")
+        except TwinConfigError as exc:
+            raise McapImportError(str(exc)) from None
+    if opts.friction is not None and not (math.isfinite(opts.friction) and 0.0 < opts.friction <= FRICTION_MAX):
+        raise McapImportError(f"--friction must be in (0, {FRICTION_MAX:g}], got {opts.friction:g}")
+    if opts.seed is not None and opts.seed < 0:
+        raise McapImportError(f"--seed must be >= 0, got {opts.seed}")
+    if not (math.isfinite(opts.dt) and 0.0 < opts.dt <= 10.0):
+        raise McapImportError(f"--dt must be in (0, 10] s, got {opts.dt:g}")
+    if not (math.isfinite(opts.max_gap) and opts.max_gap > 0.0):
+        raise McapImportError(f"--max-gap must be a positive number of seconds, got {opts.max_gap:g}")
 
 
 def _contradiction(path, what: str, bag_value: Any, flag: str, flag_value: Any) -> McapImportError:
@@ -277,7 +309,7 @@ def _contradiction(path, what: str, bag_value: Any, flag: str, flag_value: Any) 
     )
 
 
-def _params_from(meta: dict[str, str], args: argparse.Namespace, path) -> dict[str, Any]:
+def _params_from(meta: dict[str, str], opts: BagOptions, path) -> dict[str, Any]:
     """The robot/trailer geometry: the bag's own ``params`` record wins; ``--trailer`` /
     ``--params-json`` apply only to a bag without one (a real robot's), and must agree with it."""
     params: dict[str, Any] = {}
@@ -290,24 +322,24 @@ def _params_from(meta: dict[str, str], args: argparse.Namespace, path) -> dict[s
             raise McapImportError(f"{path}: bag metadata 'params' is not a JSON object")
     flagged: dict[str, Any] | None = None
     flag = ""
-    if args.params_json:
+    if opts.params_json:
         try:
-            flagged = json.loads(Path(args.params_json).read_text())
+            flagged = json.loads(Path(opts.params_json).read_text())
         except (OSError, ValueError) as exc:
-            raise McapImportError(f"{args.params_json}: cannot read params JSON ({one_line_reason(exc)})") from None
+            raise McapImportError(f"{opts.params_json}: cannot read params JSON ({one_line_reason(exc)})") from None
         if not isinstance(flagged, dict):
-            raise McapImportError(f"{args.params_json}: params JSON is not an object")
-        flag = f"--params-json {args.params_json}"
-    if args.trailer:
+            raise McapImportError(f"{opts.params_json}: params JSON is not an object")
+        flag = f"--params-json {opts.params_json}"
+    if opts.trailer:
         from twin.params import system_params  # only when asked: builds the model from the MJCF
 
-        if params and str(params.get("trailer")) != args.trailer:
-            raise _contradiction(path, "trailer", params.get("trailer"), "--trailer", args.trailer)
+        if params and str(params.get("trailer")) != opts.trailer:
+            raise _contradiction(path, "trailer", params.get("trailer"), "--trailer", opts.trailer)
         if not params:
             flagged = system_params(
-                args.trailer, payload_kg=args.payload if args.payload is not None else 0.0
+                opts.trailer, payload_kg=opts.payload if opts.payload is not None else 0.0
             ).to_dict()
-            flag = f"--trailer {args.trailer}"
+            flag = f"--trailer {opts.trailer}"
     if params and flagged is not None:
         for key in ("trailer",) + _GEOMETRY_KEYS:
             if key in flagged and key in params and flagged[key] != params[key]:
@@ -323,61 +355,86 @@ def _params_from(meta: dict[str, str], args: argparse.Namespace, path) -> dict[s
     return params
 
 
-def trajectory_attrs(meta: dict[str, str], args: argparse.Namespace, path) -> dict[str, Any]:
-    check_flag_values(args)
-    params = _params_from(meta, args, path)
-    try:
-        info = json.loads(meta.get("run_info", "{}"))
-    except ValueError as exc:
-        raise McapImportError(f"{path}: bag metadata 'run_info' is not JSON ({one_line_reason(exc)})") from None
-    if not isinstance(info, dict):
-        raise McapImportError(f"{path}: bag metadata 'run_info' is not a JSON object")
+def _bag_payload(meta: dict[str, str], params: dict[str, Any], info: dict[str, Any], args, path) -> float:
+    """The payload: the bag's (its params record, else its run info); ``--payload`` only where the bag
+    says none, or the same."""
     bag_payload = params.get("payload_kg", info.get("payload_kg"))
-    try:
-        attrs: dict[str, Any] = {
-            "trailer": str(params["trailer"]),
-            "payload_kg": float(bag_payload) if bag_payload is not None else 0.0,
-            "wheelbase_m": float(params["wheelbase_m"]),
-            "l_fh_m": float(params["l_fh_m"]),
-            "l_hr_m": float(params["l_hr_m"]),
-        }
-    except (TypeError, ValueError) as exc:
-        raise McapImportError(f"{path}: bad trailer_twin params ({one_line_reason(exc)})") from None
     if args.payload is not None:
         bag_own = json.loads(meta["params"]).get("payload_kg") if "params" in meta else None
         if bag_own is None:
             bag_own = info.get("payload_kg")
         if bag_own is not None and float(bag_own) != float(args.payload):
             raise _contradiction(path, "payload_kg", f"{float(bag_own):g}", "--payload", f"{args.payload:g}")
-        attrs["payload_kg"] = float(args.payload)
-    for key, typ in (("friction", float), ("terrain", str), ("seed", int)):
-        flag_val = getattr(args, key)
-        val = info.get(key)
-        if val is not None and flag_val is not None and typ(val) != typ(flag_val):
-            raise _contradiction(path, key, val, f"--{key}", flag_val)
-        if val is None:
-            val = flag_val
-        if val is None:
-            raise McapImportError(f"{path}: bag metadata does not say its {key}; pass --{key}")
-        try:
-            attrs[key] = typ(val)
-        except (TypeError, ValueError):
-            raise McapImportError(f"{path}: bag metadata {key} {val!r} is not a {typ.__name__}") from None
-    for key in ("scenario", "trajectory_id"):
-        if key in info:
-            attrs[f"source_{key}"] = str(info[key])
-    attrs["source_bag"] = str(Path(path).name)
-    return attrs
+        return float(args.payload)
+    return float(bag_payload) if bag_payload is not None else 0.0
 
 
-def import_bag(path: str | Path, args: argparse.Namespace, topics: dict[str, str]):
+def _bag_or_flag(info: dict[str, Any], args, path, key: str, typ: type) -> Any:
+    """``friction`` / ``terrain`` / ``seed``: the bag's run info, else the flag; both: they must agree."""
+    flag_val = getattr(args, key)
+    val = info.get(key)
+    if val is not None and flag_val is not None and typ(val) != typ(flag_val):
+        raise _contradiction(path, key, val, f"--{key}", flag_val)
+    if val is None:
+        val = flag_val
+    if val is None:
+        raise McapImportError(f"{path}: bag metadata does not say its {key}; pass --{key}")
+    try:
+        return typ(val)
+    except (TypeError, ValueError):
+        raise McapImportError(f"{path}: bag metadata {key} {val!r} is not a {typ.__name__}") from None
+
+
+def trajectory_meta(meta: dict[str, str], opts: BagOptions, path) -> tuple[TrajectoryMeta, dict[str, Any]]:
+    """What the bag was run with (:class:`datagen.io.TrajectoryMeta`, checked like a dataset's) and the
+    provenance attributes (``source_*``)."""
+    from datagen.io import DatasetError, TrajectoryMeta  # lazy, like every datagen.io use here: h5py
+
+    check_flag_values(opts)
+    params = _params_from(meta, opts, path)
+    try:
+        info = json.loads(meta.get("run_info", "{}"))
+    except ValueError as exc:
+        raise McapImportError(f"{path}: bag metadata 'run_info' is not JSON ({one_line_reason(exc)})") from None
+    if not isinstance(info, dict):
+        raise McapImportError(f"{path}: bag metadata 'run_info' is not a JSON object")
+    try:
+        geometry = {k: float(params[k]) for k in _GEOMETRY_KEYS}
+        payload_kg = _bag_payload(meta, params, info, opts, path)
+    except (TypeError, ValueError) as exc:
+        raise McapImportError(f"{path}: bad trailer_twin params ({one_line_reason(exc)})") from None
+    values = {
+        "trailer": str(params["trailer"]),
+        "payload_kg": payload_kg,
+        **geometry,
+        **{
+            key: _bag_or_flag(info, opts, path, key, typ)
+            for key, typ in (("friction", float), ("terrain", str), ("seed", int))
+        },
+    }
+    try:
+        record = TrajectoryMeta.from_attrs(values, str(path))
+    except DatasetError as exc:
+        raise McapImportError(str(exc)) from None
+    extra = {f"source_{key}": str(info[key]) for key in ("scenario", "trajectory_id") if key in info}
+    extra["source_bag"] = str(Path(path).name)
+    return record, extra
+
+
+def trajectory_attrs(meta: dict[str, str], opts: BagOptions, path) -> dict[str, Any]:
+    """A bag's trajectory attributes: :func:`trajectory_meta`'s record, then its provenance."""
+    record, extra = trajectory_meta(meta, opts, path)
+    return {**record.to_attrs(), **extra}
+
+
+def import_bag(path: str | Path, opts: BagOptions, topics: dict[str, str]):
     """One bag -> ``datagen.io.Trajectory`` (id from the file name)."""
     from datagen.io import Trajectory
 
     meta = bag_metadata(path)
-    attrs = trajectory_attrs(meta, args, path)
-    streams = read_streams(path, topics, (args.hitch_joint, args.steer_joint))
-    rs = resample(path, streams, args.dt, args.max_gap, args.zeta_from)
+    attrs = trajectory_attrs(meta, opts, path)
+    streams = read_streams(path, topics, (opts.hitch_joint, opts.steer_joint))
+    rs = resample(path, streams, opts.dt, opts.max_gap, opts.zeta_from)
     attrs["start_time_ns"] = int(rs.t_ns[0])
     if rs.state_true is None:
         attrs["state_true_source"] = "measured"
@@ -463,18 +520,25 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def import_mcap(args: argparse.Namespace) -> Path:
+def import_mcap(
+    bags: Sequence[str],
+    out_path: str,
+    opts: BagOptions,
+    topic_map: Sequence[str] | None = None,
+    overwrite: bool = False,
+) -> Path:
+    """Every bag -> one schema-v1 dataset at ``out_path`` (``topic_map``: ``--topics`` remaps)."""
     from datagen.io import Dataset, check_writable, write_dataset
 
-    check_flag_values(args)
-    out = check_writable(args.out, args.overwrite)
-    topics = parse_topics(args.topics)
+    check_flag_values(opts)
+    out = check_writable(out_path, overwrite)
+    topics = parse_topics(topic_map)
     trajs = []
     seen: set[str] = set()
-    for k, bag in enumerate(args.bags, 1):
-        tr = import_bag(bag, args, topics)
-        if len(args.bags) > 1:  # progress for a long import (one line per bag)
-            print(f"import-mcap: read {bag} ({k}/{len(args.bags)}, {len(tr)} steps)", file=sys.stderr, flush=True)
+    for k, bag in enumerate(bags, 1):
+        tr = import_bag(bag, opts, topics)
+        if len(bags) > 1:  # progress for a long import (one line per bag)
+            print(f"import-mcap: read {bag} ({k}/{len(bags)}, {len(tr)} steps)", file=sys.stderr, flush=True)
         base, i = tr.id, 1
         while tr.id in seen:
             i += 1
@@ -483,14 +547,14 @@ def import_mcap(args: argparse.Namespace) -> Path:
         trajs.append(tr)
     config = {
         "source": "import-mcap",
-        "bags": [str(b) for b in args.bags],
+        "bags": [str(b) for b in bags],
         "topics": topics,
-        "dt_s": args.dt,
-        "max_gap_s": args.max_gap,
-        "zeta_from": args.zeta_from,
+        "dt_s": opts.dt,
+        "max_gap_s": opts.max_gap,
+        "zeta_from": opts.zeta_from,
     }
-    ds = Dataset(dt_s=float(args.dt), config=config, trajectories=trajs, generator="trailer-twin datagen import-mcap")
-    return write_dataset(out, ds, overwrite=args.overwrite)
+    ds = Dataset(dt_s=float(opts.dt), config=config, trajectories=trajs, generator="trailer-twin datagen import-mcap")
+    return write_dataset(out, ds, overwrite=overwrite)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -500,7 +564,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(list(argv) if argv is not None else None)
     try:
         with graceful_shutdown():
-            out = import_mcap(args)
+            out = import_mcap(args.bags, args.out, BagOptions.from_namespace(args), args.topics, args.overwrite)
     except Interrupted as exc:
         print(f"import-mcap: {exc.message()}; no dataset written ({args.out} untouched)", file=sys.stderr)
         return exc.exit_code

@@ -35,12 +35,12 @@ from typing import TYPE_CHECKING, Any
 
 from ttutil.fields import param
 from twin.paper import PAPER_HORIZON, Horizon
+from twin.scenario import Scenario, ScenarioError
 
 if TYPE_CHECKING:
     from nav.mpc import MPCConfig
     from nav.perception import PerceptionConfig
     from nav.planner import PlannerConfig
-    from nav.scenario import Scenario
     from training.residual import ResidualConfig
     from twin.params import SystemParams
 
@@ -203,7 +203,6 @@ def _horizon_overrides(section: str, table: dict[str, Any], where: str) -> dict[
 def _override(default: Any, overrides: dict[str, Any], section: str, where: str) -> Any:
     """dataclasses.replace with every value checked by type and range first
     (:func:`ttutil.overrides.apply_overrides`); a :class:`ScenarioError` line names the bad field."""
-    from nav.scenario import ScenarioError
     from ttutil.overrides import OverrideError, apply_overrides
 
     try:
@@ -279,7 +278,6 @@ def resolve_config(
     from nav.mpc import MPCConfig
     from nav.perception import PerceptionConfig
     from nav.planner import PlannerConfig
-    from nav.scenario import ScenarioError
     from training.residual import ResidualConfig
 
     where = scenario.source or scenario.name

@@ -17,7 +17,7 @@ from typing import NoReturn
 from ttutil.helpfmt import DefaultsHelpFormatter
 from ttutil.plugins import COMMANDS, PluginUnavailable, load
 from twin import TERRAINS, TRAILERS
-from twin import names as N
+from twin import names as tn
 from twin.catalog import LISTS, format_entries
 from twin.errors import TwinConfigError
 from twin.params import params_from_model
@@ -126,7 +126,7 @@ def info(trailer: str, payload_kg: float, payload_position_m: tuple[float, float
     m, ids = compile_model(cfg)
     out = params_from_model(m, trailer, cfg.control_dt_s).to_dict()
     out["payload_position_m"] = list(cfg.payload_position_m)
-    out["rated_payload_kg"] = N.numeric(m, N.TRAILER + N.RATED_PAYLOAD)
+    out["rated_payload_kg"] = tn.numeric(m, tn.TRAILER + tn.RATED_PAYLOAD)
     out["static_loads_n"] = static_loads_n(m, ids)
     return out
 

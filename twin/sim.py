@@ -16,8 +16,8 @@ from typing import cast
 import mujoco
 import numpy as np
 
-from twin import names as N
-from twin.castors import WheelLoads
+from twin import names as tn
+from twin.castors import WheelLoads, apply_castor_friction
 from twin.collision import CollisionMonitor, CollisionReport
 from twin.compose import (
     apply_friction,
@@ -26,8 +26,9 @@ from twin.compose import (
     ground_contact_friction,
     ground_friction_index,
     set_ground_contact_friction,
+    static_loads_n,
 )
-from twin.config import LIMIT_HITCH_MARGIN_RAD, LIMIT_SPEED_FACTOR, TwinConfig
+from twin.config import LIMIT_HITCH_MARGIN_RAD, LIMIT_SPEED_FACTOR, TwinConfig, validate
 from twin.errors import TwinConfigError, TwinDivergedError
 from twin.health import HealthMonitor, HealthReport
 from twin.latency import RobotErrors, lidar_pose_of
@@ -129,9 +130,9 @@ class Twin:
             p.rear_track_m,
             p.wheel_radius_m,
             p.max_steer_rate_rad_s,
-            N.numeric(m, N.NUM_MAX_ACCEL),
-            N.numeric(m, N.NUM_DRIVE_KI),
-            N.numeric(m, N.NUM_DRIVE_I_MAX),
+            tn.numeric(m, tn.NUM_MAX_ACCEL),
+            tn.numeric(m, tn.NUM_DRIVE_KI),
+            tn.numeric(m, tn.NUM_DRIVE_I_MAX),
             cfg.control_dt_s / self._n_sub,
         )
         # near the limits (hitch at its stop, the vehicle above its commanded speed limit) each physics step is
@@ -157,7 +158,7 @@ class Twin:
         self._material_scale = ground_contact_friction(m, ids, 1.0)  # material factor per contact geom
         self._patch_scale: list[float] = self._material_scale.tolist()
         self._health = HealthMonitor(cfg.control_dt_s)
-        self._drive_tyres = [m.geom(n).id for n in N.REAR_TYRE_GEOMS]
+        self._drive_tyres = [m.geom(n).id for n in tn.REAR_TYRE_GEOMS]
         # drive-tyre slot (0 left, 1 right) of each geom id, -1 for every other geom: finds the drive
         # tyres' contacts in one array lookup instead of a Python pass over every contact
         self._drive_slot = np.full(m.ngeom, -1, dtype=np.int64)
@@ -190,8 +191,6 @@ class Twin:
     def set_payload(self, payload_kg: float, position_m: tuple[float, float, float] | None = None) -> None:
         """Change the payload (mass, and position on the deck: see TwinConfig.payload_position_m) without
         recompiling (call reset() afterwards for a clean start)."""
-        from twin.config import validate
-
         # validate() below refuses a position that is not 3 numbers
         pos = (
             self.cfg.payload_position_m
@@ -208,16 +207,12 @@ class Twin:
         self._wheel_loads = WheelLoads(self.model, self.ids.trailer_wheels, loads)
 
     def _settled_wheel_loads(self) -> np.ndarray:
-        from twin.castors import apply_castor_friction
-
         return apply_castor_friction(
-            self.model, self.ids.trailer_wheels, self.ids.root_qpos, float(self.model.geom(N.TYRE_GEOM).size[0])
+            self.model, self.ids.trailer_wheels, self.ids.root_qpos, float(self.model.geom(tn.TYRE_GEOM).size[0])
         )
 
     def static_loads_n(self) -> dict[str, float]:
         """Support forces (N) at rest on a flat floor: each trailer wheel/foot and "hitch" (twin.compose)."""
-        from twin.compose import static_loads_n
-
         return static_loads_n(self.model, self.ids)
 
     def set_friction(self, friction: float) -> None:

@@ -2,10 +2,9 @@
 
 Why not MuJoCo's contact friction: with the pyramidal cone the friction limit is a square in the contact
 frame, and for a plane contact that frame is fixed in the world, so a box dragged at 45 deg to the floor's
-axes sees a different drag than one dragged along them (measured 0.90 / 1.12 / 0.83 x mu N at 0 / 22.5 /
-45 deg); and sliding contacts chatter (all four feet loaded in only 12-30 % of the steps, under every cone,
-impratio, solref and foot shape tried). The elliptic cone is isotropic, but it is a global option and it
-makes the HUNTER's driven sphere wheels slip (``assets/mjcf/scenes/README.md``).
+axes sees a different drag than one dragged along them; and sliding contacts chatter (the measurements:
+docs/twin.md, "Storage box"). The elliptic cone is isotropic, but it is a global option and it makes the
+HUNTER's driven sphere wheels slip (``assets/mjcf/scenes/README.md``).
 
 Mechanism (here): a sliding foot's contact is frictionless (``condim="1"``: the normal force only, which
 does not chatter), and its dry friction is produced by two MuJoCo actuators with a **site transmission**
@@ -59,7 +58,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from twin import names as N
+from twin import names as tn
 from twin.errors import TwinConfigError
 
 __all__ = ["SlidingFeet", "Slider", "sliding_feet"]
@@ -81,7 +80,7 @@ class SlidingFeet:
 def sliding_feet(m: mujoco.MjModel) -> SlidingFeet:
     """Every foot declared sliding: actuator ``slide_<foot>_x`` (and ``_y``) on site ``slide_<foot>``, geom
     ``skid_<foot>``. TwinConfigError (one line) on an inconsistent declaration."""
-    prefix = N.TRAILER + N.SLIDE_PREFIX
+    prefix = tn.TRAILER + tn.SLIDE_PREFIX
     names, geoms, sites, ax, ay = [], [], [], [], []
     for a in range(m.nu):
         name = m.actuator(a).name
@@ -90,7 +89,7 @@ def sliding_feet(m: mujoco.MjModel) -> SlidingFeet:
         foot = name[len(prefix) : -2]
         try:
             a_y = int(m.actuator(f"{prefix}{foot}_y").id)
-            g = int(m.geom(f"{N.TRAILER}{N.SKID_GEOM_PREFIX}_{foot}").id)
+            g = int(m.geom(f"{tn.TRAILER}{tn.SKID_GEOM_PREFIX}_{foot}").id)
         except KeyError as e:
             raise TwinConfigError(
                 f"sliding foot {foot!r}: needs actuators {prefix}{foot}_x/_y and a geom skid_{foot}"
@@ -123,7 +122,7 @@ def sliding_feet(m: mujoco.MjModel) -> SlidingFeet:
 
 
 def stiction_speed_m_s(m: mujoco.MjModel) -> float:
-    return N.numeric(m, N.NUM_SLIDE_STICTION_SPEED, DEFAULT_STICTION_SPEED_M_S)
+    return tn.numeric(m, tn.NUM_SLIDE_STICTION_SPEED, DEFAULT_STICTION_SPEED_M_S)
 
 
 class Slider:
@@ -134,7 +133,7 @@ class Slider:
         self.feet = feet
         self.v_s = stiction_speed_m_s(m)
         if not self.v_s > 0.0:
-            raise TwinConfigError(f"{N.NUM_SLIDE_STICTION_SPEED} must be > 0, got {self.v_s}")
+            raise TwinConfigError(f"{tn.NUM_SLIDE_STICTION_SPEED} must be > 0, got {self.v_s}")
         n = len(feet.geoms)
         self._geoms = np.array(feet.geoms, dtype=int)
         self._slot_of_geom = np.zeros(m.ngeom, dtype=int)
