@@ -20,6 +20,14 @@ class PlannerConfig:
     trailer_curvature_factor: float = 0.8  # tow with 80% of the vehicle's max curvature: MPC keeps
     #                                        steering authority and the hitch stays off its limit
     hitch_limit_fraction: float = 0.8  # planned |theta| <= 0.8 hitch_limit_rad (kinematic trailer)
+    # hitch-angle bins of the closed set's key (over [-theta_max, theta_max]): a cell reached first
+    # with the trailer swung out must not close it for a pose with the trailer straight behind
+    hitch_bins: int = 1
+    shot_steady_radius: bool = False  # analytic expansion at least at the steady-turn radius
+    #                                   (nav.planner.lattice: R_ss), so a long trailer's shot holds its hitch
+    # obstacle heuristic: a step through a lattice cell too narrow to turn the train in
+    # (nav.planner.lattice turn_margin_m) costs this much more; 0: plain distance
+    narrow_passage_cost: float = 0.0
     shot_radius_factor: float = 1.25  # analytic expansion on a slightly wider radius than the lattice:
     #                                   long max-curvature arcs would drive the hitch to its limit
     # --- footprint ---
@@ -103,7 +111,10 @@ class PlannerConfig:
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
-            if f.name == "async_mode":
+            if f.name == "shot_steady_radius":
+                if not isinstance(v, bool):
+                    raise ValueError(f"PlannerConfig.shot_steady_radius must be true or false, got {v!r}")
+            elif f.name == "async_mode":
                 if v not in ("auto", "lockstep", "thread"):
                     raise ValueError(f"PlannerConfig.async_mode must be auto, lockstep or thread, got {v!r}")
             elif f.name == "reverse":
@@ -121,6 +132,7 @@ class PlannerConfig:
                 "n_vehicle_circles",
                 "n_trailer_circles",
                 "shot_every",
+                "hitch_bins",
                 "max_expansions",
                 "expansions_per_tick",
             ):
@@ -143,6 +155,7 @@ class PlannerConfig:
                 "mover_radius0_m",
                 "mover_radius_rate_m_s",
                 "mover_max_detour_m",
+                "narrow_passage_cost",
             ):
                 if v < 0:
                     raise ValueError(f"PlannerConfig.{f.name} must be >= 0, got {v}")

@@ -21,9 +21,17 @@ def coarse_free(clearance_m: np.ndarray, factor: int, min_clearance_m: float) ->
     return np.asarray(pad.reshape(cy, factor, cx, factor).any(axis=(1, 3)))  # (cy, cx)
 
 
-def holonomic_cost_to_go(free: np.ndarray, goal_cell: tuple[int, int], cell_m: float) -> np.ndarray:
+def holonomic_cost_to_go(
+    free: np.ndarray,
+    goal_cell: tuple[int, int],
+    cell_m: float,
+    narrow: np.ndarray | None = None,
+    narrow_cost: float = 0.0,
+) -> np.ndarray:
     """8-connected shortest distance (m) from every free coarse cell to ``goal_cell`` (iy, ix);
-    ``inf`` where blocked or unreachable."""
+    ``inf`` where blocked or unreachable. ``narrow`` (same shape, bool): cells where the train can
+    pass but not turn; a step into or out of one costs ``1 + narrow_cost / 2`` per end that is
+    narrow, so the search prefers passages wide enough to turn in (never blocked by it)."""
     ny, nx = free.shape
     idx = np.arange(ny * nx).reshape(ny, nx)
     rows, cols, w = [], [], []
@@ -39,7 +47,12 @@ def holonomic_cost_to_go(free: np.ndarray, goal_cell: tuple[int, int], cell_m: f
             m &= side1 | side2
         rows.append(ia[m])
         cols.append(ib[m])
-        w.append(np.full(int(m.sum()), cost * cell_m))
+        if narrow is not None and narrow_cost > 0.0:
+            na = narrow[: ny - dy, max(-dx, 0) : nx - max(dx, 0)][m]
+            nb = narrow[dy:, max(dx, 0) : nx - max(-dx, 0) if dx < 0 else nx][m]
+            w.append(cost * cell_m * (1.0 + 0.5 * narrow_cost * (na.astype(float) + nb.astype(float))))
+        else:
+            w.append(np.full(int(m.sum()), cost * cell_m))
     graph = coo_matrix(
         (np.concatenate(w), (np.concatenate(rows), np.concatenate(cols))), shape=(ny * nx, ny * nx)
     ).tocsr()

@@ -36,7 +36,7 @@ import heapq
 import math
 import time
 from collections import OrderedDict
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -46,6 +46,7 @@ from nav.planner.collision import FootprintChecker
 from nav.planner.config import PlannerConfig
 from nav.planner.dubins import dubins_length_scalar, dubins_path_scalar, sample_dubins
 from nav.planner.heuristic import coarse_free, holonomic_cost_to_go
+from nav.planner.lattice import lattice_for
 from nav.planner.path import Path
 from nav.planner.trailer import PrimitiveThetaTable, theta_along_arc
 from twin.geometry import trailer_circles, vehicle_circles
@@ -139,6 +140,89 @@ class _MoverCheck:
         return bool(ok)
 
 
+@dataclass
+class _Nodes:
+    """The search tree's node store (parallel lists; node 0 the start): pose, trailer yaw, cost so
+    far, parent, primitive index (``_Primitives.start_row`` for the start), depth, arrival time
+    (moving obstacles) and the parent's segment arrays with the primitive's row (``seg``)."""
+
+    x: list[float]
+    y: list[float]
+    yaw: list[float]
+    zeta: list[float]
+    g: list[float]
+    parent: list[int]
+    pk: list[int]
+    depth: list[int]
+    t: list[float]
+    seg: list[tuple | None]
+
+    def __init__(self, x: float, y: float, yaw: float, zeta: float, start_row: int, t_start_s: float) -> None:
+        self.x, self.y, self.yaw, self.zeta, self.g = [x], [y], [yaw], [zeta], [0.0]
+        self.parent, self.pk, self.depth, self.t, self.seg = [-1], [start_row], [0], [t_start_s], [None]
+
+    def add(self, x: float, y: float, yaw: float, zeta: float, g: float, parent: int, pk: int, t: float, seg) -> int:
+        self.x.append(x)
+        self.y.append(y)
+        self.yaw.append(yaw)
+        self.zeta.append(zeta)
+        self.g.append(g)
+        self.parent.append(parent)
+        self.pk.append(pk)
+        self.depth.append(self.depth[parent] + 1)
+        self.t.append(t)
+        self.seg.append(seg)
+        return len(self.x) - 1
+
+
+@dataclass(frozen=True)
+class _Problem:
+    """The inputs of one search, made once by ``HybridAStar._problem``, read by the Python loop, the
+    compiled core's argument list and the path assembly."""
+
+    chk: FootprintChecker  # the cropped map's distance transform
+    h2d: np.ndarray  # (ncy, ncx) obstacle heuristic on the lattice cells
+    prim: _Primitives
+    start: np.ndarray  # (3,) rear-axle pose
+    zeta0: float  # trailer yaw at the start
+    pre_goal: np.ndarray  # (3,) the search's target: the goal less its straight lead-in
+    lead: tuple  # (poses (n, 3), distances (n,)) of the lead-in
+    trailer_aware: bool
+    start_margin: float  # clearance the first start_relax_depth levels need
+    r_shot: float  # Dubins radius of the analytic expansion
+    r_heur: float  # Dubins radius of the heuristic
+    theta_max: float  # forward hitch limit
+    theta_rev: float  # reverse hitch limit
+    origin: tuple[float, float]  # the crop's origin (lattice cell 0)
+    cell_m: float  # lattice cell side
+    yaw_res: float
+    yaw_bins: int
+    hitch_bins: int  # lattice bins of the hitch angle over [-theta_max, theta_max]
+    hitch_res: float
+    mv: _MoverCheck | None
+    t0: float  # perf_counter at the search's start
+    wall_s: float  # wall-clock safety net
+
+    @property
+    def prim_rev(self) -> bool:
+        return bool(np.any(self.prim.signs < 0))
+
+    @property
+    def n_keys(self) -> int:
+        return self.hitch_bins * self.yaw_bins * self.h2d.shape[0] * self.h2d.shape[1]
+
+    def key_of(self, x: float, y: float, yaw: float, zeta: float) -> int:
+        """Lattice cell of a pose: (hitch bin, yaw bin, y cell, x cell), flattened."""
+        ncy, ncx = self.h2d.shape
+        ix = int((x - self.origin[0]) // self.cell_m)
+        iy = int((y - self.origin[1]) // self.cell_m)
+        iyaw = int((yaw % TWO_PI) // self.yaw_res) % self.yaw_bins
+        ith = 0
+        if self.hitch_bins > 1:
+            ith = min(max(int((_wrap(yaw - zeta) + self.theta_max) // self.hitch_res), 0), self.hitch_bins - 1)
+        return ((ith * self.yaw_bins + iyaw) * ncy + iy) * ncx + ix
+
+
 class _Primitives:
     """Arcs in the parent's frame: local (dx, dy, dyaw) at ``n_samp`` points, and their costs.
 
@@ -205,7 +289,8 @@ class HybridAStar:
         self.cfg = cfg
         self.vehicle = vehicle_circles(params, cfg.n_vehicle_circles)
         self.trailer = trailer_circles(params, cfg.n_trailer_circles)
-        self.kappa_max_vehicle = math.tan(params.max_steer_rad) / params.wheelbase_m
+        self.lattice = lattice_for(params, cfg)  # lattice sizes from the trailer's geometry
+        self.kappa_max_vehicle = self.lattice.kappa_vehicle
         self._prims: dict[tuple[bool, bool], _Primitives] = {}
         self._maps: OrderedDict[tuple, tuple[FootprintChecker, dict]] = OrderedDict()  # see _map
         self.last_failure = ""  # why the last plan() returned None
@@ -355,415 +440,276 @@ class HybridAStar:
         self, grid, start_pose, goal_pose, trailer_aware, start_zeta_rad, wall_budget_s, mv, reverse
     ) -> Path | None:
         """One hybrid-A* search (see ``plan``); ``mv``: the moving-obstacle check or None;
-        ``reverse``: with reverse primitives."""
+        ``reverse``: with reverse primitives. The compiled core runs it where available; the Python
+        loop (``_search_python``) is its oracle and its fallback."""
         t0 = time.perf_counter()
+        self.last_failure, self.last_expansions = "", 0
+        pb = self._problem(grid, start_pose, goal_pose, trailer_aware, start_zeta_rad, wall_budget_s, mv, reverse, t0)
+        if pb is None:
+            return None
+        self._t_loop = time.perf_counter()
+        self.last_core = "python"
+        if native.available(self.core):
+            self.last_core = "c"
+            res = self._search_native(pb)
+            if res is not _PYTHON:
+                return res  # type: ignore[return-value]
+            self.last_core = "python"
+            self._t_loop = time.perf_counter()
+        return self._search_python(pb)
+
+    def _problem(
+        self, grid, start_pose, goal_pose, trailer_aware, start_zeta_rad, wall_budget_s, mv, reverse, t0
+    ) -> _Problem | None:
+        """The search's inputs: the cropped map, the goal's lead-in, the 2D heuristic, the primitives
+        and the limits; None (``last_failure`` set) where the search need not run."""
         cfg = self.cfg
-        wall_s = cfg.time_budget_s if wall_budget_s is None else float(wall_budget_s)
         start = _pose(start_pose, "start_pose")
         goal = _pose(goal_pose, "goal_pose")
-        self.last_failure, self.last_expansions = "", 0
         zeta0 = start[2] if start_zeta_rad is None else float(start_zeta_rad)
-
         margin = cfg.crop_margin_m
-        sub = grid.crop(
-            min(start[0], goal[0]) - margin,
-            min(start[1], goal[1]) - margin,
-            max(start[0], goal[0]) + margin,
-            max(start[1], goal[1]) + margin,
-        )
+        lo, hi = np.minimum(start[:2], goal[:2]) - margin, np.maximum(start[:2], goal[:2]) + margin
+        sub = grid.crop(lo[0], lo[1], hi[0], hi[1])
         if sub.occupied.size == 0:
-            return self._fail("start and goal lie outside the grid")
+            return self._no_search("start and goal lie outside the grid")
         x0, y0, x1, y1 = grid.extent_xy
         for name, pose in (("start", start), ("goal", goal)):
             if not (x0 <= pose[0] < x1 and y0 <= pose[1] < y1):
-                return self._fail(
+                return self._no_search(
                     f"{name} ({pose[0]:.2f}, {pose[1]:.2f}) outside the grid [{x0:.1f}, {x1:.1f}] x [{y0:.1f}, "
                     f"{y1:.1f}]"
                 )
         chk, heuristics = self._map(sub)
-
-        # goal, lead-in and pre-goal (the search target)
         if not self._poses_free(chk, goal[None], np.array([goal[2]]), trailer_aware):
-            return self._fail("goal pose in collision")
+            return self._no_search("goal pose in collision")
         lead, pre_goal = self._lead_in(goal, self.lead_in_m())
         # trailer straight on the lead-in for this early test; checked exactly at the end
         if len(lead[0]) and not self._poses_free(chk, lead[0], lead[0][:, 2], trailer_aware):
             lead, pre_goal = self._lead_in(goal, 0.0)
-
-        # 2D holonomic-with-obstacles heuristic on the search lattice (Dolgov's second heuristic)
         factor = max(1, int(round(cfg.xy_resolution_m / sub.resolution_m)))
         cell_m = factor * sub.resolution_m
-        # every body circle must pass through the same passages, so the widest one decides; one fine
-        # cell of slack: a node's rear axle sits a few cm from its nearest circle centre
-        body_r = max(self.vehicle.radius_m, self.trailer.radius_m if trailer_aware else 0.0)
+        h2d = self._obstacle_heuristic(chk, heuristics, factor, pre_goal, trailer_aware)
         ox, oy = sub.origin_xy
-        gcell = (int((pre_goal[1] - oy) // cell_m), int((pre_goal[0] - ox) // cell_m))
-        min_clear = body_r + cfg.safety_margin_m - sub.resolution_m
-        hkey = (factor, min_clear, gcell)
-        if hkey not in heuristics:  # the map's obstacle heuristic: once per map, goal cell and body
-            free_c = coarse_free(chk.clearance, factor, min_clear)
-            free_c[gcell] = True  # the pre-goal pose itself was checked exactly above
-            heuristics[hkey] = holonomic_cost_to_go(free_c, gcell, cell_m)
-        h2d = heuristics[hkey]
         ncy, ncx = h2d.shape
         scell = (int((start[1] - oy) // cell_m), int((start[0] - ox) // cell_m))
         near = h2d[max(scell[0] - 1, 0) : scell[0] + 2, max(scell[1] - 1, 0) : scell[1] + 2]
         if not (0 <= scell[0] < ncy and 0 <= scell[1] < ncx) or not np.isfinite(near).any():
-            return self._fail("goal unreachable (2D heuristic: no passage wide enough)")
-
-        prim = self._primitives(trailer_aware, reverse)
-        prim_rev = bool(np.any(prim.signs < 0))
-        theta_max = self.theta_max()
-        theta_rev = self.theta_max_reverse()
+            return self._no_search("goal unreachable (2D heuristic: no passage wide enough)")
         # A start closer than the margin (after a fallback stop near a wall) may still leave: the
         # first levels of the tree only need to stay no closer than the start already is.
         c0 = float(chk.vehicle_clearance(start[0], start[1], start[2]))
         if trailer_aware:
             c0 = min(c0, float(chk.trailer_clearance(start[0], start[1], start[2], zeta0)))
-        start_margin = min(cfg.safety_margin_m, c0 - 0.5 * sub.resolution_m)  # half a cell: lookup quantisation
-        r_shot = cfg.shot_radius_factor / self.kappa_max(trailer_aware)
-        r_heur = 1.0 / self.kappa_max(trailer_aware)
-        yaw_res = TWO_PI / cfg.yaw_bins
-        r_vehicle, r_trailer = self.vehicle.radius_m, self.trailer.radius_m
-        clear_w = cfg.clearance_cost * cfg.step_m
-        clear_pref = max(cfg.preferred_clearance_m, 1e-6)
-
-        def key_of(x: float, y: float, yaw: float) -> int:
-            ix = int((x - ox) // cell_m)
-            iy = int((y - oy) // cell_m)
-            iyaw = int((yaw % TWO_PI) // yaw_res) % cfg.yaw_bins
-            return (iyaw * ncy + iy) * ncx + ix
-
-        n_keys = cfg.yaw_bins * ncy * ncx
-        self._t_loop = time.perf_counter()
-        self.last_core = "python"
-        if native.available(self.core):
-            self.last_core = "c"
-            res = self._search_native(
-                mv,
-                t0,
-                wall_s,
-                chk,
-                h2d,
-                prim,
-                start,
-                zeta0,
-                pre_goal,
-                lead,
-                trailer_aware,
-                start_margin,
-                r_shot,
-                r_heur,
-                cell_m,
-                yaw_res,
-                n_keys,
-            )
-            if res is not _PYTHON:
-                return res  # type: ignore[return-value]
-            self.last_core = "python"
-            self._t_loop = time.perf_counter()
-        closed = np.zeros(n_keys, dtype=bool)
-        best_g = np.full(n_keys, np.inf)
-
-        # node storage (parallel lists)
-        px_, py_, pyaw_, pz_, pg_, parent_, pk_ = (
-            [start[0]],
-            [start[1]],
-            [start[2]],
-            [zeta0],
-            [0.0],
-            [-1],
-            [prim.start_row],
+        wall_s = cfg.time_budget_s if wall_budget_s is None else float(wall_budget_s)
+        hitch_bins = self.lattice.hitch_bins if trailer_aware else 1
+        return _Problem(
+            chk=chk,
+            h2d=h2d,
+            prim=self._primitives(trailer_aware, reverse),
+            start=start,
+            zeta0=zeta0,
+            pre_goal=pre_goal,
+            lead=lead,
+            trailer_aware=trailer_aware,
+            start_margin=min(cfg.safety_margin_m, c0 - 0.5 * sub.resolution_m),  # half a cell: lookup quantisation
+            r_shot=self.lattice.shot_radius_m if trailer_aware else cfg.shot_radius_factor / self.kappa_max(False),
+            r_heur=1.0 / self.kappa_max(trailer_aware),
+            theta_max=self.theta_max(),
+            theta_rev=self.theta_max_reverse(),
+            origin=(ox, oy),
+            cell_m=cell_m,
+            yaw_res=TWO_PI / cfg.yaw_bins,
+            yaw_bins=cfg.yaw_bins,
+            hitch_bins=hitch_bins,
+            hitch_res=2.0 * self.theta_max() / hitch_bins,
+            mv=mv,
+            t0=t0,
+            wall_s=wall_s,
         )
-        pt_ = [mv.t_start_s if mv is not None else 0.0]  # arrival time at each node (moving obstacles)
-        depth_ = [0]
-        seg: list[tuple | None] = [None]
+
+    def _obstacle_heuristic(self, chk, heuristics: dict, factor: int, pre_goal, trailer_aware: bool) -> np.ndarray:
+        """Dolgov's holonomic-with-obstacles cost-to-go on the search lattice, once per map, goal cell
+        and body: every body circle must pass through the same passages, so the widest one decides
+        (one fine cell of slack: a node's rear axle sits a few cm from its nearest circle centre)."""
+        cfg, res = self.cfg, chk.grid.resolution_m
+        cell_m = factor * res
+        body_r = max(self.vehicle.radius_m, self.trailer.radius_m if trailer_aware else 0.0)
+        ox, oy = chk.grid.origin_xy
+        gcell = (int((pre_goal[1] - oy) // cell_m), int((pre_goal[0] - ox) // cell_m))
+        min_clear = body_r + cfg.safety_margin_m - res
+        turn = self.lattice.turn_margin_m if trailer_aware else 0.0
+        narrow_cost = cfg.narrow_passage_cost if turn > 0.0 else 0.0
+        hkey = (factor, min_clear, gcell, turn, narrow_cost)
+        if hkey not in heuristics:
+            free_c = coarse_free(chk.clearance, factor, min_clear)
+            free_c[gcell] = True  # the pre-goal pose itself was checked exactly above
+            narrow = ~coarse_free(chk.clearance, factor, min_clear + turn) if narrow_cost > 0.0 else None
+            heuristics[hkey] = holonomic_cost_to_go(free_c, gcell, cell_m, narrow, narrow_cost)
+        return heuristics[hkey]
+
+    def _search_python(self, pb: _Problem) -> Path | None:
+        """The search loop in Python: the compiled core's oracle (the same nodes in the same order)."""
+        cfg, prim, mv = self.cfg, pb.prim, pb.mv
+        closed = np.zeros(pb.n_keys, dtype=bool)
+        best_g = np.full(pb.n_keys, np.inf)
+        start = pb.start
+        nodes = _Nodes(start[0], start[1], start[2], pb.zeta0, prim.start_row, mv.t_start_s if mv is not None else 0.0)
         heap = [(0.0, 0)]
         expansions = 0
-        gx, gy, gyaw = pre_goal
-
+        gx, gy = pb.pre_goal[0], pb.pre_goal[1]
+        ox, oy = pb.origin
+        ncy, ncx = pb.h2d.shape
         while heap:
             if expansions >= cfg.max_expansions:
                 return self._fail(f"expansion budget ({cfg.max_expansions}) spent", expansions)
-            if expansions % 64 == 0 and time.perf_counter() - t0 > wall_s:
-                return self._fail(f"time budget ({wall_s} s) spent", expansions)
+            if expansions % 64 == 0 and time.perf_counter() - pb.t0 > pb.wall_s:
+                return self._fail(f"time budget ({pb.wall_s} s) spent", expansions)
             _, i = heapq.heappop(heap)
-            x, y, yaw, zeta, g, t_node = px_[i], py_[i], pyaw_[i], pz_[i], pg_[i], pt_[i]
-            k = key_of(x, y, yaw) if i else -1
+            x, y, yaw, zeta = nodes.x[i], nodes.y[i], nodes.yaw[i], nodes.zeta[i]
+            k = pb.key_of(x, y, yaw, zeta) if i else -1
             if k >= 0:
                 if closed[k]:
                     continue
                 closed[k] = True
             expansions += 1
-
             d_goal = math.hypot(gx - x, gy - y)
-            if d_goal <= cfg.goal_tolerance_m and abs(_wrap(yaw - gyaw)) <= cfg.goal_yaw_tolerance_rad:
-                t_go = t_node + (mv.cusp_s if mv is not None and prim.node_sign[pk_[i]] < 0 else 0.0)
-                tail = self._straight_to(chk, (x, y, yaw), zeta, pre_goal, trailer_aware, theta_max, mv, t_go)
-                if tail is not None:
-                    return self._finish(
-                        t0, i, tail, lead, parent_, seg, start, zeta0, trailer_aware, chk, expansions, prim, mv, t_go
-                    )
-            cell_h = h2d[min(max(int((y - oy) // cell_m), 0), ncy - 1), min(max(int((x - ox) // cell_m), 0), ncx - 1)]
-            if d_goal <= cfg.shot_always_within_m or (
-                expansions % cfg.shot_every == 0 and cell_h <= 1.05 * d_goal + 2.0 * cell_m
-            ):
-                t_go = t_node + (mv.cusp_s if mv is not None and prim.node_sign[pk_[i]] < 0 else 0.0)
-                shot = self._shot(chk, (x, y, yaw), zeta, pre_goal, r_shot, trailer_aware, theta_max, mv, t_go)
-                if shot is not None:
-                    return self._finish(
-                        t0, i, shot, lead, parent_, seg, start, zeta0, trailer_aware, chk, expansions, prim, mv, t_go
-                    )
-
-            # expand all primitives at once
-            c, s = math.cos(yaw), math.sin(yaw)
-            cx = x + c * prim.dx - s * prim.dy
-            cy = y + s * prim.dx + c * prim.dy
-            cyaw = yaw + prim.dyaw
-            need = start_margin if depth_[i] < cfg.start_relax_depth else cfg.safety_margin_m
-            if prim_rev and depth_[i] >= cfg.start_relax_depth:  # reverse primitives: reverse_margin_m
-                need = np.where(prim.signs < 0, max(need, cfg.reverse_margin_m), need)
-            clear = chk.primitive_clearance(x, y, yaw, prim.vx, prim.vy).min(axis=(1, 2)) - r_vehicle
-            ok = clear >= need
-            cz = None
-            if trailer_aware and ok.any():
-                assert prim.theta is not None  # built whenever the primitives are trailer-aware
-                th = prim.theta.lookup(_wrap(yaw - zeta))
-                cz = cyaw - th
-                # trailer circles: hitch (frame of the parent) + (offset - l_hr) e_zeta (world)
-                dz = cz - yaw  # zeta relative to the parent's yaw
-                ex_ = prim.hx[..., None] + prim.t_off * np.cos(dz)[..., None]
-                ey_ = prim.hy[..., None] + prim.t_off * np.sin(dz)[..., None]
-                ct = chk.primitive_clearance(x, y, yaw, ex_, ey_).min(axis=(1, 2)) - r_trailer
-                clear = np.minimum(clear, ct)
-                # recovery: never beyond the angle the node already has (module docstring); a reverse
-                # primitive never beyond the reverse limit (the hitch grows when backing up)
-                bound = np.where(prim.signs < 0, theta_rev, max(theta_max, abs(_wrap(yaw - zeta))))
-                ok &= (np.abs(th) <= bound[:, None]).all(axis=1) & (clear >= need)
-            t_child = None
-            if mv is not None and ok.any():
-                # arrival time at each sample; a cusp (direction change) costs a stop and a start
-                cusp = (prim.signs * prim.node_sign[pk_[i]]) < 0  # the start node has no direction yet
-                t_child = t_node + mv.sample_dt_s(prim) + mv.cusp_s * cusp[:, None]
-                c_, s_ = math.cos(yaw), math.sin(yaw)
-                wx = x + c_ * prim.vx - s_ * prim.vy
-                wy = y + s_ * prim.vx + c_ * prim.vy
-                mclear = mv.clearance(wx, wy, t_child, r_vehicle)
-                if cz is not None:
-                    mclear = np.minimum(
-                        mclear, mv.clearance(x + c_ * ex_ - s_ * ey_, y + s_ * ex_ + c_ * ey_, t_child, r_trailer)
-                    )
-                ok &= mclear >= cfg.safety_margin_m
-            cand = np.flatnonzero(ok)
-            if len(cand) == 0:
+            cell_h = pb.h2d[
+                min(max(int((y - oy) // pb.cell_m), 0), ncy - 1), min(max(int((x - ox) // pb.cell_m), 0), ncx - 1)
+            ]
+            tail = self._goal_tail(pb, nodes, i, d_goal, cell_h, expansions)
+            if tail is not None:
+                return self._finish(pb, i, tail, nodes.parent, nodes.seg, expansions, tail[4])
+            kids = self._expand(pb, nodes, i)
+            if kids is None:
                 continue
-            ex, ey, eyaw = cx[cand, -1], cy[cand, -1], cyaw[cand, -1]
-            hx = np.minimum(np.maximum(((ex - ox) // cell_m).astype(np.int64), 0), ncx - 1)
-            hy = np.minimum(np.maximum(((ey - oy) // cell_m).astype(np.int64), 0), ncy - 1)
-            h = h2d[hy, hx]
+            cand, ex, ey, eyaw, cz, clear, t_child, seg = kids
+            hx = np.minimum(np.maximum(((ex - ox) // pb.cell_m).astype(np.int64), 0), ncx - 1)
+            hy = np.minimum(np.maximum(((ey - oy) // pb.cell_m).astype(np.int64), 0), ncy - 1)
+            h = pb.h2d[hy, hx]
             if d_goal <= cfg.dubins_heuristic_within_m + cfg.step_m:
                 h = h.copy()
                 for j in range(len(cand)):
                     if math.hypot(gx - ex[j], gy - ey[j]) <= cfg.dubins_heuristic_within_m:
-                        h[j] = max(h[j], dubins_length_scalar((ex[j], ey[j], eyaw[j]), pre_goal, r_heur))
-            parent_kappa = pk_[i]
-            near_cost = clear_w * np.maximum(0.0, 1.0 - clear[cand] / clear_pref)
+                        h[j] = max(h[j], dubins_length_scalar((ex[j], ey[j], eyaw[j]), pb.pre_goal, pb.r_heur))
+            parent_kappa = nodes.pk[i]
+            near_cost = (
+                cfg.clearance_cost
+                * cfg.step_m
+                * np.maximum(0.0, 1.0 - clear[cand] / max(cfg.preferred_clearance_m, 1e-6))
+            )
             for j, p in enumerate(cand):
                 if not math.isfinite(h[j]):
                     continue
-                kk = key_of(ex[j], ey[j], eyaw[j])
+                zj = float(cz[p, -1]) if cz is not None else float(eyaw[j])
+                kk = pb.key_of(ex[j], ey[j], eyaw[j], zj)
                 if closed[kk]:
                     continue
-                gn = g + prim.base_cost[p] + prim.change_cost[parent_kappa, p] + near_cost[j]
+                gn = nodes.g[i] + prim.base_cost[p] + prim.change_cost[parent_kappa, p] + near_cost[j]
                 if gn >= best_g[kk]:
                     continue
                 best_g[kk] = gn
-                px_.append(float(ex[j]))
-                py_.append(float(ey[j]))
-                pyaw_.append(float(eyaw[j]))
-                pz_.append(float(cz[p, -1]) if cz is not None else float(eyaw[j]))
-                pg_.append(gn)
-                parent_.append(i)
-                pk_.append(int(p))
-                depth_.append(depth_[i] + 1)
-                pt_.append(float(t_child[p, -1]) if t_child is not None else 0.0)
-                seg.append((cx, cy, cyaw, cz, p))  # references; sliced only for the final path
-                heapq.heappush(heap, (gn + cfg.heuristic_weight * h[j], len(px_) - 1))
+                t_j = float(t_child[p, -1]) if t_child is not None else 0.0
+                n = nodes.add(float(ex[j]), float(ey[j]), float(eyaw[j]), zj, gn, i, int(p), t_j, (*seg, p))
+                heapq.heappush(heap, (gn + cfg.heuristic_weight * h[j], n))
         return self._fail("search space exhausted (goal unreachable)", expansions)
 
-    def _search_native(
-        self,
-        mv,
-        t0,
-        wall_s,
-        chk,
-        h2d,
-        prim,
-        start,
-        zeta0,
-        pre_goal,
-        lead,
-        trailer_aware,
-        start_margin,
-        r_shot,
-        r_heur,
-        cell_m,
-        yaw_res,
-        n_keys,
-    ):
-        """The search loop of ``_search`` in the compiled core (``mv``: the walkers or None): the same nodes in
-        the same order. The winning node's tail is made again here by ``_straight_to`` / ``_shot``;
-        where the core hands the search back (an index Python would wrap, a full node store, a tail
-        Python would refuse), returns ``_PYTHON`` and the Python loop runs."""
-        cfg = self.cfg
-        n_prim, n_samp = prim.dx.shape
-        max_nodes = 1 + cfg.max_expansions * n_prim
-        ox, oy = chk.grid.origin_xy
-        ncy, ncx = h2d.shape
-        ext = chk.grid.occupied.shape
-        diag = math.hypot(ext[0], ext[1]) * chk.grid.resolution_m
-        scratch = int(math.ceil((diag + 8.0 * math.pi * r_shot) / cfg.path_spacing_m)) + 16
-        px = np.empty(max_nodes)
-        py, pyaw, pz, pg = np.empty(max_nodes), np.empty(max_nodes), np.empty(max_nodes), np.empty(max_nodes)
-        parent = np.empty(max_nodes, dtype=np.int64)
-        pk = np.empty(max_nodes, dtype=np.int64)
-        depth = np.empty(max_nodes, dtype=np.int64)
-        px[0], py[0], pyaw[0], pz[0], pg[0] = start[0], start[1], start[2], zeta0, 0.0
-        parent[0], pk[0], depth[0] = -1, prim.start_row, 0
-        pt = np.empty(max_nodes)  # arrival time at each node (moving obstacles)
-        pt[0] = mv.t_start_s if mv is not None else 0.0
-        table = prim.theta.table if prim.theta is not None else np.zeros((2, n_prim, n_samp))
-        dtheta = float(prim.theta.dtheta) if prim.theta is not None else 1.0
-        doubles = {
-            "x0": chk._x0,
-            "y0": chk._y0,
-            "inv_res": chk._inv_res,
-            "ox": ox,
-            "oy": oy,
-            "cell_m": cell_m,
-            "gx": pre_goal[0],
-            "gy": pre_goal[1],
-            "gyaw": pre_goal[2],
-            "goal_tol": cfg.goal_tolerance_m,
-            "goal_yaw_tol": cfg.goal_yaw_tolerance_rad,
-            "shot_always": cfg.shot_always_within_m,
-            "dubins_within": cfg.dubins_heuristic_within_m,
-            "step_m": cfg.step_m,
-            "heuristic_weight": cfg.heuristic_weight,
-            "safety_margin": cfg.safety_margin_m,
-            "reverse_margin": cfg.reverse_margin_m,
-            "start_margin": start_margin,
-            "r_vehicle": self.vehicle.radius_m,
-            "r_trailer": self.trailer.radius_m,
-            "clear_w": cfg.clearance_cost * cfg.step_m,
-            "clear_pref": max(cfg.preferred_clearance_m, 1e-6),
-            "yaw_res": yaw_res,
-            "r_shot": r_shot,
-            "r_heur": r_heur,
-            "theta_max": self.theta_max(),
-            "theta_rev": self.theta_max_reverse(),
-            "path_spacing": cfg.path_spacing_m,
-            "l_fh": self.params.l_fh_m,
-            "l_hr": self.params.l_hr_m,
-            "l_pivot": self.params.l_pivot_m,
-            "dtheta": dtheta,
-            "deadline": t0 + wall_s,
-        }
-        if mv is not None:
-            doubles.update(
-                mv_vf=mv.v_f, mv_vr=mv.v_r, mv_cusp=mv.cusp_s, mv_horizon=mv.horizon_s, mv_r0=mv.r0, mv_rate=mv.rate
-            )
-        ints = {
-            "nx": chk._nx,
-            "ny": chk._ny,
-            "ncx": ncx,
-            "ncy": ncy,
-            "n_keys": n_keys,
-            "yaw_bins": cfg.yaw_bins,
-            "n_prim": n_prim,
-            "n_samp": n_samp,
-            "n_vc": len(self.vehicle.offsets_m),
-            "n_tc": len(prim.t_off),
-            "n_theta": table.shape[0],
-            "max_expansions": cfg.max_expansions,
-            "shot_every": cfg.shot_every,
-            "start_relax_depth": cfg.start_relax_depth,
-            "trailer_aware": int(bool(trailer_aware)),
-            "prim_rev": int(bool(np.any(prim.signs < 0))),
-            "max_nodes": max_nodes,
-            "scratch": scratch,
-            "n_movers": 0 if mv is None else len(mv.m),
-        }
-        f64 = np.float64
-        arrays = {
-            "padded": np.ascontiguousarray(chk._padded, dtype=f64),
-            "h2d": np.ascontiguousarray(h2d, dtype=f64),
-            "dx": prim.dx,
-            "dy": prim.dy,
-            "dyaw": prim.dyaw,
-            "vx": prim.vx,
-            "vy": prim.vy,
-            "hx": prim.hx,
-            "hy": prim.hy,
-            "t_off": np.ascontiguousarray(prim.t_off, dtype=f64),
-            "t_off_raw": np.ascontiguousarray(self.trailer.offsets_m, dtype=f64),
-            "v_off": np.ascontiguousarray(self.vehicle.offsets_m, dtype=f64),
-            "signs": prim.signs,
-            "base_cost": prim.base_cost,
-            "change_cost": prim.change_cost,
-            "theta_table": table,
-            "px": px,
-            "py": py,
-            "pyaw": pyaw,
-            "pz": pz,
-            "pg": pg,
-            "parent": parent,
-            "pk": pk,
-            "depth": depth,
-            "closed": np.zeros(n_keys, dtype=np.uint8),
-            "best_g": np.empty(n_keys),  # read only where the core has written it (closed == 1)
-            "heap_f": np.empty(max_nodes),
-            "heap_i": np.empty(max_nodes, dtype=np.int64),
-            "scratch": np.empty(7 * scratch),
-            "pt": pt,
-            "node_sign": prim.node_sign,
-            "s_samp": prim.s,
-            "movers": np.zeros((1, 5)) if mv is None else mv.m,
-        }
-        for name in (
-            "node_sign",
-            "s_samp",
-            "movers",
-            "dx",
-            "dy",
-            "dyaw",
-            "vx",
-            "vy",
-            "hx",
-            "hy",
-            "signs",
-            "base_cost",
-            "change_cost",
-            "theta_table",
-        ):
-            arrays[name] = np.ascontiguousarray(arrays[name], dtype=f64)
+    def _goal_tail(self, pb: _Problem, nodes: _Nodes, i: int, d_goal: float, cell_h: float, expansions: int):
+        """The goal checks of an expanded node, in order: at the pre-goal already (a straight piece
+        closes it), else the analytic expansion (a Dubins shot) when near or the straight line looks
+        open. ``(poses, zeta, zeta_end, length, t_go)`` of the tail that passes, or None."""
+        cfg, mv = self.cfg, pb.mv
+        x, y, yaw, zeta = nodes.x[i], nodes.y[i], nodes.yaw[i], nodes.zeta[i]
+        t_go = nodes.t[i] + (mv.cusp_s if mv is not None and pb.prim.node_sign[nodes.pk[i]] < 0 else 0.0)
+        for shot in (False, True):
+            if not shot:
+                due = d_goal <= cfg.goal_tolerance_m and abs(_wrap(yaw - pb.pre_goal[2])) <= cfg.goal_yaw_tolerance_rad
+            else:
+                due = d_goal <= cfg.shot_always_within_m or (
+                    expansions % cfg.shot_every == 0 and cell_h <= 1.05 * d_goal + 2.0 * pb.cell_m
+                )
+            if due:
+                tail = self._tail(pb, (x, y, yaw), zeta, shot, t_go)
+                if tail is not None:
+                    return (*tail, t_go)
+        return None
+
+    def _tail(self, pb: _Problem, pose, zeta: float, shot: bool, t_go: float):
+        """The tail from ``pose`` to the pre-goal: the Dubins shot (``shot``) or the straight piece."""
+        if shot:
+            return self._shot(pb.chk, pose, zeta, pb.pre_goal, pb.r_shot, pb.trailer_aware, pb.theta_max, pb.mv, t_go)
+        return self._straight_to(pb.chk, pose, zeta, pb.pre_goal, pb.trailer_aware, pb.theta_max, pb.mv, t_go)
+
+    def _expand(self, pb: _Problem, nodes: _Nodes, i: int):
+        """All primitives from node ``i`` at once: ``(cand, ex, ey, eyaw, cz, clear, t_child, seg)`` for
+        the admissible ones (indices ``cand`` into the primitives; end poses; the trailer yaw and the
+        arrival time at every sample or None; the clearance; the segment arrays), or None."""
+        cfg, prim, mv, chk = self.cfg, pb.prim, pb.mv, pb.chk
+        x, y, yaw, zeta, depth = nodes.x[i], nodes.y[i], nodes.yaw[i], nodes.zeta[i], nodes.depth[i]
+        c, s = math.cos(yaw), math.sin(yaw)
+        cx = x + c * prim.dx - s * prim.dy
+        cy = y + s * prim.dx + c * prim.dy
+        cyaw = yaw + prim.dyaw
+        need: float | np.ndarray = pb.start_margin if depth < cfg.start_relax_depth else cfg.safety_margin_m
+        if pb.prim_rev and depth >= cfg.start_relax_depth:  # reverse primitives: reverse_margin_m
+            need = np.where(prim.signs < 0, max(need, cfg.reverse_margin_m), need)
+        clear = chk.primitive_clearance(x, y, yaw, prim.vx, prim.vy).min(axis=(1, 2)) - self.vehicle.radius_m
+        ok = clear >= need
+        cz: np.ndarray | None = None
+        ex_ = ey_ = np.zeros(0)  # trailer circle centres in the parent's frame, where cz is set
+        if pb.trailer_aware and ok.any():
+            assert prim.theta is not None  # built whenever the primitives are trailer-aware
+            th = prim.theta.lookup(_wrap(yaw - zeta))
+            cz = cyaw - th
+            # trailer circles: hitch (frame of the parent) + (offset - l_hr) e_zeta (world)
+            dz = cz - yaw  # zeta relative to the parent's yaw
+            ex_ = prim.hx[..., None] + prim.t_off * np.cos(dz)[..., None]
+            ey_ = prim.hy[..., None] + prim.t_off * np.sin(dz)[..., None]
+            ct = chk.primitive_clearance(x, y, yaw, ex_, ey_).min(axis=(1, 2)) - self.trailer.radius_m
+            clear = np.minimum(clear, ct)
+            # recovery: never beyond the angle the node already has (module docstring); a reverse
+            # primitive never beyond the reverse limit (the hitch grows when backing up)
+            bound = np.where(prim.signs < 0, pb.theta_rev, max(pb.theta_max, abs(_wrap(yaw - zeta))))
+            ok &= (np.abs(th) <= bound[:, None]).all(axis=1) & (clear >= need)
+        t_child = None
+        if mv is not None and ok.any():
+            # arrival time at each sample; a cusp (direction change) costs a stop and a start
+            cusp = (prim.signs * prim.node_sign[nodes.pk[i]]) < 0  # the start node has no direction yet
+            t_child = nodes.t[i] + mv.sample_dt_s(prim) + mv.cusp_s * cusp[:, None]
+            wx = x + c * prim.vx - s * prim.vy
+            wy = y + s * prim.vx + c * prim.vy
+            mclear = mv.clearance(wx, wy, t_child, self.vehicle.radius_m)
+            if cz is not None:
+                mclear = np.minimum(
+                    mclear, mv.clearance(x + c * ex_ - s * ey_, y + s * ex_ + c * ey_, t_child, self.trailer.radius_m)
+                )
+            ok &= mclear >= cfg.safety_margin_m
+        cand = np.flatnonzero(ok)
+        if len(cand) == 0:
+            return None
+        # the segment arrays are kept by reference; sliced only for the final path
+        return cand, cx[cand, -1], cy[cand, -1], cyaw[cand, -1], cz, clear, t_child, (cx, cy, cyaw, cz)
+
+    def _search_native(self, pb: _Problem):
+        """The search loop of ``_search_python`` in the compiled core: the same nodes in the same
+        order. The winning node's tail is made again here by ``_straight_to`` / ``_shot``; where the
+        core hands the search back (an index Python would wrap, a full node store, a tail Python
+        would refuse), returns ``_PYTHON`` and the Python loop runs."""
+        cfg, prim, mv = self.cfg, pb.prim, pb.mv
+        doubles, ints, arrays = self._native_inputs(pb)
         status, expansions, i, _ = native.run(doubles, ints, arrays)
         self._loop_done()
         if status == native.BUDGET:
             return self._fail(f"expansion budget ({cfg.max_expansions}) spent", expansions)
         if status == native.TIME:
-            return self._fail(f"time budget ({wall_s} s) spent", expansions)
+            return self._fail(f"time budget ({pb.wall_s} s) spent", expansions)
         if status == native.EXHAUSTED:
             return self._fail("search space exhausted (goal unreachable)", expansions)
         if status not in (native.FOUND_STRAIGHT, native.FOUND_SHOT):
             return _PYTHON
+        px, py, pyaw, pz, pt, pk, parent = (arrays[n] for n in ("px", "py", "pyaw", "pz", "pt", "pk", "parent"))
         pose, zeta = (float(px[i]), float(py[i]), float(pyaw[i])), float(pz[i])
-        theta_max = self.theta_max()
         t_go = float(pt[i]) + (mv.cusp_s if mv is not None and prim.node_sign[pk[i]] < 0 else 0.0)
-        if status == native.FOUND_STRAIGHT:
-            tail = self._straight_to(chk, pose, zeta, pre_goal, trailer_aware, theta_max, mv, t_go)
-        else:
-            tail = self._shot(chk, pose, zeta, pre_goal, r_shot, trailer_aware, theta_max, mv, t_go)
+        tail = self._tail(pb, pose, zeta, status == native.FOUND_SHOT, t_go)
         if tail is None:
             return _PYTHON
         # the segments of the chain, made as the Python loop makes them when it expands each parent
@@ -776,12 +722,78 @@ class HybridAStar:
             cx = x + c * prim.dx - s * prim.dy
             cy = y + s * prim.dx + c * prim.dy
             cyaw = yaw + prim.dyaw
-            cz = cyaw - prim.theta.lookup(_wrap(yaw - zq)) if trailer_aware and prim.theta is not None else None
+            cz = cyaw - prim.theta.lookup(_wrap(yaw - zq)) if pb.trailer_aware and prim.theta is not None else None
             seg[j] = (cx, cy, cyaw, cz, int(pk[j]))
             j = q
-        return self._finish(
-            t0, i, tail, lead, parent, seg, start, zeta0, trailer_aware, chk, expansions, prim, mv, t_go
+        return self._finish(pb, i, tail, parent, seg, expansions, t_go)
+
+    def _native_inputs(self, pb: _Problem) -> tuple[dict, dict, dict]:
+        """The compiled core's parameter slots (nav.planner.native: DOUBLES, INTS, ARRAYS) for ``pb``;
+        the node store (start as node 0) and the work arrays the core fills."""
+        cfg, prim, mv, chk = self.cfg, pb.prim, pb.mv, pb.chk
+        n_prim, n_samp = prim.dx.shape
+        max_nodes = 1 + cfg.max_expansions * n_prim
+        ext = chk.grid.occupied.shape
+        diag = math.hypot(ext[0], ext[1]) * chk.grid.resolution_m
+        scratch = int(math.ceil((diag + 8.0 * math.pi * pb.r_shot) / cfg.path_spacing_m)) + 16
+        table = prim.theta.table if prim.theta is not None else np.zeros((2, n_prim, n_samp))
+        ncy, ncx = pb.h2d.shape
+        nodes = {n: np.empty(max_nodes) for n in ("px", "py", "pyaw", "pz", "pg", "pt")}
+        nodes.update({n: np.empty(max_nodes, dtype=np.int64) for n in ("parent", "pk", "depth")})
+        for n, v in zip(("px", "py", "pyaw", "pz", "pg", "parent"), (*pb.start, pb.zeta0, 0.0, -1), strict=True):
+            nodes[n][0] = v
+        nodes["pk"][0], nodes["depth"][0] = prim.start_row, 0
+        nodes["pt"][0] = mv.t_start_s if mv is not None else 0.0  # arrival time at each node (moving obstacles)
+        doubles = {
+            **dict(x0=chk._x0, y0=chk._y0, inv_res=chk._inv_res, ox=pb.origin[0], oy=pb.origin[1], cell_m=pb.cell_m),
+            **dict(gx=pb.pre_goal[0], gy=pb.pre_goal[1], gyaw=pb.pre_goal[2]),
+            **dict(goal_tol=cfg.goal_tolerance_m, goal_yaw_tol=cfg.goal_yaw_tolerance_rad),
+            **dict(shot_always=cfg.shot_always_within_m, dubins_within=cfg.dubins_heuristic_within_m),
+            **dict(step_m=cfg.step_m, heuristic_weight=cfg.heuristic_weight, safety_margin=cfg.safety_margin_m),
+            **dict(reverse_margin=cfg.reverse_margin_m, start_margin=pb.start_margin),
+            **dict(r_vehicle=self.vehicle.radius_m, r_trailer=self.trailer.radius_m),
+            **dict(clear_w=cfg.clearance_cost * cfg.step_m, clear_pref=max(cfg.preferred_clearance_m, 1e-6)),
+            **dict(yaw_res=pb.yaw_res, r_shot=pb.r_shot, r_heur=pb.r_heur, theta_max=pb.theta_max),
+            **dict(theta_rev=pb.theta_rev, path_spacing=cfg.path_spacing_m, l_fh=self.params.l_fh_m),
+            **dict(l_hr=self.params.l_hr_m, l_pivot=self.params.l_pivot_m, deadline=pb.t0 + pb.wall_s),
+            **dict(dtheta=float(prim.theta.dtheta) if prim.theta is not None else 1.0, hitch_res=pb.hitch_res),
+        }
+        if mv is not None:
+            doubles.update(
+                mv_vf=mv.v_f, mv_vr=mv.v_r, mv_cusp=mv.cusp_s, mv_horizon=mv.horizon_s, mv_r0=mv.r0, mv_rate=mv.rate
+            )
+        ints = {
+            **dict(nx=chk._nx, ny=chk._ny, ncx=ncx, ncy=ncy, n_keys=pb.n_keys, yaw_bins=cfg.yaw_bins),
+            **dict(hitch_bins=pb.hitch_bins, n_prim=n_prim, n_samp=n_samp, n_vc=len(self.vehicle.offsets_m)),
+            **dict(n_tc=len(prim.t_off), n_theta=table.shape[0], max_expansions=cfg.max_expansions),
+            **dict(shot_every=cfg.shot_every, start_relax_depth=cfg.start_relax_depth, max_nodes=max_nodes),
+            **dict(trailer_aware=int(bool(pb.trailer_aware)), prim_rev=int(pb.prim_rev), scratch=scratch),
+            **dict(n_movers=0 if mv is None else len(mv.m)),
+        }
+        f64 = np.float64
+        arrays = {
+            name: np.ascontiguousarray(a, dtype=f64)
+            for name, a in (
+                ("padded", chk._padded),
+                ("h2d", pb.h2d),
+                *((n, getattr(prim, n)) for n in ("dx", "dy", "dyaw", "vx", "vy", "hx", "hy", "t_off", "signs")),
+                *((n, getattr(prim, n)) for n in ("base_cost", "change_cost", "node_sign")),
+                ("t_off_raw", self.trailer.offsets_m),
+                ("v_off", self.vehicle.offsets_m),
+                ("theta_table", table),
+                ("s_samp", prim.s),
+                ("movers", np.zeros((1, 5)) if mv is None else mv.m),
+            )
+        }
+        arrays.update(nodes)
+        arrays.update(
+            closed=np.zeros(pb.n_keys, dtype=np.uint8),
+            best_g=np.empty(pb.n_keys),  # read only where the core has written it (closed == 1)
+            heap_f=np.empty(max_nodes),
+            heap_i=np.empty(max_nodes, dtype=np.int64),
+            scratch=np.empty(7 * scratch),
         )
+        return doubles, ints, arrays
 
     def straighten(
         self,
@@ -851,6 +863,11 @@ class HybridAStar:
         return c
 
     # ---- pieces ---------------------------------------------------------------------------------
+    def _no_search(self, why: str) -> _Problem | None:
+        """The search need not run: record why; always None (as ``_fail``)."""
+        self.last_failure, self.last_expansions = why, 0
+        return None
+
     def _fail(self, why: str, expansions: int = 0) -> Path | None:
         """Record why the search failed; always returns None (so ``return self._fail(...)`` reads naturally)."""
         self.last_failure, self.last_expansions = why, expansions
@@ -944,10 +961,19 @@ class HybridAStar:
         p, z = out
         return p, z, (float(z[-1]) if z is not None else float(p[-1, 2])), float(d)
 
-    def _finish(
-        self, t0, i, tail, lead, parent_, seg, start, zeta0, trailer_aware, chk, expansions, prim, mv, t_tail_s
-    ) -> Path | None:
+    def _finish(self, pb: _Problem, i: int, tail, parent_, seg, expansions: int, t_tail_s: float) -> Path | None:
+        """The path of the winning node ``i``: its chain of segments, the tail, the goal's lead-in."""
         self._loop_done()  # the search found its node; the rest is the path's assembly
+        t0, lead, start, zeta0, trailer_aware, chk, prim, mv = (
+            pb.t0,
+            pb.lead,
+            pb.start,
+            pb.zeta0,
+            pb.trailer_aware,
+            pb.chk,
+            pb.prim,
+            pb.mv,
+        )
         chain = []
         while i > 0:
             chain.append(i)
@@ -960,7 +986,7 @@ class HybridAStar:
         # direction of the motion that reaches each pose (+1 forward, -1 reverse; the start: that of
         # the first segment)
         dirs = [np.full(len(seg[j][0][seg[j][4]]), prim.signs[seg[j][4]]) for j in chain]
-        tail_poses, tail_zeta, zeta_end, tail_len = tail
+        tail_poses, tail_zeta, zeta_end, tail_len = tail[:4]
         poses.append(tail_poses)
         dirs.append(np.ones(len(tail_poses)))
         if trailer_aware:

@@ -25,7 +25,7 @@ from ttutil.cbuild import BuildError, build_shared_library
 ENV = "TRAILER_TWIN_PLANNER"
 CORES = ("auto", "c", "python")
 FLAGS = ("-O2", "-fPIC", "-shared", "-std=c11", "-D_POSIX_C_SOURCE=200809L", "-ffp-contract=off", "-fno-fast-math")
-VERSION = "1"  # bump when the recipe below changes
+VERSION = "2"  # bump when the recipe below changes
 
 # the parameter slots of tt_search, by name; the C file gets them as enums D_*, I_*, A_*
 DOUBLES = [
@@ -68,6 +68,7 @@ DOUBLES = [
     "mv_horizon",
     "mv_r0",
     "mv_rate",
+    "hitch_res",
 ]
 INTS = [
     "nx",
@@ -76,6 +77,7 @@ INTS = [
     "ncy",
     "n_keys",
     "yaw_bins",
+    "hitch_bins",
     "n_prim",
     "n_samp",
     "n_vc",

@@ -424,6 +424,25 @@ static int straight_ok(Ctx *c, double x, double y, double yaw, double zeta, int 
     return check_segment(c, n, wrap(yaw - zeta), trailer_aware, theta_max, t0);
 }
 
+/* HybridAStar._goal_tail: at the pre-goal already (a straight piece closes it), else the Dubins shot
+   when near or when the straight line looks open. ST_FOUND_STRAIGHT / ST_FOUND_SHOT for the tail
+   that passes, 0 for none, -1 where the scratch is too short (the caller hands the search back). */
+static int goal_tail(Ctx *c, double x, double y, double yaw, double zeta, double d_goal, double cell_h,
+                     int64_t expansions, double t_go) {
+    const int trailer_aware = (int)IV(trailer_aware);
+    for (int shot = 0; shot < 2; shot++) {
+        int due = shot ? (d_goal <= DV(shot_always) ||
+                          (expansions % IV(shot_every) == 0 && cell_h <= 1.05 * d_goal + 2.0 * DV(cell_m)))
+                       : (d_goal <= DV(goal_tol) && fabs(wrap(yaw - DV(gyaw))) <= DV(goal_yaw_tol));
+        if (!due) continue;
+        int r = shot ? shot_ok(c, x, y, yaw, zeta, trailer_aware, DV(theta_max), t_go)
+                     : straight_ok(c, x, y, yaw, zeta, trailer_aware, DV(theta_max), t_go);
+        if (r < 0) return -1;
+        if (r) return shot ? ST_FOUND_SHOT : ST_FOUND_STRAIGHT;
+    }
+    return 0;
+}
+
 /* ---- heap of (f, node) ordered like Python tuples ------------------------------------------------ */
 static inline int heap_less(const double *hf, const int64_t *hi, int64_t a, int64_t b) {
     return hf[a] < hf[b] || (hf[a] == hf[b] && hi[a] < hi[b]);
@@ -468,15 +487,22 @@ static int64_t heap_pop(double *hf, int64_t *hi, int64_t *n) {
     return top;
 }
 
-/* key_of: -1 where Python would index out of range (numpy wraps negatives down to -n_keys) */
-static int64_t key_of(const Ctx *c, double x, double y, double yaw) {
+/* _Problem.key_of: (hitch bin, yaw bin, y cell, x cell); -1 where Python would index out of range
+   (numpy wraps negatives down to -n_keys) */
+static int64_t key_of(const Ctx *c, double x, double y, double yaw, double zeta) {
     int64_t ix = (int64_t)py_floordiv(x - DV(ox), DV(cell_m));
     int64_t iy = (int64_t)py_floordiv(y - DV(oy), DV(cell_m));
-    int64_t yb = IV(yaw_bins);
+    int64_t yb = IV(yaw_bins), hb = IV(hitch_bins);
     int64_t iyaw = (int64_t)py_floordiv(py_mod(yaw, TWO_PI), DV(yaw_res));
     iyaw = ((iyaw % yb) + yb) % yb;
+    int64_t ith = 0;
+    if (hb > 1) {
+        ith = (int64_t)py_floordiv(wrap(yaw - zeta) + DV(theta_max), DV(hitch_res));
+        if (ith > hb - 1) ith = hb - 1;
+        if (ith < 0) ith = 0;
+    }
     int64_t n_keys = IV(n_keys);
-    int64_t k = (iyaw * IV(ncy) + iy) * IV(ncx) + ix;
+    int64_t k = ((ith * yb + iyaw) * IV(ncy) + iy) * IV(ncx) + ix;
     if (k < 0) k += n_keys;
     if (k < 0 || k >= n_keys) return -1;
     return k;
@@ -515,7 +541,7 @@ int64_t tt_search(const double *D, const int64_t *I, void **A, int64_t *out) {
     const int64_t ncx = IV(ncx), ncy = IV(ncy), max_nodes = IV(max_nodes);
     const int trailer_aware = (int)IV(trailer_aware), prim_rev = (int)IV(prim_rev);
     const double ox = DV(ox), oy = DV(oy), cell_m = DV(cell_m);
-    const double gx = DV(gx), gy = DV(gy), gyaw = DV(gyaw);
+    const double gx = DV(gx), gy = DV(gy);
     const double theta_max = DV(theta_max), theta_rev = DV(theta_rev);
     const double inv = DV(inv_res), x0 = DV(x0), y0 = DV(y0);
     const double r_vehicle = DV(r_vehicle), r_trailer = DV(r_trailer);
@@ -545,7 +571,7 @@ int64_t tt_search(const double *D, const int64_t *I, void **A, int64_t *out) {
         int64_t i = heap_pop(hf, hi, &heap_n);
         double x = px[i], y = py[i], yaw = pyaw[i], zeta = pz[i], g = pg[i], t_node = pt[i];
         if (i) {
-            int64_t k = key_of(c, x, y, yaw);
+            int64_t k = key_of(c, x, y, yaw, zeta);
             if (k < 0) {
                 status = ST_KEY_RANGE;
                 break;
@@ -557,32 +583,17 @@ int64_t tt_search(const double *D, const int64_t *I, void **A, int64_t *out) {
 
         double t_go = t_node + ((n_movers > 0 && node_sign[pk[i]] < 0) ? DV(mv_cusp) : 0.0);
         double d_goal = py_hypot(gx - x, gy - y);
-        if (d_goal <= DV(goal_tol) && fabs(wrap(yaw - gyaw)) <= DV(goal_yaw_tol)) {
-            int r = straight_ok(c, x, y, yaw, zeta, trailer_aware, theta_max, t_go);
-            if (r < 0) {
-                status = ST_NODES_FULL;
-                break;
-            }
-            if (r) {
-                status = ST_FOUND_STRAIGHT;
-                final = i;
-                break;
-            }
-        }
         int64_t cy_ = clampi((int64_t)py_floordiv(y - oy, cell_m), 0, ncy - 1);
         int64_t cx_ = clampi((int64_t)py_floordiv(x - ox, cell_m), 0, ncx - 1);
-        double cell_h = h2d[cy_ * ncx + cx_];
-        if (d_goal <= DV(shot_always) || (expansions % shot_every == 0 && cell_h <= 1.05 * d_goal + 2.0 * cell_m)) {
-            int r = shot_ok(c, x, y, yaw, zeta, trailer_aware, theta_max, t_go);
-            if (r < 0) {
-                status = ST_NODES_FULL;
-                break;
-            }
-            if (r) {
-                status = ST_FOUND_SHOT;
-                final = i;
-                break;
-            }
+        int r = goal_tail(c, x, y, yaw, zeta, d_goal, h2d[cy_ * ncx + cx_], expansions, t_go);
+        if (r < 0) {
+            status = ST_NODES_FULL;
+            break;
+        }
+        if (r > 0) {
+            status = r;
+            final = i;
+            break;
         }
 
         /* expand all primitives */
@@ -692,7 +703,8 @@ int64_t tt_search(const double *D, const int64_t *I, void **A, int64_t *out) {
             double nr = 1.0 - clear[p] / clear_pref;
             double near_cost = clear_w * (nr > 0.0 || isnan(nr) ? nr : 0.0);
             if (!isfinite(h)) continue;
-            int64_t kk = key_of(c, ex, ey, eyaw);
+            double ez = trailer_aware ? (eyaw - th[last]) : eyaw;
+            int64_t kk = key_of(c, ex, ey, eyaw, ez);
             if (kk < 0) {
                 status = ST_KEY_RANGE;
                 goto done;
@@ -710,7 +722,7 @@ int64_t tt_search(const double *D, const int64_t *I, void **A, int64_t *out) {
             px[nn] = ex;
             py[nn] = ey;
             pyaw[nn] = eyaw;
-            pz[nn] = trailer_aware ? (eyaw - th[last]) : eyaw;
+            pz[nn] = ez;
             pg[nn] = gn;
             pt[nn] = n_movers > 0 ? tch[last] : 0.0;
             parent[nn] = i;

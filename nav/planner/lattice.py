@@ -1,0 +1,63 @@
+"""The search lattice of one vehicle-trailer system, derived from its geometry (``SystemParams``,
+read from the MJCF) and ``PlannerConfig``: nothing here is tuned per asset.
+
+The kinematic trailer (nav.planner.trailer) in a steady turn holds the hitch angle theta where
+``dtheta/ds = 0``: ``kappa (l_pivot + l_fh cos theta) = sin theta``, so the tightest radius it can
+drive for long without passing the planner's hitch limit ``theta_max`` is
+
+    R_ss = (l_pivot + l_fh cos theta_max) / sin theta_max
+
+(1.56 m for the platform trolley, 2.26 m for the luggage cart, 3.05 m for a 2.5 m bar). The lattice
+arcs are short (``step_m``) and may be tighter (the hitch check at every sample prunes the ones that
+swing it out), but the analytic expansion drives whole Dubins arcs: at a radius below ``R_ss`` a long
+arc jackknifes, so a long trailer would never get a shot. In that steady turn the pivot runs on
+``sqrt(R_ss^2 + l_fh^2 - l_pivot^2)`` inside the rear axle's circle: the train sweeps a band that
+much wider than the vehicle, half of it on each side of the path (``turn_margin_m``, used to tell
+the obstacle heuristic which passages are wide enough to turn in).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from nav.planner.config import PlannerConfig
+from twin.params import SystemParams
+
+
+@dataclass(frozen=True)
+class Lattice:
+    kappa_vehicle: float  # tan(max_steer) / wheelbase: the vehicle's own curvature limit (1/m)
+    kappa_towing: float  # the lattice's largest curvature when towing (1/m)
+    theta_max: float  # forward hitch limit of the plan (rad)
+    steady_radius_m: float  # R_ss above: the tightest steady turn within theta_max
+    shot_radius_m: float  # Dubins radius of the analytic expansion when towing
+    turn_margin_m: float  # half the off-tracking of the steady turn at R_ss
+    hitch_bins: int  # lattice bins of the hitch angle (closed-set key), over [-theta_max, theta_max]
+
+
+def steady_turn_radius_m(params: SystemParams, theta_rad: float) -> float:
+    """Rear-axle radius of the steady turn that holds the kinematic trailer at hitch angle ``theta``."""
+    s = math.sin(theta_rad)
+    if s <= 1e-9:
+        return math.inf
+    return (params.l_pivot_m + params.l_fh_m * math.cos(theta_rad)) / s
+
+
+def lattice_for(params: SystemParams, cfg: PlannerConfig) -> Lattice:
+    kappa_v = math.tan(params.max_steer_rad) / params.wheelbase_m
+    kappa_t = cfg.trailer_curvature_factor * kappa_v
+    theta_max = cfg.hitch_limit_fraction * params.hitch_limit_rad
+    r_ss = steady_turn_radius_m(params, theta_max)
+    r_shot = max(cfg.shot_radius_factor / kappa_t, r_ss if cfg.shot_steady_radius else 0.0)
+    inner = r_ss * r_ss + params.l_fh_m**2 - params.l_pivot_m**2
+    turn = 0.5 * (r_ss - math.sqrt(max(inner, 0.0)))
+    return Lattice(
+        kappa_vehicle=kappa_v,
+        kappa_towing=kappa_t,
+        theta_max=theta_max,
+        steady_radius_m=r_ss,
+        shot_radius_m=r_shot,
+        turn_margin_m=turn,
+        hitch_bins=cfg.hitch_bins,
+    )
