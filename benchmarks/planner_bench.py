@@ -6,11 +6,14 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from scipy import ndimage
 
 from nav.perception.grid import OccupancyGrid
 from nav.planner.config import PlannerConfig
 from nav.planner.hybrid_astar import HybridAStar
+from nav.planner.lattice import lattice_for
 from nav.planner.path import trailer_goal_to_vehicle_goal
+from twin.geometry import trailer_circles, vehicle_circles
 from twin.params import SystemParams
 
 
@@ -107,8 +110,50 @@ def box_map(
 ) -> tuple[OccupancyGrid, np.ndarray, np.ndarray]:
     """A walled square of ``cells`` x ``cells`` at ``resolution_m`` covered to ``cover`` (fraction of
     cells) by random boxes (0.4-2.0 m sides, any yaw); start (rear axle) and trailer goal 30 m apart
-    through the centre in a random direction, both facing along it, their trains kept clear."""
-    rng = np.random.default_rng(seed)
+    through the centre in a random direction, both facing along it, their trains kept clear.
+
+    Only solvable maps are returned (``passable``, a check that runs no planner): a layout that
+    fails it is drawn again from ``(seed, attempt)``; the first attempt is ``default_rng(seed)``."""
+    for attempt in range(MAX_ATTEMPTS):
+        rng = np.random.default_rng(seed if attempt == 0 else (seed, attempt))
+        grid, start, tgoal = _draw_box_map(cells, cover, rng, params, resolution_m)
+        if passable(grid, start, trailer_goal_to_vehicle_goal(tgoal, params), params):
+            return grid, start, tgoal
+    raise ValueError(
+        f"box_map: no passable layout in {MAX_ATTEMPTS} draws for {cells} cells at {cover:.0%} cover (seed {seed})"
+    )
+
+
+MAX_ATTEMPTS = 50
+
+
+def passable(grid: OccupancyGrid, start, goal, params: SystemParams, cfg: PlannerConfig = PlannerConfig()) -> bool:
+    """Whether the train can pass from the rear-axle pose ``start`` to ``goal``, by a flood fill that
+    runs no planner: an 8-connected path of cells whose distance to the nearest obstacle (the grid's
+    Euclidean distance transform) leaves the widest covering circle, the safety margin and half the
+    off-tracking of the tightest steady turn within the hitch limit (nav.planner.lattice
+    ``turn_margin_m``: the band a turning train sweeps beyond the vehicle). A map that fails it has
+    no passage wide enough to turn the train through, for any planner."""
+    lat = lattice_for(params, cfg)
+    r_body = max(
+        vehicle_circles(params, cfg.n_vehicle_circles).radius_m, trailer_circles(params, cfg.n_trailer_circles).radius_m
+    )
+    free = grid.distance_m >= r_body + cfg.safety_margin_m + lat.turn_margin_m
+    labels, _ = ndimage.label(free, structure=np.ones((3, 3), dtype=bool))
+    ny, nx = free.shape
+
+    def label_at(p) -> int:
+        ix = int((p[0] - grid.origin_xy[0]) // grid.resolution_m)
+        iy = int((p[1] - grid.origin_xy[1]) // grid.resolution_m)
+        return int(labels[iy, ix]) if 0 <= ix < nx and 0 <= iy < ny else 0
+
+    a = label_at(start)
+    return a != 0 and a == label_at(goal)
+
+
+def _draw_box_map(
+    cells: int, cover: float, rng: np.random.Generator, params: SystemParams, resolution_m: float
+) -> tuple[OccupancyGrid, np.ndarray, np.ndarray]:
     side = cells * resolution_m
     grid = OccupancyGrid.empty((0.0, 0.0), (side, side), resolution_m).with_border()
     u = rng.uniform(-np.pi, np.pi)

@@ -20,14 +20,18 @@ class PlannerConfig:
     trailer_curvature_factor: float = 0.8  # tow with 80% of the vehicle's max curvature: MPC keeps
     #                                        steering authority and the hitch stays off its limit
     hitch_limit_fraction: float = 0.8  # planned |theta| <= 0.8 hitch_limit_rad (kinematic trailer)
-    # hitch-angle bins of the closed set's key (over [-theta_max, theta_max]): a cell reached first
-    # with the trailer swung out must not close it for a pose with the trailer straight behind
+    # hitch-angle bins of the closed set's key (over [-theta_max, theta_max]): with more than one, a
+    # cell reached first with the trailer swung out does not close it for a pose with the trailer
+    # straight behind. 1 (the plain Dolgov key): on the bench maps 3 bins cost ~3x the expansions
+    # and solved no map that 1 does not (docs/navigation.md)
     hitch_bins: int = 1
-    shot_steady_radius: bool = False  # analytic expansion at least at the steady-turn radius
-    #                                   (nav.planner.lattice: R_ss), so a long trailer's shot holds its hitch
-    # obstacle heuristic: a step through a lattice cell too narrow to turn the train in
-    # (nav.planner.lattice turn_margin_m) costs this much more; 0: plain distance
-    narrow_passage_cost: float = 0.0
+    # Obstacle heuristic: a step through a lattice cell too narrow to turn the train in (clearance
+    # below the widest circle + safety_margin_m + nav.planner.lattice turn_margin_m, half the
+    # off-tracking of the tightest steady turn) costs 1 + this per metre instead of 1, so the search
+    # heads for passages it can turn through and floods a narrow gap only when there is no other
+    # way (it stays admissible for reachability: nothing is blocked). 0: plain distance. 4: the
+    # 384^2 / 17 % bench maps solve 19 of 20 with a median of ~165 expansions (0: 17, ~350)
+    narrow_passage_cost: float = 4.0
     shot_radius_factor: float = 1.25  # analytic expansion on a slightly wider radius than the lattice:
     #                                   long max-curvature arcs would drive the hitch to its limit
     # --- footprint ---
@@ -111,10 +115,7 @@ class PlannerConfig:
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
-            if f.name == "shot_steady_radius":
-                if not isinstance(v, bool):
-                    raise ValueError(f"PlannerConfig.shot_steady_radius must be true or false, got {v!r}")
-            elif f.name == "async_mode":
+            if f.name == "async_mode":
                 if v not in ("auto", "lockstep", "thread"):
                     raise ValueError(f"PlannerConfig.async_mode must be auto, lockstep or thread, got {v!r}")
             elif f.name == "reverse":

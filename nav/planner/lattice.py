@@ -1,19 +1,24 @@
 """The search lattice of one vehicle-trailer system, derived from its geometry (``SystemParams``,
 read from the MJCF) and ``PlannerConfig``: nothing here is tuned per asset.
 
-The kinematic trailer (nav.planner.trailer) in a steady turn holds the hitch angle theta where
-``dtheta/ds = 0``: ``kappa (l_pivot + l_fh cos theta) = sin theta``, so the tightest radius it can
-drive for long without passing the planner's hitch limit ``theta_max`` is
+- Curvature: ``tan(max_steer) / wheelbase``, times ``trailer_curvature_factor`` when towing.
+- Hitch limit: ``hitch_limit_fraction`` of the MJCF's hitch joint range.
+- Trailer pivot: the rigid axle (site ``axle``) or the footprint centre (``SystemParams.l_pivot_m``);
+  the theta tables, the goal lead-in (``l_fh + l_pivot``) and the checks of every primitive, shot
+  and lead-in sample (vehicle and trailer circles free, ``|theta| <= theta_max``) use it.
+- Footprint: the covering circles of the MJCF's chassis and trailer footprint (twin.geometry).
+- Passage width: the kinematic trailer (nav.planner.trailer) in a steady turn holds the hitch
+  angle where ``dtheta/ds = 0``: ``kappa (l_pivot + l_fh cos theta) = sin theta``, so the tightest
+  radius it can drive for long within ``theta_max`` is
 
-    R_ss = (l_pivot + l_fh cos theta_max) / sin theta_max
+      R_ss = (l_pivot + l_fh cos theta_max) / sin theta_max
 
-(1.56 m for the platform trolley, 2.26 m for the luggage cart, 3.05 m for a 2.5 m bar). The lattice
-arcs are short (``step_m``) and may be tighter (the hitch check at every sample prunes the ones that
-swing it out), but the analytic expansion drives whole Dubins arcs: at a radius below ``R_ss`` a long
-arc jackknifes, so a long trailer would never get a shot. In that steady turn the pivot runs on
-``sqrt(R_ss^2 + l_fh^2 - l_pivot^2)`` inside the rear axle's circle: the train sweeps a band that
-much wider than the vehicle, half of it on each side of the path (``turn_margin_m``, used to tell
-the obstacle heuristic which passages are wide enough to turn in).
+  (1.56 m for the platform trolley, 2.26 m for the luggage cart, 3.05 m for a trolley whose axle is
+  2.5 m behind the hitch). In that turn the pivot runs on ``sqrt(R_ss^2 + l_fh^2 - l_pivot^2)``
+  inside the rear axle's circle: the train sweeps a band wider than the vehicle by that off-tracking,
+  half of it on each side of the path (``turn_margin_m``: 0.28 m, 0.45 m, 0.64 m). The obstacle
+  heuristic charges more for cells narrower than that (``PlannerConfig.narrow_passage_cost``), and
+  the bench's map generator requires a passage that wide (benchmarks.planner_bench.passable).
 """
 
 from __future__ import annotations
@@ -49,7 +54,7 @@ def lattice_for(params: SystemParams, cfg: PlannerConfig) -> Lattice:
     kappa_t = cfg.trailer_curvature_factor * kappa_v
     theta_max = cfg.hitch_limit_fraction * params.hitch_limit_rad
     r_ss = steady_turn_radius_m(params, theta_max)
-    r_shot = max(cfg.shot_radius_factor / kappa_t, r_ss if cfg.shot_steady_radius else 0.0)
+    r_shot = cfg.shot_radius_factor / kappa_t
     inner = r_ss * r_ss + params.l_fh_m**2 - params.l_pivot_m**2
     turn = 0.5 * (r_ss - math.sqrt(max(inner, 0.0)))
     return Lattice(
