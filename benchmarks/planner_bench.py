@@ -114,11 +114,18 @@ def box_map(
 
     Only solvable maps are returned (``passable``, a check that runs no planner): a layout that
     fails it is drawn again from ``(seed, attempt)``; the first attempt is ``default_rng(seed)``."""
+    return box_map_drawn(cells, cover, seed, params, resolution_m)[:3]
+
+
+def box_map_drawn(
+    cells: int, cover: float, seed: int, params: SystemParams, resolution_m: float = MAP_RESOLUTION_M
+) -> tuple[OccupancyGrid, np.ndarray, np.ndarray, int]:
+    """``box_map`` and the attempt that passed (0: the first draw)."""
     for attempt in range(MAX_ATTEMPTS):
         rng = np.random.default_rng(seed if attempt == 0 else (seed, attempt))
         grid, start, tgoal = _draw_box_map(cells, cover, rng, params, resolution_m)
         if passable(grid, start, trailer_goal_to_vehicle_goal(tgoal, params), params):
-            return grid, start, tgoal
+            return grid, start, tgoal, attempt
     raise ValueError(
         f"box_map: no passable layout in {MAX_ATTEMPTS} draws for {cells} cells at {cover:.0%} cover (seed {seed})"
     )
@@ -198,9 +205,10 @@ def run_map_bench(
     warm = box_map(maps[0][0], maps[0][1], 0, params)
     fast.plan(warm[0], warm[1], trailer_goal_to_vehicle_goal(warm[2], params))  # build / load the core, tables
     for cells, cover in maps:
-        times, solved, expansions = [], 0, []
+        times, solved, expansions, redrawn = [], 0, [], 0
         for seed in range(seeds):
-            grid, start, tgoal = box_map(cells, cover, seed, params)
+            grid, start, tgoal, attempt = box_map_drawn(cells, cover, seed, params)
+            redrawn += attempt > 0
             goal = trailer_goal_to_vehicle_goal(tgoal, params)
             t = time.perf_counter()
             path = fast.plan(grid, start, goal)
@@ -223,6 +231,7 @@ def run_map_bench(
             "solved": solved,
             "seeds": seeds,
             "expansions_median": float(np.median(expansions)),
+            "redrawn": redrawn,  # layouts drawn again: no passage wide enough (passable)
         }
     us = {k: 1e6 * s / max(n, 1) for k, (s, n) in loop.items()}
     out["expansion_us"] = us

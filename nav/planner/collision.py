@@ -22,8 +22,13 @@ class FootprintChecker:
         self.vehicle = vehicle
         self.trailer = trailer
         self.margin_m = margin_m
-        self.clearance = grid.distance_m - grid.lookup_slack_m  # (ny, nx), lower bound in metres
-        ny, nx = self.clearance.shape
+        # Outside the grid is blocked, so the distance transform must see it too: a circle centred
+        # near the edge of a crop would otherwise overlap obstacles just beyond it unseen. The
+        # distance to the blocked ring of cells outside is (index + 1) * res from each side.
+        ny, nx = grid.occupied.shape
+        iy, ix = np.ogrid[:ny, :nx]
+        edge = np.minimum(np.minimum(ix + 1, nx - ix), np.minimum(iy + 1, ny - iy)) * grid.resolution_m
+        self.clearance = np.minimum(grid.distance_m, edge) - grid.lookup_slack_m  # (ny, nx), lower bound (m)
         padded = np.full((ny + 2, nx + 2), -np.inf)  # a blocked ring: clipped indices land on it
         padded[1:-1, 1:-1] = self.clearance
         self._padded = padded
