@@ -56,6 +56,10 @@ def test_lattice_scales_with_the_trailer(trolley):
     assert steady_turn_radius_m(p, 0.0) == math.inf
     # the vehicle's own limits do not depend on the trailer
     assert len({x.kappa_towing for x in lat}) == 1
+    # the closed set bins the hitch angle for a long pivot only (odd: straight behind is mid-bin)
+    assert [x.hitch_bins for x in lat] == [1, 1, 3]
+    assert lattice_for(system_params("luggage_cart"), cfg).hitch_bins == 1
+    assert lattice_for(long_variant(trolley, 2.5), PlannerConfig(hitch_bins=1)).hitch_bins == 1
 
 
 def test_shot_checks_the_hitch_along_it(trolley):
@@ -83,10 +87,15 @@ def test_shot_checks_the_hitch_along_it(trolley):
 
 def test_long_trailer_plans_the_bench_maps(trolley):
     """The 2.5 m variant on bench maps (laid out for its own, wider passage): paths found, clear of
-    the obstacles (independent check) and within the hitch limit (independent integration)."""
+    the obstacles (independent check) and within the hitch limit (independent integration). On
+    384^2 / 17 % seeds 0 and 2 the plain key (one hitch bin) exhausts the search space."""
     p = long_variant(trolley, 2.5)
     pl = HybridAStar(p)
-    for cells, cover, seed in ((384, 0.07, 0), (587, 0.17, 1), (587, 0.17, 2)):
+    plain = HybridAStar(p, PlannerConfig(hitch_bins=1))
+    for seed in (0, 2):
+        grid, start, tgoal = box_map(384, 0.17, seed, p)
+        assert plain.plan(grid, start, trailer_goal_to_vehicle_goal(tgoal, p), wall_budget_s=math.inf) is None
+    for cells, cover, seed in ((384, 0.07, 0), (587, 0.17, 1), (384, 0.17, 0), (384, 0.17, 2)):
         grid, start, tgoal = box_map(cells, cover, seed, p)
         path = pl.plan(grid, start, trailer_goal_to_vehicle_goal(tgoal, p), wall_budget_s=math.inf)
         assert path is not None, (cells, cover, seed, pl.last_failure)

@@ -20,11 +20,11 @@ class PlannerConfig:
     trailer_curvature_factor: float = 0.8  # tow with 80% of the vehicle's max curvature: MPC keeps
     #                                        steering authority and the hitch stays off its limit
     hitch_limit_fraction: float = 0.8  # planned |theta| <= 0.8 hitch_limit_rad (kinematic trailer)
-    # hitch-angle bins of the closed set's key (over [-theta_max, theta_max]): with more than one, a
-    # cell reached first with the trailer swung out does not close it for a pose with the trailer
-    # straight behind. 1 (the plain Dolgov key): on the bench maps 3 bins cost ~3x the expansions
-    # and solved no map that 1 does not (docs/navigation.md)
-    hitch_bins: int = 1
+    # Hitch-angle bins of the closed set's key (over [-theta_max, theta_max]); None: from the trailer
+    # (nav.planner.lattice: 1 up to a 2 m pivot, the trolley and the cart; 3 for a 2.5 m axle). With
+    # more than one, a cell reached first with the trailer swung out does not close it for a pose with
+    # the trailer straight behind, which a long trailer needs (its hitch angle is remembered for ~l_p).
+    hitch_bins: int | None = None
     # Obstacle heuristic: a step through a lattice cell too narrow to turn the train in (clearance
     # below the widest circle + safety_margin_m + nav.planner.lattice turn_margin_m, half the
     # off-tracking of the tightest steady turn) costs 1 + this per metre instead of 1, so the search
@@ -127,13 +127,15 @@ class PlannerConfig:
             elif f.name == "goal_lead_in_m":
                 if v is not None and v < 0:
                     raise ValueError(f"PlannerConfig.goal_lead_in_m must be >= 0 or None, got {v}")
+            elif f.name == "hitch_bins":
+                if v is not None and (int(v) != v or v < 1):
+                    raise ValueError(f"PlannerConfig.hitch_bins must be an integer >= 1 or None, got {v}")
             elif f.name in (
                 "yaw_bins",
                 "n_steer",
                 "n_vehicle_circles",
                 "n_trailer_circles",
                 "shot_every",
-                "hitch_bins",
                 "max_expansions",
                 "expansions_per_tick",
             ):

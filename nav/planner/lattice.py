@@ -19,6 +19,7 @@ read from the MJCF) and ``PlannerConfig``: nothing here is tuned per asset.
   half of it on each side of the path (``turn_margin_m``: 0.28 m, 0.45 m, 0.64 m). The obstacle
   heuristic charges more for cells narrower than that (``PlannerConfig.narrow_passage_cost``), and
   the bench's map generator requires a passage that wide (benchmarks.planner_bench.passable).
+- Closed-set key: the hitch-angle bins (``hitch_bins_for``) grow with the pivot distance.
 """
 
 from __future__ import annotations
@@ -49,6 +50,15 @@ def steady_turn_radius_m(params: SystemParams, theta_rad: float) -> float:
     return (params.l_pivot_m + params.l_fh_m * math.cos(theta_rad)) / s
 
 
+def hitch_bins_for(params: SystemParams, cfg: PlannerConfig) -> int:
+    """Hitch-angle bins of the closed set's key: ``2 floor(l_pivot / (4 xy_resolution)) + 1``, odd so
+    that a straight trailer sits mid-bin. The hitch angle decays ~e^-1 over ``l_pivot`` of driving:
+    a trailer remembers a swing-out for that long, and for every 4 lattice cells (2 m) of that memory
+    the key splits the hitch range once more on each side. 1 (the plain key) for the trolley and
+    the cart, 3 for a 2.5-3.9 m pivot."""
+    return 2 * int(math.floor(params.l_pivot_m / (4.0 * cfg.xy_resolution_m))) + 1
+
+
 def lattice_for(params: SystemParams, cfg: PlannerConfig) -> Lattice:
     kappa_v = math.tan(params.max_steer_rad) / params.wheelbase_m
     kappa_t = cfg.trailer_curvature_factor * kappa_v
@@ -57,6 +67,7 @@ def lattice_for(params: SystemParams, cfg: PlannerConfig) -> Lattice:
     r_shot = cfg.shot_radius_factor / kappa_t
     inner = r_ss * r_ss + params.l_fh_m**2 - params.l_pivot_m**2
     turn = 0.5 * (r_ss - math.sqrt(max(inner, 0.0)))
+    bins = cfg.hitch_bins if cfg.hitch_bins is not None else hitch_bins_for(params, cfg)
     return Lattice(
         kappa_vehicle=kappa_v,
         kappa_towing=kappa_t,
@@ -64,5 +75,5 @@ def lattice_for(params: SystemParams, cfg: PlannerConfig) -> Lattice:
         steady_radius_m=r_ss,
         shot_radius_m=r_shot,
         turn_margin_m=turn,
-        hitch_bins=cfg.hitch_bins,
+        hitch_bins=int(bins),
     )
