@@ -140,7 +140,6 @@ class _MoverCheck:
         return bool(ok)
 
 
-@dataclass
 class _Nodes:
     """The search tree's node store (parallel lists; node 0 the start): pose, trailer yaw, cost so
     far, parent, primitive index (``_Primitives.start_row`` for the start), depth, arrival time
@@ -964,16 +963,7 @@ class HybridAStar:
     def _finish(self, pb: _Problem, i: int, tail, parent_, seg, expansions: int, t_tail_s: float) -> Path | None:
         """The path of the winning node ``i``: its chain of segments, the tail, the goal's lead-in."""
         self._loop_done()  # the search found its node; the rest is the path's assembly
-        t0, lead, start, zeta0, trailer_aware, chk, prim, mv = (
-            pb.t0,
-            pb.lead,
-            pb.start,
-            pb.zeta0,
-            pb.trailer_aware,
-            pb.chk,
-            pb.prim,
-            pb.mv,
-        )
+        start, zeta0, trailer_aware, chk, prim, mv = pb.start, pb.zeta0, pb.trailer_aware, pb.chk, pb.prim, pb.mv
         chain = []
         while i > 0:
             chain.append(i)
@@ -991,7 +981,7 @@ class HybridAStar:
         dirs.append(np.ones(len(tail_poses)))
         if trailer_aware:
             zetas.append(tail_zeta)
-        lead_poses, lead_arcs = lead
+        lead_poses, lead_arcs = pb.lead
         if len(lead_poses):
             # the straight lead-in; its trailer is propagated from where the shot left it
             out = self._check_segment(
@@ -1016,7 +1006,7 @@ class HybridAStar:
         D_moves = np.concatenate([d for d in dirs if len(d)]) if any(len(d) for d in dirs) else np.ones(0)
         D = np.concatenate([[D_moves[0] if len(D_moves) else 1.0], D_moves])
         path = _resample(P, Z, self.cfg.path_spacing_m, D)
-        plan_ms = (time.perf_counter() - t0) * 1e3
+        plan_ms = (time.perf_counter() - pb.t0) * 1e3
         self.last_expansions = expansions
         return Path(
             poses=path[0],
