@@ -13,7 +13,10 @@ using hybrid A*").
   segment may keep |theta| up to the angle it starts with, never more, so the search finds the
   way back under the limit (straight driving and steering towards the trailer shrink it); when no
   path exists at all, ``straighten`` gives a short straight run to try again from.
-- Heuristic: max(2D holonomic-with-obstacles Dijkstra, Dubins length near the goal), weighted.
+- Heuristic: max(2D holonomic-with-obstacles Dijkstra, Dubins length near the goal), weighted; the
+  Dijkstra charges more for passages too narrow to turn the train in (nav.planner.lattice).
+- Geometry: curvature, hitch limit, pivot, lead-in, passage width and the closed set's hitch bins
+  come from the trailer's parameters (``HybridAStar.lattice``, nav.planner.lattice).
 - Analytic expansion: a Dubins shot to the pre-goal, then a straight lead-in to the goal so the
   trailer arrives aligned.
 - Collisions: covering circles against a distance transform (scipy.ndimage), vectorised.
