@@ -34,6 +34,7 @@ import mujoco
 import numpy as np
 
 from twin import names as N
+from twin.gap import swivel_friction_scales
 from twin.supports import apply_tyre_stiffness
 from twin.tyre import TiltRefresh, castor_tyres
 
@@ -164,7 +165,8 @@ def write_wheel_friction(m: mujoco.MjModel, wheels: TrailerWheels, law: CastorLa
     fl[list(wheels.spin_dofs)] = np.asarray(wheels.radii_m) * law.rolling_force_n(n)  # F_rr at the contact, x r
     castors = [k for k, s in enumerate(wheels.swivel_dofs) if s >= 0]
     if castors:
-        fl[[wheels.swivel_dofs[k] for k in castors]] = law.swivel_torque_nm(n[castors])
+        dofs = [wheels.swivel_dofs[k] for k in castors]
+        fl[dofs] = law.swivel_torque_nm(n[castors]) * np.array(swivel_friction_scales(m, dofs))  # twin.gap
 
 
 def apply_castor_friction(
@@ -201,6 +203,7 @@ class WheelLoads:
         self._index = {g: k for k, g in enumerate(wheels.tyre_geoms)}
         self._fl_dofs = list(wheels.spin_dofs) + [s for s in wheels.swivel_dofs if s >= 0]
         self._castor = [k for k, s in enumerate(wheels.swivel_dofs) if s >= 0]
+        self._swivel_scale = swivel_friction_scales(m, [wheels.swivel_dofs[k] for k in self._castor])  # twin.gap
         self._radii: list[float] = [float(r) for r in wheels.radii_m]
         self._f = np.zeros(6)
 
@@ -238,7 +241,7 @@ class WheelLoads:
         for dof, value in zip(
             self._fl_dofs,
             [r * (c_rr * x * q) for r, x, q in zip(self._radii, n, shape, strict=True)]
-            + [law.preload_nm + law.arm_m * n[k] for k in self._castor],
+            + [(law.preload_nm + law.arm_m * n[k]) * f for k, f in zip(self._castor, self._swivel_scale, strict=True)],
             strict=True,
         ):
             fl[dof] = value  # element writes: cheaper than one fancy assignment from a list of 6-8

@@ -18,6 +18,7 @@ from twin import names as N
 from twin.castors import TrailerWheels, apply_castor_friction, contact_normal_forces_n, settle_at_rest, trailer_wheels
 from twin.config import BoxObstacle, CircleObstacle, TwinConfig
 from twin.errors import TwinConfigError
+from twin.gap import apply_payload_gap, apply_to_spec
 from twin.slider import SlidingFeet, sliding_feet
 
 
@@ -36,6 +37,7 @@ def build_spec(cfg: TwinConfig) -> mujoco.MjSpec:
     _add_static_obstacles(scene, cfg.obstacles)
     _add_dynamic_obstacles(scene, cfg.dynamic)
     _explicit_contact_pairs(scene)
+    apply_to_spec(scene, cfg.gap, cfg.seed)  # the drawn trailer specimen (twin.gap; nothing for gap none)
     return scene
 
 
@@ -295,6 +297,7 @@ def apply_payload(
     m.geom_size[ids.plate_geom] = (r, h / 2, 0.0)
     m.geom_pos[ids.plate_geom] = (0.0, 0.0, h / 2)
     m.geom_rgba[ids.plate_geom, 3] = 1.0 if payload_kg > 0 else 0.0
+    apply_payload_gap(m, ids.plate_body, r, deck_half_extent_m(m))  # a sliding payload's friction (twin.gap)
     # castor swivel / rolling dry friction start from each wheel's static load (twin.castors)
     return apply_castor_friction(m, ids.trailer_wheels, ids.root_qpos, float(m.geom(N.TYRE_GEOM).size[0]))
 

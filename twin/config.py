@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 
 from twin import TERRAINS, TRAILERS, paper
 from twin.errors import TwinConfigError
+from twin.gap import GapConfig
 from twin.latency import ErrorSources
 from twin.names import rated_payload_kg
 
@@ -132,6 +133,8 @@ class TwinConfig:
     # the real robot's latencies / servo lag (twin.latency); default off (the ideal lock-step twin),
     # ErrorSources.robot() for the paper's robot
     errors: ErrorSources = field(default_factory=ErrorSources)
+    # reality gap: the trailer specimen's departures from its drawing (twin.gap; default none: the nominal MJCF)
+    gap: GapConfig = field(default_factory=GapConfig)
 
     def __post_init__(self) -> None:
         validate(self)

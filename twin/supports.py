@@ -22,6 +22,7 @@ import mujoco
 import numpy as np
 
 from twin import names as N
+from twin.gap import tyre_stiffness_scales
 
 
 def tyre_pairs(m: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
@@ -65,6 +66,9 @@ def apply_tyre_stiffness(m: mujoco.MjModel) -> None:
         raise ValueError("trailer tyre solimp needs dmin == dmax (a linear spring): see twin.supports")
     a = m.body_invweight0[m.geom_bodyid[geoms], 0]
     scale = (1.0 - d) * a
+    spread = tyre_stiffness_scales(m, geoms)  # a drawn specimen's per-tyre factor (twin.gap), None when nominal
+    if spread is not None:
+        scale = scale * spread
     m.pair_solref[pairs, 0] = -scale * kb[0]
     m.pair_solref[pairs, 1] = -scale * kb[1]
 

@@ -1,0 +1,314 @@
+"""Reality gap: the ways a real trailer differs from its nominal MJCF, as physical mechanisms in MuJoCo.
+
+A :class:`GapConfig` declares how far a specimen may depart from the drawing (spreads, plays, a slope); a
+:class:`GapSpecimen` is one trailer drawn from it with a seed (``TwinConfig.seed`` unless ``specimen_seed`` is
+set), so the twin that evaluates a model is a different physical specimen from the twins its dataset came from.
+Every effect is model structure or a model parameter, no added force:
+
+- **clevis yaw play**: a hinge (z) at the tow bar's clevis with range +-``clevis_yaw_play_rad``: the trailer turns
+  freely against the bar inside the dead band and takes up at its ends (the joint limit). The hitch pin and the
+  clevis pin are free in pitch already (``bar_pitch``, ``hitch_pitch``), so a pitch dead band there changes nothing;
+- **castor swivel-friction spread**: a per-castor factor on the swivel bearing's dry friction law (``twin.castors``;
+  read from the numeric ``gap/swivel_friction_scale/<joint>``);
+- **castor trail spread**: each castor's tread offset (the trail) scaled;
+- **tyre radius spread**: each trailer tyre's sphere radius scaled (the axle stays: a worn corner sits lower);
+- **tyre stiffness spread**: a per-tyre factor on the vertical stiffness and damping (``twin.supports``; numeric
+  ``gap/tyre_stiffness_scale/<geom>``);
+- **rigid-wheel toe**: each rigid wheel's body turned about z (toe-in positive on either side);
+- **floor slope**: gravity tilted by ``floor_slope_rad`` towards a downhill heading (a uniform inclined floor);
+- **payload slide**: the plate stack on two slide joints (x, y in the deck) with dry friction
+  ``payload_friction`` x its weight (joint ``frictionloss``), stopped by the deck's edge (joint range).
+
+``GapConfig()`` (``none``) changes nothing: :func:`apply_to_spec` and :func:`apply_payload_gap` return at once.
+Magnitudes and their sources: docs/twin.md "Reality gap".
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from twin import names as N
+from twin.errors import TwinConfigError
+
+NUM_PREFIX = "gap/"
+NUM_SWIVEL_SCALE = NUM_PREFIX + "swivel_friction_scale/"  # + the swivel joint's name
+NUM_TYRE_STIFFNESS_SCALE = NUM_PREFIX + "tyre_stiffness_scale/"  # + the tyre geom's name
+NUM_PAYLOAD_FRICTION = NUM_PREFIX + "payload_friction"
+PLATE_SLIDE_JOINTS = (N.PAYLOAD + "gap_slide_x", N.PAYLOAD + "gap_slide_y")
+CLEVIS_YAW_JOINT = N.TRAILER + "gap_clevis_yaw"
+RIGID_WHEEL_PREFIX = "rigid_"  # rigid-axle wheel bodies: rigid_<corner>_wheel
+SCALE_RANGE = (0.5, 2.0)  # a drawn factor is clipped to this: a real part is not zero or double-sized
+# the plate's slide friction rows: as stiff as the castors' (their MJCF), so it sticks below mu m g
+PLATE_SOLREF_FRICTION = (0.008, 1.0)
+PLATE_SOLIMP_FRICTION = (0.995, 0.999, 0.001, 0.5, 2.0)
+CLEVIS_PLAY_DAMPING = 0.01  # N m s/rad: the tow bar pins' own (bar_pitch's)
+
+
+@dataclass(frozen=True)
+class GapConfig:
+    """How far the twin's trailer departs from its drawing. Spreads are 1-sigma relative (0.1 = 10 %)."""
+
+    name: str = "none"
+    clevis_yaw_play_rad: float = 0.0  # half-width of the dead band
+    castor_swivel_friction_spread: float = 0.0
+    castor_swivel_friction_factor: float = 1.0  # mean factor (dry or rusty bearings > 1)
+    castor_trail_spread: float = 0.0
+    tyre_radius_spread: float = 0.0
+    tyre_radius_factor: float = 1.0  # mean (worn treads < 1)
+    tyre_stiffness_spread: float = 0.0
+    rigid_toe_in_rad: float = 0.0  # mean toe-in of each rigid wheel
+    rigid_toe_spread_rad: float = 0.0  # 1-sigma per wheel
+    floor_slope_rad: float = 0.0
+    floor_downhill_rad: float | None = None  # world heading of the downhill direction; None: drawn from the seed
+    payload_friction: float = 0.0  # plates on the deck: 0 = welded (no slide joints)
+    specimen_seed: int | None = None  # None: the twin's seed
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if f.name in ("name", "specimen_seed", "floor_downhill_rad"):
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise TwinConfigError(f"gap.{f.name} must be a finite number, got {v!r}")
+            if v < 0 and f.name != "rigid_toe_in_rad":
+                raise TwinConfigError(f"gap.{f.name} must be >= 0, got {v!r}")
+        for key, hi in (("clevis_yaw_play_rad", 0.2), ("floor_slope_rad", 0.2), ("payload_friction", 2.0)):
+            if getattr(self, key) > hi:
+                raise TwinConfigError(f"gap.{key} must be <= {hi:g}, got {getattr(self, key)!r}")
+        if abs(self.rigid_toe_in_rad) > 0.1:
+            raise TwinConfigError(f"gap.rigid_toe_in_rad must be within +-0.1 rad, got {self.rigid_toe_in_rad!r}")
+        if self.floor_downhill_rad is not None and not math.isfinite(self.floor_downhill_rad):
+            raise TwinConfigError(f"gap.floor_downhill_rad must be finite or None, got {self.floor_downhill_rad!r}")
+        if self.specimen_seed is not None and (isinstance(self.specimen_seed, bool) or not isinstance(self.specimen_seed, int)):
+            raise TwinConfigError(f"gap.specimen_seed must be an integer or None, got {self.specimen_seed!r}")
+
+    @property
+    def is_none(self) -> bool:
+        return dataclasses.replace(self, name="none") == GapConfig()
+
+
+# Named sets; the numbers' sources are in docs/twin.md "Reality gap".
+REGISTRY: dict[str, GapConfig] = {
+    "none": GapConfig(),
+    "typical": GapConfig(
+        name="typical",
+        clevis_yaw_play_rad=0.01,
+        castor_swivel_friction_spread=0.25,
+        castor_trail_spread=0.03,
+        tyre_radius_spread=0.01,
+        tyre_stiffness_spread=0.10,
+        rigid_toe_spread_rad=0.005,
+        floor_slope_rad=0.01,
+        payload_friction=0.4,
+    ),
+    "worn": GapConfig(
+        name="worn",
+        clevis_yaw_play_rad=0.03,
+        castor_swivel_friction_spread=0.5,
+        castor_swivel_friction_factor=1.5,
+        castor_trail_spread=0.06,
+        tyre_radius_spread=0.03,
+        tyre_radius_factor=0.97,
+        tyre_stiffness_spread=0.2,
+        rigid_toe_in_rad=0.005,
+        rigid_toe_spread_rad=0.015,
+        floor_slope_rad=0.02,
+        payload_friction=0.15,
+    ),
+}
+
+
+def load(name: str, **overrides: Any) -> GapConfig:
+    """The named set with some fields replaced; TwinConfigError (one line) on an unknown name or field."""
+    if name not in REGISTRY:
+        raise TwinConfigError(f"unknown gap profile {name!r}; valid: {', '.join(REGISTRY)}")
+    known = {f.name for f in dataclasses.fields(GapConfig)}
+    bad = sorted(set(overrides) - known)
+    if bad:
+        raise TwinConfigError(f"unknown gap field {bad[0]!r}; valid: {', '.join(sorted(known))}")
+    return dataclasses.replace(REGISTRY[name], **overrides)
+
+
+def from_value(value: Any) -> GapConfig:
+    """A scenario's ``gap``: a profile name, or a table with an optional ``profile`` (default none) and overrides."""
+    if isinstance(value, GapConfig):
+        return value
+    if isinstance(value, str):
+        return load(value)
+    if isinstance(value, dict):
+        kw = dict(value)
+        profile = kw.pop("profile", "none")
+        if not isinstance(profile, str):
+            raise TwinConfigError(f"gap.profile must be a profile name, got {profile!r}")
+        return load(profile, **kw)
+    raise TwinConfigError(f"gap must be a profile name or a table, got {type(value).__name__}")
+
+
+@dataclass(frozen=True)
+class GapSpecimen:
+    """One drawn trailer: each factor or angle keyed by the (prefixed) joint, body or geom it applies to."""
+
+    clevis_yaw_play_rad: float
+    swivel_friction_scale: dict[str, float]  # swivel joint -> factor
+    trail_scale: dict[str, float]  # castor tread body -> factor on its offset
+    tyre_radius_scale: dict[str, float]  # tyre geom -> factor
+    tyre_stiffness_scale: dict[str, float]  # tyre geom -> factor
+    toe_in_rad: dict[str, float]  # rigid wheel body -> toe-in
+    gravity: tuple[float, float, float]  # m/s^2, world
+    payload_friction: float
+
+
+def _factor(rng: np.random.Generator, mean: float, spread: float) -> float:
+    return float(np.clip(mean * (1.0 + spread * rng.standard_normal()), *SCALE_RANGE))
+
+
+def _trailer_parts(spec: mujoco.MjSpec) -> tuple[list[str], list[str], list[str], list[str]]:
+    """(swivel joints, castor tread bodies, tyre geoms, rigid wheel bodies) of the trailer, sorted by name."""
+    t = N.TRAILER
+    swivels = sorted(j.name for j in spec.joints if j.name.startswith(t + N.SWIVEL_JOINT_PREFIX))
+    treads = sorted(b.name for b in spec.bodies if b.name.startswith(t) and b.name.endswith("_tread"))
+    tyres = sorted(
+        g.name
+        for g in spec.geoms
+        if g.name.startswith(t)
+        and g.group == N.GROUP_ROBOT_GROUND_CONTACT
+        and not g.name.startswith(t + N.SKID_GEOM_PREFIX)
+    )
+    rigid = sorted(
+        b.name for b in spec.bodies if b.name.startswith(t + RIGID_WHEEL_PREFIX) and b.name.endswith("_wheel")
+    )
+    return swivels, treads, tyres, rigid
+
+
+def sample(gap: GapConfig, spec: mujoco.MjSpec, seed: int) -> GapSpecimen:
+    """Draw one specimen of the trailer in ``spec`` (deterministic in ``seed``, one stream per mechanism)."""
+    s = int(gap.specimen_seed if gap.specimen_seed is not None else seed)
+    swivels, treads, tyres, rigid = _trailer_parts(spec)
+
+    def rng(tag: int) -> np.random.Generator:
+        return np.random.default_rng(np.random.SeedSequence([s, 0x6A9, tag]))
+
+    r = rng(1)
+    swivel = {j: _factor(r, gap.castor_swivel_friction_factor, gap.castor_swivel_friction_spread) for j in swivels}
+    r = rng(2)
+    trail = {b: _factor(r, 1.0, gap.castor_trail_spread) for b in treads}
+    r = rng(3)
+    radius = {g: _factor(r, gap.tyre_radius_factor, gap.tyre_radius_spread) for g in tyres}
+    r = rng(4)
+    stiff = {g: _factor(r, 1.0, gap.tyre_stiffness_spread) for g in tyres}
+    r = rng(5)
+    toe = {b: float(gap.rigid_toe_in_rad + gap.rigid_toe_spread_rad * r.standard_normal()) for b in rigid}
+    r = rng(6)
+    downhill = float(r.uniform(-math.pi, math.pi)) if gap.floor_downhill_rad is None else gap.floor_downhill_rad
+    g0 = float(np.linalg.norm(spec.option.gravity))
+    a = gap.floor_slope_rad
+    gravity = (
+        g0 * math.sin(a) * math.cos(downhill),
+        g0 * math.sin(a) * math.sin(downhill),
+        -g0 * math.cos(a),
+    )
+    return GapSpecimen(gap.clevis_yaw_play_rad, swivel, trail, radius, stiff, toe, gravity, gap.payload_friction)
+
+
+def apply_to_spec(spec: mujoco.MjSpec, gap: GapConfig, seed: int) -> GapSpecimen | None:
+    """Build the drawn specimen's mechanisms into the composed spec (nothing for ``none``)."""
+    if gap.is_none:
+        return None
+    sp = sample(gap, spec, seed)
+    if sp.clevis_yaw_play_rad > 0:
+        pitch = spec.joint(N.HITCH_PITCH_JOINT)
+        spec.body(N.TRAILER_BODY).add_joint(
+            name=CLEVIS_YAW_JOINT,
+            type=mujoco.mjtJoint.mjJNT_HINGE,
+            pos=list(pitch.pos),
+            axis=[0.0, 0.0, 1.0],
+            limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+            range=[-sp.clevis_yaw_play_rad, sp.clevis_yaw_play_rad],
+            damping=CLEVIS_PLAY_DAMPING,
+        )
+    for j, f in sp.swivel_friction_scale.items():
+        if f != 1.0:
+            spec.add_numeric(name=NUM_SWIVEL_SCALE + j, data=[f])
+    for b, f in sp.trail_scale.items():
+        body = spec.body(b)
+        body.pos = [body.pos[0] * f, body.pos[1], body.pos[2]]
+    for g, f in sp.tyre_radius_scale.items():
+        geom = spec.geom(g)
+        geom.size = [geom.size[0] * f, geom.size[1], geom.size[2]]
+    for g, f in sp.tyre_stiffness_scale.items():
+        if f != 1.0:
+            spec.add_numeric(name=NUM_TYRE_STIFFNESS_SCALE + g, data=[f])
+    for b, toe in sp.toe_in_rad.items():
+        body = spec.body(b)
+        left = body.pos[1] > 0
+        yaw = -toe if left else toe  # toe-in turns each wheel's front towards the centre line
+        q = np.zeros(4)
+        mujoco.mju_mulQuat(q, np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]), np.array(body.quat))
+        body.quat = q.tolist()
+    spec.option.gravity = list(sp.gravity)
+    if sp.payload_friction > 0:
+        plate = spec.body(N.PLATE_BODY)
+        for name, axis in zip(PLATE_SLIDE_JOINTS, ([1.0, 0.0, 0.0], [0.0, 1.0, 0.0]), strict=True):
+            plate.add_joint(
+                name=name,
+                type=mujoco.mjtJoint.mjJNT_SLIDE,
+                axis=axis,
+                limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+                range=[-1.0, 1.0],  # the deck's edge: written with the payload (apply_payload_gap)
+                solref_friction=list(PLATE_SOLREF_FRICTION),
+                solimp_friction=list(PLATE_SOLIMP_FRICTION),
+            )
+        spec.add_numeric(name=NUM_PAYLOAD_FRICTION, data=[sp.payload_friction])
+    return sp
+
+
+def _numeric_or_none(m: mujoco.MjModel, name: str) -> float | None:
+    try:
+        return float(m.numeric(name).data[0])
+    except KeyError:
+        return None
+
+
+def swivel_friction_scales(m: mujoco.MjModel, swivel_dofs: list[int]) -> list[float]:
+    """Each swivel dof's factor on its bearing's friction law (1.0 where the specimen has none)."""
+    return [
+        s if (s := _numeric_or_none(m, NUM_SWIVEL_SCALE + m.joint(int(m.dof_jntid[d])).name)) is not None else 1.0
+        for d in swivel_dofs
+    ]
+
+
+def tyre_stiffness_scales(m: mujoco.MjModel, geoms: np.ndarray) -> np.ndarray | None:
+    """Each tyre geom's factor on its vertical stiffness and damping, None where no tyre has one."""
+    found = [_numeric_or_none(m, NUM_TYRE_STIFFNESS_SCALE + m.geom(int(g)).name) for g in geoms]
+    if all(f is None for f in found):
+        return None
+    return np.array([1.0 if f is None else f for f in found])
+
+
+def apply_payload_gap(m: mujoco.MjModel, plate_body: int, plate_radius_m: float, deck_half_m: tuple[float, float]) -> None:
+    """The sliding plate stack's dry friction (mu x its weight) and its travel to the deck's edge; nothing unless
+    the specimen's payload slides. Runs wherever the payload is written (``twin.compose.apply_payload``)."""
+    mu = _numeric_or_none(m, NUM_PAYLOAD_FRICTION)
+    if mu is None:
+        return
+    mass = float(m.body_mass[plate_body])
+    g_normal = abs(float(m.opt.gravity[2]))
+    mount = m.body_pos[plate_body]  # the stack's centre, placed by apply_payload (deck frame)
+    for k, name in enumerate(PLATE_SLIDE_JOINTS):
+        j = m.joint(name).id
+        m.dof_frictionloss[m.jnt_dofadr[j]] = mu * mass * g_normal
+        # deck frame: the footprint is centred on the payload mount site; body_pos[k] - mount offset
+        half = deck_half_m[k] - plate_radius_m
+        offset = float(mount[k]) - float(_mount_site_offset(m, k))
+        lo, hi = -half - offset, half - offset
+        m.jnt_range[j] = (min(lo, 0.0), max(hi, 0.0))
+
+
+def _mount_site_offset(m: mujoco.MjModel, k: int) -> float:
+    return float(m.site_pos[m.site(N.PAYLOAD_MOUNT_SITE).id][k])
