@@ -85,7 +85,9 @@ class GapConfig:
             raise TwinConfigError(f"gap.rigid_toe_in_rad must be within +-0.1 rad, got {self.rigid_toe_in_rad!r}")
         if self.floor_downhill_rad is not None and not math.isfinite(self.floor_downhill_rad):
             raise TwinConfigError(f"gap.floor_downhill_rad must be finite or None, got {self.floor_downhill_rad!r}")
-        if self.specimen_seed is not None and (isinstance(self.specimen_seed, bool) or not isinstance(self.specimen_seed, int)):
+        if self.specimen_seed is not None and (
+            isinstance(self.specimen_seed, bool) or not isinstance(self.specimen_seed, int)
+        ):
             raise TwinConfigError(f"gap.specimen_seed must be an integer or None, got {self.specimen_seed!r}")
 
     @property
@@ -291,7 +293,9 @@ def tyre_stiffness_scales(m: mujoco.MjModel, geoms: np.ndarray) -> np.ndarray | 
     return np.array([1.0 if f is None else f for f in found])
 
 
-def apply_payload_gap(m: mujoco.MjModel, plate_body: int, plate_radius_m: float, deck_half_m: tuple[float, float]) -> None:
+def apply_payload_gap(
+    m: mujoco.MjModel, plate_body: int, plate_radius_m: float, deck_half_m: tuple[float, float]
+) -> None:
     """The sliding plate stack's dry friction (mu x its weight) and its travel to the deck's edge; nothing unless
     the specimen's payload slides. Runs wherever the payload is written (``twin.compose.apply_payload``)."""
     mu = _numeric_or_none(m, NUM_PAYLOAD_FRICTION)

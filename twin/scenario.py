@@ -74,6 +74,7 @@ class Scenario:
     noise: dict[str, Any] | None = None
     push: dict[str, Any] | None = None
     friction_patches: tuple[dict[str, Any], ...] = ()
+    gap: str | dict[str, Any] | None = None  # [twin] gap: a twin.gap profile name or a table (twin.gap.from_value)
     nav: dict[str, Any] = field(default_factory=dict)  # overrides for nav.config (see there)
     ros2: dict[str, str] = field(default_factory=dict)  # ROS 2 topic/frame map (ros2wire.robot.RobotTopics)
     source: str = ""  # the file it was read from ("" when built in code)
@@ -104,6 +105,10 @@ class Scenario:
                 kw["push"] = tc.PushConfig(**self.push)
             if self.friction_patches:
                 kw["friction_patches"] = tuple(tc.FrictionPatch(**p) for p in self.friction_patches)
+            if self.gap is not None:
+                from twin.gap import from_value
+
+                kw["gap"] = from_value(self.gap)
             kw.update(overrides)
             return tc.TwinConfig(**kw)
         except TypeError as exc:  # unknown keyword in [noise]/[push]/[[friction_patches]]
@@ -152,6 +157,7 @@ _TOP_KEYS = {
     "friction_patches",
     "nav",
     "ros2",
+    "twin",
 }
 
 
@@ -347,6 +353,13 @@ def parse_scenario(data: dict[str, Any], where: str = "<scenario>") -> Scenario:
     for sec, value in nav.items():
         rd.table(value, f"nav.{sec}")
     ros2 = opt_table("ros2") or {}
+    twin_table = opt_table("twin") or {}  # the twin's own extras: [twin] gap = "typical" (twin.gap)
+    for key in twin_table:
+        if key != "gap":
+            raise rd.fail(f"twin.{key}", "unknown key (valid: gap)")
+    gap = twin_table.get("gap")
+    if gap is not None and not isinstance(gap, (str, dict)):
+        raise rd.fail("twin.gap", "must be a gap profile name or a table")
     try:
         from ros2wire.robot import robot_topics
 
@@ -371,6 +384,7 @@ def parse_scenario(data: dict[str, Any], where: str = "<scenario>") -> Scenario:
         noise=opt_table("noise"),
         push=opt_table("push"),
         friction_patches=tuple(dict(p) for p in patches),
+        gap=dict(gap) if isinstance(gap, dict) else gap,
         nav=nav,
         ros2=ros2,
         source=where,
