@@ -339,3 +339,35 @@ def test_scenario_twin_gap_reaches_the_twin(tmp_path) -> None:
     p.write_text(base + '[twin]\ngapp = "worn"\n')
     with pytest.raises(ScenarioError, match="twin.gapp: unknown key"):
         load_scenario(p)
+
+
+def test_set_payload_rewrites_the_slide_friction() -> None:
+    """Twin.set_payload (datagen's payload sweep) gives the sliding plate mu x its new weight."""
+    tw = Twin(TwinConfig(trailer="platform_trolley", payload_kg=5.0, lidar=False, gap=G.load("typical")))
+    dof = int(tw.model.joint(G.PLATE_SLIDE_JOINTS[0]).dofadr[0])
+    g_n = -float(tw.model.opt.gravity[2])
+    assert tw.model.dof_frictionloss[dof] == pytest.approx(0.4 * 5.0 * g_n)
+    tw.set_payload(20.0)
+    assert tw.model.dof_frictionloss[dof] == pytest.approx(0.4 * 20.0 * g_n)
+
+
+@pytest.mark.parametrize("trailer", ["platform_trolley", "storage_box"])
+def test_gap_none_compiles_the_nominal_model(trailer: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """gap none: the compiled model is the one without the gap hook, array for array (and a short rollout's qpos
+    the same bits). The comparison with the tree before twin.gap existed is in docs/twin.md "Reality gap"."""
+    import twin.compose as C
+
+    cfg = TwinConfig(trailer=trailer, payload_kg=10.0, lidar=False)
+    m1, _ = compile_model(cfg)
+    monkeypatch.setattr(C, "apply_to_spec", lambda spec, gap, seed: None)
+    m0, _ = compile_model(cfg)
+    for name in ("qpos0", "body_pos", "body_quat", "geom_size", "dof_frictionloss", "jnt_range", "pair_solref"):
+        assert np.array_equal(getattr(m0, name), getattr(m1, name)), name
+    assert np.array_equal(m0.opt.gravity, m1.opt.gravity) and m0.nnumeric == m1.nnumeric
+    runs = []
+    for m in (m0, m1):
+        d = mujoco.MjData(m)
+        d.ctrl[:] = 0.3
+        mujoco.mj_step(m, d, nstep=200)
+        runs.append(d.qpos.copy())
+    assert np.array_equal(runs[0], runs[1])

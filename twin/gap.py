@@ -48,6 +48,9 @@ SCALE_RANGE = (0.5, 2.0)  # a drawn factor is clipped to this: a real part is no
 PLATE_SOLREF_FRICTION = (0.008, 1.0)
 PLATE_SOLIMP_FRICTION = (0.995, 0.999, 0.001, 0.5, 2.0)
 CLEVIS_PLAY_DAMPING = 0.01  # N m s/rad: the tow bar pins' own (bar_pitch's)
+# kg on each plate slide joint: keeps the dof's inertia regular when the payload is 0 kg (a massless plate); 1e-4 of
+# a 10 kg stack
+PLATE_SLIDE_ARMATURE = 1e-3
 
 
 @dataclass(frozen=True)
@@ -104,7 +107,7 @@ REGISTRY: dict[str, GapConfig] = {
         castor_swivel_friction_spread=0.25,
         castor_trail_spread=0.03,
         tyre_radius_spread=0.01,
-        tyre_stiffness_spread=0.10,
+        tyre_stiffness_spread=0.15,
         rigid_toe_spread_rad=0.005,
         floor_slope_rad=0.01,
         payload_friction=0.4,
@@ -117,7 +120,7 @@ REGISTRY: dict[str, GapConfig] = {
         castor_trail_spread=0.06,
         tyre_radius_spread=0.03,
         tyre_radius_factor=0.97,
-        tyre_stiffness_spread=0.2,
+        tyre_stiffness_spread=0.25,
         rigid_toe_in_rad=0.005,
         rigid_toe_spread_rad=0.015,
         floor_slope_rad=0.02,
@@ -263,6 +266,7 @@ def apply_to_spec(spec: mujoco.MjSpec, gap: GapConfig, seed: int) -> GapSpecimen
                 axis=axis,
                 limited=mujoco.mjtLimited.mjLIMITED_TRUE,
                 range=[-1.0, 1.0],  # the deck's edge: written with the payload (apply_payload_gap)
+                armature=PLATE_SLIDE_ARMATURE,
                 solref_friction=list(PLATE_SOLREF_FRICTION),
                 solimp_friction=list(PLATE_SOLIMP_FRICTION),
             )
