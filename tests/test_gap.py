@@ -99,6 +99,37 @@ def test_clevis_dead_band_measures_its_setting() -> None:
     assert r.max() < 1.1 * b and r.min() > -1.1 * b
 
 
+def test_hitch_pin_clearance_measures_its_setting() -> None:
+    """The trailer pushed and pulled slowly along the bar (a 5 N sine, 2 s period) with the vehicle held: while the
+    force presses, the tow bar rests +c and -c from the hitch (free travel 2 c within 2 %, each end 3 %)."""
+    c = 0.001
+    m, ids = compile_model(
+        TwinConfig(trailer="platform_trolley", lidar=False, gap=G.load("none", hitch_pin_clearance_m=c))
+    )
+    m.opt.gravity[:] = 0.0
+    d = mujoco.MjData(m)
+    d.qpos[ids.root_qpos + 2] += 1.0
+    hold_q = [ids.root_qpos + i for i in range(7)]
+    hold_v = [ids.root_dof + i for i in range(6)]
+    q0 = d.qpos[hold_q].copy()
+    hitch = m.site(N.HITCH_SITE).id
+    ts, rel = [], []
+    period = 2.0
+    for _ in range(round(2 * period / m.opt.timestep)):
+        d.xfrc_applied[ids.trailer_body, 0] = 5.0 * math.sin(2 * math.pi * d.time / period)
+        mujoco.mj_step(m, d)
+        d.qpos[hold_q] = q0
+        d.qvel[hold_v] = 0.0
+        mujoco.mj_kinematics(m, d)
+        ts.append(d.time)
+        rel.append(float(d.xpos[ids.tow_bar_body][0] - d.site_xpos[hitch][0]))
+    t, r = np.array(ts), np.array(rel)
+    pushed = float(np.median(r[np.abs(t - 1.25 * period) < 0.1]))  # force towards the vehicle (+x)
+    pulled = float(np.median(r[np.abs(t - 1.75 * period) < 0.1]))
+    assert pushed == pytest.approx(c, rel=0.03) and pulled == pytest.approx(-c, rel=0.03)
+    assert pushed - pulled == pytest.approx(2 * c, rel=0.02)
+
+
 def _rigid_tyre_forces(toe_in_rad: float) -> list[tuple[float, float, float]]:
     """(lateral force in the trailer frame, normal load, contact friction) of the rear-left and rear-right rigid
     tyres, mean over 2-4 s of a straight tow at 0.5 m/s with 20 kg."""

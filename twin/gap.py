@@ -8,6 +8,8 @@ Every effect is model structure or a model parameter, no added force:
 - **clevis yaw play**: a hinge (z) at the tow bar's clevis with range +-``clevis_yaw_play_rad``: the trailer turns
   freely against the bar inside the dead band and takes up at its ends (the joint limit). The hitch pin and the
   clevis pin are free in pitch already (``bar_pitch``, ``hitch_pitch``), so a pitch dead band there changes nothing;
+- **hitch pin clearance**: a slide along the tow bar at the hitch pin with range +-``hitch_pin_clearance_m``: the
+  bar's free travel in the pin's hole, taken up when the pull or push reverses;
 - **castor swivel-friction spread**: a per-castor factor on the swivel bearing's dry friction law (``twin.castors``;
   read from the numeric ``gap/swivel_friction_scale/<joint>``);
 - **castor trail spread**: each castor's tread offset (the trail) scaled;
@@ -42,12 +44,15 @@ NUM_TYRE_STIFFNESS_SCALE = NUM_PREFIX + "tyre_stiffness_scale/"  # + the tyre ge
 NUM_PAYLOAD_FRICTION = NUM_PREFIX + "payload_friction"
 PLATE_SLIDE_JOINTS = (N.PAYLOAD + "gap_slide_x", N.PAYLOAD + "gap_slide_y")
 CLEVIS_YAW_JOINT = N.TRAILER + "gap_clevis_yaw"
+HITCH_PIN_JOINT = N.TRAILER + "gap_hitch_pin"
 RIGID_WHEEL_PREFIX = "rigid_"  # rigid-axle wheel bodies: rigid_<corner>_wheel
 SCALE_RANGE = (0.5, 2.0)  # a drawn factor is clipped to this: a real part is not zero or double-sized
 # the plate's slide friction rows: as stiff as the castors' (their MJCF), so it sticks below mu m g
 PLATE_SOLREF_FRICTION = (0.008, 1.0)
 PLATE_SOLIMP_FRICTION = (0.995, 0.999, 0.001, 0.5, 2.0)
-CLEVIS_PLAY_DAMPING = 0.01  # N m s/rad: the tow bar pins' own (bar_pitch's)
+CLEVIS_PLAY_DAMPING = 0.01  # N m s/rad (N s/m for the pin's slide): the tow bar pins' own (bar_pitch's)
+# the plays' end stops: steel on steel, as stiff as the 4 ms step allows (MuJoCo's shortest time constant, 2 steps)
+PLAY_SOLREF_LIMIT = (0.008, 1.0)
 # kg on each plate slide joint: keeps the dof's inertia regular when the payload is 0 kg (a massless plate); 1e-4 of
 # a 10 kg stack
 PLATE_SLIDE_ARMATURE = 1e-3
@@ -59,6 +64,7 @@ class GapConfig:
 
     name: str = "none"
     clevis_yaw_play_rad: float = 0.0  # half-width of the dead band
+    hitch_pin_clearance_m: float = 0.0  # half-width of the tow bar's free travel along itself at the hitch pin
     castor_swivel_friction_spread: float = 0.0
     castor_swivel_friction_factor: float = 1.0  # mean factor (dry or rusty bearings > 1)
     castor_trail_spread: float = 0.0
@@ -81,7 +87,13 @@ class GapConfig:
                 raise TwinConfigError(f"gap.{f.name} must be a finite number, got {v!r}")
             if v < 0 and f.name != "rigid_toe_in_rad":
                 raise TwinConfigError(f"gap.{f.name} must be >= 0, got {v!r}")
-        for key, hi in (("clevis_yaw_play_rad", 0.2), ("floor_slope_rad", 0.2), ("payload_friction", 2.0)):
+        limits = (
+            ("clevis_yaw_play_rad", 0.2),
+            ("hitch_pin_clearance_m", 0.01),
+            ("floor_slope_rad", 0.2),
+            ("payload_friction", 2.0),
+        )
+        for key, hi in limits:
             if getattr(self, key) > hi:
                 raise TwinConfigError(f"gap.{key} must be <= {hi:g}, got {getattr(self, key)!r}")
         if abs(self.rigid_toe_in_rad) > 0.1:
@@ -95,7 +107,7 @@ class GapConfig:
 
     @property
     def is_none(self) -> bool:
-        return dataclasses.replace(self, name="none") == GapConfig()
+        return dataclasses.replace(self, name="none", specimen_seed=None) == GapConfig()
 
 
 # Named sets; the numbers' sources are in docs/twin.md "Reality gap".
@@ -104,6 +116,7 @@ REGISTRY: dict[str, GapConfig] = {
     "typical": GapConfig(
         name="typical",
         clevis_yaw_play_rad=0.01,
+        hitch_pin_clearance_m=0.0001,
         castor_swivel_friction_spread=0.25,
         castor_trail_spread=0.03,
         tyre_radius_spread=0.01,
@@ -115,6 +128,7 @@ REGISTRY: dict[str, GapConfig] = {
     "worn": GapConfig(
         name="worn",
         clevis_yaw_play_rad=0.03,
+        hitch_pin_clearance_m=0.001,
         castor_swivel_friction_spread=0.5,
         castor_swivel_friction_factor=1.5,
         castor_trail_spread=0.06,
@@ -160,6 +174,7 @@ class GapSpecimen:
     """One drawn trailer: each factor or angle keyed by the (prefixed) joint, body or geom it applies to."""
 
     clevis_yaw_play_rad: float
+    hitch_pin_clearance_m: float
     swivel_friction_scale: dict[str, float]  # swivel joint -> factor
     trail_scale: dict[str, float]  # castor tread body -> factor on its offset
     tyre_radius_scale: dict[str, float]  # tyre geom -> factor
@@ -218,11 +233,23 @@ def sample(gap: GapConfig, spec: mujoco.MjSpec, seed: int) -> GapSpecimen:
         g0 * math.sin(a) * math.sin(downhill),
         -g0 * math.cos(a),
     )
-    return GapSpecimen(gap.clevis_yaw_play_rad, swivel, trail, radius, stiff, toe, gravity, gap.payload_friction)
+    return GapSpecimen(
+        gap.clevis_yaw_play_rad,
+        gap.hitch_pin_clearance_m,
+        swivel,
+        trail,
+        radius,
+        stiff,
+        toe,
+        gravity,
+        gap.payload_friction,
+    )
 
 
-def apply_to_spec(spec: mujoco.MjSpec, gap: GapConfig, seed: int) -> GapSpecimen | None:
-    """Build the drawn specimen's mechanisms into the composed spec (nothing for ``none``)."""
+def apply_to_spec(spec: mujoco.MjSpec, gap: GapConfig | str | dict, seed: int) -> GapSpecimen | None:
+    """Build the drawn specimen's mechanisms into the composed spec (nothing for ``none``). ``gap``: a GapConfig or
+    what :func:`from_value` reads (a profile name, a table)."""
+    gap = from_value(gap)
     if gap.is_none:
         return None
     sp = sample(gap, spec, seed)
@@ -236,6 +263,17 @@ def apply_to_spec(spec: mujoco.MjSpec, gap: GapConfig, seed: int) -> GapSpecimen
             limited=mujoco.mjtLimited.mjLIMITED_TRUE,
             range=[-sp.clevis_yaw_play_rad, sp.clevis_yaw_play_rad],
             damping=CLEVIS_PLAY_DAMPING,
+            solref_limit=list(PLAY_SOLREF_LIMIT),
+        )
+    if sp.hitch_pin_clearance_m > 0:
+        spec.body(N.TOW_BAR_BODY).add_joint(
+            name=HITCH_PIN_JOINT,
+            type=mujoco.mjtJoint.mjJNT_SLIDE,
+            axis=[1.0, 0.0, 0.0],  # along the bar (after its yaw and pitch at the hitch)
+            limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+            range=[-sp.hitch_pin_clearance_m, sp.hitch_pin_clearance_m],
+            damping=CLEVIS_PLAY_DAMPING,
+            solref_limit=list(PLAY_SOLREF_LIMIT),
         )
     for j, f in sp.swivel_friction_scale.items():
         if f != 1.0:

@@ -11,7 +11,8 @@ such as ``tolerence_m`` must not silently fall back to a default).
 
 Beyond the base schema (docs/architecture.md) a scenario may set ``seed`` (twin noise/disturbance seed),
 ``description``, ``[noise]``, ``[push]``, ``[[friction_patches]]`` (passed to the twin's config
-records as keyword arguments), a ``[ros2]`` table (the robot's ROS 2 topic, frame and joint names,
+records as keyword arguments), a ``[twin]`` table (``gap``: a :mod:`twin.gap` profile name or table),
+a ``[ros2]`` table (the robot's ROS 2 topic, frame and joint names,
 :class:`ros2wire.robot.RobotTopics`) and a ``[nav]`` table of overrides for the navigation stack
 (see :mod:`nav.config`; each entry must be a table, the rest is checked by ``nav.scenario``).
 """
