@@ -41,7 +41,7 @@ def test_registry_and_overrides() -> None:
         G.load("tipical")
     with pytest.raises(TwinConfigError, match="unknown gap field 'slope'"):
         G.load("typical", slope=0.1)
-    with pytest.raises(TwinConfigError, match="gap.payload_friction must be >= 0"):
+    with pytest.raises(TwinConfigError, match=r"gap.payload_friction = -0.1 is outside \[0, 2\]"):
         G.load("none", payload_friction=-0.1)
     assert G.from_value({"profile": "worn", "floor_slope_rad": 0.0}) == G.load("worn", floor_slope_rad=0.0)
 

@@ -35,6 +35,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from ttutil.fields import param, spec_of
 from twin import names as N
 from twin.errors import TwinConfigError
 
@@ -62,48 +63,57 @@ PLATE_SLIDE_ARMATURE = 1e-3
 class GapConfig:
     """How far the twin's trailer departs from its drawing. Spreads are 1-sigma relative (0.1 = 10 %)."""
 
-    name: str = "none"
-    clevis_yaw_play_rad: float = 0.0  # half-width of the dead band
-    hitch_pin_clearance_m: float = 0.0  # half-width of the tow bar's free travel along itself at the hitch pin
-    castor_swivel_friction_spread: float = 0.0
-    castor_swivel_friction_factor: float = 1.0  # mean factor (dry or rusty bearings > 1)
-    castor_trail_spread: float = 0.0
-    tyre_radius_spread: float = 0.0
-    tyre_radius_factor: float = 1.0  # mean (worn treads < 1)
-    tyre_stiffness_spread: float = 0.0
-    rigid_toe_in_rad: float = 0.0  # mean toe-in of each rigid wheel
-    rigid_toe_spread_rad: float = 0.0  # 1-sigma per wheel
-    floor_slope_rad: float = 0.0
-    floor_downhill_rad: float | None = None  # world heading of the downhill direction; None: drawn from the seed
-    payload_friction: float = 0.0  # plates on the deck: 0 = welded (no slide joints)
-    specimen_seed: int | None = None  # None: the twin's seed
+    name: str = param("none", "profile name (what the registry calls it; not part of the physics)")
+    clevis_yaw_play_rad: float = param(
+        0.0, "half-width of the trailer's yaw dead band at the clevis", unit="rad", lo=0.0, hi=0.2
+    )
+    hitch_pin_clearance_m: float = param(
+        0.0, "half-width of the tow bar's free travel along itself at the hitch pin", unit="m", lo=0.0, hi=0.01
+    )
+    castor_swivel_friction_spread: float = param(
+        0.0, "1-sigma relative spread of each swivel's friction", lo=0.0, hi=1.0
+    )
+    castor_swivel_friction_factor: float = param(
+        1.0, "mean factor on the swivels' friction (dry bearings > 1)", lo=0.5, hi=2.0
+    )
+    castor_trail_spread: float = param(0.0, "1-sigma relative spread of each castor's trail", lo=0.0, hi=0.5)
+    tyre_radius_spread: float = param(0.0, "1-sigma relative spread of each trailer tyre's radius", lo=0.0, hi=0.2)
+    tyre_radius_factor: float = param(1.0, "mean factor on the trailer tyres' radius (worn < 1)", lo=0.8, hi=1.1)
+    tyre_stiffness_spread: float = param(
+        0.0, "1-sigma relative spread of each tyre's vertical stiffness", lo=0.0, hi=1.0
+    )
+    rigid_toe_in_rad: float = param(
+        0.0, "mean toe-in of each rigid wheel (negative: toe-out)", unit="rad", lo=-0.1, hi=0.1
+    )
+    rigid_toe_spread_rad: float = param(
+        0.0, "1-sigma toe of each rigid wheel about the mean", unit="rad", lo=0.0, hi=0.1
+    )
+    floor_slope_rad: float = param(0.0, "uniform floor slope (gravity tilted)", unit="rad", lo=0.0, hi=0.2)
+    floor_downhill_rad: float | None = param(
+        None, "world heading of the downhill direction; None: drawn from the seed", unit="rad", lo=-1e3, hi=1e3
+    )
+    payload_friction: float = param(
+        0.0, "plates-on-deck friction coefficient; 0: the payload is welded", lo=0.0, hi=2.0
+    )
+    specimen_seed: int | None = param(None, "seed of the drawn specimen; None: the twin's seed")
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if f.name in ("name", "specimen_seed", "floor_downhill_rad"):
+            if f.name == "name" or (v is None and f.name in ("specimen_seed", "floor_downhill_rad")):
+                continue
+            if f.name == "specimen_seed":
+                if isinstance(v, bool) or not isinstance(v, int):
+                    raise TwinConfigError(f"gap.specimen_seed must be an integer or None, got {v!r}")
                 continue
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise TwinConfigError(f"gap.{f.name} must be a finite number, got {v!r}")
-            if v < 0 and f.name != "rigid_toe_in_rad":
-                raise TwinConfigError(f"gap.{f.name} must be >= 0, got {v!r}")
-        limits = (
-            ("clevis_yaw_play_rad", 0.2),
-            ("hitch_pin_clearance_m", 0.01),
-            ("floor_slope_rad", 0.2),
-            ("payload_friction", 2.0),
-        )
-        for key, hi in limits:
-            if getattr(self, key) > hi:
-                raise TwinConfigError(f"gap.{key} must be <= {hi:g}, got {getattr(self, key)!r}")
-        if abs(self.rigid_toe_in_rad) > 0.1:
-            raise TwinConfigError(f"gap.rigid_toe_in_rad must be within +-0.1 rad, got {self.rigid_toe_in_rad!r}")
-        if self.floor_downhill_rad is not None and not math.isfinite(self.floor_downhill_rad):
-            raise TwinConfigError(f"gap.floor_downhill_rad must be finite or None, got {self.floor_downhill_rad!r}")
-        if self.specimen_seed is not None and (
-            isinstance(self.specimen_seed, bool) or not isinstance(self.specimen_seed, int)
-        ):
-            raise TwinConfigError(f"gap.specimen_seed must be an integer or None, got {self.specimen_seed!r}")
+            spec = spec_of(f)
+            if spec is not None:
+                try:
+                    spec.check(f"gap.{f.name}", v)
+                except ValueError as exc:
+                    raise TwinConfigError(str(exc)) from None
 
     @property
     def is_none(self) -> bool:
