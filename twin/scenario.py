@@ -13,7 +13,8 @@ silently fall back to a default).
 
 Beyond the base schema (docs/architecture.md) a scenario may set ``seed`` (twin noise/disturbance seed),
 ``description``, ``[noise]``, ``[push]``, ``[[friction_patches]]`` (read into the twin's config
-records), a ``[ros2]`` table (the robot's ROS 2 topic, frame and joint names,
+records), a ``[twin]`` table (``gap``: a :mod:`twin.gap` profile name or table),
+a ``[ros2]`` table (the robot's ROS 2 topic, frame and joint names,
 ``ros2wire.robot.RobotTopics``: opaque here, the twin does not import the wire; ``nav.scenario`` and
 ``twin serve`` check it) and a ``[nav]`` table of overrides for the navigation stack
 (see :mod:`nav.config`; each entry must be a table, the rest is checked by ``nav.scenario``).
@@ -43,6 +44,7 @@ from twin.config import (
     TwinConfig,
 )
 from twin.errors import TwinConfigError
+from twin.gap import from_value as gap_from_value
 
 __all__ = [
     "NUMBER_ABS_MAX",
@@ -122,6 +124,8 @@ class Scenario:
     noise: NoiseConfig | None = None
     push: PushConfig | None = None
     friction_patches: tuple[FrictionPatch, ...] = ()
+    # the twin's own extras: [twin] gap = "typical" or a [twin.gap] table (a twin.gap profile)
+    twin: dict[str, Any] = field(default_factory=dict)
     nav: dict[str, dict[str, Any]] = field(default_factory=dict)  # overrides for nav.config (nav.scenario)
     ros2: dict[str, str] = field(default_factory=dict)  # ROS 2 topic/frame map (ros2wire.robot.RobotTopics)
     source: str = _in_code("")  # the file it was read from ("" when built in code)
@@ -142,6 +146,14 @@ class Scenario:
         for i, dy in enumerate(self.dynamic):
             if len(dy.waypoints) < 2:
                 raise ValueError(f"dynamic[{i}].waypoints: must be a list of at least two [x, y] number pairs")
+        for key in self.twin:
+            if key != "gap":
+                raise ValueError(f"twin.{key}: unknown key (valid: gap)")
+        if "gap" in self.twin:
+            try:
+                gap_from_value(self.twin["gap"])
+            except TwinConfigError as exc:
+                raise ValueError(f"twin.gap: {exc}") from None
 
     def twin_config(self, **overrides: Any) -> TwinConfig:
         """The twin's :class:`twin.config.TwinConfig` for this scenario (overrides: extra fields)."""
@@ -163,6 +175,8 @@ class Scenario:
             kw["push"] = self.push
         if self.friction_patches:
             kw["friction_patches"] = self.friction_patches
+        if "gap" in self.twin:
+            kw["gap"] = gap_from_value(self.twin["gap"])
         kw.update(overrides)
         try:
             return TwinConfig(**kw)
