@@ -29,8 +29,8 @@ test: install lint
 test-fast: install
 	tests/loopback_netns.sh $(BIN)/python -m pytest -q --durations=20 -m "not slow" tests
 
-lint: install  # all three run; the target fails if any of them fails
-	rc=0; $(BIN)/ruff check . || rc=1; $(BIN)/ruff format --check . || rc=1; $(BIN)/mypy || rc=1; exit $$rc
+lint: install  # all four run; the target fails if any of them fails (vulture: dead code)
+	rc=0; $(BIN)/ruff check . || rc=1; $(BIN)/ruff format --check . || rc=1; $(BIN)/mypy || rc=1; $(BIN)/vulture || rc=1; exit $$rc
 
 datagen: install
 	$(BIN)/python -m datagen --out data/rollouts.h5 --trajectories 40 --steps 1500 \

@@ -59,13 +59,6 @@ class WallClockConfig:
     joint_states_stale_s: float = 0.25  # /joint_states
     fail_after_s: float = 1.0  # braked this long (wall) for one input: the run ends, naming it
 
-    @classmethod
-    def from_rates(cls, period_s: float, rates_hz: dict[str, float], periods: float = 2.5, **kw) -> WallClockConfig:
-        """Stale bounds of ``periods`` nominal periods per input (``rates_hz``: pose, scan, hitch,
-        joint_states)."""
-        bounds = {f"{k}_stale_s": periods / float(hz) for k, hz in rates_hz.items()}
-        return cls(period_s=period_s, **bounds, **kw)
-
     def stale_s(self, key: str) -> float:
         bounds = {
             "pose": self.pose_stale_s,

@@ -51,8 +51,3 @@ def stack_history(frames: np.ndarray, n_f: int) -> np.ndarray:
     if t <= 0:
         return np.zeros((0, n_features(n_f)), dtype=np.float64)
     return np.concatenate([frames[j : j + t] for j in range(n_f + 1)], axis=-1)
-
-
-def latest_frame_slice(n_f: int) -> slice:
-    """Slice of ``z`` holding the latest frame ``(theta_k, omega_k, v_k, delta_k)``."""
-    return slice(FRAME_DIM * n_f, FRAME_DIM * (n_f + 1))

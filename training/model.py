@@ -25,7 +25,7 @@ import numpy.typing as npt
 import torch
 from torch import nn
 
-from training.features import FOMEGA, FRAME_DIM, latest_frame_slice, n_features
+from training.features import FOMEGA, FRAME_DIM, n_features
 from twin.paper import PAPER_HORIZON
 from twin.state import IDELTA, IOMEGA, IPSI, IV, IX, IY, IZETA
 
@@ -180,9 +180,6 @@ class NominalModel(nn.Module):
             "horizon": self.horizon,
             "n_in": self.n_in,
         }
-
-    def latest_frame(self) -> slice:
-        return latest_frame_slice(self.n_f)
 
 
 def theta_step(theta, omega, v, delta, dt_s: float, wheelbase_m: float):

@@ -510,10 +510,6 @@ class OnlineResidual:
         mean, std, scale = self._net._np_mean, self._net._np_std, self._net.out_scale
         return lambda z: scale * mlp_numpy(layers, (np.asarray(z, dtype=np.float64) - mean) / std)
 
-    @property
-    def n_frames(self) -> int:
-        return len(self._frames)
-
     def reset(self) -> None:
         """Forget the data and start again from e = 0."""
         type(self).__init__(self, self.model, self.cfg)
