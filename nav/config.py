@@ -33,15 +33,17 @@ import os
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+from nav.mpc import MPCConfig
+from nav.perception import PerceptionConfig
+from nav.planner import PlannerConfig
+from training.checkpoint import CheckpointError, read_checkpoint_info
+from training.residual import ResidualConfig
 from ttutil.fields import param
+from ttutil.overrides import OverrideError, apply_overrides, check_override
 from twin.paper import PAPER_HORIZON, Horizon
 from twin.scenario import Scenario, ScenarioError
 
 if TYPE_CHECKING:
-    from nav.mpc import MPCConfig
-    from nav.perception import PerceptionConfig
-    from nav.planner import PlannerConfig
-    from training.residual import ResidualConfig
     from twin.params import SystemParams
 
 # The keys of the shared horizon record each section takes in a scenario's [nav.<section>] table and
@@ -184,9 +186,6 @@ def section_dict(section: str, cfg: Any) -> dict[str, Any]:
 
 def _horizon_overrides(section: str, table: dict[str, Any], where: str) -> dict[str, Any]:
     """Pop the horizon keys out of a section's override table: ``{Horizon field: checked value}``."""
-    from nav.scenario import ScenarioError
-    from ttutil.overrides import OverrideError, check_override
-
     out: dict[str, Any] = {}
     for key, fld in HORIZON_KEYS.get(section, {}).items():
         if key in table:
@@ -203,8 +202,6 @@ def _horizon_overrides(section: str, table: dict[str, Any], where: str) -> dict[
 def _override(default: Any, overrides: dict[str, Any], section: str, where: str) -> Any:
     """dataclasses.replace with every value checked by type and range first
     (:func:`ttutil.overrides.apply_overrides`); a :class:`ScenarioError` line names the bad field."""
-    from ttutil.overrides import OverrideError, apply_overrides
-
     try:
         return apply_overrides(default, overrides, f"nav.{section}", where)
     except OverrideError as exc:
@@ -213,11 +210,6 @@ def _override(default: Any, overrides: dict[str, Any], section: str, where: str)
 
 def section_defaults() -> dict[str, Any]:
     """Each [nav.<section>]'s default config record."""
-    from nav.mpc import MPCConfig
-    from nav.perception import PerceptionConfig
-    from nav.planner import PlannerConfig
-    from training.residual import ResidualConfig
-
     return {
         "loop": LoopConfig(),
         "mpc": MPCConfig(),
@@ -243,8 +235,6 @@ def check_overrides(nav: dict[str, Any], where: str) -> None:
 
 def _horizon(base: Horizon, changes: dict[str, Any], section: str, where: str) -> Horizon:
     """``base`` with ``changes``; a bad combination is a :class:`ScenarioError` line."""
-    from nav.scenario import ScenarioError
-
     try:
         return base.replace(**changes)
     except ValueError as exc:
@@ -253,8 +243,6 @@ def _horizon(base: Horizon, changes: dict[str, Any], section: str, where: str) -
 
 def model_binding(model_dir: str | os.PathLike) -> tuple[int, float]:
     """``(n_f, dt_s)`` of a nominal-model checkpoint, from its ``model.json`` (no weights loaded)."""
-    from training.checkpoint import CheckpointError, read_checkpoint_info
-
     spec = read_checkpoint_info(model_dir)["spec"]
     try:
         return int(spec["n_f"]), float(spec["dt_s"])
@@ -275,11 +263,6 @@ def resolve_config(
     """Every component's config for this scenario: defaults, then the scenario's [nav] overrides,
     then the shared paper parameters derived (see the module docstring). ``model_n_f`` /
     ``model_dt_s``: the model the stack predicts with; None = read from ``model_dir``'s checkpoint."""
-    from nav.mpc import MPCConfig
-    from nav.perception import PerceptionConfig
-    from nav.planner import PlannerConfig
-    from training.residual import ResidualConfig
-
     where = scenario.source or scenario.name
     ov = {k: dict(v) for k, v in scenario.nav.items()}
     ov_mpc, ov_res = ov.setdefault("mpc", {}), ov.setdefault("residual", {})

@@ -6,6 +6,9 @@ from __future__ import annotations
 import runpy
 import sys
 
+from twin.catalog import LISTS as TWIN_LISTS
+from twin.catalog import Entry, format_entries
+
 # subcommand -> package whose __main__ it runs, and what it does (for --help)
 PARTS: dict[str, tuple[str, str]] = {
     "twin": ("twin", "the digital twin: info, view, list, serve, new-trailer, check-trailer, render"),
@@ -34,9 +37,9 @@ def _usage() -> str:
     )
 
 
-def _conditions():
+def _conditions() -> list[Entry]:
+    # lazy: experiments.config imports the twin's config (and MuJoCo); the other lists need neither
     from experiments.config import CONDITIONS
-    from twin.catalog import Entry
 
     return [
         Entry(
@@ -62,9 +65,6 @@ def list_main(args: list[str]) -> int:
     if what not in LISTS:
         print(f"trailer-twin list: unknown list {what!r} (one of: {', '.join(LISTS)})", file=sys.stderr)
         return 2
-    from twin.catalog import LISTS as TWIN_LISTS
-    from twin.catalog import format_entries
-
     entries = _conditions() if what == "conditions" else TWIN_LISTS[what]()
     print(format_entries(entries), end="")
     return 0

@@ -11,8 +11,18 @@ import argparse
 import sys
 from pathlib import Path
 
+from datagen.config import DatagenConfig, RandomisationConfig
+from experiments.config import EvalConfig, FigureEight, TurnCourse
+from nav.config import LoopConfig
+from nav.mpc.config import MPCConfig
+from nav.perception.config import PerceptionConfig
+from nav.planner.config import PlannerConfig
+from training.residual import ResidualConfig
+from training.train import TrainConfig
 from ttutil.atomic import replace_into_place, temp_path_beside
 from ttutil.paramtable import render_section
+from twin.config import NoiseConfig, PushConfig, TwinConfig
+from twin.paper import Horizon
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "parameters.md"
 
@@ -30,17 +40,6 @@ are `nav.config.HORIZON_KEYS` (`[nav.mpc]` `N`, `n_c`; `[nav.residual]` `horizon
 
 def sections() -> list[tuple[str, type, str]]:
     """``(title, config class, one-line intro)`` in the order of the file."""
-    from datagen.config import DatagenConfig, RandomisationConfig
-    from experiments.config import EvalConfig, FigureEight, TurnCourse
-    from nav.config import LoopConfig
-    from nav.mpc.config import MPCConfig
-    from nav.perception.config import PerceptionConfig
-    from nav.planner.config import PlannerConfig
-    from training.residual import ResidualConfig
-    from training.train import TrainConfig
-    from twin.config import NoiseConfig, PushConfig, TwinConfig
-    from twin.paper import Horizon
-
     return [
         ("Shared horizon", Horizon, "the record the MPC, residual, training and evaluation configs hold"),
         ("Twin", TwinConfig, "one simulated robot"),

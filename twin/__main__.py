@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 from typing import NoReturn
@@ -17,14 +16,11 @@ from typing import NoReturn
 from ttutil.helpfmt import DefaultsHelpFormatter
 from ttutil.plugins import COMMANDS, PluginUnavailable, load
 from twin import TERRAINS, TRAILERS
-from twin import names as tn
 from twin.catalog import LISTS, format_entries
 from twin.errors import TwinConfigError
-from twin.params import params_from_model
-from twin.trailers import not_a_trailer
 
-# The modules that import MuJoCo (about 1 s) or build on it are imported inside the commands that
-# need them, so `list`, `--help` and the one-line errors stay quick.
+# The commands that import MuJoCo (about 1 s) or build on it live in twin.commands, imported once a
+# command needs it, so `list`, `--help` and the one-line errors stay quick.
 
 
 class _OneLineParser(argparse.ArgumentParser):
@@ -116,41 +112,6 @@ def _triple(text: str) -> tuple[float, float, float]:
     return vals  # type: ignore[return-value]
 
 
-def info(trailer: str, payload_kg: float, payload_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> dict:
-    """SystemParams as a dict, plus the payload position and ``static_loads_n`` (each trailer wheel/foot
-    and "hitch", N, at rest on a flat floor)."""
-    from twin.compose import compile_model, static_loads_n  # lazy: MuJoCo
-    from twin.config import TwinConfig
-
-    cfg = TwinConfig(trailer=trailer, payload_kg=float(payload_kg), payload_position_m=payload_position_m, lidar=False)
-    m, ids = compile_model(cfg)
-    out = params_from_model(m, trailer, cfg.control_dt_s).to_dict()
-    out["payload_position_m"] = list(cfg.payload_position_m)
-    out["rated_payload_kg"] = tn.numeric(m, tn.TRAILER + tn.RATED_PAYLOAD)
-    out["static_loads_n"] = static_loads_n(m, ids)
-    return out
-
-
-def view(trailer: str, payload_kg: float, terrain: str) -> int:
-    from twin.config import TwinConfig  # lazy: MuJoCo
-
-    cfg = TwinConfig(trailer=trailer, payload_kg=payload_kg, terrain=terrain, lidar=False)  # validates first
-    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) and sys.platform.startswith("linux"):
-        print(
-            "twin view: no display (DISPLAY/WAYLAND_DISPLAY unset); the viewer needs one. "
-            "Use 'python -m twin info' headless.",
-            file=sys.stderr,
-        )
-        return 2
-    import mujoco.viewer  # lazy: MuJoCo and its viewer (GLFW)
-
-    from twin.sim import Twin
-
-    tw = Twin(cfg)
-    mujoco.viewer.launch(tw.model, tw.data)
-    return 0
-
-
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "serve":
@@ -159,17 +120,20 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd == "list":
         print(format_entries(LISTS[args.what]()), end="")
         return 0
+    # lazy: MuJoCo and the model's builders (module note)
+    from twin import commands
+
     try:
         if args.cmd == "info":
-            print(json.dumps(info(args.trailer, args.payload, args.payload_position), indent=2))
+            print(json.dumps(commands.info(args.trailer, args.payload, args.payload_position), indent=2))
             return 0
         if args.cmd == "new-trailer":
-            return new_trailer(args.name, args.like, args.dir)
+            return commands.new_trailer(args.name, args.like, args.dir)
         if args.cmd == "check-trailer":
-            return check_trailer(args.name, args.payload, args.out, not args.no_course, args.quiet)
+            return commands.check_trailer(args.name, args.payload, args.out, not args.no_course, args.quiet)
         if args.cmd == "render":
-            return render(args.name, args.out, args.payload, args.size)
-        return view(args.trailer, args.payload, args.terrain)
+            return commands.render(args.name, args.out, args.payload, args.size)
+        return commands.view(args.trailer, args.payload, args.terrain)
     except TwinConfigError as e:
         print(f"twin {args.cmd}: {e}", file=sys.stderr)
         return 2
@@ -183,46 +147,6 @@ def serve(argv: list[str]) -> int:
         print(f"twin serve: {exc}", file=sys.stderr)
         return 2
     return int(serve_main(argv))
-
-
-def _known(name: str) -> None:
-    if name not in TRAILERS:
-        why = not_a_trailer(name)  # a folder of that name that does not parse as a trailer says why
-        raise TwinConfigError(why or f"unknown trailer {name!r} (one of: {', '.join(TRAILERS)})")
-
-
-def new_trailer(name: str, like: str, dest: Path | None) -> int:
-    from twin.newtrailer import found_by_default, hint_env  # lazy: MuJoCo (it compiles the new trailer)
-    from twin.newtrailer import new_trailer as write
-
-    folder = write(name, like, dest)
-    print(f"twin new-trailer: wrote {folder}/ ({name}.xml from {like}, README.md with the parameters to source)")
-    if not found_by_default(folder):
-        print(f"twin new-trailer: the commands find it after: {hint_env(folder)}")
-    print(f"twin new-trailer: next: edit {folder / (name + '.xml')}, then python -m twin check-trailer {name}")
-    return 0
-
-
-def check_trailer(name: str, payload_kg: float | None, out: Path | None, course: bool, quiet: bool) -> int:
-    from twin.config import TwinConfig  # lazy: MuJoCo
-    from twin.trailercheck import check_trailer as run
-    from twin.trailercheck import verdict
-
-    _known(name)
-    if payload_kg is not None:
-        TwinConfig(trailer=name, payload_kg=payload_kg, lidar=False)  # the rating and bounds, one line
-    ok, line = verdict(name, run(name, payload_kg=payload_kg, out_dir=out, course=course, quiet=quiet))
-    print(line)
-    return 0 if ok else 1
-
-
-def render(name: str, out: Path, payload_kg: float, size: tuple[int, int]) -> int:
-    from twin.render import render_png  # lazy: MuJoCo and its renderer
-
-    _known(name)
-    path = render_png(name, out, payload_kg=payload_kg, width=size[0], height=size[1])
-    print(f"twin render: wrote {path} ({size[0]}x{size[1]})")
-    return 0
 
 
 if __name__ == "__main__":

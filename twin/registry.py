@@ -22,15 +22,13 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Generic, TypeVar
+from typing import Any, Generic, TypeVar
 
 from twin.config import TwinConfig
 from twin.errors import TwinConfigError
 from twin.scenario import Scenario, load_scenario, shipped_scenarios_dir
+from twin.sim import Twin
 from twin.trailers import FILES
-
-if TYPE_CHECKING:
-    from twin.sim import Twin
 
 C = TypeVar("C")
 
@@ -100,8 +98,6 @@ def _trailer_config(name: str, path: Path) -> TwinConfig:
 
 
 def _twin(cfg: TwinConfig) -> Twin:
-    from twin.sim import Twin  # lazy: the simulator imports MuJoCo
-
     return Twin(cfg)
 
 

@@ -15,6 +15,9 @@ import numpy as np
 
 from ttutil.atomic import temp_path_beside
 from twin import names as tn
+from twin.castors import settle_at_rest
+from twin.compose import compile_model
+from twin.config import TwinConfig
 from twin.errors import TwinConfigError
 
 BACKENDS = ("egl", "osmesa")
@@ -58,11 +61,6 @@ def render_png(
     """Render and write ``out`` (PNG, written beside it and renamed into place); returns ``out``."""
     import mujoco
     from matplotlib.image import imsave
-
-    # lazy: MuJoCo (and the model) only when a picture is drawn; `twin render --help` needs neither
-    from twin.castors import settle_at_rest
-    from twin.compose import compile_model
-    from twin.config import TwinConfig
 
     out = Path(out)
     if out.suffix.lower() != ".png":

@@ -32,6 +32,7 @@ from ttutil import schema
 from ttutil.fields import param, spec_of
 from ttutil.resources import data_dir
 from twin import TERRAINS, TRAILERS
+from twin.compose import compile_model
 from twin.config import (
     NUMBER_ABS_MAX,
     BoxObstacle,
@@ -174,8 +175,6 @@ class Scenario:
         (:func:`twin.compose.check_payload_position`; compiles the model when it is off the mount)."""
         if tuple(self.payload_position_m) == (0.0, 0.0, 0.0):
             return
-        from twin.compose import compile_model  # lazy: compiling imports MuJoCo
-
         try:
             compile_model(self.twin_config(lidar=False))
         except TwinConfigError as exc:
