@@ -31,6 +31,7 @@ from pathlib import Path
 
 from datagen.config import DatagenConfig
 from datagen.generate import generate_dataset, pool_startup_s
+from datagen.ray_backend import import_ray, init_local_ray
 from ttutil.words import counted
 
 # the paper-scale set's 40 trajectories (trailers, payloads, terrains, seed: what `make datagen` writes),
@@ -156,8 +157,6 @@ def _one_line(backend: str, exc: BaseException) -> str:
 
 def _start_ray(stack: contextlib.ExitStack, cfg: DatagenConfig, tmp: Path, cpus: int) -> float:
     """A local Ray instance for the runs (unless one is up), its workers warmed; returns start-up s."""
-    from datagen.ray_backend import import_ray, init_local_ray
-
     ray = import_ray(local=True)
     t0 = time.perf_counter()
     if not ray.is_initialized():

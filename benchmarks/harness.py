@@ -260,10 +260,8 @@ class BenchContext:
 
 
 def _datagen_section(ctx: BenchContext) -> Any:
-    from benchmarks.datagen_bench import run_datagen_bench  # lazy, like every section's module (_lazy)
-
     out = ctx.datagen_out()
-    wall = run_datagen_bench(out=out)
+    wall = _lazy("benchmarks.datagen_bench", "run_datagen_bench", out=out)()
     ctx.paper_dataset = out
     return wall
 

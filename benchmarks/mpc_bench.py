@@ -21,7 +21,11 @@ import numpy as np
 from nav.mpc.config import MPCConfig
 from nav.mpc.reference import path_window, terminal_state
 from nav.mpc.solver import MPC, MPCSolution
-from twin.params import SystemParams
+from training.casadi_model import nominal_casadi, residual_casadi
+from training.checkpoint import load_nominal
+from training.paths import shipped_model_dir
+from training.residual import OnlineResidual
+from twin.params import SystemParams, system_params
 from twin.state import INPUT_DIM, IX, IY, STATE_DIM
 
 BENCH_TRAILER = "platform_trolley"
@@ -38,12 +42,6 @@ def shipped_mpc(
 ) -> tuple[MPC, np.ndarray]:
     """(MPC on the shipped nominal model + the residual MLP, random residual weights (seeded)).
     ``glue``: the MPC's (None: ``TRAILER_TWIN_MPC``); ``M``: obstacle slots (None: MPCConfig's)."""
-    from training.casadi_model import nominal_casadi, residual_casadi
-    from training.checkpoint import load_nominal
-    from training.paths import shipped_model_dir
-    from training.residual import OnlineResidual
-    from twin.params import system_params
-
     model = load_nominal(model_dir or shipped_model_dir())
     params = params or system_params(BENCH_TRAILER)
     cfg = cfg or MPCConfig(horizon=MPCConfig().horizon.replace(n_f=int(model.n_f), dt_s=float(model.dt_s)))

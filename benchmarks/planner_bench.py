@@ -11,7 +11,7 @@ from nav.perception.grid import OccupancyGrid
 from nav.planner.config import PlannerConfig
 from nav.planner.hybrid_astar import HybridAStar
 from nav.planner.path import trailer_goal_to_vehicle_goal
-from twin.params import SystemParams
+from twin.params import SystemParams, system_params
 
 
 def bench_course(seed: int, resolution_m: float = 0.1) -> tuple[OccupancyGrid, np.ndarray, np.ndarray]:
@@ -65,8 +65,6 @@ def run_astar_bench(
     """Median (and p90, max) plan time in ms over the courses; one warm-up plan first. Each timed
     plan makes its map's set-up afresh (``HybridAStar.forget_maps``)."""
     if params is None:
-        from twin.params import system_params  # type: ignore[attr-defined]
-
         params = system_params("platform_trolley")
     planner = HybridAStar(params, cfg)
     times, ok, lengths, expansions = [], 0, [], []
@@ -142,8 +140,6 @@ def run_map_bench(
     on the first ``baseline_seeds`` of each for the cost per expansion before and after (search-loop
     time / expansions, same problems, same process) and whether the paths are the same."""
     if params is None:
-        from twin.params import system_params  # type: ignore[attr-defined]
-
         params = system_params("platform_trolley")
     fast, slow = HybridAStar(params, cfg), HybridAStar(params, cfg)
     slow.core = "python"

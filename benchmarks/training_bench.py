@@ -15,7 +15,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from datagen.config import TRAINING_PAYLOAD_MAX_KG, DatagenConfig
+from datagen.generate import generate_dataset
+from datagen.rollout import generate_trajectory
+from training.checkpoint import load_nominal
+from training.data import load_dataset
+from training.paths import shipped_model_dir
 from training.residual import OnlineResidual, ResidualConfig
+from training.train import TrainConfig, train_nominal
 
 RESIDUAL_TRAILER = "platform_trolley"
 
@@ -29,15 +36,9 @@ def run_train_bench(data_path: str | os.PathLike | None = None) -> dict:
     generation is not part of the figure). Includes loading, windowing, training with early
     stopping and test evaluation. Target <= 180 s on the 2-core machine.
     """
-    from training.data import load_dataset
-    from training.train import TrainConfig, train_nominal
-
     with tempfile.TemporaryDirectory(prefix="train_bench_") as tmp:
         made = None
         if data_path is None:
-            from datagen.config import DatagenConfig
-            from datagen.generate import generate_dataset
-
             t0 = time.perf_counter()
             data_path = generate_dataset(DatagenConfig(), Path(tmp) / "rollouts.h5", workers=2, progress=False)
             made = time.perf_counter() - t0
@@ -55,9 +56,6 @@ def run_train_bench(data_path: str | os.PathLike | None = None) -> dict:
 
 def residual_trajectory(steps: int, seed: int = 0):
     """One twin trajectory of ``steps`` ticks from datagen (the teleoperator's excitation)."""
-    from datagen.config import TRAINING_PAYLOAD_MAX_KG, DatagenConfig
-    from datagen.rollout import generate_trajectory
-
     # the heaviest training payload: the residual has work to do
     cfg = DatagenConfig(
         trajectories=1, steps=steps, trailers=(RESIDUAL_TRAILER,), payloads_kg=(TRAINING_PAYLOAD_MAX_KG,), seed=seed
@@ -82,9 +80,6 @@ def run_residual_bench(
     timed ticks), so the numbers are those of a residual fed real data. One torch thread (as in
     the nav loop).
     """
-    from training.checkpoint import load_nominal
-    from training.paths import shipped_model_dir
-
     model = load_nominal(Path(model_dir) if model_dir is not None else shipped_model_dir())
     tr = residual_trajectory(warmup + ticks, seed)
     n = min(len(tr), warmup + ticks)

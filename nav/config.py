@@ -33,17 +33,16 @@ import os
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from nav.mpc import MPCConfig
-from nav.perception import PerceptionConfig
-from nav.planner import PlannerConfig
-from training.checkpoint import CheckpointError, read_checkpoint_info
-from training.residual import ResidualConfig
 from ttutil.fields import param
 from ttutil.overrides import OverrideError, apply_overrides, check_override
 from twin.paper import PAPER_HORIZON, Horizon
 from twin.scenario import Scenario, ScenarioError
 
 if TYPE_CHECKING:
+    from nav.mpc import MPCConfig
+    from nav.perception import PerceptionConfig
+    from nav.planner import PlannerConfig
+    from training.residual import ResidualConfig
     from twin.params import SystemParams
 
 # The keys of the shared horizon record each section takes in a scenario's [nav.<section>] table and
@@ -210,6 +209,9 @@ def _override(default: Any, overrides: dict[str, Any], section: str, where: str)
 
 def section_defaults() -> dict[str, Any]:
     """Each [nav.<section>]'s default config record."""
+    # lazy: nav.mpc imports CasADi and training.residual torch (seconds); nav run checks a scenario first
+    from nav.components import MPCConfig, PerceptionConfig, PlannerConfig, ResidualConfig
+
     return {
         "loop": LoopConfig(),
         "mpc": MPCConfig(),
@@ -243,6 +245,9 @@ def _horizon(base: Horizon, changes: dict[str, Any], section: str, where: str) -
 
 def model_binding(model_dir: str | os.PathLike) -> tuple[int, float]:
     """``(n_f, dt_s)`` of a nominal-model checkpoint, from its ``model.json`` (no weights loaded)."""
+    # lazy: torch (seconds)
+    from nav.components import CheckpointError, read_checkpoint_info
+
     spec = read_checkpoint_info(model_dir)["spec"]
     try:
         return int(spec["n_f"]), float(spec["dt_s"])
@@ -263,6 +268,9 @@ def resolve_config(
     """Every component's config for this scenario: defaults, then the scenario's [nav] overrides,
     then the shared paper parameters derived (see the module docstring). ``model_n_f`` /
     ``model_dt_s``: the model the stack predicts with; None = read from ``model_dir``'s checkpoint."""
+    # lazy: nav.mpc imports CasADi and training.residual torch (seconds); nav run checks a scenario first
+    from nav.components import MPCConfig, PerceptionConfig, PlannerConfig, ResidualConfig
+
     where = scenario.source or scenario.name
     ov = {k: dict(v) for k, v in scenario.nav.items()}
     ov_mpc, ov_res = ov.setdefault("mpc", {}), ov.setdefault("residual", {})

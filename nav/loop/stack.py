@@ -117,12 +117,16 @@ class NavStack:
         # lazy: torch and CasADi take seconds to import; nav run checks its inputs before
         import torch
 
-        from nav.mpc import MPC
-        from nav.perception import Perception
-        from nav.planner import HybridAStar
-        from training.casadi_model import nominal_casadi, residual_casadi
-        from training.checkpoint import load_nominal
-        from training.residual import OnlineResidual, Weighting
+        from nav.components import (  # lazy: CasADi and torch, as above
+            MPC,
+            HybridAStar,
+            OnlineResidual,
+            Perception,
+            Weighting,
+            load_nominal,
+            nominal_casadi,
+            residual_casadi,
+        )
 
         torch.set_num_threads(1)  # the residual's small MLP is fastest single-threaded
         self.params = params
