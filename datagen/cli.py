@@ -188,10 +188,8 @@ def _main(argv: list[str]) -> int:
     except _UsageError as exc:
         return _fail(str(exc))
     # lazy: h5py and the rollouts' simulator, not needed for --help or a usage error
-    from .generate import generate_dataset
-    from .io import check_writable
-    from .ray_backend import RayBackendError
-    from .rollout import check_twin_configs
+    from .generate import check_twin_configs, check_writable, generate_dataset
+    from .ray_backend import RayBackendError  # lazy: as above (and Ray itself only on --backend ray)
 
     try:
         cfg = _build_config(args, _given_flags(argv))

@@ -29,6 +29,7 @@ from ttutil.words import counted
 from .config import TRAINING_PAYLOAD_MAX_KG, DatagenConfig
 from .coverage import CoverageAccumulator, format_coverage
 from .io import DatasetWriter, check_writable
+from .ray_backend import iter_results_ray, ray_session
 from .rollout import TrajectoryResult, check_twin_configs, generate_trajectory, json_safe
 from .schedule import dispatch_block, dispatch_order
 from .worker import worker_init, worker_run
@@ -186,8 +187,6 @@ def generate_dataset(
         )
     with contextlib.ExitStack() as stack:
         if backend == "ray":
-            from .ray_backend import iter_results_ray, ray_session
-
             # before our signal handlers: ray.init installs its own, which ours then shadow
             ray = stack.enter_context(ray_session(workers, ray_address))
 

@@ -34,19 +34,21 @@ import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal, NoReturn
+from typing import Any, Literal, NoReturn
 
 import numpy as np
 
+from datagen.io import Dataset, DatasetError, Trajectory, TrajectoryMeta, check_writable, read_dataset, write_dataset
 from ros2wire import msgs as R
-
-if TYPE_CHECKING:
-    from datagen.io import TrajectoryMeta
 from ros2wire.mcap_read import BagMessage, McapImportError, bag_channels, bag_metadata, iter_bag
 from ttutil.errors import one_line_reason
 from ttutil.helpfmt import DefaultsHelpFormatter
+from ttutil.shutdown import Interrupted, graceful_shutdown
 from ttutil.words import counted
 from twin import TRAILERS, paper
+from twin.config import FRICTION_MAX, check_payload_kg
+from twin.errors import TwinConfigError
+from twin.params import system_params
 from twin.state import IDELTA, INPUT_DIM, IOMEGA, IPSI, IV, IX, IY, IZETA, STATE_DIM
 
 REQUIRED_KEYS: tuple[str, ...] = ("odom", "imu", "joint_states", "cmd")
@@ -281,10 +283,6 @@ class BagOptions:
 
 def check_flag_values(opts: BagOptions) -> None:
     """Refuse flag values that are not physical, before any bag is read (one line each)."""
-    from twin import TRAILERS
-    from twin.config import FRICTION_MAX, check_payload_kg
-    from twin.errors import TwinConfigError
-
     if opts.trailer is not None and opts.trailer not in TRAILERS:
         raise McapImportError(f"--trailer: unknown trailer {opts.trailer!r}; valid: {', '.join(TRAILERS)}")
     if opts.payload is not None:
@@ -331,8 +329,6 @@ def _params_from(meta: dict[str, str], opts: BagOptions, path) -> dict[str, Any]
             raise McapImportError(f"{opts.params_json}: params JSON is not an object")
         flag = f"--params-json {opts.params_json}"
     if opts.trailer:
-        from twin.params import system_params  # only when asked: builds the model from the MJCF
-
         if params and str(params.get("trailer")) != opts.trailer:
             raise _contradiction(path, "trailer", params.get("trailer"), "--trailer", opts.trailer)
         if not params:
@@ -388,8 +384,6 @@ def _bag_or_flag(info: dict[str, Any], args, path, key: str, typ: type) -> Any:
 def trajectory_meta(meta: dict[str, str], opts: BagOptions, path) -> tuple[TrajectoryMeta, dict[str, Any]]:
     """What the bag was run with (:class:`datagen.io.TrajectoryMeta`, checked like a dataset's) and the
     provenance attributes (``source_*``)."""
-    from datagen.io import DatasetError, TrajectoryMeta  # lazy, like every datagen.io use here: h5py
-
     check_flag_values(opts)
     params = _params_from(meta, opts, path)
     try:
@@ -429,8 +423,6 @@ def trajectory_attrs(meta: dict[str, str], opts: BagOptions, path) -> dict[str, 
 
 def import_bag(path: str | Path, opts: BagOptions, topics: dict[str, str]):
     """One bag -> ``datagen.io.Trajectory`` (id from the file name)."""
-    from datagen.io import Trajectory
-
     meta = bag_metadata(path)
     attrs = trajectory_attrs(meta, opts, path)
     streams = read_streams(path, topics, (opts.hitch_joint, opts.steer_joint))
@@ -528,8 +520,6 @@ def import_mcap(
     overwrite: bool = False,
 ) -> Path:
     """Every bag -> one schema-v1 dataset at ``out_path`` (``topic_map``: ``--topics`` remaps)."""
-    from datagen.io import Dataset, check_writable, write_dataset
-
     check_flag_values(opts)
     out = check_writable(out_path, overwrite)
     topics = parse_topics(topic_map)
@@ -558,9 +548,6 @@ def import_mcap(
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from datagen.io import DatasetError
-    from ttutil.shutdown import Interrupted, graceful_shutdown
-
     args = build_parser().parse_args(list(argv) if argv is not None else None)
     try:
         with graceful_shutdown():
@@ -571,7 +558,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (McapImportError, DatasetError, OSError, ValueError) as exc:  # ValueError: TwinConfigError
         print(f"import-mcap: error: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}", file=sys.stderr)
         return 2
-    from datagen.io import read_dataset
 
     ds = read_dataset(out)
     steps = sum(len(t) for t in ds.trajectories)

@@ -31,6 +31,8 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
+from twin.names import ASSETS_DIR
+
 from .config import DatagenConfig
 from .rollout import TrajectoryResult, generate_trajectory
 from .schedule import dispatch_block, dispatch_order
@@ -146,8 +148,6 @@ def environment_fingerprint() -> str:
     depends on: equal fingerprints, equal trajectories."""
     import mujoco
     import numpy as np
-
-    from twin.names import ASSETS_DIR
 
     h = hashlib.sha256(f"mujoco {mujoco.__version__} numpy {np.__version__}".encode())
     roots = [Path(__file__).resolve().parents[1] / pkg for pkg in _FINGERPRINT_PACKAGES]

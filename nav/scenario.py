@@ -17,6 +17,14 @@ import numpy as np
 from nav.config import NAV_SECTIONS, check_overrides
 from ros2wire.robot import robot_topics
 from twin.config import CircleObstacle
+from twin.geometry import (
+    rectangle_corners,
+    state_from_vehicle_pose,
+    trailer_footprint,
+    vehicle_footprint,
+    vehicle_pose_from_trailer_pose,
+)
+from twin.params import system_params
 from twin.scenario import Goal, Pose2D, Scenario, ScenarioError
 from twin.scenario import load_scenario as _load_world
 from twin.scenario import parse_scenario as _parse_world
@@ -102,8 +110,6 @@ def _polygons_overlap(a: np.ndarray, b: np.ndarray) -> bool:
 
 def footprint_hits(sc: Scenario, polygons: list[np.ndarray]) -> int | None:
     """Index of the first static obstacle any of the polygons overlaps, or None."""
-    from twin.geometry import rectangle_corners
-
     for i, ob in enumerate(sc.obstacles):
         for poly in polygons:
             if isinstance(ob, CircleObstacle):
@@ -119,16 +125,7 @@ def footprint_hits(sc: Scenario, polygons: list[np.ndarray]) -> int | None:
 def check_scenario_geometry(sc: Scenario, params=None) -> None:
     """Refuse a start whose vehicle/trailer footprint overlaps a static obstacle, and a goal whose
     trailer footprint does (the trailer straight behind the vehicle, as the twin starts it)."""
-    from twin.geometry import (
-        state_from_vehicle_pose,
-        trailer_footprint,
-        vehicle_footprint,
-        vehicle_pose_from_trailer_pose,
-    )
-
     if params is None:
-        from twin.params import system_params
-
         params = system_params(sc.trailer, sc.payload_kg)
     where = sc.source or sc.name
     s0 = state_from_vehicle_pose(

@@ -6,22 +6,17 @@ from nav.io.clock import Clock, SimClock, WallClock
 from nav.io.recorders import FanoutRecorder, NullRecorder, RecordingIO
 from nav.io.types import Command, GroundTruth, Observation, PlanInfo, Recorder, RobotIO, RobotLost, Scan
 
+# name -> the module that defines it, imported when the name is first asked for
+_LAZY = {"TwinIO": "nav.io.twin_io", "ReplayIO": "nav.io.replay", "ReplayFinished": "nav.io.replay"}
+
 
 def __getattr__(name: str) -> type:
     # Lazy: importing nav.io must not import the simulator (twin.sim, for TwinIO) nor the dataset
     # reader (h5py, for ReplayIO); each backend is loaded when it is first asked for.
-    if name == "TwinIO":
-        from nav.io.twin_io import TwinIO
+    if name in _LAZY:
+        import importlib
 
-        return TwinIO
-    if name == "ReplayIO":
-        from nav.io.replay import ReplayIO
-
-        return ReplayIO
-    if name == "ReplayFinished":
-        from nav.io.replay import ReplayFinished
-
-        return ReplayFinished
+        return getattr(importlib.import_module(_LAZY[name]), name)
     raise AttributeError(f"module 'nav.io' has no attribute {name!r}")
 
 

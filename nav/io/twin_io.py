@@ -14,6 +14,8 @@ import numpy as np
 
 from nav.io.clock import SimClock
 from nav.io.types import Command, GroundTruth, Observation, Scan
+from twin.obstacles import WaypointPath
+from twin.sim import Twin  # the one place nav reaches the simulator
 from twin.state import wrap_angle
 
 
@@ -50,9 +52,6 @@ class TwinIO:
     """:class:`nav.io.types.RobotIO` backed by :class:`twin.sim.Twin` (lock-step)."""
 
     def __init__(self, twin_config) -> None:
-        from twin.obstacles import WaypointPath  # the walkers' true motion (ground truth for recordings)
-        from twin.sim import Twin  # the one place nav reaches the simulator
-
         self.config = twin_config
         self.twin = Twin(twin_config)
         self._walkers = [(WaypointPath(o), float(o.r)) for o in getattr(twin_config, "dynamic", ())]

@@ -207,7 +207,7 @@ class MPCConfig:
 
     def lambda_e(self, s_e: float) -> list[float]:
         """eq. 8 for k = 0..N-1 at this config's n_c (training.residual.lambda_schedule, the one copy)."""
-        from training.residual import lambda_schedule
+        from training.residual import lambda_schedule  # lazy: torch; nav.mpc does not need it otherwise
 
         return [float(v) for v in lambda_schedule(s_e, self.n_c, self.N)]
 

@@ -30,9 +30,9 @@ RRD_NAME = "run.rrd"
 def __getattr__(name: str):
     # Lazy: importing rerun costs ~0.5 s and is only needed with --rerun / replay.
     if name == "RerunRecorder":
-        from nav.recording.rerun_recorder import RerunRecorder
+        import importlib
 
-        return RerunRecorder
+        return importlib.import_module("nav.recording.rerun_recorder").RerunRecorder
     raise AttributeError(f"module 'nav.recording' has no attribute {name!r}")
 
 
@@ -55,7 +55,7 @@ def open_recorders(
         t0 = time.time_ns() if t0_ns is None else int(t0_ns)
         recs.append(McapRecorder(out / MCAP_NAME, params, run_info=run_info, t0_ns=t0))
     if rerun or spawn:
-        from nav.recording.rerun_recorder import RerunRecorder
+        from nav.recording.rerun_recorder import RerunRecorder  # lazy: Rerun (~0.5 s), only with --rerun
 
         recs.append(
             RerunRecorder(
