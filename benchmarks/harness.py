@@ -152,35 +152,6 @@ def _dds(raw: Any) -> dict:
     return out
 
 
-def measure_tick(
-    scenario_path: str = TICK_SCENARIO, model_dir: str = "models/nominal", time_limit_s: float = TICK_TIME_LIMIT_S
-) -> dict:
-    """Perception + residual update + MPC per 10 Hz tick over a closed-loop run (``timing_ms.stack``)."""
-    # lazy, like every section's module (_lazy): the loop imports the simulator, the recorders and
-    # the stack, which a run with --only and another component must not wait for
-    from nav.loop import run_scenario
-    from nav.scenario import load_scenario
-
-    sc = load_scenario(scenario_path)
-    sc = dataclasses.replace(sc, time_limit_s=min(sc.time_limit_s, time_limit_s))
-    with tempfile.TemporaryDirectory(prefix="bench_tick_") as d:
-        res = run_scenario(sc, d, model_dir, residual=True, rerun=False)
-    timing = res.get("timing_ms", {})
-    stack = timing.get("stack") or timing.get("tick")
-    if not stack:
-        raise KeyError("result.json has no timing_ms.stack")
-    tick = timing.get("tick") or stack
-    return {
-        "median": _num(stack["median"]),
-        "p99": _num(stack["p99"]),
-        "loop_tick_p99": _num(tick["p99"]),
-        "scenario": sc.name,
-        "ticks": res.get("ticks"),
-        "mpc_ms": res.get("mpc_ms"),
-        "timing_ms": timing,
-    }
-
-
 def _run(component: str, fn: Callable[[], Any], convert: Callable[[Any], Any], raw_out: dict, log) -> Any:
     t0 = time.perf_counter()
     try:
@@ -304,7 +275,7 @@ SECTIONS: tuple[Section, ...] = (
     Section(
         "tick",
         "tick_ms",
-        lambda c: measure_tick(model_dir=c.model_dir),
+        lambda c: _lazy("benchmarks.tick_bench", "measure_tick", model_dir=c.model_dir)(),
         lambda r: {
             **_stats(r, ("median", "p99"), ("tick_ms",)),
             **({"loop_tick_p99": _num(r["loop_tick_p99"])} if isinstance(r, dict) and "loop_tick_p99" in r else {}),

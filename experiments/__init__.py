@@ -11,7 +11,7 @@ __all__ = ["CONDITIONS", "EvalConfig", "reduced_config", "run_evaluation"]
 
 def __getattr__(name: str):
     if name == "run_evaluation":  # lazy: the runner loads torch, MuJoCo and CasADi (seconds)
-        from .runner import run_evaluation
+        import importlib
 
-        return run_evaluation
+        return importlib.import_module("experiments.runner").run_evaluation
     raise AttributeError(name)

@@ -97,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     # --report-only and a bad argument answer without them
     from training.checkpoint import CheckpointError
 
-    from .runner import run_evaluation
+    from .runner import run_evaluation  # lazy: as above
 
     try:
         with graceful_shutdown():

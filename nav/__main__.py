@@ -302,13 +302,12 @@ def _load_model(model: Path) -> None:
 
 def _run_twin(sc: Scenario, out: Path, model: Path, args: RunOptions) -> int:
     """``--robot twin``: the loop in lock-step with the twin in this process."""
-    from nav.loop import run_scenario  # lazy: the loop (module note)
-    from nav.scenario import ScenarioError  # lazy: the simulator (module note)
+    from nav import loop, scenario  # lazy: the loop and the simulator (module note)
     from training.checkpoint import CheckpointError  # lazy: torch (already loaded by _load_model)
 
     started = time.time()
     try:
-        res = run_scenario(
+        res = loop.run_scenario(
             sc,
             out,
             model_dir=model,
@@ -317,7 +316,8 @@ def _run_twin(sc: Scenario, out: Path, model: Path, args: RunOptions) -> int:
             progress=not args.quiet,
             summary=True,
         )
-    except (ScenarioError, CheckpointError, OutputPathError) as exc:  # a bad [nav.*] override, another robot's model
+    # a bad [nav.*] override, another robot's model
+    except (scenario.ScenarioError, CheckpointError, OutputPathError) as exc:
         print(f"nav: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except Exception as exc:

@@ -31,6 +31,7 @@ import dataclasses
 import json
 import os
 from dataclasses import dataclass, field
+from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
 from ttutil.fields import param
@@ -207,17 +208,23 @@ def _override(default: Any, overrides: dict[str, Any], section: str, where: str)
         raise ScenarioError(str(exc)) from None
 
 
+def _components() -> ModuleType:
+    """:mod:`nav.components`: the section records and the checkpoint reader, imported on first use."""
+    # lazy: nav.mpc imports CasADi and training torch (seconds); nav run checks a scenario first
+    from nav import components
+
+    return components
+
+
 def section_defaults() -> dict[str, Any]:
     """Each [nav.<section>]'s default config record."""
-    # lazy: nav.mpc imports CasADi and training.residual torch (seconds); nav run checks a scenario first
-    from nav.components import MPCConfig, PerceptionConfig, PlannerConfig, ResidualConfig
-
+    c = _components()
     return {
         "loop": LoopConfig(),
-        "mpc": MPCConfig(),
-        "planner": PlannerConfig(),
-        "perception": PerceptionConfig(),
-        "residual": ResidualConfig(),
+        "mpc": c.MPCConfig(),
+        "planner": c.PlannerConfig(),
+        "perception": c.PerceptionConfig(),
+        "residual": c.ResidualConfig(),
     }
 
 
@@ -245,14 +252,12 @@ def _horizon(base: Horizon, changes: dict[str, Any], section: str, where: str) -
 
 def model_binding(model_dir: str | os.PathLike) -> tuple[int, float]:
     """``(n_f, dt_s)`` of a nominal-model checkpoint, from its ``model.json`` (no weights loaded)."""
-    # lazy: torch (seconds)
-    from nav.components import CheckpointError, read_checkpoint_info
-
-    spec = read_checkpoint_info(model_dir)["spec"]
+    c = _components()
+    spec = c.read_checkpoint_info(model_dir)["spec"]
     try:
         return int(spec["n_f"]), float(spec["dt_s"])
     except (KeyError, TypeError, ValueError):
-        raise CheckpointError(f"{model_dir}: model.json spec needs n_f and dt_s") from None
+        raise c.CheckpointError(f"{model_dir}: model.json spec needs n_f and dt_s") from None
 
 
 def resolve_config(
@@ -268,9 +273,6 @@ def resolve_config(
     """Every component's config for this scenario: defaults, then the scenario's [nav] overrides,
     then the shared paper parameters derived (see the module docstring). ``model_n_f`` /
     ``model_dt_s``: the model the stack predicts with; None = read from ``model_dir``'s checkpoint."""
-    # lazy: nav.mpc imports CasADi and training.residual torch (seconds); nav run checks a scenario first
-    from nav.components import MPCConfig, PerceptionConfig, PlannerConfig, ResidualConfig
-
     where = scenario.source or scenario.name
     ov = {k: dict(v) for k, v in scenario.nav.items()}
     ov_mpc, ov_res = ov.setdefault("mpc", {}), ov.setdefault("residual", {})
@@ -304,16 +306,17 @@ def resolve_config(
     ov_mpc["horizon"] = ov_res["horizon"] = horizon
     if not residual:
         ov_res = {**ov_res, "steps_per_update": 0}  # residual off: never trains, still reports sigma_f
+    defaults = section_defaults()
     return RunConfig(
         scenario=scenario.to_dict(),
         model_dir=str(model_dir),
         residual=bool(residual),
         rerun=bool(rerun),
-        loop=_override(LoopConfig(), ov.get("loop", {}), "loop", where),
-        mpc=_override(MPCConfig(), ov_mpc, "mpc", where),
-        planner=_override(PlannerConfig(), ov.get("planner", {}), "planner", where),
-        perception=_override(PerceptionConfig(), ov.get("perception", {}), "perception", where),
-        residual_cfg=_override(ResidualConfig(), ov_res, "residual", where),
+        loop=_override(defaults["loop"], ov.get("loop", {}), "loop", where),
+        mpc=_override(defaults["mpc"], ov_mpc, "mpc", where),
+        planner=_override(defaults["planner"], ov.get("planner", {}), "planner", where),
+        perception=_override(defaults["perception"], ov.get("perception", {}), "perception", where),
+        residual_cfg=_override(defaults["residual"], ov_res, "residual", where),
         params=params.to_dict() if params is not None else {},
     )
 

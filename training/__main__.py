@@ -130,8 +130,7 @@ def _evaluate(a: EvalOptions) -> int:
 
 def _train(a: TrainOptions) -> int:
     # lazy: torch
-    from training.pipeline import run_training
-    from training.train import TrainConfig
+    from training.pipeline import TrainConfig, run_training
 
     kw: dict[str, Any] = {"loss": a.loss, "n_f": a.n_f, "horizon": a.horizon, "seed": a.seed, "threads": a.threads}
     if a.epochs is not None:

@@ -51,14 +51,13 @@ def terrains() -> list[Entry]:
 def scenarios() -> list[Entry]:
     """Every shipped scenario (``scenarios/*.toml``), parsed and validated as ``nav run`` would."""
     # lazy: the scenario reader imports the twin's config (and MuJoCo); `list trailers` needs neither
-    from twin.registry import SCENARIOS
-    from twin.scenario import ScenarioError
+    from twin import registry, scenario
 
     out = []
-    for name in SCENARIOS:
+    for name in registry.SCENARIOS:
         try:
-            sc = SCENARIOS.config(name)
-        except ScenarioError as exc:
+            sc = registry.SCENARIOS.config(name)
+        except scenario.ScenarioError as exc:
             out.append(Entry(name, f"(unreadable: {exc})"))
             continue
         out.append(Entry(name, sc.description or "(no description)", f"{sc.trailer}, {sc.payload_kg:g} kg"))

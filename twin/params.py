@@ -120,13 +120,12 @@ def system_params(
     twin.errors.TwinConfigError (one line listing valid values) on an unknown trailer or a negative payload.
     """
     # lazy: SystemParams stays import-light (twin.geometry, the planner); compiling imports MuJoCo
-    from twin.compose import compile_model
-    from twin.config import PHYSICS_DT_S, TwinConfig
+    from twin import compose, config
 
     if physics_dt_s is None:
-        physics_dt_s = PHYSICS_DT_S
-    cfg = TwinConfig(
+        physics_dt_s = config.PHYSICS_DT_S
+    cfg = config.TwinConfig(
         trailer=trailer, payload_kg=float(payload_kg), control_dt_s=control_dt_s, physics_dt_s=physics_dt_s, lidar=False
     )
-    m, _ = compile_model(cfg)
+    m, _ = compose.compile_model(cfg)
     return params_from_model(m, trailer, control_dt_s)
