@@ -15,7 +15,7 @@ from typing import Any
 from twin import TERRAINS, TRAILERS, paper
 from twin.config import FRICTION_MAX, check_payload_kg
 from twin.errors import TwinConfigError
-from twin.names import rated_payload_kg
+from twin.trailers import rated_payload_kg
 
 from .excitation import ExcitationConfig
 

@@ -31,9 +31,11 @@ import dataclasses
 import json
 import os
 from dataclasses import dataclass, field
+from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
 from ttutil.fields import param
+from ttutil.overrides import OverrideError, apply_overrides, check_override
 from twin.paper import PAPER_HORIZON, Horizon
 from twin.scenario import Scenario, ScenarioError
 
@@ -184,9 +186,6 @@ def section_dict(section: str, cfg: Any) -> dict[str, Any]:
 
 def _horizon_overrides(section: str, table: dict[str, Any], where: str) -> dict[str, Any]:
     """Pop the horizon keys out of a section's override table: ``{Horizon field: checked value}``."""
-    from nav.scenario import ScenarioError
-    from ttutil.overrides import OverrideError, check_override
-
     out: dict[str, Any] = {}
     for key, fld in HORIZON_KEYS.get(section, {}).items():
         if key in table:
@@ -203,27 +202,29 @@ def _horizon_overrides(section: str, table: dict[str, Any], where: str) -> dict[
 def _override(default: Any, overrides: dict[str, Any], section: str, where: str) -> Any:
     """dataclasses.replace with every value checked by type and range first
     (:func:`ttutil.overrides.apply_overrides`); a :class:`ScenarioError` line names the bad field."""
-    from ttutil.overrides import OverrideError, apply_overrides
-
     try:
         return apply_overrides(default, overrides, f"nav.{section}", where)
     except OverrideError as exc:
         raise ScenarioError(str(exc)) from None
 
 
+def _components() -> ModuleType:
+    """:mod:`nav.components`: the section records and the checkpoint reader, imported on first use."""
+    # lazy: nav.mpc imports CasADi and training torch (seconds); nav run checks a scenario first
+    from nav import components
+
+    return components
+
+
 def section_defaults() -> dict[str, Any]:
     """Each [nav.<section>]'s default config record."""
-    from nav.mpc import MPCConfig
-    from nav.perception import PerceptionConfig
-    from nav.planner import PlannerConfig
-    from training.residual import ResidualConfig
-
+    c = _components()
     return {
         "loop": LoopConfig(),
-        "mpc": MPCConfig(),
-        "planner": PlannerConfig(),
-        "perception": PerceptionConfig(),
-        "residual": ResidualConfig(),
+        "mpc": c.MPCConfig(),
+        "planner": c.PlannerConfig(),
+        "perception": c.PerceptionConfig(),
+        "residual": c.ResidualConfig(),
     }
 
 
@@ -243,8 +244,6 @@ def check_overrides(nav: dict[str, Any], where: str) -> None:
 
 def _horizon(base: Horizon, changes: dict[str, Any], section: str, where: str) -> Horizon:
     """``base`` with ``changes``; a bad combination is a :class:`ScenarioError` line."""
-    from nav.scenario import ScenarioError
-
     try:
         return base.replace(**changes)
     except ValueError as exc:
@@ -253,13 +252,12 @@ def _horizon(base: Horizon, changes: dict[str, Any], section: str, where: str) -
 
 def model_binding(model_dir: str | os.PathLike) -> tuple[int, float]:
     """``(n_f, dt_s)`` of a nominal-model checkpoint, from its ``model.json`` (no weights loaded)."""
-    from training.checkpoint import CheckpointError, read_checkpoint_info
-
-    spec = read_checkpoint_info(model_dir)["spec"]
+    c = _components()
+    spec = c.read_checkpoint_info(model_dir)["spec"]
     try:
         return int(spec["n_f"]), float(spec["dt_s"])
     except (KeyError, TypeError, ValueError):
-        raise CheckpointError(f"{model_dir}: model.json spec needs n_f and dt_s") from None
+        raise c.CheckpointError(f"{model_dir}: model.json spec needs n_f and dt_s") from None
 
 
 def resolve_config(
@@ -275,11 +273,6 @@ def resolve_config(
     """Every component's config for this scenario: defaults, then the scenario's [nav] overrides,
     then the shared paper parameters derived (see the module docstring). ``model_n_f`` /
     ``model_dt_s``: the model the stack predicts with; None = read from ``model_dir``'s checkpoint."""
-    from nav.mpc import MPCConfig
-    from nav.perception import PerceptionConfig
-    from nav.planner import PlannerConfig
-    from training.residual import ResidualConfig
-
     where = scenario.source or scenario.name
     ov = {k: dict(v) for k, v in scenario.nav.items()}
     ov_mpc, ov_res = ov.setdefault("mpc", {}), ov.setdefault("residual", {})
@@ -313,16 +306,17 @@ def resolve_config(
     ov_mpc["horizon"] = ov_res["horizon"] = horizon
     if not residual:
         ov_res = {**ov_res, "steps_per_update": 0}  # residual off: never trains, still reports sigma_f
+    defaults = section_defaults()
     return RunConfig(
         scenario=scenario.to_dict(),
         model_dir=str(model_dir),
         residual=bool(residual),
         rerun=bool(rerun),
-        loop=_override(LoopConfig(), ov.get("loop", {}), "loop", where),
-        mpc=_override(MPCConfig(), ov_mpc, "mpc", where),
-        planner=_override(PlannerConfig(), ov.get("planner", {}), "planner", where),
-        perception=_override(PerceptionConfig(), ov.get("perception", {}), "perception", where),
-        residual_cfg=_override(ResidualConfig(), ov_res, "residual", where),
+        loop=_override(defaults["loop"], ov.get("loop", {}), "loop", where),
+        mpc=_override(defaults["mpc"], ov_mpc, "mpc", where),
+        planner=_override(defaults["planner"], ov.get("planner", {}), "planner", where),
+        perception=_override(defaults["perception"], ov.get("perception", {}), "perception", where),
+        residual_cfg=_override(defaults["residual"], ov_res, "residual", where),
         params=params.to_dict() if params is not None else {},
     )
 

@@ -26,7 +26,8 @@ def _rows(out: str) -> dict[str, str]:
 
 
 def test_list_trailers_shows_each_readme_title_and_mjcf_rating():
-    from twin.names import ASSETS_DIR, rated_payload_kg
+    from twin.names import ASSETS_DIR
+    from twin.trailers import rated_payload_kg
 
     r = _cli("trailer_twin", "list", "trailers")
     assert r.returncode == 0 and r.stderr == "", r.stderr

@@ -194,7 +194,7 @@ def mutate_scenario(rng: random.Random) -> dict:
 
 def test_fuzz_scenarios_as_data() -> None:
     from nav.scenario import ScenarioError, check_scenario_geometry, parse_scenario
-    from twin.names import rated_payload_kg
+    from twin.trailers import rated_payload_kg
 
     rng = random.Random(SEED)
     accepted = refused = 0

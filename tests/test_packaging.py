@@ -174,7 +174,7 @@ def test_wheel_carries_a_new_trailer_folder(tmp_path: Path) -> None:
     assert {"twin/mjcf/yard_cart/yard_cart.xml", "twin/mjcf/yard_cart/README.md"} <= names
     site = tmp_path / "site"
     zipfile.ZipFile(whl).extractall(site)
-    code = "import twin, twin.names; print(twin.TRAILERS, twin.names.trailer_file('yard_cart'))"
+    code = "import twin, twin.trailers; print(twin.TRAILERS, twin.trailers.trailer_file('yard_cart'))"
     proc = subprocess.run(
         [sys.executable, "-c", code], cwd=tmp_path, env={**env, "PYTHONPATH": str(site)}, capture_output=True, text=True
     )

@@ -225,8 +225,8 @@ def test_twin_stops_instead_of_letting_mujoco_reset_its_clock() -> None:
 def test_heaviest_allowed_payload_still_simulates(trailer: str) -> None:
     """At its rating (the luggage cart's is the heaviest, the trolley's the heaviest per kg of trailer)."""
     from twin.config import PAYLOAD_MAX_KG, TwinConfig
-    from twin.names import rated_payload_kg
     from twin.sim import Twin
+    from twin.trailers import rated_payload_kg
 
     rated = rated_payload_kg(trailer)
     assert rated <= PAYLOAD_MAX_KG

@@ -263,7 +263,7 @@ def test_bad_payload_position_is_one_line_naming_the_field(tmp_path, value, need
 
 
 def test_payload_above_the_trailers_rating_is_refused_naming_both(tmp_path):
-    from twin.names import rated_payload_kg
+    from twin.trailers import rated_payload_kg
 
     rated = rated_payload_kg("suitcase")
     base = GOOD.replace('trailer = "platform_trolley"', 'trailer = "suitcase"')

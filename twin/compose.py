@@ -21,6 +21,7 @@ from twin.errors import TwinConfigError
 from twin.gap import apply_payload_gap, apply_to_spec
 from twin.slider import SlidingFeet, sliding_feet
 from twin.terrain import write_bumpy_terrain
+from twin.trailers import trailer_file
 
 
 def _load(path) -> mujoco.MjSpec:
@@ -33,7 +34,7 @@ def build_spec(cfg: TwinConfig) -> mujoco.MjSpec:
     scene.modelname = f"twin_{cfg.trailer}_{cfg.terrain}"
     scene.option.timestep = cfg.physics_dt_s
     scene.attach(_load(tn.VEHICLE_FILE), prefix=tn.VEHICLE, frame=scene.worldbody.add_frame())
-    scene.attach(_load(tn.trailer_file(cfg.trailer)), prefix=tn.TRAILER, site=scene.site(tn.HITCH_SITE))
+    scene.attach(_load(trailer_file(cfg.trailer)), prefix=tn.TRAILER, site=scene.site(tn.HITCH_SITE))
     scene.attach(_load(tn.PAYLOAD_FILE), prefix=tn.PAYLOAD, site=scene.site(tn.PAYLOAD_MOUNT_SITE))
     _add_static_obstacles(scene, cfg.obstacles)
     _add_dynamic_obstacles(scene, cfg.dynamic)

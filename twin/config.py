@@ -12,10 +12,10 @@ from twin import TERRAINS, TRAILERS, paper
 from twin.errors import TwinConfigError
 from twin.gap import GapConfig
 from twin.latency import ErrorSources
-from twin.names import rated_payload_kg
+from twin.trailers import rated_payload_kg
 
 # Physical plausibility bounds (refused at validation, one line naming the value):
-# - payload: each trailer's own rating (<numeric rated_payload_kg> in its MJCF, twin.names.rated_payload_kg)
+# - payload: each trailer's own rating (<numeric rated_payload_kg> in its MJCF, twin.trailers.rated_payload_kg)
 #   is enforced; PAYLOAD_MAX_KG bounds every trailer, also where none is named (datasets, bags). Far
 #   beyond it, the 43.6 kg HUNTER SE could not tow the load at floor friction, and the mass ratio to
 #   the 0.4 kg steering knuckles makes MuJoCo's solve singular: at 1e12 kg it warns thousands of

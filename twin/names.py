@@ -6,7 +6,6 @@ An installed package carries them as package data (``twin/mjcf``, see :mod:`ttut
 
 from __future__ import annotations
 
-import functools
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -20,13 +19,6 @@ ASSETS_DIR: Path = data_dir("twin", "mjcf", "assets/mjcf", "hunter_se/hunter_se.
 VEHICLE_FILE = ASSETS_DIR / "hunter_se" / "hunter_se.xml"
 PAYLOAD_FILE = ASSETS_DIR / "payload" / "barbell_plate.xml"
 SCENE_FILES = {"flat": ASSETS_DIR / "scenes" / "flat.xml", "bumpy": ASSETS_DIR / "scenes" / "bumpy.xml"}
-
-
-def trailer_file(trailer: str) -> Path:
-    """The trailer's MJCF: found by :mod:`twin.trailers` (the shipped assets or ``$TRAILER_TWIN_TRAILERS``)."""
-    from twin.trailers import FILES  # lazy: twin.trailers imports this module (ASSETS_DIR)
-
-    return FILES.get(trailer, ASSETS_DIR / trailer / f"{trailer}.xml")
 
 
 # attachment prefixes
@@ -106,19 +98,6 @@ GROUP_ROBOT_GROUND_CONTACT = 4
 # contype / conaffinity bits
 BIT_GROUND = 1
 BIT_BODY = 2
-
-
-@functools.cache
-def rated_payload_kg(trailer: str) -> float:
-    """The trailer's rated payload (kg): ``<numeric name="rated_payload_kg">`` of its MJCF, read from
-    the file without compiling it. Raises KeyError when the trailer's MJCF has none."""
-    import xml.etree.ElementTree as ET
-
-    path = trailer_file(trailer)
-    for el in ET.parse(path).getroot().iter("numeric"):
-        if el.get("name") == RATED_PAYLOAD:
-            return float(str(el.get("data", "")).split()[0])
-    raise KeyError(f"{path}: no <numeric name={RATED_PAYLOAD!r}> (every trailer states its rated payload)")
 
 
 def numeric(m: mujoco.MjModel, name: str, default: float | None = None) -> float:

@@ -22,7 +22,7 @@ from twin.compose import compile_model, static_loads_n
 from twin.config import TwinConfig
 from twin.errors import TwinConfigError
 from twin.params import params_from_model
-from twin.trailers import ENV, NAME_RE, search_dirs
+from twin.trailers import ENV, NAME_RE, search_dirs, trailer_file
 from twin.tyre import castor_tyres
 
 SOURCE_SLOT = "TODO: source"
@@ -38,7 +38,7 @@ def check_new_name(name: str, like: str, dest: Path) -> Path:
     if like not in TRAILERS:
         raise TwinConfigError(f"unknown template --like {like!r} (one of: {', '.join(TRAILERS)})")
     if name in TRAILERS:
-        raise TwinConfigError(f"trailer {name!r} exists: {tn.trailer_file(name).parent}")
+        raise TwinConfigError(f"trailer {name!r} exists: {trailer_file(name).parent}")
     if not dest.is_dir():
         raise TwinConfigError(f"--dir {dest}: not a folder")
     if (dest / name).exists():
@@ -112,7 +112,7 @@ def readme(name: str, like: str) -> str:
         gname = m.geom(gid).name.removeprefix(tn.TRAILER)
         if gid not in w.tyre_geoms:
             row(f"foot / skid `{gname}`", f"size {' '.join(_fmt(v) for v in m.geom_size[gid])} m", f"geom `{gname}`")
-    for el in ET.parse(tn.trailer_file(like)).getroot().iter("numeric"):
+    for el in ET.parse(trailer_file(like)).getroot().iter("numeric"):
         row(f"`{el.get('name')}`", str(el.get("data")), "`<numeric>`")
     loads = static_loads_n(m, ids)
     load_text = ", ".join(f"{k} {v:.1f}" for k, v in loads.items())
@@ -142,7 +142,7 @@ def new_trailer(name: str, like: str = DEFAULT_TEMPLATE, dest: Path | None = Non
     input, with nothing written."""
     dest = tn.ASSETS_DIR if dest is None else Path(dest)
     final = check_new_name(name, like, dest)
-    text = adapted_mjcf(tn.trailer_file(like).read_text(encoding="utf-8"), name, like)
+    text = adapted_mjcf(trailer_file(like).read_text(encoding="utf-8"), name, like)
     try:
         ET.fromstring(text)
     except ET.ParseError as exc:

@@ -35,10 +35,10 @@ from twin import names as tn
 from twin.castors import settle_at_rest
 from twin.compose import compile_model
 from twin.config import NoiseConfig, TwinConfig
-from twin.names import rated_payload_kg
 from twin.sim import Twin
 from twin.state import IPSI, IZETA
 from twin.statics import static_load_problems
+from twin.trailers import rated_payload_kg
 
 COURSE = "ci_short"
 # (seconds, speed m/s, central steering rad): straight, left, right, straight, reverse, stop

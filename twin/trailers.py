@@ -9,12 +9,13 @@ Reads the XML only (no MuJoCo import), once per process: ``twin.TRAILERS`` is co
 
 from __future__ import annotations
 
+import functools
 import os
 import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from twin.names import ASSETS_DIR
+from twin.names import ASSETS_DIR, RATED_PAYLOAD
 
 ENV = "TRAILER_TWIN_TRAILERS"
 TOW_BAR = "tow_bar"  # the top body every trailer MJCF attaches by (twin.compose)
@@ -70,3 +71,19 @@ def discover(dirs: list[Path] | None = None) -> dict[str, Path]:
 
 
 FILES: dict[str, Path] = discover()
+
+
+def trailer_file(trailer: str) -> Path:
+    """The trailer's MJCF: a found folder (:data:`FILES`), else where the shipped assets would hold it."""
+    return FILES.get(trailer, ASSETS_DIR / trailer / f"{trailer}.xml")
+
+
+@functools.cache
+def rated_payload_kg(trailer: str) -> float:
+    """The trailer's rated payload (kg): ``<numeric name="rated_payload_kg">`` of its MJCF, read from
+    the file without compiling it. Raises KeyError when the trailer's MJCF has none."""
+    path = trailer_file(trailer)
+    for el in ET.parse(path).getroot().iter("numeric"):
+        if el.get("name") == RATED_PAYLOAD:
+            return float(str(el.get("data", "")).split()[0])
+    raise KeyError(f"{path}: no <numeric name={RATED_PAYLOAD!r}> (every trailer states its rated payload)")

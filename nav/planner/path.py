@@ -6,8 +6,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from twin.geometry import vehicle_pose_from_trailer_pose
+from twin.geometry import state_from_vehicle_pose, vehicle_pose_from_trailer_pose
 from twin.params import SystemParams
+from twin.state import IZETA
 
 
 @dataclass(frozen=True)
@@ -59,9 +60,6 @@ class Path:
     @property
     def states(self) -> np.ndarray:
         """(K, 5) states along the path (omega_zeta = 0), trailer straight if vehicle-only."""
-        from twin.geometry import state_from_vehicle_pose
-        from twin.state import IZETA
-
         s = state_from_vehicle_pose(self.poses)
         if self.trailer_yaw_rad is not None:
             s[:, IZETA] = self.trailer_yaw_rad
