@@ -26,7 +26,7 @@
     <!-- tyre vertical (radial) stiffness and damping of every wheel, castor or fixed (twin/supports.py; README.md
          "Tyre vertical stiffness"): 200 mm solid-rubber castor / fixed wheel -->
     <numeric name="tyre_vertical_stiffness_n_m" data="350000"/>
-    <numeric name="tyre_vertical_damping_n_s_m" data="1000"/>
+    <numeric name="tyre_vertical_damping_n_s_m" data="4000"/>
   </custom>
   <default>
     <default class="dolly">
