@@ -13,7 +13,8 @@ segment is tracked at a time, its reference ending (speed 0) at the cusp. When t
 within ``cusp_tolerance_m`` of the segment's end and the measured speed is below ``stop_speed_m_s``,
 the next segment (the other direction) becomes the reference. A reverse segment's reference is the
 trailer's axle along the planned trailer yaw at the planner's reverse speed (nav.mpc: it leads when
-backing up); yielding to walkers applies to forward segments only. If the hitch angle passes the
+backing up); yielding to walkers applies to either direction (the trailer leads on a reverse
+segment, nav.loop.yielding). If the hitch angle passes the
 planner's own limit while reversing (it grows when backing up), the reverse segment is dropped: a
 forward straightening run (the hitch decays along it), then a new plan from there.
 """
@@ -84,6 +85,7 @@ class PathManager:
         self.yielding = False  # this tick's reference waits for a crossing walker
         self._was_yielding = False
         self.n_straighten = 0  # straightening manoeuvres driven
+        self.n_failures_yielding = 0  # failed searches delivered while waiting for a walker (not counted)
         self.plan_ms: list[float] = []  # per delivered search
         self.expansions: list[int] = []
 
@@ -248,7 +250,11 @@ class PathManager:
                 )
             self.n_plans += 1
         else:
-            self.failures += 1
+            # a search that failed while the train stood waiting for a walker is no evidence of an
+            # unreachable goal: the map round walkers is still changing (their traces on it clear
+            # as the LiDAR sees through them), so it does not count towards no_path
+            self.failures += 0 if self._was_yielding else 1
+            self.n_failures_yielding += int(self._was_yielding)
             self.last_failure = out.failure
         return step
 
@@ -278,10 +284,11 @@ class PathManager:
         cruise = self.reverse_speed_m_s if rev else lc.cruise_speed_m_s
         stop = None
         self.yielding = False
-        if movers is not None and len(movers) and params is not None and not rev:
+        if movers is not None and len(movers) and params is not None:
             from nav.loop.yielding import train_extent_m, yield_stop_m
 
-            stop = yield_stop_m(self.tracker, self.s0_m, movers, train_extent_m(params), lc.cruise_speed_m_s, lc)
+            ext = train_extent_m(params, self.direction)
+            stop = yield_stop_m(self.tracker, self.s0_m, movers, ext, cruise, lc)
             if stop is not None and not self._was_yielding:
                 self.request_replan()  # a walker will cross the path: look for a way behind it
             self.yielding = stop is not None

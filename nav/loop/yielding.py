@@ -10,6 +10,10 @@ rear of the trailer, along the path) would occupy it at cruise speed. If the two
 time margin), the reference is capped short of the stretch: the MPC brakes and waits, then goes
 once the walker has passed. Walkers moving along the path (head-on, overtaking) are left to the
 MPC's avoidance and to replanning; waiting for them would not help.
+
+The same holds on a reverse segment (a rigid-axle trailer backing up): the path's arc length then
+runs the way the train moves, the trailer leads (``train_extent_m(params, -1)``) and the speed is
+the reverse segment's.
 """
 
 from __future__ import annotations
@@ -19,13 +23,14 @@ import math
 import numpy as np
 
 
-def train_extent_m(params) -> tuple[float, float, float]:
-    """(ahead, behind, half_width): front bumper ahead of the rear axle, trailer rear behind it
-    (trailer straight), and the half width of the wider body (m), from SystemParams."""
-    ahead = float(params.vehicle_length_m - params.vehicle_rear_overhang_m)
-    behind = float(params.l_fh_m + params.l_hr_m + 0.5 * params.trailer_length_m)
+def train_extent_m(params, direction: int = 1) -> tuple[float, float, float]:
+    """(ahead, behind, half_width) along the direction of travel: forward (``direction`` 1) the front
+    bumper ahead of the rear axle and the trailer rear behind it (trailer straight); backing up (-1)
+    the trailer leads, so the two swap. Half width of the wider body (m). From SystemParams."""
+    front = float(params.vehicle_length_m - params.vehicle_rear_overhang_m)
+    rear = float(params.l_fh_m + params.l_hr_m + 0.5 * params.trailer_length_m)
     half = 0.5 * max(float(params.vehicle_width_m), float(params.trailer_width_m))
-    return ahead, behind, half
+    return (front, rear, half) if direction >= 0 else (rear, front, half)
 
 
 def yield_stop_m(
