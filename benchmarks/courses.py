@@ -25,10 +25,10 @@ MODEL = REPO / "models" / "nominal"
 
 # (scenario file stem, trailer override or None)
 COURSES: tuple[tuple[str, str | None], ...] = (
-    ("nav_dolly_corner", None),
+    ("course_dolly_corner", None),
     ("course_dolly_uturn_hall", None),
     ("course_dolly_slalom", None),
-    ("course_dolly_cross", None),
+    ("nav_cross_dolly", None),
     ("course_cart_head_on_hall", None),
     ("ci_short", "long_cart"),
 )
@@ -39,13 +39,17 @@ LONG_CART_SHIFT_M = 2.5 - 1.82
 
 
 def make_long_cart(root: Path) -> str:
-    """Write ``root/long_cart/`` (``twin new-trailer long_cart --like luggage_cart --dir root``, then the
-    lengths moved back by ``LONG_CART_SHIFT_M``), point ``TRAILER_TWIN_TRAILERS`` at it; its name."""
-    from twin.__main__ import main as twin_main
+    """Write ``root/long_cart/`` (``python -m twin new-trailer long_cart --like luggage_cart --dir root`` in a
+    child process, then the lengths moved back by ``LONG_CART_SHIFT_M``) and put ``root`` on
+    ``$TRAILER_TWIN_TRAILERS``; its name. Must run before this process imports ``twin`` (the trailer
+    registry is read at import)."""
+    import subprocess
 
+    if "twin" in sys.modules:
+        raise RuntimeError("make_long_cart: call it before twin is imported (twin.TRAILERS is read at import)")
     if not (root / "long_cart").is_dir():
-        if twin_main(["new-trailer", "long_cart", "--like", "luggage_cart", "--dir", str(root)]) != 0:
-            raise RuntimeError("twin new-trailer long_cart failed")
+        cmd = [sys.executable, "-m", "twin", "new-trailer", "long_cart", "--like", "luggage_cart", "--dir", str(root)]
+        subprocess.run(cmd, check=True, capture_output=True, cwd=REPO)
         xml = root / "long_cart" / "long_cart.xml"
         text = xml.read_text()
         d = LONG_CART_SHIFT_M
@@ -68,7 +72,8 @@ def make_long_cart(root: Path) -> str:
                 raise RuntimeError(f"long_cart: {a!r} not in the luggage cart's MJCF any more")
             text = text.replace(a, b)
         xml.write_text(text)
-    os.environ["TRAILER_TWIN_TRAILERS"] = str(root)
+    old = os.environ.get("TRAILER_TWIN_TRAILERS")
+    os.environ["TRAILER_TWIN_TRAILERS"] = os.pathsep.join([*([old] if old else []), str(root)])
     return "long_cart"
 
 
@@ -158,12 +163,14 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix="long_trailers_"))
+    if any(tr == "long_cart" for c, tr in COURSES if not only or c in only):
+        make_long_cart(tmp)  # before the first twin import
     rows: list[dict] = []
     try:
         for stem, trailer in COURSES:
             if only and stem not in only:
                 continue
-            tr = make_long_cart(tmp) if trailer == "long_cart" else trailer
+            tr = trailer
             for err in errs:
                 for seed in seeds:
                     tag = f"{stem}{'_' + tr if tr else ''}_{'on' if err else 'off'}_s{seed}"
