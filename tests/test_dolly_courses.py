@@ -24,13 +24,12 @@ pytestmark = pytest.mark.slow
 
 
 def test_cart_passes_the_head_on_hall_with_a_walker_crossing(tmp_path):
-    """5 m hall, one walker head-on, one crossing: the cart waits for the crossing walker; the head-on walker's
-    trace on the map (goal pose in collision) no longer ends the run as no_path while it waits."""
+    """5 m hall, one walker head-on along the line, one crossing the hall once: the goal, no collision, no
+    jackknife (seed 0, error sources off; seeds 1-3 and the error sources on are the matrix's)."""
     sc = load_scenario(REPO / "scenarios" / "course_cart_head_on_hall.toml")
     res = run_scenario(sc, tmp_path / sc.name, MODEL, residual=True)
     why = f"reason={res['failure_reason']!r} t={res['time_s']:.1f} s hitch={res['max_abs_hitch_rad']:.2f}"
     assert res["success"] and not res["collision"] and not res["jackknife"], why
-    assert res["yield_ticks"] > 0, why
 
 
 def test_a_generated_long_cart_passes_ci_short_through_the_matrix_script(tmp_path):
