@@ -20,6 +20,18 @@ class PlannerConfig:
     trailer_curvature_factor: float = 0.8  # tow with 80% of the vehicle's max curvature: MPC keeps
     #                                        steering authority and the hitch stays off its limit
     hitch_limit_fraction: float = 0.8  # planned |theta| <= 0.8 hitch_limit_rad (kinematic trailer)
+    # Hitch-angle bins of the closed set's key (over [-theta_max, theta_max]); None: from the trailer
+    # (nav.planner.lattice: 1 up to a 2 m pivot, the trolley and the cart; 3 for a 2.5 m axle). With
+    # more than one, a cell reached first with the trailer swung out does not close it for a pose with
+    # the trailer straight behind, which a long trailer needs (its hitch angle is remembered for ~l_p).
+    hitch_bins: int | None = None
+    # Obstacle heuristic: a step through a lattice cell too narrow to turn the train in (clearance
+    # below the widest circle + safety_margin_m + nav.planner.lattice turn_margin_m, half the
+    # off-tracking of the tightest steady turn) costs 1 + this per metre instead of 1, so the search
+    # heads for passages it can turn through and floods a narrow gap only when there is no other
+    # way (it stays admissible for reachability: nothing is blocked). 0: plain distance. 4: the
+    # 384^2 / 17 % bench maps solve 19 of 20 with a median of ~165 expansions (0: 17, ~350)
+    narrow_passage_cost: float = 4.0
     shot_radius_factor: float = 1.25  # analytic expansion on a slightly wider radius than the lattice:
     #                                   long max-curvature arcs would drive the hitch to its limit
     # --- footprint ---
@@ -115,6 +127,9 @@ class PlannerConfig:
             elif f.name == "goal_lead_in_m":
                 if v is not None and v < 0:
                     raise ValueError(f"PlannerConfig.goal_lead_in_m must be >= 0 or None, got {v}")
+            elif f.name == "hitch_bins":
+                if v is not None and (int(v) != v or v < 1):
+                    raise ValueError(f"PlannerConfig.hitch_bins must be an integer >= 1 or None, got {v}")
             elif f.name in (
                 "yaw_bins",
                 "n_steer",
@@ -143,6 +158,7 @@ class PlannerConfig:
                 "mover_radius0_m",
                 "mover_radius_rate_m_s",
                 "mover_max_detour_m",
+                "narrow_passage_cost",
             ):
                 if v < 0:
                     raise ValueError(f"PlannerConfig.{f.name} must be >= 0, got {v}")
