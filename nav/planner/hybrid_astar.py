@@ -49,7 +49,7 @@ from nav.planner.collision import FootprintChecker
 from nav.planner.config import PlannerConfig
 from nav.planner.dubins import dubins_length_scalar, dubins_path_scalar, sample_dubins
 from nav.planner.heuristic import coarse_free, holonomic_cost_to_go
-from nav.planner.lattice import lattice_for
+from nav.planner.lattice import lattice_for, train_reach_m
 from nav.planner.path import Path
 from nav.planner.trailer import PrimitiveThetaTable, theta_along_arc
 from twin.geometry import trailer_circles, vehicle_circles
@@ -292,6 +292,8 @@ class HybridAStar:
         self.vehicle = vehicle_circles(params, cfg.n_vehicle_circles)
         self.trailer = trailer_circles(params, cfg.n_trailer_circles)
         self.lattice = lattice_for(params, cfg)  # lattice sizes from the trailer's geometry
+        # how far the covering circles reach from the rear axle: every cut of the map round the train
+        self.reach_m = train_reach_m(params, self.vehicle, self.trailer)
         self.kappa_max_vehicle = self.lattice.kappa_vehicle
         self._prims: dict[tuple[bool, bool], _Primitives] = {}
         self._maps: OrderedDict[tuple, tuple[FootprintChecker, dict]] = OrderedDict()  # see _map
@@ -351,6 +353,19 @@ class HybridAStar:
 
     def checker(self, grid: OccupancyGrid) -> FootprintChecker:
         return FootprintChecker(grid, self.params, self.vehicle, self.trailer, self.cfg.safety_margin_m)
+
+    def crop_pad_m(self, grid: OccupancyGrid, margin_m: float) -> float:
+        """How far beyond the rear axles a cut of ``grid`` must reach so that a check with clearance
+        ``margin_m`` reads the same on the cut as on the whole map: outside a cut counts as blocked
+        (nav.planner.collision), so the cut holds every covering circle (``reach_m``), the margin,
+        the lookup slack and one cell for the cut's rounding to cells."""
+        return self.reach_m + max(float(margin_m), 0.0) + grid.lookup_slack_m + grid.resolution_m
+
+    def crop_for(self, grid: OccupancyGrid, xy: np.ndarray, margin_m: float) -> OccupancyGrid:
+        """``grid`` cut to the rear axles ``xy`` (n, 2) and the train round them (``crop_pad_m``)."""
+        pad = self.crop_pad_m(grid, margin_m)
+        lo, hi = xy.min(axis=0) - pad, xy.max(axis=0) + pad
+        return grid.crop(lo[0], lo[1], hi[0], hi[1])
 
     def _map(self, sub: OccupancyGrid) -> tuple[FootprintChecker, dict]:
         """The search's view of a cropped map, made once per map content: its checker (the distance
@@ -469,7 +484,10 @@ class HybridAStar:
         start = _pose(start_pose, "start_pose")
         goal = _pose(goal_pose, "goal_pose")
         zeta0 = start[2] if start_zeta_rad is None else float(start_zeta_rad)
-        margin = cfg.crop_margin_m
+        # the search's box; never less than holds the train at the start and the goal with the
+        # largest clearance any check or cost asks for
+        need = max(cfg.safety_margin_m, cfg.reverse_margin_m, cfg.preferred_clearance_m)
+        margin = max(cfg.crop_margin_m, self.crop_pad_m(grid, need))
         lo, hi = np.minimum(start[:2], goal[:2]) - margin, np.maximum(start[:2], goal[:2]) + margin
         sub = grid.crop(lo[0], lo[1], hi[0], hi[1])
         if sub.occupied.size == 0:
@@ -819,8 +837,7 @@ class HybridAStar:
         poses = np.stack([start[0] + d * c, start[1] + d * s_, np.full(n + 1, start[2])], axis=1)
         theta = theta_along_arc(_wrap(start[2] - float(start_zeta_rad)), 0.0, d, p.l_fh_m, p.l_pivot_m)
         zeta = start[2] - theta
-        lo, hi = poses[:, :2].min(axis=0) - 3.0, poses[:, :2].max(axis=0) + 3.0
-        chk = self.checker(grid.crop(lo[0], lo[1], hi[0], hi[1]))
+        chk = self.checker(self.crop_for(grid, poses[:, :2], 0.0))
         free = chk.vehicle_free(poses[:, 0], poses[:, 1], poses[:, 2], 0.0)
         free &= chk.trailer_free(poses[:, 0], poses[:, 1], poses[:, 2], zeta, 0.0)
         k = int(np.argmin(free)) if not free.all() else len(free)
@@ -841,13 +858,13 @@ class HybridAStar:
     def replan_needed(self, path: Path, grid: OccupancyGrid, from_index: int = 0) -> bool:
         """True when any pose of ``path`` from ``from_index`` on now collides with ``grid`` (vehicle
         circles, and the trailer's along the path when it was planned trailer-aware), using
-        ``replan_margin_m``."""
+        ``replan_margin_m``. Checked on a cut of ``grid`` round the path that holds the train
+        (``crop_for``): the answer is the whole map's."""
         poses = path.poses[from_index:]
         if len(poses) == 0:
             return False
-        lo, hi = poses[:, :2].min(axis=0) - 2.0, poses[:, :2].max(axis=0) + 2.0
-        chk = self.checker(grid.crop(lo[0], lo[1], hi[0], hi[1]))
         m = self.cfg.replan_margin_m
+        chk = self.checker(self.crop_for(grid, poses[:, :2], m))  # the same answer as on the whole map
         bad = ~chk.vehicle_free(poses[:, 0], poses[:, 1], poses[:, 2], m)
         if path.trailer_yaw_rad is not None:
             z = path.trailer_yaw_rad[from_index:]

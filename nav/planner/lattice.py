@@ -20,6 +20,9 @@ read from the MJCF) and ``PlannerConfig``: nothing here is tuned per asset.
   heuristic charges more for cells narrower than that (``PlannerConfig.narrow_passage_cost``), and
   the bench's map generator requires a passage that wide (benchmarks.planner_bench.passable).
 - Closed-set key: the hitch-angle bins (``hitch_bins_for``) grow with the pivot distance.
+- Reach: how far the train's covering circles extend from the rear axle at any hitch angle
+  (``train_reach_m``); every map the planner cuts round a pose or a path to check the train on
+  (``HybridAStar.crop_for``) reaches that far beyond it, as outside a cut counts as blocked.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ import math
 from dataclasses import dataclass
 
 from nav.planner.config import PlannerConfig
+from twin.geometry import CircleCover
 from twin.params import SystemParams
 
 
@@ -57,6 +61,16 @@ def hitch_bins_for(params: SystemParams, cfg: PlannerConfig) -> int:
     the key splits the hitch range once more on each side. 1 (the plain key) for the trolley and
     the cart, 3 for a 2.5-3.9 m pivot."""
     return 2 * int(math.floor(params.l_pivot_m / (4.0 * cfg.xy_resolution_m))) + 1
+
+
+def train_reach_m(params: SystemParams, vehicle: CircleCover, trailer: CircleCover) -> float:
+    """The farthest any covering circle's edge lies from the rear axle, at any hitch angle (m).
+
+    Vehicle circles sit at ``x_f + o e_psi``; trailer circles at ``x_f - l_fh e_psi + (o - l_hr) e_zeta``,
+    at most ``l_fh + |o - l_hr|`` from the rear axle (the hitch straight behind or swung out)."""
+    v = float(max(abs(float(o)) for o in vehicle.offsets_m)) + float(vehicle.radius_m)
+    t = params.l_fh_m + float(max(abs(float(o) - params.l_hr_m) for o in trailer.offsets_m)) + float(trailer.radius_m)
+    return max(v, t)
 
 
 def lattice_for(params: SystemParams, cfg: PlannerConfig) -> Lattice:
