@@ -74,3 +74,37 @@ def test_the_blocked_check_on_its_cut_is_the_whole_maps(trailer):
             assert pl.replan_needed(path, gi, k) == bool(bad.any())
             n_blocked += int(bad.any())
     assert n_blocked > 0  # the boxes did block some of it
+
+
+def _final_straight_m(path, yaw: float) -> float:
+    """Length of the path's last run at the goal yaw (its straight lead-in)."""
+    off = np.abs(path.poses[:, 2] - yaw) > 1e-6
+    k = int(np.flatnonzero(off)[-1]) + 1 if off.any() else 0
+    return float(np.sum(np.hypot(*np.diff(path.poses[k:, :2], axis=0).T)))
+
+
+@pytest.mark.parametrize("start, lead_m", [((0.0, 0.0, 0.0), 0.9), ((5.0, -1.2, 0.3), 3.1)])
+def test_an_obstacle_beside_the_goal_line_leaves_the_trailer_its_lead_in(start, lead_m):
+    """ci_short's planter (1.2 x 0.6 m at (8.0, 1.6)) lies where the dolly's trailer would be, straight on the
+    goal line, a pivot length (3.25 m lead-in) before the goal. From beside the planter the whole lead-in is
+    kept (the trailer, arriving from below, passes it; checked exactly); from the start, where the trailer as
+    the search brings it does not, the part a straight trailer keeps free (~1 m). Either way the trailer
+    arrives aligned: once the lead-in was dropped, and the trailer arrived 15 deg swung out, its centre 0.6 m
+    off its goal."""
+    p = system_params("baggage_dolly")
+    pl = HybridAStar(p)
+    occ = np.zeros((400, 600), dtype=bool)
+    occ[200 + 13 : 200 + 19, 200 + 74 : 200 + 86] = True  # x 7.4-8.6, y 1.3-1.9
+    g = OccupancyGrid((-20.0, -20.0), 0.1, occ)
+    trailer_goal = np.array([11.0, 0.8])
+    goal = (trailer_goal[0] + p.l_fh_m + p.l_hr_m, trailer_goal[1], 0.0)
+    path = pl.plan(g, start, goal, start_zeta_rad=0.0, wall_budget_s=30.0)
+    assert path is not None
+    assert _final_straight_m(path, 0.0) >= lead_m
+    x, y, yaw = path.poses[-1]
+    z = path.trailer_yaw_rad[-1]
+    centre = np.array(
+        [x - p.l_fh_m * np.cos(yaw) - p.l_hr_m * np.cos(z), y - p.l_fh_m * np.sin(yaw) - p.l_hr_m * np.sin(z)]
+    )
+    assert np.linalg.norm(centre - trailer_goal) <= pl.cfg.goal_tolerance_m
+    assert not pl.replan_needed(path, g)

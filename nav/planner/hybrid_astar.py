@@ -66,6 +66,7 @@ def _wrap(a: float) -> float:
 
 # failures that another try (without movers, with reverse) cannot change
 # (the 2D heuristic is the same map search for forward and reverse driving)
+_LEAD_BLOCKED = "lead-in to the goal blocked"  # _finish: the lead-in failed its exact check
 _NO_RETRY = (
     "start and goal lie outside",
     "start (",
@@ -189,6 +190,7 @@ class _Problem:
     zeta0: float  # trailer yaw at the start
     pre_goal: np.ndarray  # (3,) the search's target: the goal less its straight lead-in
     lead: tuple  # (poses (n, 3), distances (n,)) of the lead-in
+    lead_straight_m: float | None  # a shorter lead-in to search with where this one's exact check fails
     trailer_aware: bool
     start_margin: float  # clearance the first start_relax_depth levels need
     r_shot: float  # Dubins radius of the analytic expansion
@@ -461,9 +463,25 @@ class HybridAStar:
         loop (``_search_python``) is its oracle and its fallback."""
         t0 = time.perf_counter()
         self.last_failure, self.last_expansions = "", 0
-        pb = self._problem(grid, start_pose, goal_pose, trailer_aware, start_zeta_rad, wall_budget_s, mv, reverse, t0)
+        args = (grid, start_pose, goal_pose, trailer_aware, start_zeta_rad, wall_budget_s, mv, reverse, t0)
+        pb = self._problem(*args)
         if pb is None:
             return None
+        path = self._run_search(pb)
+        if path is not None or not self.last_failure.startswith(_LEAD_BLOCKED) or pb.lead_straight_m is None:
+            return path
+        # the trailer as the search brought it blocked the lead-in: again with the part of the lead-in
+        # a straight trailer keeps free (lead_straight_m); the expansions of both count
+        spent = self.last_expansions
+        pb2 = self._problem(*args, lead_m=pb.lead_straight_m)  # the same t0: one wall-clock budget
+        if pb2 is None:
+            return None
+        path = self._run_search(pb2)
+        self.last_expansions += spent
+        return None if path is None else replace(path, expansions=path.expansions + spent)
+
+    def _run_search(self, pb: _Problem) -> Path | None:
+        """The search loop on the problem ``pb``: the compiled core where available, else Python."""
         self._t_loop = time.perf_counter()
         self.last_core = "python"
         if native.available(self.core):
@@ -476,7 +494,7 @@ class HybridAStar:
         return self._search_python(pb)
 
     def _problem(
-        self, grid, start_pose, goal_pose, trailer_aware, start_zeta_rad, wall_budget_s, mv, reverse, t0
+        self, grid, start_pose, goal_pose, trailer_aware, start_zeta_rad, wall_budget_s, mv, reverse, t0, lead_m=None
     ) -> _Problem | None:
         """The search's inputs: the cropped map, the goal's lead-in, the 2D heuristic, the primitives
         and the limits; None (``last_failure`` set) where the search need not run."""
@@ -502,10 +520,10 @@ class HybridAStar:
         chk, heuristics = self._map(sub)
         if not self._poses_free(chk, goal[None], np.array([goal[2]]), trailer_aware):
             return self._no_search("goal pose in collision")
-        lead, pre_goal = self._lead_in(goal, self.lead_in_m())
-        # trailer straight on the lead-in for this early test; checked exactly at the end
-        if len(lead[0]) and not self._poses_free(chk, lead[0], lead[0][:, 2], trailer_aware):
-            lead, pre_goal = self._lead_in(goal, 0.0)
+        if lead_m is None:
+            lead, pre_goal, straight_m = self._free_lead_in(chk, goal, trailer_aware)
+        else:
+            (lead, pre_goal), straight_m = self._lead_in(goal, float(lead_m)), None
         factor = max(1, int(round(cfg.xy_resolution_m / sub.resolution_m)))
         cell_m = factor * sub.resolution_m
         h2d = self._obstacle_heuristic(chk, heuristics, factor, pre_goal, trailer_aware)
@@ -530,6 +548,7 @@ class HybridAStar:
             zeta0=zeta0,
             pre_goal=pre_goal,
             lead=lead,
+            lead_straight_m=straight_m,
             trailer_aware=trailer_aware,
             start_margin=min(cfg.safety_margin_m, c0 - 0.5 * sub.resolution_m),  # half a cell: lookup quantisation
             r_shot=self.lattice.shot_radius_m if trailer_aware else cfg.shot_radius_factor / self.kappa_max(False),
@@ -898,6 +917,39 @@ class HybridAStar:
             ok &= chk.trailer_free(poses[:, 0], poses[:, 1], poses[:, 2], zeta)
         return bool(ok.all())
 
+    def _free_lead_in(self, chk: FootprintChecker, goal: np.ndarray, trailer_aware: bool):
+        """The goal's lead-in for the search: ``(lead, pre_goal, straight_m)``.
+
+        The whole ``lead_in_m`` where the vehicle and a straight trailer keep it free (straight_m
+        None). Where a straight trailer would not (an obstacle beside the goal line a pivot length
+        back), the part the vehicle keeps free: the trailer, arriving swung out to the side the train
+        comes from, may well pass, and the path's trailer is checked exactly at the end; straight_m is
+        then the part next to the goal a straight trailer keeps free, the lead-in to search with
+        again where the exact check fails. (Cut to nothing, as it once was, the lead-in left a long
+        trailer no straight run to align on: the dolly arrived 15 deg swung out, 0.6 m off its goal.)
+        """
+        full = self.lead_in_m()
+        lead, pre_goal = self._lead_in(goal, full)
+        if not len(lead[0]):
+            return lead, pre_goal, None
+        poses = lead[0]
+        vfree = chk.vehicle_free(poses[:, 0], poses[:, 1], poses[:, 2])
+        free = vfree & chk.trailer_free(poses[:, 0], poses[:, 1], poses[:, 2], poses[:, 2]) if trailer_aware else vfree
+        if free.all():
+            return lead, pre_goal, None
+        straight_m = self._free_part_m(free, lead[1])
+        lead, pre_goal = self._lead_in(goal, self._free_part_m(vfree, lead[1]))
+        return lead, pre_goal, straight_m
+
+    @staticmethod
+    def _free_part_m(free: np.ndarray, d: np.ndarray) -> float:
+        """Length of the lead-in next to the goal whose poses (distances ``d`` from the pre-goal) are
+        all ``free``: from the first free pose after the last blocked one."""
+        if free.all():
+            return float(d[-1])
+        k = int(np.flatnonzero(~free)[-1])  # the blocked pose nearest the goal; the next one is free
+        return 0.0 if k + 1 >= len(free) else float(d[-1] - d[k + 1])
+
     def _lead_in(self, goal: np.ndarray, length_m: float):
         """Straight poses from the pre-goal (excluded) to the goal (included) with their distances
         from the pre-goal, and the pre-goal."""
@@ -1016,7 +1068,7 @@ class HybridAStar:
                 t_tail_s + (tail_len / mv.v_f if mv is not None else 0.0),
             )
             if out is None:
-                return self._fail("lead-in to the goal blocked for the trailer (or by a walker)", expansions)
+                return self._fail(_LEAD_BLOCKED + " for the trailer (or by a walker)", expansions)
             poses.append(out[0])
             dirs.append(np.ones(len(out[0])))
             if trailer_aware:
