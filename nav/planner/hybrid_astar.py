@@ -49,7 +49,7 @@ from nav.planner.collision import FootprintChecker
 from nav.planner.config import PlannerConfig
 from nav.planner.dubins import dubins_length_scalar, dubins_path_scalar, sample_dubins
 from nav.planner.heuristic import coarse_free, holonomic_cost_to_go
-from nav.planner.lattice import lattice_for
+from nav.planner.lattice import lattice_for, train_reach_m
 from nav.planner.path import Path
 from nav.planner.trailer import PrimitiveThetaTable, theta_along_arc
 from twin.geometry import trailer_circles, vehicle_circles
@@ -66,6 +66,7 @@ def _wrap(a: float) -> float:
 
 # failures that another try (without movers, with reverse) cannot change
 # (the 2D heuristic is the same map search for forward and reverse driving)
+_LEAD_BLOCKED = "lead-in to the goal blocked"  # _finish: the lead-in failed its exact check
 _NO_RETRY = (
     "start and goal lie outside",
     "start (",
@@ -189,6 +190,7 @@ class _Problem:
     zeta0: float  # trailer yaw at the start
     pre_goal: np.ndarray  # (3,) the search's target: the goal less its straight lead-in
     lead: tuple  # (poses (n, 3), distances (n,)) of the lead-in
+    lead_straight_m: float | None  # a shorter lead-in to search with where this one's exact check fails
     trailer_aware: bool
     start_margin: float  # clearance the first start_relax_depth levels need
     r_shot: float  # Dubins radius of the analytic expansion
@@ -292,6 +294,8 @@ class HybridAStar:
         self.vehicle = vehicle_circles(params, cfg.n_vehicle_circles)
         self.trailer = trailer_circles(params, cfg.n_trailer_circles)
         self.lattice = lattice_for(params, cfg)  # lattice sizes from the trailer's geometry
+        # how far the covering circles reach from the rear axle: every cut of the map round the train
+        self.reach_m = train_reach_m(params, self.vehicle, self.trailer)
         self.kappa_max_vehicle = self.lattice.kappa_vehicle
         self._prims: dict[tuple[bool, bool], _Primitives] = {}
         self._maps: OrderedDict[tuple, tuple[FootprintChecker, dict]] = OrderedDict()  # see _map
@@ -351,6 +355,19 @@ class HybridAStar:
 
     def checker(self, grid: OccupancyGrid) -> FootprintChecker:
         return FootprintChecker(grid, self.params, self.vehicle, self.trailer, self.cfg.safety_margin_m)
+
+    def crop_pad_m(self, grid: OccupancyGrid, margin_m: float) -> float:
+        """How far beyond the rear axles a cut of ``grid`` must reach so that a check with clearance
+        ``margin_m`` reads the same on the cut as on the whole map: outside a cut counts as blocked
+        (nav.planner.collision), so the cut holds every covering circle (``reach_m``), the margin,
+        the lookup slack and one cell for the cut's rounding to cells."""
+        return self.reach_m + max(float(margin_m), 0.0) + grid.lookup_slack_m + grid.resolution_m
+
+    def crop_for(self, grid: OccupancyGrid, xy: np.ndarray, margin_m: float) -> OccupancyGrid:
+        """``grid`` cut to the rear axles ``xy`` (n, 2) and the train round them (``crop_pad_m``)."""
+        pad = self.crop_pad_m(grid, margin_m)
+        lo, hi = xy.min(axis=0) - pad, xy.max(axis=0) + pad
+        return grid.crop(lo[0], lo[1], hi[0], hi[1])
 
     def _map(self, sub: OccupancyGrid) -> tuple[FootprintChecker, dict]:
         """The search's view of a cropped map, made once per map content: its checker (the distance
@@ -446,9 +463,25 @@ class HybridAStar:
         loop (``_search_python``) is its oracle and its fallback."""
         t0 = time.perf_counter()
         self.last_failure, self.last_expansions = "", 0
-        pb = self._problem(grid, start_pose, goal_pose, trailer_aware, start_zeta_rad, wall_budget_s, mv, reverse, t0)
+        args = (grid, start_pose, goal_pose, trailer_aware, start_zeta_rad, wall_budget_s, mv, reverse, t0)
+        pb = self._problem(*args)
         if pb is None:
             return None
+        path = self._run_search(pb)
+        if path is not None or not self.last_failure.startswith(_LEAD_BLOCKED) or pb.lead_straight_m is None:
+            return path
+        # the trailer as the search brought it blocked the lead-in: again with the part of the lead-in
+        # a straight trailer keeps free (lead_straight_m); the expansions of both count
+        spent = self.last_expansions
+        pb2 = self._problem(*args, lead_m=pb.lead_straight_m)  # the same t0: one wall-clock budget
+        if pb2 is None:
+            return None
+        path = self._run_search(pb2)
+        self.last_expansions += spent
+        return None if path is None else replace(path, expansions=path.expansions + spent)
+
+    def _run_search(self, pb: _Problem) -> Path | None:
+        """The search loop on the problem ``pb``: the compiled core where available, else Python."""
         self._t_loop = time.perf_counter()
         self.last_core = "python"
         if native.available(self.core):
@@ -461,7 +494,7 @@ class HybridAStar:
         return self._search_python(pb)
 
     def _problem(
-        self, grid, start_pose, goal_pose, trailer_aware, start_zeta_rad, wall_budget_s, mv, reverse, t0
+        self, grid, start_pose, goal_pose, trailer_aware, start_zeta_rad, wall_budget_s, mv, reverse, t0, lead_m=None
     ) -> _Problem | None:
         """The search's inputs: the cropped map, the goal's lead-in, the 2D heuristic, the primitives
         and the limits; None (``last_failure`` set) where the search need not run."""
@@ -469,7 +502,10 @@ class HybridAStar:
         start = _pose(start_pose, "start_pose")
         goal = _pose(goal_pose, "goal_pose")
         zeta0 = start[2] if start_zeta_rad is None else float(start_zeta_rad)
-        margin = cfg.crop_margin_m
+        # the search's box; never less than holds the train at the start and the goal with the
+        # largest clearance any check or cost asks for
+        need = max(cfg.safety_margin_m, cfg.reverse_margin_m, cfg.preferred_clearance_m)
+        margin = max(cfg.crop_margin_m, self.crop_pad_m(grid, need))
         lo, hi = np.minimum(start[:2], goal[:2]) - margin, np.maximum(start[:2], goal[:2]) + margin
         sub = grid.crop(lo[0], lo[1], hi[0], hi[1])
         if sub.occupied.size == 0:
@@ -484,10 +520,10 @@ class HybridAStar:
         chk, heuristics = self._map(sub)
         if not self._poses_free(chk, goal[None], np.array([goal[2]]), trailer_aware):
             return self._no_search("goal pose in collision")
-        lead, pre_goal = self._lead_in(goal, self.lead_in_m())
-        # trailer straight on the lead-in for this early test; checked exactly at the end
-        if len(lead[0]) and not self._poses_free(chk, lead[0], lead[0][:, 2], trailer_aware):
-            lead, pre_goal = self._lead_in(goal, 0.0)
+        if lead_m is None:
+            lead, pre_goal, straight_m = self._free_lead_in(chk, goal, trailer_aware)
+        else:
+            (lead, pre_goal), straight_m = self._lead_in(goal, float(lead_m)), None
         factor = max(1, int(round(cfg.xy_resolution_m / sub.resolution_m)))
         cell_m = factor * sub.resolution_m
         h2d = self._obstacle_heuristic(chk, heuristics, factor, pre_goal, trailer_aware)
@@ -512,6 +548,7 @@ class HybridAStar:
             zeta0=zeta0,
             pre_goal=pre_goal,
             lead=lead,
+            lead_straight_m=straight_m,
             trailer_aware=trailer_aware,
             start_margin=min(cfg.safety_margin_m, c0 - 0.5 * sub.resolution_m),  # half a cell: lookup quantisation
             r_shot=self.lattice.shot_radius_m if trailer_aware else cfg.shot_radius_factor / self.kappa_max(False),
@@ -819,8 +856,7 @@ class HybridAStar:
         poses = np.stack([start[0] + d * c, start[1] + d * s_, np.full(n + 1, start[2])], axis=1)
         theta = theta_along_arc(_wrap(start[2] - float(start_zeta_rad)), 0.0, d, p.l_fh_m, p.l_pivot_m)
         zeta = start[2] - theta
-        lo, hi = poses[:, :2].min(axis=0) - 3.0, poses[:, :2].max(axis=0) + 3.0
-        chk = self.checker(grid.crop(lo[0], lo[1], hi[0], hi[1]))
+        chk = self.checker(self.crop_for(grid, poses[:, :2], 0.0))
         free = chk.vehicle_free(poses[:, 0], poses[:, 1], poses[:, 2], 0.0)
         free &= chk.trailer_free(poses[:, 0], poses[:, 1], poses[:, 2], zeta, 0.0)
         k = int(np.argmin(free)) if not free.all() else len(free)
@@ -841,13 +877,13 @@ class HybridAStar:
     def replan_needed(self, path: Path, grid: OccupancyGrid, from_index: int = 0) -> bool:
         """True when any pose of ``path`` from ``from_index`` on now collides with ``grid`` (vehicle
         circles, and the trailer's along the path when it was planned trailer-aware), using
-        ``replan_margin_m``."""
+        ``replan_margin_m``. Checked on a cut of ``grid`` round the path that holds the train
+        (``crop_for``): the answer is the whole map's."""
         poses = path.poses[from_index:]
         if len(poses) == 0:
             return False
-        lo, hi = poses[:, :2].min(axis=0) - 2.0, poses[:, :2].max(axis=0) + 2.0
-        chk = self.checker(grid.crop(lo[0], lo[1], hi[0], hi[1]))
         m = self.cfg.replan_margin_m
+        chk = self.checker(self.crop_for(grid, poses[:, :2], m))  # the same answer as on the whole map
         bad = ~chk.vehicle_free(poses[:, 0], poses[:, 1], poses[:, 2], m)
         if path.trailer_yaw_rad is not None:
             z = path.trailer_yaw_rad[from_index:]
@@ -880,6 +916,39 @@ class HybridAStar:
         if trailer:
             ok &= chk.trailer_free(poses[:, 0], poses[:, 1], poses[:, 2], zeta)
         return bool(ok.all())
+
+    def _free_lead_in(self, chk: FootprintChecker, goal: np.ndarray, trailer_aware: bool):
+        """The goal's lead-in for the search: ``(lead, pre_goal, straight_m)``.
+
+        The whole ``lead_in_m`` where the vehicle and a straight trailer keep it free (straight_m
+        None). Where a straight trailer would not (an obstacle beside the goal line a pivot length
+        back), the part the vehicle keeps free: the trailer, arriving swung out to the side the train
+        comes from, may well pass, and the path's trailer is checked exactly at the end; straight_m is
+        then the part next to the goal a straight trailer keeps free, the lead-in to search with
+        again where the exact check fails. (Cut to nothing, as it once was, the lead-in left a long
+        trailer no straight run to align on: the dolly arrived 15 deg swung out, 0.6 m off its goal.)
+        """
+        full = self.lead_in_m()
+        lead, pre_goal = self._lead_in(goal, full)
+        if not len(lead[0]):
+            return lead, pre_goal, None
+        poses = lead[0]
+        vfree = chk.vehicle_free(poses[:, 0], poses[:, 1], poses[:, 2])
+        free = vfree & chk.trailer_free(poses[:, 0], poses[:, 1], poses[:, 2], poses[:, 2]) if trailer_aware else vfree
+        if free.all():
+            return lead, pre_goal, None
+        straight_m = self._free_part_m(free, lead[1])
+        lead, pre_goal = self._lead_in(goal, self._free_part_m(vfree, lead[1]))
+        return lead, pre_goal, straight_m
+
+    @staticmethod
+    def _free_part_m(free: np.ndarray, d: np.ndarray) -> float:
+        """Length of the lead-in next to the goal whose poses (distances ``d`` from the pre-goal) are
+        all ``free``: from the first free pose after the last blocked one."""
+        if free.all():
+            return float(d[-1])
+        k = int(np.flatnonzero(~free)[-1])  # the blocked pose nearest the goal; the next one is free
+        return 0.0 if k + 1 >= len(free) else float(d[-1] - d[k + 1])
 
     def _lead_in(self, goal: np.ndarray, length_m: float):
         """Straight poses from the pre-goal (excluded) to the goal (included) with their distances
@@ -999,7 +1068,7 @@ class HybridAStar:
                 t_tail_s + (tail_len / mv.v_f if mv is not None else 0.0),
             )
             if out is None:
-                return self._fail("lead-in to the goal blocked for the trailer (or by a walker)", expansions)
+                return self._fail(_LEAD_BLOCKED + " for the trailer (or by a walker)", expansions)
             poses.append(out[0])
             dirs.append(np.ones(len(out[0])))
             if trailer_aware:
