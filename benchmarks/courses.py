@@ -11,7 +11,6 @@ every run reached its goal with no collision and no jackknife, 1 otherwise, 2 on
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import shutil
@@ -77,31 +76,6 @@ def make_long_cart(root: Path) -> str:
     return "long_cart"
 
 
-def run_one(stem: str, trailer: str | None, seed: int, errors: bool, out: Path) -> dict:
-    from nav.io.twin_io import TwinIO
-    from nav.loop import run_scenario
-    from nav.scenario import load_scenario
-    from twin.latency import ErrorSources
-
-    sc = load_scenario(SCEN / f"{stem}.toml")
-    sc = dataclasses.replace(sc, seed=int(seed))
-    if trailer:
-        sc = dataclasses.replace(sc, trailer=trailer)
-    io = None
-    if errors:  # as experiments.transport.run_leg: the robot's error sources, compensated by the stack
-        e = ErrorSources.robot()
-        io = TwinIO(sc.twin_config(errors=e))
-        loop = dict(
-            sc.nav.get("loop", {}),
-            comp_pose_latency_s=e.pose_latency_s,
-            comp_imu_latency_s=e.imu_latency_s,
-            comp_cmd_latency_s=e.command_latency_s,
-            comp_steer_lag_s=e.steer_servo_tau_s,
-        )
-        sc = dataclasses.replace(sc, nav=dict(sc.nav, loop=loop))
-    return dict(run_scenario(sc, out, MODEL, residual=True, io=io, summary=True))
-
-
 ROW_KEYS = (
     "success",
     "failure_reason",
@@ -165,6 +139,9 @@ def main(argv: list[str] | None = None) -> int:
     tmp = Path(tempfile.mkdtemp(prefix="long_trailers_"))
     if any(tr == "long_cart" for c, tr in COURSES if not only or c in only):
         make_long_cart(tmp)  # before the first twin import
+    # lazy: the twin reads $TRAILER_TWIN_TRAILERS once, at its import (the long variant's folder, above)
+    from benchmarks.course_run import run_one
+
     rows: list[dict] = []
     try:
         for stem, trailer in COURSES:

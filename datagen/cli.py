@@ -187,13 +187,13 @@ def _main(argv: list[str]) -> int:
         args = options_from(DatagenOptions, build_parser().parse_args(argv))
     except _UsageError as exc:
         return _fail(str(exc))
-    # lazy: h5py and the rollouts' simulator, not needed for --help or a usage error
-    from .generate import check_twin_configs, check_writable, generate_dataset
-    from .ray_backend import RayBackendError  # lazy: as above (and Ray itself only on --backend ray)
+    # lazy: h5py and the rollouts' simulator, not needed for --help or a usage error (Ray itself
+    # loads only on --backend ray)
+    from . import generate, ray_backend
 
     try:
         cfg = _build_config(args, _given_flags(argv))
-        check_twin_configs(cfg)  # TwinConfigError (a ValueError) names a value the twin refuses
+        generate.check_twin_configs(cfg)  # TwinConfigError (a ValueError) names a value the twin refuses
     except (ValueError, DatagenConfigError) as exc:
         return _fail(str(exc))
     if args.workers < 1:
@@ -203,7 +203,7 @@ def _main(argv: list[str]) -> int:
     if args.ray_address is not None and not args.ray_address.strip():
         return _fail("--ray-address is empty")
     try:
-        check_writable(args.out, args.overwrite)
+        generate.check_writable(args.out, args.overwrite)
     except FileExistsError:
         return _fail(f"{args.out} already exists; pass --overwrite to replace it")
     except OSError as exc:
@@ -211,7 +211,7 @@ def _main(argv: list[str]) -> int:
 
     logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stdout)
     try:
-        path = generate_dataset(
+        path = generate.generate_dataset(
             cfg,
             args.out,
             workers=args.workers,
@@ -226,7 +226,7 @@ def _main(argv: list[str]) -> int:
     except KeyboardInterrupt:
         print(f"datagen: interrupted; no dataset written ({args.out} untouched)", file=sys.stderr)
         return 130
-    except RayBackendError as exc:
+    except ray_backend.RayBackendError as exc:
         return _fail(str(exc), 1)
     except OSError as exc:
         return _fail(_os_message(args.out, exc), 1)

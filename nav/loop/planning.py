@@ -27,7 +27,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from nav.config import LoopConfig
+from nav.loop.async_plan import LockstepPlanner
 from nav.loop.reference import PathTracker, sample_arc, yaw_near
+from nav.loop.yielding import train_extent_m, yield_stop_m
+from nav.planner.config import PlannerConfig
 from twin.state import IPSI, IV, IX, IY, IZETA, STATE_DIM, wrap_angle
 
 
@@ -51,9 +54,6 @@ class PathManager:
         executor=None,
         reverse_speed_m_s: float | None = None,
     ) -> None:
-        from nav.loop.async_plan import LockstepPlanner
-        from nav.planner.config import PlannerConfig
-
         self.lc = loop
         # a reverse segment's reference speed: the speed the planner timed it at (PlannerConfig)
         rv = PlannerConfig().reverse_speed_m_s if reverse_speed_m_s is None else float(reverse_speed_m_s)
@@ -85,7 +85,6 @@ class PathManager:
         self.yielding = False  # this tick's reference waits for a crossing walker
         self._was_yielding = False
         self.n_straighten = 0  # straightening manoeuvres driven
-        self.n_failures_yielding = 0  # failed searches delivered while waiting for a walker (not counted)
         self.plan_ms: list[float] = []  # per delivered search
         self.expansions: list[int] = []
 
@@ -106,8 +105,6 @@ class PathManager:
         else the loop yields)."""
         lc, state = self.lc, obs.state
         if self.executor is None:
-            from nav.planner.config import PlannerConfig
-
             self.executor = self._lockstep(stack, PlannerConfig().expansions_per_tick)
         pose = np.array([state[IX], state[IY], state[IPSI]], dtype=float)
         # stopped short of the goal for a while: plan again from here; standing on a reverse segment
@@ -254,7 +251,6 @@ class PathManager:
             # unreachable goal: the map round walkers is still changing (their traces on it clear
             # as the LiDAR sees through them), so it does not count towards no_path
             self.failures += 0 if self._was_yielding else 1
-            self.n_failures_yielding += int(self._was_yielding)
             self.last_failure = out.failure
         return step
 
@@ -285,8 +281,6 @@ class PathManager:
         stop = None
         self.yielding = False
         if movers is not None and len(movers) and params is not None:
-            from nav.loop.yielding import train_extent_m, yield_stop_m
-
             ext = train_extent_m(params, self.direction)
             stop = yield_stop_m(self.tracker, self.s0_m, movers, ext, cruise, lc)
             if stop is not None and not self._was_yielding:
