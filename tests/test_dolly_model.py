@@ -9,12 +9,13 @@ from __future__ import annotations
 import pytest
 
 from twin import TRAILERS, TwinConfig
-from twin import names as N
+from twin import names as tn
 from twin.castors import contact_normal_forces_n, settle_at_rest
 from twin.compose import compile_model
 from twin.errors import TwinConfigError
 from twin.params import system_params
 from twin.statics import lever_rule_loads_n
+from twin.trailers import rated_payload_kg
 
 DOLLY = "baggage_dolly"
 G = 9.81
@@ -29,7 +30,7 @@ def test_the_dolly_is_a_shipped_trailer_with_the_stated_geometry():
     assert p.hitch_limit_rad == pytest.approx(1.3)
     m, ids = compile_model(TwinConfig(trailer=DOLLY, lidar=False))
     assert float(m.body_subtreemass[ids.tow_bar_body]) == pytest.approx(60.0, abs=0.01)
-    assert N.rated_payload_kg(DOLLY) == 200.0
+    assert rated_payload_kg(DOLLY) == 200.0
 
 
 @pytest.mark.parametrize(
@@ -40,7 +41,7 @@ def test_static_loads_follow_the_lever_rule_within_a_tenth_of_a_newton(payload_k
     """Each wheel's settled load within 0.1 N of the lever rule (twin.statics, at the settled contact points), the
     hitch carrying half the 3 kg tow bar and nothing of the deck, and the whole weight carried."""
     m, ids = compile_model(TwinConfig(trailer=DOLLY, payload_kg=payload_kg, payload_position_m=pos, lidar=False))
-    d = settle_at_rest(m, ids.root_qpos, float(m.geom(N.TYRE_GEOM).size[0]))
+    d = settle_at_rest(m, ids.root_qpos, float(m.geom(tn.TYRE_GEOM).size[0]))
     sim = contact_normal_forces_n(m, d, ids.trailer_ground_geoms)
     expected, hitch_expected = lever_rule_loads_n(m, d, ids.trailer_ground_geoms, ids.tow_bar_body, ids.trailer_body)
     assert len(sim) == 4
