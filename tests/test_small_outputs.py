@@ -108,7 +108,8 @@ def test_foreign_run_files_reads_the_earlier_runs_record(tmp_path):
 
 @pytest.mark.slow
 def test_ctrl_c_keeps_the_bag_so_far_as_run_partial_mcap(tmp_path):
-    """The command line, a real run: SIGINT after the first ticks -> exit 130, run.partial.mcap readable."""
+    """The command line, a real run: SIGINT at tick 100 of the demo's ~310 (its progress line; the
+    run is a third through, whatever the machine's speed) -> exit 130, run.partial.mcap readable."""
     import json
     import signal
     import subprocess
@@ -117,7 +118,7 @@ def test_ctrl_c_keeps_the_bag_so_far_as_run_partial_mcap(tmp_path):
 
     out = tmp_path / "run"
     p = subprocess.Popen(
-        [sys.executable, "-m", "nav", "run", "ci_short", "--out", str(out)],
+        [sys.executable, "-m", "nav", "run", "demo", "--out", str(out)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -126,10 +127,9 @@ def test_ctrl_c_keeps_the_bag_so_far_as_run_partial_mcap(tmp_path):
     assert p.stderr is not None
     t0 = time.time()
     for line in p.stderr:
-        if line.startswith("nav: ci_short: tick 1"):
+        if line.startswith("nav: demo: tick 100"):
             break
-        assert time.time() - t0 < 300, "no first tick"
-    time.sleep(1.0)
+        assert time.time() - t0 < 300, "no tick 100"
     p.send_signal(signal.SIGINT)
     rest = p.stderr.read()
     assert p.wait(timeout=120) == 130, rest
