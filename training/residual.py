@@ -28,7 +28,6 @@ for each layer in order, ``W`` (out x in) flattened row-major, then ``b`` (out);
 
 from __future__ import annotations
 
-import dataclasses
 import enum
 import time
 from collections import deque
@@ -44,6 +43,7 @@ from training.features import FDELTA, FOMEGA, FRAME_DIM, FTHETA, FV, frame_featu
 from training.model import MLP, NominalModel, NumpyParams, mlp_numpy
 from training.rollout import rollout_frames_numpy
 from ttutil.fields import param
+from ttutil.registry import load_config
 from twin import paper
 from twin.paper import PAPER_HORIZON, Horizon
 
@@ -159,9 +159,7 @@ WEIGHTINGS: dict[Weighting, Callable[[], ResidualConfig]] = {
 
 def load(name: str | Weighting, **overrides: Any) -> ResidualConfig:
     """The default config of weighting ``name`` (the enum or its value) with ``overrides`` replaced."""
-    if name not in set(Weighting):
-        raise ValueError(f"unknown residual weighting {name!r} (one of {', '.join(Weighting)})")
-    return dataclasses.replace(WEIGHTINGS[Weighting(name)](), **overrides)
+    return load_config(WEIGHTINGS, name, "residual weighting", **overrides)
 
 
 def lambda_e(k: int | float, s_e: int | float, n_c: int | float) -> float:

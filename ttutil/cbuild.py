@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import os
 import subprocess
+import sys
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -77,3 +78,39 @@ def build_shared_library(
             raise BuildError(f"{what} compilation failed ({cc}): {first_error}")
         os.replace(out_tmp, lib)
     return lib, True
+
+
+CHOICES = ("auto", "c", "python")  # what an environment switch of a compiled part may ask for
+
+
+def requested_choice(env: str) -> str:
+    """The choice ``$env`` asks for (``auto`` when unset); a bad value is an error naming the variable."""
+    v = os.environ.get(env, "auto").strip().lower() or "auto"
+    if v not in CHOICES:
+        raise ValueError(f"{env} must be one of {', '.join(CHOICES)}, got {v!r}")
+    return v
+
+
+def compiled_available(
+    state: dict, want: str, load: Callable[[], object], *, env: str, what: str, label: str, fallback: str
+) -> bool:
+    """Whether to run a compiled part: ``want`` is ``c`` (a build failure raises ``RuntimeError``) or
+    ``auto`` and ``load()`` builds and loads it (else one line on stderr, once per ``state``, and the
+    pure-Python ``fallback`` runs); ``python`` never loads it. ``state`` holds ``error`` and ``warned``
+    (the caller's module state, reset by its tests); ``label`` names the argument in a bad-value error."""
+    if want not in CHOICES:
+        raise ValueError(f"{label} must be one of {', '.join(CHOICES)} or None, got {want!r}")
+    if want == "python":
+        return False
+    if state["error"] is None:
+        try:
+            load()
+            return True
+        except (BuildError, OSError, AttributeError) as exc:
+            state["error"] = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    if want == "c":
+        raise RuntimeError(f"{what} unavailable: {state['error']}")
+    if not state["warned"]:
+        state["warned"] = True
+        print(f"{what} unavailable ({state['error']}); using {fallback}; {env}=python silences this)", file=sys.stderr)
+    return False

@@ -16,7 +16,6 @@ d_safe) is a parameter of the generated code and never triggers a rebuild. Struc
 
 from __future__ import annotations
 
-import dataclasses
 import enum
 import math
 from collections.abc import Callable
@@ -24,6 +23,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 from ttutil.fields import param
+from ttutil.registry import load_config
 from twin.paper import PAPER_HORIZON, Horizon
 
 
@@ -221,6 +221,4 @@ MODES: dict[MPCMode, Callable[[], MPCConfig]] = {
 
 def load(name: str | MPCMode, **overrides: Any) -> MPCConfig:
     """The default config of mode ``name`` (the enum or its value) with ``overrides`` replaced."""
-    if name not in set(MPCMode):
-        raise ValueError(f"unknown MPC mode {name!r} (one of {', '.join(MPCMode)})")
-    return dataclasses.replace(MODES[MPCMode(name)](), **overrides)
+    return load_config(MODES, name, "MPC mode", **overrides)

@@ -15,17 +15,15 @@ import ctypes
 import hashlib
 import math
 import os
-import sys
 import threading
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
-from ttutil.cbuild import BuildError, build_shared_library
+from ttutil.cbuild import build_shared_library, compiled_available, requested_choice
 
 ENV = "TRAILER_TWIN_MPC"
-GLUES = ("auto", "c", "python")
 FLAGS = ("-O3", "-fPIC", "-shared", "-std=c11")
 VERSION = "1"  # bump when the recipe below changes
 DAQP_INF = 1e30  # DAQP treats |bound| >= 1e30 as infinite (condense.c clamps to it)
@@ -44,10 +42,7 @@ _LOCK = threading.Lock()
 
 def requested() -> str:
     """The glue ``TRAILER_TWIN_MPC`` asks for (``auto`` when unset); a bad value is an error."""
-    v = os.environ.get(ENV, "auto").strip().lower() or "auto"
-    if v not in GLUES:
-        raise ValueError(f"{ENV} must be one of {', '.join(GLUES)}, got {v!r}")
-    return v
+    return requested_choice(ENV)
 
 
 def _source() -> str:
@@ -88,26 +83,15 @@ def available(glue: str | None = None) -> bool:
     (a build failure raises) or ``auto`` and the glue builds and loads (else one line on stderr, once
     per process, and the numpy path runs)."""
     want = requested() if glue is None else glue
-    if want not in GLUES:
-        raise ValueError(f"MPC glue must be one of {', '.join(GLUES)} or None, got {want!r}")
-    if want == "python":
-        return False
-    if _STATE["error"] is None:
-        try:
-            load()
-            return True
-        except (BuildError, OSError, AttributeError) as exc:
-            _STATE["error"] = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-    if want == "c":
-        raise RuntimeError(f"nav.mpc: compiled glue unavailable: {_STATE['error']}")
-    if not _STATE["warned"]:
-        _STATE["warned"] = True
-        print(
-            f"nav.mpc: compiled glue unavailable ({_STATE['error']}); using the numpy path "
-            f"(same solutions, slower; {ENV}=python silences this)",
-            file=sys.stderr,
-        )
-    return False
+    return compiled_available(
+        _STATE,
+        want,
+        load,
+        env=ENV,
+        what="nav.mpc: compiled glue",
+        label="MPC glue",
+        fallback="the numpy path (same solutions, slower",
+    )
 
 
 def reset() -> None:

@@ -13,17 +13,15 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
-import sys
 import threading
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
-from ttutil.cbuild import BuildError, build_shared_library
+from ttutil.cbuild import build_shared_library, compiled_available, requested_choice
 
 ENV = "TRAILER_TWIN_PLANNER"
-CORES = ("auto", "c", "python")
 FLAGS = ("-O2", "-fPIC", "-shared", "-std=c11", "-D_POSIX_C_SOURCE=200809L", "-ffp-contract=off", "-fno-fast-math")
 VERSION = "2"  # bump when the recipe below changes
 
@@ -138,10 +136,7 @@ _LOCK = threading.Lock()  # a planner thread and the loop may ask for the core a
 
 def requested() -> str:
     """The core ``TRAILER_TWIN_PLANNER`` asks for (``auto`` when unset); a bad value is an error."""
-    v = os.environ.get(ENV, "auto").strip().lower() or "auto"
-    if v not in CORES:
-        raise ValueError(f"{ENV} must be one of {', '.join(CORES)}, got {v!r}")
-    return v
+    return requested_choice(ENV)
 
 
 def source_text() -> str:
@@ -196,26 +191,15 @@ def available(core: str | None = None) -> bool:
     (a build failure raises) or ``auto`` and the core builds and loads (else one line on stderr,
     once per process, and the Python search runs)."""
     want = requested() if core is None else core
-    if want not in CORES:
-        raise ValueError(f"HybridAStar.core must be one of {', '.join(CORES)} or None, got {want!r}")
-    if want == "python":
-        return False
-    if _STATE["error"] is None:
-        try:
-            load()
-            return True
-        except (BuildError, OSError, AttributeError) as exc:
-            _STATE["error"] = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-    if want == "c":
-        raise RuntimeError(f"nav.planner: compiled search core unavailable: {_STATE['error']}")
-    if not _STATE["warned"]:
-        _STATE["warned"] = True
-        print(
-            f"nav.planner: compiled search core unavailable ({_STATE['error']}); using the Python search "
-            f"(same paths, slower; {ENV}=python silences this)",
-            file=sys.stderr,
-        )
-    return False
+    return compiled_available(
+        _STATE,
+        want,
+        load,
+        env=ENV,
+        what="nav.planner: compiled search core",
+        label="HybridAStar.core",
+        fallback="the Python search (same paths, slower",
+    )
 
 
 def reset() -> None:
