@@ -231,16 +231,18 @@ def test_twin_serve_counts_refused_commands_over_dds(tmp_path, dds_env):
         while time.monotonic() < t_settle:
             node.spin_once(0.05)
         fr = msgs.FrameIds()
+        # each round is acknowledged by twin serve's reader before the next: a reader that has not yet matched
+        # this writer (the writer matches first under load) gets only the writer's last `depth` samples
         for _ in range(5):
             ack.publish(msgs.ackermann_msg(time.time_ns(), fr, math.nan, 0.0))
             ack.publish(msgs.ackermann_msg(time.time_ns() - 3600 * 10**9, fr, 0.5, 0.4))  # 1 h old
             tw.publish({"linear": {"x": 0.5, "y": 0.0, "z": 0.0}, "angular": {"x": 0.0, "y": 0.0, "z": math.inf}})
+            assert ack.flush(30.0) and tw.flush(30.0), "twin serve never acknowledged a command"
             node.spin_once(0.05)
         for _ in range(3):
             ack.publish(msgs.ackermann_msg(time.time_ns(), fr, 100.0, 0.0))  # 100 m/s: clamped
+            assert ack.flush(30.0), "twin serve never acknowledged a command"
             node.spin_once(0.05)
-        ack.flush(1.0)
-        tw.flush(1.0)
         _, err = server.communicate(timeout=60)
     finally:
         if server.poll() is None:
