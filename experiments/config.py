@@ -14,7 +14,7 @@ from typing import Any
 
 from datagen.config import TRAINING_PAYLOAD_MAX_KG
 from twin.latency import ErrorSources
-from twin.paper import PAPER_HORIZON, Horizon
+from twin.paper import PAPER_HORIZON, Horizon, HorizonView
 
 # The sections of ``python -m experiments --only`` (and of REPORT.md), in the order they run.
 SECTIONS: tuple[str, ...] = ("generalization", "tracking", "transport", "ablations", "sensitivity")
@@ -135,7 +135,7 @@ class FigureEight:
 
 
 @dataclass(frozen=True)
-class EvalConfig:
+class EvalConfig(HorizonView):
     horizon: Horizon = PAPER_HORIZON  # N (Sec. VI-A) and n_c (eq. 8 cut-off, Sec. VI-B): the shared record
     n_c_ablation: tuple[int, ...] = (
         5,
@@ -194,11 +194,6 @@ class EvalConfig:
     def horizon_n(self) -> int:
         """The horizon's N."""
         return self.horizon.N
-
-    @property
-    def n_c(self) -> int:
-        """The horizon's n_c."""
-        return self.horizon.n_c
 
     def to_dict(self) -> dict:
         """``eval_config.json``: the horizon as its ``horizon_n`` and ``n_c`` keys, first, as always."""

@@ -45,7 +45,7 @@ from training.rollout import rollout_frames_numpy
 from ttutil.fields import param
 from ttutil.registry import load_config
 from twin import paper
-from twin.paper import PAPER_HORIZON, Horizon
+from twin.paper import PAPER_HORIZON, Horizon, HorizonView
 
 RESIDUAL_HIDDEN: tuple[int, ...] = (32, 16)  # paper Sec. VI-B
 
@@ -65,7 +65,7 @@ class AdaptiveEval(enum.StrEnum):
 
 
 @dataclass(frozen=True)
-class ResidualConfig:
+class ResidualConfig(HorizonView):
     """Online residual settings; defaults are the paper's (Sec. VI-B) where it gives them, our
     choices otherwise (tuned on the twin's generalization course and the analytic drift test,
     within the 5 ms per-tick budget; docs/training.md)."""
@@ -138,16 +138,6 @@ class ResidualConfig:
                 "adaptive_memory_ticks must be >= 1, adaptive_memory_per_step >= 0; adaptive_windows, adaptive_stride "
                 "and adaptive_min_windows >= 1"
             )
-
-    @property
-    def N(self) -> int:
-        """The horizon's N (``horizon.N``)."""
-        return self.horizon.N
-
-    @property
-    def n_c(self) -> int:
-        """The horizon's n_c (``horizon.n_c``)."""
-        return self.horizon.n_c
 
 
 # The registry of residual weightings: each one's default config (``load("adaptive", lr=1e-3)``).

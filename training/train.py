@@ -27,7 +27,7 @@ from training.features import FOMEGA
 from training.model import NOMINAL_HIDDEN, NominalModel
 from training.rollout import rollout_frames_torch, window_inputs
 from ttutil.fields import param
-from twin.paper import PAPER_HORIZON, Horizon
+from twin.paper import PAPER_HORIZON, Horizon, HorizonView
 from twin.state import IOMEGA
 
 LOSSES = ("rolling", "single")
@@ -35,7 +35,7 @@ REPORT_STEPS = (1, 10, 20, 30)
 
 
 @dataclass(frozen=True)
-class TrainConfig:
+class TrainConfig(HorizonView):
     """Nominal-model training settings; defaults reproduce the paper (Sec. VI-B) where it is specific."""
 
     # N and n_f are used; the model's dt_s is the dataset's and n_c is the residual's
@@ -71,16 +71,6 @@ class TrainConfig:
             raise ValueError("batch_size >= 1, max_epochs >= 1 required")
         if self.train_dtype not in ("float32", "float64"):
             raise ValueError("train_dtype must be float32 or float64")
-
-    @property
-    def n_f(self) -> int:
-        """The horizon's n_f (history frames)."""
-        return self.horizon.n_f
-
-    @property
-    def N(self) -> int:
-        """The horizon's N (rolling steps)."""
-        return self.horizon.N
 
     def to_dict(self) -> dict:
         """The flat record ``model.json`` keeps (``n_f`` and ``horizon`` = N first, as it always was)."""

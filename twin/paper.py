@@ -51,6 +51,33 @@ class Horizon:
         return dataclasses.asdict(self)
 
 
+class HorizonView:
+    """Read-through of the :class:`Horizon` a config holds: ``N``, ``n_c``, ``n_f``, ``dt_s`` (the record is the one
+    copy; the MPC, residual, training and evaluation configs and the navigation stack derive from this)."""
+
+    horizon: Horizon
+
+    @property
+    def N(self) -> int:
+        """The horizon's N (prediction / rolling steps)."""
+        return self.horizon.N
+
+    @property
+    def n_c(self) -> int:
+        """The horizon's n_c (cut-off step of lambda_e)."""
+        return self.horizon.n_c
+
+    @property
+    def n_f(self) -> int:
+        """The horizon's n_f (history frames)."""
+        return self.horizon.n_f
+
+    @property
+    def dt_s(self) -> float:
+        """The horizon's step."""
+        return self.horizon.dt_s
+
+
 PAPER_HORIZON: Final[Horizon] = Horizon()  # N = 30, n_c = 15, n_f = 3, dt = 0.1 s (Sec. VI-A/B)
 
 CONTROL_DT_S: Final[float] = PAPER_HORIZON.dt_s  # the robot's control period (10 Hz): the horizon's step
@@ -58,4 +85,4 @@ N_T: Final[int] = 200  # n_t: online residual training window (ticks)
 N_E: Final[int] = 15  # n_e: evaluation window of sigma_f, sigma_fe, sigma_w (ticks)
 EPSILON: Final[float] = 0.5  # epsilon: s_e = 1 iff sigma_fe / sigma_f < epsilon (eq. 8)
 
-__all__ = ["CONTROL_DT_S", "EPSILON", "N_E", "N_T", "PAPER_HORIZON", "Horizon"]
+__all__ = ["CONTROL_DT_S", "EPSILON", "N_E", "N_T", "PAPER_HORIZON", "Horizon", "HorizonView"]

@@ -18,6 +18,7 @@ import numpy as np
 
 from nav.compensation import compensate_history
 from nav.config import RunConfig, check_stack_config
+from twin.paper import HorizonView
 from twin.params import SystemParams
 from twin.state import IOMEGA, IV
 
@@ -106,7 +107,7 @@ class Stack(Protocol):
     ) -> SolveResult: ...
 
 
-class NavStack:
+class NavStack(HorizonView):
     """Perception, planner, residual and MPC built from a :class:`nav.config.RunConfig`."""
 
     def __init__(self, params: SystemParams, cfg: RunConfig, model_dir: str, residual_on: bool = True) -> None:
@@ -172,18 +173,6 @@ class NavStack:
         # n_t ticks (+ the n_f history frames), so it pauses while a reverse tick is among them
         self._residual_window = int(cfg.residual_cfg.n_t) + self.n_f + 1
         self._since_reverse = self._residual_window  # ticks since the last reverse command
-
-    @property
-    def n_f(self) -> int:
-        return self.horizon.n_f
-
-    @property
-    def N(self) -> int:
-        return self.horizon.N
-
-    @property
-    def dt_s(self) -> float:
-        return self.horizon.dt_s
 
     # -- perception ---------------------------------------------------------------------------
     def perceive(self, scan, state: np.ndarray) -> np.ndarray:

@@ -24,7 +24,7 @@ from typing import Any, Literal
 
 from ttutil.fields import param
 from ttutil.registry import load_config
-from twin.paper import PAPER_HORIZON, Horizon
+from twin.paper import PAPER_HORIZON, Horizon, HorizonView
 
 
 class MPCMode(enum.StrEnum):
@@ -38,7 +38,7 @@ class MPCMode(enum.StrEnum):
 
 
 @dataclass(frozen=True)
-class MPCConfig:
+class MPCConfig(HorizonView):
     # --- horizon and model (paper Sec. VI-A/B) -------------------------------------------------
     horizon: Horizon = param(PAPER_HORIZON, "N, n_c, n_f, dt_s: the horizon shared with the residual")
 
@@ -180,23 +180,6 @@ class MPCConfig:
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
             raise ValueError(f"MPCConfig: invalid {', '.join(bad)}")
-
-    # the horizon's fields, read through (the record is the one copy)
-    @property
-    def N(self) -> int:
-        return self.horizon.N
-
-    @property
-    def n_c(self) -> int:
-        return self.horizon.n_c
-
-    @property
-    def n_f(self) -> int:
-        return self.horizon.n_f
-
-    @property
-    def dt_s(self) -> float:
-        return self.horizon.dt_s
 
     def sigma_scale(self, sigma_w: float) -> float:
         """The sigma_w scaling law s(sigma_w) = 1 + sigma_w / sigma_w_ref (see ``sigma_w_ref``)."""
