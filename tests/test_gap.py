@@ -130,16 +130,20 @@ def test_hitch_pin_clearance_measures_its_setting() -> None:
     assert pushed - pulled == pytest.approx(2 * c, rel=0.02)
 
 
-def _rigid_tyre_forces(toe_in_rad: float) -> list[tuple[float, float, float]]:
+def _rigid_tyre_forces(
+    toe_in_rad: float, gap: G.GapConfig | None = None, start: tuple[float, float, float] = (0.0, 0.0, 0.0)
+) -> list[tuple[float, float, float]]:
     """(lateral force in the trailer frame, normal load, contact friction) of the rear-left and rear-right rigid
-    tyres, mean over 2-4 s of a straight tow at 0.5 m/s with 20 kg."""
+    tyres, mean over 2-4 s of a straight tow at 0.5 m/s with 20 kg (``gap``: further mechanisms besides the toe)."""
+    gap = dataclasses.replace(gap or G.GapConfig(), rigid_toe_in_rad=toe_in_rad)
     tw = Twin(
         TwinConfig(
             trailer="platform_trolley",
             payload_kg=20.0,
             lidar=False,
             random_castors=False,
-            gap=G.load("none", rigid_toe_in_rad=toe_in_rad),
+            gap=gap,
+            start=start,
         )
     )
     tw.reset()
@@ -178,6 +182,61 @@ def test_toe_gives_the_friction_cone_side_force_by_its_direction() -> None:
     assert ol == pytest.approx(-fl, rel=1e-3) and orr == pytest.approx(-fr, rel=1e-3)
     (zl, _, _), (zr, _, _) = _rigid_tyre_forces(0.0)
     assert abs(zl) < 1e-6 and abs(zr) < 1e-6
+
+
+def test_grip_patch_scrubs_with_its_own_mu_n_at_any_heading() -> None:
+    """A floor that is all patch (share 1, factor 0.5, no spread): the toed rigid tyres scrub with |F_y| = mu N
+    where mu is the patch's (the contact's friction, 2 %), half the floor's (0.1 %: the load-sensitive factor moves
+    with the load): |F_y| / N is 0.5 x that on the bare floor (1 %). The same with the rig started elsewhere and
+    turned by 2 rad (the patch is the floor's, not the rig's), and with toe-out (the force flips)."""
+    patch = G.load("none", grip_patch_fraction=1.0, grip_patch_factor=0.5)
+    bare = _rigid_tyre_forces(0.01)
+    for toe, start in ((0.01, (0.0, 0.0, 0.0)), (0.01, (3.0, -2.0, 2.0)), (-0.01, (-4.0, 5.0, -1.0))):
+        on = _rigid_tyre_forces(toe, patch, start)
+        for (f, n, mu), (f0, n0, mu0) in zip(on, bare, strict=True):
+            assert abs(f) == pytest.approx(mu * n, rel=0.02)
+            assert mu == pytest.approx(0.5 * mu0, rel=1e-3)  # x the load factor: the loads move by 1e-4
+            assert (abs(f) / n) / (abs(f0) / n0) == pytest.approx(0.5, rel=0.01)
+            assert math.copysign(1.0, f) == math.copysign(1.0, f0 * toe / 0.01)
+
+
+def test_grip_patches_are_drawn_per_cell_and_written_where_each_tyre_stands() -> None:
+    """Share 0.3, factor 0.7 +- 15 %: of 40 x 40 cells 30 % +- 3 % are patches, their factors average 0.7 (2 %) and
+    spread 15 % (20 %); the draw is the seed's (the same for the same seed, another for another). Towed across the
+    cells (0.6 m/s, 1 m cells), every ground contact's friction is the floor's x its cell's factor x the load
+    factor it has off the patches (1e-9), and the run meets patches and bare floor both."""
+    gap = G.load("none", grip_patch_fraction=0.3, grip_patch_factor=0.7, grip_patch_spread=0.15, grip_patch_size_m=1.0)
+    a, b, c = G.grip_patches(gap, 1), G.grip_patches(gap, 1), G.grip_patches(gap, 2)
+    assert a is not None and b is not None and c is not None and G.grip_patches(G.GapConfig(), 1) is None
+    fa = np.array([[a.cell_factor(i, j) for j in range(-20, 20)] for i in range(-20, 20)])
+    fb = np.array([[b.cell_factor(i, j) for j in range(-20, 20)] for i in range(-20, 20)])
+    fc = np.array([[c.cell_factor(i, j) for j in range(-20, 20)] for i in range(-20, 20)])
+    assert np.array_equal(fa, fb) and not np.array_equal(fa, fc) and a.origin_m != c.origin_m
+    patches = fa[fa != 1.0]
+    assert patches.size / fa.size == pytest.approx(0.3, abs=0.03)
+    assert float(patches.mean()) == pytest.approx(0.7, rel=0.02)
+    assert float(patches.std() / patches.mean()) == pytest.approx(0.15, rel=0.2)
+
+    tw = Twin(TwinConfig(trailer="flight_case", payload_kg=10.0, lidar=False, gap=gap, seed=1))
+    ref = Twin(TwinConfig(trailer="flight_case", payload_kg=10.0, lidar=False, seed=1))
+    tw.reset()
+    ref.reset()
+    gc = list(tw.ids.ground_contact_geoms)
+    steady = [k for k, g in enumerate(gc) if k not in set(tw.ids.trailer_tyre_slots)]  # no load factor on these
+    mu0 = ref.model.geom_friction[gc, 0][steady]  # the bare floor's coefficient x each geom's material factor
+    grip = G.grip_patches(gap, 1)
+    assert grip is not None and len(steady) >= 4
+    seen = set()
+    for k in range(80):
+        tw.step(0.6, 0.3 if k > 30 else 0.0)
+        # written before each physics sub-step: the positions 20 ms on are 12 mm away; skip contacts near an edge
+        xy = tw.data.geom_xpos[gc, :2][steady]
+        f = np.array([grip.factor_at(x, y) for x, y in xy])
+        near = [len({grip.cell_of(x + dx, y + dy) for dx in (-0.02, 0.02) for dy in (-0.02, 0.02)}) > 1 for x, y in xy]
+        ok = ~np.array(near)
+        assert np.allclose(tw.model.geom_friction[gc, 0][steady][ok], mu0[ok] * f[ok], rtol=1e-9, atol=0.0)
+        seen |= set(np.round(f[ok], 6).tolist())
+    assert 1.0 in seen and len(seen) > 2
 
 
 def _plate_slip_m(mu: float, accel_m_s2: float, duration_s: float = 0.5) -> tuple[float, float]:

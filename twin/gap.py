@@ -19,7 +19,11 @@ Every effect is model structure or a model parameter, no added force:
 - **rigid-wheel toe**: each rigid wheel's body turned about z (toe-in positive on either side);
 - **floor slope**: gravity tilted by ``floor_slope_rad`` towards a downhill heading (a uniform inclined floor);
 - **payload slide**: the plate stack on two slide joints (x, y in the deck) with dry friction
-  ``payload_friction`` x its weight (joint ``frictionloss``), stopped by the deck's edge (joint range).
+  ``payload_friction`` x its weight (joint ``frictionloss``), stopped by the deck's edge (joint range);
+- **grip patches**: the floor tiled in square cells of ``grip_patch_size_m`` (the grid's offset drawn), a share
+  ``grip_patch_fraction`` of them a patch (dust, a mop's trail, a polished strip) whose friction is the floor's x a
+  drawn factor (:class:`GripPatches`; ``twin.sim`` writes it on every ground contact in a patch, as it writes
+  ``TwinConfig.friction_patches``).
 
 ``GapConfig()`` (``none``) changes nothing: :func:`apply_to_spec` and :func:`apply_payload_gap` return at once.
 Magnitudes and their sources: docs/twin.md "Reality gap".
@@ -95,6 +99,12 @@ class GapConfig:
     payload_friction: float = param(
         0.0, "plates-on-deck friction coefficient; 0: the payload is welded", lo=0.0, hi=2.0
     )
+    grip_patch_fraction: float = param(
+        0.0, "share of the floor's cells that are a grip patch (0: a uniform floor)", lo=0.0, hi=1.0
+    )
+    grip_patch_factor: float = param(1.0, "mean factor on the floor friction in a patch", lo=0.2, hi=1.5)
+    grip_patch_spread: float = param(0.0, "1-sigma relative spread of each patch's factor", lo=0.0, hi=0.5)
+    grip_patch_size_m: float = param(2.0, "side of the floor's square cells", unit="m", lo=0.25, hi=20.0)
     specimen_seed: int | None = param(None, "seed of the drawn specimen; None: the twin's seed")
 
     def __post_init__(self) -> None:
@@ -134,6 +144,9 @@ REGISTRY: dict[str, GapConfig] = {
         rigid_toe_spread_rad=0.005,
         floor_slope_rad=0.01,
         payload_friction=0.4,
+        grip_patch_fraction=0.2,
+        grip_patch_factor=0.7,
+        grip_patch_spread=0.15,
     ),
     "worn": GapConfig(
         name="worn",
@@ -149,6 +162,9 @@ REGISTRY: dict[str, GapConfig] = {
         rigid_toe_spread_rad=0.015,
         floor_slope_rad=0.02,
         payload_friction=0.15,
+        grip_patch_fraction=0.35,
+        grip_patch_factor=0.55,
+        grip_patch_spread=0.2,
     ),
 }
 
@@ -192,6 +208,99 @@ class GapSpecimen:
     toe_in_rad: dict[str, float]  # rigid wheel body -> toe-in
     gravity: tuple[float, float, float]  # m/s^2, world
     payload_friction: float
+    grip: GripPatches | None = None  # the floor's patches (None: a uniform floor)
+
+
+GRIP_FACTOR_RANGE = (0.2, 1.5)  # a drawn patch factor is clipped to this (GapConfig.grip_patch_factor's bounds)
+
+
+def _cell_entropy(i: int) -> int:
+    """A cell index as a non-negative integer (SeedSequence takes no negatives): 0, -1, 1, -2, ... -> 0, 1, 2, 3."""
+    return 2 * i if i >= 0 else -2 * i - 1
+
+
+@dataclass(frozen=True)
+class GripPatches:
+    """The floor's grip patches: square cells of ``cell_m`` from ``origin_m`` (world), each one a patch with
+    probability ``fraction``, a patch's factor on the floor friction drawn once about ``factor`` (``spread``
+    1-sigma relative). A cell's draw is its own (seeded by the cell's indices), so the floor is the same wherever
+    the rig drives and however far; :meth:`factor_at` caches each cell it has seen."""
+
+    cell_m: float
+    fraction: float
+    factor: float
+    spread: float
+    seed: int
+    origin_m: tuple[float, float]
+    _cache: dict[tuple[int, int], float] = dataclasses.field(default_factory=dict, compare=False, repr=False)
+
+    def cell_of(self, x: float, y: float) -> tuple[int, int]:
+        """The (i, j) cell that holds the world point (x, y)."""
+        return (
+            math.floor((x - self.origin_m[0]) / self.cell_m),
+            math.floor((y - self.origin_m[1]) / self.cell_m),
+        )
+
+    def cell_factor(self, i: int, j: int) -> float:
+        """The factor on the floor friction in cell (i, j): 1.0 off the patches."""
+        f = self._cache.get((i, j))
+        if f is None:
+            r = np.random.default_rng(np.random.SeedSequence([self.seed, 0x6A9, 7, _cell_entropy(i), _cell_entropy(j)]))
+            u, z = r.random(), r.standard_normal()
+            f = 1.0
+            if u < self.fraction:
+                f = float(np.clip(self.factor * (1.0 + self.spread * z), *GRIP_FACTOR_RANGE))
+            self._cache[(i, j)] = f
+        return f
+
+    def factor_at(self, x: float, y: float) -> float:
+        """The factor on the floor friction at the world point (x, y)."""
+        return self.cell_factor(*self.cell_of(x, y))
+
+
+def grip_patches(gap: GapConfig, seed: int) -> GripPatches | None:
+    """The floor's patches of the specimen drawn with ``seed`` (``gap.specimen_seed`` first); None without any."""
+    if gap.grip_patch_fraction <= 0.0:
+        return None
+    s = int(gap.specimen_seed if gap.specimen_seed is not None else seed)
+    r = np.random.default_rng(np.random.SeedSequence([s, 0x6A9, 8]))
+    origin = r.uniform(0.0, gap.grip_patch_size_m, size=2)
+    return GripPatches(
+        gap.grip_patch_size_m,
+        gap.grip_patch_fraction,
+        gap.grip_patch_factor,
+        gap.grip_patch_spread,
+        s,
+        (float(origin[0]), float(origin[1])),
+    )
+
+
+# Each mechanism's fields and their 'off' values: GapConfig.without(name) switches one off, the others drawn as before
+# (each mechanism has its own random stream). The experiments' gap-effect ablation runs each one off.
+EFFECTS: dict[str, dict[str, Any]] = {
+    "clevis_yaw_play": {"clevis_yaw_play_rad": 0.0},
+    "hitch_pin_clearance": {"hitch_pin_clearance_m": 0.0},
+    "castor_swivel_friction": {"castor_swivel_friction_spread": 0.0, "castor_swivel_friction_factor": 1.0},
+    "castor_trail": {"castor_trail_spread": 0.0},
+    "tyre_radius": {"tyre_radius_spread": 0.0, "tyre_radius_factor": 1.0},
+    "tyre_stiffness": {"tyre_stiffness_spread": 0.0},
+    "rigid_toe": {"rigid_toe_in_rad": 0.0, "rigid_toe_spread_rad": 0.0},
+    "floor_slope": {"floor_slope_rad": 0.0},
+    "payload_slide": {"payload_friction": 0.0},
+    "grip_patches": {"grip_patch_fraction": 0.0},
+}
+
+
+def without(gap: GapConfig, effect: str) -> GapConfig:
+    """``gap`` with one mechanism of :data:`EFFECTS` switched off (TwinConfigError on an unknown name)."""
+    if effect not in EFFECTS:
+        raise TwinConfigError(f"unknown gap effect {effect!r}; valid: {', '.join(EFFECTS)}")
+    return dataclasses.replace(gap, **EFFECTS[effect])
+
+
+def active_effects(gap: GapConfig) -> list[str]:
+    """The mechanisms of :data:`EFFECTS` that ``gap`` switches on, in their order."""
+    return [e for e in EFFECTS if without(gap, e) != gap]
 
 
 def _factor(rng: np.random.Generator, mean: float, spread: float) -> float:
@@ -253,6 +362,7 @@ def sample(gap: GapConfig, spec: mujoco.MjSpec, seed: int) -> GapSpecimen:
         toe,
         gravity,
         gap.payload_friction,
+        grip_patches(gap, seed),
     )
 
 

@@ -30,6 +30,7 @@ from twin.compose import (
 )
 from twin.config import LIMIT_HITCH_MARGIN_RAD, LIMIT_SPEED_FACTOR, TwinConfig, validate
 from twin.errors import TwinConfigError, TwinDivergedError
+from twin.gap import grip_patches
 from twin.health import HealthMonitor, HealthReport
 from twin.latency import RobotErrors, lidar_pose_of
 from twin.lidar import Lidar
@@ -157,6 +158,9 @@ class Twin:
         self._patch_geoms = np.array(ids.ground_contact_geoms, dtype=int)
         self._material_scale = ground_contact_friction(m, ids, 1.0)  # material factor per contact geom
         self._patch_scale: list[float] = self._material_scale.tolist()
+        # the specimen's grip patches (twin.gap; None for a uniform floor), drawn with the seed the model was built with
+        self._grip = grip_patches(cfg.gap, cfg.seed)
+        self._patches = bool(cfg.friction_patches) or self._grip is not None
         self._health = HealthMonitor(cfg.control_dt_s)
         self._drive_tyres = [m.geom(n).id for n in tn.REAR_TYRE_GEOMS]
         # drive-tyre slot (0 left, 1 right) of each geom id, -1 for every other geom: finds the drive
@@ -287,7 +291,7 @@ class Twin:
         self._apply_push()
         self._collisions.begin_step(d)
         low, nsub, sub = self._low, self._n_sub, self._sub_steps
-        dynamic, patches = bool(self._paths), bool(self.cfg.friction_patches)
+        dynamic, patches = bool(self._paths), self._patches
         mon, err, slider = self._collisions, self._errors, self.slider
         tyres = self._wheel_loads if len(self._wheel_loads.tyres.tilt_eq) else None
         for _ in range(nsub):
@@ -404,7 +408,7 @@ class Twin:
         for s, f in zip(slots, self._wheel_loads.mu_factors(), strict=True):
             scale[s] *= f
         self._patch_scale = scale  # friction patches (_update_patches) scale their coefficients by it
-        if self.cfg.friction_patches:
+        if self._patches:
             return
         fr = self.cfg.friction
         geom_mu, pair_mu = self._geom_mu, self._pair_mu
@@ -446,6 +450,8 @@ class Twin:
                 & (xy[:, 1] <= patch.y_max)
             )
             mu[inside] = patch.friction
+        if self._grip is not None:  # the specimen's grip patches scale whatever floor is there (twin.gap)
+            mu *= [self._grip.factor_at(x, y) for x, y in xy.tolist()]
         set_ground_contact_friction(m, self.ids, mu * np.array(self._patch_scale), self._gc_index)
 
     def _apply_push(self) -> None:
