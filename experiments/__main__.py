@@ -12,6 +12,7 @@ from typing import NoReturn
 from ttutil.helpfmt import DefaultsHelpFormatter
 from ttutil.outpath import OutputPathError
 from ttutil.shutdown import Interrupted, graceful_shutdown
+from twin import gap as twin_gap
 
 from .config import CONDITION_NAMES, SECTIONS, EvalConfig, reduced_config
 from .report import write_report
@@ -56,6 +57,13 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-rerun", action="store_true", help="skip the Rerun recordings of the transport legs")
     ap.add_argument("--seed", type=int, default=0, help="seed of the twin's noise and disturbances")
     ap.add_argument(
+        "--gap",
+        default=EvalConfig().gap.name,
+        choices=tuple(twin_gap.REGISTRY),
+        help="the evaluation twin's reality-gap profile in tracking and generalization (twin.gap; none: the "
+        "training twin, no gap-free companion)",
+    )
+    ap.add_argument(
         "--report-only", action="store_true", help="rewrite OUT/REPORT.md from an existing OUT/metrics.json"
     )
     ap.add_argument("--workers", type=int, default=2, help="processes for the independent experiment tasks (default 2)")
@@ -73,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
     if bad:
         print(f"error: --only: unknown section(s) {','.join(bad)} (valid: {','.join(SECTIONS)})", file=sys.stderr)
         return 2
-    overrides: dict = {"seed": a.seed}
+    overrides: dict = {"seed": a.seed, "gap": twin_gap.load(a.gap)}
     if a.conditions:
         conds = tuple(c.strip() for c in a.conditions.split(",") if c.strip())
         badc = [c for c in conds if c not in CONDITION_NAMES]

@@ -25,6 +25,7 @@ from training.checkpoint import load_nominal, read_checkpoint_info, save_nominal
 from training.data import dataset_split, load_dataset, make_windows
 from training.evaluate import rolling_rmse
 from training.train import TrainConfig, train_nominal
+from twin import gap as twin_gap
 from twin.latency import ErrorSources
 
 from .config import EvalConfig
@@ -162,3 +163,10 @@ def error_source_variants(cfg: EvalConfig) -> list[tuple[str, EvalConfig]]:
         if cfg.servo_compensation and cfg.errors.steer_servo_tau_s > 0.0:
             out.append(("no_servo_compensation", dataclasses.replace(cfg, servo_compensation=False)))
     return out
+
+
+def gap_effect_variants(cfg: EvalConfig) -> list[tuple[str, EvalConfig]]:
+    """The gap-effect ablation of tracking (twin.gap): for each mechanism the evaluation profile switches on, the
+    config with that one off (the others drawn as before: each has its own random stream). "all_on" is the
+    tracking run, "gap_free" its gap-free companion."""
+    return [(e, dataclasses.replace(cfg, gap=twin_gap.without(cfg.gap, e))) for e in twin_gap.active_effects(cfg.gap)]

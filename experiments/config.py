@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from datagen.config import TRAINING_PAYLOAD_MAX_KG
+from twin.gap import GapConfig
+from twin.gap import load as load_gap
 from twin.latency import ErrorSources
 from twin.paper import PAPER_HORIZON, Horizon
 
@@ -162,6 +164,18 @@ class EvalConfig:
     # ... including the steering servo's lag, as a dead time of steer_servo_tau_s on the steering
     # (nav.compensation); False compensates the delays only (the servo-lag ablation)
     servo_compensation: bool = True
+    # The evaluation twin's reality gap (twin.gap) in tracking and generalization: the nominal model was trained on
+    # gap-free twins (make datagen), the trailer that evaluates it is a specimen drawn from this profile with the
+    # twin's seed, as the paper's real trolley was not the one its data came from. GapConfig() (none): the
+    # training twin itself.
+    gap: GapConfig = field(default_factory=lambda: load_gap("typical"))
+    # the same tracking and generalization runs on the gap-free twin beside them (metrics.json "gap_free"; only
+    # when the gap is not none)
+    gap_free_companion: bool = True
+    # Ablation of the gap in tracking (trailer, model): the lap with each of the profile's mechanisms off in turn
+    # (twin.gap.EFFECTS), beside all on (the tracking run) and the gap-free run; () skips it. The nominal model: the
+    # one the gap makes wrong.
+    gap_ablation: tuple[tuple[str, str], ...] = (("platform_trolley", "nominal"),)
     # Ablation of the error sources in tracking (trailer, model): all on, each group off
     # (ErrorSources.GROUPS), all off, and compensation off; () skips it.
     error_ablation: tuple[tuple[str, str], ...] = (("platform_trolley", "weighted"),)
@@ -257,6 +271,7 @@ def reduced_config(**overrides) -> EvalConfig:
         eight=FigureEight(laps=0.3),
         tracking_trailers=("platform_trolley",),
         error_ablation=(),
+        gap_ablation=(),
         noise_reps=50,
         legs_glob="scenarios/leg*.toml",
         regression_glob="",

@@ -116,7 +116,8 @@ class ConditionUnavailable(RuntimeError):
 
 def condition_twin_config(cond: Condition, cfg: EvalConfig, params=None, inputs=None):
     """The :class:`twin.config.TwinConfig` of one condition (payload placement, turn patches, pushes,
-    the robot's error sources); ConditionUnavailable when the twin lacks what it needs."""
+    the robot's error sources, the evaluation's reality gap); ConditionUnavailable when the twin lacks what it
+    needs."""
     if cond.trailer not in TRAILERS:
         raise ConditionUnavailable(f"trailer {cond.trailer!r} is not in this twin (valid: {', '.join(TRAILERS)})")
     # TwinConfig.payload_position_m = (along, across, height of the stack's base above the mount)
@@ -129,6 +130,7 @@ def condition_twin_config(cond: Condition, cfg: EvalConfig, params=None, inputs=
         seed=cfg.seed,
         payload_position_m=(*(float(v) for v in cond.payload_offset_m), height),
         errors=cfg.errors,
+        gap=cfg.gap,
     )
     if cond.push_rate_hz > 0.0:
         kw["push"] = PushConfig(rate_hz=cond.push_rate_hz, force_n=cond.push_force_n)
@@ -252,6 +254,7 @@ def _score(name, drive: Drive, preds, starts, s_e, update_ms, cfg: EvalConfig) -
         residual_update_ms_median=float(np.median(update_ms)) if update_ms.size else float("nan"),
         noise=curve_noise(err2, cfg.noise_block_ticks, cfg.noise_reps, cfg.seed),
         errors_on=bool(cfg.errors.enabled),
+        gap=cfg.gap.name,
         cross_check_key="rmse_vs_" + ("true" if cfg.truth == "measured" else "measured") + "_k1_kN",
         cross_check=cross,
     )

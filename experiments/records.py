@@ -73,6 +73,7 @@ class GeneralizationDetails(Record):
     residual_update_ms_median: float
     noise: dict
     errors_on: bool
+    gap: str  # the evaluation twin's gap profile (twin.gap; "none": the training twin)
     cross_check_key: str  # "rmse_vs_true_k1_kN" (scored against the measurement) or "rmse_vs_measured_k1_kN"
     cross_check: dict[str, list[float]]
 
@@ -115,6 +116,7 @@ class TrackingDetails(Record):
     payload_kg: float
     errors_on: bool
     latency_compensation: bool
+    gap: str  # the evaluation twin's gap profile (twin.gap; "none": the training twin)
 
 
 @dataclass(frozen=True)
@@ -147,6 +149,15 @@ class Sensitivity(Record):
     trailers: dict[str, dict[str, float]]
 
 
+@dataclass
+class GapFree(Record):
+    """``metrics.json`` ``gap_free``: the tracking and generalization runs again on the gap-free twin (the training
+    twin), beside the main sections' runs on the evaluation twin's gap profile; the same entries as those sections."""
+
+    generalization: dict[str, Curves | Failure | Unavailable] = field(default_factory=dict)
+    tracking: dict[str, dict[str, TrackingErrors | Failure]] = field(default_factory=dict)
+
+
 @dataclass(frozen=True)
 class Meta(Record):
     model: str
@@ -160,6 +171,7 @@ class Meta(Record):
     truth: str
     details: dict
     errors: list[str]
+    gap: str = "none"  # the evaluation twin's gap profile in tracking and generalization (EvalConfig.gap)
 
 
 @dataclass
@@ -172,6 +184,7 @@ class Metrics:
     ablations: dict[str, Any] = field(default_factory=dict)
     regression: list[dict] = field(default_factory=list)
     sensitivity: Sensitivity | Failure | None = None  # absent unless that section ran
+    gap_free: GapFree | None = None  # absent unless the gap-free companion ran (EvalConfig.gap_free_companion)
     meta: Meta | None = None
     details: dict[str, dict[str, Any]] = field(
         default_factory=lambda: {"generalization": {}, "tracking": {}}
@@ -185,6 +198,8 @@ class Metrics:
             "ablations": _plain(self.ablations),
             "regression": _plain(self.regression),
         }
+        if self.gap_free is not None:
+            out["gap_free"] = _plain(self.gap_free)
         if self.sensitivity is not None:
             out["sensitivity"] = _plain(self.sensitivity)
         if self.meta is not None:

@@ -19,6 +19,7 @@ from .checks import GeneralizationCheck, all_curves, generalization_checks, must
 from .config import PAPER_TRACKING, PAPER_TRANSPORT_SUCCESS
 from .records import Curves
 from .report_discussion import discussion
+from .report_gap import gap_effect_lines, gap_generalization_lines, gap_tracking_lines
 from .report_text import fmt, one, render
 
 __all__ = ["discussion", "generalization_checks", "must_show_generalization", "write_report"]
@@ -54,6 +55,7 @@ def _gen_section(metrics: dict, n_c: int, lines: list[str]) -> None:
     lines += [_check_row(cond, c) for cond, c in generalization_checks(gen, n_c).items()]
     lines += render(R.GEN_FIGURE)
     lines += _must_show_lines(gen, _details(metrics, "generalization"))
+    lines += gap_generalization_lines(metrics, n_c)
 
 
 def _curve_rows(cond: str, cv: Curves) -> list[str]:
@@ -156,6 +158,8 @@ def _track_section(metrics: dict, lines: list[str]) -> None:
             ours = per_model if "error" in per_model else per_model.get(model, {"error": "not run"})
             lines.append(_track_row(trailer, model, ours, details.get(f"{trailer}/{model}", {})))
     lines.append("")
+    lines += gap_tracking_lines(metrics)
+    lines += gap_effect_lines(metrics)
     lines += _error_source_lines(metrics.get("ablations", {}).get("error_sources"))
     for trailer in tr:
         if isinstance(tr[trailer], dict) and "error" not in tr[trailer]:

@@ -253,7 +253,11 @@ def _table_one(tr: object, tdet: dict) -> list[str]:
         else:
             out.append(one(R.D_TRACK_NOT_BEATS, trailer=trailer, wm=fmt(wm, 4), nm=fmt(nm, 4)))
         if math.isfinite(wm) and wm <= paper_w:
-            out.append(one(R.D_TRACK_BELOW_PAPER, trailer=trailer, wm=fmt(wm), paper_w=f"{paper_w:.2f}"))
+            gap = str(tdet.get(f"{trailer}/weighted", {}).get("gap", "none"))
+            words = R.D_GAP_NONE_WORDS if gap == "none" else one(R.D_GAP_WORDS, gap=gap)
+            out.append(
+                one(R.D_TRACK_BELOW_PAPER, trailer=trailer, wm=fmt(wm), paper_w=f"{paper_w:.2f}", gap_words=words)
+            )
         elif math.isfinite(wm) and wm > paper_w:
             out.append(one(R.D_TRACK_ABOVE_PAPER, trailer=trailer, wm=fmt(wm), paper_w=f"{paper_w:.2f}"))
     return out

@@ -114,6 +114,19 @@ adaptive <= 1.05 best | f + e beats f by > 2 sd, k = 1..5 | (f - (f+e)) / sd at 
 MUST_SHOW_ROW = T("| $cond | $wl | $wz | $ratio (k = $argmax) | $le105 | $fe | $zs |")
 MUST_SHOW_WORSE = T("no (k = $steps)")
 MUST_SHOW_UNAVAILABLE_ROW = T("| $cond | not available: $reason | | | | | |")
+GAP_GEN_HEAD = T("""\
+**With and without the reality gap.** The curves above ran on the evaluation twin with the gap profile `$gap`; \
+the same drives on the gap-free training twin beside them (gap / gap-free). f + e beats f: by > 2 sd at every \
+k = 1..5 (the noise-aware check above); crossover: the first step where f + e stops beating f (paper: n_c = $n_c).
+
+| condition | f, k=1 rad/s | f + e, k=1 rad/s | f + e beats f, k = 1..5 | crossover step |
+|---|---|---|---|---|""")
+GAP_GEN_ROW = T("| $cond | $f | $fe | $beats | $cross |")
+GAP_NO_CROSSOVER = "none"
+GAP_GEN_SUMMARY = T("""
+With the gap (`$gap`), f + e beats f by > 2 sd at k = 1..5 in $n_gap of $n conditions ($which_gap); gap-free in \
+$n_free of $n_f ($which_free).
+""")
 
 # ---- 2. tracking ---------------------------------------------------------------------------------
 TRACK_TITLE = T("""## 2. Trailer tracking of a figure-8 (paper Table I)
@@ -144,6 +157,32 @@ Mean / max trailer error [m]:
 ERRSRC_ERROR_ROW = T("| $key | $name | error: $error | | | |")
 ERRSRC_ROW = T("| $key | $name | $mean | $max | $rel | $lap |")
 TRACK_FIGURE = T("![tracking $trailer](tracking_$trailer.png)")
+GAP_TRACK_HEAD = T("""\
+**Table I with and without the reality gap.** The rows above ran on the evaluation twin with the gap profile \
+`$gap` (twin.gap: a trailer specimen drawn from the seed, never seen by the nominal model, which was trained on \
+gap-free twins); the gap-free run is the same lap on the training twin. Trailer error [m], mean / std / max:
+
+| trailer | model | paper mean | paper std | paper max | gap mean | gap std | gap max | gap-free mean | \
+gap-free std | gap-free max |
+|---|---|---|---|---|---|---|---|---|---|---|""")
+GAP_TRACK_ROW = T("| $trailer | $model | $paper | $gap | $free |")
+GAP_GAIN_HEAD = T("""
+Each model's gain over nominal (1 - its mean error / the nominal's), the paper's real robot beside the twin with \
+the gap profile `$gap` and gap-free:
+
+| trailer | model | paper | gap | gap-free |
+|---|---|---|---|---|""")
+GAP_GAIN_ROW = T("| $trailer | $model | $paper | $gap | $free |")
+GAP_EFFECT_HEAD = T("""\
+**What each gap mechanism contributes** (the same lap on the `$gap` specimen with one mechanism of twin.gap \
+switched off at a time, the others as drawn; 'all_on' = the Table I run, 'gap_free' = the training twin). \
+drop = all on - this run's mean [m]; share = drop / (all on - gap-free): the part of the gap's added error that \
+this mechanism carries (the shares need not sum to 100 %: the mechanisms interact, and a lap's error has run-to-run \
+scatter of its own):
+
+| run | variant | mean m | max m | drop m | share | lap |
+|---|---|---|---|---|---|---|""")
+GAP_EFFECT_ROW = T("| $key | $name | $mean | $max | $drop | $share | $lap |")
 
 # ---- 3. transport and regression -----------------------------------------------------------------
 TRANSPORT_TITLE = T("""## 3. Transport legs (paper Sec. VI-D)
@@ -313,9 +352,11 @@ D_TRACK_BEATS = T(
 D_TRACK_NOT_BEATS = T("- Tracking, $trailer: weighted ($wm m) does NOT beat nominal ($nm m), unlike Table I.")
 D_TRACK_BELOW_PAPER = T(
     "- Tracking, $trailer: our errors are below the paper's ($wm vs $paper_w m weighted). Expected in sim-to-sim: "
-    "the nominal model was trained on the same simulated physics it is tested on, and the figure-8 size and speed "
-    "(ours: eval_config.json) are not given in the paper."
+    "the nominal model was trained on the simulated physics it is tested on, $gap_words, and the figure-8 size "
+    "and speed (ours: eval_config.json) are not given in the paper."
 )
+D_GAP_NONE_WORDS = "with no reality gap (the evaluation twin is the training twin)"
+D_GAP_WORDS = T("less the reality gap of one drawn specimen of the `$gap` profile (twin.gap)")
 D_TRACK_ABOVE_PAPER = T("- Tracking, $trailer: our weighted mean error $wm m is above the paper's $paper_w m.")
 # transport and ablations
 D_LEG_FAILED = T("- Transport, $leg: not delivered collision-free ($why; run.mcap / run.rrd in transport/).")

@@ -20,6 +20,7 @@ from training.checkpoint import load_nominal
 from ttutil.atomic import write_json_atomic
 from ttutil.outpath import check_output_dir
 from ttutil.words import counted
+from twin.gap import GapConfig
 from twin.sensitivity import markdown_table, write_text_atomic
 
 from . import ablations
@@ -27,7 +28,17 @@ from .config import CONDITIONS, SECTIONS, EvalConfig, reduced_cuts
 from .io_util import machine_description
 from .plots import plot_generalization, plot_generalization_grid, plot_tracking
 from .pool import ErrorLog, Pending, TaskPool
-from .records import ErrorSourceRun, Failure, Meta, Metrics, ResidualOff, Sensitivity, TrackingErrors, Unavailable
+from .records import (
+    ErrorSourceRun,
+    Failure,
+    GapFree,
+    Meta,
+    Metrics,
+    ResidualOff,
+    Sensitivity,
+    TrackingErrors,
+    Unavailable,
+)
 from .report import write_report
 from .tasks import TASKS, TaskStatus
 from .transport import leg_paths, regression_paths
@@ -53,6 +64,10 @@ class _Jobs:
     shipped: Pending | None = None
     tracking: list[tuple[tuple[str, str], Pending]] = field(default_factory=list)
     error_sources: list[tuple[tuple[str, str, str], Pending]] = field(default_factory=list)
+    # the gap-free companion (EvalConfig.gap_free_companion) and the gap-effect ablation (EvalConfig.gap_ablation)
+    gap_free_tracking: list[tuple[tuple[str, str], Pending]] = field(default_factory=list)
+    gap_free_generalization: list[tuple[str, Pending]] = field(default_factory=list)
+    gap_effects: list[tuple[tuple[str, str, str], Pending]] = field(default_factory=list)
     sensitivity: Pending | None = None
     generalization: list[tuple[str, Pending]] = field(default_factory=list)
 
@@ -109,7 +124,32 @@ class _Evaluation:
             jobs.generalization = [
                 (c, self.task("generalization", cond_name=c, model_dir=md, cfg=cfg)) for c in cfg.conditions
             ]
+        self._submit_gap(jobs)
         return jobs
+
+    def _submit_gap(self, jobs: _Jobs) -> None:
+        """The gap-free companion of tracking and generalization, and the gap-effect ablation of tracking."""
+        cfg, md = self.cfg, str(self.model_dir)
+        if cfg.gap.is_none:
+            return
+        if cfg.gap_free_companion:
+            free = dataclasses.replace(cfg, gap=GapConfig())
+            if "tracking" in self.sections:
+                jobs.gap_free_tracking = [
+                    ((tr, kind), self.task("tracking", trailer=tr, kind=kind, model_dir=md, cfg=free))
+                    for tr in cfg.tracking_trailers
+                    for kind in cfg.tracking_models
+                ]
+            if "generalization" in self.sections:
+                jobs.gap_free_generalization = [
+                    (c, self.task("generalization", cond_name=c, model_dir=md, cfg=free)) for c in cfg.conditions
+                ]
+        if "tracking" in self.sections:
+            jobs.gap_effects = [
+                ((tr, kind, f"no_{e}"), self.task("tracking", trailer=tr, kind=kind, model_dir=md, cfg=vcfg))
+                for tr, kind in cfg.gap_ablation
+                for e, vcfg in ablations.gap_effect_variants(cfg)
+            ]
 
     def _submit_ablations(self, jobs: _Jobs) -> None:
         cfg, abl = self.cfg, self.metrics.ablations
@@ -137,6 +177,8 @@ class _Evaluation:
         self._generalization(jobs.generalization)
         self._tracking(jobs.tracking)
         self._error_sources(jobs.error_sources)
+        self._gap_free(jobs)
+        self._gap_effects(jobs.gap_effects)
         self._legs(jobs.legs, "transport", "[3/5] transport legs (nav.loop.run_scenario)")
         self._legs(
             jobs.regression,
@@ -228,6 +270,70 @@ class _Evaluation:
             )
         self.metrics.ablations["error_sources"] = abl
 
+    def _gap_free(self, jobs: _Jobs) -> None:
+        """metrics.json gap_free: the same tracking and generalization runs on the gap-free twin."""
+        if not (jobs.gap_free_tracking or jobs.gap_free_generalization):
+            return
+        self.log("[2c] tracking and generalization on the gap-free twin (beside the gap profile's)")
+        free, details = GapFree(), self.metrics.details.setdefault("gap_free", {"generalization": {}, "tracking": {}})
+        self.metrics.gap_free = free
+        for name, pending in jobs.gap_free_generalization:
+            r = self.pool.result(pending)
+            if r.status is TaskStatus.UNAVAILABLE:
+                free.generalization[name] = Unavailable(r.error)
+            elif not r.ok:
+                free.generalization[name] = self.errors.failed(f"gap_free/generalization/{name}", r)
+                self.log(f"  gap-free generalization {name}: FAILED {r.error}")
+            else:
+                free.generalization[name] = r.value.curves()
+                details["generalization"][name] = r.value.details
+                nom, unw = r.value.rmse["nominal"], r.value.rmse["unweighted"]
+                self.log(
+                    f"  gap-free {name}: RMSE k=1/15 nominal {nom[0]:.3f}/{nom[14]:.3f}, f+e {unw[0]:.3f}/{unw[14]:.3f}"
+                )
+        for (tr, kind), pending in jobs.gap_free_tracking:
+            r = self.pool.result(pending)
+            per_model = free.tracking.setdefault(tr, {})
+            if not r.ok:
+                per_model[kind] = self.errors.failed(f"gap_free/tracking/{tr}/{kind}", r)
+                self.log(f"  gap-free tracking {tr} {kind}: FAILED {r.error}")
+                continue
+            per_model[kind] = r.value.errors
+            details["tracking"][f"{tr}/{kind}"] = r.value.details
+            e = r.value.errors
+            self.log(f"  gap-free {tr} {kind}: mean {e.mean_m:.3f} m, std {e.std_m:.3f} m, max {e.max_m:.3f} m")
+
+    def _gap_effects(self, jobs: list[tuple[tuple[str, str, str], Pending]]) -> None:
+        """metrics.json ablations.gap_effects: the lap with each gap mechanism off, beside all on and gap-free."""
+        if not jobs:
+            return
+        self.log("[2d] tracking with each gap mechanism off (twin.gap)")
+        abl: dict[str, dict] = {}
+        for (tr, kind, name), pending in jobs:
+            key = f"{tr}/{kind}"
+            runs = abl.setdefault(key, {})
+            if "all_on" not in runs:
+                for label, section, det in (
+                    ("all_on", self.metrics.tracking, self.metrics.details["tracking"]),
+                    (
+                        "gap_free",
+                        (self.metrics.gap_free or GapFree()).tracking,
+                        self.metrics.details.get("gap_free", {}).get("tracking", {}),
+                    ),
+                ):
+                    e = section.get(tr, {}).get(kind)
+                    if isinstance(e, TrackingErrors):
+                        done = det.get(key)
+                        runs[label] = ErrorSourceRun.of(e, done.completed if done is not None else None)
+            r = self.pool.result(pending)
+            if not r.ok:
+                runs[name] = self.errors.failed(f"gap_effects/{key}/{name}", r)
+                self.log(f"  {key} {name}: FAILED {r.error}")
+                continue
+            runs[name] = ErrorSourceRun.of(r.value.errors, r.value.details.completed)
+            self.log(f"  {key} {name}: mean {r.value.errors.mean_m:.3f} m, max {r.value.errors.max_m:.3f} m")
+        self.metrics.ablations["gap_effects"] = abl
+
     def _legs(self, jobs: list[tuple[Path, Pending]], where: str, title: str) -> None:
         if jobs:
             self.log(title)
@@ -312,6 +418,7 @@ class _Evaluation:
             truth=cfg.truth,
             details=self.metrics.details,
             errors=self.errors.lines(),
+            gap=cfg.gap.name,
         )
         metrics = self.metrics.to_json()
         write_json_atomic(out / "eval_config.json", eval_config)  # with the metrics it produced

@@ -11,7 +11,8 @@ not finish the lap within twice its nominal time is reported as incomplete. Two 
 (eq. 7d): ``nominal`` (lambda_e = 0; the residual only measures sigma_f for the sigma_w scaling, as
 ``nav run --residual off`` does), ``weighted`` (online residual, lambda_e(k) from eq. 8) and
 ``adaptive`` (online residual, lambda_e(k) per step from its measured k-step error,
-training.residual "Adaptive weighting"). The twin runs with the robot's error sources
+training.residual "Adaptive weighting"). The twin is a specimen of ``EvalConfig.gap`` (twin.gap: the reality gap
+the nominal model never saw) and runs with the robot's error sources
 (``EvalConfig.errors``, twin.latency) and the stack compensates their mean latencies in the
 MPC's initial state and the residual's frames (nav.compensation) when
 ``EvalConfig.latency_compensation`` is on.
@@ -79,6 +80,7 @@ def _twin_config(trailer: str, ref: np.ndarray, params, cfg: EvalConfig) -> Twin
         start=(float(start[0]), float(start[1]), float(start[2])),
         seed=cfg.seed,
         errors=cfg.errors,
+        gap=cfg.gap,
     )
 
 
@@ -229,6 +231,7 @@ class _Lap:
             payload_kg=self.cfg.tracking_payload_kg,
             errors_on=bool(self.cfg.errors.enabled),
             latency_compensation=bool(self.cfg.latency_compensation and any(v > 0 for v in self.lat)),
+            gap=self.cfg.gap.name,
         )
 
 

@@ -14,6 +14,7 @@ from experiments.records import (
     Curves,
     ErrorSourceRun,
     Failure,
+    GapFree,
     GeneralizationDetails,
     Meta,
     Metrics,
@@ -103,6 +104,7 @@ def test_records_serialize_to_the_metrics_json_entries():
         residual_update_ms_median=1.0,
         noise={},
         errors_on=True,
+        gap="typical",
         cross_check_key="rmse_vs_true_k1_kN",
         cross_check={"nominal": [0.1, 0.2]},
     )
@@ -117,5 +119,8 @@ def test_records_serialize_to_the_metrics_json_entries():
     m.sensitivity = Sensitivity(60.0, 10.0, {"t": {"rms_hitch_deg": 1.0}})
     m.meta = Meta("m", False, [], None, "pc", 2, 1.0, "d", "measured", {"tracking": {}}, [])
     assert list(m.to_json())[-2:] == ["sensitivity", "meta"]
+    m.gap_free = GapFree(generalization={"a": c}, tracking={"t": {"nominal": e}})
+    assert list(m.to_json())[-3:] == ["gap_free", "sensitivity", "meta"]
+    assert m.to_json()["gap_free"] == {"generalization": {"a": c.to_json()}, "tracking": {"t": {"nominal": e.to_json()}}}
     with pytest.raises(dataclasses.FrozenInstanceError):
         e.mean_m = 0.0  # type: ignore[misc]
