@@ -121,6 +121,9 @@ def test_records_serialize_to_the_metrics_json_entries():
     assert list(m.to_json())[-2:] == ["sensitivity", "meta"]
     m.gap_free = GapFree(generalization={"a": c}, tracking={"t": {"nominal": e}})
     assert list(m.to_json())[-3:] == ["gap_free", "sensitivity", "meta"]
-    assert m.to_json()["gap_free"] == {"generalization": {"a": c.to_json()}, "tracking": {"t": {"nominal": e.to_json()}}}
+    assert m.to_json()["gap_free"] == {
+        "generalization": {"a": c.to_json()},
+        "tracking": {"t": {"nominal": e.to_json()}},
+    }
     with pytest.raises(dataclasses.FrozenInstanceError):
         e.mean_m = 0.0  # type: ignore[misc]
