@@ -174,8 +174,9 @@ class EvalConfig:
     gap_free_companion: bool = True
     # Ablation of the gap in tracking (trailer, model): the lap with each of the profile's mechanisms off in turn
     # (twin.gap.EFFECTS), beside all on (the tracking run) and the gap-free run; () skips it. The nominal model: the
-    # one the gap makes wrong.
-    gap_ablation: tuple[tuple[str, str], ...] = (("platform_trolley", "nominal"),)
+    # one the gap makes wrong; the flight case beside the trolley: its four castors carry most of the mechanisms
+    # (docs/twin.md "Reality gap": the typical specimen turns it 6-10 deg off the nominal twin, the trolley < 1 deg)
+    gap_ablation: tuple[tuple[str, str], ...] = (("platform_trolley", "nominal"), ("flight_case", "nominal"))
     # Ablation of the error sources in tracking (trailer, model): all on, each group off
     # (ErrorSources.GROUPS), all off, and compensation off; () skips it.
     error_ablation: tuple[tuple[str, str], ...] = (("platform_trolley", "weighted"),)

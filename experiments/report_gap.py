@@ -11,6 +11,7 @@ from .config import PAPER_TRACKING
 from .report_text import fmt, one, render
 
 _MODELS = ("nominal", "weighted", "adaptive")
+SHARE_MIN_REL = 0.05  # a mechanism's share is given where the whole gap moves the lap's mean by >= 5 % of gap-free
 
 
 def _gap_name(metrics: dict) -> str:
@@ -92,6 +93,8 @@ def gap_effect_lines(metrics: dict) -> list[str]:
         on = runs.get("all_on", {}).get("mean_m")
         free = runs.get("gap_free", {}).get("mean_m")
         whole = on - free if isinstance(on, float) and isinstance(free, float) else None
+        if whole is not None and isinstance(free, float) and abs(whole) < SHARE_MIN_REL * free:
+            whole = None  # the gap hardly moves this lap: a share of it would be a ratio of scatter
         for name, r in runs.items():
             if R.failed(r):
                 lines.append(one(R.ERRSRC_ERROR_ROW, key=key, name=name, error=r["error"]))

@@ -178,7 +178,7 @@ GAP_EFFECT_HEAD = T("""\
 switched off at a time, the others as drawn; 'all_on' = the Table I run, 'gap_free' = the training twin). \
 drop = all on - this run's mean [m]; share = drop / (all on - gap-free): the part of the gap's added error that \
 this mechanism carries (the shares need not sum to 100 %: the mechanisms interact, and a lap's error has run-to-run \
-scatter of its own):
+scatter of its own); 'n/a' where the whole gap moves that lap's mean by less than 5 % of the gap-free one:
 
 | run | variant | mean m | max m | drop m | share | lap |
 |---|---|---|---|---|---|---|""")

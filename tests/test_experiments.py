@@ -736,3 +736,58 @@ def test_payload_sensitivity_table_has_before_and_now_and_the_cli_refuses_bad_tr
     )
     assert p.returncode == 2 and "wheelbarrow" in p.stderr and len(p.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "t.md").exists()
+
+
+def test_gap_effect_variants_switch_one_mechanism_off_each():
+    """The gap ablation has one variant per mechanism the profile switches on, each with only that one off; the
+    evaluation twins (tracking, generalization) carry the profile."""
+    from experiments.ablations import gap_effect_variants
+    from experiments.config import CONDITIONS
+    from experiments.generalization import condition_twin_config
+    from twin import gap as G
+
+    cfg = EvalConfig()
+    assert cfg.gap == G.load("typical") and not cfg.gap.is_none
+    variants = dict(gap_effect_variants(cfg))
+    assert list(variants) == list(G.EFFECTS)  # typical switches every mechanism on
+    for name, v in variants.items():
+        changed = {f for f in G.EFFECTS[name] if getattr(v.gap, f) != getattr(cfg.gap, f)}
+        assert changed and all(getattr(v.gap, f) == off for f, off in G.EFFECTS[name].items())
+        others = {k: x for e, fs in G.EFFECTS.items() if e != name for k, x in fs.items()}
+        assert all(getattr(v.gap, f) == getattr(cfg.gap, f) for f in others)
+        assert G.active_effects(v.gap) == [e for e in G.EFFECTS if e != name]
+    assert gap_effect_variants(dataclasses.replace(cfg, gap=G.GapConfig())) == []
+    assert condition_twin_config(CONDITIONS[0], cfg).gap == cfg.gap
+
+
+def test_report_puts_the_gap_free_run_and_each_gap_effect_beside_the_gap_run(tmp_path):
+    """Table I gap / gap-free / paper with each model's gain over nominal, and each mechanism's share of the
+    gap's added error = (all on - that one off) / (all on - gap-free)."""
+    from experiments.report import write_report
+
+    m = _synthetic_metrics()
+    gap_free_tr = {
+        "platform_trolley": {
+            "nominal": {"mean_m": 0.02, "std_m": 0.01, "max_m": 0.05},
+            "weighted": {"mean_m": 0.018, "std_m": 0.01, "max_m": 0.05},
+        }
+    }
+    m["tracking"] = {
+        "platform_trolley": {
+            "nominal": {"mean_m": 0.05, "std_m": 0.02, "max_m": 0.1},
+            "weighted": {"mean_m": 0.03, "std_m": 0.02, "max_m": 0.08},
+        }
+    }
+    m["gap_free"] = {"generalization": m["generalization"], "tracking": gap_free_tr}
+    run = lambda mean: {"mean_m": mean, "std_m": 0.01, "max_m": 0.1, "completed": True}  # noqa: E731
+    m["ablations"]["gap_effects"] = {
+        "platform_trolley/nominal": {"all_on": run(0.05), "gap_free": run(0.02), "no_rigid_toe": run(0.035)}
+    }
+    m["meta"] = {"gap": "typical"}
+    text = write_report(m, tmp_path, 15, {}).read_text()
+    assert (
+        "| platform_trolley | nominal | 0.160 | 0.080 | 0.360 | 0.050 | 0.020 | 0.100 | 0.020 | 0.010 | 0.050 |" in text
+    )
+    assert "| platform_trolley | weighted | +62 % | +40 % | +10 % |" in text
+    assert "| platform_trolley/nominal | no_rigid_toe | 0.035 | 0.100 | +0.0150 | +50 % | done |" in text
+    assert "**With and without the reality gap.**" in text and "| storage_box |" in text

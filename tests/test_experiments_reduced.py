@@ -96,3 +96,27 @@ def test_reduced_payload_sensitivity_is_measured_and_written(reduced_run):
     assert "| platform_trolley | 0.11 deg |" in table  # the recorded 'before' beside the measurement
     assert json.loads((out / "payload_sensitivity.json").read_text())["trailers"]["platform_trolley"] == r
     assert "## 5. Payload sensitivity" in (out / "REPORT.md").read_text()
+
+
+def test_reduced_runs_on_the_gap_profile_with_the_gap_free_run_beside_it(reduced_run):
+    """Tracking and generalization ran on the typical gap's specimen (their details say so) and again gap-free; the
+    two differ (another physical trailer), and REPORT.md puts them side by side."""
+    out, metrics, _, _ = reduced_run
+    assert metrics["meta"]["gap"] == "typical"
+    det = metrics["meta"]["details"]
+    assert det["tracking"]["platform_trolley/nominal"]["gap"] == "typical"
+    assert det["generalization"]["trolley_light"]["gap"] == "typical"
+    free = metrics["gap_free"]
+    assert set(free["generalization"]) == set(metrics["generalization"])
+    assert set(free["tracking"]["platform_trolley"]) == {"nominal", "weighted", "adaptive"}
+    assert det["gap_free"]["tracking"]["platform_trolley/nominal"]["gap"] == "none"
+    assert det["gap_free"]["generalization"]["flight_case_heavy"]["gap"] == "none"
+    for model in ("nominal", "weighted", "adaptive"):
+        assert free["tracking"]["platform_trolley"][model] != metrics["tracking"]["platform_trolley"][model]
+    for cond in metrics["generalization"]:
+        assert free["generalization"][cond]["nominal"] != metrics["generalization"][cond]["nominal"]
+    report = (out / "REPORT.md").read_text()
+    assert "**Table I with and without the reality gap.**" in report
+    assert "**With and without the reality gap.**" in report
+    assert "| platform_trolley | weighted | +62 % |" in report  # the paper's gain beside ours
+    assert "f + e beats f by > 2 sd at k = 1..5 in" in report
