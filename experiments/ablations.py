@@ -26,6 +26,8 @@ from training.data import dataset_split, load_dataset, make_windows
 from training.evaluate import rolling_rmse
 from training.train import TrainConfig, train_nominal
 from twin import gap as twin_gap
+from twin.compose import build_spec
+from twin.config import TwinConfig
 from twin.latency import ErrorSources
 
 from .config import EvalConfig
@@ -165,8 +167,11 @@ def error_source_variants(cfg: EvalConfig) -> list[tuple[str, EvalConfig]]:
     return out
 
 
-def gap_effect_variants(cfg: EvalConfig) -> list[tuple[str, EvalConfig]]:
-    """The gap-effect ablation of tracking (twin.gap): for each mechanism the evaluation profile switches on, the
-    config with that one off (the others drawn as before: each has its own random stream). "all_on" is the
-    tracking run, "gap_free" its gap-free companion."""
-    return [(e, dataclasses.replace(cfg, gap=twin_gap.without(cfg.gap, e))) for e in twin_gap.active_effects(cfg.gap)]
+def gap_effect_variants(cfg: EvalConfig, trailer: str) -> list[tuple[str, EvalConfig]]:
+    """The gap-effect ablation of tracking (twin.gap): for each mechanism the evaluation profile switches on and
+    the trailer has parts for, the config with that one off (the others drawn as before: each has its own random
+    stream). "all_on" is the tracking run, "gap_free" its gap-free companion."""
+    spec = build_spec(TwinConfig(trailer=trailer, lidar=False))
+    return [
+        (e, dataclasses.replace(cfg, gap=twin_gap.without(cfg.gap, e))) for e in twin_gap.active_effects(cfg.gap, spec)
+    ]

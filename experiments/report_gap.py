@@ -40,7 +40,7 @@ def _gain(per_model: object, model: str) -> float | None:
 
 
 def _pct(x: float | None) -> str:
-    return "n/a" if x is None else f"{x:+.0f} %"
+    return "n/a" if x is None else f"{x if round(x) else 0.0:+.0f} %"  # no "-0 %"
 
 
 def gap_tracking_lines(metrics: dict) -> list[str]:

@@ -148,7 +148,7 @@ class _Evaluation:
             jobs.gap_effects = [
                 ((tr, kind, f"no_{e}"), self.task("tracking", trailer=tr, kind=kind, model_dir=md, cfg=vcfg))
                 for tr, kind in cfg.gap_ablation
-                for e, vcfg in ablations.gap_effect_variants(cfg)
+                for e, vcfg in ablations.gap_effect_variants(cfg, tr)
             ]
 
     def _submit_ablations(self, jobs: _Jobs) -> None:

@@ -739,8 +739,8 @@ def test_payload_sensitivity_table_has_before_and_now_and_the_cli_refuses_bad_tr
 
 
 def test_gap_effect_variants_switch_one_mechanism_off_each():
-    """The gap ablation has one variant per mechanism the profile switches on, each with only that one off; the
-    evaluation twins (tracking, generalization) carry the profile."""
+    """The gap ablation has one variant per mechanism the profile switches on and the trailer has, each with only
+    that one off; the evaluation twins (tracking, generalization) carry the profile."""
     from experiments.ablations import gap_effect_variants
     from experiments.config import CONDITIONS
     from experiments.generalization import condition_twin_config
@@ -748,15 +748,17 @@ def test_gap_effect_variants_switch_one_mechanism_off_each():
 
     cfg = EvalConfig()
     assert cfg.gap == G.load("typical") and not cfg.gap.is_none
-    variants = dict(gap_effect_variants(cfg))
-    assert list(variants) == list(G.EFFECTS)  # typical switches every mechanism on
+    variants = dict(gap_effect_variants(cfg, "platform_trolley"))
+    assert list(variants) == list(G.EFFECTS)  # typical switches every mechanism on, the trolley has every part
+    # the flight case has four castors and no rigid wheel: no toe to switch off
+    assert [e for e, _ in gap_effect_variants(cfg, "flight_case")] == [e for e in G.EFFECTS if e != "rigid_toe"]
     for name, v in variants.items():
         changed = {f for f in G.EFFECTS[name] if getattr(v.gap, f) != getattr(cfg.gap, f)}
         assert changed and all(getattr(v.gap, f) == off for f, off in G.EFFECTS[name].items())
         others = {k: x for e, fs in G.EFFECTS.items() if e != name for k, x in fs.items()}
         assert all(getattr(v.gap, f) == getattr(cfg.gap, f) for f in others)
         assert G.active_effects(v.gap) == [e for e in G.EFFECTS if e != name]
-    assert gap_effect_variants(dataclasses.replace(cfg, gap=G.GapConfig())) == []
+    assert gap_effect_variants(dataclasses.replace(cfg, gap=G.GapConfig()), "flight_case") == []
     assert condition_twin_config(CONDITIONS[0], cfg).gap == cfg.gap
 
 

@@ -298,9 +298,21 @@ def without(gap: GapConfig, effect: str) -> GapConfig:
     return dataclasses.replace(gap, **EFFECTS[effect])
 
 
-def active_effects(gap: GapConfig) -> list[str]:
-    """The mechanisms of :data:`EFFECTS` that ``gap`` switches on, in their order."""
-    return [e for e in EFFECTS if without(gap, e) != gap]
+def active_effects(gap: GapConfig, spec: mujoco.MjSpec | None = None) -> list[str]:
+    """The mechanisms of :data:`EFFECTS` that ``gap`` switches on, in their order; with ``spec`` (a composed twin)
+    only those its trailer has parts for (no toe without rigid wheels, no castor spread without castors)."""
+    out = [e for e in EFFECTS if without(gap, e) != gap]
+    if spec is None:
+        return out
+    swivels, treads, tyres, rigid = _trailer_parts(spec)
+    parts = {
+        "castor_swivel_friction": swivels,
+        "castor_trail": treads,
+        "tyre_radius": tyres,
+        "tyre_stiffness": tyres,
+        "rigid_toe": rigid,
+    }
+    return [e for e in out if parts.get(e, [e])]
 
 
 def _factor(rng: np.random.Generator, mean: float, spread: float) -> float:
