@@ -88,6 +88,7 @@ ROW_KEYS = (
     "plans",
     "yield_ticks",
     "straightening_manoeuvres",
+    "back_off_manoeuvres",
     "cusps",
     "reverse_m",
 )
@@ -103,14 +104,15 @@ def format_row(r: dict) -> str:
         f"| {r['course']} | {r['trailer']} | {'on' if r['errors'] else 'off'} | {r['seed']} | "
         f"{'ok' if passed(r) else 'FAIL ' + (r['failure_reason'] or '?')} | {r['time_s']:.1f} | "
         f"{r['goal_error_m']:.2f} | {'-' if cl is None else f'{cl:.2f}'} | {r['max_abs_hitch_rad']:.2f} | "
-        f"{r['plans']} | {r['yield_ticks']} | {r['straightening_manoeuvres']} | {r['cusps']} |"
+        f"{r['plans']} | {r['yield_ticks']} | {r['straightening_manoeuvres']} | {r['back_off_manoeuvres']} | "
+        f"{r['cusps']} |"
     )
 
 
 HEADER = (
     "| course | trailer | errors | seed | result | time (s) | goal error (m) | clearance (m) | max hitch (rad) "
-    "| plans | yield ticks | straighten | cusps |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- "
-    "| --- | --- | --- | --- |"
+    "| plans | yield ticks | straighten | back off | cusps |\n| --- | --- | --- | --- | --- | --- | --- | --- "
+    "| --- | --- | --- | --- | --- | --- |"
 )
 
 

@@ -17,6 +17,10 @@ backing up); yielding to walkers applies to either direction (the trailer leads 
 segment, nav.loop.yielding). If the hitch angle passes the
 planner's own limit while reversing (it grows when backing up), the reverse segment is dropped: a
 forward straightening run (the hitch decays along it), then a new plan from there.
+
+A search that ran and found no path while the train stands or creeps (a long trailer stopped with its
+body inside the margin of the corner it turns round) is followed, for a rigid-axle trailer, by a short
+reverse arc that brings the hitch back (nav.planner ``back_off``), then a new plan from there.
 """
 
 from __future__ import annotations
@@ -85,6 +89,7 @@ class PathManager:
         self.yielding = False  # this tick's reference waits for a crossing walker
         self._was_yielding = False
         self.n_straighten = 0  # straightening manoeuvres driven
+        self.n_back_off = 0  # short reverse arcs driven after a failed search (rigid-axle trailers)
         self.plan_ms: list[float] = []  # per delivered search
         self.expansions: list[int] = []
 
@@ -123,8 +128,13 @@ class PathManager:
         out = self.executor.poll(tick)
         if out is not None:
             step = self._install(out, pose, stack)
-            if out.path is None:
-                self._straighten(stack, pose, float(state[IZETA]))
+            if out.path is None and not self._straighten(stack, pose, float(state[IZETA])):
+                # a search that ran and found no path while the train stands or creeps (not waiting for a
+                # walker); a failure that needed no search (the goal or the start on an obstacle, no
+                # passage at all) is not one a manoeuvre mends
+                slow = abs(float(obs.input_meas[IV])) < lc.creep_speed_m_s
+                if out.expansions > 0 and slow and not self._was_yielding:
+                    self._back_off(stack, pose, float(state[IZETA]))
         dev = math.inf
         if self.tracker is not None:
             self.s0_m, dev = self.tracker.project(pose[:2])
@@ -153,19 +163,32 @@ class PathManager:
             step.requested = True
         return step
 
-    def _straighten(self, stack, pose: np.ndarray, zeta_rad: float) -> None:
+    def _straighten(self, stack, pose: np.ndarray, zeta_rad: float) -> bool:
         """No path from a state with the hitch swung out beyond the planner's limit: drive a short
-        straight run (the hitch angle decays along it) and plan again from there."""
+        straight run (the hitch angle decays along it) and plan again from there. True when it does."""
         limit = getattr(stack, "hitch_plan_limit_rad", None)
         theta = math.atan2(math.sin(pose[2] - zeta_rad), math.cos(pose[2] - zeta_rad))
         if limit is None or abs(theta) <= float(limit):
-            return
+            return False
         path = stack.straighten(stack.grid(), pose, zeta_rad)
         if path is None:
-            return
+            return False
         self._track(path, overrun_m=0.0)
         self.replan_flag = True  # plan again as soon as the interval allows, from the straighter state
         self.n_straighten += 1
+        return True
+
+    def _back_off(self, stack, pose: np.ndarray, zeta_rad: float) -> bool:
+        """With a rigid-axle trailer, back up a short arc that brings the hitch back and the trailer off
+        what it closes on (nav.planner ``back_off``), then plan again from there. True when it does."""
+        back_off = getattr(stack, "back_off", None)  # optional: a test's stand-in stack may lack it
+        path = None if back_off is None else back_off(stack.grid(), pose, zeta_rad)
+        if path is None:
+            return False
+        self._track(path, overrun_m=0.0)  # a reverse segment (nav.planner Path.direction -1)
+        self.replan_flag = True
+        self.n_back_off += 1
+        return True
 
     def _reverse_hitch_guard(self, stack, pose: np.ndarray, zeta_rad: float) -> bool:
         """Backing up with the hitch past the planner's own limit (the plan never asked for it; in

@@ -654,6 +654,7 @@ def _result(
         "yield_ticks": int(loop.n_yield),
         "ticks_without_path": int(loop.n_no_path),
         "straightening_manoeuvres": int(loop.paths.n_straighten),
+        "back_off_manoeuvres": int(loop.paths.n_back_off),
         # reversing (rigid-axle trailers): rear-axle distance driven backwards (twin ground truth when
         # the robot has it), cusps driven, plans with a reverse segment, reverse segments dropped
         # because the hitch passed the planner's limit / because the train stood still on one

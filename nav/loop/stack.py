@@ -255,6 +255,13 @@ class NavStack:
         """A short straight run that brings a swung-out hitch back (nav.planner), or None."""
         return self.planner.straighten(grid, tuple(float(v) for v in pose), float(zeta_rad))
 
+    def back_off(self, grid, pose: np.ndarray, zeta_rad: float):
+        """A short reverse arc that brings the hitch back (nav.planner), or None (no rigid axle, no
+        reverse speed, no room)."""
+        if not self.tracks_reverse:
+            return None
+        return self.planner.back_off(grid, tuple(float(v) for v in pose), float(zeta_rad))
+
     @property
     def plan_failure(self) -> str:
         """Why the last ``plan`` found no path ("" after a success)."""

@@ -12,7 +12,9 @@ using hybrid A*").
 - Recovery: from a start whose hitch angle is beyond that limit (a heavy trailer swung out), a
   segment may keep |theta| up to the angle it starts with, never more, so the search finds the
   way back under the limit (straight driving and steering towards the trailer shrink it); when no
-  path exists at all, ``straighten`` gives a short straight run to try again from.
+  path exists at all, ``straighten`` gives a short straight run to try again from, and ``back_off``
+  (a rigid-axle trailer) a short reverse arc that brings the hitch angle back and the trailer
+  away from what it is closing on, to plan forward again from.
 - Heuristic: max(2D holonomic-with-obstacles Dijkstra, Dubins length near the goal), weighted; the
   Dijkstra charges more for passages too narrow to turn the train in (nav.planner.lattice).
 - Geometry: curvature, hitch limit, pivot, lead-in, passage width and the closed set's hitch bins
@@ -51,7 +53,7 @@ from nav.planner.dubins import dubins_length_scalar, dubins_path_scalar, sample_
 from nav.planner.heuristic import coarse_free, holonomic_cost_to_go
 from nav.planner.lattice import lattice_for, train_reach_m
 from nav.planner.path import Path
-from nav.planner.trailer import PrimitiveThetaTable, theta_along_arc
+from nav.planner.trailer import PrimitiveThetaTable, dtheta_ds, theta_along_arc
 from twin.geometry import trailer_circles, vehicle_circles
 from twin.params import SystemParams
 
@@ -872,6 +874,67 @@ class HybridAStar:
             expansions=0,
             plan_ms=0.0,
             trailer_aware=True,
+        )
+
+    def back_off(self, grid: OccupancyGrid, start_pose, start_zeta_rad: float) -> Path | None:
+        """A recovery for a rigid-axle trailer with no forward plan (its body inside the margin of what it
+        turns round, the hitch near its limit): a reverse arc of up to half a pivot length (``l_p / 2``)
+        at one of ``n_steer * 2 - 1`` curvatures in ``[-k, k]`` that keeps the vehicle and the trailer
+        free (no margin, as ``straighten``) and |theta| within the start's angle or the reverse limit;
+        it ends where theta crosses zero. Of these, the run that ends with the smallest |theta| (then
+        the longest), at least 0.3 m; None without one (castor trailers: always None). Backing up
+        while steering towards the trailer's side by more than ``sin theta / (l_p + l_fh cos theta)``
+        shrinks the hitch angle and moves the trailer back along its own axis, off the corner it swung
+        into. Measured (the dolly stopped at a corridor's inner corner, hitch 0.91 rad): 0.5 m of such
+        an arc, and the forward search finds its path in 4 expansions (none before)."""
+        if not self.can_reverse:
+            return None
+        start = _pose(start_pose, "start_pose")
+        p, h = self.params, self.cfg.path_spacing_m
+        theta0 = _wrap(start[2] - float(start_zeta_rad))
+        bound = max(abs(theta0), self.theta_max_reverse())
+        n = max(1, int(math.ceil(0.5 * p.l_pivot_m / h)))
+        chk = self.checker(self.crop_for(grid, start[None, :2], 0.5 * p.l_pivot_m))
+        k = self.kappa_max(True)
+        best: tuple[float, int, np.ndarray, np.ndarray, float] | None = None
+        for kappa in np.linspace(-k, k, 2 * self.cfg.n_steer - 1):
+            s = -h * np.arange(n + 1)  # signed arc length: backing up
+            yaw = start[2] + kappa * s
+            if abs(kappa) > 1e-9:
+                x = start[0] + (np.sin(yaw) - math.sin(start[2])) / kappa
+                y = start[1] - (np.cos(yaw) - math.cos(start[2])) / kappa
+            else:
+                x, y = start[0] + s * math.cos(start[2]), start[1] + s * math.sin(start[2])
+            th = np.empty(n + 1)
+            th[0] = theta0
+            for i in range(n):  # RK2 in the signed arc length (the same dtheta/ds as every primitive)
+                k1 = dtheta_ds(th[i], kappa, p.l_fh_m, p.l_pivot_m)
+                k2 = dtheta_ds(th[i] - h * k1, kappa, p.l_fh_m, p.l_pivot_m)
+                th[i + 1] = th[i] - 0.5 * h * (k1 + k2)
+            zeta = yaw - th
+            ok = chk.vehicle_free(x, y, yaw, 0.0) & chk.trailer_free(x, y, yaw, zeta, 0.0) & (np.abs(th) <= bound)
+            m = len(ok) if ok.all() else int(np.argmin(ok))
+            cross = np.flatnonzero(np.sign(th[1:m]) != np.sign(theta0))
+            m = min(m, int(cross[0]) + 2) if len(cross) else m
+            if m < 2 or -s[m - 1] < 0.3:
+                continue
+            cand = (abs(float(th[m - 1])), -m, np.stack([x[:m], y[:m], yaw[:m]], axis=1), zeta[:m], float(kappa))
+            if best is None or cand[:2] < best[:2]:
+                best = cand
+        if best is None:
+            return None
+        _, _, poses, zeta, kappa = best
+        K = len(poses)
+        return Path(
+            poses=poses,
+            length_m=float(h * (K - 1)),
+            spacing_m=h,
+            trailer_yaw_rad=zeta,
+            curvature_1_m=np.full(K, kappa),
+            expansions=0,
+            plan_ms=0.0,
+            trailer_aware=True,
+            direction=-np.ones(K),
         )
 
     def replan_needed(self, path: Path, grid: OccupancyGrid, from_index: int = 0) -> bool:
