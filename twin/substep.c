@@ -1,0 +1,188 @@
+/* The twin's per-sub-step logic in C (twin.native): the castor tyres' tilt refresh (twin.tyre.TiltRefresh),
+ * the low level (twin.lowlevel.LowLevel.update), the limit sub-stepping (Twin._near_limit) and the physics
+ * steps of each low-level tick; and, once per control tick, the trailer tyres' contact loads with the friction
+ * they imply (twin.castors.WheelLoads.refresh, Twin._apply_tyre_load_friction) and the drive tyres' slip
+ * (Twin._drive_slip_m_s). The same IEEE operations in the same order as the Python (the oracle): libm's tan,
+ * atan2, atan, tanh, pow, as Python's math module calls; built with -ffp-contract=off (no fused multiply-add).
+ * Layout of the integer / double / state arrays: the I_, D_, S_ enums below (twin/native.py builds them). */
+#include <math.h>
+#include <mujoco/mujoco.h>
+
+#define TT_PI 3.14159265358979323846 /* Python's math.pi */
+
+enum {
+    I_SUB,       /* physics steps per low-level tick */
+    I_FINE,      /* limit_substeps */
+    I_HITCH_Q,   /* hitch yaw qpos address */
+    I_ROOT_DOF,  /* free joint's first dof */
+    I_SA_L, I_SA_R, I_PA_L, I_PA_R, I_IA_L, I_IA_R, I_WD_L, I_WD_R,
+    I_NTILT,     /* castor tyres with a tilt equality */
+    I_NWHEEL,    /* trailer tyres (WheelLoads) */
+    I_NCASTOR,   /* of which with a swivel */
+    I_NTARGET,   /* tyre-friction targets (geom + its pairs), one per trailer tyre, 0: none written */
+    I_NPAIR_T,   /* pairs of those targets in all */
+    I_HEAD       /* then: tilt spin dofs, tilt eqs (NTILT each); wheel geoms, wheel spin dofs (NWHEEL);
+                    castor wheel index, castor swivel dof (NCASTOR); drive geoms (2), drive bodies (2), drive
+                    roots (2); per target: its wheel, its geom, its pair count; the pairs (NPAIR_T) */
+};
+enum {
+    D_L, D_TF, D_TR, D_R, D_STEP_RAD, D_STEP_V, D_KI_DT, D_I_MAX,
+    D_DT, D_DT_FINE, D_FINE_HITCH, D_FINE_SPEED2, D_V_SIGN,
+    D_C_RR, D_REF, D_EXP_M1, D_PRELOAD, D_ARM, D_MU_P, D_MU_LO, D_MU_HI, D_FLOOR,
+    D_HEAD      /* then: tilt radii, tilt -sigma (NTILT each); wheel radii (NWHEEL); swivel scales (NCASTOR);
+                   material scale of each target's ground-contact slot (NTARGET) */
+};
+enum { S_DREF, S_VREF, S_IL, S_IR, S_STOPPED, S_LOADS /* then NWHEEL loads */ };
+
+static double clip(double x, double s) { return x > s ? s : (x < -s ? -s : x); }
+
+static double fold(double a) {
+    /* atan2 keeps the sign of the numerator; fold into (-pi/2, pi/2) (ackermann_wheel_angles) */
+    double h = TT_PI / 2;
+    if (a > h) return a - TT_PI;
+    if (a < -h) return a + TT_PI;
+    return a;
+}
+
+static void low_level(const mjModel* m, mjData* d, const long* iv, const double* dv, double* st, double v_cmd,
+                      double delta_cmd) {
+    double s = dv[D_STEP_RAD], d_ref = st[S_DREF];
+    double err = delta_cmd - d_ref;
+    d_ref += s < err ? s : (err < -s ? -s : err);
+    double sv = dv[D_STEP_V], v_ref = st[S_VREF];
+    double ev = v_cmd - v_ref;
+    v_ref += sv < ev ? sv : (ev < -sv ? -sv : ev);
+    st[S_DREF] = d_ref;
+    st[S_VREF] = v_ref;
+    double i_l = st[S_IL], i_r = st[S_IR];
+    int stopped = v_cmd == 0.0 && v_ref == 0.0;
+    if (stopped && st[S_STOPPED] == 0.0) i_l = i_r = 0.0;
+    st[S_STOPPED] = stopped ? 1.0 : 0.0;
+    double l = dv[D_L];
+    double t = tan(d_ref), half = 0.5 * dv[D_TF];
+    double left = fold(atan2(l * t, l - half * t)), right = fold(atan2(l * t, l + half * t));
+    double k = 0.5 * dv[D_TR] * tan(d_ref) / l;
+    double w = v_ref / dv[D_R];
+    double w_l = w * (1.0 - k), w_r = w * (1.0 + k);
+    mjtNum* ctrl = d->ctrl;
+    ctrl[iv[I_SA_L]] = left;
+    ctrl[iv[I_SA_R]] = right;
+    ctrl[iv[I_PA_L]] = w_l;
+    ctrl[iv[I_PA_R]] = w_r;
+    double kk = dv[D_KI_DT], im = dv[D_I_MAX];
+    i_l = i_l + kk * (w_l - d->qvel[iv[I_WD_L]]);
+    i_r = i_r + kk * (w_r - d->qvel[iv[I_WD_R]]);
+    i_l = clip(i_l, im);
+    i_r = clip(i_r, im);
+    st[S_IL] = i_l;
+    st[S_IR] = i_r;
+    ctrl[iv[I_IA_L]] = i_l;
+    ctrl[iv[I_IA_R]] = i_r;
+    (void)m;
+}
+
+/* n low-level ticks at the setpoint (v_cmd, delta_cmd): per tick the tilt refresh, the low level and the
+ * physics steps (finer near the limits). Returns 0. */
+int tt_twin_substeps(mjModel* m, mjData* d, const long* iv, const double* dv, double* st, long n, double v_cmd,
+                     double delta_cmd) {
+    long ntilt = iv[I_NTILT];
+    const long* spin = iv + I_HEAD;
+    const long* eq = spin + ntilt;
+    const double* radius = dv + D_HEAD;
+    const double* neg_sigma = radius + ntilt;
+    long sub = iv[I_SUB], fine = iv[I_FINE], hq = iv[I_HITCH_Q], r = iv[I_ROOT_DOF];
+    for (long it = 0; it < n; it++) {
+        for (long j = 0; j < ntilt; j++)
+            m->eq_data[eq[j] * mjNEQDATA + 1] = tanh(d->qvel[spin[j]] * radius[j] / dv[D_V_SIGN]) / neg_sigma[j];
+        low_level(m, d, iv, dv, st, v_cmd, delta_cmd);
+        const mjtNum* q = d->qvel;
+        int near = fine > 1 && (fabs(d->qpos[hq]) > dv[D_FINE_HITCH] ||
+                                q[r] * q[r] + q[r + 1] * q[r + 1] > dv[D_FINE_SPEED2]);
+        if (near) {
+            m->opt.timestep = dv[D_DT_FINE];
+            for (long k = 0; k < sub * fine; k++) mj_step(m, d);
+            m->opt.timestep = dv[D_DT];
+        } else {
+            for (long k = 0; k < sub; k++) mj_step(m, d);
+        }
+    }
+    return 0;
+}
+
+/* Once per control tick, after the kinematics refresh: the trailer tyres' contact loads (into st) and the
+ * swivel / rolling dry friction and load-sensitive tyre friction they imply (written only where
+ * NTARGET > 0); returns the drive tyres' mean contact slip speed (off_ground for a tyre off the ground). */
+double tt_twin_tick_loads(mjModel* m, mjData* d, const long* iv, const double* dv, double* st, double off_ground) {
+    long ntilt = iv[I_NTILT], nw = iv[I_NWHEEL], nc = iv[I_NCASTOR], nt = iv[I_NTARGET];
+    const long* wgeom = iv + I_HEAD + 2 * ntilt;
+    const long* wspin = wgeom + nw;
+    const long* cidx = wspin + nw;
+    const long* cdof = cidx + nc;
+    const long* dgeom = cdof + nc;
+    const long* dbody = dgeom + 2;
+    const long* droot = dbody + 2;
+    const long* targets = droot + 2;
+    const double* wrad = dv + D_HEAD + 2 * ntilt;
+    const double* sscale = wrad + nw;
+    const double* mscale = sscale + nc;
+    double* loads = st + S_LOADS;
+    double slip[2] = {off_ground, off_ground};
+    mjtNum f[6];
+    for (long k = 0; k < nw; k++) loads[k] = 0.0;
+    for (int i = 0; i < d->ncon; i++) {
+        const mjContact* c = d->contact + i;
+        int g1 = c->geom[0], g2 = c->geom[1];
+        /* drive tyres: geom2 checked first, then geom1 (Twin._drive_slip_m_s) */
+        int kd = g2 == dgeom[0] ? 0 : (g2 == dgeom[1] ? 1 : (g1 == dgeom[0] ? 0 : (g1 == dgeom[1] ? 1 : -1)));
+        if (kd >= 0) {
+            const mjtNum* cv = d->cvel + 6 * dbody[kd];
+            const mjtNum* com = d->subtree_com + 3 * droot[kd];
+            double r0 = c->pos[0] - com[0], r1 = c->pos[1] - com[1], r2 = c->pos[2] - com[2];
+            double v0 = cv[3] + (cv[1] * r2 - cv[2] * r1), v1 = cv[4] + (cv[2] * r0 - cv[0] * r2),
+                   v2 = cv[5] + (cv[0] * r1 - cv[1] * r0);
+            double n0 = c->frame[0], n1 = c->frame[1], n2 = c->frame[2];
+            double vn = v0 * n0 + v1 * n1 + v2 * n2;
+            double t0 = v0 - vn * n0, t1 = v1 - vn * n1, t2 = v2 - vn * n2;
+            slip[kd] = sqrt(t0 * t0 + t1 * t1 + t2 * t2);
+        }
+        /* trailer tyres: geom2's slot, else geom1's (WheelLoads.refresh) */
+        long kw = -1;
+        for (long k = 0; k < nw; k++)
+            if (wgeom[k] == g2) { kw = k; break; }
+        if (kw < 0)
+            for (long k = 0; k < nw; k++)
+                if (wgeom[k] == g1) { kw = k; break; }
+        if (kw >= 0) {
+            mj_contactForce(m, d, i, f);
+            loads[kw] += f[0];
+        }
+    }
+    if (nw > 0) {
+        double c_rr = dv[D_C_RR], ref = dv[D_REF], e1 = dv[D_EXP_M1];
+        for (long k = 0; k < nw; k++) {
+            double x = 0.0 > loads[k] ? 0.0 : loads[k]; /* Python's max(load, 0.0), signed zero included */
+            double q = pow(x / ref, e1);
+            m->dof_frictionloss[wspin[k]] = wrad[k] * (c_rr * x * q);
+        }
+        for (long j = 0; j < nc; j++) {
+            double x = 0.0 > loads[cidx[j]] ? 0.0 : loads[cidx[j]];
+            m->dof_frictionloss[cdof[j]] = (dv[D_PRELOAD] + dv[D_ARM] * x) * sscale[j];
+        }
+        const long* tp = targets + 3 * nt;
+        for (long j = 0; j < nt; j++) {
+            long w = targets[3 * j], g = targets[3 * j + 1], np_ = targets[3 * j + 2];
+            /* WheelLoads.mu_factors: min(max(f, lo), hi) */
+            double fac = 1.0 + dv[D_MU_P] * (loads[w] / ref - 1.0);
+            fac = dv[D_MU_LO] > fac ? dv[D_MU_LO] : fac;
+            fac = dv[D_MU_HI] < fac ? dv[D_MU_HI] : fac;
+            double mu = dv[D_FLOOR] * (mscale[j] * fac);
+            m->geom_friction[3 * g] = mu;
+            for (long p = 0; p < np_; p++) {
+                m->pair_friction[5 * tp[p]] = mu;
+                m->pair_friction[5 * tp[p] + 1] = mu;
+            }
+            tp += np_;
+        }
+    }
+    return 0.5 * (slip[0] + slip[1]);
+}
