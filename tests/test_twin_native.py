@@ -29,6 +29,8 @@ def _record(tw: Twin, obs) -> np.ndarray:
     d, m = tw.data, tw.model
     h, c = tw.health_report(), tw.collision_report()
     scan = obs.scan.ranges if obs.scan is not None else np.zeros(0)
+    sl = tw.slider
+    feet = [] if sl is None else [*sl.loads_n, *sl.slip_m_s.ravel(), sl.n_refresh, sl.n_all_loaded]
     return np.concatenate(
         [
             [d.time],
@@ -49,6 +51,7 @@ def _record(tw: Twin, obs) -> np.ndarray:
             obs.input_meas,
             scan,
             tw.wheel_loads_n(),
+            feet,
             [h.slip_speed_m_s, h.stall_time_s, h.slip_time_s, c.collision, c.self_collision],
             [tw._low.v_ref, tw._low.delta_ref, tw._low.i_l, tw._low.i_r],
         ]
@@ -111,11 +114,24 @@ def test_compiled_rollout_equals_python_after_payload_and_friction_changes() -> 
     def events(tw: Twin, k: int) -> None:
         if k == 10:
             tw.set_payload(25.0, (0.05, 0.0, 0.0))
+        if k == 15:
             tw.reset()
         if k == 20:
             tw.set_friction(0.5)
 
     _assert_same(TwinConfig(trailer="luggage_cart", payload_kg=10.0, seed=1), ticks=35, events=events)
+
+
+def test_compiled_slider_checks_condim_in_python() -> None:
+    # feet that can also touch through the collision bitmasks need the per-refresh condim check: Python refreshes them
+    tw = Twin(TwinConfig(trailer="storage_box"), compiled="c")
+    assert tw.slider is not None and not tw.slider.check_dims and tw._native is not None and tw._native.feet
+    tw.slider._check_dims = True
+    tw._native = tw._make_native()
+    assert not tw._native.feet
+    n0 = tw.slider.n_refresh
+    tw.step(0.5, 0.0)
+    assert tw.slider.n_refresh == n0 + tw._n_sub
 
 
 def test_compiled_part_moves_the_physics() -> None:

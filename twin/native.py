@@ -129,7 +129,7 @@ def load() -> ctypes.CDLL:
         lib = ctypes.CDLL(str(path))
         vp, d = ctypes.c_void_p, ctypes.c_double
         lib.tt_twin_substeps.restype = ctypes.c_int
-        lib.tt_twin_substeps.argtypes = [vp, vp, vp, vp, vp, ctypes.c_long, d, d]
+        lib.tt_twin_substeps.argtypes = [vp, vp, vp, vp, vp, vp, vp, vp, ctypes.c_long, d, d]
         lib.tt_twin_tick_loads.restype = d
         lib.tt_twin_tick_loads.argtypes = [vp, vp, vp, vp, vp, d]
         _STATE["lib"] = lib
@@ -164,18 +164,37 @@ class NativeSteps:
     the trailer tyres' loads of the last ``tick_loads``."""
 
     def __init__(
-        self, m: mujoco.MjModel, d: mujoco.MjData, ints: dict, doubles: dict, int_tail: list, double_tail: list
+        self,
+        m: mujoco.MjModel,
+        d: mujoco.MjData,
+        ints: dict,
+        doubles: dict,
+        int_tail: list,
+        double_tail: list,
+        feet: tuple[int, list[int], float, float] | None = None,
     ) -> None:
+        """``feet``: the sliding feet the C sub-steps refresh (twin.slider: first actuator, the feet's geoms,
+        stiction speed v_s, g dt), None: none (or the Python refresh runs)."""
         lib = load()
         self.ints = np.array([int(ints[k]) for k in _INTS] + [int(x) for x in int_tail], dtype=np.int64)
         self.doubles = np.array([float(doubles[k]) for k in _DOUBLES] + [float(x) for x in double_tail])
         self.nwheel = int(ints["nwheel"])
         self.state = np.zeros(N_LOW_STATE + self.nwheel)
         self._loads = self.state[N_LOW_STATE:]
+        a0, geoms, v_s, g_dt = feet if feet is not None else (0, [], 0.0, 0.0)
+        nf = len(geoms)
+        self.feet = nf > 0
+        self.slider_ints = np.array([nf, a0, *geoms], dtype=np.int64)
+        self.slider_doubles = np.array([v_s, g_dt])
+        self.slider_state = np.zeros(2 + 3 * nf)
+        self._nf = nf
         self._keep = (m, d)  # the pointers below stay valid while these live
-        head = (m._address, d._address, self.ints.ctypes.data, self.doubles.ctypes.data, self.state.ctypes.data)
+        head: tuple[int, ...] = (m._address, d._address, self.ints.ctypes.data, self.doubles.ctypes.data)
+        head += (self.state.ctypes.data, self.slider_ints.ctypes.data, self.slider_doubles.ctypes.data)
+        head += (self.slider_state.ctypes.data,)
         self._substeps, self._tick = lib.tt_twin_substeps, lib.tt_twin_tick_loads
         self._head = head
+        self._tick_head = head[:5]
         self._floor = _DOUBLES.index("floor")
 
     def substeps(self, n: int, v: float, delta: float) -> None:
@@ -184,13 +203,24 @@ class NativeSteps:
 
     def tick_loads(self, off_ground_m_s: float) -> float:
         """The trailer tyres' loads and friction; returns the drive tyres' mean slip speed."""
-        return float(self._tick(*self._head, off_ground_m_s))
+        return float(self._tick(*self._tick_head, off_ground_m_s))
 
     def loads(self) -> list[float]:
         return self._loads.tolist()
 
     def set_floor_friction(self, friction: float) -> None:
         self.doubles[self._floor] = friction
+
+    def load_slider(self, slider) -> None:
+        """The counters of ``slider`` (twin.slider.Slider) into the C state (after its reset)."""
+        self.slider_state[:2] = (slider.n_refresh, slider.n_all_loaded)
+
+    def store_slider(self, slider) -> None:
+        """What the C refreshes read, into ``slider`` (its loads_n, slip_m_s and counters)."""
+        st = self.slider_state.tolist()
+        slider.n_refresh, slider.n_all_loaded = int(st[0]), int(st[1])
+        nf = self._nf
+        slider._loads, slider._slip = st[2 : 2 + nf], st[2 + nf :]
 
     def load_low(self, low) -> None:
         self.state[:N_LOW_STATE] = (low.delta_ref, low.v_ref, low.i_l, low.i_r, 1.0 if low._stopped else 0.0)

@@ -254,7 +254,15 @@ class Twin:
             int_tail += pairs
         double_tail = [*tilt[2], *tilt[3], *wl.radii, *wl.swivel_scale]
         double_tail += [self._material_scale_list[s] for s, _, _ in targets]
-        return tnative.NativeSteps(m, self.data, ints, doubles, int_tail, double_tail)
+        sl = self.slider
+        feet = None  # the slider in C unless its contacts need the per-refresh condim check (twin.slider)
+        if sl is not None and not sl.check_dims:
+            feet = (sl.first_actuator, list(sl.feet.geoms), sl.v_s, sl.g_dt)
+        nat = tnative.NativeSteps(m, self.data, ints, doubles, int_tail, double_tail, feet)
+        nat.load_low(low)  # where the episode is now (a payload change does not reset it)
+        if feet is not None and sl is not None:
+            nat.load_slider(sl)
+        return nat
 
     # ------------------------------------------------------------------ parametric variation
     def set_payload(self, payload_kg: float, position_m: tuple[float, float, float] | None = None) -> None:
@@ -321,6 +329,8 @@ class Twin:
         self._apply_tyre_load_friction()
         if self.slider is not None:
             self.slider.reset()
+            if self._native is not None:
+                self._native.load_slider(self.slider)
         self._update_dynamic(0.0)
         self._low.update(0.0, 0.0)
         if self._native is not None:
@@ -403,11 +413,13 @@ class Twin:
 
     def _substeps_native(self, v: float, delta: float) -> None:
         """Twin.step's sub-step loop with the tyres' refresh, the low level and the physics in C (twin.native);
-        what has no C form (dynamic obstacles, friction patches, the slider, the contact latch, the robot's error
-        sources) runs in Python around one C call per sub-step, in the Python loop's order."""
+        what has no C form (dynamic obstacles, friction patches, the contact latch, the robot's error sources; the
+        slider where its contacts need the condim check) runs in Python around one C call per sub-step, in the
+        Python loop's order."""
         d, nat, nsub = self.data, cast(tnative.NativeSteps, self._native), self._n_sub
         dynamic, patches = bool(self._paths), self._patches
-        mon, err, slider = self._collisions, self._errors, self.slider
+        mon, err = self._collisions, self._errors
+        slider = None if nat.feet else self.slider  # the Python refresh, where C does not refresh the feet
         if not (dynamic or patches or mon.active) and err is None and slider is None:
             nat.substeps(nsub, v, delta)
         else:
@@ -426,6 +438,8 @@ class Twin:
                     self._refresh_kinematics()
                     self._record_truth(err)
         nat.store_low(self._low)
+        if nat.feet:
+            nat.store_slider(self.slider)
 
     # ------------------------------------------------------------------ internals
     def _near_limit(self, d: mujoco.MjData) -> bool:

@@ -81,10 +81,59 @@ static void low_level(const mjModel* m, mjData* d, const long* iv, const double*
     (void)m;
 }
 
-/* n low-level ticks at the setpoint (v_cmd, delta_cmd): per tick the tilt refresh, the low level and the
- * physics steps (finer near the limits). Returns 0. */
-int tt_twin_substeps(mjModel* m, mjData* d, const long* iv, const double* dv, double* st, long n, double v_cmd,
-                     double delta_cmd) {
+/* The sliding feet's friction actuators from their contact loads and slip speeds (twin.slider.Slider.refresh).
+ * siv: nfeet, first actuator, then the feet's geoms; sdv: v_s, g dt; sst: refreshes, refreshes with every foot
+ * loaded, then each foot's load, then each foot's (v_x, v_y). */
+static void slider(mjModel* m, const mjData* d, const long* siv, const double* sdv, double* sst) {
+    long n = siv[0], a0 = siv[1];
+    const long* geoms = siv + 2;
+    double* loads = sst + 2;
+    double* slip = loads + n;
+    for (long k = 0; k < n; k++) loads[k] = 0.0;
+    for (int i = 0; i < d->ncon; i++) {
+        const mjContact* c = d->contact + i;
+        long k = 0; /* 1 + foot index summed over the two geoms (Slider's slot_of), 0: not a foot */
+        for (long j = 0; j < n; j++) {
+            if (geoms[j] == c->geom[0]) k += j + 1;
+            if (geoms[j] == c->geom[1]) k += j + 1;
+        }
+        if (k && k <= n && c->efc_address >= 0) loads[k - 1] += d->efc_force[c->efc_address];
+    }
+    int all = 1;
+    for (long k = 0; k < n; k++) {
+        all = all && loads[k] != 0.0;
+        slip[2 * k] = d->actuator_velocity[a0 + 2 * k];
+        slip[2 * k + 1] = d->actuator_velocity[a0 + 2 * k + 1];
+    }
+    sst[0] += 1.0;
+    sst[1] += all ? 1.0 : 0.0;
+    double v_s = sdv[0], g_dt = sdv[1];
+    for (long k = 0; k < n; k++) {
+        double mu = m->geom_friction[3 * geoms[k]];
+        double v_lin = mu * g_dt > v_s ? mu * g_dt : v_s;
+        double vx = slip[2 * k], vy = slip[2 * k + 1];
+        double sp = hypot(vx, vy);
+        double f_max = mu * loads[k];
+        double c = -(f_max / v_lin);
+        long ax = a0 + 2 * k, ay = ax + 1;
+        m->actuator_biasprm[ax * mjNBIAS + 2] = c;
+        m->actuator_biasprm[ay * mjNBIAS + 2] = c;
+        double lx = f_max, ly = f_max;
+        if (!(sp < v_lin)) {
+            lx = f_max * (fabs(vx) / sp);
+            ly = f_max * (fabs(vy) / sp);
+        }
+        m->actuator_forcerange[2 * ax] = -lx;
+        m->actuator_forcerange[2 * ax + 1] = lx;
+        m->actuator_forcerange[2 * ay] = -ly;
+        m->actuator_forcerange[2 * ay + 1] = ly;
+    }
+}
+
+/* n low-level ticks at the setpoint (v_cmd, delta_cmd): per tick the sliding feet's friction, the tilt refresh,
+ * the low level and the physics steps (finer near the limits). Returns 0. */
+int tt_twin_substeps(mjModel* m, mjData* d, const long* iv, const double* dv, double* st, const long* siv,
+                     const double* sdv, double* sst, long n, double v_cmd, double delta_cmd) {
     long ntilt = iv[I_NTILT];
     const long* spin = iv + I_HEAD;
     const long* eq = spin + ntilt;
@@ -92,6 +141,7 @@ int tt_twin_substeps(mjModel* m, mjData* d, const long* iv, const double* dv, do
     const double* neg_sigma = radius + ntilt;
     long sub = iv[I_SUB], fine = iv[I_FINE], hq = iv[I_HITCH_Q], r = iv[I_ROOT_DOF];
     for (long it = 0; it < n; it++) {
+        if (siv[0] > 0) slider(m, d, siv, sdv, sst);
         for (long j = 0; j < ntilt; j++)
             m->eq_data[eq[j] * mjNEQDATA + 1] = tanh(d->qvel[spin[j]] * radius[j] / dv[D_V_SIGN]) / neg_sigma[j];
         low_level(m, d, iv, dv, st, v_cmd, delta_cmd);
