@@ -23,11 +23,12 @@ def _compiled() -> None:
         pytest.skip(f"twin sub-steps cannot be compiled here: {tnative._STATE['error']}")
 
 
-def _record(tw: Twin, obs) -> np.ndarray:
+def _record(tw: Twin, obs, contacts: list) -> np.ndarray:
     """Everything a rollout leaves behind at one tick: physics state, actuation, the model's per-tick written
     parameters, the observation, tyre loads, health and collisions."""
     d, m = tw.data, tw.model
     h, c = tw.health_report(), tw.collision_report()
+    contacts.append(c.contacts)
     scan = obs.scan.ranges if obs.scan is not None else np.zeros(0)
     sl = tw.slider
     feet = [] if sl is None else [*sl.loads_n, *sl.slip_m_s.ravel(), sl.n_refresh, sl.n_all_loaded]
@@ -58,25 +59,29 @@ def _record(tw: Twin, obs) -> np.ndarray:
     )
 
 
-def _rollout(cfg: TwinConfig, compiled: str, ticks: int, events=None) -> np.ndarray:
+def _rollout(cfg: TwinConfig, compiled: str, ticks: int, events=None) -> tuple[np.ndarray, list]:
     tw = Twin(cfg, compiled=compiled)
     assert (tw._native is not None) == (compiled == "c")
     rng = np.random.default_rng(7)
-    rows = []
+    rows: list[np.ndarray] = []
+    contacts: list[tuple[str, ...]] = []
     for k in range(ticks):
         if events is not None:
             events(tw, k)
         v = 0.0 if ticks // 3 <= k < ticks // 2 else float(rng.uniform(-0.3, 1.2))  # a stop in the middle
-        rows.append(_record(tw, tw.step(v, float(rng.uniform(-0.5, 0.5)))))
-    return np.array(rows)
+        rows.append(_record(tw, tw.step(v, float(rng.uniform(-0.5, 0.5))), contacts))
+    return np.array(rows), contacts
 
 
-def _assert_same(cfg: TwinConfig, ticks: int = 40, events=None) -> None:
-    a, b = _rollout(cfg, "python", ticks, events), _rollout(cfg, "c", ticks, events)
+def _assert_same(cfg: TwinConfig, ticks: int = 40, events=None) -> list:
+    """The latched contacts of the (equal) rollouts, per tick."""
+    (a, ca), (b, cb) = _rollout(cfg, "python", ticks, events), _rollout(cfg, "c", ticks, events)
     assert a.shape == b.shape
+    assert ca == cb
     if not np.array_equal(a, b):
         row = int(np.argmax((a != b).any(axis=1)))
         raise AssertionError(f"compiled rollout departs from the Python one at tick {row}")
+    return ca
 
 
 @pytest.mark.parametrize("terrain", ["flat", "bumpy"])
@@ -88,9 +93,12 @@ def test_compiled_rollout_equals_python(trailer: str, terrain: str) -> None:
 
 @pytest.mark.parametrize("trailer", TRAILERS)
 def test_compiled_rollout_equals_python_near_obstacles(trailer: str) -> None:
-    # obstacles in reach: the contact latch runs between per-sub-step C calls
-    obstacles = tuple(CircleObstacle(x=1.5 + 2.0 * i, y=(-1.0) ** i * 0.8, r=0.4) for i in range(3))
-    _assert_same(TwinConfig(trailer=trailer, payload_kg=5.0, obstacles=obstacles, seed=4), ticks=50)
+    # obstacles in reach, one in the way: the contact latch runs in C after each low-level tick's physics
+    obstacles = (CircleObstacle(x=1.2, y=0.0, r=0.3),) + tuple(
+        CircleObstacle(x=2.5 + 2.0 * i, y=(-1.0) ** i * 0.8, r=0.4) for i in range(2)
+    )
+    contacts = _assert_same(TwinConfig(trailer=trailer, payload_kg=5.0, obstacles=obstacles, seed=4), ticks=50)
+    assert any(contacts)  # the latch latched something
 
 
 @pytest.mark.parametrize("trailer", ["flight_case", "storage_box"])

@@ -90,7 +90,9 @@ _DOUBLES = (
     "mu_lo",
     "mu_hi",
     "floor",
+    "jack_limit",
 )
+_L_HEAD = 6  # substep.c's L_HEAD
 N_LOW_STATE = 5  # delta_ref, v_ref, i_l, i_r, stopped; then the trailer tyres' loads
 
 _STATE: dict = {"lib": None, "error": None, "warned": False}
@@ -129,7 +131,7 @@ def load() -> ctypes.CDLL:
         lib = ctypes.CDLL(str(path))
         vp, d = ctypes.c_void_p, ctypes.c_double
         lib.tt_twin_substeps.restype = ctypes.c_int
-        lib.tt_twin_substeps.argtypes = [vp, vp, vp, vp, vp, vp, vp, vp, ctypes.c_long, d, d]
+        lib.tt_twin_substeps.argtypes = [vp, vp, vp, vp, vp, vp, vp, vp, vp, ctypes.c_long, d, d]
         lib.tt_twin_tick_loads.restype = d
         lib.tt_twin_tick_loads.argtypes = [vp, vp, vp, vp, vp, d]
         _STATE["lib"] = lib
@@ -172,9 +174,11 @@ class NativeSteps:
         int_tail: list,
         double_tail: list,
         feet: tuple[int, list[int], float, float] | None = None,
+        geom_class: list[int] | None = None,
     ) -> None:
         """``feet``: the sliding feet the C sub-steps refresh (twin.slider: first actuator, the feet's geoms,
-        stiction speed v_s, g dt), None: none (or the Python refresh runs)."""
+        stiction speed v_s, g dt), None: none (or the Python refresh runs). ``geom_class``: each geom's class for
+        the contact latch (twin.collision: 1 vehicle, 2 trailer, 4 obstacle, 0 none)."""
         lib = load()
         self.ints = np.array([int(ints[k]) for k in _INTS] + [int(x) for x in int_tail], dtype=np.int64)
         self.doubles = np.array([float(doubles[k]) for k in _DOUBLES] + [float(x) for x in double_tail])
@@ -188,18 +192,41 @@ class NativeSteps:
         self.slider_doubles = np.array([v_s, g_dt])
         self.slider_state = np.zeros(2 + 3 * nf)
         self._nf = nf
+        cls = list(geom_class) if geom_class is not None else [0] * m.ngeom
+        nc = sum(1 for c in cls if c)
+        cap = max(1, nc * (nc - 1) // 2)  # every distinct pair of classified geoms
+        self.latch = np.zeros(_L_HEAD + len(cls) + 2 * cap, dtype=np.int64)
+        self.latch[:3] = (0, cap, len(cls))
+        self.latch[_L_HEAD : _L_HEAD + len(cls)] = cls
+        self._pairs0 = _L_HEAD + len(cls)
         self._keep = (m, d)  # the pointers below stay valid while these live
         head: tuple[int, ...] = (m._address, d._address, self.ints.ctypes.data, self.doubles.ctypes.data)
         head += (self.state.ctypes.data, self.slider_ints.ctypes.data, self.slider_doubles.ctypes.data)
-        head += (self.slider_state.ctypes.data,)
+        head += (self.slider_state.ctypes.data, self.latch.ctypes.data)
         self._substeps, self._tick = lib.tt_twin_substeps, lib.tt_twin_tick_loads
         self._head = head
         self._tick_head = head[:5]
         self._floor = _DOUBLES.index("floor")
 
-    def substeps(self, n: int, v: float, delta: float) -> None:
-        """``n`` low-level ticks at the setpoint (v, delta)."""
+    def substeps(self, n: int, v: float, delta: float, latch=None) -> None:
+        """``n`` low-level ticks at the setpoint (v, delta); ``latch``: the CollisionMonitor whose latch runs after
+        each tick's physics (its flags and pairs merged in here), None: no latch."""
+        lat = self.latch
+        if latch is None:
+            lat[0] = 0
+            self._substeps(*self._head, n, v, delta)
+            return
+        lat[0] = 1
+        lat[3:6] = 0
         self._substeps(*self._head, n, v, delta)
+        coll, self_coll, npair = lat[3:6].tolist()
+        if coll:
+            latch.collision = True
+        if self_coll:
+            latch.self_collision = True
+        if npair:
+            p = lat[self._pairs0 : self._pairs0 + 2 * npair].tolist()
+            latch.pairs.update(zip(p[0::2], p[1::2], strict=True))
 
     def tick_loads(self, off_ground_m_s: float) -> float:
         """The trailer tyres' loads and friction; returns the drive tyres' mean slip speed."""

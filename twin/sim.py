@@ -244,6 +244,7 @@ class Twin:
             mu_lo=MU_FACTOR_RANGE[0],
             mu_hi=MU_FACTOR_RANGE[1],
             floor=self.cfg.friction,
+            jack_limit=self._collisions.limit,
         )
         int_tail = [*tilt[0], *tilt[1], *wheels.tyre_geoms, *wheels.spin_dofs, *wl.castor_index]
         int_tail += [wheels.swivel_dofs[k] for k in wl.castor_index]
@@ -258,7 +259,8 @@ class Twin:
         feet = None  # the slider in C unless its contacts need the per-refresh condim check (twin.slider)
         if sl is not None and not sl.check_dims:
             feet = (sl.first_actuator, list(sl.feet.geoms), sl.v_s, sl.g_dt)
-        nat = tnative.NativeSteps(m, self.data, ints, doubles, int_tail, double_tail, feet)
+        cls = self._collisions.cls.tolist()
+        nat = tnative.NativeSteps(m, self.data, ints, doubles, int_tail, double_tail, feet, cls)
         nat.load_low(low)  # where the episode is now (a payload change does not reset it)
         if feet is not None and sl is not None:
             nat.load_slider(sl)
@@ -413,15 +415,16 @@ class Twin:
 
     def _substeps_native(self, v: float, delta: float) -> None:
         """Twin.step's sub-step loop with the tyres' refresh, the low level and the physics in C (twin.native);
-        what has no C form (dynamic obstacles, friction patches, the contact latch, the robot's error sources; the
+        what has no C form (dynamic obstacles, friction patches, the robot's error sources; the
         slider where its contacts need the condim check) runs in Python around one C call per sub-step, in the
         Python loop's order."""
         d, nat, nsub = self.data, cast(tnative.NativeSteps, self._native), self._n_sub
         dynamic, patches = bool(self._paths), self._patches
         mon, err = self._collisions, self._errors
         slider = None if nat.feet else self.slider  # the Python refresh, where C does not refresh the feet
-        if not (dynamic or patches or mon.active) and err is None and slider is None:
-            nat.substeps(nsub, v, delta)
+        gate = mon if mon.active else None  # the contact latch, in C after each tick's physics
+        if not (dynamic or patches) and err is None and slider is None:
+            nat.substeps(nsub, v, delta, gate)
         else:
             for _ in range(nsub):
                 sp = (v, delta) if err is None else err.setpoint(v, delta)
@@ -431,9 +434,7 @@ class Twin:
                     self._update_patches()
                 if slider is not None:
                     slider.refresh(d)
-                nat.substeps(1, *sp)
-                if mon.active:
-                    mon.latch(d)
+                nat.substeps(1, *sp, gate)
                 if err is not None:
                     self._refresh_kinematics()
                     self._record_truth(err)

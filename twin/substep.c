@@ -28,7 +28,7 @@ enum {
 enum {
     D_L, D_TF, D_TR, D_R, D_STEP_RAD, D_STEP_V, D_KI_DT, D_I_MAX,
     D_DT, D_DT_FINE, D_FINE_HITCH, D_FINE_SPEED2, D_V_SIGN,
-    D_C_RR, D_REF, D_EXP_M1, D_PRELOAD, D_ARM, D_MU_P, D_MU_LO, D_MU_HI, D_FLOOR,
+    D_C_RR, D_REF, D_EXP_M1, D_PRELOAD, D_ARM, D_MU_P, D_MU_LO, D_MU_HI, D_FLOOR, D_JACK_LIMIT,
     D_HEAD      /* then: tilt radii, tilt -sigma (NTILT each); wheel radii (NWHEEL); swivel scales (NCASTOR);
                    material scale of each target's ground-contact slot (NTARGET) */
 };
@@ -130,10 +130,38 @@ static void slider(mjModel* m, const mjData* d, const long* siv, const double* s
     }
 }
 
+/* The contact latch (twin.collision.CollisionMonitor.latch) after a low-level tick's physics. lat: active, pair
+ * capacity, ngeom, then (written) collision, self collision, pair count, then each geom's class (1 vehicle,
+ * 2 trailer, 4 obstacle, 0 none), then the distinct pairs (min, max) latched. */
+enum { L_ACTIVE, L_CAP, L_NGEOM, L_COLL, L_SELF, L_NPAIR, L_HEAD };
+
+static void latch(const mjData* d, long hq, double limit, long* lat) {
+    if (d->ncon == 0) return;
+    const long* cls = lat + L_HEAD;
+    long* pairs = lat + L_HEAD + lat[L_NGEOM];
+    for (int i = 0; i < d->ncon; i++) {
+        int a = d->contact[i].geom[0], b = d->contact[i].geom[1];
+        long code = cls[a] | cls[b];
+        if (code != (1 | 4) && code != (2 | 4) && code != (1 | 2)) continue;
+        if (code == (1 | 2))
+            lat[L_SELF] = 1;
+        else
+            lat[L_COLL] = 1;
+        long lo = a < b ? a : b, hi = a < b ? b : a, k = 0;
+        while (k < lat[L_NPAIR] && !(pairs[2 * k] == lo && pairs[2 * k + 1] == hi)) k++;
+        if (k == lat[L_NPAIR] && k < lat[L_CAP]) {
+            pairs[2 * k] = lo;
+            pairs[2 * k + 1] = hi;
+            lat[L_NPAIR] = k + 1;
+        }
+    }
+    if (fabs(d->qpos[hq]) >= limit) lat[L_SELF] = 1;
+}
+
 /* n low-level ticks at the setpoint (v_cmd, delta_cmd): per tick the sliding feet's friction, the tilt refresh,
- * the low level and the physics steps (finer near the limits). Returns 0. */
+ * the low level, the physics steps (finer near the limits) and, where active, the contact latch. Returns 0. */
 int tt_twin_substeps(mjModel* m, mjData* d, const long* iv, const double* dv, double* st, const long* siv,
-                     const double* sdv, double* sst, long n, double v_cmd, double delta_cmd) {
+                     const double* sdv, double* sst, long* lat, long n, double v_cmd, double delta_cmd) {
     long ntilt = iv[I_NTILT];
     const long* spin = iv + I_HEAD;
     const long* eq = spin + ntilt;
@@ -155,6 +183,7 @@ int tt_twin_substeps(mjModel* m, mjData* d, const long* iv, const double* dv, do
         } else {
             for (long k = 0; k < sub; k++) mj_step(m, d);
         }
+        if (lat[L_ACTIVE]) latch(d, hq, dv[D_JACK_LIMIT], lat);
     }
     return 0;
 }
