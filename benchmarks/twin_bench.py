@@ -134,7 +134,6 @@ STEP_PARTS: tuple[tuple[str, str], ...] = (
     ("_update_health_and_loads", "health_and_tyre_loads"),
     ("_drive_slip_m_s", "of_which_drive_slip"),
     ("_wheel_loads.refresh", "of_which_wheel_loads"),
-    ("_native.tick_loads", "of_which_c_tyre_loads_and_slip"),
     ("_apply_tyre_load_friction", "of_which_tyre_friction"),
     ("_observe", "observe"),
     ("_lidar.scan", "of_which_lidar_scan"),

@@ -66,6 +66,7 @@ _INTS = (
     "ncastor",
     "ntarget",
     "npair_t",
+    "base_body",
 )
 _DOUBLES = (
     "l",
@@ -93,7 +94,8 @@ _DOUBLES = (
     "jack_limit",
 )
 _L_HEAD = 6  # substep.c's L_HEAD
-N_LOW_STATE = 5  # delta_ref, v_ref, i_l, i_r, stopped; then the trailer tyres' loads
+N_LOW_STATE = 5  # delta_ref, v_ref, i_l, i_r, stopped; then the end of a tick's rim, body, slip, diverged
+N_STATE = N_LOW_STATE + 4  # then the trailer tyres' loads
 
 _STATE: dict = {"lib": None, "error": None, "warned": False}
 _LOCK = threading.Lock()
@@ -131,9 +133,7 @@ def load() -> ctypes.CDLL:
         lib = ctypes.CDLL(str(path))
         vp, d = ctypes.c_void_p, ctypes.c_double
         lib.tt_twin_substeps.restype = ctypes.c_int
-        lib.tt_twin_substeps.argtypes = [vp, vp, vp, vp, vp, vp, vp, vp, vp, ctypes.c_long, d, d]
-        lib.tt_twin_tick_loads.restype = d
-        lib.tt_twin_tick_loads.argtypes = [vp, vp, vp, vp, vp, d]
+        lib.tt_twin_substeps.argtypes = [vp, vp, vp, vp, vp, vp, vp, vp, vp, ctypes.c_long, d, d, ctypes.c_long]
         _STATE["lib"] = lib
         return lib
 
@@ -163,7 +163,7 @@ class NativeSteps:
     """The arrays one twin's C calls read (``ints``, ``doubles``) and carry between calls (``state``), and the
     two calls. Built by ``Twin`` from its own objects (``twin.sim``); ``state`` holds the low level's
     references and integrals (``load_low`` / ``store_low`` move them to and from ``twin.lowlevel.LowLevel``) and
-    the trailer tyres' loads of the last ``tick_loads``."""
+    the end of the last control tick's outputs and the trailer tyres' loads it read."""
 
     def __init__(
         self,
@@ -183,8 +183,8 @@ class NativeSteps:
         self.ints = np.array([int(ints[k]) for k in _INTS] + [int(x) for x in int_tail], dtype=np.int64)
         self.doubles = np.array([float(doubles[k]) for k in _DOUBLES] + [float(x) for x in double_tail])
         self.nwheel = int(ints["nwheel"])
-        self.state = np.zeros(N_LOW_STATE + self.nwheel)
-        self._loads = self.state[N_LOW_STATE:]
+        self.state = np.zeros(N_STATE + self.nwheel)
+        self._loads = self.state[N_STATE:]
         a0, geoms, v_s, g_dt = feet if feet is not None else (0, [], 0.0, 0.0)
         nf = len(geoms)
         self.feet = nf > 0
@@ -203,22 +203,22 @@ class NativeSteps:
         head: tuple[int, ...] = (m._address, d._address, self.ints.ctypes.data, self.doubles.ctypes.data)
         head += (self.state.ctypes.data, self.slider_ints.ctypes.data, self.slider_doubles.ctypes.data)
         head += (self.slider_state.ctypes.data, self.latch.ctypes.data)
-        self._substeps, self._tick = lib.tt_twin_substeps, lib.tt_twin_tick_loads
+        self._substeps = lib.tt_twin_substeps
         self._head = head
-        self._tick_head = head[:5]
         self._floor = _DOUBLES.index("floor")
 
-    def substeps(self, n: int, v: float, delta: float, latch=None) -> None:
+    def substeps(self, n: int, v: float, delta: float, latch=None, end: bool = False) -> None:
         """``n`` low-level ticks at the setpoint (v, delta); ``latch``: the CollisionMonitor whose latch runs after
-        each tick's physics (its flags and pairs merged in here), None: no latch."""
+        each tick's physics (its flags and pairs merged in here), None: no latch; ``end``: then the end of the
+        control tick (kinematics, drive slip, tyre loads and friction: ``end_of_tick``)."""
         lat = self.latch
         if latch is None:
             lat[0] = 0
-            self._substeps(*self._head, n, v, delta)
+            self._substeps(*self._head, n, v, delta, end)
             return
         lat[0] = 1
         lat[3:6] = 0
-        self._substeps(*self._head, n, v, delta)
+        self._substeps(*self._head, n, v, delta, end)
         coll, self_coll, npair = lat[3:6].tolist()
         if coll:
             latch.collision = True
@@ -228,9 +228,10 @@ class NativeSteps:
             p = lat[self._pairs0 : self._pairs0 + 2 * npair].tolist()
             latch.pairs.update(zip(p[0::2], p[1::2], strict=True))
 
-    def tick_loads(self, off_ground_m_s: float) -> float:
-        """The trailer tyres' loads and friction; returns the drive tyres' mean slip speed."""
-        return float(self._tick(*self._tick_head, off_ground_m_s))
+    def end_of_tick(self) -> tuple[float, float, float, bool]:
+        """(rim speed, body speed, drive slip, diverged) of the last ``substeps(..., end=True)``."""
+        rim, body, slip, diverged = self.state[N_LOW_STATE:N_STATE].tolist()
+        return rim, body, slip, diverged != 0.0
 
     def loads(self) -> list[float]:
         return self._loads.tolist()

@@ -220,6 +220,7 @@ class Twin:
             ncastor=len(wl.castor_index),
             ntarget=len(targets),
             npair_t=sum(len(t[2]) for t in targets),
+            base_body=ids.base_body,
         )
         doubles = dict(
             l=low.l,
@@ -374,8 +375,7 @@ class Twin:
         self._apply_push()
         self._collisions.begin_step(d)
         if self._native is not None:
-            self._substeps_native(v, delta)
-            return self._end_step()
+            return self._step_native(v, delta)
         low, nsub, sub = self._low, self._n_sub, self._sub_steps
         dynamic, patches = bool(self._paths), self._patches
         mon, err, slider = self._collisions, self._errors, self.slider
@@ -413,7 +413,7 @@ class Twin:
         self._update_health_and_loads()
         return self._observe()
 
-    def _substeps_native(self, v: float, delta: float) -> None:
+    def _step_native(self, v: float, delta: float) -> Observation:
         """Twin.step's sub-step loop with the tyres' refresh, the low level and the physics in C (twin.native);
         what has no C form (dynamic obstacles, friction patches, the robot's error sources; the
         slider where its contacts need the condim check) runs in Python around one C call per sub-step, in the
@@ -424,9 +424,9 @@ class Twin:
         slider = None if nat.feet else self.slider  # the Python refresh, where C does not refresh the feet
         gate = mon if mon.active else None  # the contact latch, in C after each tick's physics
         if not (dynamic or patches) and err is None and slider is None:
-            nat.substeps(nsub, v, delta, gate)
+            nat.substeps(nsub, v, delta, gate, True)
         else:
-            for _ in range(nsub):
+            for k in range(nsub):
                 sp = (v, delta) if err is None else err.setpoint(v, delta)
                 if dynamic:
                     self._update_dynamic(d.time)
@@ -434,13 +434,24 @@ class Twin:
                     self._update_patches()
                 if slider is not None:
                     slider.refresh(d)
-                nat.substeps(1, *sp, gate)
+                nat.substeps(1, *sp, gate, k == nsub - 1)
                 if err is not None:
                     self._refresh_kinematics()
                     self._record_truth(err)
         nat.store_low(self._low)
         if nat.feet:
             nat.store_slider(self.slider)
+        # the end of the tick, done in C (Twin._end_step's): health from its speeds, the tyre loads it read
+        rim, body, slip, diverged = nat.end_of_tick()
+        if diverged:
+            self._check_diverged(None)
+        self._k += 1
+        self._health.update(float(d.time), rim, body, slip)
+        if self.ids.trailer_wheels.tyre_geoms:
+            self._wheel_loads.set_loads(nat.loads())
+            if patches:
+                self._apply_tyre_load_friction(full=False)
+        return self._observe()
 
     # ------------------------------------------------------------------ internals
     def _near_limit(self, d: mujoco.MjData) -> bool:
@@ -473,13 +484,6 @@ class Twin:
         a = ids.root_dof
         # free joint: world linear velocity of base, along its heading
         body = q.item(a) * xm.item(b, 0) + q.item(a + 1) * xm.item(b, 3) + q.item(a + 2) * xm.item(b, 6)
-        if self._native is not None:  # drive slip, tyre loads and their friction in C (twin.native)
-            self._health.update(float(d.time), rim, body, self._native.tick_loads(abs(rim - body)))
-            if ids.trailer_wheels.tyre_geoms:
-                self._wheel_loads.set_loads(self._native.loads())
-                if self._patches:
-                    self._apply_tyre_load_friction(full=False)
-            return
         con = d.contact  # the contacts now (d.ncon of them), read once for the drive slip and the tyre loads
         pairs = con.geom.tolist()
         self._health.update(float(d.time), rim, body, self._drive_slip_m_s(abs(rim - body), con, pairs))

@@ -1,10 +1,12 @@
-/* The twin's per-sub-step logic in C (twin.native): the castor tyres' tilt refresh (twin.tyre.TiltRefresh),
- * the low level (twin.lowlevel.LowLevel.update), the limit sub-stepping (Twin._near_limit) and the physics
- * steps of each low-level tick; and, once per control tick, the trailer tyres' contact loads with the friction
- * they imply (twin.castors.WheelLoads.refresh, Twin._apply_tyre_load_friction) and the drive tyres' slip
- * (Twin._drive_slip_m_s). The same IEEE operations in the same order as the Python (the oracle): libm's tan,
- * atan2, atan, tanh, pow, as Python's math module calls; built with -ffp-contract=off (no fused multiply-add).
- * Layout of the integer / double / state arrays: the I_, D_, S_ enums below (twin/native.py builds them). */
+/* The twin's per-tick logic in C (twin.native). Per low-level tick: the storage box's sliding feet
+ * (twin.slider.Slider.refresh), the castor tyres' tilt refresh (twin.tyre.TiltRefresh), the low level
+ * (twin.lowlevel.LowLevel.update), the limit sub-stepping (Twin._near_limit), the physics steps and the contact latch
+ * (twin.collision.CollisionMonitor.latch); at the end of a control tick: the kinematics, the trailer tyres' contact
+ * loads with the friction they imply (twin.castors.WheelLoads.refresh, Twin._apply_tyre_load_friction) and the drive
+ * tyres' slip (Twin._drive_slip_m_s). The same IEEE operations in the same order as the Python (the oracle): libm's
+ * tan, atan2, tanh, pow, hypot, as Python's math module and numpy's hypot call them; built with -ffp-contract=off (no
+ * fused multiply-add). Layout of the integer / double / state arrays: the I_, D_, S_, L_ enums below (twin/native.py
+ * builds them). */
 #include <math.h>
 #include <mujoco/mujoco.h>
 
@@ -21,6 +23,7 @@ enum {
     I_NCASTOR,   /* of which with a swivel */
     I_NTARGET,   /* tyre-friction targets (geom + its pairs), one per trailer tyre, 0: none written */
     I_NPAIR_T,   /* pairs of those targets in all */
+    I_BASE_BODY, /* the vehicle's body (its heading: the body speed of the health monitor) */
     I_HEAD       /* then: tilt spin dofs, tilt eqs (NTILT each); wheel geoms, wheel spin dofs (NWHEEL);
                     castor wheel index, castor swivel dof (NCASTOR); drive geoms (2), drive bodies (2), drive
                     roots (2); per target: its wheel, its geom, its pair count; the pairs (NPAIR_T) */
@@ -32,7 +35,9 @@ enum {
     D_HEAD      /* then: tilt radii, tilt -sigma (NTILT each); wheel radii (NWHEEL); swivel scales (NCASTOR);
                    material scale of each target's ground-contact slot (NTARGET) */
 };
-enum { S_DREF, S_VREF, S_IL, S_IR, S_STOPPED, S_LOADS /* then NWHEEL loads */ };
+/* state: the low level's; the end of a control tick's outputs (rim and body speed, drive slip, 1: diverged); then
+ * the trailer tyres' loads */
+enum { S_DREF, S_VREF, S_IL, S_IR, S_STOPPED, S_RIM, S_BODY, S_SLIP, S_DIVERGED, S_LOADS };
 
 static double clip(double x, double s) { return x > s ? s : (x < -s ? -s : x); }
 
@@ -130,6 +135,32 @@ static void slider(mjModel* m, const mjData* d, const long* siv, const double* s
     }
 }
 
+
+
+static double tick_loads(mjModel* m, mjData* d, const long* iv, const double* dv, double* st, double off_ground);
+
+/* The end of a control tick (Twin._end_step): nothing where MuJoCo flagged a reset (S_DIVERGED: the caller raises);
+ * else the kinematics of the current qpos / qvel (mj_step leaves them a physics step behind), the rim and body
+ * speeds (Twin._update_health_and_loads), the drive slip and the trailer tyres' loads and friction. */
+static void end_tick(mjModel* m, mjData* d, const long* iv, const double* dv, double* st) {
+    if (d->warning[mjWARN_BADQPOS].number || d->warning[mjWARN_BADQVEL].number || d->warning[mjWARN_BADQACC].number) {
+        st[S_DIVERGED] = 1.0;
+        return;
+    }
+    st[S_DIVERGED] = 0.0;
+    mj_kinematics(m, d);
+    mj_comPos(m, d);
+    mj_comVel(m, d);
+    const mjtNum* q = d->qvel;
+    const mjtNum* xm = d->xmat + 9 * iv[I_BASE_BODY];
+    long a = iv[I_ROOT_DOF];
+    double rim = 0.5 * dv[D_R] * (q[iv[I_WD_L]] + q[iv[I_WD_R]]);
+    double body = q[a] * xm[0] + q[a + 1] * xm[3] + q[a + 2] * xm[6];
+    st[S_RIM] = rim;
+    st[S_BODY] = body;
+    st[S_SLIP] = tick_loads(m, d, iv, dv, st, fabs(rim - body));
+}
+
 /* The contact latch (twin.collision.CollisionMonitor.latch) after a low-level tick's physics. lat: active, pair
  * capacity, ngeom, then (written) collision, self collision, pair count, then each geom's class (1 vehicle,
  * 2 trailer, 4 obstacle, 0 none), then the distinct pairs (min, max) latched. */
@@ -159,9 +190,10 @@ static void latch(const mjData* d, long hq, double limit, long* lat) {
 }
 
 /* n low-level ticks at the setpoint (v_cmd, delta_cmd): per tick the sliding feet's friction, the tilt refresh,
- * the low level, the physics steps (finer near the limits) and, where active, the contact latch. Returns 0. */
+ * the low level, the physics steps (finer near the limits) and, where active, the contact latch; then, if end,
+ * the end of the control tick (end_tick). Returns 0. */
 int tt_twin_substeps(mjModel* m, mjData* d, const long* iv, const double* dv, double* st, const long* siv,
-                     const double* sdv, double* sst, long* lat, long n, double v_cmd, double delta_cmd) {
+                     const double* sdv, double* sst, long* lat, long n, double v_cmd, double delta_cmd, long end) {
     long ntilt = iv[I_NTILT];
     const long* spin = iv + I_HEAD;
     const long* eq = spin + ntilt;
@@ -185,13 +217,14 @@ int tt_twin_substeps(mjModel* m, mjData* d, const long* iv, const double* dv, do
         }
         if (lat[L_ACTIVE]) latch(d, hq, dv[D_JACK_LIMIT], lat);
     }
+    if (end) end_tick(m, d, iv, dv, st);
     return 0;
 }
 
 /* Once per control tick, after the kinematics refresh: the trailer tyres' contact loads (into st) and the
  * swivel / rolling dry friction and load-sensitive tyre friction they imply (written only where
  * NTARGET > 0); returns the drive tyres' mean contact slip speed (off_ground for a tyre off the ground). */
-double tt_twin_tick_loads(mjModel* m, mjData* d, const long* iv, const double* dv, double* st, double off_ground) {
+static double tick_loads(mjModel* m, mjData* d, const long* iv, const double* dv, double* st, double off_ground) {
     long ntilt = iv[I_NTILT], nw = iv[I_NWHEEL], nc = iv[I_NCASTOR], nt = iv[I_NTARGET];
     const long* wgeom = iv + I_HEAD + 2 * ntilt;
     const long* wspin = wgeom + nw;
