@@ -427,8 +427,11 @@ def format_table(bench: dict) -> str:
             if isinstance(v, dict) and "step_python_us" in v:
                 parts = v.get("step_parts_us", {})
                 shown = [(k, x) for k, x in sorted(parts.items(), key=lambda kv: -kv[1]) if x >= 1.0][:6]
+                # the compiled path's physics runs inside its C call (part c_substeps): that is what it is set against
+                against = "the C sub-steps' (physics included)" if "c_substeps" in parts else "mj_step's"
+                shown = [(k, x) for k, x in shown if k != "c_substeps"]
                 lines.append(
-                    f"twin {t}: Twin.step's own cost {v['step_python_us']:.0f} us per tick against mj_step's "
+                    f"twin {t}: Twin.step's own cost {v['step_python_us']:.0f} us per tick against {against} "
                     f"{v['step_mj_step_us']:.0f} us (" + ", ".join(f"{k} {x:.0f}" for k, x in shown) + ")"
                 )
             if isinstance(v, dict) and "python_overhead_vs_mj_step_cpu" in v:
