@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import re
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -14,7 +15,7 @@ from twin import gap as G
 from twin import native as tnative
 from twin.config import CircleObstacle, DynamicObstacle, FrictionPatch, PushConfig, TwinConfig
 from twin.latency import ErrorSources
-from twin.sim import Twin
+from twin.sim import Twin, quiet_mujoco_warnings
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -151,6 +152,33 @@ def test_compiled_part_moves_the_physics() -> None:
     for _ in range(20):
         tw.step(0.8, 0.0)
     assert calls == [] and tw.state_true()[0] - x0 > 0.5
+
+
+def test_mujoco_fatal_error_in_the_c_call_raises() -> None:
+    # MuJoCo's arena overflowing inside the C call raises mujoco.FatalError (as the bindings do), not exit(1)
+    quiet_mujoco_warnings()
+    ball = '<body pos="{x} 0 {z}"><freejoint/><geom size=".1"/></body>'
+    balls = "".join(ball.format(x=0.05 * i, z=0.1 + 0.19 * i) for i in range(30))
+    joints = "".join(f'<body><joint name="j{i}" axis="0 0 1"/><geom size=".1" contype="0"/>' for i in range(6))
+    motors = "".join(f'<motor joint="j{i}"/>' for i in range(6))
+    xml = (
+        '<mujoco><size memory="60K"/><worldbody><geom type="plane" size="5 5 .1"/>'
+        f'<body pos="3 3 1">{joints}{"</body>" * 6}<geom size=".1" contype="0"/></body>{balls}</worldbody>'
+        f"<actuator>{motors}</actuator></mujoco>"
+    )
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    ints = dict.fromkeys(tnative._INTS, 0)
+    ints.update(sub=1, fine=1, sa_l=0, sa_r=1, pa_l=2, pa_r=3, ia_l=4, ia_r=5, wd_l=0, wd_r=1, base_body=1)
+    doubles = dict.fromkeys(tnative._DOUBLES, 1.0)
+    doubles.update(dt=float(m.opt.timestep), dt_fine=float(m.opt.timestep))
+    nat = tnative.NativeSteps(m, d, ints, doubles, [], [])
+    with pytest.raises(mujoco.FatalError, match="out of memory"):
+        nat.substeps(300, 0.5, 0.1)  # 30 touching balls: more contacts than the arena holds
+    # outside the C call, the bindings' own error path is as it was
+    mujoco.mj_resetData(m, d)
+    with pytest.raises(mujoco.FatalError, match="out of memory"):
+        mujoco.mj_step(m, d, nstep=300)
 
 
 def test_python_forced_by_environment(monkeypatch: pytest.MonkeyPatch) -> None:

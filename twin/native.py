@@ -134,6 +134,8 @@ def load() -> ctypes.CDLL:
         vp, d = ctypes.c_void_p, ctypes.c_double
         lib.tt_twin_substeps.restype = ctypes.c_int
         lib.tt_twin_substeps.argtypes = [vp, vp, vp, vp, vp, vp, vp, vp, vp, ctypes.c_long, d, d, ctypes.c_long]
+        lib.tt_twin_error.restype = ctypes.c_char_p
+        lib.tt_twin_error.argtypes = []
         _STATE["lib"] = lib
         return lib
 
@@ -203,7 +205,7 @@ class NativeSteps:
         head: tuple[int, ...] = (m._address, d._address, self.ints.ctypes.data, self.doubles.ctypes.data)
         head += (self.state.ctypes.data, self.slider_ints.ctypes.data, self.slider_doubles.ctypes.data)
         head += (self.slider_state.ctypes.data, self.latch.ctypes.data)
-        self._substeps = lib.tt_twin_substeps
+        self._substeps, self._error = lib.tt_twin_substeps, lib.tt_twin_error
         self._head = head
         self._floor = _DOUBLES.index("floor")
 
@@ -214,11 +216,13 @@ class NativeSteps:
         lat = self.latch
         if latch is None:
             lat[0] = 0
-            self._substeps(*self._head, n, v, delta, end)
+            if self._substeps(*self._head, n, v, delta, end):
+                self._fatal()
             return
         lat[0] = 1
         lat[3:6] = 0
-        self._substeps(*self._head, n, v, delta, end)
+        if self._substeps(*self._head, n, v, delta, end):
+            self._fatal()
         coll, self_coll, npair = lat[3:6].tolist()
         if coll:
             latch.collision = True
@@ -227,6 +231,10 @@ class NativeSteps:
         if npair:
             p = lat[self._pairs0 : self._pairs0 + 2 * npair].tolist()
             latch.pairs.update(zip(p[0::2], p[1::2], strict=True))
+
+    def _fatal(self) -> None:
+        """MuJoCo stopped inside the C call (mju_error): its message, as the bindings raise it."""
+        raise mujoco.FatalError(self._error().decode(errors="replace").strip())
 
     def end_of_tick(self) -> tuple[float, float, float, bool]:
         """(rim speed, body speed, drive slip, diverged) of the last ``substeps(..., end=True)``."""

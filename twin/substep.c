@@ -8,6 +8,10 @@
  * fused multiply-add). Layout of the integer / double / state arrays: the I_, D_, S_, L_ enums below (twin/native.py
  * builds them). */
 #include <math.h>
+#include <setjmp.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
 #include <mujoco/mujoco.h>
 
 #define TT_PI 3.14159265358979323846 /* Python's math.pi */
@@ -189,11 +193,58 @@ static void latch(const mjData* d, long hq, double limit, long* lat) {
     if (fabs(d->qpos[hq]) >= limit) lat[L_SELF] = 1;
 }
 
+/* MuJoCo's fatal errors (mju_error: e.g. its arena full) inside a call: back to the caller with the message
+ * (tt_twin_error), which raises it as mujoco.FatalError, as the mujoco bindings do; MuJoCo's default handler would end
+ * the process. The handler is installed for the call's duration; an error of another thread meanwhile is passed to
+ * the handler that was there before (the default's behaviour where there was none). */
+static _Thread_local jmp_buf* tt_jmp = NULL;
+static _Thread_local char tt_msg[1024];
+static void (*tt_prev_error)(const char*) = NULL;
+
+static void tt_error(const char* msg) {
+    if (tt_jmp != NULL) {
+        strncpy(tt_msg, msg, sizeof tt_msg - 1);
+        tt_msg[sizeof tt_msg - 1] = 0;
+        longjmp(*tt_jmp, 1);
+    }
+    if (tt_prev_error != NULL && tt_prev_error != tt_error) {
+        tt_prev_error(msg);
+        return;
+    }
+    fprintf(stderr, "ERROR: %s\n", msg);
+    exit(EXIT_FAILURE);
+}
+
+const char* tt_twin_error(void) { return tt_msg; }
+
+static void run_substeps(mjModel* m, mjData* d, const long* iv, const double* dv, double* st, const long* siv,
+                         const double* sdv, double* sst, long* lat, long n, double v_cmd, double delta_cmd, long end);
+
 /* n low-level ticks at the setpoint (v_cmd, delta_cmd): per tick the sliding feet's friction, the tilt refresh,
  * the low level, the physics steps (finer near the limits) and, where active, the contact latch; then, if end,
- * the end of the control tick (end_tick). Returns 0. */
+ * the end of the control tick (end_tick). Returns 0, or 1 after a MuJoCo fatal error (tt_twin_error). */
 int tt_twin_substeps(mjModel* m, mjData* d, const long* iv, const double* dv, double* st, const long* siv,
                      const double* sdv, double* sst, long* lat, long n, double v_cmd, double delta_cmd, long end) {
+    jmp_buf env;
+    jmp_buf* outer = tt_jmp;
+    void (*prev)(const char*) = mju_user_error;
+    if (setjmp(env)) { /* a fatal error in MuJoCo: the message is in tt_twin_error() */
+        tt_jmp = outer;
+        mju_user_error = prev;
+        m->opt.timestep = dv[D_DT];
+        return 1;
+    }
+    if (prev != tt_error) tt_prev_error = prev;
+    tt_jmp = &env;
+    mju_user_error = tt_error;
+    run_substeps(m, d, iv, dv, st, siv, sdv, sst, lat, n, v_cmd, delta_cmd, end);
+    tt_jmp = outer;
+    mju_user_error = prev;
+    return 0;
+}
+
+static void run_substeps(mjModel* m, mjData* d, const long* iv, const double* dv, double* st, const long* siv,
+                         const double* sdv, double* sst, long* lat, long n, double v_cmd, double delta_cmd, long end) {
     long ntilt = iv[I_NTILT];
     const long* spin = iv + I_HEAD;
     const long* eq = spin + ntilt;
@@ -218,7 +269,6 @@ int tt_twin_substeps(mjModel* m, mjData* d, const long* iv, const double* dv, do
         if (lat[L_ACTIVE]) latch(d, hq, dv[D_JACK_LIMIT], lat);
     }
     if (end) end_tick(m, d, iv, dv, st);
-    return 0;
 }
 
 /* Once per control tick, after the kinematics refresh: the trailer tyres' contact loads (into st) and the
