@@ -377,14 +377,22 @@ class Ros2IO:
         c, s = math.cos(psi), math.sin(psi)
         rmin, rmax = float(m.range_min), float(m.range_max)
         ranges = wire.rep117_ranges(m.ranges, rmin, rmax)  # NaN / -inf / +inf kept (REP 117)
+        # LaserScan's stamp is the first beam's time (most drivers); nav.io.types.Scan's is the last
+        # beam's: moved by the sweep, (n - 1) time_increment. A negative or non-finite increment
+        # (unknown order) is read as 0: no deskew.
+        inc = float(getattr(m, "time_increment", 0.0))
+        inc = inc if math.isfinite(inc) and inc > 0.0 else 0.0
+        scan_time = float(getattr(m, "scan_time", 0.0))
         return Scan(
-            t_s=_stamp_s(m.header) - t0,
+            t_s=_stamp_s(m.header) - t0 + inc * max(len(ranges) - 1, 0),
             angle_min_rad=float(m.angle_min),
             angle_increment_rad=float(m.angle_increment),
             range_min_m=rmin,
             range_max_m=rmax,
             ranges=ranges,
             lidar_pose=(x + c * lx - s * ly, y + s * lx + c * ly, _wrap(psi + lyaw)),
+            time_increment_s=inc,
+            scan_time_s=scan_time if math.isfinite(scan_time) and scan_time > 0.0 else 0.0,
         )
 
     def ground_truth(self):

@@ -19,10 +19,16 @@ from twin.sim import Twin  # the one place nav reaches the simulator
 from twin.state import wrap_angle
 
 
-def scan_from_twin(scan) -> Scan | None:
-    """twin.sim.LaserScan -> nav.io.types.Scan (same LiDAR-frame semantics)."""
+def scan_from_twin(scan, sweep_s: float = 0.0, scan_time_s: float = 0.0) -> Scan | None:
+    """twin.sim.LaserScan -> nav.io.types.Scan (same LiDAR-frame semantics, stamp and pose at the end
+    of the sweep). ``sweep_s``: the twin's LiDAR sweep (``ErrorSources.lidar_sweep_s``; 0 = the ideal
+    scan, every beam at the stamp), spread over the beams as ``time_increment_s = sweep / n``: the
+    twin captures beam i at ``t_end - sweep (1 - (i + 0.5) / n)``, half an increment before the
+    Scan convention's ``t_s - (n - 1 - i) * increment`` (0.14 ms at 360 beams and 0.1 s).
+    ``scan_time_s``: the time between two scans (1 / lidar_rate_hz)."""
     if scan is None:
         return None
+    n = len(scan.ranges)
     lx, ly, lyaw = scan.lidar_pose  # (x, y, yaw) of the LiDAR in the world
     return Scan(
         t_s=float(scan.t_s),
@@ -32,11 +38,14 @@ def scan_from_twin(scan) -> Scan | None:
         range_max_m=float(scan.range_max_m),
         ranges=np.asarray(scan.ranges, dtype=float).copy(),
         lidar_pose=(float(lx), float(ly), float(lyaw)),
+        time_increment_s=float(sweep_s) / n if n else 0.0,
+        scan_time_s=float(scan_time_s),
     )
 
 
-def observation_from_twin(obs) -> Observation:
-    """twin.sim.Observation -> nav.io.types.Observation (measured values only, no ground truth)."""
+def observation_from_twin(obs, sweep_s: float = 0.0, scan_time_s: float = 0.0) -> Observation:
+    """twin.sim.Observation -> nav.io.types.Observation (measured values only, no ground truth);
+    ``sweep_s``, ``scan_time_s``: :func:`scan_from_twin`'s."""
     return Observation(
         t_s=float(obs.t_s),
         state=np.asarray(obs.state, dtype=float).copy(),
@@ -44,7 +53,7 @@ def observation_from_twin(obs) -> Observation:
         hitch_angle_rad=float(wrap_angle(obs.hitch_angle_rad)),
         imu_yaw_rad=float(obs.imu_yaw_rad),
         imu_yaw_rate_rad_s=float(obs.imu_yaw_rate_rad_s),
-        scan=scan_from_twin(obs.scan),
+        scan=scan_from_twin(obs.scan, sweep_s, scan_time_s),
     )
 
 
@@ -57,6 +66,8 @@ class TwinIO:
         self._walkers = [(WaypointPath(o), float(o.r)) for o in getattr(twin_config, "dynamic", ())]
         self.clock = SimClock(lambda: self.twin.time_s)
         self._last: Observation | None = None
+        # the LiDAR's sweep (the error sources' lidar_sweep_s; 0 = ideal) and period, for the Scans
+        self._scan_timing = (float(twin_config.errors.lidar_sweep_s), 1.0 / float(twin_config.lidar_rate_hz))
 
     @property
     def params(self):
@@ -64,7 +75,7 @@ class TwinIO:
         return self.twin.params
 
     def reset(self) -> Observation:
-        self._last = observation_from_twin(self.twin.reset())
+        self._last = observation_from_twin(self.twin.reset(), *self._scan_timing)
         return self._last
 
     def observe(self) -> Observation:
@@ -77,7 +88,7 @@ class TwinIO:
             raise RuntimeError("TwinIO.send before reset()")
         if not (np.isfinite(cmd.v_m_s) and np.isfinite(cmd.delta_rad)):
             raise ValueError(f"non-finite command v={cmd.v_m_s} delta={cmd.delta_rad}")
-        self._last = observation_from_twin(self.twin.step(float(cmd.v_m_s), float(cmd.delta_rad)))
+        self._last = observation_from_twin(self.twin.step(float(cmd.v_m_s), float(cmd.delta_rad)), *self._scan_timing)
         return self._last
 
     def now_s(self) -> float:

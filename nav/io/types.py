@@ -14,7 +14,14 @@ import numpy as np
 
 @dataclass(frozen=True)
 class Scan:
-    """One 2D LiDAR sweep in the LiDAR frame (sensor_msgs/LaserScan semantics)."""
+    """One 2D LiDAR sweep in the LiDAR frame (sensor_msgs/LaserScan semantics).
+
+    Time convention: ``t_s`` and ``lidar_pose`` are the **end of the sweep**, the last beam's capture
+    time (the twin's stamp). Beam ``i`` of ``n`` was captured at ``t_s - (n - 1 - i) * time_increment_s``
+    (LaserScan's ``time_increment``, the time between two beams); 0 = every beam at ``t_s``, no
+    deskew. ROS drivers mostly stamp the *first* beam; the ROS 2 adapter (``ros2edge.ros2_io``)
+    moves such a stamp to the end. ``scan_time_s`` is LaserScan's ``scan_time``, the time between
+    two scans (0 = unknown); nothing in the stack needs it yet."""
 
     t_s: float
     angle_min_rad: float
@@ -23,6 +30,8 @@ class Scan:
     range_max_m: float
     ranges: np.ndarray  # (n,) REP 117: +inf no return, -inf closer than range_min, NaN no information
     lidar_pose: tuple[float, float, float]  # (x, y, yaw) of the LiDAR in the map frame at t_s
+    time_increment_s: float = 0.0  # between two beams (s); the sweep lasts (n - 1) of them
+    scan_time_s: float = 0.0  # between two scans (s)
 
 
 @dataclass(frozen=True)

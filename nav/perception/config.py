@@ -19,6 +19,12 @@ class PerceptionConfig:
     l_max: float = 3.5
     l_occupied: float = 1.5  # "confirmed static": 2 consecutive hits; a walker rarely hits a cell twice
     clear_range_m: float = 12.0  # free-space ray casting limit (cost grows with it)
+    # Deskew (nav.perception.perception.scan_to_world): each beam cast from the LiDAR pose at its capture
+    # time (the scan's time_increment_s), the twist from the previous scan's pose. Off, a 0.1 s sweep
+    # while turning at 0.5 rad/s puts a point 5 m away up to 25 cm off, differently every scan, and
+    # static wall fragments were tracked as walkers (docs/navigation.md). Instantaneous scans
+    # (time_increment_s = 0, the twin's ideal LiDAR) are never deskewed.
+    deskew: bool = True
     # --- own returns ---
     own_margin_m: float = 0.12  # grow vehicle/trailer footprints: pose noise + wheel/bar returns
     # --- clustering (DBSCAN, Ester et al. 1996) ---
@@ -61,7 +67,10 @@ class PerceptionConfig:
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
-            if f.name == "map_size_xy_m":
+            if f.name == "deskew":
+                if not isinstance(v, bool):
+                    raise ValueError(f"PerceptionConfig.deskew must be a bool, got {v!r}")
+            elif f.name == "map_size_xy_m":
                 if len(v) != 2 or min(v) <= 0:
                     raise ValueError(f"PerceptionConfig.map_size_xy_m must be two positive sizes, got {v}")
             elif f.name in ("l_miss", "l_min"):
