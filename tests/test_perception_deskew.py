@@ -6,14 +6,19 @@ walker, while a walker's velocity is still measured."""
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 from test_planner_geometry import nav_test_params
 
-from nav.io.types import Scan
+from nav.io.twin_io import TwinIO
+from nav.io.types import Command, Scan
 from nav.perception import Perception, PerceptionConfig, scan_to_world
 from nav.perception.perception import lidar_twist
+from ros2edge.ros2_io import Ros2IO
+from twin.config import TwinConfig
+from twin.latency import ErrorSources
 from twin.state import IPSI, IX, IY, IZETA, STATE_DIM
 
 N_BEAMS = 360
@@ -191,3 +196,49 @@ def test_walker_velocity_still_measured():
         assert mine.any()
         assert np.abs(v[mine] - vel).max() < 0.1
         assert np.all(v[_near(circles, (1.9, -3.5))] == 0.0)
+
+
+def test_twin_adapter_fills_the_sweep():
+    """The twin's scans carry its sweep as time_increment (the robot's 0.1 s over the beams), the
+    ideal twin's none: those are never deskewed."""
+    for errors, inc in ((ErrorSources.robot(), 0.1), (ErrorSources(), 0.0)):
+        io = TwinIO(TwinConfig(trailer="suitcase", errors=errors, seed=1))
+        try:
+            scan = io.reset().scan
+            for _ in range(3):  # the next scan within a LiDAR period
+                scan = scan if scan is not None else io.send(Command(t_s=0.0, v_m_s=0.0, delta_rad=0.0)).scan
+            assert scan is not None
+            assert scan.time_increment_s * len(scan.ranges) == pytest.approx(inc)
+            assert scan.scan_time_s == pytest.approx(0.1)  # 10 Hz
+        finally:
+            io.close()
+
+
+def _laser_scan(sec, time_increment, n=360):
+    stamp = SimpleNamespace(sec=sec, nanosec=0)
+    return SimpleNamespace(
+        header=SimpleNamespace(stamp=stamp, frame_id="laser"),
+        angle_min=-math.pi,
+        angle_increment=2 * math.pi / n,
+        time_increment=time_increment,
+        scan_time=0.1,
+        range_min=0.1,
+        range_max=10.0,
+        ranges=[2.0] * n,
+    )
+
+
+def test_ros2_adapter_moves_the_first_beam_stamp_to_the_end_of_the_sweep():
+    """A LaserScan stamped at its first beam with 0.1 s over 360 beams becomes a Scan stamped at its
+    last beam, (n - 1) increments later; without a usable increment the stamp stays and nothing is
+    deskewed."""
+    me = SimpleNamespace(_laser=(0.2, 0.0, 0.0))
+    scan = Ros2IO._scan_obs(me, _laser_scan(10, 0.1 / 359), 1.0, 2.0, 0.0, 4.0)  # type: ignore[arg-type]
+    assert scan.t_s == pytest.approx(6.1)
+    assert scan.time_increment_s == pytest.approx(0.1 / 359)
+    assert scan.scan_time_s == pytest.approx(0.1)
+    assert scan.lidar_pose == pytest.approx((1.2, 2.0, 0.0))
+    for bad in (0.0, -0.1 / 359, math.nan):
+        scan = Ros2IO._scan_obs(me, _laser_scan(10, bad), 1.0, 2.0, 0.0, 4.0)  # type: ignore[arg-type]
+        assert scan.t_s == pytest.approx(6.0)
+        assert scan.time_increment_s == 0.0
