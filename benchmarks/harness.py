@@ -115,19 +115,6 @@ def _twin(raw: Any) -> dict:
             e["step_python_us"] = _num(sp["python_us"])
             e["step_mj_step_us"] = _num(sp["mj_step_us"])
             e["step_parts_us"] = {str(k): _num(x) for k, x in sp.get("parts_us", {}).items()}
-        py = v.get("python")
-        if isinstance(py, dict) and "rtf_cpu" in py:  # the Python path (the compiled part's oracle), same run
-            e["compiled"] = bool(v.get("compiled", False))
-            if "overhead_vs_mj_step_cpu" in v:
-                e["overhead_vs_mj_step_cpu"] = _num(v["overhead_vs_mj_step_cpu"])
-            for k in ("rtf_cpu", "overhead_vs_mj_step_cpu", "rtf", "overhead_vs_mj_step"):
-                if k in py:
-                    e[f"python_{k}"] = _num(py[k])
-            if "speedup_cpu" in v:
-                e["speedup_cpu"] = _num(v["speedup_cpu"])
-            psp = py.get("step_profile")
-            if isinstance(psp, dict) and "python_us" in psp:
-                e["python_step_python_us"] = _num(psp["python_us"])
         out[str(t)] = e
     return out
 
@@ -427,21 +414,9 @@ def format_table(bench: dict) -> str:
             if isinstance(v, dict) and "step_python_us" in v:
                 parts = v.get("step_parts_us", {})
                 shown = [(k, x) for k, x in sorted(parts.items(), key=lambda kv: -kv[1]) if x >= 1.0][:6]
-                # the compiled path's physics runs inside its C call (part c_substeps): that is what it is set against
-                against = "the C sub-steps' (physics included)" if "c_substeps" in parts else "mj_step's"
-                shown = [(k, x) for k, x in shown if k != "c_substeps"]
                 lines.append(
-                    f"twin {t}: Twin.step's own cost {v['step_python_us']:.0f} us per tick against {against} "
+                    f"twin {t}: Twin.step's own cost {v['step_python_us']:.0f} us per tick against mj_step's "
                     f"{v['step_mj_step_us']:.0f} us (" + ", ".join(f"{k} {x:.0f}" for k, x in shown) + ")"
-                )
-            if isinstance(v, dict) and "python_overhead_vs_mj_step_cpu" in v:
-                nan = float("nan")
-                lines.append(
-                    f"twin {t}: {'compiled' if v.get('compiled') else 'Python (compiled part unavailable)'} "
-                    f"per-tick logic: overhead vs mj_step (CPU) {v.get('overhead_vs_mj_step_cpu', nan):.2f} "
-                    f"against the Python path's {v['python_overhead_vs_mj_step_cpu']:.2f}, rtf (CPU) "
-                    f"{v.get('rtf_cpu', nan):.0f}x against {v.get('python_rtf_cpu', nan):.0f}x "
-                    f"({v.get('speedup_cpu', nan):.2f}x), same run"
                 )
     sc = bench.get("datagen_scaling")
     if isinstance(sc, dict) and "error" not in sc:

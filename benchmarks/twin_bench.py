@@ -36,18 +36,15 @@ import mujoco
 import numpy as np
 
 from twin import TRAILERS
-from twin import native as tnative
 from twin.config import CircleObstacle, TwinConfig
 from twin.sim import Twin
 
 
-def _bench_twin(trailer: str, sim_s: float, seed: int, compiled: str = "auto") -> tuple[Twin, np.ndarray]:
-    """The bench's conditions: the twin (10 kg, four obstacles, LiDAR on; ``compiled``: its per-tick logic in C
-    or in Python, twin.native), reset, and ``sim_s`` seconds of random commands ``(n, 2)`` (v, delta), each
-    held 1 s."""
+def _bench_twin(trailer: str, sim_s: float, seed: int) -> tuple[Twin, np.ndarray]:
+    """The bench's conditions: the twin (10 kg, four obstacles, LiDAR on), reset, and ``sim_s`` seconds of
+    random commands ``(n, 2)`` (v, delta), each held 1 s."""
     obstacles = tuple(CircleObstacle(x=4.0 + 3.0 * i, y=(-1.0) ** i * 2.0, r=0.4) for i in range(4))
-    cfg = TwinConfig(trailer=trailer, payload_kg=10.0, obstacles=obstacles, seed=seed, lidar=True)
-    tw = Twin(cfg, compiled=compiled)
+    tw = Twin(TwinConfig(trailer=trailer, payload_kg=10.0, obstacles=obstacles, seed=seed, lidar=True))
     tw.reset()
     p = tw.params
     n = int(round(sim_s / p.control_dt_s))
@@ -56,8 +53,8 @@ def _bench_twin(trailer: str, sim_s: float, seed: int, compiled: str = "auto") -
     return tw, np.repeat(cmds[::10], 10, axis=0)[:n]  # hold each command 1 s
 
 
-def _bench_one(trailer: str, sim_s: float, seed: int, compiled: str = "auto") -> dict[str, float]:
-    tw, cmds = _bench_twin(trailer, sim_s, seed, compiled)
+def _bench_one(trailer: str, sim_s: float, seed: int) -> dict[str, float]:
+    tw, cmds = _bench_twin(trailer, sim_s, seed)
     p, n = tw.params, len(cmds)
     m = tw.model
     bare = mujoco.MjData(m)
@@ -93,31 +90,18 @@ def run_twin_bench(
     sim_s: float = 20.0, repeats: int = 3, trailers: tuple[str, ...] = TRAILERS, profile: bool = True
 ) -> dict:
     """{TRAILER: {"rtf", "overhead_vs_mj_step", "rtf_cpu", "overhead_vs_mj_step_cpu", "mj_step_us",
-    "mj_step_us_cpu", "rtf_bare_mj_step", "rtf_bare_mj_step_cpu", "rtf_wall", "compiled", "python",
-    "speedup_cpu", "profile"}}: medians over ``repeats`` runs of ``sim_s`` simulated seconds of the twin as
-    ``TRAILER_TWIN_TWIN`` chooses (its per-tick logic compiled where it builds: ``compiled``); ``python`` holds
-    the same keys for the Python path (the oracle), run in the same process interleaved with it run by run
-    (``speedup_cpu``: its CPU time per simulated second over the default path's); ``profile`` (unless
-    ``profile=False``) is :func:`mj_step_profile` of the trailer, where bare ``mj_step``'s time goes, and
-    ``step_profile`` / ``python["step_profile"]`` :func:`twin_step_profile` of each path, where the twin's own
-    time per tick goes."""
+    "mj_step_us_cpu", "rtf_bare_mj_step", "rtf_bare_mj_step_cpu", "rtf_wall", "profile"}}: medians over
+    ``repeats`` runs of ``sim_s`` simulated seconds; ``profile`` (unless ``profile=False``) is
+    :func:`mj_step_profile` of the trailer, where bare ``mj_step``'s time goes, and ``step_profile``
+    :func:`twin_step_profile`, where the twin's own time per tick goes."""
     out = {}
-    compiled = tnative.available()
     for trailer in trailers:
-        runs, base = [], []
-        for r in range(repeats):
-            runs.append(_bench_one(trailer, sim_s, seed=r))
-            base.append(_bench_one(trailer, sim_s, seed=r, compiled="python"))
+        runs = [_bench_one(trailer, sim_s, seed=r) for r in range(repeats)]
         med: dict = {k: float(statistics.median(r[k] for r in runs)) for k in runs[0]}
-        py: dict = {k: float(statistics.median(r[k] for r in base)) for k in base[0]}
         med["rtf_wall"] = med["rtf"]
-        med["compiled"] = compiled
-        med["python"] = py
-        med["speedup_cpu"] = med["rtf_cpu"] / py["rtf_cpu"]
         if profile:
             med["profile"] = mj_step_profile(trailer)
-            med["step_profile"] = twin_step_profile(trailer, compiled="auto")
-            py["step_profile"] = twin_step_profile(trailer, compiled="python")
+            med["step_profile"] = twin_step_profile(trailer)
         out[trailer] = med
     return out
 
@@ -125,7 +109,6 @@ def run_twin_bench(
 # Twin.step's parts (attribute path on the twin -> name); nested ones ("of which") are inside the one above them
 STEP_PARTS: tuple[tuple[str, str], ...] = (
     ("_collisions.begin_step", "collision_gate"),
-    ("_native.substeps", "c_substeps"),
     ("_wheel_loads.refresh_tyres", "castor_tyres"),
     ("_low.update", "low_level"),
     ("slider.refresh", "slider"),
@@ -141,18 +124,14 @@ STEP_PARTS: tuple[tuple[str, str], ...] = (
 )
 
 
-def twin_step_profile(trailer: str, sim_s: float = 10.0, seed: int = 0, compiled: str = "python") -> dict:
+def twin_step_profile(trailer: str, sim_s: float = 10.0, seed: int = 0) -> dict:
     """``{"python_us": f, "mj_step_us": f, "parts_us": {part: f}, "rest_us": f}``: the twin's per-tick cost in
-    the bench's conditions (``_bench_one``), medians over the control ticks of ``sim_s`` seconds. With the
-    compiled sub-steps (``compiled`` ``auto`` or ``c``, twin.native; default the Python path, whose parts are all
-    Python) ``mj_step_us`` is the time in the C sub-step calls (the
-    physics and the tyres' refresh, low level and limit check around it, part ``c_substeps``), so
-    ``python_us`` is what runs outside them. Each part of
+    the bench's conditions (``_bench_one``), medians over the control ticks of ``sim_s`` seconds. Each part of
     ``Twin.step`` (:data:`STEP_PARTS`) is wrapped on this twin's own objects and timed with ``perf_counter``
     (a few tens of ns per call, so the wrapping itself costs ~1-2 us per tick); ``python_us`` is the whole
     step less its ``mj_step`` calls, ``rest_us`` what no part covers (the step's own lines, the push, the
     divergence check). Only this twin is instrumented: nothing changes in its physics."""
-    tw, cmds = _bench_twin(trailer, sim_s, seed, compiled)
+    tw, cmds = _bench_twin(trailer, sim_s, seed)
     clock = time.perf_counter_ns
     tick: dict[str, int] = {}
 
@@ -190,10 +169,10 @@ def twin_step_profile(trailer: str, sim_s: float = 10.0, seed: int = 0, compiled
             t0 = clock()
             tw.step(v, dl)
             total = clock() - t0
-            mj = tick.pop("mj_step", 0) + tick.get("c_substeps", 0)
+            mj = tick.pop("mj_step", 0)
             per_tick.setdefault("python", []).append((total - mj) / 1e3)
             per_tick.setdefault("mj_step", []).append(mj / 1e3)
-            top = sum(v for k, v in tick.items() if not k.startswith("of_which") and k != "c_substeps")
+            top = sum(v for k, v in tick.items() if not k.startswith("of_which"))
             per_tick.setdefault("rest", []).append((total - mj - top) / 1e3)
             for _, key in STEP_PARTS:
                 if key in tick or key in per_tick:
@@ -269,7 +248,6 @@ if __name__ == "__main__":
     if "--profile" in sys.argv:
         print(json.dumps({t: mj_step_profile(t) for t in TRAILERS}, indent=2))
     elif "--step-profile" in sys.argv:
-        paths = ("auto", "python")
-        print(json.dumps({t: {c: twin_step_profile(t, compiled=c) for c in paths} for t in TRAILERS}, indent=2))
+        print(json.dumps({t: twin_step_profile(t) for t in TRAILERS}, indent=2))
     else:
         print(json.dumps(run_twin_bench(), indent=2))

@@ -28,7 +28,6 @@ refreshes their straight-tangent coupling at the low-level rate (``refresh_tyres
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import mujoco
@@ -189,8 +188,8 @@ class WheelLoads:
 
     The per-step work is a few wheels, so it runs on Python floats with the indices resolved once here: cheaper
     than numpy calls on 2-4-element arrays (``write_wheel_friction`` is the same law, for the static loads; the
-    pow is libm's, ``math.pow``, as the compiled tick's in twin/substep.c: the same bits on both paths). The castor
-    tyres' tilt is refreshed at the low-level rate by :class:`twin.tyre.TiltRefresh` (``refresh_tyres``)."""
+    transcendental pow stays numpy's, on one array, so the bits are the same). The castor tyres' tilt is refreshed
+    at the low-level rate by :class:`twin.tyre.TiltRefresh` (``refresh_tyres``)."""
 
     def __init__(self, m: mujoco.MjModel, wheels: TrailerWheels, static_loads_n: np.ndarray) -> None:
         self.m = m
@@ -237,8 +236,7 @@ class WheelLoads:
         # write_wheel_friction's numbers: CastorLaw.rolling_force_n's operations in its order, on floats but the pow
         n = [max(x, 0.0) for x in loads]
         c_rr, ref = law.c_rr, law.ref_load_n
-        e1 = law.exponent - 1.0
-        shape = [math.pow(x / ref, e1) for x in n]
+        shape = (np.array([x / ref for x in n]) ** (law.exponent - 1.0)).tolist()
         fl = m.dof_frictionloss
         for dof, value in zip(
             self._fl_dofs,
@@ -247,28 +245,6 @@ class WheelLoads:
             strict=True,
         ):
             fl[dof] = value  # element writes: cheaper than one fancy assignment from a list of 6-8
-
-    def set_loads(self, loads_n: list[float]) -> None:
-        """The loads the compiled tick read (twin.native), as ``refresh`` would have set them."""
-        self._loads = loads_n
-
-    @property
-    def castor_index(self) -> list[int]:
-        """Position in ``wheels`` of each wheel with a swivel."""
-        return list(self._castor)
-
-    @property
-    def radii(self) -> list[float]:
-        return list(self._radii)
-
-    @property
-    def swivel_scale(self) -> list[float]:
-        """twin.gap's swivel friction factor of each castor (``castor_index`` order)."""
-        return [float(x) for x in self._swivel_scale]
-
-    def tilt_rows(self) -> tuple[list[int], list[int], list[float], list[float]]:
-        """(spin dofs, tilt equalities, radii, -sigma) of the castor tyres the tilt refresh writes."""
-        return self._tilt.rows()
 
     def refresh_tyres(self, d: mujoco.MjData) -> None:
         """The castor tyres' straight-tangent coupling for the rolling direction now (twin.tyre)."""

@@ -17,8 +17,7 @@ import mujoco
 import numpy as np
 
 from twin import names as tn
-from twin import native as tnative
-from twin.castors import MU_FACTOR_RANGE, WheelLoads, apply_castor_friction
+from twin.castors import WheelLoads, apply_castor_friction
 from twin.collision import CollisionMonitor, CollisionReport
 from twin.compose import (
     apply_friction,
@@ -42,7 +41,6 @@ from twin.sensors import SensorNoise
 from twin.slider import Slider
 from twin.state import IOMEGA, IPSI, IX, IY, IZETA, STATE_DIM
 from twin.supports import apply_tyre_stiffness
-from twin.tyre import V_SIGN_M_S
 
 assert (IX, IY, IPSI, IZETA, IOMEGA) == (0, 1, 2, 3, 4)  # Twin._observe builds the state in this order
 
@@ -110,12 +108,9 @@ def _wrap(a: float) -> float:
 
 
 class Twin:
-    def __init__(self, cfg: TwinConfig, compiled: str | None = None) -> None:
-        """``compiled``: ``auto``, ``c`` or ``python`` (None: ``TRAILER_TWIN_TWIN``), the per-tick logic in C or
-        in Python (twin.native: the same rollouts bit for bit)."""
+    def __init__(self, cfg: TwinConfig) -> None:
         quiet_mujoco_warnings()
         self.cfg = cfg
-        self._use_native = tnative.available(compiled)
         self.model, self.ids = compile_model(cfg)
         self.data = mujoco.MjData(self.model)
         m, ids = self.model, self.ids
@@ -194,78 +189,7 @@ class Twin:
         self._wheel_loads = WheelLoads(m, ids.trailer_wheels, self._settled_wheel_loads())
         # sliding feet (storage box): isotropic dry friction refreshed at the low-level rate (twin.slider)
         self.slider: Slider | None = Slider(m, ids.sliding_feet) if ids.sliding_feet.geoms else None
-        self._native = self._make_native() if self._use_native else None
         self.reset()
-
-    def _make_native(self) -> tnative.NativeSteps:
-        """The compiled per-tick logic's arrays, from this twin's objects (twin/substep.c's layout)."""
-        m, ids, low, wl = self.model, self.ids, self._low, self._wheel_loads
-        wheels, law, tilt = wl.wheels, wl.law, wl.tilt_rows()
-        targets = [] if self._patches else self._tyre_friction_targets
-        ints = dict(
-            sub=self._sub_steps,
-            fine=self._fine,
-            hitch_q=ids.hitch_yaw_qpos,
-            root_dof=self._root_dof,
-            sa_l=low.sa_l,
-            sa_r=low.sa_r,
-            pa_l=low.pa_l,
-            pa_r=low.pa_r,
-            ia_l=low.ia_l,
-            ia_r=low.ia_r,
-            wd_l=low.wd_l,
-            wd_r=low.wd_r,
-            ntilt=len(tilt[0]),
-            nwheel=len(wheels.tyre_geoms),
-            ncastor=len(wl.castor_index),
-            ntarget=len(targets),
-            npair_t=sum(len(t[2]) for t in targets),
-            base_body=ids.base_body,
-        )
-        doubles = dict(
-            l=low.l,
-            tf=low.tf,
-            tr=low.tr,
-            r=low.r,
-            step_rad=low.step_rad,
-            step_v=low.step_v,
-            ki_dt=low.ki_dt,
-            i_max=low.i_max,
-            dt=self._dt,
-            dt_fine=self._dt_fine,
-            fine_hitch=self._fine_hitch_rad,
-            fine_speed2=self._fine_speed2,
-            v_sign=V_SIGN_M_S,
-            c_rr=law.c_rr,
-            ref=law.ref_load_n,
-            exp_m1=law.exponent - 1.0,
-            preload=law.preload_nm,
-            arm=law.arm_m,
-            mu_p=law.mu_sensitivity,
-            mu_lo=MU_FACTOR_RANGE[0],
-            mu_hi=MU_FACTOR_RANGE[1],
-            floor=self.cfg.friction,
-            jack_limit=self._collisions.limit,
-        )
-        int_tail = [*tilt[0], *tilt[1], *wheels.tyre_geoms, *wheels.spin_dofs, *wl.castor_index]
-        int_tail += [wheels.swivel_dofs[k] for k in wl.castor_index]
-        int_tail += [*self._drive_tyres, *self._drive_bodies, *self._drive_roots]
-        for j, (_, g, pairs) in enumerate(targets):
-            int_tail += [j, g, len(pairs)]
-        for _, _, pairs in targets:
-            int_tail += pairs
-        double_tail = [*tilt[2], *tilt[3], *wl.radii, *wl.swivel_scale]
-        double_tail += [self._material_scale_list[s] for s, _, _ in targets]
-        sl = self.slider
-        feet = None  # the slider in C unless its contacts need the per-refresh condim check (twin.slider)
-        if sl is not None and not sl.check_dims:
-            feet = (sl.first_actuator, list(sl.feet.geoms), sl.v_s, sl.g_dt)
-        cls = self._collisions.cls.tolist()
-        nat = tnative.NativeSteps(m, self.data, ints, doubles, int_tail, double_tail, feet, cls)
-        nat.load_low(low)  # where the episode is now (a payload change does not reset it)
-        if feet is not None and sl is not None:
-            nat.load_slider(sl)
-        return nat
 
     # ------------------------------------------------------------------ parametric variation
     def set_payload(self, payload_kg: float, position_m: tuple[float, float, float] | None = None) -> None:
@@ -285,8 +209,6 @@ class Twin:
         apply_tyre_stiffness(self.model)
         self.params = params_from_model(self.model, self.cfg.trailer, self.cfg.control_dt_s)
         self._wheel_loads = WheelLoads(self.model, self.ids.trailer_wheels, loads)
-        if self._native is not None:  # new static loads: new tilt string lengths
-            self._native = self._make_native()
 
     def _settled_wheel_loads(self) -> np.ndarray:
         return apply_castor_friction(
@@ -300,8 +222,6 @@ class Twin:
     def set_friction(self, friction: float) -> None:
         self.cfg = dataclasses.replace(self.cfg, friction=float(friction))
         apply_friction(self.model, self.ids, self.cfg.friction)
-        if self._native is not None:
-            self._native.set_floor_friction(self.cfg.friction)
         self._apply_tyre_load_friction()
 
     # ------------------------------------------------------------------ episode
@@ -332,12 +252,8 @@ class Twin:
         self._apply_tyre_load_friction()
         if self.slider is not None:
             self.slider.reset()
-            if self._native is not None:
-                self._native.load_slider(self.slider)
         self._update_dynamic(0.0)
         self._low.update(0.0, 0.0)
-        if self._native is not None:
-            self._native.load_low(self._low)
         mujoco.mj_step(m, d, nstep=round(SETTLE_S / cfg.physics_dt_s))
         self._check_diverged("settling at reset")
         d.time = 0.0
@@ -374,8 +290,6 @@ class Twin:
         self._cmd = (v, delta)
         self._apply_push()
         self._collisions.begin_step(d)
-        if self._native is not None:
-            return self._step_native(v, delta)
         low, nsub, sub = self._low, self._n_sub, self._sub_steps
         dynamic, patches = bool(self._paths), self._patches
         mon, err, slider = self._collisions, self._errors, self.slider
@@ -404,53 +318,10 @@ class Twin:
             if err is not None:  # positions of this instant (mj_step leaves them a physics step behind)
                 self._refresh_kinematics()
                 self._record_truth(err)
-        return self._end_step()
-
-    def _end_step(self) -> Observation:
         self._check_diverged(None)  # the time of this step, formatted only if it diverged
         self._k += 1
         self._refresh_kinematics()
         self._update_health_and_loads()
-        return self._observe()
-
-    def _step_native(self, v: float, delta: float) -> Observation:
-        """Twin.step's sub-step loop with the tyres' refresh, the low level and the physics in C (twin.native);
-        what has no C form (dynamic obstacles, friction patches, the robot's error sources; the
-        slider where its contacts need the condim check) runs in Python around one C call per sub-step, in the
-        Python loop's order."""
-        d, nat, nsub = self.data, cast(tnative.NativeSteps, self._native), self._n_sub
-        dynamic, patches = bool(self._paths), self._patches
-        mon, err = self._collisions, self._errors
-        slider = None if nat.feet else self.slider  # the Python refresh, where C does not refresh the feet
-        gate = mon if mon.active else None  # the contact latch, in C after each tick's physics
-        if not (dynamic or patches) and err is None and slider is None:
-            nat.substeps(nsub, v, delta, gate, True)
-        else:
-            for k in range(nsub):
-                sp = (v, delta) if err is None else err.setpoint(v, delta)
-                if dynamic:
-                    self._update_dynamic(d.time)
-                if patches:
-                    self._update_patches()
-                if slider is not None:
-                    slider.refresh(d)
-                nat.substeps(1, *sp, gate, k == nsub - 1)
-                if err is not None:
-                    self._refresh_kinematics()
-                    self._record_truth(err)
-        nat.store_low(self._low)
-        if nat.feet:
-            nat.store_slider(self.slider)
-        # the end of the tick, done in C (Twin._end_step's): health from its speeds, the tyre loads it read
-        rim, body, slip, diverged = nat.end_of_tick()
-        if diverged:
-            self._check_diverged(None)
-        self._k += 1
-        self._health.update(float(d.time), rim, body, slip)
-        if self.ids.trailer_wheels.tyre_geoms:
-            self._wheel_loads.set_loads(nat.loads())
-            if patches:
-                self._apply_tyre_load_friction(full=False)
         return self._observe()
 
     # ------------------------------------------------------------------ internals

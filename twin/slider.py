@@ -175,21 +175,6 @@ class Slider:
         self.n_refresh = 0
         self.n_all_loaded = 0
 
-    @property
-    def check_dims(self) -> bool:
-        """Whether each refresh checks the feet's contacts' condim (feet that also touch through the bitmasks)."""
-        return self._check_dims
-
-    @property
-    def first_actuator(self) -> int:
-        """The first of the feet's actuators (one block, x then y per foot)."""
-        return int(self._acts.start)
-
-    @property
-    def g_dt(self) -> float:
-        """g x the physics step: the speed Coulomb friction takes out in one step, per unit friction."""
-        return self._g_dt
-
     def __len__(self) -> int:
         return len(self.feet.geoms)
 

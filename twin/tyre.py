@@ -41,7 +41,6 @@ speed iff ``e > sigma`` (swivel damping and dry friction only add margin). :func
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import mujoco
@@ -109,28 +108,31 @@ class TiltRefresh:
     """Writes each tilt equality's coefficient ``-tanh(V_x / V_SIGN_M_S) / sigma`` (``V_x`` = spin rate x radius,
     ``sigma``: :meth:`CastorTyres.tilt_sigma_m` of the static loads) for one model; runs at the low-level rate.
 
-    Python floats and libm's tanh (``math.tanh``, as the compiled sub-steps in twin/substep.c call it: the same
-    bits on both paths; numpy's SIMD tanh differs from libm's in the last bit for some arguments), written into
-    ``eq_data`` element by element: ``t / -sigma`` is ``-t / sigma`` exactly (IEEE division is
-    sign-symmetric)."""
+    The products and quotients are Python floats (the same IEEE operations as the numpy expression on arrays), the
+    tanh stays numpy's (its SIMD tanh may differ from ``math.tanh`` in the last bit), and the coefficients are
+    divided straight into ``eq_data`` through a view when the equalities are consecutive (they are in every trailer
+    MJCF): ``t / -sigma`` is ``-t / sigma`` exactly (IEEE division is sign-symmetric). Three numpy calls instead
+    of seven on 2-4-element arrays."""
 
     def __init__(self, m: mujoco.MjModel, tyres: CastorTyres, sigma_m: np.ndarray) -> None:
         self._spin: list[int] = tyres.spin_dof.tolist()
         self._radius: list[float] = tyres.radius_m.tolist()
-        self._neg_sigma: list[float] = (-np.asarray(sigma_m, dtype=float)).tolist()
-        self._eq: list[int] = tyres.tilt_eq.tolist()
-        self._col = m.eq_data[:, 1]  # view (an MjModel's arrays keep their memory for its lifetime)
-        self._rows = list(zip(self._eq, self._spin, self._radius, self._neg_sigma, strict=True))
-
-    def rows(self) -> tuple[list[int], list[int], list[float], list[float]]:
-        """(spin dofs, equalities, radii, -sigma) of the tyres (twin.native)."""
-        return list(self._spin), list(self._eq), list(self._radius), list(self._neg_sigma)
+        self._neg_sigma = -np.asarray(sigma_m, dtype=float)
+        eq = tyres.tilt_eq
+        col = m.eq_data[:, 1]  # view (an MjModel's arrays keep their memory for its lifetime)
+        consecutive = len(eq) > 0 and eq.tolist() == list(range(int(eq[0]), int(eq[0]) + len(eq)))
+        self._out: np.ndarray | None = col[int(eq[0]) : int(eq[0]) + len(eq)] if consecutive else None
+        self._col, self._eq = col, eq
 
     def refresh(self, d: mujoco.MjData) -> None:
         """Write the coefficients for the spin rates in ``d`` now."""
-        qvel, col = d.qvel, self._col
-        for e, j, r, ns in self._rows:
-            col[e] = math.tanh(qvel.item(j) * r / V_SIGN_M_S) / ns
+        qvel = d.qvel
+        x = np.array([qvel.item(j) * r / V_SIGN_M_S for j, r in zip(self._spin, self._radius, strict=True)])
+        np.tanh(x, out=x)
+        if self._out is not None:
+            np.divide(x, self._neg_sigma, out=self._out)
+        else:
+            self._col[self._eq] = x / self._neg_sigma
 
 
 def _joint(m: mujoco.MjModel, name: str) -> int:
